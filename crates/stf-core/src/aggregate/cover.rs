@@ -1,0 +1,282 @@
+//! Vertex-disjoint path cover between two consecutive frames: a bipartite matching.
+//!
+//! Algorithm 1 of the paper tests `deg(v) < 2`, which would let a frame feature keep two
+//! outgoing edges (a branch). Its proof needs the rule used here: an edge t→t+1 is taken
+//! only if its tail has no outgoing and its head no incoming edge yet. That greedy rule is
+//! not optimal (a→x 1, a→y 2, b→x 2, b→y 100: greedy takes 1+100, the optimum 2+2), so
+//! [`assign_optimal`] solves the assignment exactly: the most links, then the least total
+//! cost, by the Hungarian algorithm on each connected part of the candidate graph.
+
+/// The paper's greedy rule: edges in ascending cost (ties by tail, then head), each kept if
+/// its tail has no successor and its head no predecessor yet.
+pub fn assign_greedy(edges: &[(usize, usize, f64)]) -> Vec<(usize, usize, f64)> {
+    let mut order: Vec<usize> = (0..edges.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (ea, eb) = (edges[a], edges[b]);
+        ea.2.total_cmp(&eb.2)
+            .then(ea.0.cmp(&eb.0))
+            .then(ea.1.cmp(&eb.1))
+    });
+    let n_tail = edges.iter().map(|e| e.0 + 1).max().unwrap_or(0);
+    let n_head = edges.iter().map(|e| e.1 + 1).max().unwrap_or(0);
+    let mut out_used = vec![false; n_tail];
+    let mut in_used = vec![false; n_head];
+    let mut chosen = Vec::new();
+    for k in order {
+        let (i, j, w) = edges[k];
+        if !out_used[i] && !in_used[j] {
+            out_used[i] = true;
+            in_used[j] = true;
+            chosen.push((i, j, w));
+        }
+    }
+    chosen.sort_by_key(|e| (e.0, e.1));
+    chosen
+}
+
+/// Maximum-cardinality, then minimum-cost matching of `n_tail` tails to `n_head` heads.
+pub fn assign_optimal(
+    n_tail: usize,
+    n_head: usize,
+    edges: &[(usize, usize, f64)],
+) -> Vec<(usize, usize, f64)> {
+    // Split into connected parts (union-find over tails 0..n_tail and heads n_tail..).
+    let mut parent: Vec<usize> = (0..n_tail + n_head).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for &(i, j, _) in edges {
+        let (a, b) = (find(&mut parent, i), find(&mut parent, n_tail + j));
+        if a != b {
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    let mut parts: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for (k, &(i, _, _)) in edges.iter().enumerate() {
+        let root = find(&mut parent, i);
+        parts.entry(root).or_default().push(k);
+    }
+    let mut chosen = Vec::new();
+    for ks in parts.values() {
+        let mut tails: Vec<usize> = ks.iter().map(|&k| edges[k].0).collect();
+        let mut heads: Vec<usize> = ks.iter().map(|&k| edges[k].1).collect();
+        tails.sort_unstable();
+        tails.dedup();
+        heads.sort_unstable();
+        heads.dedup();
+        if ks.len() == 1 {
+            chosen.push(edges[ks[0]]);
+            continue;
+        }
+        // Allowed edges cost ω − B, missing ones 0; B exceeds any total cost, so one more
+        // link always beats any saving in cost.
+        let big = 1.0 + ks.iter().map(|&k| edges[k].2.abs()).sum::<f64>();
+        let (rows, cols, transposed) = if tails.len() <= heads.len() {
+            (&tails, &heads, false)
+        } else {
+            (&heads, &tails, true)
+        };
+        let mut cost = vec![0f64; rows.len() * cols.len()];
+        let mut exists = vec![None; rows.len() * cols.len()];
+        for &k in ks {
+            let (i, j, w) = edges[k];
+            let ti = tails.binary_search(&i).unwrap_or(0);
+            let hj = heads.binary_search(&j).unwrap_or(0);
+            let (r, c) = if transposed { (hj, ti) } else { (ti, hj) };
+            let cell = r * cols.len() + c;
+            // Keep the cheapest of parallel edges.
+            if exists[cell].is_none_or(|e: usize| w < edges[e].2) {
+                cost[cell] = w - big;
+                exists[cell] = Some(k);
+            }
+        }
+        let assignment = hungarian(rows.len(), cols.len(), &cost);
+        for (r, c) in assignment.into_iter().enumerate() {
+            if let Some(k) = exists[r * cols.len() + c] {
+                chosen.push(edges[k]);
+            }
+        }
+    }
+    chosen.sort_by_key(|e| (e.0, e.1));
+    chosen
+}
+
+/// Hungarian algorithm (Kuhn–Munkres with potentials, O(n²m)) for an n×m cost matrix
+/// (row-major), n ≤ m: the column assigned to each row, minimising the total.
+fn hungarian(n: usize, m: usize, a: &[f64]) -> Vec<usize> {
+    let inf = f64::INFINITY;
+    let mut u = vec![0f64; n + 1];
+    let mut v = vec![0f64; m + 1];
+    let mut p = vec![0usize; m + 1];
+    let mut way = vec![0usize; m + 1];
+    for i in 1..=n {
+        p[0] = i;
+        let mut j0 = 0;
+        let mut minv = vec![inf; m + 1];
+        let mut used = vec![false; m + 1];
+        loop {
+            used[j0] = true;
+            let i0 = p[j0];
+            let mut delta = inf;
+            let mut j1 = 0;
+            for j in 1..=m {
+                if !used[j] {
+                    let cur = a[(i0 - 1) * m + (j - 1)] - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=m {
+                if used[j] {
+                    u[p[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if p[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            p[j0] = p[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut row_to_col = vec![0usize; n];
+    for j in 1..=m {
+        if p[j] != 0 {
+            row_to_col[p[j] - 1] = j - 1;
+        }
+    }
+    row_to_col
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn total(m: &[(usize, usize, f64)]) -> f64 {
+        m.iter().map(|e| e.2).sum()
+    }
+
+    /// Best matching by exhaustive search: most links, then least cost.
+    fn brute_force(n_tail: usize, edges: &[(usize, usize, f64)]) -> (usize, f64) {
+        fn rec(
+            i: usize,
+            n_tail: usize,
+            edges: &[(usize, usize, f64)],
+            used: &mut Vec<bool>,
+            acc: (usize, f64),
+            best: &mut (usize, f64),
+        ) {
+            if i == n_tail {
+                if acc.0 > best.0 || (acc.0 == best.0 && acc.1 < best.1) {
+                    *best = acc;
+                }
+                return;
+            }
+            rec(i + 1, n_tail, edges, used, acc, best);
+            for &(a, b, w) in edges.iter().filter(|e| e.0 == i) {
+                if !used[b] {
+                    used[b] = true;
+                    rec(i + 1, n_tail, edges, used, (acc.0 + 1, acc.1 + w), best);
+                    used[b] = false;
+                }
+                let _ = a;
+            }
+        }
+        let n_head = edges.iter().map(|e| e.1 + 1).max().unwrap_or(0);
+        let mut best = (0, 0.0);
+        rec(
+            0,
+            n_tail,
+            edges,
+            &mut vec![false; n_head],
+            (0, 0.0),
+            &mut best,
+        );
+        best
+    }
+
+    fn is_matching(m: &[(usize, usize, f64)]) -> bool {
+        let mut t: Vec<usize> = m.iter().map(|e| e.0).collect();
+        let mut h: Vec<usize> = m.iter().map(|e| e.1).collect();
+        t.sort_unstable();
+        h.sort_unstable();
+        let n = t.len();
+        t.dedup();
+        h.dedup();
+        t.len() == n && h.len() == n
+    }
+
+    #[test]
+    fn greedy_is_worse_than_optimal_on_the_design_example() {
+        // a→x 1, a→y 2, b→x 2, b→y 100.
+        let e = [(0, 0, 1.0), (0, 1, 2.0), (1, 0, 2.0), (1, 1, 100.0)];
+        let g = assign_greedy(&e);
+        let o = assign_optimal(2, 2, &e);
+        assert_eq!(total(&g), 101.0);
+        assert_eq!(total(&o), 4.0);
+        assert_eq!(g.len(), 2);
+        assert_eq!(o.len(), 2);
+    }
+
+    #[test]
+    fn optimal_prefers_more_links_over_lower_cost() {
+        // a→x 0.1 alone, or a→y 0.29 + b→x 0.29.
+        let e = [(0, 0, 0.1), (0, 1, 0.29), (1, 0, 0.29)];
+        let o = assign_optimal(2, 2, &e);
+        assert_eq!(o.len(), 2);
+        assert_eq!(assign_greedy(&e).len(), 1);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        #[test]
+        fn optimal_equals_brute_force(
+            n_tail in 1usize..6,
+            n_head in 1usize..6,
+            raw in proptest::collection::vec((0usize..6, 0usize..6, 0u32..1000, any::<bool>()), 0..30),
+        ) {
+            let mut edges: Vec<(usize, usize, f64)> = raw
+                .into_iter()
+                .filter(|e| e.3 && e.0 < n_tail && e.1 < n_head)
+                .map(|(i, j, w, _)| (i, j, w as f64 / 1000.0))
+                .collect();
+            edges.sort_by_key(|e| (e.0, e.1));
+            edges.dedup_by_key(|e| (e.0, e.1));
+            let o = assign_optimal(n_tail, n_head, &edges);
+            let g = assign_greedy(&edges);
+            prop_assert!(is_matching(&o));
+            prop_assert!(is_matching(&g));
+            let (bn, bc) = brute_force(n_tail, &edges);
+            prop_assert_eq!(o.len(), bn);
+            prop_assert!((total(&o) - bc).abs() < 1e-9, "optimal {} brute {}", total(&o), bc);
+            // Greedy is maximal (no edge can be added) but never better than optimal.
+            prop_assert!(g.len() <= o.len());
+            if g.len() == o.len() {
+                prop_assert!(total(&g) >= total(&o) - 1e-9);
+            }
+            for e in &edges {
+                prop_assert!(g.iter().any(|c| c.0 == e.0 || c.1 == e.1));
+            }
+        }
+    }
+}

@@ -1,0 +1,240 @@
+//! Detection (§4.1): from a frame mesh to a region of interest `R^t`, a set of vertices.
+//!
+//! curvature (Eq. 1) → β diffusion steps with factor λ (Eq. 2) → threshold γ (Eq. 3) →
+//! morphology (Appendix B) → painting. [`detect`] runs the whole chain for one frame.
+
+pub mod curvature;
+pub mod morphology;
+pub mod paint;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::laplacian::CotanLaplacian;
+use crate::mesh::{measures, TriMesh, VertexTriangles};
+
+pub use curvature::{diffuse_curvature, signed_curvature};
+pub use morphology::MorphOp;
+pub use paint::{paint, PaintMode, PaintStroke};
+
+/// A mesh part: a subset of the vertices of one frame mesh (the paper's `R ⊂ N_X`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Region {
+    mask: Vec<bool>,
+}
+
+impl Region {
+    pub fn empty(vertex_count: usize) -> Self {
+        Self {
+            mask: vec![false; vertex_count],
+        }
+    }
+
+    pub fn full(vertex_count: usize) -> Self {
+        Self {
+            mask: vec![true; vertex_count],
+        }
+    }
+
+    pub fn from_mask(mask: Vec<bool>) -> Self {
+        Self { mask }
+    }
+
+    pub fn from_vertices(vertex_count: usize, vertices: impl IntoIterator<Item = u32>) -> Self {
+        let mut r = Self::empty(vertex_count);
+        for v in vertices {
+            if let Some(m) = r.mask.get_mut(v as usize) {
+                *m = true;
+            }
+        }
+        r
+    }
+
+    #[inline]
+    pub fn contains(&self, v: usize) -> bool {
+        self.mask.get(v).copied().unwrap_or(false)
+    }
+
+    pub fn insert(&mut self, v: usize) {
+        if let Some(m) = self.mask.get_mut(v) {
+            *m = true;
+        }
+    }
+
+    pub fn remove(&mut self, v: usize) {
+        if let Some(m) = self.mask.get_mut(v) {
+            *m = false;
+        }
+    }
+
+    pub fn mask(&self) -> &[bool] {
+        &self.mask
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.mask.len()
+    }
+
+    /// Number of vertices in the region.
+    pub fn len(&self) -> usize {
+        self.mask.iter().filter(|&&b| b).count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        !self.mask.iter().any(|&b| b)
+    }
+
+    pub fn vertices(&self) -> impl Iterator<Item = u32> + '_ {
+        self.mask
+            .iter()
+            .enumerate()
+            .filter(|(_, &b)| b)
+            .map(|(i, _)| i as u32)
+    }
+
+    pub fn is_subset_of(&self, other: &Region) -> bool {
+        self.mask.len() == other.mask.len()
+            && self.mask.iter().zip(&other.mask).all(|(&a, &b)| !a || b)
+    }
+
+    pub fn complement(&self) -> Region {
+        Region {
+            mask: self.mask.iter().map(|&b| !b).collect(),
+        }
+    }
+}
+
+/// Which value of the diffused curvature Eq. 3 compares with γ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ThresholdMode {
+    /// `curv > γ`: crests (convex parts) only, as in the paper.
+    #[default]
+    Signed,
+    /// `|curv| > γ`: crests and troughs.
+    Magnitude,
+}
+
+/// Eq. 3: the vertices whose (diffused) curvature is above γ.
+pub fn threshold(curvature: &[f32], gamma: f32, mode: ThresholdMode) -> Region {
+    Region::from_mask(
+        curvature
+            .iter()
+            .map(|&c| match mode {
+                ThresholdMode::Signed => c > gamma,
+                ThresholdMode::Magnitude => c.abs() > gamma,
+            })
+            .collect(),
+    )
+}
+
+/// Parameters of detection. Curvature is in inverse length units of the input (1/m for
+/// the real data), so γ is too.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectParams {
+    /// β: number of diffusion steps.
+    pub beta: usize,
+    /// λ ∈ [0, 1]: diffusion factor (1 = neighbourhood average).
+    pub lambda: f32,
+    /// γ: threshold on the diffused curvature.
+    pub gamma: f32,
+    pub mode: ThresholdMode,
+    /// Morphology applied in order after thresholding.
+    pub morphology: Vec<MorphOp>,
+}
+
+impl Default for DetectParams {
+    fn default() -> Self {
+        Self {
+            beta: 10,
+            lambda: 1.0,
+            gamma: 12.0,
+            mode: ThresholdMode::Signed,
+            morphology: vec![MorphOp::Close(1)],
+        }
+    }
+}
+
+impl DetectParams {
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.lambda) {
+            return Err(Error::invalid_parameter(format!(
+                "lambda must be in [0, 1] (a larger factor makes Eq. 2 diverge), got {}",
+                self.lambda
+            )));
+        }
+        if !self.gamma.is_finite() {
+            return Err(Error::invalid_parameter("gamma must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// Everything detection computes for one frame.
+#[derive(Debug, Clone)]
+pub struct Detection {
+    /// Eq. 1 before diffusion.
+    pub curvature: Vec<f32>,
+    /// After β steps of Eq. 2.
+    pub diffused: Vec<f32>,
+    pub region: Region,
+}
+
+/// Per-frame geometry shared by detection and segmentation: built once per frame.
+#[derive(Debug, Clone)]
+pub struct FrameGeometry {
+    pub laplacian: CotanLaplacian,
+    pub normals: Vec<glam::Vec3>,
+}
+
+impl FrameGeometry {
+    pub fn build(mesh: &TriMesh) -> Self {
+        let vt = VertexTriangles::build(mesh);
+        let adjacency = crate::mesh::VertexAdjacency::build(mesh, &vt);
+        let normals = measures::vertex_normals(mesh, &vt);
+        let laplacian = CotanLaplacian::build(mesh, &vt, adjacency);
+        Self { laplacian, normals }
+    }
+}
+
+/// Curvature, diffusion and threshold, then morphology, for one frame.
+pub fn detect(
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    params: &DetectParams,
+) -> Result<Detection> {
+    params.validate()?;
+    let curvature = signed_curvature(mesh, &geometry.laplacian, &geometry.normals);
+    let diffused = diffuse_curvature(&geometry.laplacian, &curvature, params.beta, params.lambda);
+    let mut region = threshold(&diffused, params.gamma, params.mode);
+    for op in &params.morphology {
+        region = op.apply(&geometry.laplacian.adjacency, &region);
+    }
+    Ok(Detection {
+        curvature,
+        diffused,
+        region,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threshold_signed_and_magnitude() {
+        let c = [-3.0, -1.0, 0.0, 1.0, 3.0];
+        let s = threshold(&c, 2.0, ThresholdMode::Signed);
+        assert_eq!(s.vertices().collect::<Vec<_>>(), vec![4]);
+        let m = threshold(&c, 2.0, ThresholdMode::Magnitude);
+        assert_eq!(m.vertices().collect::<Vec<_>>(), vec![0, 4]);
+    }
+
+    #[test]
+    fn lambda_out_of_range_is_rejected() {
+        let p = DetectParams {
+            lambda: 1.5,
+            ..DetectParams::default()
+        };
+        assert!(p.validate().is_err());
+    }
+}

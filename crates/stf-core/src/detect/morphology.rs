@@ -1,0 +1,173 @@
+//! Mathematical morphology on mesh parts (Appendix B).
+//!
+//! `∂R` (Eq. 8), erosion (Eq. 10), dilation (Eq. 11), their order-k powers (Eq. 12–13),
+//! opening (Eq. 14) and closing (Eq. 15), over the one-ring `neib` of Eq. 9.
+//!
+//! One deliberate change: Eq. 11 read literally drops a vertex of R that has no neighbour
+//! in R, so it is not extensive. Here `dil(R) = R ∪ {n | ∃ n_i ∈ neib(n), n_i ∈ R}`, the
+//! usual definition, which makes erosion and dilation dual (`ero(R) = ¬dil(¬R)`) and gives
+//! `ope^k(R) ⊆ R ⊆ clo^k(R)`.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::Region;
+use crate::mesh::VertexAdjacency;
+
+/// A morphology step with its order k.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MorphOp {
+    Erode(usize),
+    Dilate(usize),
+    Open(usize),
+    Close(usize),
+}
+
+impl MorphOp {
+    pub fn apply(&self, adj: &VertexAdjacency, r: &Region) -> Region {
+        match *self {
+            MorphOp::Erode(k) => erode(adj, r, k),
+            MorphOp::Dilate(k) => dilate(adj, r, k),
+            MorphOp::Open(k) => open(adj, r, k),
+            MorphOp::Close(k) => close(adj, r, k),
+        }
+    }
+
+    /// Parses `erode:K`, `dilate:K`, `open:K` or `close:K`.
+    pub fn parse(s: &str) -> Option<Self> {
+        let (name, k) = s.split_once(':')?;
+        let k: usize = k.trim().parse().ok()?;
+        Some(match name.trim() {
+            "erode" => MorphOp::Erode(k),
+            "dilate" => MorphOp::Dilate(k),
+            "open" => MorphOp::Open(k),
+            "close" => MorphOp::Close(k),
+            _ => return None,
+        })
+    }
+}
+
+impl std::fmt::Display for MorphOp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MorphOp::Erode(k) => write!(f, "erode:{k}"),
+            MorphOp::Dilate(k) => write!(f, "dilate:{k}"),
+            MorphOp::Open(k) => write!(f, "open:{k}"),
+            MorphOp::Close(k) => write!(f, "close:{k}"),
+        }
+    }
+}
+
+fn map_vertices(
+    adj: &VertexAdjacency,
+    r: &Region,
+    keep: impl Fn(bool, bool, bool) -> bool + Sync,
+) -> Region {
+    // keep(in_r, any_neighbour_in_r, any_neighbour_out_of_r)
+    let mask = (0..adj.vertex_count())
+        .into_par_iter()
+        .map(|v| {
+            let nb = adj.of(v);
+            let any_in = nb.iter().any(|&w| r.contains(w as usize));
+            let any_out = nb.iter().any(|&w| !r.contains(w as usize));
+            keep(r.contains(v), any_in, any_out)
+        })
+        .collect();
+    Region::from_mask(mask)
+}
+
+/// Eq. 8: the vertices of R with a neighbour outside R.
+pub fn border(adj: &VertexAdjacency, r: &Region) -> Region {
+    map_vertices(adj, r, |inside, _, any_out| inside && any_out)
+}
+
+/// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
+pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    let mut r = r.clone();
+    for _ in 0..k {
+        r = map_vertices(adj, &r, |inside, _, any_out| inside && !any_out);
+    }
+    r
+}
+
+/// Eq. 11 (made extensive, see the module docs) applied k times.
+pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    let mut r = r.clone();
+    for _ in 0..k {
+        r = map_vertices(adj, &r, |inside, any_in, _| inside || any_in);
+    }
+    r
+}
+
+/// Eq. 14: `dil^k(ero^k(R))`; removes parts thinner than about 2k rings.
+pub fn open(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    dilate(adj, &erode(adj, r, k), k)
+}
+
+/// Eq. 15: `ero^k(dil^k(R))`; fills gaps narrower than about 2k rings.
+pub fn close(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    erode(adj, &dilate(adj, r, k), k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{grid_plane, icosphere};
+    use proptest::prelude::*;
+
+    fn random_region(n: usize, bits: &[bool]) -> Region {
+        Region::from_mask((0..n).map(|i| bits[i % bits.len()]).collect())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn morphology_identities(bits in proptest::collection::vec(any::<bool>(), 1..200), k in 0usize..3) {
+            let m = icosphere(1.0, 2);
+            let adj = VertexAdjacency::from_mesh(&m);
+            let r = random_region(m.vertex_count(), &bits);
+            let e = erode(&adj, &r, k);
+            let d = dilate(&adj, &r, k);
+            prop_assert!(e.is_subset_of(&r));
+            prop_assert!(r.is_subset_of(&d));
+            prop_assert!(open(&adj, &r, k).is_subset_of(&r));
+            prop_assert!(r.is_subset_of(&close(&adj, &r, k)));
+            // Duality.
+            prop_assert_eq!(erode(&adj, &r, k), dilate(&adj, &r.complement(), k).complement());
+            // Idempotence of opening and closing.
+            let o = open(&adj, &r, k);
+            prop_assert_eq!(open(&adj, &o, k), o);
+            let c = close(&adj, &r, k);
+            prop_assert_eq!(close(&adj, &c, k), c);
+            // ero(R) = R \ ∂R.
+            let b = border(&adj, &r);
+            let mut rb = r.clone();
+            for v in b.vertices() { rb.remove(v as usize); }
+            prop_assert_eq!(erode(&adj, &r, 1), rb);
+        }
+    }
+
+    #[test]
+    fn single_vertex_dilates_to_its_one_ring() {
+        let m = grid_plane(5, 5, 1.0, 0.0, 0);
+        let adj = VertexAdjacency::from_mesh(&m);
+        let r = Region::from_vertices(25, [12]);
+        let d = dilate(&adj, &r, 1);
+        assert_eq!(d.len(), 1 + adj.of(12).len());
+        assert!(erode(&adj, &r, 1).is_empty());
+        assert_eq!(open(&adj, &r, 1), Region::empty(25));
+    }
+
+    #[test]
+    fn parse_round_trips() {
+        for op in [
+            MorphOp::Erode(2),
+            MorphOp::Dilate(1),
+            MorphOp::Open(3),
+            MorphOp::Close(0),
+        ] {
+            assert_eq!(MorphOp::parse(&op.to_string()), Some(op));
+        }
+        assert_eq!(MorphOp::parse("blur:1"), None);
+    }
+}

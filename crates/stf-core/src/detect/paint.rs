@@ -1,0 +1,58 @@
+//! Painting (§4.1): the user adds or removes every vertex within a radius of a point.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::Region;
+use crate::mesh::TriMesh;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PaintMode {
+    Add,
+    Remove,
+}
+
+/// One brush stroke: a ball of `radius` around `center`, applied to one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PaintStroke {
+    pub frame: usize,
+    pub center: Vec3,
+    pub radius: f32,
+    pub mode: PaintMode,
+}
+
+/// Adds or removes every vertex within `radius` (Euclidean) of `center`.
+pub fn paint(mesh: &TriMesh, region: &mut Region, center: Vec3, radius: f32, mode: PaintMode) {
+    let r2 = radius * radius;
+    for (i, p) in mesh.positions.iter().enumerate() {
+        if p.distance_squared(center) <= r2 {
+            match mode {
+                PaintMode::Add => region.insert(i),
+                PaintMode::Remove => region.remove(i),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::grid_plane;
+
+    #[test]
+    fn add_then_remove_is_identity_on_an_empty_region() {
+        let m = grid_plane(11, 11, 1.0, 0.0, 0);
+        let mut r = Region::empty(m.vertex_count());
+        paint(
+            &m,
+            &mut r,
+            Vec3::new(0.5, 0.5, 0.0),
+            0.2 + 1e-4,
+            PaintMode::Add,
+        );
+        // Grid spacing 0.1: vertices within 0.2 of the centre form the discrete disc of 13.
+        assert_eq!(r.len(), 13);
+        paint(&m, &mut r, Vec3::new(0.5, 0.5, 0.0), 0.3, PaintMode::Remove);
+        assert!(r.is_empty());
+    }
+}

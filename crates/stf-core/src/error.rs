@@ -1,0 +1,194 @@
+//! Typed errors. Every error can name the file, the frame and the element it is about, so
+//! that a front end prints one line: `<file>: <what> (frame N, face M)`.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// The element of a mesh or file an error is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Element {
+    Vertex(usize),
+    Face(usize),
+    /// 1-based line of a text file.
+    Line(usize),
+    /// Byte offset in a binary file.
+    Byte(u64),
+    Feature(usize),
+    Accessor(usize),
+}
+
+impl fmt::Display for Element {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Element::Vertex(i) => write!(f, "vertex {i}"),
+            Element::Face(i) => write!(f, "face {i}"),
+            Element::Line(i) => write!(f, "line {i}"),
+            Element::Byte(i) => write!(f, "byte {i}"),
+            Element::Feature(i) => write!(f, "feature {i}"),
+            Element::Accessor(i) => write!(f, "accessor {i}"),
+        }
+    }
+}
+
+/// What went wrong, independent of where.
+#[derive(Debug, thiserror::Error)]
+pub enum ErrorKind {
+    #[error("cannot read or write: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("malformed {format}: {detail}")]
+    Malformed {
+        format: &'static str,
+        detail: String,
+    },
+    #[error("truncated {format} file: {detail}")]
+    Truncated {
+        format: &'static str,
+        detail: String,
+    },
+    #[error("face index {index} out of range (the mesh has {vertices} vertices)")]
+    IndexOutOfRange { index: i64, vertices: usize },
+    #[error("non-finite coordinate (NaN or infinity)")]
+    NonFinite,
+    #[error("empty mesh: {0}")]
+    Empty(&'static str),
+    #[error("frame {number} is missing from the numbered sequence (expected {expected})")]
+    MissingFrame { number: u64, expected: String },
+    #[error("no mesh frames found (looked for .ply, .obj, .gltf, .glb)")]
+    NoFrames,
+    #[error("unsupported: {0}")]
+    Unsupported(String),
+    #[error("invalid parameter: {0}")]
+    InvalidParameter(String),
+    #[error("corrupt stf file: {0}")]
+    Corrupt(String),
+    #[error("refusing to overwrite: {0}")]
+    WouldOverwrite(String),
+}
+
+/// An error with its location: file, frame and element, each when known.
+#[derive(Debug)]
+pub struct Error {
+    pub path: Option<PathBuf>,
+    pub frame: Option<usize>,
+    pub element: Option<Element>,
+    pub kind: ErrorKind,
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    pub fn new(kind: ErrorKind) -> Self {
+        Self {
+            path: None,
+            frame: None,
+            element: None,
+            kind,
+        }
+    }
+
+    pub fn malformed(format: &'static str, detail: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Malformed {
+            format,
+            detail: detail.into(),
+        })
+    }
+
+    pub fn truncated(format: &'static str, detail: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Truncated {
+            format,
+            detail: detail.into(),
+        })
+    }
+
+    pub fn invalid_parameter(detail: impl Into<String>) -> Self {
+        Self::new(ErrorKind::InvalidParameter(detail.into()))
+    }
+
+    pub fn corrupt(detail: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Corrupt(detail.into()))
+    }
+
+    pub fn io(path: impl Into<PathBuf>, e: std::io::Error) -> Self {
+        Self::new(ErrorKind::Io(e)).with_path(path)
+    }
+
+    /// Sets the file, keeping one set closer to the cause.
+    pub fn with_path(mut self, path: impl Into<PathBuf>) -> Self {
+        if self.path.is_none() {
+            self.path = Some(path.into());
+        }
+        self
+    }
+
+    pub fn with_frame(mut self, frame: usize) -> Self {
+        if self.frame.is_none() {
+            self.frame = Some(frame);
+        }
+        self
+    }
+
+    pub fn with_element(mut self, element: Element) -> Self {
+        if self.element.is_none() {
+            self.element = Some(element);
+        }
+        self
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(p) = &self.path {
+            write!(f, "{}: ", p.display())?;
+        }
+        write!(f, "{}", self.kind)?;
+        match (self.frame, self.element) {
+            (Some(t), Some(e)) => write!(f, " (frame {t}, {e})"),
+            (Some(t), None) => write!(f, " (frame {t})"),
+            (None, Some(e)) => write!(f, " ({e})"),
+            (None, None) => Ok(()),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.kind {
+            ErrorKind::Io(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ErrorKind> for Error {
+    fn from(kind: ErrorKind) -> Self {
+        Self::new(kind)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_names_file_frame_and_element() {
+        let e = Error::new(ErrorKind::NonFinite)
+            .with_path("a/frame_0003.ply")
+            .with_frame(3)
+            .with_element(Element::Vertex(17));
+        assert_eq!(
+            e.to_string(),
+            "a/frame_0003.ply: non-finite coordinate (NaN or infinity) (frame 3, vertex 17)"
+        );
+    }
+
+    #[test]
+    fn innermost_location_wins() {
+        let e = Error::new(ErrorKind::NonFinite)
+            .with_frame(2)
+            .with_frame(5)
+            .with_path("x")
+            .with_path("y");
+        assert_eq!(e.frame, Some(2));
+        assert_eq!(e.path.as_deref(), Some(std::path::Path::new("x")));
+    }
+}

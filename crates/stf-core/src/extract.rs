@@ -1,0 +1,212 @@
+//! The extraction pipeline (§4): a mesh sequence in, space-time features out.
+//!
+//! Frames are independent until aggregation, so they are read and analysed in parallel and
+//! dropped at once: only per-frame summaries (counts, bounding box and the frame features'
+//! vertex sets) are kept, so memory grows with the selected vertices, not with the meshes.
+//! Aggregation then needs L(M), the diagonal of the whole sequence's bounding box, which is
+//! known only after every frame has been seen.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::aggregate::{aggregate, AggregateParams};
+use crate::detect::{detect, DetectParams, FrameGeometry};
+use crate::error::{Error, Result};
+use crate::feature::{FrameFeature, SpaceTimeFeature};
+use crate::format::{self, Text};
+use crate::io::{ReadOptions, Sequence};
+use crate::mesh::{Aabb, Repairs, TriMesh};
+use crate::segment::frame_features;
+
+/// Every parameter of extraction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtractParams {
+    pub detect: DetectParams,
+    pub aggregate: AggregateParams,
+    /// Frame features with fewer vertices are dropped before aggregation (noise).
+    pub min_vertices: usize,
+}
+
+impl Default for ExtractParams {
+    fn default() -> Self {
+        Self {
+            detect: DetectParams::default(),
+            aggregate: AggregateParams::default(),
+            min_vertices: 4,
+        }
+    }
+}
+
+/// Anything that yields frame meshes by index.
+pub trait FrameSource: Sync {
+    fn frame_count(&self) -> usize;
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)>;
+}
+
+/// A sequence on disk with its read options.
+pub struct DiskSource<'a> {
+    pub sequence: &'a Sequence,
+    pub options: ReadOptions,
+}
+
+impl FrameSource for DiskSource<'_> {
+    fn frame_count(&self) -> usize {
+        self.sequence.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.sequence.load(t, &self.options)
+    }
+}
+
+impl FrameSource for [TriMesh] {
+    fn frame_count(&self) -> usize {
+        self.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.get(t)
+            .cloned()
+            .map(|m| (m, Repairs::default()))
+            .ok_or_else(|| Error::invalid_parameter(format!("no frame {t}")))
+    }
+}
+
+/// What is kept of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameSummary {
+    pub vertices: usize,
+    pub triangles: usize,
+    pub bbox: Aabb,
+    pub repairs: Repairs,
+    /// |R^t| after morphology.
+    pub region_vertices: usize,
+}
+
+/// The result of extraction, as stored in a `.stfx` file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeatureSet {
+    pub source: Text,
+    pub params: ExtractParams,
+    pub frames: Vec<FrameSummary>,
+    pub bbox: Aabb,
+    /// L(M).
+    pub characteristic_length: f64,
+    pub features: Vec<SpaceTimeFeature>,
+}
+
+pub const FEATURES_KIND: [u8; 4] = *b"FEAT";
+pub const FEATURES_VERSION: u32 = 1;
+
+/// Detection and segmentation of one frame.
+pub fn analyze_frame(
+    mesh: &TriMesh,
+    t: usize,
+    params: &ExtractParams,
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    let geometry = FrameGeometry::build(mesh);
+    let det = detect(mesh, &geometry, &params.detect)?;
+    let mut feats = frame_features(mesh, &geometry.laplacian, &det.region, t);
+    feats.retain(|f| f.vertices.len() >= params.min_vertices);
+    for (k, f) in feats.iter_mut().enumerate() {
+        f.component = k;
+    }
+    let summary = FrameSummary {
+        vertices: mesh.vertex_count(),
+        triangles: mesh.triangle_count(),
+        bbox: mesh.bounding_box(),
+        repairs: Repairs::default(),
+        region_vertices: det.region.len(),
+    };
+    Ok((summary, feats))
+}
+
+/// Runs detection, segmentation and aggregation over a whole sequence. `progress` is called
+/// once per analysed frame, from worker threads.
+pub fn extract(
+    source: &dyn FrameSource,
+    source_name: &str,
+    params: &ExtractParams,
+    progress: &(dyn Fn() + Sync),
+) -> Result<FeatureSet> {
+    params.detect.validate()?;
+    params.aggregate.validate()?;
+    let n = source.frame_count();
+    if n == 0 {
+        return Err(Error::new(crate::error::ErrorKind::NoFrames));
+    }
+    let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = (0..n)
+        .into_par_iter()
+        .map(|t| {
+            let (mesh, repairs) = source.load(t)?;
+            let (mut s, f) = analyze_frame(&mesh, t, params).map_err(|e| e.with_frame(t))?;
+            s.repairs = repairs;
+            progress();
+            Ok((s, f))
+        })
+        .collect();
+    let mut frames = Vec::with_capacity(n);
+    let mut per_frame = Vec::with_capacity(n);
+    for r in results {
+        let (s, f) = r?;
+        frames.push(s);
+        per_frame.push(f);
+    }
+    let bbox = frames.iter().fold(Aabb::EMPTY, |b, f| b.union(f.bbox));
+    let l = bbox.diagonal() as f64;
+    let agg = aggregate(per_frame, l.max(f64::MIN_POSITIVE), &params.aggregate)?;
+    Ok(FeatureSet {
+        source: Text(source_name.to_string()),
+        params: params.clone(),
+        frames,
+        bbox,
+        characteristic_length: l,
+        features: agg.features,
+    })
+}
+
+impl FeatureSet {
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        format::encode(FEATURES_KIND, FEATURES_VERSION, self)
+    }
+
+    /// Decodes and checks a `.stfx` file: frames in range and consecutive, vertex indices
+    /// below the frame's vertex count.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let s: FeatureSet = format::decode(bytes, FEATURES_KIND, FEATURES_VERSION)?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        use crate::error::Element;
+        for (i, f) in self.features.iter().enumerate() {
+            let bad = |d: String| Error::corrupt(d).with_element(Element::Feature(i));
+            if f.frames.is_empty() {
+                return Err(bad("feature has no frames".into()));
+            }
+            for (k, ff) in f.frames.iter().enumerate() {
+                if ff.frame != f.start() + k {
+                    return Err(bad(format!("frames are not consecutive at {}", ff.frame)));
+                }
+                let Some(fr) = self.frames.get(ff.frame) else {
+                    return Err(bad(format!(
+                        "frame {} is past the {} frames",
+                        ff.frame,
+                        self.frames.len()
+                    )));
+                };
+                if ff.vertices.iter().any(|&v| v as usize >= fr.vertices) {
+                    return Err(bad(format!(
+                        "vertex index past the {} vertices of frame {}",
+                        fr.vertices, ff.frame
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Features that span at least `min_frames` frames.
+    pub fn long_features(&self, min_frames: usize) -> impl Iterator<Item = &SpaceTimeFeature> {
+        self.features.iter().filter(move |f| f.len() >= min_frames)
+    }
+}

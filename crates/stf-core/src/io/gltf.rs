@@ -1,0 +1,338 @@
+//! glTF 2.0 / GLB reader: the triangle primitives of the default scene (or the first scene),
+//! each under its node's world transform, merged into one mesh.
+//!
+//! Buffers come from the GLB binary chunk, base64 `data:` URIs, or files next to the
+//! `.gltf` file (relative paths only). Every accessor read is bounds-checked against its
+//! view and buffer first, and must have the type the spec requires (positions `VEC3` of
+//! `FLOAT`, indices unsigned `SCALAR`), so a hostile file gives an error, not a panic.
+//! Non-triangle primitives (points, lines, strips, fans) and sparse accessors are refused
+//! with an error naming the accessor.
+
+use std::path::Path;
+
+use base64::Engine;
+use glam::{Mat4, Vec3};
+use gltf::accessor::{DataType, Dimensions};
+use gltf::mesh::Mode;
+
+use crate::error::{Element, Error, Result};
+
+const FMT: &str = "glTF";
+const MAX_DEPTH: usize = 64;
+
+fn load_buffers(
+    doc: &gltf::Document,
+    blob: Option<Vec<u8>>,
+    base: Option<&Path>,
+) -> Result<Vec<Vec<u8>>> {
+    let mut blob = blob;
+    let mut out = Vec::new();
+    for b in doc.buffers() {
+        let data = match b.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                Error::malformed(FMT, "buffer refers to a missing GLB binary chunk")
+            })?,
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let (_, payload) = rest
+                        .split_once(";base64,")
+                        .ok_or_else(|| Error::unsupported_uri(uri))?;
+                    base64::engine::general_purpose::STANDARD
+                        .decode(payload)
+                        .map_err(|e| Error::malformed(FMT, format!("bad base64 buffer: {e}")))?
+                } else {
+                    let rel = Path::new(uri);
+                    if rel.is_absolute()
+                        || uri.contains("://")
+                        || rel
+                            .components()
+                            .any(|c| matches!(c, std::path::Component::ParentDir))
+                    {
+                        return Err(Error::unsupported_uri(uri));
+                    }
+                    let p = base.unwrap_or(Path::new(".")).join(rel);
+                    std::fs::read(&p).map_err(|e| Error::io(&p, e))?
+                }
+            }
+        };
+        if data.len() < b.length() {
+            return Err(Error::truncated(
+                FMT,
+                format!(
+                    "buffer {} has {} bytes, declares {}",
+                    b.index(),
+                    data.len(),
+                    b.length()
+                ),
+            ));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+impl Error {
+    fn unsupported_uri(uri: &str) -> Error {
+        let shown: String = uri.chars().take(60).collect();
+        Error::new(crate::error::ErrorKind::Unsupported(format!(
+            "buffer URI '{shown}'"
+        )))
+    }
+}
+
+fn check_accessor(
+    a: &gltf::Accessor,
+    buffers: &[Vec<u8>],
+    want: &[(DataType, Dimensions)],
+) -> Result<()> {
+    let at = Element::Accessor(a.index());
+    if a.sparse().is_some() {
+        return Err(Error::new(crate::error::ErrorKind::Unsupported(
+            "sparse accessor".into(),
+        ))
+        .with_element(at));
+    }
+    if !want.contains(&(a.data_type(), a.dimensions())) {
+        return Err(Error::malformed(
+            FMT,
+            format!("accessor has type {:?} {:?}", a.dimensions(), a.data_type()),
+        )
+        .with_element(at));
+    }
+    let Some(view) = a.view() else {
+        return Err(Error::malformed(FMT, "accessor has no buffer view").with_element(at));
+    };
+    let buf_len = buffers.get(view.buffer().index()).map_or(0, |b| b.len());
+    let view_end = view.offset().checked_add(view.length());
+    if view_end.is_none_or(|e| e > buf_len) {
+        return Err(
+            Error::truncated(FMT, "buffer view past the end of its buffer").with_element(at),
+        );
+    }
+    let elem = a.size();
+    let stride = view.stride().unwrap_or(elem).max(elem);
+    if a.count() > 0 {
+        let need = (a.count() - 1)
+            .checked_mul(stride)
+            .and_then(|x| x.checked_add(elem))
+            .and_then(|x| x.checked_add(a.offset()));
+        if need.is_none_or(|n| n > view.length()) {
+            return Err(
+                Error::truncated(FMT, "accessor past the end of its buffer view").with_element(at),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Raw glTF contents. `base` is the directory for relative buffer files.
+pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
+    let g = gltf::Gltf::from_slice_without_validation(bytes)
+        .map_err(|e| Error::malformed(FMT, e.to_string()))?;
+    let gltf::Gltf { document, blob } = g;
+    // gltf-json 1.4's validation indexes the POSITION accessor before checking that it
+    // exists (a panic on hostile files), so check that reference first.
+    let root = document.into_json();
+    for (mi, m) in root.meshes.iter().enumerate() {
+        for p in &m.primitives {
+            let pos = p.attributes.get(&gltf::json::validation::Checked::Valid(
+                gltf::json::mesh::Semantic::Positions,
+            ));
+            if let Some(i) = pos {
+                if i.value() >= root.accessors.len() {
+                    return Err(Error::malformed(
+                        FMT,
+                        format!(
+                            "mesh {mi}: POSITION refers to missing accessor {}",
+                            i.value()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let document =
+        gltf::Document::from_json(root).map_err(|e| Error::malformed(FMT, format!("{e:?}")))?;
+    let buffers = load_buffers(&document, blob, base)?;
+    let scene = document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+        .ok_or_else(|| Error::malformed(FMT, "no scene"))?;
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    let mut stack: Vec<(gltf::Node, Mat4, usize)> =
+        scene.nodes().map(|n| (n, Mat4::IDENTITY, 0)).collect();
+    stack.reverse();
+    while let Some((node, parent, depth)) = stack.pop() {
+        if depth > MAX_DEPTH {
+            return Err(Error::malformed(
+                FMT,
+                "node hierarchy deeper than 64 (a cycle?)",
+            ));
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                if prim.mode() != Mode::Triangles {
+                    return Err(Error::new(crate::error::ErrorKind::Unsupported(format!(
+                        "primitive mode {:?}",
+                        prim.mode()
+                    ))));
+                }
+                let pos_acc = prim
+                    .get(&gltf::Semantic::Positions)
+                    .ok_or_else(|| Error::malformed(FMT, "primitive without POSITION"))?;
+                check_accessor(&pos_acc, &buffers, &[(DataType::F32, Dimensions::Vec3)])?;
+                if let Some(ia) = prim.indices() {
+                    check_accessor(
+                        &ia,
+                        &buffers,
+                        &[
+                            (DataType::U8, Dimensions::Scalar),
+                            (DataType::U16, Dimensions::Scalar),
+                            (DataType::U32, Dimensions::Scalar),
+                        ],
+                    )?;
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
+                let base_index = positions.len() as i64;
+                let Some(iter) = reader.read_positions() else {
+                    return Err(Error::malformed(FMT, "unreadable POSITION"));
+                };
+                let count_before = positions.len();
+                positions.extend(iter.map(|p| world.transform_point3(Vec3::from(p))));
+                let n = (positions.len() - count_before) as i64;
+                let idx: Vec<i64> = match reader.read_indices() {
+                    Some(ix) => ix.into_u32().map(|i| i as i64).collect(),
+                    None => (0..n).collect(),
+                };
+                if idx.len() % 3 != 0 {
+                    return Err(Error::malformed(FMT, "index count is not a multiple of 3"));
+                }
+                for c in idx.chunks_exact(3) {
+                    // Indices out of the primitive's range are caught by TriMesh::from_raw
+                    // only if they leave the whole mesh, so check per primitive here.
+                    if let Some(&bad) = c.iter().find(|&&i| i >= n) {
+                        return Err(Error::new(crate::error::ErrorKind::IndexOutOfRange {
+                            index: bad,
+                            vertices: n as usize,
+                        })
+                        .with_element(Element::Face(faces.len())));
+                    }
+                    faces.push([base_index + c[0], base_index + c[1], base_index + c[2]]);
+                }
+            }
+        }
+        for child in node.children() {
+            stack.push((child, world, depth + 1));
+        }
+    }
+    Ok((positions, faces))
+}
+
+/// A GLB file with one mesh of one triangle primitive (for tests and export).
+pub fn write_glb(mesh: &crate::mesh::TriMesh) -> Vec<u8> {
+    let mut bin = Vec::with_capacity(mesh.positions.len() * 12 + mesh.triangles.len() * 12);
+    for p in &mesh.positions {
+        for c in p.to_array() {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    let pos_len = bin.len();
+    for t in &mesh.triangles {
+        for &i in t {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    let idx_len = bin.len() - pos_len;
+    let bb = mesh.bounding_box();
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0","generator":"stf"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1,"mode":4}}]}}],"buffers":[{{"byteLength":{}}}],"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":{pos_len},"target":34962}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{idx_len},"target":34963}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":{},"type":"VEC3","min":[{},{},{}],"max":[{},{},{}]}},{{"bufferView":1,"componentType":5125,"count":{},"type":"SCALAR"}}]}}"#,
+        bin.len(),
+        mesh.positions.len(),
+        bb.min.x,
+        bb.min.y,
+        bb.min.z,
+        bb.max.x,
+        bb.max.y,
+        bb.max.z,
+        mesh.triangles.len() * 3
+    );
+    let mut json = json.into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::TriMesh;
+    use crate::synth::icosphere;
+
+    #[test]
+    fn glb_round_trip() {
+        let m = icosphere(1.0, 2);
+        let (p, f) = parse(&write_glb(&m), None).unwrap();
+        let (r, _) = TriMesh::from_raw(p, f).unwrap();
+        assert_eq!(r, m);
+    }
+
+    #[test]
+    fn node_transforms_and_data_uri() {
+        // One triangle in a data URI, instanced twice: translated and scaled.
+        let mut bin = Vec::new();
+        for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+        for i in [0u16, 1, 2] {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+        bin.extend_from_slice(&[0, 0]);
+        let uri = base64::engine::general_purpose::STANDARD.encode(&bin);
+        let json = format!(
+            r#"{{"asset":{{"version":"2.0"}},"scenes":[{{"nodes":[0,1]}}],"nodes":[{{"mesh":0,"translation":[0,0,5]}},{{"mesh":0,"scale":[2,2,2],"children":[2]}},{{"mesh":0,"translation":[1,0,0]}}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],"buffers":[{{"byteLength":{},"uri":"data:application/octet-stream;base64,{uri}"}}],"bufferViews":[{{"buffer":0,"byteLength":36}},{{"buffer":0,"byteOffset":36,"byteLength":6}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}},{{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}}]}}"#,
+            bin.len()
+        );
+        let (p, f) = parse(json.as_bytes(), None).unwrap();
+        assert_eq!(f.len(), 3);
+        assert_eq!(p[0], Vec3::new(0.0, 0.0, 5.0));
+        assert_eq!(p[4], Vec3::new(2.0, 0.0, 0.0));
+        // Child of the scaled node: scale(2) * translate(1, 0, 0) maps (1,0,0) to (4,0,0).
+        assert_eq!(p[7], Vec3::new(4.0, 0.0, 0.0));
+        // A count past the end of the view is refused, naming the accessor.
+        let bad = json.replace(r#""count":3,"type":"VEC3""#, r#""count":4,"type":"VEC3""#);
+        let e = parse(bad.as_bytes(), None).unwrap_err();
+        assert_eq!(e.element, Some(Element::Accessor(0)), "{e}");
+    }
+
+    #[test]
+    fn hostile_glb_is_an_error() {
+        let m = icosphere(1.0, 1);
+        let glb = write_glb(&m);
+        for len in [0, 11, 20, 100, glb.len() - 50] {
+            assert!(parse(&glb[..len], None).is_err(), "prefix {len}");
+        }
+        // Flip every byte of the JSON chunk one at a time: never a panic.
+        for i in 12..glb.len().min(400) {
+            let mut b = glb.clone();
+            b[i] ^= 0x5a;
+            let _ = parse(&b, None);
+        }
+    }
+}

@@ -1,0 +1,590 @@
+//! PLY reader (ascii, binary little- and big-endian) and binary PLY writer.
+//!
+//! Reads the `vertex` element's `x, y, z` (any scalar type) and the `face` element's
+//! `vertex_indices` / `vertex_index` list (any integer types); every other element and
+//! property is skipped. Polygons are fan-triangulated. Hostile headers cannot make it
+//! allocate more than the file holds: element counts are checked against the bytes left
+//! before any buffer is reserved. Errors name the vertex or face that is cut short or bad.
+
+use glam::Vec3;
+
+use crate::error::{Element, Error, Result};
+
+const FMT: &str = "PLY";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Encoding {
+    Ascii,
+    BinaryLe,
+    BinaryBe,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+
+    fn is_integer(self) -> bool {
+        !matches!(self, Scalar::F32 | Scalar::F64)
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Property {
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct ElementDef {
+    name: String,
+    count: u64,
+    props: Vec<Property>,
+}
+
+struct Header {
+    encoding: Encoding,
+    elements: Vec<ElementDef>,
+    body_start: usize,
+}
+
+fn parse_header(bytes: &[u8]) -> Result<Header> {
+    if !bytes.starts_with(b"ply") {
+        return Err(Error::malformed(FMT, "missing 'ply' magic").with_element(Element::Line(1)));
+    }
+    let end =
+        find(bytes, b"end_header").ok_or_else(|| Error::truncated(FMT, "no 'end_header' line"))?;
+    let mut body_start = end + b"end_header".len();
+    // The header ends with one newline ("\n" or "\r\n").
+    if bytes.get(body_start) == Some(&b'\r') {
+        body_start += 1;
+    }
+    if bytes.get(body_start) == Some(&b'\n') {
+        body_start += 1;
+    }
+    let text = std::str::from_utf8(&bytes[..end])
+        .map_err(|_| Error::malformed(FMT, "header is not text"))?;
+    let mut encoding = None;
+    let mut elements: Vec<ElementDef> = Vec::new();
+    for (ln, line) in text.lines().enumerate().skip(1) {
+        let line_no = ln + 1;
+        let w: Vec<&str> = line.split_whitespace().collect();
+        let bad = |d: &str| {
+            Error::malformed(FMT, format!("header: {d}: '{line}'"))
+                .with_element(Element::Line(line_no))
+        };
+        match w.first().copied() {
+            None | Some("comment") | Some("obj_info") => {}
+            Some("format") => {
+                encoding = Some(match w.get(1).copied() {
+                    Some("ascii") => Encoding::Ascii,
+                    Some("binary_little_endian") => Encoding::BinaryLe,
+                    Some("binary_big_endian") => Encoding::BinaryBe,
+                    _ => return Err(bad("unknown format")),
+                });
+            }
+            Some("element") => {
+                let (Some(name), Some(count)) = (w.get(1), w.get(2).and_then(|c| c.parse().ok()))
+                else {
+                    return Err(bad("bad element line"));
+                };
+                elements.push(ElementDef {
+                    name: name.to_string(),
+                    count,
+                    props: vec![],
+                });
+            }
+            Some("property") => {
+                let el = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("property before any element"))?;
+                let p = if w.get(1) == Some(&"list") {
+                    match (
+                        w.get(2).and_then(|s| Scalar::parse(s)),
+                        w.get(3).and_then(|s| Scalar::parse(s)),
+                        w.get(4),
+                    ) {
+                        (Some(count), Some(item), Some(name)) if count.is_integer() => {
+                            Property::List {
+                                name: name.to_string(),
+                                count,
+                                item,
+                            }
+                        }
+                        _ => return Err(bad("bad list property")),
+                    }
+                } else {
+                    match (w.get(1).and_then(|s| Scalar::parse(s)), w.get(2)) {
+                        (Some(ty), Some(name)) => Property::Scalar {
+                            name: name.to_string(),
+                            ty,
+                        },
+                        _ => return Err(bad("bad property")),
+                    }
+                };
+                el.props.push(p);
+            }
+            Some(_) => return Err(bad("unknown header keyword")),
+        }
+    }
+    let encoding = encoding.ok_or_else(|| Error::malformed(FMT, "header has no 'format' line"))?;
+    Ok(Header {
+        encoding,
+        elements,
+        body_start,
+    })
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+/// A cursor over the body that reads scalars in the file's encoding.
+struct Body<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    enc: Encoding,
+}
+
+impl Body<'_> {
+    fn remaining(&self) -> usize {
+        self.bytes.len() - self.pos
+    }
+
+    fn token(&mut self) -> Option<&str> {
+        let b = self.bytes;
+        while self.pos < b.len() && b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        let s = self.pos;
+        while self.pos < b.len() && !b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        (self.pos > s).then(|| std::str::from_utf8(&b[s..self.pos]).unwrap_or(""))
+    }
+
+    /// Reads one scalar as f64; `None` at end of data, `Err` on unparsable text.
+    fn read(&mut self, ty: Scalar) -> std::result::Result<Option<f64>, String> {
+        if self.enc == Encoding::Ascii {
+            return match self.token() {
+                None => Ok(None),
+                Some(t) => t
+                    .parse::<f64>()
+                    .map(Some)
+                    .map_err(|_| format!("'{t}' is not a number")),
+            };
+        }
+        let n = ty.size();
+        if self.remaining() < n {
+            return Ok(None);
+        }
+        let s = &self.bytes[self.pos..self.pos + n];
+        self.pos += n;
+        let le = self.enc == Encoding::BinaryLe;
+        macro_rules! get {
+            ($t:ty) => {{
+                let a: [u8; std::mem::size_of::<$t>()] =
+                    s.try_into().map_err(|_| "short read".to_string())?;
+                (if le {
+                    <$t>::from_le_bytes(a)
+                } else {
+                    <$t>::from_be_bytes(a)
+                }) as f64
+            }};
+        }
+        Ok(Some(match ty {
+            Scalar::I8 => get!(i8),
+            Scalar::U8 => get!(u8),
+            Scalar::I16 => get!(i16),
+            Scalar::U16 => get!(u16),
+            Scalar::I32 => get!(i32),
+            Scalar::U32 => get!(u32),
+            Scalar::F32 => get!(f32),
+            Scalar::F64 => get!(f64),
+        }))
+    }
+}
+
+/// Raw PLY contents: positions and triangles (indices unchecked).
+pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
+    let h = parse_header(bytes)?;
+    let mut body = Body {
+        bytes,
+        pos: h.body_start,
+        enc: h.encoding,
+    };
+    let mut positions: Vec<Vec3> = Vec::new();
+    let mut faces: Vec<[i64; 3]> = Vec::new();
+    let mut saw_vertex = false;
+    for el in &h.elements {
+        // Smallest possible size of one record, to reject counts the file cannot hold.
+        let min_record: usize = if h.encoding == Encoding::Ascii {
+            el.props.len().max(1)
+        } else {
+            el.props
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar { ty, .. } => ty.size(),
+                    Property::List { count, .. } => count.size(),
+                })
+                .sum::<usize>()
+                .max(1)
+        };
+        if el.count.saturating_mul(min_record as u64) > body.remaining() as u64 {
+            return Err(Error::truncated(
+                FMT,
+                format!(
+                    "header declares {} {} records but only {} bytes follow",
+                    el.count,
+                    el.name,
+                    body.remaining()
+                ),
+            ));
+        }
+        let count = el.count as usize;
+        match el.name.as_str() {
+            "vertex" => {
+                saw_vertex = true;
+                let idx = |n: &str| {
+                    el.props
+                        .iter()
+                        .position(|p| matches!(p, Property::Scalar { name, .. } if name == n))
+                };
+                let (Some(ix), Some(iy), Some(iz)) = (idx("x"), idx("y"), idx("z")) else {
+                    return Err(Error::malformed(FMT, "vertex element lacks x, y or z"));
+                };
+                positions.reserve_exact(count);
+                let fast = h.encoding == Encoding::BinaryLe
+                    && el
+                        .props
+                        .iter()
+                        .all(|p| matches!(p, Property::Scalar { .. }));
+                if fast {
+                    read_vertices_le(&mut body, el, [ix, iy, iz], count, &mut positions)?;
+                } else {
+                    let mut vals = vec![0f64; el.props.len()];
+                    for v in 0..count {
+                        for (k, p) in el.props.iter().enumerate() {
+                            vals[k] = read_prop(&mut body, p, Element::Vertex(v))?.unwrap_or(0.0);
+                        }
+                        positions.push(Vec3::new(
+                            vals[ix] as f32,
+                            vals[iy] as f32,
+                            vals[iz] as f32,
+                        ));
+                    }
+                }
+            }
+            "face" => {
+                let li = el.props.iter().position(|p| {
+                    matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
+                });
+                let Some(li) = li else {
+                    return Err(Error::malformed(
+                        FMT,
+                        "face element lacks a vertex_indices list",
+                    ));
+                };
+                faces.reserve(count);
+                let mut poly: Vec<i64> = Vec::with_capacity(8);
+                for f in 0..count {
+                    for (k, p) in el.props.iter().enumerate() {
+                        if k != li {
+                            read_prop(&mut body, p, Element::Face(f))?;
+                            continue;
+                        }
+                        let Property::List {
+                            count: cty, item, ..
+                        } = p
+                        else {
+                            continue;
+                        };
+                        let n = read_scalar(&mut body, *cty, Element::Face(f))?;
+                        if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
+                            return Err(Error::malformed(FMT, format!("bad polygon size {n}"))
+                                .with_element(Element::Face(f)));
+                        }
+                        if n < 3.0 {
+                            return Err(Error::malformed(
+                                FMT,
+                                format!("a face needs 3 vertices, it has {n}"),
+                            )
+                            .with_element(Element::Face(f)));
+                        }
+                        poly.clear();
+                        for _ in 0..n as usize {
+                            let x = read_scalar(&mut body, *item, Element::Face(f))?;
+                            if x.fract() != 0.0 {
+                                return Err(Error::malformed(
+                                    FMT,
+                                    format!("vertex index {x} is not an integer"),
+                                )
+                                .with_element(Element::Face(f)));
+                            }
+                            poly.push(x as i64);
+                        }
+                        for k in 1..poly.len() - 1 {
+                            faces.push([poly[0], poly[k], poly[k + 1]]);
+                        }
+                    }
+                }
+            }
+            _ => {
+                for _ in 0..count {
+                    for p in &el.props {
+                        let at = Element::Byte(body.pos as u64);
+                        read_prop(&mut body, p, at)?;
+                    }
+                }
+            }
+        }
+    }
+    if !saw_vertex {
+        return Err(Error::malformed(FMT, "no vertex element"));
+    }
+    Ok((positions, faces))
+}
+
+fn read_scalar(body: &mut Body, ty: Scalar, at: Element) -> Result<f64> {
+    match body.read(ty) {
+        Ok(Some(v)) => Ok(v),
+        Ok(None) => Err(Error::truncated(FMT, "data ends early").with_element(at)),
+        Err(d) => Err(Error::malformed(FMT, d).with_element(at)),
+    }
+}
+
+fn read_prop(body: &mut Body, p: &Property, at: Element) -> Result<Option<f64>> {
+    match p {
+        Property::Scalar { ty, .. } => read_scalar(body, *ty, at).map(Some),
+        Property::List { count, item, .. } => {
+            let n = read_scalar(body, *count, at)?;
+            if !(0.0..=1e6).contains(&n) {
+                return Err(Error::malformed(FMT, format!("bad list length {n}")).with_element(at));
+            }
+            for _ in 0..n as usize {
+                read_scalar(body, *item, at)?;
+            }
+            Ok(None)
+        }
+    }
+}
+
+fn read_vertices_le(
+    body: &mut Body,
+    el: &ElementDef,
+    xyz: [usize; 3],
+    count: usize,
+    out: &mut Vec<Vec3>,
+) -> Result<()> {
+    let mut offsets = Vec::with_capacity(el.props.len());
+    let mut stride = 0;
+    let mut types = Vec::new();
+    for p in &el.props {
+        if let Property::Scalar { ty, .. } = p {
+            offsets.push(stride);
+            types.push(*ty);
+            stride += ty.size();
+        }
+    }
+    let need = stride * count;
+    if body.remaining() < need {
+        let v = body.remaining() / stride.max(1);
+        return Err(
+            Error::truncated(FMT, "vertex data ends early").with_element(Element::Vertex(v))
+        );
+    }
+    let data = &body.bytes[body.pos..body.pos + need];
+    let all_f32 = xyz.iter().all(|&k| types[k] == Scalar::F32);
+    for rec in data.chunks_exact(stride) {
+        let get = |k: usize| -> f32 {
+            let o = offsets[k];
+            if all_f32 {
+                f32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]])
+            } else {
+                let mut b = Body {
+                    bytes: rec,
+                    pos: o,
+                    enc: Encoding::BinaryLe,
+                };
+                b.read(types[k]).ok().flatten().unwrap_or(0.0) as f32
+            }
+        };
+        out.push(Vec3::new(get(xyz[0]), get(xyz[1]), get(xyz[2])));
+    }
+    body.pos += need;
+    Ok(())
+}
+
+/// Binary little-endian PLY: `float x, y, z` and `list uchar int vertex_indices`, the layout
+/// of the real data.
+pub fn write_binary(mesh: &crate::mesh::TriMesh) -> Vec<u8> {
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment written by stf\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    );
+    let mut out =
+        Vec::with_capacity(header.len() + mesh.positions.len() * 12 + mesh.triangles.len() * 13);
+    out.extend_from_slice(header.as_bytes());
+    for p in &mesh.positions {
+        for c in p.to_array() {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for t in &mesh.triangles {
+        out.push(3);
+        for &i in t {
+            out.extend_from_slice(&(i as i32).to_le_bytes());
+        }
+    }
+    out
+}
+
+/// ASCII PLY (for tests and hand inspection).
+pub fn write_ascii(mesh: &crate::mesh::TriMesh) -> Vec<u8> {
+    use std::fmt::Write;
+    let mut s = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    );
+    for p in &mesh.positions {
+        let _ = writeln!(s, "{} {} {}", p.x, p.y, p.z);
+    }
+    for t in &mesh.triangles {
+        let _ = writeln!(s, "3 {} {} {}", t[0], t[1], t[2]);
+    }
+    s.into_bytes()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::TriMesh;
+    use crate::synth::icosphere;
+
+    fn round_trip(m: &TriMesh, bytes: &[u8]) {
+        let (p, f) = parse(bytes).unwrap();
+        let (r, _) = TriMesh::from_raw(p, f).unwrap();
+        assert_eq!(&r, m);
+    }
+
+    #[test]
+    fn binary_and_ascii_round_trip() {
+        let m = icosphere(0.3, 2);
+        round_trip(&m, &write_binary(&m));
+        round_trip(&m, &write_ascii(&m));
+    }
+
+    #[test]
+    fn big_endian_double_with_extra_properties_and_quads() {
+        let mut b = b"ply\r\nformat binary_big_endian 1.0\r\nelement vertex 4\r\nproperty double x\r\nproperty double y\r\nproperty double z\r\nproperty uchar red\r\nelement face 1\r\nproperty uchar flags\r\nproperty list ushort uint vertex_index\r\nelement extra 1\r\nproperty list uchar float stuff\r\nend_header\r\n".to_vec();
+        for p in [
+            [0.0f64, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ] {
+            for c in p {
+                b.extend_from_slice(&c.to_be_bytes());
+            }
+            b.push(255);
+        }
+        b.push(7);
+        b.extend_from_slice(&4u16.to_be_bytes());
+        for i in [0u32, 1, 2, 3] {
+            b.extend_from_slice(&i.to_be_bytes());
+        }
+        b.push(1);
+        b.extend_from_slice(&1.5f32.to_be_bytes());
+        let (p, f) = parse(&b).unwrap();
+        assert_eq!(p.len(), 4);
+        assert_eq!(p[2], Vec3::new(1.0, 1.0, 0.0));
+        assert_eq!(f, vec![[0, 1, 2], [0, 2, 3]]);
+    }
+
+    #[test]
+    fn every_truncation_is_an_error_not_a_panic() {
+        let m = icosphere(1.0, 0);
+        let bytes = write_binary(&m);
+        for len in 0..bytes.len() {
+            let r = parse(&bytes[..len]).and_then(|(p, f)| TriMesh::from_raw(p, f));
+            assert!(r.is_err(), "prefix of {len} bytes was accepted");
+        }
+        // A text file cut inside its last number can still be a valid file; it must
+        // never panic.
+        let text = write_ascii(&m);
+        for len in 0..text.len() {
+            let _ = parse(&text[..len]).and_then(|(p, f)| TriMesh::from_raw(p, f));
+        }
+    }
+
+    #[test]
+    fn truncated_binary_names_the_face() {
+        let m = icosphere(1.0, 1);
+        let b = write_binary(&m);
+        let e = parse(&b[..b.len() - 20]).unwrap_err();
+        assert!(
+            matches!(e.kind, crate::error::ErrorKind::Truncated { .. }),
+            "{e}"
+        );
+        assert!(matches!(e.element, Some(Element::Face(_))), "{e}");
+    }
+
+    #[test]
+    fn hostile_counts_are_rejected_before_allocation() {
+        let b = b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+        assert!(parse(b).is_err());
+        let b = b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0\xff\xff\xff\xff";
+        assert!(parse(b).is_err());
+    }
+
+    #[test]
+    fn malformed_headers() {
+        assert!(parse(b"").is_err());
+        assert!(parse(b"obj\n").is_err());
+        assert!(parse(
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n0\n"
+        )
+        .is_err());
+        assert!(parse(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 nope 0\n").is_err());
+    }
+}

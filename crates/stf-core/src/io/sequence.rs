@@ -1,0 +1,338 @@
+//! Mesh sequences on disk: a directory of numbered frames, a printf pattern, or one file.
+//!
+//! Frames are ordered by the number in their names (`frame_2` before `frame_10`). A gap in
+//! the numbering is an error naming the missing file, since a silently skipped frame would
+//! break every time-based edit. Frames are read lazily, one [`Sequence::load`] at a time.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, ErrorKind, Result};
+use crate::mesh::{Repairs, TriMesh};
+
+use super::{is_mesh_file, read_mesh, ReadOptions};
+
+/// A sequence of frame files.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequence {
+    /// One file per frame, in time order.
+    pub frames: Vec<PathBuf>,
+    /// The number in each file name, when the sequence is numbered.
+    pub numbers: Vec<Option<u64>>,
+}
+
+/// A range of frame indices: `A..B` (B excluded), `A..=B`, `A..`, `..B` or `A`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameRange {
+    pub start: usize,
+    /// Exclusive end; `None` runs to the last frame.
+    pub end: Option<usize>,
+}
+
+impl std::str::FromStr for FrameRange {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || {
+            Error::invalid_parameter(format!("frame range '{s}': expected A..B, A..=B, A.. or A"))
+        };
+        let num = |x: &str| -> Result<Option<usize>> {
+            let x = x.trim();
+            if x.is_empty() {
+                Ok(None)
+            } else {
+                x.parse().map(Some).map_err(|_| bad())
+            }
+        };
+        let r = if let Some((a, b)) = s.split_once("..=") {
+            FrameRange {
+                start: num(a)?.unwrap_or(0),
+                end: Some(num(b)?.ok_or_else(bad)? + 1),
+            }
+        } else if let Some((a, b)) = s.split_once("..") {
+            FrameRange {
+                start: num(a)?.unwrap_or(0),
+                end: num(b)?,
+            }
+        } else {
+            let a = num(s)?.ok_or_else(bad)?;
+            FrameRange {
+                start: a,
+                end: Some(a + 1),
+            }
+        };
+        if r.end.is_some_and(|e| e <= r.start) {
+            return Err(bad());
+        }
+        Ok(r)
+    }
+}
+
+/// Splits a file name into (prefix, number, suffix) around its last run of digits.
+fn split_number(name: &str) -> Option<(&str, u64, &str)> {
+    let stem_end = name.rfind('.').unwrap_or(name.len());
+    let stem = &name[..stem_end];
+    let end = stem.rfind(|c: char| c.is_ascii_digit())? + 1;
+    let start = stem[..end]
+        .rfind(|c: char| !c.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    let n = stem[start..end].parse().ok()?;
+    Some((&name[..start], n, &name[end..]))
+}
+
+impl Sequence {
+    /// Opens a directory, a `%d`/`%0Nd` pattern, or a single mesh file.
+    pub fn open(spec: &Path) -> Result<Self> {
+        let s = spec.to_string_lossy();
+        if s.contains('%') {
+            return Self::open_pattern(spec);
+        }
+        let meta = std::fs::metadata(spec).map_err(|e| Error::io(spec, e))?;
+        if meta.is_file() {
+            return Ok(Sequence {
+                frames: vec![spec.to_path_buf()],
+                numbers: vec![None],
+            });
+        }
+        let mut files: Vec<(String, Option<u64>, String, PathBuf)> = Vec::new();
+        for entry in std::fs::read_dir(spec).map_err(|e| Error::io(spec, e))? {
+            let entry = entry.map_err(|e| Error::io(spec, e))?;
+            let path = entry.path();
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') || !is_mesh_file(&path) || !path.is_file() {
+                continue;
+            }
+            match split_number(&name) {
+                Some((pre, n, suf)) => {
+                    files.push((pre.to_string(), Some(n), suf.to_string(), path))
+                }
+                None => files.push((name.clone(), None, String::new(), path)),
+            }
+        }
+        if files.is_empty() {
+            return Err(Error::new(ErrorKind::NoFrames).with_path(spec));
+        }
+        let first = (&files[0].0, &files[0].2);
+        if files.len() > 1 && files.iter().any(|f| f.1.is_none() || (&f.0, &f.2) != first) {
+            let mut names: Vec<String> = files
+                .iter()
+                .map(|f| {
+                    f.3.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned()
+                })
+                .collect();
+            names.sort();
+            names.truncate(4);
+            return Err(Error::new(ErrorKind::Unsupported(format!(
+                "the directory mixes differently named files ({}, ...); pass a pattern such as frame_%04d.ply",
+                names.join(", ")
+            )))
+            .with_path(spec));
+        }
+        files.sort_by_key(|f| f.1);
+        Self::from_numbered(files.into_iter().map(|f| (f.1, f.3)).collect(), spec)
+    }
+
+    fn open_pattern(pattern: &Path) -> Result<Self> {
+        let dir = pattern
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let name = pattern
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let bad = || {
+            Error::invalid_parameter(format!(
+                "pattern '{}': expected one %d or %0Nd in the file name",
+                pattern.display()
+            ))
+        };
+        let p = name.find('%').ok_or_else(bad)?;
+        let rest = &name[p + 1..];
+        let d = rest.find('d').ok_or_else(bad)?;
+        let width = &rest[..d];
+        if !width.chars().all(|c| c.is_ascii_digit()) {
+            return Err(bad());
+        }
+        let (prefix, suffix) = (&name[..p], &rest[d + 1..]);
+        if suffix.contains('%') {
+            return Err(bad());
+        }
+        let mut files = Vec::new();
+        for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+            let entry = entry.map_err(|e| Error::io(dir, e))?;
+            let n = entry.file_name().to_string_lossy().into_owned();
+            if let Some(mid) = n.strip_prefix(prefix).and_then(|m| m.strip_suffix(suffix)) {
+                if !mid.is_empty() && mid.chars().all(|c| c.is_ascii_digit()) {
+                    if let Ok(k) = mid.parse::<u64>() {
+                        files.push((Some(k), entry.path()));
+                    }
+                }
+            }
+        }
+        if files.is_empty() {
+            return Err(Error::new(ErrorKind::NoFrames).with_path(pattern));
+        }
+        files.sort();
+        Self::from_numbered(files, pattern)
+    }
+
+    fn from_numbered(files: Vec<(Option<u64>, PathBuf)>, spec: &Path) -> Result<Self> {
+        for w in files.windows(2) {
+            if let (Some(a), Some(b)) = (w[0].0, w[1].0) {
+                if b == a {
+                    return Err(Error::new(ErrorKind::Unsupported(format!(
+                        "two files carry frame number {a}: {} and {}",
+                        w[0].1.display(),
+                        w[1].1.display()
+                    )))
+                    .with_path(spec));
+                }
+                if b != a + 1 {
+                    let name = w[0]
+                        .1
+                        .file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned();
+                    let expected = match split_number(&name) {
+                        Some((pre, n, suf)) => {
+                            let digits = name.len() - pre.len() - suf.len();
+                            let _ = n;
+                            format!("{pre}{:0width$}{suf}", a + 1, width = digits)
+                        }
+                        None => format!("frame {}", a + 1),
+                    };
+                    return Err(Error::new(ErrorKind::MissingFrame {
+                        number: a + 1,
+                        expected,
+                    })
+                    .with_path(spec));
+                }
+            }
+        }
+        let (numbers, frames) = files.into_iter().unzip();
+        Ok(Sequence { frames, numbers })
+    }
+
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// The sub-sequence of a frame range (indices into this sequence).
+    pub fn select(&self, range: FrameRange) -> Result<Self> {
+        let end = range.end.unwrap_or(self.len());
+        if range.start >= self.len() || end > self.len() {
+            return Err(Error::invalid_parameter(format!(
+                "frame range {}..{} is outside the sequence of {} frames",
+                range.start,
+                end,
+                self.len()
+            )));
+        }
+        Ok(Sequence {
+            frames: self.frames[range.start..end].to_vec(),
+            numbers: self.numbers[range.start..end].to_vec(),
+        })
+    }
+
+    /// Reads frame `t`; errors name the file and the frame.
+    pub fn load(&self, t: usize, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
+        let path = self.frames.get(t).ok_or_else(|| {
+            Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
+        })?;
+        read_mesh(path, opts).map_err(|e| e.with_path(path).with_frame(t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::write::{write_mesh, MeshFormat};
+    use crate::synth::icosphere;
+
+    fn tmpdir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("stf-seq-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn natural_order_and_patterns() {
+        let d = tmpdir("order");
+        let m = icosphere(1.0, 0);
+        for i in [8, 9, 10, 11] {
+            write_mesh(&d.join(format!("f{i}.ply")), &m, MeshFormat::Ply).unwrap();
+        }
+        let s = Sequence::open(&d).unwrap();
+        assert_eq!(s.numbers, vec![Some(8), Some(9), Some(10), Some(11)]);
+        let p = Sequence::open(&d.join("f%d.ply")).unwrap();
+        assert_eq!(p.frames, s.frames);
+        let r = s.select("1..=2".parse().unwrap()).unwrap();
+        assert_eq!(r.numbers, vec![Some(9), Some(10)]);
+        assert!(s.select("3..9".parse().unwrap()).is_err());
+        assert_eq!(s.load(2, &ReadOptions::default()).unwrap().0, m);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn missing_frame_is_named() {
+        let d = tmpdir("gap");
+        let m = icosphere(1.0, 0);
+        for i in [0, 1, 3] {
+            write_mesh(&d.join(format!("frame_{i:04}.ply")), &m, MeshFormat::Ply).unwrap();
+        }
+        let e = Sequence::open(&d).unwrap_err();
+        assert!(
+            matches!(e.kind, ErrorKind::MissingFrame { number: 2, .. }),
+            "{e}"
+        );
+        assert!(e.to_string().contains("frame_0002.ply"), "{e}");
+        let e = Sequence::open(&d.join("frame_%04d.ply")).unwrap_err();
+        assert!(matches!(e.kind, ErrorKind::MissingFrame { number: 2, .. }));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn bad_frame_error_names_file_and_frame() {
+        let d = tmpdir("bad");
+        let m = icosphere(1.0, 0);
+        write_mesh(&d.join("a_0.ply"), &m, MeshFormat::Ply).unwrap();
+        std::fs::write(d.join("a_1.ply"), b"").unwrap();
+        let s = Sequence::open(&d).unwrap();
+        let e = s.load(1, &ReadOptions::default()).unwrap_err();
+        assert_eq!(e.frame, Some(1));
+        assert!(e.to_string().contains("a_1.ply"), "{e}");
+        assert!(Sequence::open(&d.join("nothing")).is_err());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn frame_range_syntax() {
+        let r: FrameRange = "3..7".parse().unwrap();
+        assert_eq!(
+            r,
+            FrameRange {
+                start: 3,
+                end: Some(7)
+            }
+        );
+        assert_eq!("3..=7".parse::<FrameRange>().unwrap().end, Some(8));
+        assert_eq!("5..".parse::<FrameRange>().unwrap().end, None);
+        assert_eq!(
+            "4".parse::<FrameRange>().unwrap(),
+            FrameRange {
+                start: 4,
+                end: Some(5)
+            }
+        );
+        assert!("7..3".parse::<FrameRange>().is_err());
+        assert!("x..3".parse::<FrameRange>().is_err());
+    }
+}

@@ -1,0 +1,42 @@
+//! # stf-core: space-time sculpting of liquid animation, the geometry
+//!
+//! Pure functions over plain data implementing Manteaux, Vimont, Wojtan, Rohmer, Cani,
+//! "Space-time sculpting of liquid animation" (MIG 2016). The input is a sequence of
+//! triangle meshes with no vertex correspondence between frames.
+//!
+//! | paper | module |
+//! |---|---|
+//! | §4 notation: meshes, L(M), measures | [`mesh`], [`mesh::measures`] |
+//! | Laplace–Beltrami (cotangent) | [`laplacian`] |
+//! | §4.1 Eq. 1 curvature, Eq. 2 diffusion | [`detect::curvature`] |
+//! | §4.1 Eq. 3 threshold, region R | [`detect`] |
+//! | App. B morphology (Eq. 8–15) | [`detect::morphology`] |
+//! | §4.1 painting | [`detect::paint`] |
+//! | §4.2 Eq. 4 segmentation | [`segment`] |
+//! | §4.3 Eq. 5 edge cost | [`aggregate::graph`] |
+//! | §4.3 Alg. 1 path cover (greedy, optimal) | [`aggregate::cover`] |
+//! | §6 selection (picking) | [`feature`] |
+//! | the whole of §4 over a sequence | [`extract`] |
+//! | file container | [`format`] |
+//! | input and output | [`io`] |
+//! | built-in demo data | [`synth`] |
+//!
+//! Library code never panics on input: errors are [`Error`]s naming the file, frame and
+//! element.
+
+pub mod aggregate;
+pub mod detect;
+pub mod error;
+pub mod extract;
+pub mod feature;
+pub mod format;
+pub mod io;
+pub mod laplacian;
+pub mod mesh;
+pub mod segment;
+pub mod synth;
+
+pub use error::{Element, Error, ErrorKind, Result};
+pub use extract::{extract, ExtractParams, FeatureSet};
+pub use feature::{FrameFeature, SpaceTimeFeature};
+pub use mesh::TriMesh;

@@ -1,0 +1,150 @@
+//! Compressed (CSR) incidence and adjacency of a triangle mesh.
+//!
+//! Rows are built per vertex in parallel chunks and concatenated in vertex order, so the
+//! result does not depend on the thread count. Neighbours in a row are sorted by index.
+//! Non-manifold edges are simply edges with more than two faces: they appear once in each
+//! endpoint's row.
+
+use rayon::prelude::*;
+
+use super::TriMesh;
+
+/// Vertices handled by one parallel task.
+pub(crate) const CHUNK: usize = 4096;
+
+/// Vertex → incident triangles.
+#[derive(Debug, Clone, Default)]
+pub struct VertexTriangles {
+    pub offsets: Vec<u32>,
+    pub triangles: Vec<u32>,
+}
+
+impl VertexTriangles {
+    pub fn build(mesh: &TriMesh) -> Self {
+        let n = mesh.positions.len();
+        let mut counts = vec![0u32; n + 1];
+        for t in &mesh.triangles {
+            for &v in t {
+                counts[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            counts[i + 1] += counts[i];
+        }
+        let offsets = counts;
+        let mut cursor = offsets.clone();
+        let mut triangles = vec![0u32; offsets[n] as usize];
+        for (ti, t) in mesh.triangles.iter().enumerate() {
+            for &v in t {
+                let c = &mut cursor[v as usize];
+                triangles[*c as usize] = ti as u32;
+                *c += 1;
+            }
+        }
+        Self { offsets, triangles }
+    }
+
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.triangles[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+/// Vertex → neighbouring vertices (the paper's `neib`, Eq. 9), sorted per row.
+#[derive(Debug, Clone, Default)]
+pub struct VertexAdjacency {
+    pub offsets: Vec<u32>,
+    pub neighbors: Vec<u32>,
+}
+
+impl VertexAdjacency {
+    pub fn build(mesh: &TriMesh, vt: &VertexTriangles) -> Self {
+        let n = mesh.positions.len();
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let lo = c * CHUNK;
+                let hi = (lo + CHUNK).min(n);
+                let mut lens = Vec::with_capacity(hi - lo);
+                let mut nbrs = Vec::with_capacity((hi - lo) * 7);
+                let mut row = Vec::with_capacity(32);
+                for v in lo..hi {
+                    row.clear();
+                    for &t in vt.of(v) {
+                        for &w in &mesh.triangles[t as usize] {
+                            if w as usize != v {
+                                row.push(w);
+                            }
+                        }
+                    }
+                    row.sort_unstable();
+                    row.dedup();
+                    lens.push(row.len() as u32);
+                    nbrs.extend_from_slice(&row);
+                }
+                (lens, nbrs)
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0u32);
+        let mut neighbors = Vec::with_capacity(chunks.iter().map(|c| c.1.len()).sum());
+        for (lens, nbrs) in chunks {
+            for l in lens {
+                let last = *offsets.last().unwrap_or(&0);
+                offsets.push(last + l);
+            }
+            neighbors.extend_from_slice(&nbrs);
+        }
+        Self { offsets, neighbors }
+    }
+
+    pub fn from_mesh(mesh: &TriMesh) -> Self {
+        Self::build(mesh, &VertexTriangles::build(mesh))
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.neighbors[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+
+    #[inline]
+    pub fn range(&self, v: usize) -> std::ops::Range<usize> {
+        self.offsets[v] as usize..self.offsets[v + 1] as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn tetrahedron_every_vertex_sees_the_other_three() {
+        let m = TriMesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
+            triangles: vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+        };
+        let vt = VertexTriangles::build(&m);
+        let a = VertexAdjacency::build(&m, &vt);
+        for v in 0..4 {
+            assert_eq!(vt.of(v).len(), 3);
+            let expect: Vec<u32> = (0..4).filter(|&w| w != v as u32).collect();
+            assert_eq!(a.of(v), expect.as_slice());
+        }
+    }
+
+    #[test]
+    fn isolated_vertex_has_an_empty_row() {
+        let m = TriMesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
+            triangles: vec![[0, 1, 2]],
+        };
+        let a = VertexAdjacency::from_mesh(&m);
+        assert!(a.of(3).is_empty());
+        assert_eq!(a.vertex_count(), 4);
+    }
+}

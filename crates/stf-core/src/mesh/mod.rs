@@ -1,0 +1,222 @@
+//! Indexed triangle meshes and their basic measures.
+//!
+//! A [`TriMesh`] is plain data: `glam::Vec3` positions and `[u32; 3]` triangles. Meshes from
+//! simulators are imperfect, so [`TriMesh::from_raw`] checks what would make later stages
+//! wrong (non-finite coordinates, indices out of range, no triangles) and repairs what can be
+//! repaired without changing the surface (faces that repeat a vertex are dropped and counted
+//! in [`Repairs`]). Zero-area triangles and non-manifold edges are kept: every stage gives
+//! them zero weight or treats them as documented in its own module.
+
+pub mod adjacency;
+pub mod measures;
+pub mod subdivide;
+pub mod weld;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Element, Error, ErrorKind, Result};
+
+pub use adjacency::{VertexAdjacency, VertexTriangles};
+
+/// An indexed triangle mesh.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TriMesh {
+    pub positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// What [`TriMesh::from_raw`] repaired.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Repairs {
+    /// Faces that used one vertex twice (a segment or a point), dropped.
+    pub dropped_repeated_index_faces: usize,
+    /// Vertices merged by welding (see [`weld::weld`]).
+    pub welded_vertices: usize,
+}
+
+/// Axis-aligned bounding box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
+
+    pub fn from_points(points: &[Vec3]) -> Self {
+        points.iter().fold(Self::EMPTY, |b, &p| b.including(p))
+    }
+
+    pub fn including(self, p: Vec3) -> Self {
+        Self {
+            min: self.min.min(p),
+            max: self.max.max(p),
+        }
+    }
+
+    pub fn union(self, o: Aabb) -> Self {
+        Self {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x
+    }
+
+    /// The paper's characteristic length L: the length of the box diagonal (0 when empty).
+    pub fn diagonal(&self) -> f32 {
+        if self.is_empty() {
+            0.0
+        } else {
+            (self.max - self.min).length()
+        }
+    }
+}
+
+impl TriMesh {
+    /// Builds a mesh from raw, untrusted arrays.
+    ///
+    /// Errors (naming the element): a non-finite coordinate, a face index out of range, no
+    /// vertices or no triangles. Repairs: faces that repeat an index are dropped.
+    pub fn from_raw(positions: Vec<Vec3>, raw_faces: Vec<[i64; 3]>) -> Result<(Self, Repairs)> {
+        if positions.is_empty() {
+            return Err(Error::new(ErrorKind::Empty("no vertices")));
+        }
+        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
+        }
+        let n = positions.len();
+        let mut repairs = Repairs::default();
+        let mut triangles = Vec::with_capacity(raw_faces.len());
+        for (fi, f) in raw_faces.iter().enumerate() {
+            for &v in f {
+                if v < 0 || v as u64 >= n as u64 {
+                    return Err(Error::new(ErrorKind::IndexOutOfRange {
+                        index: v,
+                        vertices: n,
+                    })
+                    .with_element(Element::Face(fi)));
+                }
+            }
+            let t = [f[0] as u32, f[1] as u32, f[2] as u32];
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                repairs.dropped_repeated_index_faces += 1;
+                continue;
+            }
+            triangles.push(t);
+        }
+        if triangles.is_empty() {
+            return Err(Error::new(ErrorKind::Empty("no triangles")));
+        }
+        Ok((
+            Self {
+                positions,
+                triangles,
+            },
+            repairs,
+        ))
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    pub fn bounding_box(&self) -> Aabb {
+        Aabb::from_points(&self.positions)
+    }
+
+    /// The corners of triangle `t`.
+    #[inline]
+    pub fn corners(&self, t: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
+    }
+
+    /// Appends another mesh (its indices shifted).
+    pub fn append(&mut self, other: &TriMesh) {
+        let off = self.positions.len() as u32;
+        self.positions.extend_from_slice(&other.positions);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + off, t[1] + off, t[2] + off]),
+        );
+    }
+
+    /// Reverses the winding of every triangle.
+    pub fn flip_winding(&mut self) {
+        for t in &mut self.triangles {
+            t.swap(1, 2);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad() -> Vec<Vec3> {
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y]
+    }
+
+    #[test]
+    fn index_out_of_range_names_the_face() {
+        let e = TriMesh::from_raw(quad(), vec![[0, 1, 2], [0, 2, 4]]).unwrap_err();
+        assert!(matches!(
+            e.kind,
+            ErrorKind::IndexOutOfRange { index: 4, .. }
+        ));
+        assert_eq!(e.element, Some(Element::Face(1)));
+        let e = TriMesh::from_raw(quad(), vec![[0, -1, 2]]).unwrap_err();
+        assert!(matches!(
+            e.kind,
+            ErrorKind::IndexOutOfRange { index: -1, .. }
+        ));
+    }
+
+    #[test]
+    fn nan_names_the_vertex() {
+        let mut p = quad();
+        p[2].y = f32::NAN;
+        let e = TriMesh::from_raw(p, vec![[0, 1, 2]]).unwrap_err();
+        assert!(matches!(e.kind, ErrorKind::NonFinite));
+        assert_eq!(e.element, Some(Element::Vertex(2)));
+    }
+
+    #[test]
+    fn repeated_index_faces_are_dropped_and_counted() {
+        let (m, r) = TriMesh::from_raw(quad(), vec![[0, 1, 2], [0, 0, 3], [2, 3, 0]]).unwrap();
+        assert_eq!(m.triangles, vec![[0, 1, 2], [2, 3, 0]]);
+        assert_eq!(r.dropped_repeated_index_faces, 1);
+    }
+
+    #[test]
+    fn empty_inputs_are_errors() {
+        assert!(TriMesh::from_raw(vec![], vec![]).is_err());
+        assert!(TriMesh::from_raw(quad(), vec![]).is_err());
+        assert!(TriMesh::from_raw(quad(), vec![[1, 1, 1]]).is_err());
+    }
+
+    #[test]
+    fn aabb_diagonal() {
+        let b = Aabb::from_points(&[Vec3::ZERO, Vec3::new(3.0, 4.0, 0.0)]);
+        assert_eq!(b.diagonal(), 5.0);
+        assert_eq!(Aabb::EMPTY.diagonal(), 0.0);
+    }
+}

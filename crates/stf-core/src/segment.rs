@@ -1,0 +1,194 @@
+//! Segmentation (§4.2, Eq. 4): the connected components of a region, each a frame feature.
+//!
+//! Components are found by breadth-first search over the one-ring restricted to R and are
+//! numbered by their smallest vertex, so the order does not depend on the thread count.
+//! Measures of a component C (used by Eq. 5):
+//! - area: the sum of the mixed Voronoi areas of its vertices (robust for thin patches,
+//!   which may contain no whole triangle);
+//! - centroid: the area-weighted mean of its vertices (the plain mean when the area is 0);
+//! - closed: every edge of the triangles whose three vertices lie in C has exactly two such
+//!   triangles, and every vertex of C lies in one (so a whole droplet is closed, a patch
+//!   of a larger surface is not, and non-manifold edges make a component open);
+//! - volume: the divergence-theorem volume of those triangles, only when closed.
+
+use std::collections::VecDeque;
+
+use glam::DVec3;
+
+use crate::detect::Region;
+use crate::feature::FrameFeature;
+use crate::laplacian::CotanLaplacian;
+use crate::mesh::{TriMesh, VertexAdjacency};
+
+/// The connected components of `r`, each a sorted list of vertices.
+pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
+    let n = adj.vertex_count();
+    let mut seen = vec![false; n];
+    let mut out = Vec::new();
+    let mut queue = VecDeque::new();
+    for s in 0..n {
+        if seen[s] || !r.contains(s) {
+            continue;
+        }
+        let mut comp = Vec::new();
+        seen[s] = true;
+        queue.push_back(s as u32);
+        while let Some(v) = queue.pop_front() {
+            comp.push(v);
+            for &w in adj.of(v as usize) {
+                if !seen[w as usize] && r.contains(w as usize) {
+                    seen[w as usize] = true;
+                    queue.push_back(w);
+                }
+            }
+        }
+        comp.sort_unstable();
+        out.push(comp);
+    }
+    out
+}
+
+/// Components of `r` with their measures, as frame features of frame `frame`.
+pub fn frame_features(
+    mesh: &TriMesh,
+    lap: &CotanLaplacian,
+    r: &Region,
+    frame: usize,
+) -> Vec<FrameFeature> {
+    let comps = components(&lap.adjacency, r);
+    let mut label = vec![u32::MAX; mesh.vertex_count()];
+    for (k, c) in comps.iter().enumerate() {
+        for &v in c {
+            label[v as usize] = k as u32;
+        }
+    }
+    // Triangles wholly inside each component, with their undirected edges.
+    let mut volume = vec![0f64; comps.len()];
+    let mut edges: Vec<(u32, u64)> = Vec::new();
+    let mut covered = vec![false; mesh.vertex_count()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        let k = label[tri[0] as usize];
+        if k == u32::MAX || label[tri[1] as usize] != k || label[tri[2] as usize] != k {
+            continue;
+        }
+        let [a, b, c] = mesh.corners(t).map(|p| p.as_dvec3());
+        volume[k as usize] += a.dot(b.cross(c)) / 6.0;
+        for e in 0..3 {
+            let (u, w) = (tri[e], tri[(e + 1) % 3]);
+            edges.push((k, ((u.min(w) as u64) << 32) | u.max(w) as u64));
+            covered[u as usize] = true;
+        }
+    }
+    edges.sort_unstable();
+    let mut closed = vec![true; comps.len()];
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i;
+        while j < edges.len() && edges[j] == edges[i] {
+            j += 1;
+        }
+        if j - i != 2 {
+            closed[edges[i].0 as usize] = false;
+        }
+        i = j;
+    }
+    comps
+        .into_iter()
+        .enumerate()
+        .map(|(k, vertices)| {
+            let mut area = 0f64;
+            let mut acc = DVec3::ZERO;
+            let mut mean = DVec3::ZERO;
+            for &v in &vertices {
+                let a = lap.areas[v as usize] as f64;
+                let p = mesh.positions[v as usize].as_dvec3();
+                area += a;
+                acc += a * p;
+                mean += p;
+            }
+            let centroid = if area > 0.0 {
+                acc / area
+            } else {
+                mean / vertices.len() as f64
+            };
+            let is_closed = closed[k] && vertices.iter().all(|&v| covered[v as usize]);
+            FrameFeature {
+                frame,
+                component: k,
+                centroid,
+                area,
+                volume: is_closed.then(|| volume[k].abs()),
+                closed: is_closed,
+                vertices,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{grid_plane, icosphere};
+    use glam::Vec3;
+
+    #[test]
+    fn two_spheres_are_two_closed_components_with_their_volumes() {
+        let mut m = icosphere(1.0, 3);
+        let mut b = icosphere(0.5, 3);
+        for p in &mut b.positions {
+            *p += Vec3::new(5.0, 0.0, 0.0);
+        }
+        m.append(&b);
+        let lap = CotanLaplacian::from_mesh(&m);
+        let f = frame_features(&m, &lap, &Region::full(m.vertex_count()), 3);
+        assert_eq!(f.len(), 2);
+        assert!(f.iter().all(|c| c.closed && c.frame == 3));
+        let v0 = 4.0 / 3.0 * std::f64::consts::PI;
+        assert!((f[0].volume.unwrap() - v0).abs() < 0.02 * v0);
+        assert!((f[1].volume.unwrap() - v0 / 8.0).abs() < 0.02 * v0 / 8.0);
+        assert!((f[1].centroid - glam::DVec3::new(5.0, 0.0, 0.0)).length() < 1e-4);
+        assert!((f[0].area - 4.0 * std::f64::consts::PI).abs() < 0.02 * 4.0 * std::f64::consts::PI);
+    }
+
+    #[test]
+    fn a_cap_of_a_sphere_is_open() {
+        let m = icosphere(1.0, 3);
+        let lap = CotanLaplacian::from_mesh(&m);
+        let r = Region::from_mask(m.positions.iter().map(|p| p.z > 0.3).collect());
+        let f = frame_features(&m, &lap, &r, 0);
+        assert_eq!(f.len(), 1);
+        assert!(!f[0].closed && f[0].volume.is_none());
+    }
+
+    #[test]
+    fn strips_split_into_components() {
+        let m = grid_plane(10, 10, 1.0, 0.0, 0);
+        let lap = CotanLaplacian::from_mesh(&m);
+        // Columns 1 and 5: two vertical strips, one vertex wide.
+        let r = Region::from_mask((0..100).map(|i| i % 10 == 1 || i % 10 == 5).collect());
+        let f = frame_features(&m, &lap, &r, 0);
+        assert_eq!(f.len(), 2);
+        assert_eq!(f[0].vertices.len(), 10);
+        assert_eq!(f[0].vertices[0], 1);
+        assert!(f[0].area > 0.0);
+    }
+
+    #[test]
+    fn non_manifold_edge_makes_a_component_open() {
+        // Three triangles on one edge (a "book" of three pages), closed by nothing.
+        let m = TriMesh {
+            positions: vec![
+                Vec3::ZERO,
+                Vec3::X,
+                Vec3::Y,
+                Vec3::Z,
+                Vec3::new(0.0, -1.0, 0.0),
+            ],
+            triangles: vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        };
+        let lap = CotanLaplacian::from_mesh(&m);
+        let f = frame_features(&m, &lap, &Region::full(5), 0);
+        assert_eq!(f.len(), 1);
+        assert!(!f[0].closed);
+    }
+}
