@@ -1,1 +1,64 @@
-fn main() {}
+//! `stf`: batch extraction of space-time features from liquid mesh sequences.
+
+mod commands;
+mod params;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "stf",
+    version,
+    about = "Space-time sculpting of liquid animation: batch tools"
+)]
+struct Cli {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Runs the method on the built-in demo animation and writes the results.
+    Demo(commands::DemoArgs),
+    /// Frames, vertex and face counts, bounding box, L(M), components per frame.
+    Info(commands::InfoArgs),
+    /// Detection, segmentation and aggregation: writes the space-time features.
+    Extract(commands::ExtractArgs),
+    /// Writes the built-in demo animation as numbered mesh files.
+    DemoSequence(commands::DemoSequenceArgs),
+    /// Midpoint-subdivides a mesh (each level multiplies the faces by 4).
+    Subdivide(commands::SubdivideArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build_global()
+        {
+            eprintln!("error: cannot start {n} threads: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let result = match cli.command {
+        Command::Demo(a) => commands::demo(a),
+        Command::Info(a) => commands::info(a),
+        Command::Extract(a) => commands::extract(a),
+        Command::DemoSequence(a) => commands::demo_sequence(a),
+        Command::Subdivide(a) => commands::subdivide(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the innermost stf error already names file, frame and element.
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

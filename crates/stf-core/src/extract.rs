@@ -32,7 +32,7 @@ impl Default for ExtractParams {
         Self {
             detect: DetectParams::default(),
             aggregate: AggregateParams::default(),
-            min_vertices: 4,
+            min_vertices: 10,
         }
     }
 }
@@ -104,7 +104,7 @@ pub fn analyze_frame(
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     let geometry = FrameGeometry::build(mesh);
     let det = detect(mesh, &geometry, &params.detect)?;
-    let mut feats = frame_features(mesh, &geometry.laplacian, &det.region, t);
+    let mut feats = frame_features(mesh, &geometry, &det.region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
         f.component = k;

@@ -43,97 +43,207 @@ pub struct CotanLaplacian {
     pub areas: Vec<f32>,
 }
 
-/// Cotangent of the angle between `u` and `v`, or `None` when it cannot be measured.
-#[inline]
-fn cot(u: DVec3, v: DVec3) -> Option<f64> {
-    let c = u.cross(v).length();
-    let d = u.dot(v);
-    let scale = u.length_squared() * v.length_squared();
-    if !(c * c > 1e-24 * scale) || !c.is_finite() || !d.is_finite() {
-        return None;
+/// Per-triangle quantities computed once and gathered per vertex.
+#[derive(Debug, Clone)]
+pub struct TriangleGeometry {
+    /// Cotangent of each corner's angle (0 for a triangle whose angles cannot be measured).
+    pub cot: Vec<[f64; 3]>,
+    /// Each corner's share of the mixed Voronoi area.
+    pub area: Vec<[f64; 3]>,
+    /// Unnormalised normal (twice the area vector).
+    pub cross: Vec<Vec3>,
+}
+
+impl TriangleGeometry {
+    pub fn build(mesh: &TriMesh) -> Self {
+        let m = mesh.triangles.len();
+        let mut g = TriangleGeometry {
+            cot: vec![[0.0; 3]; m],
+            area: vec![[0.0; 3]; m],
+            cross: vec![Vec3::ZERO; m],
+        };
+        (
+            g.cot.par_iter_mut(),
+            g.area.par_iter_mut(),
+            g.cross.par_iter_mut(),
+            mesh.triangles.par_iter(),
+        )
+            .into_par_iter()
+            .for_each(|(cot_out, area_out, cross_out, t)| {
+                let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
+                let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+                let cross = e[0].cross(-e[2]);
+                *cross_out = cross.as_vec3();
+                // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
+                let dbl = cross.length();
+                let l2 = [
+                    e[0].length_squared(),
+                    e[1].length_squared(),
+                    e[2].length_squared(),
+                ];
+                let scale = l2[0].max(l2[1]).max(l2[2]);
+                if !(dbl * dbl > 1e-24 * scale * scale) || !dbl.is_finite() {
+                    return;
+                }
+                let c = [
+                    -e[0].dot(e[2]) / dbl, // corner 0: between p1−p0 and p2−p0
+                    -e[1].dot(e[0]) / dbl, // corner 1: between p2−p1 and p0−p1
+                    -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
+                ];
+                let tri_area = 0.5 * dbl;
+                // Edge opposite corner k has squared length l2[(k + 1) % 3].
+                let opp = |k: usize| l2[(k + 1) % 3];
+                for i in 0..3 {
+                    let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+                    area_out[i] = if c[i] < 0.0 {
+                        tri_area / 2.0
+                    } else if c[a] < 0.0 || c[b] < 0.0 {
+                        tri_area / 4.0
+                    } else {
+                        // Edge i–a is opposite b, edge i–b opposite a.
+                        (opp(b) * c[b] + opp(a) * c[a]) / 8.0
+                    };
+                }
+                *cot_out = c;
+            });
+        g
     }
-    Some(d / c)
+
+    /// Area-weighted unit vertex normals (zero where undefined).
+    pub fn vertex_normals(&self, vt: &VertexTriangles) -> Vec<Vec3> {
+        let n = vt.offsets.len().saturating_sub(1);
+        let mut out = vec![Vec3::ZERO; n];
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    let s: Vec3 = vt
+                        .of(c * CHUNK + k)
+                        .iter()
+                        .map(|&t| self.cross[t as usize])
+                        .sum();
+                    *o = s.normalize_or_zero();
+                }
+            });
+        out
+    }
+}
+
+/// Everything per-vertex that detection and segmentation need from one frame, built in one
+/// pass over each vertex's incident triangles.
+#[derive(Debug, Clone)]
+pub struct FrameGeometry {
+    pub laplacian: CotanLaplacian,
+    /// Area-weighted unit normals (zero where undefined).
+    pub normals: Vec<Vec3>,
+    /// Whether every edge at the vertex has exactly two faces (a closed, edge-manifold star).
+    pub closed_star: Vec<bool>,
+}
+
+impl FrameGeometry {
+    pub fn build(mesh: &TriMesh) -> Self {
+        let n = mesh.positions.len();
+        let vt = VertexTriangles::build(mesh);
+        let tg = TriangleGeometry::build(mesh);
+        struct Chunk {
+            lens: Vec<u32>,
+            nbrs: Vec<u32>,
+            weights: Vec<f32>,
+            areas: Vec<f32>,
+            normals: Vec<Vec3>,
+            closed: Vec<bool>,
+        }
+        let chunks: Vec<Chunk> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let lo = c * CHUNK;
+                let hi = (lo + CHUNK).min(n);
+                let m = hi - lo;
+                let mut out = Chunk {
+                    lens: Vec::with_capacity(m),
+                    nbrs: Vec::with_capacity(m * 7),
+                    weights: Vec::with_capacity(m * 7),
+                    areas: Vec::with_capacity(m),
+                    normals: Vec::with_capacity(m),
+                    closed: Vec::with_capacity(m),
+                };
+                let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
+                for v in lo..hi {
+                    row.clear();
+                    let mut area = 0.0f64;
+                    let mut normal = Vec3::ZERO;
+                    for &t in vt.of(v) {
+                        let t = t as usize;
+                        let tri = mesh.triangles[t];
+                        let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
+                        let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
+                        let cots = tg.cot[t];
+                        // The edge v–b is opposite corner a, the edge v–a opposite corner b.
+                        row.push((tri[ib], 0.5 * cots[ia]));
+                        row.push((tri[ia], 0.5 * cots[ib]));
+                        area += tg.area[t][i];
+                        normal += tg.cross[t];
+                    }
+                    row.sort_unstable_by_key(|e| e.0);
+                    let mut closed = !row.is_empty();
+                    let mut len = 0u32;
+                    let mut k = 0;
+                    while k < row.len() {
+                        let (j, mut w) = row[k];
+                        let mut count = 1;
+                        while k + count < row.len() && row[k + count].0 == j {
+                            w += row[k + count].1;
+                            count += 1;
+                        }
+                        closed &= count == 2;
+                        out.nbrs.push(j);
+                        out.weights.push(w as f32);
+                        len += 1;
+                        k += count;
+                    }
+                    out.lens.push(len);
+                    out.areas.push(area as f32);
+                    out.normals.push(normal.normalize_or_zero());
+                    out.closed.push(closed);
+                }
+                out
+            })
+            .collect();
+        let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0u32);
+        let mut neighbors = Vec::with_capacity(nnz);
+        let mut weights = Vec::with_capacity(nnz);
+        let mut areas = Vec::with_capacity(n);
+        let mut normals = Vec::with_capacity(n);
+        let mut closed_star = Vec::with_capacity(n);
+        let mut acc = 0u32;
+        for c in chunks {
+            for l in c.lens {
+                acc += l;
+                offsets.push(acc);
+            }
+            neighbors.extend_from_slice(&c.nbrs);
+            weights.extend_from_slice(&c.weights);
+            areas.extend_from_slice(&c.areas);
+            normals.extend_from_slice(&c.normals);
+            closed_star.extend_from_slice(&c.closed);
+        }
+        Self {
+            laplacian: CotanLaplacian {
+                adjacency: VertexAdjacency { offsets, neighbors },
+                weights,
+                areas,
+            },
+            normals,
+            closed_star,
+        }
+    }
 }
 
 impl CotanLaplacian {
-    pub fn build(mesh: &TriMesh, vt: &VertexTriangles, adjacency: VertexAdjacency) -> Self {
-        let n = mesh.positions.len();
-        let mut weights = vec![0f32; adjacency.neighbors.len()];
-        let mut areas = vec![0f32; n];
-        // Split the weight array at row boundaries of each chunk of vertices.
-        let mut w_chunks: Vec<&mut [f32]> = Vec::with_capacity(n.div_ceil(CHUNK));
-        let mut rest: &mut [f32] = &mut weights;
-        for c in 0..n.div_ceil(CHUNK) {
-            let lo = adjacency.offsets[c * CHUNK] as usize;
-            let hi = adjacency.offsets[((c + 1) * CHUNK).min(n)] as usize;
-            let (head, tail) = rest.split_at_mut(hi - lo);
-            w_chunks.push(head);
-            rest = tail;
-        }
-        w_chunks
-            .into_par_iter()
-            .zip(areas.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, (w_chunk, a_chunk))| {
-                let base = adjacency.offsets[c * CHUNK] as usize;
-                let mut row_w: Vec<f64> = Vec::with_capacity(32);
-                for (k, area_out) in a_chunk.iter_mut().enumerate() {
-                    let v = c * CHUNK + k;
-                    let row = adjacency.of(v);
-                    row_w.clear();
-                    row_w.resize(row.len(), 0.0);
-                    let mut area = 0.0f64;
-                    let pv = mesh.positions[v].as_dvec3();
-                    for &t in vt.of(v) {
-                        let tri = mesh.triangles[t as usize];
-                        let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
-                        let a = tri[(i + 1) % 3];
-                        let b = tri[(i + 2) % 3];
-                        let pa = mesh.positions[a as usize].as_dvec3();
-                        let pb = mesh.positions[b as usize].as_dvec3();
-                        let (Some(cot_a), Some(cot_b), Some(cot_v)) = (
-                            cot(pv - pa, pb - pa),
-                            cot(pv - pb, pa - pb),
-                            cot(pa - pv, pb - pv),
-                        ) else {
-                            continue;
-                        };
-                        // cot at a is opposite the edge v–b, cot at b opposite v–a.
-                        if let Ok(j) = row.binary_search(&b) {
-                            row_w[j] += 0.5 * cot_a;
-                        }
-                        if let Ok(j) = row.binary_search(&a) {
-                            row_w[j] += 0.5 * cot_b;
-                        }
-                        let tri_area = 0.5 * (pa - pv).cross(pb - pv).length();
-                        area += if cot_v < 0.0 {
-                            tri_area / 2.0
-                        } else if cot_a < 0.0 || cot_b < 0.0 {
-                            tri_area / 4.0
-                        } else {
-                            ((pa - pv).length_squared() * cot_b
-                                + (pb - pv).length_squared() * cot_a)
-                                / 8.0
-                        };
-                    }
-                    *area_out = area as f32;
-                    let r = adjacency.range(v);
-                    for (dst, &w) in w_chunk[r.start - base..r.end - base].iter_mut().zip(&row_w) {
-                        *dst = w as f32;
-                    }
-                }
-            });
-        Self {
-            adjacency,
-            weights,
-            areas,
-        }
-    }
-
     pub fn from_mesh(mesh: &TriMesh) -> Self {
-        let vt = VertexTriangles::build(mesh);
-        let adj = VertexAdjacency::build(mesh, &vt);
-        Self::build(mesh, &vt, adj)
+        FrameGeometry::build(mesh).laplacian
     }
 
     /// `Δpos` at every vertex (the mean-curvature normal, `2H n` for outward `n`).

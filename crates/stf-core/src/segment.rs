@@ -6,10 +6,11 @@
 //! - area: the sum of the mixed Voronoi areas of its vertices (robust for thin patches,
 //!   which may contain no whole triangle);
 //! - centroid: the area-weighted mean of its vertices (the plain mean when the area is 0);
-//! - closed: every edge of the triangles whose three vertices lie in C has exactly two such
-//!   triangles, and every vertex of C lies in one (so a whole droplet is closed, a patch
-//!   of a larger surface is not, and non-manifold edges make a component open);
-//! - volume: the divergence-theorem volume of those triangles, only when closed.
+//! - closed: no vertex of C has a neighbour outside C (C is a whole connected piece of the
+//!   mesh) and every edge at its vertices has exactly two faces, so a whole droplet is
+//!   closed, a patch of a larger surface is not, and non-manifold or boundary edges make a
+//!   component open;
+//! - volume: the divergence-theorem volume of its triangles, only when closed.
 
 use std::collections::VecDeque;
 
@@ -17,7 +18,7 @@ use glam::DVec3;
 
 use crate::detect::Region;
 use crate::feature::FrameFeature;
-use crate::laplacian::CotanLaplacian;
+use crate::laplacian::FrameGeometry;
 use crate::mesh::{TriMesh, VertexAdjacency};
 
 /// The connected components of `r`, each a sorted list of vertices.
@@ -51,46 +52,41 @@ pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
 /// Components of `r` with their measures, as frame features of frame `frame`.
 pub fn frame_features(
     mesh: &TriMesh,
-    lap: &CotanLaplacian,
+    geometry: &FrameGeometry,
     r: &Region,
     frame: usize,
 ) -> Vec<FrameFeature> {
-    let comps = components(&lap.adjacency, r);
-    let mut label = vec![u32::MAX; mesh.vertex_count()];
-    for (k, c) in comps.iter().enumerate() {
-        for &v in c {
-            label[v as usize] = k as u32;
-        }
-    }
-    // Triangles wholly inside each component, with their undirected edges.
+    let lap = &geometry.laplacian;
+    let adj = &lap.adjacency;
+    let comps = components(adj, r);
+    // A component is closed iff no vertex has a neighbour outside it (so it is a whole
+    // connected piece of the mesh) and every edge at its vertices has two faces.
+    let closed: Vec<bool> = comps
+        .iter()
+        .map(|c| {
+            c.iter().all(|&v| {
+                geometry.closed_star[v as usize]
+                    && adj.of(v as usize).iter().all(|&w| r.contains(w as usize))
+            })
+        })
+        .collect();
     let mut volume = vec![0f64; comps.len()];
-    let mut edges: Vec<(u32, u64)> = Vec::new();
-    let mut covered = vec![false; mesh.vertex_count()];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        let k = label[tri[0] as usize];
-        if k == u32::MAX || label[tri[1] as usize] != k || label[tri[2] as usize] != k {
-            continue;
+    if closed.iter().any(|&c| c) {
+        let mut label = vec![u32::MAX; mesh.vertex_count()];
+        for (k, c) in comps.iter().enumerate() {
+            if closed[k] {
+                for &v in c {
+                    label[v as usize] = k as u32;
+                }
+            }
         }
-        let [a, b, c] = mesh.corners(t).map(|p| p.as_dvec3());
-        volume[k as usize] += a.dot(b.cross(c)) / 6.0;
-        for e in 0..3 {
-            let (u, w) = (tri[e], tri[(e + 1) % 3]);
-            edges.push((k, ((u.min(w) as u64) << 32) | u.max(w) as u64));
-            covered[u as usize] = true;
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let k = label[tri[0] as usize];
+            if k != u32::MAX {
+                let [a, b, c] = mesh.corners(t).map(|p| p.as_dvec3());
+                volume[k as usize] += a.dot(b.cross(c)) / 6.0;
+            }
         }
-    }
-    edges.sort_unstable();
-    let mut closed = vec![true; comps.len()];
-    let mut i = 0;
-    while i < edges.len() {
-        let mut j = i;
-        while j < edges.len() && edges[j] == edges[i] {
-            j += 1;
-        }
-        if j - i != 2 {
-            closed[edges[i].0 as usize] = false;
-        }
-        i = j;
     }
     comps
         .into_iter()
@@ -111,14 +107,13 @@ pub fn frame_features(
             } else {
                 mean / vertices.len() as f64
             };
-            let is_closed = closed[k] && vertices.iter().all(|&v| covered[v as usize]);
             FrameFeature {
                 frame,
                 component: k,
                 centroid,
                 area,
-                volume: is_closed.then(|| volume[k].abs()),
-                closed: is_closed,
+                volume: closed[k].then(|| volume[k].abs()),
+                closed: closed[k],
                 vertices,
             }
         })
@@ -139,8 +134,8 @@ mod tests {
             *p += Vec3::new(5.0, 0.0, 0.0);
         }
         m.append(&b);
-        let lap = CotanLaplacian::from_mesh(&m);
-        let f = frame_features(&m, &lap, &Region::full(m.vertex_count()), 3);
+        let g = FrameGeometry::build(&m);
+        let f = frame_features(&m, &g, &Region::full(m.vertex_count()), 3);
         assert_eq!(f.len(), 2);
         assert!(f.iter().all(|c| c.closed && c.frame == 3));
         let v0 = 4.0 / 3.0 * std::f64::consts::PI;
@@ -153,9 +148,9 @@ mod tests {
     #[test]
     fn a_cap_of_a_sphere_is_open() {
         let m = icosphere(1.0, 3);
-        let lap = CotanLaplacian::from_mesh(&m);
+        let g = FrameGeometry::build(&m);
         let r = Region::from_mask(m.positions.iter().map(|p| p.z > 0.3).collect());
-        let f = frame_features(&m, &lap, &r, 0);
+        let f = frame_features(&m, &g, &r, 0);
         assert_eq!(f.len(), 1);
         assert!(!f[0].closed && f[0].volume.is_none());
     }
@@ -163,10 +158,10 @@ mod tests {
     #[test]
     fn strips_split_into_components() {
         let m = grid_plane(10, 10, 1.0, 0.0, 0);
-        let lap = CotanLaplacian::from_mesh(&m);
+        let g = FrameGeometry::build(&m);
         // Columns 1 and 5: two vertical strips, one vertex wide.
         let r = Region::from_mask((0..100).map(|i| i % 10 == 1 || i % 10 == 5).collect());
-        let f = frame_features(&m, &lap, &r, 0);
+        let f = frame_features(&m, &g, &r, 0);
         assert_eq!(f.len(), 2);
         assert_eq!(f[0].vertices.len(), 10);
         assert_eq!(f[0].vertices[0], 1);
@@ -186,8 +181,8 @@ mod tests {
             ],
             triangles: vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
         };
-        let lap = CotanLaplacian::from_mesh(&m);
-        let f = frame_features(&m, &lap, &Region::full(5), 0);
+        let g = FrameGeometry::build(&m);
+        let f = frame_features(&m, &g, &Region::full(5), 0);
         assert_eq!(f.len(), 1);
         assert!(!f[0].closed);
     }

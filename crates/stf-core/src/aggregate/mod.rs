@@ -29,9 +29,9 @@ pub use graph::CostWeights;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum Assignment {
     /// The paper's Algorithm 1 (Kruskal-like, ascending cost), degree rule fixed.
+    #[default]
     Greedy,
     /// Maximum number of links, then minimum total cost (Hungarian algorithm).
-    #[default]
     Optimal,
 }
 
@@ -48,8 +48,8 @@ impl Default for AggregateParams {
     fn default() -> Self {
         Self {
             weights: CostWeights::default(),
-            epsilon: 0.3,
-            assignment: Assignment::Optimal,
+            epsilon: 0.01,
+            assignment: Assignment::Greedy,
             predict: false,
         }
     }
@@ -249,13 +249,58 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(100))]
+        /// Every frame feature lies on exactly one path, paths advance one frame per step,
+        /// and every link is a candidate edge (ω ≤ ε).
+        #[test]
+        fn path_cover_is_vertex_disjoint_and_consecutive(
+            counts in proptest::collection::vec(0usize..6, 1..8),
+            seed in 0u64..1000,
+            greedy in proptest::bool::ANY,
+            predict in proptest::bool::ANY,
+        ) {
+            let mut rng = crate::synth::SplitMix64(seed);
+            let frames: Vec<Vec<FrameFeature>> = counts.iter().enumerate().map(|(t, &n)| {
+                (0..n).map(|k| ff(t, k, [rng.next_f32() as f64, rng.next_f32() as f64, 0.0], rng.next_f32() as f64 * 0.1)).collect()
+            }).collect();
+            let params = AggregateParams {
+                assignment: if greedy { Assignment::Greedy } else { Assignment::Optimal },
+                predict,
+                epsilon: 0.05,
+                ..Default::default()
+            };
+            let a = aggregate(frames.clone(), 1.0, &params).unwrap();
+            let mut seen = std::collections::HashSet::new();
+            for f in &a.features {
+                proptest::prop_assert!(!f.frames.is_empty());
+                for w in f.frames.windows(2) {
+                    proptest::prop_assert_eq!(w[1].frame, w[0].frame + 1);
+                }
+                for x in &f.frames {
+                    proptest::prop_assert!(seen.insert((x.frame, x.component)), "frame feature on two paths");
+                }
+            }
+            let total: usize = counts.iter().sum();
+            proptest::prop_assert_eq!(seen.len(), total);
+            for (s, t, w) in &a.links {
+                proptest::prop_assert_eq!(t.frame, s.frame + 1);
+                proptest::prop_assert!(*w <= params.epsilon);
+            }
+        }
+    }
+
     #[test]
     fn cutoff_splits_a_jump() {
         let frames = vec![
             vec![ff(0, 0, [0.0; 3], 0.0)],
             vec![ff(1, 0, [9.0, 0.0, 0.0], 0.0)],
         ];
-        let a = aggregate(frames, 10.0, &AggregateParams::default()).unwrap();
+        let params = AggregateParams {
+            epsilon: 0.3,
+            ..Default::default()
+        };
+        let a = aggregate(frames, 10.0, &params).unwrap();
         // ω = 0.6 · 0.81 > 0.3: no edge, two one-frame features.
         assert_eq!(a.features.len(), 2);
         assert_eq!(a.graph.edge_count(), 0);

@@ -10,8 +10,7 @@ pub mod paint;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::laplacian::CotanLaplacian;
-use crate::mesh::{measures, TriMesh, VertexTriangles};
+use crate::mesh::TriMesh;
 
 pub use curvature::{diffuse_curvature, signed_curvature};
 pub use morphology::MorphOp;
@@ -149,7 +148,7 @@ impl Default for DetectParams {
             lambda: 1.0,
             gamma: 12.0,
             mode: ThresholdMode::Signed,
-            morphology: vec![MorphOp::Close(1)],
+            morphology: vec![MorphOp::Close(2)],
         }
     }
 }
@@ -179,22 +178,7 @@ pub struct Detection {
     pub region: Region,
 }
 
-/// Per-frame geometry shared by detection and segmentation: built once per frame.
-#[derive(Debug, Clone)]
-pub struct FrameGeometry {
-    pub laplacian: CotanLaplacian,
-    pub normals: Vec<glam::Vec3>,
-}
-
-impl FrameGeometry {
-    pub fn build(mesh: &TriMesh) -> Self {
-        let vt = VertexTriangles::build(mesh);
-        let adjacency = crate::mesh::VertexAdjacency::build(mesh, &vt);
-        let normals = measures::vertex_normals(mesh, &vt);
-        let laplacian = CotanLaplacian::build(mesh, &vt, adjacency);
-        Self { laplacian, normals }
-    }
-}
+pub use crate::laplacian::FrameGeometry;
 
 /// Curvature, diffusion and threshold, then morphology, for one frame.
 pub fn detect(

@@ -324,6 +324,25 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
                     ));
                 };
                 faces.reserve(count);
+                // Fast path: the layout simulators write (binary LE, one `list uchar int`).
+                if h.encoding == Encoding::BinaryLe && el.props.len() == 1 {
+                    if let Property::List {
+                        count: Scalar::U8,
+                        item: Scalar::I32 | Scalar::U32,
+                        ..
+                    } = el.props[0]
+                    {
+                        let signed = matches!(
+                            el.props[0],
+                            Property::List {
+                                item: Scalar::I32,
+                                ..
+                            }
+                        );
+                        read_faces_le(&mut body, count, signed, &mut faces)?;
+                        continue;
+                    }
+                }
                 let mut poly: Vec<i64> = Vec::with_capacity(8);
                 for f in 0..count {
                     for (k, p) in el.props.iter().enumerate() {
@@ -405,6 +424,52 @@ fn read_prop(body: &mut Body, p: &Property, at: Element) -> Result<Option<f64>> 
             Ok(None)
         }
     }
+}
+
+fn read_faces_le(
+    body: &mut Body,
+    count: usize,
+    signed: bool,
+    out: &mut Vec<[i64; 3]>,
+) -> Result<()> {
+    let b = body.bytes;
+    let mut pos = body.pos;
+    let idx = |o: usize| -> i64 {
+        let a = [b[o], b[o + 1], b[o + 2], b[o + 3]];
+        if signed {
+            i32::from_le_bytes(a) as i64
+        } else {
+            u32::from_le_bytes(a) as i64
+        }
+    };
+    let mut poly: Vec<i64> = Vec::with_capacity(8);
+    for f in 0..count {
+        let Some(&n) = b.get(pos) else {
+            return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
+        };
+        let n = n as usize;
+        if n < 3 {
+            return Err(
+                Error::malformed(FMT, format!("a face needs 3 vertices, it has {n}"))
+                    .with_element(Element::Face(f)),
+            );
+        }
+        if pos + 1 + 4 * n > b.len() {
+            return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
+        }
+        if n == 3 {
+            out.push([idx(pos + 1), idx(pos + 5), idx(pos + 9)]);
+        } else {
+            poly.clear();
+            poly.extend((0..n).map(|k| idx(pos + 1 + 4 * k)));
+            for k in 1..n - 1 {
+                out.push([poly[0], poly[k], poly[k + 1]]);
+            }
+        }
+        pos += 1 + 4 * n;
+    }
+    body.pos = pos;
+    Ok(())
 }
 
 fn read_vertices_le(

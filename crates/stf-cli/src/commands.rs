@@ -1,0 +1,448 @@
+//! The subcommands.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use stf_core::detect::Region;
+use stf_core::extract::{DiskSource, FeatureSet, FrameSource};
+use stf_core::io::{write_atomic, write_mesh, MeshFormat, ReadOptions};
+use stf_core::mesh::subdivide::subdivide_midpoint;
+use stf_core::segment::frame_features;
+use stf_core::synth::{demo_drop_frame, DemoDrop};
+use stf_core::{ExtractParams, TriMesh};
+
+use crate::params::{ExtractOptions, SequenceArgs};
+
+fn progress(len: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{msg:>10} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Refuses to write into an existing directory unless allowed, and never into an input.
+fn prepare_out_dir(dir: &Path, force: bool, inputs: &[&Path]) -> Result<()> {
+    for i in inputs {
+        if let (Ok(a), Ok(b)) = (dir.canonicalize(), i.canonicalize()) {
+            if a == b || b.starts_with(&a) {
+                bail!(
+                    "{}: is (or holds) an input; choose another output directory",
+                    dir.display()
+                );
+            }
+        }
+    }
+    if dir.exists() && !force {
+        bail!(
+            "{}: already exists; pass --force to write into it",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create the directory", dir.display()))?;
+    Ok(())
+}
+
+fn write_file(path: &Path, bytes: &[u8], force: bool) -> Result<()> {
+    if path.exists() && !force {
+        bail!(
+            "{}: already exists; pass --force to replace it",
+            path.display()
+        );
+    }
+    write_atomic(path, bytes)?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------- info
+
+#[derive(Args)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    /// Print JSON to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn info(a: InfoArgs) -> Result<()> {
+    use rayon::prelude::*;
+    let (seq, opts) = a.seq.open()?;
+    let pb = progress(seq.len(), "reading");
+    let frames: Vec<Result<serde_json::Value>> = (0..seq.len())
+        .into_par_iter()
+        .map(|t| {
+            let (m, repairs) = seq.load(t, &opts)?;
+            let geo = stf_core::detect::FrameGeometry::build(&m);
+            let comps = frame_features(&m, &geo, &Region::full(m.vertex_count()), t);
+            let bb = m.bounding_box();
+            pb.inc(1);
+            Ok(json!({
+                "frame": t,
+                "file": seq.frames[t].display().to_string(),
+                "vertices": m.vertex_count(),
+                "faces": m.triangle_count(),
+                "bbox_min": bb.min.to_array(),
+                "bbox_max": bb.max.to_array(),
+                "components": comps.len(),
+                "closed_components": comps.iter().filter(|c| c.closed).count(),
+                "closed": comps.iter().all(|c| c.closed),
+                "volume": stf_core::mesh::measures::signed_volume(&m),
+                "dropped_faces": repairs.dropped_repeated_index_faces,
+                "welded_vertices": repairs.welded_vertices,
+            }))
+        })
+        .collect();
+    pb.finish_and_clear();
+    let frames: Vec<serde_json::Value> = frames.into_iter().collect::<Result<_>>()?;
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for f in &frames {
+        for k in 0..3 {
+            lo[k] = lo[k].min(f["bbox_min"][k].as_f64().unwrap_or(0.0) as f32);
+            hi[k] = hi[k].max(f["bbox_max"][k].as_f64().unwrap_or(0.0) as f32);
+        }
+    }
+    let l = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "frames": frames.len(),
+                "bbox_min": lo,
+                "bbox_max": hi,
+                "characteristic_length": l,
+                "per_frame": frames,
+            }))?
+        );
+        return Ok(());
+    }
+    println!(
+        "{} frames, bounding box {:?} .. {:?}, L(M) = {:.4}",
+        frames.len(),
+        lo,
+        hi,
+        l
+    );
+    println!(
+        "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10}  file",
+        "frame", "vertices", "faces", "comps", "closed", "volume"
+    );
+    for f in &frames {
+        println!(
+            "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
+            f["frame"],
+            f["vertices"],
+            f["faces"],
+            f["components"],
+            if f["closed"].as_bool().unwrap_or(false) {
+                "yes"
+            } else {
+                "no"
+            },
+            f["volume"].as_f64().unwrap_or(0.0),
+            f["file"].as_str().unwrap_or("")
+        );
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- extract
+
+#[derive(Args)]
+pub struct ExtractArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// Output feature file (.stfx).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Replace an existing output file.
+    #[arg(long)]
+    force: bool,
+    /// Print the features as JSON to stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Table only: hide features shorter than this many frames.
+    #[arg(long, default_value_t = 1)]
+    min_frames: usize,
+}
+
+pub fn extract(a: ExtractArgs) -> Result<()> {
+    let params = a.params.to_params()?;
+    let (seq, opts) = a.seq.open()?;
+    if let Some(o) = &a.output {
+        if seq
+            .frames
+            .iter()
+            .any(|f| f.canonicalize().ok() == o.canonicalize().ok() && o.exists())
+        {
+            bail!("{}: is an input frame", o.display());
+        }
+    }
+    let source = DiskSource {
+        sequence: &seq,
+        options: opts,
+    };
+    let set = run_extract(&source, &a.seq.seq.display().to_string(), &params)?;
+    if let Some(o) = &a.output {
+        write_file(o, &set.to_bytes()?, a.force)?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&features_json(&set))?);
+    } else {
+        print_table(&set, a.min_frames);
+        if let Some(o) = &a.output {
+            println!("wrote {}", o.display());
+        }
+    }
+    Ok(())
+}
+
+pub fn run_extract(
+    source: &dyn FrameSource,
+    name: &str,
+    params: &ExtractParams,
+) -> Result<FeatureSet> {
+    let pb = progress(source.frame_count(), "extracting");
+    let set = stf_core::extract(source, name, params, &|| pb.inc(1));
+    pb.finish_and_clear();
+    Ok(set?)
+}
+
+pub fn features_json(set: &FeatureSet) -> serde_json::Value {
+    json!({
+        "frames": set.frames.len(),
+        "characteristic_length": set.characteristic_length,
+        "bbox_min": set.bbox.min.to_array(),
+        "bbox_max": set.bbox.max.to_array(),
+        "params": {
+            "beta": set.params.detect.beta,
+            "lambda": set.params.detect.lambda,
+            "gamma": set.params.detect.gamma,
+            "mode": format!("{:?}", set.params.detect.mode),
+            "morphology": set.params.detect.morphology.iter().map(|m| m.to_string()).collect::<Vec<_>>(),
+            "weights": [set.params.aggregate.weights.distance, set.params.aggregate.weights.area, set.params.aggregate.weights.volume],
+            "epsilon": set.params.aggregate.epsilon,
+            "assign": format!("{:?}", set.params.aggregate.assignment).to_lowercase(),
+            "predict": set.params.aggregate.predict,
+            "min_vertices": set.params.min_vertices,
+        },
+        "features": set.features.iter().map(|f| json!({
+            "id": f.id,
+            "start": f.start(),
+            "end": f.end(),
+            "frames": f.frames.iter().map(|ff| json!({
+                "frame": ff.frame,
+                "vertices": ff.vertices.len(),
+                "centroid": ff.centroid.to_array(),
+                "area": ff.area,
+                "volume": ff.volume,
+                "closed": ff.closed,
+            })).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+    })
+}
+
+pub fn print_table(set: &FeatureSet, min_frames: usize) {
+    let shown: Vec<_> = set.long_features(min_frames).collect();
+    println!(
+        "{} frames, L(M) = {:.4}, {} space-time features ({} spanning >= {} frames)",
+        set.frames.len(),
+        set.characteristic_length,
+        set.features.len(),
+        shown.len(),
+        min_frames
+    );
+    println!(
+        "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
+        "id", "start", "end", "frames", "closed", "mean |C|", "first centroid", "last centroid"
+    );
+    for f in shown {
+        let closed = f.frames.iter().filter(|x| x.closed).count();
+        let mean = f.frames.iter().map(|x| x.vertices.len()).sum::<usize>() / f.len().max(1);
+        let c = |x: glam::DVec3| format!("({:7.3},{:7.3},{:7.3})", x.x, x.y, x.z);
+        println!(
+            "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
+            f.id,
+            f.start(),
+            f.end(),
+            f.len(),
+            closed,
+            mean,
+            c(f.frames[0].centroid),
+            c(f.frames[f.len() - 1].centroid)
+        );
+    }
+}
+
+// ---------------------------------------------------------------- demo data
+
+#[derive(Args)]
+pub struct DemoSequenceArgs {
+    /// Output directory (must not exist unless --force).
+    out_dir: PathBuf,
+    /// Number of frames (30 per second).
+    #[arg(long, default_value_t = DemoDrop::default().frames)]
+    frames: usize,
+    /// Grid cell of the polygonisation, metres (smaller: more vertices).
+    #[arg(long, default_value_t = DemoDrop::default().cell)]
+    cell: f32,
+    /// ply, obj or glb.
+    #[arg(long, default_value = "ply")]
+    format: String,
+    #[arg(long)]
+    force: bool,
+}
+
+struct DemoSource(DemoDrop);
+
+impl FrameSource for DemoSource {
+    fn frame_count(&self) -> usize {
+        self.0.frames
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        Ok((demo_drop_frame(&self.0, t), Default::default()))
+    }
+}
+
+fn demo_params(frames: usize, cell: f32) -> Result<DemoDrop> {
+    if !(cell >= 0.002 && cell <= 0.1) {
+        bail!("--cell must be in [0.002, 0.1] metres, got {cell}");
+    }
+    if frames == 0 || frames > 10_000 {
+        bail!("--frames must be in 1..=10000, got {frames}");
+    }
+    Ok(DemoDrop {
+        frames,
+        cell,
+        ..DemoDrop::default()
+    })
+}
+
+fn write_sequence(source: &dyn FrameSource, dir: &Path, format: MeshFormat) -> Result<()> {
+    use rayon::prelude::*;
+    let pb = progress(source.frame_count(), "writing");
+    (0..source.frame_count())
+        .into_par_iter()
+        .try_for_each(|t| -> Result<()> {
+            let (m, _) = source.load(t)?;
+            write_mesh(
+                &dir.join(format!("frame_{t:04}.{}", format.extension())),
+                &m,
+                format,
+            )?;
+            pb.inc(1);
+            Ok(())
+        })?;
+    pb.finish_and_clear();
+    Ok(())
+}
+
+pub fn demo_sequence(a: DemoSequenceArgs) -> Result<()> {
+    let p = demo_params(a.frames, a.cell)?;
+    let format = MeshFormat::parse(&a.format)
+        .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
+    prepare_out_dir(&a.out_dir, a.force, &[])?;
+    write_sequence(&DemoSource(p), &a.out_dir, format)?;
+    println!("wrote {} frames to {}", p.frames, a.out_dir.display());
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct DemoArgs {
+    /// Output directory for the demo's results.
+    #[arg(default_value = "stf-demo")]
+    out_dir: PathBuf,
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// Number of demo frames.
+    #[arg(long, default_value_t = DemoDrop::default().frames)]
+    frames: usize,
+}
+
+/// The main job on built-in data: generate the demo animation, extract its features, write
+/// the frames, the feature file and the feature table.
+pub fn demo(a: DemoArgs) -> Result<()> {
+    let p = demo_params(a.frames, DemoDrop::default().cell)?;
+    let params = a.params.to_params()?;
+    // A directory made by an earlier demo run may be reused; anything else is refused.
+    let marker = a.out_dir.join(".stf-demo");
+    let reuse = marker.exists();
+    prepare_out_dir(&a.out_dir, reuse, &[])?;
+    write_file(&marker, b"made by stf demo\n", true)?;
+    let source = DemoSource(p);
+    let frames_dir = a.out_dir.join("frames");
+    std::fs::create_dir_all(&frames_dir)?;
+    write_sequence(&source, &frames_dir, MeshFormat::Ply)?;
+    let set = run_extract(&source, "built-in demo (stf demo-sequence)", &params)?;
+    write_file(&a.out_dir.join("features.stfx"), &set.to_bytes()?, true)?;
+    write_file(
+        &a.out_dir.join("features.json"),
+        serde_json::to_string_pretty(&features_json(&set))?.as_bytes(),
+        true,
+    )?;
+    print_table(&set, 2);
+    println!(
+        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json",
+        a.out_dir.display(),
+        p.frames
+    );
+    let _ = ReadOptions::default();
+    Ok(())
+}
+
+// ---------------------------------------------------------------- subdivide
+
+#[derive(Args)]
+pub struct SubdivideArgs {
+    input: PathBuf,
+    output: PathBuf,
+    /// Subdivision levels.
+    #[arg(long, default_value_t = 1)]
+    levels: u32,
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn subdivide(a: SubdivideArgs) -> Result<()> {
+    if a.levels > 6 {
+        bail!(
+            "--levels {} would multiply the faces by {}",
+            a.levels,
+            4u64.pow(a.levels)
+        );
+    }
+    if a.input.canonicalize().ok() == a.output.canonicalize().ok() {
+        bail!("{}: output would overwrite the input", a.output.display());
+    }
+    let (mut m, _) = stf_core::io::read_mesh(&a.input, &ReadOptions::default())?;
+    for _ in 0..a.levels {
+        m = subdivide_midpoint(&m);
+    }
+    let ext = a
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("ply");
+    let format = MeshFormat::parse(ext)
+        .with_context(|| format!("{}: unknown output format", a.output.display()))?;
+    write_file(&a.output, &format.encode(&m), a.force)?;
+    println!(
+        "wrote {} ({} vertices, {} faces)",
+        a.output.display(),
+        m.vertex_count(),
+        m.triangle_count()
+    );
+    Ok(())
+}

@@ -1,0 +1,153 @@
+//! Extraction parameters shared by every command that extracts.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use clap::Args;
+use stf_core::aggregate::{AggregateParams, Assignment, CostWeights};
+use stf_core::detect::{DetectParams, MorphOp, ThresholdMode};
+use stf_core::io::{FrameRange, ReadOptions, Sequence};
+use stf_core::ExtractParams;
+
+#[derive(Args, Debug, Clone)]
+pub struct SequenceArgs {
+    /// A directory of numbered frames, a pattern such as frames/frame_%04d.ply, or one file.
+    pub seq: PathBuf,
+    /// Frame indices to use: A..B (B excluded), A..=B, A.., or A.
+    #[arg(long)]
+    pub frames: Option<FrameRange>,
+    /// Weld vertices closer than EPS (OBJ exporters split vertices at seams).
+    #[arg(long, value_name = "EPS")]
+    pub weld: Option<f32>,
+}
+
+impl SequenceArgs {
+    pub fn open(&self) -> Result<(Sequence, ReadOptions)> {
+        let mut s = Sequence::open(&self.seq)?;
+        if let Some(r) = self.frames {
+            s = s.select(r)?;
+        }
+        Ok((
+            s,
+            ReadOptions {
+                weld_eps: self.weld.unwrap_or(0.0),
+            },
+        ))
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ExtractOptions {
+    /// β: diffusion steps of the curvature (Eq. 2).
+    #[arg(long, default_value_t = DetectParams::default().beta)]
+    pub beta: usize,
+    /// λ ∈ [0, 1]: diffusion factor (1 = neighbourhood average).
+    #[arg(long, default_value_t = DetectParams::default().lambda)]
+    pub lambda: f32,
+    /// γ: curvature threshold, in 1/(length unit of the input) (Eq. 3).
+    #[arg(long, default_value_t = DetectParams::default().gamma)]
+    pub gamma: f32,
+    /// Threshold |curvature| instead of the signed value (crests and troughs).
+    #[arg(long)]
+    pub abs: bool,
+    /// Morphology steps in order, replacing the default: e.g. open:1,close:2.
+    #[arg(long, value_name = "OP:K,...")]
+    pub morph: Option<String>,
+    /// Erosion of order K (after --morph).
+    #[arg(long, value_name = "K")]
+    pub erode: Option<usize>,
+    /// Dilation of order K (after erosion).
+    #[arg(long, value_name = "K")]
+    pub dilate: Option<usize>,
+    /// Opening of order K (after dilation).
+    #[arg(long, value_name = "K")]
+    pub open: Option<usize>,
+    /// Closing of order K (after opening).
+    #[arg(long, value_name = "K")]
+    pub close: Option<usize>,
+    /// Eq. 5 weights of distance, area and volume.
+    #[arg(long, value_name = "D,S,V", default_value = "0.6,0.2,0.2")]
+    pub weights: String,
+    /// ε: dimensionless cutoff on the edge cost.
+    #[arg(long, default_value_t = AggregateParams::default().epsilon)]
+    pub epsilon: f64,
+    /// Path cover: the paper's greedy rule or the optimal matching.
+    #[arg(long, value_parser = ["greedy", "optimal"], default_value = "greedy")]
+    pub assign: String,
+    /// Predict centroids from the previous motion before measuring distances.
+    #[arg(long)]
+    pub predict: bool,
+    /// Drop frame features with fewer vertices.
+    #[arg(long, default_value_t = ExtractParams::default().min_vertices)]
+    pub min_vertices: usize,
+}
+
+impl ExtractOptions {
+    pub fn to_params(&self) -> Result<ExtractParams> {
+        let mut morphology = match &self.morph {
+            Some(s) if s.trim().is_empty() || s == "none" => vec![],
+            Some(s) => s
+                .split(',')
+                .map(|op| {
+                    MorphOp::parse(op).ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--morph: '{op}' is not erode:K, dilate:K, open:K or close:K"
+                        )
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?,
+            None if self.erode.is_some()
+                || self.dilate.is_some()
+                || self.open.is_some()
+                || self.close.is_some() =>
+            {
+                vec![]
+            }
+            None => DetectParams::default().morphology,
+        };
+        morphology.extend(self.erode.map(MorphOp::Erode));
+        morphology.extend(self.dilate.map(MorphOp::Dilate));
+        morphology.extend(self.open.map(MorphOp::Open));
+        morphology.extend(self.close.map(MorphOp::Close));
+        let w: Vec<f64> = self
+            .weights
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--weights: expected three numbers D,S,V"))?;
+        if w.len() != 3 {
+            bail!("--weights: expected three numbers D,S,V, got {}", w.len());
+        }
+        let p = ExtractParams {
+            detect: DetectParams {
+                beta: self.beta,
+                lambda: self.lambda,
+                gamma: self.gamma,
+                mode: if self.abs {
+                    ThresholdMode::Magnitude
+                } else {
+                    ThresholdMode::Signed
+                },
+                morphology,
+            },
+            aggregate: AggregateParams {
+                weights: CostWeights {
+                    distance: w[0],
+                    area: w[1],
+                    volume: w[2],
+                },
+                epsilon: self.epsilon,
+                assignment: if self.assign == "greedy" {
+                    Assignment::Greedy
+                } else {
+                    Assignment::Optimal
+                },
+                predict: self.predict,
+            },
+            min_vertices: self.min_vertices,
+        };
+        p.detect.validate()?;
+        p.aggregate.validate()?;
+        Ok(p)
+    }
+}
