@@ -138,12 +138,13 @@ pub fn info(a: InfoArgs) -> Result<()> {
         "frame", "vertices", "faces", "comps", "closed", "volume"
     );
     for f in &frames {
+        let n = |k: &str| f[k].as_u64().unwrap_or(0);
         println!(
             "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
-            f["frame"],
-            f["vertices"],
-            f["faces"],
-            f["components"],
+            n("frame"),
+            n("vertices"),
+            n("faces"),
+            n("components"),
             if f["closed"].as_bool().unwrap_or(false) {
                 "yes"
             } else {
@@ -317,7 +318,7 @@ impl FrameSource for DemoSource {
 }
 
 fn demo_params(frames: usize, cell: f32) -> Result<DemoDrop> {
-    if !(cell >= 0.002 && cell <= 0.1) {
+    if !(0.002..=0.1).contains(&cell) {
         bail!("--cell must be in [0.002, 0.1] metres, got {cell}");
     }
     if frames == 0 || frames > 10_000 {
@@ -398,7 +399,6 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         a.out_dir.display(),
         p.frames
     );
-    let _ = ReadOptions::default();
     Ok(())
 }
 

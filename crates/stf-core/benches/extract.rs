@@ -1,1 +1,77 @@
-fn main() {}
+//! Extraction speed on the real `drop` scene and on a 1.3M-vertex frame.
+//!
+//! `cargo bench -p stf-core --bench extract`. The real data is found through `STF_DATA` or
+//! at `../shared/data` beside the repository; benchmarks that need it are skipped (with a
+//! message) when it is absent.
+
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use stf_core::aggregate::{aggregate, AggregateParams, Assignment};
+use stf_core::detect::{detect, FrameGeometry};
+use stf_core::extract::{analyze_frame, extract, DiskSource, ExtractParams};
+use stf_core::io::{read_mesh, ReadOptions, Sequence};
+use stf_core::mesh::subdivide::subdivide_midpoint;
+
+fn data_dir() -> Option<PathBuf> {
+    let p = match std::env::var_os("STF_DATA") {
+        Some(p) => PathBuf::from(p),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+    };
+    let p = if p.is_relative() { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(p) } else { p };
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping real-data benchmarks: {} not found", p.display());
+        None
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let Some(data) = data_dir() else { return };
+    let drop = data.join("drop");
+    let params = ExtractParams::default();
+
+    let mut g = c.benchmark_group("drop");
+    g.sample_size(10);
+    let seq = Sequence::open(&drop).expect("drop sequence");
+    g.bench_function("extract_72_frames", |b| {
+        b.iter(|| {
+            let src = DiskSource { sequence: &seq, options: ReadOptions::default() };
+            extract(&src, "drop", &params, &|| {}).expect("extract")
+        })
+    });
+    let frame = drop.join("frame_0030.ply");
+    g.bench_function("read_frame_30", |b| b.iter(|| read_mesh(&frame, &ReadOptions::default()).expect("read")));
+    let (mesh, _) = read_mesh(&frame, &ReadOptions::default()).expect("read");
+    g.bench_function("geometry_frame_30", |b| b.iter(|| FrameGeometry::build(&mesh)));
+    let geo = FrameGeometry::build(&mesh);
+    g.bench_function("detect_frame_30", |b| b.iter(|| detect(&mesh, &geo, &params.detect).expect("detect")));
+    g.bench_function("analyze_frame_30", |b| b.iter(|| analyze_frame(&mesh, 30, &params).expect("analyze")));
+
+    let mut per_frame = Vec::new();
+    for t in 0..seq.len() {
+        let (m, _) = seq.load(t, &ReadOptions::default()).expect("load");
+        per_frame.push(analyze_frame(&m, t, &params).expect("analyze").1);
+    }
+    for a in [Assignment::Greedy, Assignment::Optimal] {
+        let p = AggregateParams { assignment: a, ..Default::default() };
+        g.bench_function(format!("aggregate_{a:?}").to_lowercase(), |b| {
+            b.iter(|| aggregate(per_frame.clone(), 1.5589, &p).expect("aggregate"))
+        });
+    }
+    g.finish();
+
+    let mut big = mesh.clone();
+    for _ in 0..3 {
+        big = subdivide_midpoint(&big);
+    }
+    let mut g = c.benchmark_group(format!("drop_frame_30_subdivided_{}k_vertices", big.vertex_count() / 1000));
+    g.sample_size(10);
+    g.bench_function("analyze", |b| b.iter(|| analyze_frame(&big, 0, &params).expect("analyze")));
+    g.bench_function("geometry", |b| b.iter(|| FrameGeometry::build(&big)));
+    g.finish();
+}
+
+criterion_group!(extract_benches, benches);
+criterion_main!(extract_benches);

@@ -82,7 +82,7 @@ impl TriangleGeometry {
                     e[2].length_squared(),
                 ];
                 let scale = l2[0].max(l2[1]).max(l2[2]);
-                if !(dbl * dbl > 1e-24 * scale * scale) || !dbl.is_finite() {
+                if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
                     return;
                 }
                 let c = [
@@ -277,7 +277,7 @@ impl CotanLaplacian {
     #[inline]
     fn row_apply(&self, i: usize, value: impl Fn(usize) -> DVec3) -> DVec3 {
         let a = self.areas[i] as f64;
-        if !(a > 0.0) {
+        if a.is_nan() || a <= 0.0 {
             return DVec3::ZERO;
         }
         let fi = value(i);

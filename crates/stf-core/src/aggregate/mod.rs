@@ -173,7 +173,7 @@ pub fn aggregate(
     let mut features = Vec::new();
     for t in 0..slots.len() {
         for k in 0..slots[t].len() {
-            if prev[t][k].is_some() {
+            if prev[t].get(k).copied().flatten().is_some() {
                 continue;
             }
             let mut path = Vec::new();

@@ -20,7 +20,6 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let mut reader = BufReader::new(bytes);
     let (models, _) =

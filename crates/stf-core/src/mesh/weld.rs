@@ -13,7 +13,7 @@ use super::{Repairs, TriMesh};
 
 pub fn weld(mesh: &TriMesh, eps: f32) -> (TriMesh, Repairs) {
     let mut repairs = Repairs::default();
-    if !(eps > 0.0) {
+    if eps.is_nan() || eps <= 0.0 {
         return (mesh.clone(), repairs);
     }
     let cell = |p: Vec3| -> (i64, i64, i64) {

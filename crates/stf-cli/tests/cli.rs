@@ -1,0 +1,134 @@
+//! The `stf` binary end to end: outputs, JSON shape, refusals and error lines.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn stf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_stf")).args(args).output().expect("run stf")
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stf-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Exit status 1 and exactly one line `error: ...` on stderr, never a panic (101).
+fn assert_error_line(o: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    for n in needles {
+        assert!(lines[0].contains(n), "'{n}' not in: {err}");
+    }
+}
+
+#[test]
+fn demo_sequence_then_extract_json_and_feature_file() {
+    let d = tmp("seq");
+    let o = stf(&["demo-sequence", s(&d), "--frames", "14", "--cell", "0.02"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 14);
+    // A second run without --force is refused.
+    assert_error_line(&stf(&["demo-sequence", s(&d), "--frames", "2"]), &["already exists"]);
+
+    let out = d.with_extension("stfx");
+    let o = stf(&["extract", s(&d), "--json", "-o", s(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    assert_eq!(v["frames"], 14);
+    assert!(v["characteristic_length"].as_f64().unwrap() > 1.0);
+    let feats = v["features"].as_array().unwrap();
+    assert!(!feats.is_empty());
+    for f in feats {
+        let fr = f["frames"].as_array().unwrap();
+        assert_eq!(f["start"], fr[0]["frame"]);
+        assert_eq!(f["end"], fr[fr.len() - 1]["frame"]);
+        for x in fr {
+            assert!(x["vertices"].as_u64().unwrap() > 0);
+            assert_eq!(x["centroid"].as_array().unwrap().len(), 3);
+            assert!(x["area"].as_f64().unwrap() > 0.0);
+            assert_eq!(x["closed"].as_bool().unwrap(), !x["volume"].is_null());
+        }
+    }
+    // The falling ball is one closed feature from frame 0.
+    let ball = feats.iter().find(|f| f["start"] == 0 && f["frames"][0]["centroid"][2].as_f64().unwrap() > 0.4).expect("ball");
+    assert!(ball["frames"][0]["closed"].as_bool().unwrap());
+    assert!(std::fs::metadata(&out).unwrap().len() > 24);
+    // The output file is refused as an existing file, and the table mode works.
+    assert_error_line(&stf(&["extract", s(&d), "-o", s(&out)]), &["already exists"]);
+    let o = stf(&["extract", s(&d), "--frames", "0..4", "--greedy-unused-flag"]);
+    assert_eq!(o.status.code(), Some(2), "clap rejects unknown flags");
+    let o = stf(&["--threads", "1", "extract", s(&d), "--frames", "0..=3", "--assign", "optimal", "--abs", "--morph", "open:1,close:1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("4 frames"));
+    let o = stf(&["info", s(&d), "--json", "--frames", "0..2"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["per_frame"][0]["components"], 2);
+    assert_eq!(v["per_frame"][0]["closed"], true);
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_file(&out);
+}
+
+#[test]
+fn bad_inputs_give_one_error_line() {
+    let d = tmp("bad");
+    std::fs::create_dir_all(&d).unwrap();
+    assert_error_line(&stf(&["extract", s(&d.join("absent"))]), &["absent"]);
+    assert_error_line(&stf(&["extract", s(&d)]), &["no mesh frames"]);
+
+    // Truncated binary PLY: names the file, the frame and the face.
+    let seq = d.join("trunc");
+    std::fs::create_dir_all(&seq).unwrap();
+    let o = stf(&["demo-sequence", s(&seq.join("src")), "--frames", "2", "--cell", "0.04"]);
+    assert!(o.status.success());
+    let bytes = std::fs::read(seq.join("src/frame_0001.ply")).unwrap();
+    std::fs::copy(seq.join("src/frame_0000.ply"), seq.join("frame_0000.ply")).unwrap();
+    std::fs::write(seq.join("frame_0001.ply"), &bytes[..bytes.len() - 7]).unwrap();
+    assert_error_line(&stf(&["extract", s(&seq.join("frame_%04d.ply"))]), &["frame_0001.ply", "truncated", "frame 1", "face"]);
+
+    // A gap in the numbering names the missing file.
+    std::fs::rename(seq.join("frame_0001.ply"), seq.join("frame_0002.ply")).unwrap();
+    assert_error_line(&stf(&["info", s(&seq.join("frame_%04d.ply"))]), &["frame_0001.ply", "missing"]);
+
+    // OBJ with a face index out of range names the line.
+    let obj = d.join("bad.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").unwrap();
+    assert_error_line(&stf(&["info", s(&obj)]), &["bad.obj", "out of range", "line 4"]);
+
+    // NaN coordinates name the vertex; an empty file says so.
+    let nan = d.join("nan.obj");
+    std::fs::write(&nan, "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    assert_error_line(&stf(&["extract", s(&nan)]), &["nan.obj", "non-finite", "vertex"]);
+    let empty = d.join("empty.ply");
+    std::fs::write(&empty, b"").unwrap();
+    assert_error_line(&stf(&["info", s(&empty)]), &["empty.ply", "empty"]);
+
+    // Bad parameters.
+    assert_error_line(&stf(&["extract", s(&obj), "--lambda", "3"]), &["lambda"]);
+    assert_error_line(&stf(&["extract", s(&obj), "--weights", "1,2"]), &["weights"]);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn demo_runs_and_can_be_rerun_in_its_own_directory() {
+    let d = tmp("demo");
+    for _ in 0..2 {
+        let o = stf(&["demo", s(&d), "--frames", "12"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(d.join("features.stfx").is_file());
+    assert!(d.join("frames/frame_0011.ply").is_file());
+    // A directory that an earlier demo did not make is refused.
+    let other = tmp("demo-other");
+    std::fs::create_dir_all(&other).unwrap();
+    assert_error_line(&stf(&["demo", s(&other), "--frames", "3"]), &["already exists"]);
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&other);
+}
