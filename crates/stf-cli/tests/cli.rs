@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn stf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stf")).args(args).output().expect("run stf")
+    Command::new(env!("CARGO_BIN_EXE_stf"))
+        .args(args)
+        .output()
+        .expect("run stf")
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -36,7 +39,10 @@ fn demo_sequence_then_extract_json_and_feature_file() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 14);
     // A second run without --force is refused.
-    assert_error_line(&stf(&["demo-sequence", s(&d), "--frames", "2"]), &["already exists"]);
+    assert_error_line(
+        &stf(&["demo-sequence", s(&d), "--frames", "2"]),
+        &["already exists"],
+    );
 
     let out = d.with_extension("stfx");
     let o = stf(&["extract", s(&d), "--json", "-o", s(&out)]);
@@ -58,14 +64,32 @@ fn demo_sequence_then_extract_json_and_feature_file() {
         }
     }
     // The falling ball is one closed feature from frame 0.
-    let ball = feats.iter().find(|f| f["start"] == 0 && f["frames"][0]["centroid"][2].as_f64().unwrap() > 0.4).expect("ball");
+    let ball = feats
+        .iter()
+        .find(|f| f["start"] == 0 && f["frames"][0]["centroid"][2].as_f64().unwrap() > 0.4)
+        .expect("ball");
     assert!(ball["frames"][0]["closed"].as_bool().unwrap());
     assert!(std::fs::metadata(&out).unwrap().len() > 24);
     // The output file is refused as an existing file, and the table mode works.
-    assert_error_line(&stf(&["extract", s(&d), "-o", s(&out)]), &["already exists"]);
+    assert_error_line(
+        &stf(&["extract", s(&d), "-o", s(&out)]),
+        &["already exists"],
+    );
     let o = stf(&["extract", s(&d), "--frames", "0..4", "--greedy-unused-flag"]);
     assert_eq!(o.status.code(), Some(2), "clap rejects unknown flags");
-    let o = stf(&["--threads", "1", "extract", s(&d), "--frames", "0..=3", "--assign", "optimal", "--abs", "--morph", "open:1,close:1"]);
+    let o = stf(&[
+        "--threads",
+        "1",
+        "extract",
+        s(&d),
+        "--frames",
+        "0..=3",
+        "--assign",
+        "optimal",
+        "--abs",
+        "--morph",
+        "open:1,close:1",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("4 frames"));
     let o = stf(&["info", s(&d), "--json", "--frames", "0..2"]);
@@ -86,33 +110,55 @@ fn bad_inputs_give_one_error_line() {
     // Truncated binary PLY: names the file, the frame and the face.
     let seq = d.join("trunc");
     std::fs::create_dir_all(&seq).unwrap();
-    let o = stf(&["demo-sequence", s(&seq.join("src")), "--frames", "2", "--cell", "0.04"]);
+    let o = stf(&[
+        "demo-sequence",
+        s(&seq.join("src")),
+        "--frames",
+        "2",
+        "--cell",
+        "0.04",
+    ]);
     assert!(o.status.success());
     let bytes = std::fs::read(seq.join("src/frame_0001.ply")).unwrap();
     std::fs::copy(seq.join("src/frame_0000.ply"), seq.join("frame_0000.ply")).unwrap();
     std::fs::write(seq.join("frame_0001.ply"), &bytes[..bytes.len() - 7]).unwrap();
-    assert_error_line(&stf(&["extract", s(&seq.join("frame_%04d.ply"))]), &["frame_0001.ply", "truncated", "frame 1", "face"]);
+    assert_error_line(
+        &stf(&["extract", s(&seq.join("frame_%04d.ply"))]),
+        &["frame_0001.ply", "truncated", "frame 1", "face"],
+    );
 
     // A gap in the numbering names the missing file.
     std::fs::rename(seq.join("frame_0001.ply"), seq.join("frame_0002.ply")).unwrap();
-    assert_error_line(&stf(&["info", s(&seq.join("frame_%04d.ply"))]), &["frame_0001.ply", "missing"]);
+    assert_error_line(
+        &stf(&["info", s(&seq.join("frame_%04d.ply"))]),
+        &["frame_0001.ply", "missing"],
+    );
 
     // OBJ with a face index out of range names the line.
     let obj = d.join("bad.obj");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").unwrap();
-    assert_error_line(&stf(&["info", s(&obj)]), &["bad.obj", "out of range", "line 4"]);
+    assert_error_line(
+        &stf(&["info", s(&obj)]),
+        &["bad.obj", "out of range", "line 4"],
+    );
 
     // NaN coordinates name the vertex; an empty file says so.
     let nan = d.join("nan.obj");
     std::fs::write(&nan, "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n").unwrap();
-    assert_error_line(&stf(&["extract", s(&nan)]), &["nan.obj", "non-finite", "vertex"]);
+    assert_error_line(
+        &stf(&["extract", s(&nan)]),
+        &["nan.obj", "non-finite", "vertex"],
+    );
     let empty = d.join("empty.ply");
     std::fs::write(&empty, b"").unwrap();
     assert_error_line(&stf(&["info", s(&empty)]), &["empty.ply", "empty"]);
 
     // Bad parameters.
     assert_error_line(&stf(&["extract", s(&obj), "--lambda", "3"]), &["lambda"]);
-    assert_error_line(&stf(&["extract", s(&obj), "--weights", "1,2"]), &["weights"]);
+    assert_error_line(
+        &stf(&["extract", s(&obj), "--weights", "1,2"]),
+        &["weights"],
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -128,7 +174,10 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     // A directory that an earlier demo did not make is refused.
     let other = tmp("demo-other");
     std::fs::create_dir_all(&other).unwrap();
-    assert_error_line(&stf(&["demo", s(&other), "--frames", "3"]), &["already exists"]);
+    assert_error_line(
+        &stf(&["demo", s(&other), "--frames", "3"]),
+        &["already exists"],
+    );
     let _ = std::fs::remove_dir_all(&d);
     let _ = std::fs::remove_dir_all(&other);
 }

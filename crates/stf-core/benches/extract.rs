@@ -18,7 +18,13 @@ fn data_dir() -> Option<PathBuf> {
         Some(p) => PathBuf::from(p),
         None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
     };
-    let p = if p.is_relative() { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(p) } else { p };
+    let p = if p.is_relative() {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(p)
+    } else {
+        p
+    };
     if p.is_dir() {
         Some(p)
     } else {
@@ -37,17 +43,28 @@ fn benches(c: &mut Criterion) {
     let seq = Sequence::open(&drop).expect("drop sequence");
     g.bench_function("extract_72_frames", |b| {
         b.iter(|| {
-            let src = DiskSource { sequence: &seq, options: ReadOptions::default() };
+            let src = DiskSource {
+                sequence: &seq,
+                options: ReadOptions::default(),
+            };
             extract(&src, "drop", &params, &|| {}).expect("extract")
         })
     });
     let frame = drop.join("frame_0030.ply");
-    g.bench_function("read_frame_30", |b| b.iter(|| read_mesh(&frame, &ReadOptions::default()).expect("read")));
+    g.bench_function("read_frame_30", |b| {
+        b.iter(|| read_mesh(&frame, &ReadOptions::default()).expect("read"))
+    });
     let (mesh, _) = read_mesh(&frame, &ReadOptions::default()).expect("read");
-    g.bench_function("geometry_frame_30", |b| b.iter(|| FrameGeometry::build(&mesh)));
+    g.bench_function("geometry_frame_30", |b| {
+        b.iter(|| FrameGeometry::build(&mesh))
+    });
     let geo = FrameGeometry::build(&mesh);
-    g.bench_function("detect_frame_30", |b| b.iter(|| detect(&mesh, &geo, &params.detect).expect("detect")));
-    g.bench_function("analyze_frame_30", |b| b.iter(|| analyze_frame(&mesh, 30, &params).expect("analyze")));
+    g.bench_function("detect_frame_30", |b| {
+        b.iter(|| detect(&mesh, &geo, &params.detect).expect("detect"))
+    });
+    g.bench_function("analyze_frame_30", |b| {
+        b.iter(|| analyze_frame(&mesh, 30, &params).expect("analyze"))
+    });
 
     let mut per_frame = Vec::new();
     for t in 0..seq.len() {
@@ -55,7 +72,10 @@ fn benches(c: &mut Criterion) {
         per_frame.push(analyze_frame(&m, t, &params).expect("analyze").1);
     }
     for a in [Assignment::Greedy, Assignment::Optimal] {
-        let p = AggregateParams { assignment: a, ..Default::default() };
+        let p = AggregateParams {
+            assignment: a,
+            ..Default::default()
+        };
         g.bench_function(format!("aggregate_{a:?}").to_lowercase(), |b| {
             b.iter(|| aggregate(per_frame.clone(), 1.5589, &p).expect("aggregate"))
         });
@@ -66,9 +86,14 @@ fn benches(c: &mut Criterion) {
     for _ in 0..3 {
         big = subdivide_midpoint(&big);
     }
-    let mut g = c.benchmark_group(format!("drop_frame_30_subdivided_{}k_vertices", big.vertex_count() / 1000));
+    let mut g = c.benchmark_group(format!(
+        "drop_frame_30_subdivided_{}k_vertices",
+        big.vertex_count() / 1000
+    ));
     g.sample_size(10);
-    g.bench_function("analyze", |b| b.iter(|| analyze_frame(&big, 0, &params).expect("analyze")));
+    g.bench_function("analyze", |b| {
+        b.iter(|| analyze_frame(&big, 0, &params).expect("analyze"))
+    });
     g.bench_function("geometry", |b| b.iter(|| FrameGeometry::build(&big)));
     g.finish();
 }

@@ -41,6 +41,8 @@ pub struct CotanLaplacian {
     pub weights: Vec<f32>,
     /// Mixed Voronoi area of each vertex.
     pub areas: Vec<f32>,
+    /// `ŵ_ij` of the diffusion operator (module docs), aligned with `weights`.
+    pub diffusion_weights: Vec<f32>,
 }
 
 /// Per-triangle quantities computed once and gathered per vertex.
@@ -149,6 +151,7 @@ impl FrameGeometry {
             lens: Vec<u32>,
             nbrs: Vec<u32>,
             weights: Vec<f32>,
+            diffusion: Vec<f32>,
             areas: Vec<f32>,
             normals: Vec<Vec3>,
             closed: Vec<bool>,
@@ -163,6 +166,7 @@ impl FrameGeometry {
                     lens: Vec::with_capacity(m),
                     nbrs: Vec::with_capacity(m * 7),
                     weights: Vec::with_capacity(m * 7),
+                    diffusion: Vec::with_capacity(m * 7),
                     areas: Vec::with_capacity(m),
                     normals: Vec::with_capacity(m),
                     closed: Vec::with_capacity(m),
@@ -187,6 +191,7 @@ impl FrameGeometry {
                     row.sort_unstable_by_key(|e| e.0);
                     let mut closed = !row.is_empty();
                     let mut len = 0u32;
+                    let mut positive = 0f64;
                     let mut k = 0;
                     while k < row.len() {
                         let (j, mut w) = row[k];
@@ -198,8 +203,17 @@ impl FrameGeometry {
                         closed &= count == 2;
                         out.nbrs.push(j);
                         out.weights.push(w as f32);
+                        positive += w.max(0.0);
                         len += 1;
                         k += count;
+                    }
+                    let row_w = &out.weights[out.weights.len() - len as usize..];
+                    if positive > 0.0 && positive.is_finite() {
+                        out.diffusion
+                            .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
+                    } else {
+                        let u = 1.0 / len.max(1) as f32;
+                        out.diffusion.extend(row_w.iter().map(|_| u));
                     }
                     out.lens.push(len);
                     out.areas.push(area as f32);
@@ -214,6 +228,7 @@ impl FrameGeometry {
         offsets.push(0u32);
         let mut neighbors = Vec::with_capacity(nnz);
         let mut weights = Vec::with_capacity(nnz);
+        let mut diffusion_weights = Vec::with_capacity(nnz);
         let mut areas = Vec::with_capacity(n);
         let mut normals = Vec::with_capacity(n);
         let mut closed_star = Vec::with_capacity(n);
@@ -225,6 +240,7 @@ impl FrameGeometry {
             }
             neighbors.extend_from_slice(&c.nbrs);
             weights.extend_from_slice(&c.weights);
+            diffusion_weights.extend_from_slice(&c.diffusion);
             areas.extend_from_slice(&c.areas);
             normals.extend_from_slice(&c.normals);
             closed_star.extend_from_slice(&c.closed);
@@ -234,6 +250,7 @@ impl FrameGeometry {
                 adjacency: VertexAdjacency { offsets, neighbors },
                 weights,
                 areas,
+                diffusion_weights,
             },
             normals,
             closed_star,
@@ -294,24 +311,9 @@ impl CotanLaplacian {
 
     /// The normalised, clamped operator used for diffusion (see the module docs).
     pub fn diffusion_operator(&self) -> DiffusionOperator<'_> {
-        let n = self.adjacency.vertex_count();
-        let mut w = self.weights.clone();
-        for i in 0..n {
-            let r = self.adjacency.range(i);
-            let row = &mut w[r];
-            let sum: f64 = row.iter().map(|&x| x.max(0.0) as f64).sum();
-            if sum > 0.0 && sum.is_finite() {
-                for x in row.iter_mut() {
-                    *x = (x.max(0.0) as f64 / sum) as f32;
-                }
-            } else if !row.is_empty() {
-                let u = 1.0 / row.len() as f32;
-                row.iter_mut().for_each(|x| *x = u);
-            }
-        }
         DiffusionOperator {
             adjacency: &self.adjacency,
-            weights: w,
+            weights: &self.diffusion_weights,
         }
     }
 }
@@ -321,7 +323,7 @@ impl CotanLaplacian {
 pub struct DiffusionOperator<'a> {
     pub adjacency: &'a VertexAdjacency,
     /// `ŵ_ij`, aligned with `adjacency.neighbors`; every non-empty row sums to 1.
-    pub weights: Vec<f32>,
+    pub weights: &'a [f32],
 }
 
 impl DiffusionOperator<'_> {

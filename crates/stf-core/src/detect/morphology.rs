@@ -58,34 +58,36 @@ impl std::fmt::Display for MorphOp {
     }
 }
 
-fn map_vertices(
-    adj: &VertexAdjacency,
-    r: &Region,
-    keep: impl Fn(bool, bool, bool) -> bool + Sync,
-) -> Region {
-    // keep(in_r, any_neighbour_in_r, any_neighbour_out_of_r)
-    let mask = (0..adj.vertex_count())
-        .into_par_iter()
-        .map(|v| {
-            let nb = adj.of(v);
-            let any_in = nb.iter().any(|&w| r.contains(w as usize));
-            let any_out = nb.iter().any(|&w| !r.contains(w as usize));
-            keep(r.contains(v), any_in, any_out)
-        })
-        .collect();
+/// One pass over the vertices: `keep(v)` decides membership of the result.
+fn map_vertices(adj: &VertexAdjacency, keep: impl Fn(usize) -> bool + Sync) -> Region {
+    let mut mask = vec![false; adj.vertex_count()];
+    mask.par_chunks_mut(4096)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            for (k, m) in chunk.iter_mut().enumerate() {
+                *m = keep(c * 4096 + k);
+            }
+        });
     Region::from_mask(mask)
+}
+
+fn has_neighbour(adj: &VertexAdjacency, r: &Region, v: usize, inside: bool) -> bool {
+    adj.of(v).iter().any(|&w| r.contains(w as usize) == inside)
 }
 
 /// Eq. 8: the vertices of R with a neighbour outside R.
 pub fn border(adj: &VertexAdjacency, r: &Region) -> Region {
-    map_vertices(adj, r, |inside, _, any_out| inside && any_out)
+    map_vertices(adj, |v| r.contains(v) && has_neighbour(adj, r, v, false))
 }
 
 /// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
 pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
     let mut r = r.clone();
     for _ in 0..k {
-        r = map_vertices(adj, &r, |inside, _, any_out| inside && !any_out);
+        let prev = r;
+        r = map_vertices(adj, |v| {
+            prev.contains(v) && !has_neighbour(adj, &prev, v, false)
+        });
     }
     r
 }
@@ -94,7 +96,10 @@ pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
 pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
     let mut r = r.clone();
     for _ in 0..k {
-        r = map_vertices(adj, &r, |inside, any_in, _| inside || any_in);
+        let prev = r;
+        r = map_vertices(adj, |v| {
+            prev.contains(v) || has_neighbour(adj, &prev, v, true)
+        });
     }
     r
 }

@@ -458,7 +458,18 @@ fn read_faces_le(
             return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
         }
         if n == 3 {
-            out.push([idx(pos + 1), idx(pos + 5), idx(pos + 9)]);
+            let r: &[u8; 12] = b[pos + 1..pos + 13].try_into().map_err(|_| {
+                Error::truncated(FMT, "data ends early").with_element(Element::Face(f))
+            })?;
+            let word = |k: usize| {
+                let a = [r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]];
+                if signed {
+                    i32::from_le_bytes(a) as i64
+                } else {
+                    u32::from_le_bytes(a) as i64
+                }
+            };
+            out.push([word(0), word(1), word(2)]);
         } else {
             poly.clear();
             poly.extend((0..n).map(|k| idx(pos + 1 + 4 * k)));
