@@ -58,7 +58,7 @@ impl FrameSource for DiskSource<'_> {
     }
 }
 
-impl FrameSource for [TriMesh] {
+impl FrameSource for Vec<TriMesh> {
     fn frame_count(&self) -> usize {
         self.len()
     }
