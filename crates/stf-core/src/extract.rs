@@ -102,6 +102,7 @@ pub fn analyze_frame(
     t: usize,
     params: &ExtractParams,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
     let det = detect(mesh, &geometry, &params.detect)?;
     let mut feats = frame_features(mesh, &geometry, &det.region, t);
@@ -178,6 +179,8 @@ impl FeatureSet {
 
     pub fn validate(&self) -> Result<()> {
         use crate::error::Element;
+        self.params.detect.validate()?;
+        self.params.aggregate.validate()?;
         for (i, f) in self.features.iter().enumerate() {
             let bad = |d: String| Error::corrupt(d).with_element(Element::Feature(i));
             if f.frames.is_empty() {
@@ -208,5 +211,73 @@ impl FeatureSet {
     /// Features that span at least `min_frames` frames.
     pub fn long_features(&self, min_frames: usize) -> impl Iterator<Item = &SpaceTimeFeature> {
         self.features.iter().filter(move |f| f.len() >= min_frames)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::icosphere;
+    use glam::Vec3;
+
+    /// Zero-area triangles, a non-manifold edge, duplicate and isolated vertices together:
+    /// extraction gives finite measures and no panic.
+    #[test]
+    fn degenerate_frames_extract_cleanly() {
+        let mut m = icosphere(0.1, 3);
+        let n = m.positions.len() as u32;
+        // Zero-area sliver and a collapsed triangle on top of the sphere.
+        m.positions.push(m.positions[0]);
+        m.positions.push(m.positions[0] * 1.0000001);
+        m.triangles.push([0, n, n + 1]);
+        // A fin: a third face on an existing edge (non-manifold).
+        let [a, b, _] = m.triangles[5];
+        m.positions.push(Vec3::new(0.3, 0.3, 0.3));
+        m.triangles.push([a, b, n + 2]);
+        // An isolated vertex.
+        m.positions.push(Vec3::splat(5.0));
+        let params = ExtractParams {
+            min_vertices: 1,
+            ..Default::default()
+        };
+        let (s, feats) = analyze_frame(&m, 0, &params).unwrap();
+        assert_eq!(s.vertices, m.positions.len());
+        for f in &feats {
+            assert!(f.centroid.is_finite() && f.area.is_finite());
+            assert!(f.volume.is_none_or(|v| v.is_finite()));
+        }
+        let frames = vec![m.clone(), m];
+        let set = extract(&frames, "degenerate", &params, &|| {}).unwrap();
+        assert!(set.characteristic_length.is_finite());
+    }
+
+    #[test]
+    fn hand_built_invalid_meshes_are_errors() {
+        let mut m = icosphere(1.0, 0);
+        m.triangles.push([0, 1, 999]);
+        assert!(analyze_frame(&m, 0, &ExtractParams::default()).is_err());
+        let mut m = icosphere(1.0, 0);
+        m.positions[3].x = f32::INFINITY;
+        assert!(analyze_frame(&m, 0, &ExtractParams::default()).is_err());
+    }
+
+    #[test]
+    fn feature_file_round_trip_and_hostile_contents() {
+        let frames = crate::synth::demo_drop_sequence(&crate::synth::DemoDrop {
+            frames: 3,
+            cell: 0.04,
+            ..Default::default()
+        });
+        let set = extract(&frames, "demo", &ExtractParams::default(), &|| {}).unwrap();
+        assert!(!set.features.is_empty());
+        let bytes = set.to_bytes().unwrap();
+        assert_eq!(FeatureSet::from_bytes(&bytes).unwrap(), set);
+        // Well-formed but inconsistent: a vertex index past its frame.
+        let mut bad = set.clone();
+        bad.features[0].frames[0].vertices.push(u32::MAX);
+        assert!(FeatureSet::from_bytes(&bad.to_bytes().unwrap()).is_err());
+        let mut bad = set.clone();
+        bad.features[0].frames[0].frame = 99;
+        assert!(FeatureSet::from_bytes(&bad.to_bytes().unwrap()).is_err());
     }
 }

@@ -40,6 +40,8 @@ pub fn assign_optimal(
     n_head: usize,
     edges: &[(usize, usize, f64)],
 ) -> Vec<(usize, usize, f64)> {
+    let n_tail = n_tail.max(edges.iter().map(|e| e.0 + 1).max().unwrap_or(0));
+    let n_head = n_head.max(edges.iter().map(|e| e.1 + 1).max().unwrap_or(0));
     // Split into connected parts (union-find over tails 0..n_tail and heads n_tail..).
     let mut parent: Vec<usize> = (0..n_tail + n_head).collect();
     fn find(p: &mut [usize], mut x: usize) -> usize {
@@ -75,6 +77,13 @@ pub fn assign_optimal(
         // Allowed edges cost ω − B, missing ones 0; B exceeds any total cost, so one more
         // link always beats any saving in cost.
         let big = 1.0 + ks.iter().map(|&k| edges[k].2.abs()).sum::<f64>();
+        if !big.is_finite() || ks.iter().any(|&k| !edges[k].2.is_finite()) {
+            // Costs out of the range where the shift is exact: fall back to the greedy rule.
+            chosen.extend(assign_greedy(
+                &ks.iter().map(|&k| edges[k]).collect::<Vec<_>>(),
+            ));
+            continue;
+        }
         let (rows, cols, transposed) = if tails.len() <= heads.len() {
             (&tails, &heads, false)
         } else {
@@ -236,6 +245,20 @@ mod tests {
         assert_eq!(total(&o), 4.0);
         assert_eq!(g.len(), 2);
         assert_eq!(o.len(), 2);
+    }
+
+    #[test]
+    fn huge_costs_do_not_hang() {
+        let e = [
+            (0, 0, 1e308),
+            (0, 1, 1e308),
+            (1, 0, 1e308),
+            (1, 1, f64::MAX),
+        ];
+        let o = assign_optimal(2, 2, &e);
+        assert!(is_matching(&o) && o.len() == 2);
+        // Edges naming more tails or heads than declared are still handled.
+        assert_eq!(assign_optimal(0, 0, &[(3, 2, 0.1)]).len(), 1);
     }
 
     #[test]

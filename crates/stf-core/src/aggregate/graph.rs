@@ -56,9 +56,32 @@ pub fn build_frame_pair(
     epsilon: f64,
 ) -> Vec<(usize, usize, f64)> {
     let mut edges = Vec::new();
+    // ω ≤ ε bounds the distance by r = l·√(ε/ω_d): only heads within r in x are candidates,
+    // which keeps frames with thousands of features from costing n×m evaluations.
+    let r = if w.distance > 0.0 {
+        l * (epsilon / w.distance).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let mut by_x: Vec<usize> = (0..heads.len()).collect();
+    by_x.sort_by(|&a, &b| {
+        heads[a]
+            .centroid
+            .x
+            .total_cmp(&heads[b].centroid.x)
+            .then(a.cmp(&b))
+    });
+    let xs: Vec<f64> = by_x.iter().map(|&j| heads[j].centroid.x).collect();
+    let mut near = Vec::new();
     for (i, a) in tails.iter().enumerate() {
-        for (j, b) in heads.iter().enumerate() {
-            let c = edge_cost(a, tail_centroids[i], b, l, w);
+        let x = tail_centroids[i].x;
+        let lo = xs.partition_point(|&v| v < x - r);
+        let hi = xs.partition_point(|&v| v <= x + r);
+        near.clear();
+        near.extend_from_slice(&by_x[lo..hi.max(lo)]);
+        near.sort_unstable();
+        for &j in &near {
+            let c = edge_cost(a, tail_centroids[i], &heads[j], l, w);
             if c <= epsilon {
                 edges.push((i, j, c));
             }

@@ -66,6 +66,14 @@ impl AggregateParams {
                 "cost weights and epsilon must be finite and non-negative",
             ));
         }
+        if ![w.distance, w.area, w.volume, self.epsilon]
+            .iter()
+            .all(|x| *x <= 1e6)
+        {
+            return Err(Error::invalid_parameter(
+                "cost weights and epsilon must be at most 1e6",
+            ));
+        }
         Ok(())
     }
 }

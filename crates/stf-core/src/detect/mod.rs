@@ -161,6 +161,17 @@ impl DetectParams {
                 self.lambda
             )));
         }
+        if self.beta > 100_000 {
+            return Err(Error::invalid_parameter(format!(
+                "beta must be at most 100000, got {}",
+                self.beta
+            )));
+        }
+        if let Some(op) = self.morphology.iter().find(|op| op.order() > 10_000) {
+            return Err(Error::invalid_parameter(format!(
+                "morphology order must be at most 10000, got {op}"
+            )));
+        }
         if !self.gamma.is_finite() {
             return Err(Error::invalid_parameter("gamma must be finite"));
         }

@@ -24,6 +24,13 @@ pub enum MorphOp {
 }
 
 impl MorphOp {
+    /// The order k.
+    pub fn order(&self) -> usize {
+        match *self {
+            MorphOp::Erode(k) | MorphOp::Dilate(k) | MorphOp::Open(k) | MorphOp::Close(k) => k,
+        }
+    }
+
     pub fn apply(&self, adj: &VertexAdjacency, r: &Region) -> Region {
         match *self {
             MorphOp::Erode(k) => erode(adj, r, k),

@@ -26,8 +26,29 @@ fn load_buffers(
     base: Option<&Path>,
 ) -> Result<Vec<Vec<u8>>> {
     let mut blob = blob;
-    let mut out = Vec::new();
+    let mut out: Vec<Vec<u8>> = Vec::new();
+    let mut by_uri: std::collections::HashMap<String, usize> = Default::default();
     for b in doc.buffers() {
+        if let gltf::buffer::Source::Uri(uri) = b.source() {
+            // The same file named twice is read once.
+            if let Some(&k) = by_uri.get(uri) {
+                let data = out[k].clone();
+                if data.len() < b.length() {
+                    return Err(Error::truncated(
+                        FMT,
+                        format!(
+                            "buffer {} has {} bytes, declares {}",
+                            b.index(),
+                            data.len(),
+                            b.length()
+                        ),
+                    ));
+                }
+                out.push(data);
+                continue;
+            }
+            by_uri.insert(uri.to_string(), out.len());
+        }
         let data = match b.source() {
             gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
                 Error::malformed(FMT, "buffer refers to a missing GLB binary chunk")
@@ -110,7 +131,16 @@ fn check_accessor(
         );
     }
     let elem = a.size();
-    let stride = view.stride().unwrap_or(elem).max(elem);
+    if a.count() == 0 {
+        return Err(Error::malformed(FMT, "accessor with count 0").with_element(at));
+    }
+    if view.stride().is_some_and(|s| s < elem) {
+        return Err(
+            Error::malformed(FMT, format!("byteStride below the element size {elem}"))
+                .with_element(at),
+        );
+    }
+    let stride = view.stride().unwrap_or(elem);
     if a.count() > 0 {
         let need = (a.count() - 1)
             .checked_mul(stride)
@@ -127,6 +157,18 @@ fn check_accessor(
 
 /// Raw glTF contents. `base` is the directory for relative buffer files.
 pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
+    // gltf 1.4 subtracts 12 from the GLB length field without checking it.
+    if bytes.starts_with(b"glTF") {
+        let len = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        if len.is_none_or(|l| l < 12 || l > bytes.len()) {
+            return Err(Error::truncated(
+                FMT,
+                "GLB length field does not match the file",
+            ));
+        }
+    }
     let g = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| Error::malformed(FMT, e.to_string()))?;
     let gltf::Gltf { document, blob } = g;
@@ -160,6 +202,9 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
         .ok_or_else(|| Error::malformed(FMT, "no scene"))?;
     let mut positions = Vec::new();
     let mut faces = Vec::new();
+    // Instancing may repeat a mesh, but not past what the input justifies.
+    let budget = 64 * (bytes.len() + buffers.iter().map(|b| b.len()).sum::<usize>()) / 12;
+    let mut visited = vec![false; document.nodes().len()];
     let mut stack: Vec<(gltf::Node, Mat4, usize)> =
         scene.nodes().map(|n| (n, Mat4::IDENTITY, 0)).collect();
     stack.reverse();
@@ -168,6 +213,13 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
             return Err(Error::malformed(
                 FMT,
                 "node hierarchy deeper than 64 (a cycle?)",
+            ));
+        }
+        // glTF nodes form a forest: a node reached twice is a malformed file.
+        if std::mem::replace(&mut visited[node.index()], true) {
+            return Err(Error::malformed(
+                FMT,
+                format!("node {} has more than one parent", node.index()),
             ));
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
@@ -199,6 +251,12 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
                 let Some(iter) = reader.read_positions() else {
                     return Err(Error::malformed(FMT, "unreadable POSITION"));
                 };
+                if positions.len() + pos_acc.count() > budget {
+                    return Err(Error::malformed(
+                        FMT,
+                        "instancing expands the meshes past 64 times the file size",
+                    ));
+                }
                 let count_before = positions.len();
                 positions.extend(iter.map(|p| world.transform_point3(Vec3::from(p))));
                 let n = (positions.len() - count_before) as i64;
@@ -315,6 +373,14 @@ mod tests {
         assert_eq!(p[4], Vec3::new(2.0, 0.0, 0.0));
         // Child of the scaled node: scale(2) * translate(1, 0, 0) maps (1,0,0) to (4,0,0).
         assert_eq!(p[7], Vec3::new(4.0, 0.0, 0.0));
+        // A node with two parents (glTF requires a forest) is refused: sharing would let a
+        // small file expand exponentially.
+        let shared = json.replace(r#""nodes":[0,1]}"#, r#""nodes":[0,1,2]}"#);
+        let e = parse(shared.as_bytes(), None).unwrap_err();
+        assert!(e.to_string().contains("more than one parent"), "{e}");
+        // A stride shorter than the element is refused.
+        let strided = json.replace(r#""byteLength":36}"#, r#""byteLength":36,"byteStride":4}"#);
+        assert!(parse(strided.as_bytes(), None).is_err());
         // A count past the end of the view is refused, naming the accessor.
         let bad = json.replace(r#""count":3,"type":"VEC3""#, r#""count":4,"type":"VEC3""#);
         let e = parse(bad.as_bytes(), None).unwrap_err();

@@ -1,6 +1,7 @@
 //! Wavefront OBJ reader (tobj), merging all objects and groups into one mesh, and writer.
 //!
-//! Polygons are triangulated by tobj. tobj renumbers vertices in order of first use by a
+//! Only positions and faces are read (texture coordinates, normals and materials are
+//! ignored). Polygons are triangulated by tobj. tobj renumbers vertices in order of first use by a
 //! face and drops unused ones, so vertex indices can differ from the file's; faces keep
 //! their order. tobj reports an out-of-range face index without saying
 //! where; the reader then scans the text for the first such `f` line and names it.
@@ -21,7 +22,28 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let mut reader = BufReader::new(bytes);
+    // Only positions are used: keep `v`, `o`, `g` lines and the position index of each face
+    // corner, so that texture and normal indices (whose arithmetic overflows inside tobj on
+    // hostile files) never reach tobj. One output line per input line.
+    let text = String::from_utf8_lossy(bytes);
+    let mut clean = String::with_capacity(text.len());
+    for line in text.lines() {
+        let t = line.trim_start();
+        let mut w = t.split_whitespace();
+        match w.next() {
+            Some("v" | "o" | "g") => clean.push_str(t),
+            Some("f") => {
+                clean.push('f');
+                for tok in w {
+                    clean.push(' ');
+                    clean.push_str(tok.split('/').next().unwrap_or(""));
+                }
+            }
+            _ => {}
+        }
+        clean.push('\n');
+    }
+    let mut reader = BufReader::new(clean.as_bytes());
     let (models, _) =
         match tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed)) {
             Ok(r) => r,
@@ -113,6 +135,14 @@ pub(crate) mod tests {
         assert_eq!(f.len(), 3);
         let (m, _) = TriMesh::from_raw(p, f).unwrap();
         assert_eq!(m.triangles[2], [4, 5, 6]);
+    }
+
+    #[test]
+    fn texture_and_normal_indices_are_ignored() {
+        let src =
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvt 0 0\nf 1/1/7000000000000000000 2//1 3/1\n";
+        let (p, f) = parse(src).unwrap();
+        assert_eq!((p.len(), f.len()), (3, 1));
     }
 
     #[test]

@@ -257,18 +257,25 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
     for el in &h.elements {
         // Smallest possible size of one record, to reject counts the file cannot hold.
         let min_record: usize = if h.encoding == Encoding::Ascii {
-            el.props.len().max(1)
+            // "x " per token; a face list has at least 4 tokens.
+            2 * el.props.len().max(1) + if el.name == "face" { 6 } else { 0 }
         } else {
             el.props
                 .iter()
                 .map(|p| match p {
                     Property::Scalar { ty, .. } => ty.size(),
+                    // A face list holds at least 3 indices; other lists may be empty.
+                    Property::List { count, item, name }
+                        if name == "vertex_indices" || name == "vertex_index" =>
+                    {
+                        count.size() + 3 * item.size()
+                    }
                     Property::List { count, .. } => count.size(),
                 })
                 .sum::<usize>()
                 .max(1)
         };
-        if el.count.saturating_mul(min_record as u64) > body.remaining() as u64 {
+        if el.count.saturating_mul(min_record as u64) > body.remaining() as u64 + 1 {
             return Err(Error::truncated(
                 FMT,
                 format!(
@@ -277,7 +284,13 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
                     el.name,
                     body.remaining()
                 ),
-            ));
+            )
+            .with_element(match el.name.as_str() {
+                // The first record that cannot fit.
+                "face" => Element::Face(body.remaining() / min_record),
+                "vertex" => Element::Vertex(body.remaining() / min_record),
+                _ => Element::Byte(body.pos as u64),
+            }));
         }
         let count = el.count as usize;
         match el.name.as_str() {

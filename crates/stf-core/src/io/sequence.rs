@@ -45,7 +45,7 @@ impl std::str::FromStr for FrameRange {
         let r = if let Some((a, b)) = s.split_once("..=") {
             FrameRange {
                 start: num(a)?.unwrap_or(0),
-                end: Some(num(b)?.ok_or_else(bad)? + 1),
+                end: Some(num(b)?.ok_or_else(bad)?.checked_add(1).ok_or_else(bad)?),
             }
         } else if let Some((a, b)) = s.split_once("..") {
             FrameRange {
@@ -56,7 +56,7 @@ impl std::str::FromStr for FrameRange {
             let a = num(s)?.ok_or_else(bad)?;
             FrameRange {
                 start: a,
-                end: Some(a + 1),
+                end: Some(a.checked_add(1).ok_or_else(bad)?),
             }
         };
         if r.end.is_some_and(|e| e <= r.start) {
@@ -334,5 +334,6 @@ mod tests {
         );
         assert!("7..3".parse::<FrameRange>().is_err());
         assert!("x..3".parse::<FrameRange>().is_err());
+        assert!("..=18446744073709551615".parse::<FrameRange>().is_err());
     }
 }

@@ -80,6 +80,16 @@ impl Aabb {
     }
 }
 
+/// Indices and CSR offsets are u32: a mesh must fit them.
+fn check_sizes(vertices: usize, triangles: usize) -> Result<()> {
+    if vertices >= u32::MAX as usize || triangles.saturating_mul(6) >= u32::MAX as usize {
+        return Err(Error::new(ErrorKind::Unsupported(format!(
+            "a mesh of {vertices} vertices and {triangles} triangles exceeds the 32-bit index range"
+        ))));
+    }
+    Ok(())
+}
+
 impl TriMesh {
     /// Builds a mesh from raw, untrusted arrays.
     ///
@@ -115,6 +125,7 @@ impl TriMesh {
         if triangles.is_empty() {
             return Err(Error::new(ErrorKind::Empty("no triangles")));
         }
+        check_sizes(positions.len(), triangles.len())?;
         Ok((
             Self {
                 positions,
@@ -122,6 +133,26 @@ impl TriMesh {
             },
             repairs,
         ))
+    }
+
+    /// Checks what [`TriMesh::from_raw`] guarantees, for meshes built by hand (the fields
+    /// are public): finite coordinates and triangle indices in range.
+    pub fn validate(&self) -> Result<()> {
+        check_sizes(self.positions.len(), self.triangles.len())?;
+        if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
+            return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
+        }
+        let n = self.positions.len();
+        for (fi, t) in self.triangles.iter().enumerate() {
+            if let Some(&v) = t.iter().find(|&&v| v as usize >= n) {
+                return Err(Error::new(ErrorKind::IndexOutOfRange {
+                    index: v as i64,
+                    vertices: n,
+                })
+                .with_element(Element::Face(fi)));
+            }
+        }
+        Ok(())
     }
 
     pub fn vertex_count(&self) -> usize {

@@ -16,6 +16,16 @@ pub fn weld(mesh: &TriMesh, eps: f32) -> (TriMesh, Repairs) {
     if eps.is_nan() || eps <= 0.0 {
         return (mesh.clone(), repairs);
     }
+    // Beyond 2^52 cells the grid cannot tell points apart: such meshes are not welded
+    // (`welded_vertices` stays 0).
+    let limit = (1u64 << 52) as f32;
+    if mesh
+        .positions
+        .iter()
+        .any(|p| p.abs().max_element() / eps > limit)
+    {
+        return (mesh.clone(), repairs);
+    }
     let cell = |p: Vec3| -> (i64, i64, i64) {
         let q = (p / eps).floor();
         (q.x as i64, q.y as i64, q.z as i64)

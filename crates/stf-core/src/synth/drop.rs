@@ -110,8 +110,9 @@ fn field(p: Vec3, s: &State) -> f32 {
 
 /// Frame `t` of the demo animation.
 pub fn demo_drop_frame(params: &DemoDrop, t: usize) -> TriMesh {
-    let s = state(t as f32 / params.fps);
-    let h = params.cell;
+    let s = state(t as f32 / params.fps.max(1e-3));
+    // Finer than 2 mm would need grids of billions of cells.
+    let h = params.cell.clamp(0.002, 0.5);
     let lo = Vec3::new(-HALF - 2.0 * h, -HALF - 2.0 * h, -2.0 * h);
     let hi = Vec3::new(HALF + 2.0 * h, HALF + 2.0 * h, BALL_Z0 + BALL_R + 2.0 * h);
     let dims = ((hi - lo) / h).ceil().as_uvec3() + 1;

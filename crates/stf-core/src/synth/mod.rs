@@ -105,6 +105,7 @@ pub fn icosphere(radius: f32, levels: u32) -> TriMesh {
 /// interior vertex jittered in-plane by up to `jitter` cell sizes, each square split along
 /// a random diagonal. An open surface with an irregular triangulation.
 pub fn grid_plane(nx: usize, ny: usize, size: f32, jitter: f32, seed: u64) -> TriMesh {
+    let (nx, ny) = (nx.max(2), ny.max(2));
     let mut rng = SplitMix64(seed);
     let h = size / (nx.max(2) - 1) as f32;
     let boundary = grid_boundary(nx, ny);
