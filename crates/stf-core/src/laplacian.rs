@@ -30,7 +30,9 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::mesh::adjacency::{VertexAdjacency, VertexTriangles, CHUNK};
+use crate::mesh::adjacency::{
+    for_chunks_mut, map_chunks, VertexAdjacency, VertexTriangles, CHUNK, PAR_MIN,
+};
 use crate::mesh::TriMesh;
 
 /// The cotangent Laplacian of one mesh: weights aligned with `adjacency.neighbors`.
@@ -64,14 +66,9 @@ impl TriangleGeometry {
             area: vec![[0.0; 3]; m],
             cross: vec![Vec3::ZERO; m],
         };
-        (
-            g.cot.par_iter_mut(),
-            g.area.par_iter_mut(),
-            g.cross.par_iter_mut(),
-            mesh.triangles.par_iter(),
-        )
-            .into_par_iter()
-            .for_each(|(cot_out, area_out, cross_out, t)| {
+        let per_triangle =
+            |((cot_out, area_out), cross_out): ((&mut [f64; 3], &mut [f64; 3]), &mut Vec3),
+             t: &[u32; 3]| {
                 let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
                 let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
                 let cross = e[0].cross(-e[2]);
@@ -107,7 +104,22 @@ impl TriangleGeometry {
                     };
                 }
                 *cot_out = c;
-            });
+            };
+        if m <= PAR_MIN {
+            g.cot
+                .iter_mut()
+                .zip(g.area.iter_mut())
+                .zip(g.cross.iter_mut())
+                .zip(&mesh.triangles)
+                .for_each(|(o, t)| per_triangle(o, t));
+        } else {
+            g.cot
+                .par_iter_mut()
+                .zip(g.area.par_iter_mut())
+                .zip(g.cross.par_iter_mut())
+                .zip(mesh.triangles.par_iter())
+                .for_each(|(o, t)| per_triangle(o, t));
+        }
         g
     }
 
@@ -115,18 +127,16 @@ impl TriangleGeometry {
     pub fn vertex_normals(&self, vt: &VertexTriangles) -> Vec<Vec3> {
         let n = vt.offsets.len().saturating_sub(1);
         let mut out = vec![Vec3::ZERO; n];
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let s: Vec3 = vt
-                        .of(c * CHUNK + k)
-                        .iter()
-                        .map(|&t| self.cross[t as usize])
-                        .sum();
-                    *o = s.normalize_or_zero();
-                }
-            });
+        for_chunks_mut(&mut out, |c, chunk| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let s: Vec3 = vt
+                    .of(c * CHUNK + k)
+                    .iter()
+                    .map(|&t| self.cross[t as usize])
+                    .sum();
+                *o = s.normalize_or_zero();
+            }
+        });
         out
     }
 }
@@ -156,73 +166,70 @@ impl FrameGeometry {
             normals: Vec<Vec3>,
             closed: Vec<bool>,
         }
-        let chunks: Vec<Chunk> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let lo = c * CHUNK;
-                let hi = (lo + CHUNK).min(n);
-                let m = hi - lo;
-                let mut out = Chunk {
-                    lens: Vec::with_capacity(m),
-                    nbrs: Vec::with_capacity(m * 7),
-                    weights: Vec::with_capacity(m * 7),
-                    diffusion: Vec::with_capacity(m * 7),
-                    areas: Vec::with_capacity(m),
-                    normals: Vec::with_capacity(m),
-                    closed: Vec::with_capacity(m),
-                };
-                let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
-                for v in lo..hi {
-                    row.clear();
-                    let mut area = 0.0f64;
-                    let mut normal = Vec3::ZERO;
-                    for &t in vt.of(v) {
-                        let t = t as usize;
-                        let tri = mesh.triangles[t];
-                        let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
-                        let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
-                        let cots = tg.cot[t];
-                        // The edge v–b is opposite corner a, the edge v–a opposite corner b.
-                        row.push((tri[ib], 0.5 * cots[ia]));
-                        row.push((tri[ia], 0.5 * cots[ib]));
-                        area += tg.area[t][i];
-                        normal += tg.cross[t];
-                    }
-                    row.sort_unstable_by_key(|e| e.0);
-                    let mut closed = !row.is_empty();
-                    let mut len = 0u32;
-                    let mut positive = 0f64;
-                    let mut k = 0;
-                    while k < row.len() {
-                        let (j, mut w) = row[k];
-                        let mut count = 1;
-                        while k + count < row.len() && row[k + count].0 == j {
-                            w += row[k + count].1;
-                            count += 1;
-                        }
-                        closed &= count == 2;
-                        out.nbrs.push(j);
-                        out.weights.push(w as f32);
-                        positive += w.max(0.0);
-                        len += 1;
-                        k += count;
-                    }
-                    let row_w = &out.weights[out.weights.len() - len as usize..];
-                    if positive > 0.0 && positive.is_finite() {
-                        out.diffusion
-                            .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
-                    } else {
-                        let u = 1.0 / len.max(1) as f32;
-                        out.diffusion.extend(row_w.iter().map(|_| u));
-                    }
-                    out.lens.push(len);
-                    out.areas.push(area as f32);
-                    out.normals.push(normal.normalize_or_zero());
-                    out.closed.push(closed);
+        let chunks: Vec<Chunk> = map_chunks(n, |c| {
+            let lo = c * CHUNK;
+            let hi = (lo + CHUNK).min(n);
+            let m = hi - lo;
+            let mut out = Chunk {
+                lens: Vec::with_capacity(m),
+                nbrs: Vec::with_capacity(m * 7),
+                weights: Vec::with_capacity(m * 7),
+                diffusion: Vec::with_capacity(m * 7),
+                areas: Vec::with_capacity(m),
+                normals: Vec::with_capacity(m),
+                closed: Vec::with_capacity(m),
+            };
+            let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
+            for v in lo..hi {
+                row.clear();
+                let mut area = 0.0f64;
+                let mut normal = Vec3::ZERO;
+                for &t in vt.of(v) {
+                    let t = t as usize;
+                    let tri = mesh.triangles[t];
+                    let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
+                    let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
+                    let cots = tg.cot[t];
+                    // The edge v–b is opposite corner a, the edge v–a opposite corner b.
+                    row.push((tri[ib], 0.5 * cots[ia]));
+                    row.push((tri[ia], 0.5 * cots[ib]));
+                    area += tg.area[t][i];
+                    normal += tg.cross[t];
                 }
-                out
-            })
-            .collect();
+                row.sort_unstable_by_key(|e| e.0);
+                let mut closed = !row.is_empty();
+                let mut len = 0u32;
+                let mut positive = 0f64;
+                let mut k = 0;
+                while k < row.len() {
+                    let (j, mut w) = row[k];
+                    let mut count = 1;
+                    while k + count < row.len() && row[k + count].0 == j {
+                        w += row[k + count].1;
+                        count += 1;
+                    }
+                    closed &= count == 2;
+                    out.nbrs.push(j);
+                    out.weights.push(w as f32);
+                    positive += w.max(0.0);
+                    len += 1;
+                    k += count;
+                }
+                let row_w = &out.weights[out.weights.len() - len as usize..];
+                if positive > 0.0 && positive.is_finite() {
+                    out.diffusion
+                        .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
+                } else {
+                    let u = 1.0 / len.max(1) as f32;
+                    out.diffusion.extend(row_w.iter().map(|_| u));
+                }
+                out.lens.push(len);
+                out.areas.push(area as f32);
+                out.normals.push(normal.normalize_or_zero());
+                out.closed.push(closed);
+            }
+            out
+        });
         let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0u32);
@@ -266,28 +273,24 @@ impl CotanLaplacian {
     /// `Δpos` at every vertex (the mean-curvature normal, `2H n` for outward `n`).
     pub fn apply_positions(&self, positions: &[Vec3]) -> Vec<Vec3> {
         let mut out = vec![Vec3::ZERO; positions.len()];
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *o = self.row_apply(i, |j| positions[j].as_dvec3()).as_vec3();
-                }
-            });
+        for_chunks_mut(&mut out, |c, chunk| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                *o = self.row_apply(i, |j| positions[j].as_dvec3()).as_vec3();
+            }
+        });
         out
     }
 
     /// `Δf` at every vertex for a scalar field.
     pub fn apply(&self, f: &[f32]) -> Vec<f32> {
         let mut out = vec![0f32; f.len()];
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *o = self.row_apply(i, |j| DVec3::splat(f[j] as f64)).x as f32;
-                }
-            });
+        for_chunks_mut(&mut out, |c, chunk| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                *o = self.row_apply(i, |j| DVec3::splat(f[j] as f64)).x as f32;
+            }
+        });
         out
     }
 
@@ -330,23 +333,22 @@ impl DiffusionOperator<'_> {
     /// One step of Eq. 2: `out_i = f_i − λ Δ̂f_i = (1 − λ) f_i + λ avg_i(f)`.
     pub fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
         let adj = self.adjacency;
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    let r = adj.range(i);
-                    if r.is_empty() {
-                        *o = f[i];
-                        continue;
-                    }
-                    let mut avg = 0f32;
-                    for (&j, &w) in adj.neighbors[r.clone()].iter().zip(&self.weights[r]) {
-                        avg += w * f[j as usize];
-                    }
-                    *o = f[i] + lambda * (avg - f[i]);
+        for_chunks_mut(out, |c, chunk| {
+            let lo = c * CHUNK;
+            let offs = &adj.offsets[lo..lo + chunk.len() + 1];
+            for ((o, w), &fi) in chunk.iter_mut().zip(offs.windows(2)).zip(&f[lo..]) {
+                let (s, e) = (w[0] as usize, w[1] as usize);
+                if s == e {
+                    *o = fi;
+                    continue;
                 }
-            });
+                let mut avg = 0f32;
+                for (&j, &wj) in adj.neighbors[s..e].iter().zip(&self.weights[s..e]) {
+                    avg += wj * f[j as usize];
+                }
+                *o = fi + lambda * (avg - fi);
+            }
+        });
     }
 
     /// β steps of Eq. 2, ping-ponging two buffers.

@@ -12,6 +12,33 @@ use super::TriMesh;
 /// Vertices handled by one parallel task.
 pub(crate) const CHUNK: usize = 4096;
 
+/// Below this many elements a pass runs on the calling thread: frames of a sequence are
+/// already analysed in parallel, and splitting a small frame costs more than it saves.
+pub(crate) const PAR_MIN: usize = 1 << 16;
+
+/// Runs `f(chunk_index, chunk)` over `CHUNK`-sized pieces of `out`, in parallel when large.
+pub(crate) fn for_chunks_mut<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if out.len() <= PAR_MIN {
+        out.chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, ch)| f(c, ch));
+    } else {
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, ch)| f(c, ch));
+    }
+}
+
+/// `f(chunk_index)` for every `CHUNK`-sized piece of `0..n`, in order, in parallel when large.
+pub(crate) fn map_chunks<R: Send>(n: usize, f: impl Fn(usize) -> R + Sync + Send) -> Vec<R> {
+    let k = n.div_ceil(CHUNK);
+    if n <= PAR_MIN {
+        (0..k).map(f).collect()
+    } else {
+        (0..k).into_par_iter().map(f).collect()
+    }
+}
+
 /// Vertex → incident triangles.
 #[derive(Debug, Clone, Default)]
 pub struct VertexTriangles {
@@ -60,31 +87,28 @@ pub struct VertexAdjacency {
 impl VertexAdjacency {
     pub fn build(mesh: &TriMesh, vt: &VertexTriangles) -> Self {
         let n = mesh.positions.len();
-        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let lo = c * CHUNK;
-                let hi = (lo + CHUNK).min(n);
-                let mut lens = Vec::with_capacity(hi - lo);
-                let mut nbrs = Vec::with_capacity((hi - lo) * 7);
-                let mut row = Vec::with_capacity(32);
-                for v in lo..hi {
-                    row.clear();
-                    for &t in vt.of(v) {
-                        for &w in &mesh.triangles[t as usize] {
-                            if w as usize != v {
-                                row.push(w);
-                            }
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = map_chunks(n, |c| {
+            let lo = c * CHUNK;
+            let hi = (lo + CHUNK).min(n);
+            let mut lens = Vec::with_capacity(hi - lo);
+            let mut nbrs = Vec::with_capacity((hi - lo) * 7);
+            let mut row = Vec::with_capacity(32);
+            for v in lo..hi {
+                row.clear();
+                for &t in vt.of(v) {
+                    for &w in &mesh.triangles[t as usize] {
+                        if w as usize != v {
+                            row.push(w);
                         }
                     }
-                    row.sort_unstable();
-                    row.dedup();
-                    lens.push(row.len() as u32);
-                    nbrs.extend_from_slice(&row);
                 }
-                (lens, nbrs)
-            })
-            .collect();
+                row.sort_unstable();
+                row.dedup();
+                lens.push(row.len() as u32);
+                nbrs.extend_from_slice(&row);
+            }
+            (lens, nbrs)
+        });
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0u32);
         let mut neighbors = Vec::with_capacity(chunks.iter().map(|c| c.1.len()).sum());

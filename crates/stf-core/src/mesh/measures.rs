@@ -5,7 +5,6 @@
 //! when the surface is closed, and positive for outward winding.
 
 use glam::{DVec3, Vec3};
-use rayon::prelude::*;
 
 use super::adjacency::{VertexTriangles, CHUNK};
 use super::TriMesh;
@@ -65,18 +64,16 @@ pub fn centroid(mesh: &TriMesh) -> DVec3 {
 pub fn vertex_normals(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<Vec3> {
     let n = mesh.positions.len();
     let mut out = vec![Vec3::ZERO; n];
-    out.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| {
-            for (k, normal) in chunk.iter_mut().enumerate() {
-                let v = c * CHUNK + k;
-                let mut s = Vec3::ZERO;
-                for &t in vt.of(v) {
-                    s += triangle_cross(mesh.corners(t as usize));
-                }
-                *normal = s.normalize_or_zero();
+    super::adjacency::for_chunks_mut(&mut out, |c, chunk| {
+        for (k, normal) in chunk.iter_mut().enumerate() {
+            let v = c * CHUNK + k;
+            let mut s = Vec3::ZERO;
+            for &t in vt.of(v) {
+                s += triangle_cross(mesh.corners(t as usize));
             }
-        });
+            *normal = s.normalize_or_zero();
+        }
+    });
     out
 }
 
