@@ -366,6 +366,7 @@ impl DiffusionOperator<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::VertexAdjacency;
     use crate::synth::{grid_plane, icosphere};
 
     #[test]
@@ -421,6 +422,39 @@ mod tests {
         spike[55] = 1.0;
         let out = d.diffuse(&spike, 50, 1.0);
         assert!(out.iter().all(|&x| (0.0..=1.0).contains(&x)));
+    }
+
+    #[test]
+    fn high_valence_closed_stars() {
+        // A closed double cone: two fans of 70 triangles around two apexes.
+        let k = 70u32;
+        let mut positions = vec![Vec3::Z, -Vec3::Z];
+        for i in 0..k {
+            let a = i as f32 / k as f32 * std::f32::consts::TAU;
+            positions.push(Vec3::new(a.cos(), a.sin(), 0.0));
+        }
+        let mut triangles = Vec::new();
+        for i in 0..k {
+            let (p, q) = (2 + i, 2 + (i + 1) % k);
+            triangles.push([0, p, q]);
+            triangles.push([1, q, p]);
+        }
+        let m = TriMesh {
+            positions,
+            triangles,
+        };
+        let g = FrameGeometry::build(&m);
+        let reference = VertexAdjacency::from_mesh(&m);
+        assert_eq!(g.laplacian.adjacency.offsets, reference.offsets);
+        assert_eq!(g.laplacian.adjacency.neighbors, reference.neighbors);
+        assert!(g.closed_star.iter().all(|&c| c));
+        assert_eq!(g.laplacian.adjacency.of(0).len(), k as usize);
+        let d = g.laplacian.diffusion_operator();
+        let s: f32 = d.weights[g.laplacian.adjacency.range(0)].iter().sum();
+        assert!((s - 1.0).abs() < 1e-5);
+        // The apexes are symmetric: equal weights to every rim vertex.
+        let w0 = &g.laplacian.weights[g.laplacian.adjacency.range(0)];
+        assert!(w0.iter().all(|&w| (w - w0[0]).abs() < 1e-4 * w0[0].abs()));
     }
 
     #[test]
