@@ -9,6 +9,7 @@
 //! with an error naming the accessor.
 
 use std::path::Path;
+use std::rc::Rc;
 
 use base64::Engine;
 use glam::{Mat4, Vec3};
@@ -24,56 +25,25 @@ fn load_buffers(
     doc: &gltf::Document,
     blob: Option<Vec<u8>>,
     base: Option<&Path>,
-) -> Result<Vec<Vec<u8>>> {
+) -> Result<Vec<Rc<[u8]>>> {
     let mut blob = blob;
-    let mut out: Vec<Vec<u8>> = Vec::new();
+    // Shared, so that a file named by several buffers is held once.
+    let mut out: Vec<Rc<[u8]>> = Vec::new();
     let mut by_uri: std::collections::HashMap<String, usize> = Default::default();
     for b in doc.buffers() {
-        if let gltf::buffer::Source::Uri(uri) = b.source() {
-            // The same file named twice is read once.
-            if let Some(&k) = by_uri.get(uri) {
-                let data = out[k].clone();
-                if data.len() < b.length() {
-                    return Err(Error::truncated(
-                        FMT,
-                        format!(
-                            "buffer {} has {} bytes, declares {}",
-                            b.index(),
-                            data.len(),
-                            b.length()
-                        ),
-                    ));
-                }
-                out.push(data);
-                continue;
-            }
-            by_uri.insert(uri.to_string(), out.len());
-        }
-        let data = match b.source() {
-            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+        // The same file named twice is read once.
+        let seen = match b.source() {
+            gltf::buffer::Source::Uri(uri) => by_uri.get(uri).copied(),
+            gltf::buffer::Source::Bin => None,
+        };
+        let data = match (seen, b.source()) {
+            (Some(k), _) => out[k].clone(),
+            (None, gltf::buffer::Source::Bin) => Rc::from(blob.take().ok_or_else(|| {
                 Error::malformed(FMT, "buffer refers to a missing GLB binary chunk")
-            })?,
-            gltf::buffer::Source::Uri(uri) => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    let (_, payload) = rest
-                        .split_once(";base64,")
-                        .ok_or_else(|| Error::unsupported_uri(uri))?;
-                    base64::engine::general_purpose::STANDARD
-                        .decode(payload)
-                        .map_err(|e| Error::malformed(FMT, format!("bad base64 buffer: {e}")))?
-                } else {
-                    let rel = Path::new(uri);
-                    if rel.is_absolute()
-                        || uri.contains("://")
-                        || rel
-                            .components()
-                            .any(|c| matches!(c, std::path::Component::ParentDir))
-                    {
-                        return Err(Error::unsupported_uri(uri));
-                    }
-                    let p = base.unwrap_or(Path::new(".")).join(rel);
-                    std::fs::read(&p).map_err(|e| Error::io(&p, e))?
-                }
+            })?),
+            (None, gltf::buffer::Source::Uri(uri)) => {
+                by_uri.insert(uri.to_string(), out.len());
+                Rc::from(read_uri(uri, base)?)
             }
         };
         if data.len() < b.length() {
@@ -92,6 +62,29 @@ fn load_buffers(
     Ok(out)
 }
 
+/// A buffer's bytes from a base64 `data:` URI or a file relative to `base`.
+fn read_uri(uri: &str, base: Option<&Path>) -> Result<Vec<u8>> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let (_, payload) = rest
+            .split_once(";base64,")
+            .ok_or_else(|| Error::unsupported_uri(uri))?;
+        return base64::engine::general_purpose::STANDARD
+            .decode(payload)
+            .map_err(|e| Error::malformed(FMT, format!("bad base64 buffer: {e}")));
+    }
+    let rel = Path::new(uri);
+    if rel.is_absolute()
+        || uri.contains("://")
+        || rel
+            .components()
+            .any(|c| matches!(c, std::path::Component::ParentDir))
+    {
+        return Err(Error::unsupported_uri(uri));
+    }
+    let p = base.unwrap_or(Path::new(".")).join(rel);
+    std::fs::read(&p).map_err(|e| Error::io(&p, e))
+}
+
 impl Error {
     fn unsupported_uri(uri: &str) -> Error {
         let shown: String = uri.chars().take(60).collect();
@@ -103,7 +96,7 @@ impl Error {
 
 fn check_accessor(
     a: &gltf::Accessor,
-    buffers: &[Vec<u8>],
+    buffers: &[Rc<[u8]>],
     want: &[(DataType, Dimensions)],
 ) -> Result<()> {
     let at = Element::Accessor(a.index());
@@ -246,7 +239,7 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
                         ],
                     )?;
                 }
-                let reader = prim.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|v| &v[..]));
                 let base_index = positions.len() as i64;
                 let Some(iter) = reader.read_positions() else {
                     return Err(Error::malformed(FMT, "unreadable POSITION"));
