@@ -446,3 +446,192 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
     );
     Ok(())
 }
+
+// ---------------------------------------------------------------- copy
+
+#[derive(Args)]
+pub struct CopyArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// The feature to copy, by id (as `stf extract` lists them).
+    #[arg(long, conflicts_with = "pick")]
+    feature: Option<usize>,
+    /// Or the feature whose selected vertex is nearest to this point at --frame.
+    #[arg(long, value_name = "X,Y,Z", requires = "frame")]
+    pick: Option<String>,
+    /// Frame of --pick.
+    #[arg(long)]
+    frame: Option<usize>,
+    /// Reuse features written by `stf extract -o` for this sequence instead of extracting.
+    #[arg(long, value_name = "FEATURES.stfx")]
+    features: Option<PathBuf>,
+    /// Also keep exact per-vertex values (vector stamps).
+    #[arg(long)]
+    vector: bool,
+    /// Largest stamp resolution per axis.
+    #[arg(long, default_value_t = stf_core::clip::StampOptions::default().max_resolution)]
+    max_resolution: usize,
+    /// Output clip file.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn copy(a: CopyArgs) -> Result<()> {
+    use stf_core::clip::{FeatureClip, StampOptions};
+    let (seq, opts) = a.seq.open()?;
+    let set = match &a.features {
+        Some(f) => {
+            let bytes =
+                std::fs::read(f).with_context(|| format!("{}: cannot read", f.display()))?;
+            let set = FeatureSet::from_bytes(&bytes).map_err(|e| e.with_path(f))?;
+            if set.frames.len() != seq.len() {
+                bail!(
+                    "{}: holds {} frames, the sequence has {}",
+                    f.display(),
+                    set.frames.len(),
+                    seq.len()
+                );
+            }
+            set
+        }
+        None => {
+            let source = DiskSource {
+                sequence: &seq,
+                options: opts,
+            };
+            run_extract(
+                &source,
+                &a.seq.seq.display().to_string(),
+                &a.params.to_params()?,
+            )?
+        }
+    };
+    let index = match (a.feature, &a.pick, a.frame) {
+        (Some(id), _, _) => set
+            .features
+            .iter()
+            .position(|f| f.id == id)
+            .with_context(|| format!("no feature {id} (there are {})", set.features.len()))?,
+        (None, Some(p), Some(t)) => {
+            let xyz: Vec<f32> = p
+                .split(',')
+                .map(|x| x.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--pick: expected X,Y,Z"))?;
+            if xyz.len() != 3 {
+                bail!("--pick: expected X,Y,Z");
+            }
+            let (mesh, _) = seq.load(t, &opts)?;
+            stf_core::feature::pick(
+                &set.features,
+                &mesh,
+                t,
+                stf_core::feature::PickQuery::Point(glam::Vec3::new(xyz[0], xyz[1], xyz[2])),
+                f32::INFINITY,
+            )
+            .with_context(|| format!("no feature at frame {t}"))?
+        }
+        _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
+    };
+    let feature = &set.features[index];
+    let options = StampOptions {
+        max_resolution: a.max_resolution,
+        vector: a.vector,
+    };
+    let pb = progress(feature.len(), "copying");
+    let clip = FeatureClip::from_feature(
+        feature,
+        &a.seq.seq.display().to_string(),
+        set.characteristic_length,
+        &options,
+        |t| {
+            pb.inc(1);
+            Ok(seq.load(t, &opts)?.0)
+        },
+    )?;
+    pb.finish_and_clear();
+    write_file(&a.output, &clip.to_bytes()?, a.force)?;
+    println!(
+        "copied feature {} (frames {}..={}) to {}",
+        feature.id,
+        feature.start(),
+        feature.end(),
+        a.output.display()
+    );
+    print_clip(&clip);
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct ClipInfoArgs {
+    clip: PathBuf,
+    /// Print JSON to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn clip_json(clip: &stf_core::clip::FeatureClip) -> serde_json::Value {
+    use stf_core::clip::FrameRep;
+    json!({
+        "source": clip.source.0,
+        "source_characteristic_length": clip.source_characteristic_length,
+        "start": clip.start(),
+        "frames": clip.frames.iter().map(|f| match &f.rep {
+            FrameRep::Mesh(m) => json!({"frame": f.source_frame, "kind": "mesh", "vertices": m.vertex_count(), "triangles": m.triangle_count()}),
+            FrameRep::Stamp(s) => json!({"frame": f.source_frame, "kind": "stamp", "resolution": [s.nx, s.ny],
+                "origin": s.origin.to_array(), "normal": s.normal.to_array(), "extent": (s.extent_max - s.extent_min).to_array(),
+                "amplitude": s.amplitude, "coverage": s.coverage_fraction(), "vector": s.vector.is_some()}),
+        }).collect::<Vec<_>>(),
+    })
+}
+
+fn print_clip(clip: &stf_core::clip::FeatureClip) {
+    use stf_core::clip::FrameRep;
+    println!("{:>6}  {:<6} details", "frame", "kind");
+    for f in &clip.frames {
+        match &f.rep {
+            FrameRep::Mesh(m) => println!(
+                "{:>6}  {:<6} {} vertices, {} triangles",
+                f.source_frame,
+                "mesh",
+                m.vertex_count(),
+                m.triangle_count()
+            ),
+            FrameRep::Stamp(s) => println!(
+                "{:>6}  {:<6} {}×{} texels over {:.3}×{:.3}, amplitude {:.4}, {:.0}% covered{}",
+                f.source_frame,
+                "stamp",
+                s.nx,
+                s.ny,
+                s.extent_max.x - s.extent_min.x,
+                s.extent_max.y - s.extent_min.y,
+                s.amplitude,
+                100.0 * s.coverage_fraction(),
+                if s.vector.is_some() { ", vector" } else { "" }
+            ),
+        }
+    }
+}
+
+pub fn clip_info(a: ClipInfoArgs) -> Result<()> {
+    let bytes =
+        std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
+    let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&clip_json(&clip))?);
+    } else {
+        println!(
+            "clip of {} frames from {} (source frames {}..={})",
+            clip.len(),
+            clip.source.0,
+            clip.start(),
+            clip.start() + clip.len() - 1
+        );
+        print_clip(&clip);
+    }
+    Ok(())
+}

@@ -33,6 +33,10 @@ enum Command {
     DemoSequence(commands::DemoSequenceArgs),
     /// Midpoint-subdivides a mesh (each level multiplies the faces by 4).
     Subdivide(commands::SubdivideArgs),
+    /// Copies one space-time feature into a clip file (.stf): meshes and stamps per frame.
+    Copy(commands::CopyArgs),
+    /// Describes a clip file.
+    ClipInfo(commands::ClipInfoArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +56,8 @@ fn main() -> ExitCode {
         Command::Extract(a) => commands::extract(a),
         Command::DemoSequence(a) => commands::demo_sequence(a),
         Command::Subdivide(a) => commands::subdivide(a),
+        Command::Copy(a) => commands::copy(a),
+        Command::ClipInfo(a) => commands::clip_info(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -181,3 +181,61 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     let _ = std::fs::remove_dir_all(&d);
     let _ = std::fs::remove_dir_all(&other);
 }
+
+#[test]
+fn copy_a_feature_into_a_clip_and_describe_it() {
+    let d = tmp("copy");
+    assert!(
+        stf(&["demo-sequence", s(&d), "--frames", "10", "--cell", "0.025"])
+            .status
+            .success()
+    );
+    let feats = d.with_extension("feat.stfx");
+    assert!(stf(&["extract", s(&d), "-o", s(&feats)]).status.success());
+    let clip = d.with_extension("stf");
+    // Pick the falling ball at frame 2 by a point near its top.
+    let o = stf(&[
+        "copy",
+        s(&d),
+        "--features",
+        s(&feats),
+        "--pick",
+        "0,0,0.6",
+        "--frame",
+        "2",
+        "-o",
+        s(&clip),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = stf(&["clip-info", s(&clip), "--json"]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["start"], 0);
+    assert_eq!(v["frames"][0]["kind"], "mesh");
+    assert!(v["frames"][0]["vertices"].as_u64().unwrap() > 100);
+    // A damaged clip is one error line.
+    let mut bytes = std::fs::read(&clip).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    let bad = d.with_extension("bad.stf");
+    std::fs::write(&bad, &bytes).unwrap();
+    assert_error_line(&stf(&["clip-info", s(&bad)]), &["bad.stf", "checksum"]);
+    assert_error_line(
+        &stf(&[
+            "copy",
+            s(&d),
+            "--features",
+            s(&feats),
+            "--feature",
+            "999",
+            "-o",
+            s(&bad),
+            "--force",
+        ]),
+        &["no feature 999"],
+    );
+    for p in [&feats, &clip, &bad] {
+        let _ = std::fs::remove_file(p);
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

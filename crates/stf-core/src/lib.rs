@@ -17,6 +17,7 @@
 //! | §4.3 Alg. 1 path cover (greedy, optimal) | [`aggregate::cover`] |
 //! | §6 selection (picking) | [`feature`] |
 //! | the whole of §4 over a sequence | [`extract`] |
+//! | §5.1 feature representation (copy): meshes, stamps | [`clip`], [`clip::stamp`] |
 //! | file container | [`format`] |
 //! | input and output | [`io`] |
 //! | built-in demo data | [`synth`] |
@@ -25,6 +26,7 @@
 //! element.
 
 pub mod aggregate;
+pub mod clip;
 pub mod detect;
 pub mod error;
 pub mod extract;

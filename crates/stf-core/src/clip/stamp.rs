@@ -1,0 +1,515 @@
+//! Differential stamps (§5.1, DESIGN point 6): an open patch S as maps over a local frame.
+//!
+//! 1. S' is S with its interior relaxed to the membrane spanning its boundary (the solution
+//!    of Δ S' = 0 with ∂S fixed, clamped cotangent weights, conjugate gradients). The paper
+//!    cancels the Laplacian in a single step; iterating to convergence makes S' the base
+//!    surface under the whole feature, so that S − S' holds the wave, not only its finest
+//!    ripples.
+//! 2. The stamp frame: origin at the area-weighted centroid of S', normal the area-weighted
+//!    mean normal of S', tangent u the world x axis projected on the plane (y if x is
+//!    almost normal), v = n × u.
+//! 3. Maps sampled by rasterising S' projected on the plane ([`super::raster`]): the
+//!    displacement S − S', the normal of S' and the height of S' above the plane, all in
+//!    the stamp frame, with a coverage mask. Resolution: at least two texels per median edge
+//!    of S (Nyquist), never fewer than the paper's 1000 × extent / L(M), capped at
+//!    `max_resolution` per axis.
+//! 4. Optionally (§8, "vector stamps") the per-vertex values themselves are kept, so that
+//!    insertion can sample at exact barycentric points instead of texels.
+
+use glam::{DVec3, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::raster::{rasterize, Grid};
+use crate::error::{Error, ErrorKind, Result};
+use crate::laplacian::FrameGeometry;
+use crate::mesh::{measures, Aabb, TriMesh};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StampOptions {
+    /// Largest number of texels along either axis.
+    pub max_resolution: usize,
+    /// Also keep the exact per-vertex values (a vector stamp).
+    pub vector: bool,
+}
+
+impl Default for StampOptions {
+    fn default() -> Self {
+        Self {
+            max_resolution: 512,
+            vector: false,
+        }
+    }
+}
+
+/// Per-vertex values of a vector stamp, in the stamp frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VectorStamp {
+    /// S' positions: (u, v, height).
+    pub base: Vec<Vec3>,
+    pub displacement: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// A differential representation `(τ_d, τ_n)` of one frame of a feature.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stamp {
+    /// World position of the frame's origin.
+    pub origin: Vec3,
+    pub tangent_u: Vec3,
+    pub tangent_v: Vec3,
+    pub normal: Vec3,
+    /// Planar extent of S' in (u, v).
+    pub extent_min: Vec2,
+    pub extent_max: Vec2,
+    pub nx: u32,
+    pub ny: u32,
+    /// τ_d: S − S' per texel, in (u, v, n) components.
+    pub displacement: Vec<[f32; 3]>,
+    /// τ_n: normal of S' per texel, in (u, v, n) components.
+    pub normal_map: Vec<[f32; 3]>,
+    /// Height of S' above the stamp plane per texel.
+    pub height: Vec<f32>,
+    pub coverage: Vec<bool>,
+    /// Largest |S − S'| over the patch's vertices.
+    pub amplitude: f32,
+    pub vector: Option<VectorStamp>,
+}
+
+/// Largest texel count a decoded stamp may claim per axis.
+const MAX_AXIS: u32 = 8192;
+
+/// Solves Δx = 0 on the interior with the boundary fixed (conjugate gradients on the
+/// clamped cotangent system, one coordinate at a time).
+fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
+    let g = FrameGeometry::build(mesh);
+    let adj = &g.laplacian.adjacency;
+    let n = mesh.vertex_count();
+    // Clamped weights, uniform where a row has none, symmetric by construction.
+    let w: Vec<f64> = g
+        .laplacian
+        .weights
+        .iter()
+        .map(|&x| (x.max(0.0) as f64).max(1e-9))
+        .collect();
+    let interior: Vec<usize> = (0..n)
+        .filter(|&i| !boundary[i] && !adj.of(i).is_empty())
+        .collect();
+    let mut index = vec![usize::MAX; n];
+    for (k, &i) in interior.iter().enumerate() {
+        index[i] = k;
+    }
+    let mut out: Vec<DVec3> = mesh.positions.iter().map(|p| p.as_dvec3()).collect();
+    if interior.is_empty() {
+        return mesh.positions.clone();
+    }
+    let apply = |x: &[f64], y: &mut [f64]| {
+        for (k, &i) in interior.iter().enumerate() {
+            let r = adj.range(i);
+            let mut s = 0.0;
+            let mut d = 0.0;
+            for (&j, &wj) in adj.neighbors[r.clone()].iter().zip(&w[r]) {
+                d += wj;
+                let kj = index[j as usize];
+                if kj != usize::MAX {
+                    s += wj * x[kj];
+                }
+            }
+            y[k] = d * x[k] - s;
+        }
+    };
+    for c in 0..3 {
+        let coord = |p: DVec3| p.to_array()[c];
+        // Right-hand side: boundary neighbours' pull.
+        let mut b = vec![0.0; interior.len()];
+        for (k, &i) in interior.iter().enumerate() {
+            let r = adj.range(i);
+            for (&j, &wj) in adj.neighbors[r.clone()].iter().zip(&w[r]) {
+                if index[j as usize] == usize::MAX {
+                    b[k] += wj * coord(out[j as usize]);
+                }
+            }
+        }
+        let mut x: Vec<f64> = interior.iter().map(|&i| coord(out[i])).collect();
+        let mut ax = vec![0.0; x.len()];
+        apply(&x, &mut ax);
+        let mut r: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let mut p = r.clone();
+        let mut rr: f64 = r.iter().map(|v| v * v).sum();
+        let tol = 1e-24 * b.iter().map(|v| v * v).sum::<f64>().max(1e-30);
+        let mut ap = vec![0.0; x.len()];
+        for _ in 0..(4 * interior.len()).clamp(50, 5000) {
+            if rr <= tol {
+                break;
+            }
+            apply(&p, &mut ap);
+            let pap: f64 = p.iter().zip(&ap).map(|(a, b)| a * b).sum();
+            if !(pap.is_finite() && pap > 0.0) {
+                break;
+            }
+            let alpha = rr / pap;
+            for k in 0..x.len() {
+                x[k] += alpha * p[k];
+                r[k] -= alpha * ap[k];
+            }
+            let rr_new: f64 = r.iter().map(|v| v * v).sum();
+            let beta = rr_new / rr;
+            for k in 0..p.len() {
+                p[k] = r[k] + beta * p[k];
+            }
+            rr = rr_new;
+        }
+        for (k, &i) in interior.iter().enumerate() {
+            let mut a = out[i].to_array();
+            a[c] = x[k];
+            out[i] = DVec3::from_array(a);
+        }
+    }
+    out.iter().map(|p| p.as_vec3()).collect()
+}
+
+/// Vertices on an edge with other than two faces (the patch border, or non-manifold).
+pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
+    let mut edges: Vec<(u32, u32)> = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |e| (t[e].min(t[(e + 1) % 3]), t[e].max(t[(e + 1) % 3]))))
+        .collect();
+    edges.sort_unstable();
+    let mut out = vec![false; mesh.vertex_count()];
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i;
+        while j < edges.len() && edges[j] == edges[i] {
+            j += 1;
+        }
+        if j - i != 2 {
+            out[edges[i].0 as usize] = true;
+            out[edges[i].1 as usize] = true;
+        }
+        i = j;
+    }
+    out
+}
+
+impl Stamp {
+    /// Builds the stamp of patch `s` (a sub-mesh); `l` is L(M) of the source sequence.
+    pub fn build(s: &TriMesh, l: f64, options: &StampOptions) -> Result<Self> {
+        s.validate()?;
+        let boundary = boundary_vertices(s);
+        let base_positions = membrane(s, &boundary);
+        let base = TriMesh {
+            positions: base_positions,
+            triangles: s.triangles.clone(),
+        };
+        let vt = crate::mesh::VertexTriangles::build(&base);
+        let normals = measures::vertex_normals(&base, &vt);
+        let mean: Vec3 = (0..base.triangle_count())
+            .map(|t| measures::triangle_cross(base.corners(t)))
+            .sum();
+        let normal = if mean.length() > 1e-12 {
+            mean.normalize()
+        } else {
+            Vec3::Z
+        };
+        let axis = if normal.x.abs() < 0.9 {
+            Vec3::X
+        } else {
+            Vec3::Y
+        };
+        let tangent_u = (axis - axis.dot(normal) * normal).normalize();
+        let tangent_v = normal.cross(tangent_u);
+        let origin = measures::centroid(&base).as_vec3();
+        let to_frame = |w: Vec3| Vec3::new(w.dot(tangent_u), w.dot(tangent_v), w.dot(normal));
+
+        let local: Vec<Vec3> = base
+            .positions
+            .iter()
+            .map(|&p| to_frame(p - origin))
+            .collect();
+        let disp: Vec<Vec3> = s
+            .positions
+            .iter()
+            .zip(&base.positions)
+            .map(|(&a, &b)| to_frame(a - b))
+            .collect();
+        let nrm: Vec<Vec3> = normals.iter().map(|&n| to_frame(n)).collect();
+        let amplitude = disp.iter().map(|d| d.length()).fold(0.0, f32::max);
+
+        let pts: Vec<Vec2> = local.iter().map(|p| p.truncate()).collect();
+        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        for &p in &pts {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        let extent = (hi - lo).max(Vec2::splat(1e-9));
+        let mut lengths: Vec<f32> = s
+            .triangles
+            .iter()
+            .flat_map(|t| (0..3).map(move |e| (t[e], t[(e + 1) % 3])))
+            .map(|(a, b)| (s.positions[a as usize] - s.positions[b as usize]).length())
+            .collect();
+        lengths.sort_by(f32::total_cmp);
+        let median = lengths
+            .get(lengths.len() / 2)
+            .copied()
+            .unwrap_or(0.0)
+            .max(1e-9);
+        let cap = options.max_resolution.clamp(2, MAX_AXIS as usize);
+        let texels = |e: f32| -> usize {
+            let nyquist = (2.0 * e / median).ceil();
+            let paper = (1000.0 * e as f64 / l.max(1e-12)).ceil() as f32;
+            (nyquist.max(paper) as usize).clamp(2, cap)
+        };
+        let grid = Grid {
+            min: lo,
+            max: lo + extent,
+            nx: texels(extent.x),
+            ny: texels(extent.y),
+        };
+        let attrs: Vec<[f32; 7]> = (0..local.len())
+            .map(|i| {
+                [
+                    disp[i].x, disp[i].y, disp[i].z, nrm[i].x, nrm[i].y, nrm[i].z, local[i].z,
+                ]
+            })
+            .collect();
+        let depth: Vec<f32> = local.iter().map(|p| p.z).collect();
+        let (texels, coverage) = rasterize(&grid, &pts, &depth, &attrs, &base.triangles);
+        let stamp = Stamp {
+            origin,
+            tangent_u,
+            tangent_v,
+            normal,
+            extent_min: grid.min,
+            extent_max: grid.max,
+            nx: grid.nx as u32,
+            ny: grid.ny as u32,
+            displacement: texels.iter().map(|a| [a[0], a[1], a[2]]).collect(),
+            normal_map: texels.iter().map(|a| [a[3], a[4], a[5]]).collect(),
+            height: texels.iter().map(|a| a[6]).collect(),
+            coverage,
+            amplitude,
+            vector: options.vector.then(|| VectorStamp {
+                base: local.clone(),
+                displacement: disp.clone(),
+                normal: nrm.clone(),
+                triangles: base.triangles.clone(),
+            }),
+        };
+        stamp.validate()?;
+        Ok(stamp)
+    }
+
+    pub fn grid(&self) -> Grid {
+        Grid {
+            min: self.extent_min,
+            max: self.extent_max,
+            nx: self.nx as usize,
+            ny: self.ny as usize,
+        }
+    }
+
+    /// World position of a point given in stamp coordinates (u, v, n).
+    pub fn world_from_stamp(&self, p: Vec3) -> Vec3 {
+        self.origin + p.x * self.tangent_u + p.y * self.tangent_v + p.z * self.normal
+    }
+
+    /// Bounding box of the displaced patch S (from the covered texels).
+    pub fn bounding_box(&self) -> Aabb {
+        let g = self.grid();
+        let mut b = Aabb::EMPTY;
+        for j in 0..g.ny {
+            for i in 0..g.nx {
+                let k = j * g.nx + i;
+                if self.coverage[k] {
+                    let c = g.center(i, j);
+                    let d = self.displacement[k];
+                    b = b.including(self.world_from_stamp(Vec3::new(
+                        c.x + d[0],
+                        c.y + d[1],
+                        self.height[k] + d[2],
+                    )));
+                }
+            }
+        }
+        b
+    }
+
+    /// Fraction of texels covered by S'.
+    pub fn coverage_fraction(&self) -> f32 {
+        self.coverage.iter().filter(|&&c| c).count() as f32 / self.coverage.len().max(1) as f32
+    }
+
+    /// Checks a decoded stamp: sizes agree, values finite, frame orthonormal.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |d: &str| Error::new(ErrorKind::Corrupt(format!("stamp: {d}")));
+        if self.nx == 0 || self.ny == 0 || self.nx > MAX_AXIS || self.ny > MAX_AXIS {
+            return Err(bad("resolution out of range"));
+        }
+        let n = self.nx as usize * self.ny as usize;
+        if self.displacement.len() != n
+            || self.normal_map.len() != n
+            || self.height.len() != n
+            || self.coverage.len() != n
+        {
+            return Err(bad("map sizes do not match the resolution"));
+        }
+        let frame = [self.origin, self.tangent_u, self.tangent_v, self.normal];
+        if !frame.iter().all(|v| v.is_finite())
+            || !self.extent_min.is_finite()
+            || !self.extent_max.is_finite()
+        {
+            return Err(bad("non-finite frame"));
+        }
+        for (a, b) in [
+            (self.tangent_u, self.tangent_v),
+            (self.tangent_u, self.normal),
+            (self.tangent_v, self.normal),
+        ] {
+            if a.dot(b).abs() > 1e-3 {
+                return Err(bad("frame is not orthogonal"));
+            }
+        }
+        if [self.tangent_u, self.tangent_v, self.normal]
+            .iter()
+            .any(|v| (v.length() - 1.0).abs() > 1e-3)
+        {
+            return Err(bad("frame axes are not unit length"));
+        }
+        if !(self.extent_max.cmpgt(self.extent_min).all()) {
+            return Err(bad("empty extent"));
+        }
+        let finite = self
+            .displacement
+            .iter()
+            .chain(&self.normal_map)
+            .all(|a| a.iter().all(|x| x.is_finite()))
+            && self.height.iter().all(|x| x.is_finite())
+            && self.amplitude.is_finite();
+        if !finite {
+            return Err(bad("non-finite map values"));
+        }
+        if let Some(v) = &self.vector {
+            let m = v.base.len();
+            if v.displacement.len() != m || v.normal.len() != m {
+                return Err(bad("vector stamp sizes differ"));
+            }
+            if v.triangles.iter().flatten().any(|&i| i as usize >= m) {
+                return Err(bad("vector stamp index out of range"));
+            }
+            if !v
+                .base
+                .iter()
+                .chain(&v.displacement)
+                .chain(&v.normal)
+                .all(|p| p.is_finite())
+            {
+                return Err(bad("non-finite vector stamp"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::grid_plane;
+
+    /// A Gaussian bump on a jittered square patch.
+    fn bump(n: usize, amp: f32) -> TriMesh {
+        let mut m = grid_plane(n, n, 1.0, 0.3, 9);
+        for p in &mut m.positions {
+            let r2 = (*p - Vec3::new(0.5, 0.5, 0.0)).length_squared();
+            p.z = amp * (-r2 / 0.02).exp();
+        }
+        m
+    }
+
+    #[test]
+    fn membrane_of_a_flat_patch_stays_in_its_plane() {
+        // Clamped weights are not linearly precise on a jittered grid, so vertices may slide
+        // within the plane (by less than a cell), but never leave it.
+        let mut m = grid_plane(12, 12, 1.0, 0.3, 1);
+        for p in &mut m.positions {
+            *p = Vec3::new(p.x, 0.6 * p.y, 0.8 * p.y + 2.0); // a tilted plane
+        }
+        let b = boundary_vertices(&m);
+        assert_eq!(b.iter().filter(|&&x| x).count(), 44);
+        let base = membrane(&m, &b);
+        let n = Vec3::new(0.0, -0.8, 0.6);
+        for (p, q) in base.iter().zip(&m.positions) {
+            assert!((*p - *q).dot(n).abs() < 1e-5, "{p} left the plane");
+            assert!((*p - *q).length() < 1.0 / 11.0);
+        }
+    }
+
+    #[test]
+    fn bump_stamp_holds_the_bump_height_profile() {
+        let m = bump(31, 0.1);
+        let s = Stamp::build(&m, 1.5, &StampOptions::default()).unwrap();
+        // The border is flat, so S' is the plane and the displacement is the bump itself.
+        assert!((s.normal - Vec3::Z).length() < 1e-3);
+        assert!(
+            (s.amplitude - 0.1).abs() < 0.01,
+            "amplitude {}",
+            s.amplitude
+        );
+        assert!(s.coverage_fraction() > 0.98);
+        // Sample the displacement map at texel centres against the analytic bump.
+        let g = s.grid();
+        let mut worst = 0f32;
+        for j in 0..g.ny {
+            for i in 0..g.nx {
+                let k = j * g.nx + i;
+                if !s.coverage[k] {
+                    continue;
+                }
+                let c = g.center(i, j);
+                let w = s.world_from_stamp(Vec3::new(c.x, c.y, s.height[k]));
+                let r2 = (w - Vec3::new(0.5, 0.5, 0.0)).truncate().length_squared();
+                let e = 0.1 * (-r2 / 0.02).exp();
+                worst = worst.max((s.displacement[k][2] - e).abs());
+            }
+        }
+        // Linear interpolation over triangles of side 1/30: well under 10 % of the height.
+        assert!(worst < 0.01, "worst texel error {worst}");
+        // Resolution: at least two texels per median edge.
+        assert!(g.nx >= 60 && g.ny >= 60, "{} × {}", g.nx, g.ny);
+    }
+
+    #[test]
+    fn vector_stamp_keeps_exact_vertex_values() {
+        let m = bump(11, 0.05);
+        let s = Stamp::build(
+            &m,
+            1.5,
+            &StampOptions {
+                vector: true,
+                max_resolution: 16,
+            },
+        )
+        .unwrap();
+        let v = s.vector.as_ref().unwrap();
+        for (i, p) in m.positions.iter().enumerate() {
+            let w = s.world_from_stamp(v.base[i] + v.displacement[i]);
+            assert!((w - *p).length() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn corrupted_stamps_are_rejected() {
+        let m = bump(9, 0.05);
+        let s = Stamp::build(&m, 1.5, &StampOptions::default()).unwrap();
+        let mut b = s.clone();
+        b.height.pop();
+        assert!(b.validate().is_err());
+        let mut b = s.clone();
+        b.normal = Vec3::X;
+        assert!(b.validate().is_err());
+        let mut b = s.clone();
+        b.displacement[0][1] = f32::NAN;
+        assert!(b.validate().is_err());
+    }
+}
