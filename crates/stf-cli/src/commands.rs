@@ -480,10 +480,15 @@ pub struct CopyArgs {
     force: bool,
 }
 
-pub fn copy(a: CopyArgs) -> Result<()> {
-    use stf_core::clip::{FeatureClip, StampOptions};
-    let (seq, opts) = a.seq.open()?;
-    let set = match &a.features {
+/// The features of `seq`: read from a `.stfx` file made for it, or extracted now.
+fn feature_set(
+    seq: &stf_core::io::Sequence,
+    opts: ReadOptions,
+    name: &str,
+    file: Option<&Path>,
+    params: &ExtractOptions,
+) -> Result<FeatureSet> {
+    match file {
         Some(f) => {
             let bytes =
                 std::fs::read(f).with_context(|| format!("{}: cannot read", f.display()))?;
@@ -496,26 +501,33 @@ pub fn copy(a: CopyArgs) -> Result<()> {
                     seq.len()
                 );
             }
-            set
+            Ok(set)
         }
         None => {
             let source = DiskSource {
-                sequence: &seq,
+                sequence: seq,
                 options: opts,
             };
-            run_extract(
-                &source,
-                &a.seq.seq.display().to_string(),
-                &a.params.to_params()?,
-            )?
+            run_extract(&source, name, &params.to_params()?)
         }
-    };
-    let index = match (a.feature, &a.pick, a.frame) {
+    }
+}
+
+/// The index of the feature chosen by `--feature ID` or `--pick X,Y,Z --frame T`.
+fn select_feature(
+    set: &FeatureSet,
+    seq: &stf_core::io::Sequence,
+    opts: ReadOptions,
+    feature: Option<usize>,
+    pick: Option<&str>,
+    frame: Option<usize>,
+) -> Result<usize> {
+    match (feature, pick, frame) {
         (Some(id), _, _) => set
             .features
             .iter()
             .position(|f| f.id == id)
-            .with_context(|| format!("no feature {id} (there are {})", set.features.len()))?,
+            .with_context(|| format!("no feature {id} (there are {})", set.features.len())),
         (None, Some(p), Some(t)) => {
             let xyz: Vec<f32> = p
                 .split(',')
@@ -526,17 +538,26 @@ pub fn copy(a: CopyArgs) -> Result<()> {
                 bail!("--pick: expected X,Y,Z");
             }
             let (mesh, _) = seq.load(t, &opts)?;
+            let p = glam::Vec3::new(xyz[0], xyz[1], xyz[2]);
             stf_core::feature::pick(
                 &set.features,
                 &mesh,
                 t,
-                stf_core::feature::PickQuery::Point(glam::Vec3::new(xyz[0], xyz[1], xyz[2])),
+                stf_core::feature::PickQuery::Point(p),
                 f32::INFINITY,
             )
-            .with_context(|| format!("no feature at frame {t}"))?
+            .with_context(|| format!("no feature at frame {t}"))
         }
         _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
-    };
+    }
+}
+
+pub fn copy(a: CopyArgs) -> Result<()> {
+    use stf_core::clip::{FeatureClip, StampOptions};
+    let (seq, opts) = a.seq.open()?;
+    let name = a.seq.seq.display().to_string();
+    let set = feature_set(&seq, opts, &name, a.features.as_deref(), &a.params)?;
+    let index = select_feature(&set, &seq, opts, a.feature, a.pick.as_deref(), a.frame)?;
     let feature = &set.features[index];
     let options = StampOptions {
         max_resolution: a.max_resolution,
@@ -633,5 +654,88 @@ pub fn clip_info(a: ClipInfoArgs) -> Result<()> {
         );
         print_clip(&clip);
     }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- cut
+
+#[derive(Args)]
+pub struct CutArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// The feature to cut, by id.
+    #[arg(long, conflicts_with = "pick")]
+    feature: Option<usize>,
+    /// Or the feature nearest to this point at --frame.
+    #[arg(long, value_name = "X,Y,Z", requires = "frame")]
+    pick: Option<String>,
+    #[arg(long)]
+    frame: Option<usize>,
+    /// Reuse features written by `stf extract -o` for this sequence.
+    #[arg(long, value_name = "FEATURES.stfx")]
+    features: Option<PathBuf>,
+    /// Output directory for the edited frames (must not exist unless --force).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// ply, obj or glb.
+    #[arg(long, default_value = "ply")]
+    format: String,
+    #[arg(long)]
+    force: bool,
+}
+
+/// Frames of a sequence with one feature cut out.
+struct CutSource<'a> {
+    sequence: &'a stf_core::io::Sequence,
+    options: ReadOptions,
+    feature: &'a stf_core::SpaceTimeFeature,
+}
+
+impl FrameSource for CutSource<'_> {
+    fn frame_count(&self) -> usize {
+        self.sequence.len()
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        let (m, r) = self.sequence.load(t, &self.options)?;
+        match self.feature.at(t) {
+            Some(ff) => Ok((
+                stf_core::edit::cut_frame(&m, ff).map_err(|e| e.with_frame(t))?,
+                r,
+            )),
+            None => Ok((m, r)),
+        }
+    }
+}
+
+pub fn cut(a: CutArgs) -> Result<()> {
+    let format = MeshFormat::parse(&a.format)
+        .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
+    let (seq, opts) = a.seq.open()?;
+    let name = a.seq.seq.display().to_string();
+    let set = feature_set(&seq, opts, &name, a.features.as_deref(), &a.params)?;
+    let index = select_feature(&set, &seq, opts, a.feature, a.pick.as_deref(), a.frame)?;
+    let feature = &set.features[index];
+    let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
+    prepare_out_dir(&a.output, a.force, &inputs)?;
+    write_sequence(
+        &CutSource {
+            sequence: &seq,
+            options: opts,
+            feature,
+        },
+        &a.output,
+        format,
+    )?;
+    println!(
+        "cut feature {} (frames {}..={}, {} closed) and wrote {} frames to {}",
+        feature.id,
+        feature.start(),
+        feature.end(),
+        feature.frames.iter().filter(|f| f.closed).count(),
+        seq.len(),
+        a.output.display()
+    );
     Ok(())
 }

@@ -37,6 +37,8 @@ enum Command {
     Copy(commands::CopyArgs),
     /// Describes a clip file.
     ClipInfo(commands::ClipInfoArgs),
+    /// Removes one feature from a sequence and writes the edited frames.
+    Cut(commands::CutArgs),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +60,7 @@ fn main() -> ExitCode {
         Command::Subdivide(a) => commands::subdivide(a),
         Command::Copy(a) => commands::copy(a),
         Command::ClipInfo(a) => commands::clip_info(a),
+        Command::Cut(a) => commands::cut(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

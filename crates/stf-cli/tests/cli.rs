@@ -239,3 +239,50 @@ fn copy_a_feature_into_a_clip_and_describe_it() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn cut_removes_the_ball_and_never_writes_over_inputs() {
+    let d = tmp("cut");
+    assert!(
+        stf(&["demo-sequence", s(&d), "--frames", "6", "--cell", "0.025"])
+            .status
+            .success()
+    );
+    let out = d.with_extension("cut");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = stf(&[
+        "cut",
+        s(&d),
+        "--pick",
+        "0,0,0.6",
+        "--frame",
+        "0",
+        "-o",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&stf(&["info", s(dir), "--json"]).stdout).unwrap()
+    };
+    let (before, after) = (info(&d), info(&out));
+    for t in 0..4 {
+        // The ball is a separate closed component before impact; cutting removes it.
+        assert_eq!(before["per_frame"][t]["components"], 2, "frame {t}");
+        assert_eq!(after["per_frame"][t]["components"], 1, "frame {t}");
+        assert_eq!(after["per_frame"][t]["closed"], true);
+        let dv = before["per_frame"][t]["volume"].as_f64().unwrap()
+            - after["per_frame"][t]["volume"].as_f64().unwrap();
+        let ball = 4.0 / 3.0 * std::f64::consts::PI * 0.075f64.powi(3);
+        assert!(
+            (dv - ball).abs() < 0.2 * ball,
+            "frame {t}: removed volume {dv}, ball {ball}"
+        );
+    }
+    // Writing into the input directory is refused.
+    assert_error_line(
+        &stf(&["cut", s(&d), "--feature", "1", "-o", s(&d), "--force"]),
+        &["input"],
+    );
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&out);
+}

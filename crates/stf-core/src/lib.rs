@@ -18,6 +18,7 @@
 //! | §6 selection (picking) | [`feature`] |
 //! | the whole of §4 over a sequence | [`extract`] |
 //! | §5.1 feature representation (copy): meshes, stamps | [`clip`], [`clip::stamp`] |
+//! | §6 cut | [`edit::cut`] |
 //! | file container | [`format`] |
 //! | input and output | [`io`] |
 //! | built-in demo data | [`synth`] |
@@ -28,6 +29,7 @@
 pub mod aggregate;
 pub mod clip;
 pub mod detect;
+pub mod edit;
 pub mod error;
 pub mod extract;
 pub mod feature;

@@ -79,6 +79,11 @@ pub struct Stamp {
 /// Largest texel count a decoded stamp may claim per axis.
 const MAX_AXIS: u32 = 8192;
 
+/// The membrane S' of a patch: positions with the interior relaxed, the border fixed.
+pub fn membrane_positions(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
+    membrane(mesh, boundary)
+}
+
 /// Solves Δx = 0 on the interior with the boundary fixed (conjugate gradients on the
 /// clamped cotangent system, one coordinate at a time).
 fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {

@@ -1,0 +1,136 @@
+//! Cut (§6, DESIGN point 9): remove a feature from its source animation.
+//!
+//! A closed frame feature (a droplet) is removed with its triangles; vertices no longer
+//! used are dropped and the rest renumbered in order. An open frame feature (a wave on a
+//! larger surface) keeps its triangles but its interior is replaced by the membrane S' of
+//! the stamp construction, which removes the detail and keeps the surface watertight: the
+//! patch border does not move.
+
+use crate::clip::stamp::{boundary_vertices, membrane_positions};
+use crate::clip::sub_mesh;
+use crate::error::Result;
+use crate::feature::FrameFeature;
+use crate::mesh::TriMesh;
+
+/// The frame `mesh` with `feature` cut out.
+pub fn cut_frame(mesh: &TriMesh, feature: &FrameFeature) -> Result<TriMesh> {
+    mesh.validate()?;
+    if feature.closed {
+        let mut gone = vec![false; mesh.vertex_count()];
+        for &v in &feature.vertices {
+            if let Some(g) = gone.get_mut(v as usize) {
+                *g = true;
+            }
+        }
+        let kept: Vec<[u32; 3]> = mesh
+            .triangles
+            .iter()
+            .copied()
+            .filter(|t| !t.iter().all(|&v| gone[v as usize]))
+            .collect();
+        let mut used = vec![false; mesh.vertex_count()];
+        for t in &kept {
+            for &v in t {
+                used[v as usize] = true;
+            }
+        }
+        let mut remap = vec![u32::MAX; mesh.vertex_count()];
+        let mut positions = Vec::with_capacity(mesh.vertex_count());
+        for (v, &u) in used.iter().enumerate() {
+            if u {
+                remap[v] = positions.len() as u32;
+                positions.push(mesh.positions[v]);
+            }
+        }
+        let triangles = kept.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+        return Ok(TriMesh {
+            positions,
+            triangles,
+        });
+    }
+    let (sub, source) = sub_mesh(mesh, &feature.vertices);
+    let mut out = mesh.clone();
+    if sub.triangles.is_empty() {
+        return Ok(out);
+    }
+    let boundary = boundary_vertices(&sub);
+    let base = membrane_positions(&sub, &boundary);
+    for (k, &v) in source.iter().enumerate() {
+        out.positions[v as usize] = base[k];
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{grid_plane, icosphere};
+    use glam::{DVec3, Vec3};
+
+    fn ff(vertices: Vec<u32>, closed: bool) -> FrameFeature {
+        FrameFeature {
+            frame: 0,
+            component: 0,
+            vertices,
+            centroid: DVec3::ZERO,
+            area: 0.0,
+            volume: None,
+            closed,
+        }
+    }
+
+    #[test]
+    fn cutting_a_droplet_removes_exactly_its_component() {
+        let mut m = grid_plane(8, 8, 1.0, 0.0, 0);
+        let n0 = m.vertex_count();
+        let t0 = m.triangle_count();
+        let mut ball = icosphere(0.1, 1);
+        for p in &mut ball.positions {
+            *p += Vec3::Z;
+        }
+        m.append(&ball);
+        let c = cut_frame(
+            &m,
+            &ff((n0 as u32..m.vertex_count() as u32).collect(), true),
+        )
+        .unwrap();
+        assert_eq!(c.vertex_count(), n0);
+        assert_eq!(c.triangle_count(), t0);
+        assert_eq!(c.positions[..], m.positions[..n0]);
+    }
+
+    #[test]
+    fn cutting_a_bump_flattens_it_and_keeps_the_border() {
+        let mut m = grid_plane(21, 21, 1.0, 0.0, 0);
+        for p in &mut m.positions {
+            p.z = 0.1 * (-(*p - Vec3::new(0.5, 0.5, 0.0)).length_squared() / 0.01).exp();
+        }
+        let inside: Vec<u32> = (0..m.vertex_count() as u32)
+            .filter(|&v| {
+                (m.positions[v as usize] - Vec3::new(0.5, 0.5, 0.0))
+                    .truncate()
+                    .length()
+                    < 0.3
+            })
+            .collect();
+        let c = cut_frame(&m, &ff(inside.clone(), false)).unwrap();
+        assert_eq!(c.triangles, m.triangles);
+        let max_z = inside
+            .iter()
+            .map(|&v| c.positions[v as usize].z)
+            .fold(0f32, f32::max);
+        // The border ring lies at r ≥ 0.25, where the bump is 0.1·e^(−6.25) ≈ 1.9e-4 high:
+        // the membrane cannot rise above its border.
+        let border_z = 0.1 * (-0.0625f32 / 0.01).exp();
+        assert!(
+            max_z <= border_z * 1.01,
+            "bump not removed: {max_z} (peak was 0.1)"
+        );
+        // Vertices outside the feature do not move.
+        for v in 0..m.vertex_count() {
+            if !inside.contains(&(v as u32)) {
+                assert_eq!(c.positions[v], m.positions[v]);
+            }
+        }
+    }
+}
