@@ -739,3 +739,152 @@ pub fn cut(a: CutArgs) -> Result<()> {
     );
     Ok(())
 }
+
+// ---------------------------------------------------------------- paste
+
+#[derive(Args)]
+pub struct PasteArgs {
+    #[command(flatten)]
+    target: SequenceArgs,
+    /// The clip (.stf) to paste.
+    clip: PathBuf,
+    /// Where the clip's anchor (its first frame's centre) goes; default: where it was copied.
+    #[arg(long, value_name = "X,Y,Z")]
+    at: Option<String>,
+    /// Target frame of the clip's first frame.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    frame: i64,
+    /// Rotation about the anchor, degrees about x, then y, then z.
+    #[arg(long, value_name = "AX,AY,AZ", allow_hyphen_values = true)]
+    rotate_deg: Option<String>,
+    /// Non-uniform scale about the anchor.
+    #[arg(long, value_name = "SX,SY,SZ", allow_hyphen_values = true)]
+    scale: Option<String>,
+    /// Playback speed factor: 2 shows each clip frame for two target frames (slower).
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f32,
+    /// Fade the displacement in over N target frames.
+    #[arg(long, default_value_t = 0)]
+    fade_in: u32,
+    /// Fade the displacement out over the last N target frames.
+    #[arg(long, default_value_t = 0)]
+    fade_out: u32,
+    /// Output directory for the edited frames.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// ply, obj or glb.
+    #[arg(long, default_value = "ply")]
+    format: String,
+    #[arg(long)]
+    force: bool,
+}
+
+fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--{flag}: expected three numbers X,Y,Z"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(glam::Vec3::new(*x, *y, *z)),
+        _ => bail!("--{flag}: expected three finite numbers X,Y,Z"),
+    }
+}
+
+/// Target frames with a clip pasted into those it plays in.
+struct PasteSource<'a> {
+    sequence: &'a stf_core::io::Sequence,
+    options: ReadOptions,
+    clip: &'a stf_core::clip::FeatureClip,
+    placement: stf_core::edit::Placement,
+    timing: stf_core::edit::Timing,
+}
+
+impl FrameSource for PasteSource<'_> {
+    fn frame_count(&self) -> usize {
+        self.sequence.len()
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        let (m, r) = self.sequence.load(t, &self.options)?;
+        match self.timing.clip_frame_at(self.clip.len(), t as i64) {
+            Some((k, w)) => Ok((
+                stf_core::edit::paste_frame(&m, &self.clip.frames[k].rep, &self.placement, w)
+                    .map_err(|e| e.with_frame(t))?,
+                r,
+            )),
+            None => Ok((m, r)),
+        }
+    }
+}
+
+pub fn paste(a: PasteArgs) -> Result<()> {
+    use stf_core::edit::{Placement, Timing};
+    let format = MeshFormat::parse(&a.format)
+        .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
+    let bytes =
+        std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
+    let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
+    let (seq, opts) = a.target.open()?;
+    let anchor = clip.anchor();
+    let rot = match &a.rotate_deg {
+        Some(r) => {
+            let d = vec3_arg("rotate-deg", r)?;
+            glam::Quat::from_euler(
+                glam::EulerRot::ZYX,
+                d.z.to_radians(),
+                d.y.to_radians(),
+                d.x.to_radians(),
+            )
+        }
+        None => glam::Quat::IDENTITY,
+    };
+    let placement = Placement {
+        anchor,
+        at: a
+            .at
+            .as_deref()
+            .map(|s| vec3_arg("at", s))
+            .transpose()?
+            .unwrap_or(anchor),
+        rotation: rot,
+        scale: a
+            .scale
+            .as_deref()
+            .map(|s| vec3_arg("scale", s))
+            .transpose()?
+            .unwrap_or(glam::Vec3::ONE),
+    };
+    let timing = Timing {
+        t0: a.frame,
+        time_scale: a.time_scale,
+        fade_in: a.fade_in,
+        fade_out: a.fade_out,
+    };
+    timing.validate()?;
+    let mut inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
+    inputs.push(&a.clip);
+    prepare_out_dir(&a.output, a.force, &inputs)?;
+    write_sequence(
+        &PasteSource {
+            sequence: &seq,
+            options: opts,
+            clip: &clip,
+            placement,
+            timing,
+        },
+        &a.output,
+        format,
+    )?;
+    let shown = (0..seq.len())
+        .filter(|&t| timing.clip_frame_at(clip.len(), t as i64).is_some())
+        .count();
+    println!(
+        "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
+        clip.len(),
+        shown,
+        seq.len(),
+        placement.at.to_array(),
+        a.output.display()
+    );
+    Ok(())
+}

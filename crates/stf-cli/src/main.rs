@@ -39,6 +39,8 @@ enum Command {
     ClipInfo(commands::ClipInfoArgs),
     /// Removes one feature from a sequence and writes the edited frames.
     Cut(commands::CutArgs),
+    /// Pastes a clip into a sequence (placed, rotated, scaled, retimed, faded).
+    Paste(commands::PasteArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Command::Copy(a) => commands::copy(a),
         Command::ClipInfo(a) => commands::clip_info(a),
         Command::Cut(a) => commands::cut(a),
+        Command::Paste(a) => commands::paste(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

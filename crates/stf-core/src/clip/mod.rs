@@ -106,6 +106,19 @@ impl FeatureClip {
         self.frames.first().map_or(0, |f| f.source_frame)
     }
 
+    /// The clip's reference point: its first frame's centre (a mesh's bounding-box centre,
+    /// a stamp's origin). Placements move this point.
+    pub fn anchor(&self) -> glam::Vec3 {
+        match self.frames.first().map(|f| &f.rep) {
+            Some(FrameRep::Mesh(m)) => {
+                let b = m.bounding_box();
+                0.5 * (b.min + b.max)
+            }
+            Some(FrameRep::Stamp(s)) => s.origin,
+            None => glam::Vec3::ZERO,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.frames.len()
     }

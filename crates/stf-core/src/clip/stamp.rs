@@ -97,8 +97,20 @@ fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
         .iter()
         .map(|&x| (x.max(0.0) as f64).max(1e-9))
         .collect();
+    // Interior vertices that cannot reach the border (a whole closed piece inside the
+    // patch) would make the system singular: they stay where they are.
+    let mut reaches = boundary.to_vec();
+    let mut queue: Vec<usize> = (0..n).filter(|&i| boundary[i]).collect();
+    while let Some(i) = queue.pop() {
+        for &j in adj.of(i) {
+            if !reaches[j as usize] {
+                reaches[j as usize] = true;
+                queue.push(j as usize);
+            }
+        }
+    }
     let interior: Vec<usize> = (0..n)
-        .filter(|&i| !boundary[i] && !adj.of(i).is_empty())
+        .filter(|&i| !boundary[i] && reaches[i] && !adj.of(i).is_empty())
         .collect();
     let mut index = vec![usize::MAX; n];
     for (k, &i) in interior.iter().enumerate() {
@@ -141,9 +153,9 @@ fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
         let mut r: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
         let mut p = r.clone();
         let mut rr: f64 = r.iter().map(|v| v * v).sum();
-        let tol = 1e-24 * b.iter().map(|v| v * v).sum::<f64>().max(1e-30);
+        let tol = 1e-14 * b.iter().map(|v| v * v).sum::<f64>().max(1e-30);
         let mut ap = vec![0.0; x.len()];
-        for _ in 0..(4 * interior.len()).clamp(50, 5000) {
+        for _ in 0..(2 * interior.len()).clamp(50, 2000) {
             if rr <= tol {
                 break;
             }

@@ -77,6 +77,53 @@ pub fn vertex_normals(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<Vec3> {
     out
 }
 
+/// The point of triangle `t` closest to `p` (Ericson, "Real-Time Collision Detection",
+/// 5.1.5); degenerate triangles give a point on their edges.
+pub fn closest_point_on_triangle(p: Vec3, t: [Vec3; 3]) -> Vec3 {
+    let [a, b, c] = t;
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < f32::MIN_POSITIVE {
+        return a;
+    }
+    let (v, w) = (vb / denom, vc / denom);
+    a + ab * v + ac * w
+}
+
+/// Distance from `p` to the nearest of `triangles` of `mesh` (brute force).
+pub fn distance_to_triangles(mesh: &TriMesh, triangles: &[usize], p: Vec3) -> f32 {
+    triangles
+        .iter()
+        .map(|&t| closest_point_on_triangle(p, mesh.corners(t)).distance(p))
+        .fold(f32::INFINITY, f32::min)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,6 +148,29 @@ mod tests {
             positions: p,
             triangles,
         }
+    }
+
+    #[test]
+    fn closest_points_on_a_triangle() {
+        let t = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        assert_eq!(
+            closest_point_on_triangle(Vec3::new(0.2, 0.2, 3.0), t),
+            Vec3::new(0.2, 0.2, 0.0)
+        );
+        assert_eq!(
+            closest_point_on_triangle(Vec3::new(-1.0, -1.0, 0.0), t),
+            Vec3::ZERO
+        );
+        assert_eq!(
+            closest_point_on_triangle(Vec3::new(2.0, 0.0, 1.0), t),
+            Vec3::X
+        );
+        let e = closest_point_on_triangle(Vec3::new(1.0, 1.0, 0.0), t);
+        assert!((e - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
+        assert_eq!(
+            closest_point_on_triangle(Vec3::new(0.5, -2.0, 0.0), t),
+            Vec3::new(0.5, 0.0, 0.0)
+        );
     }
 
     #[test]

@@ -1,0 +1,402 @@
+//! Paste (§5.2, DESIGN point 7): insert one frame of a clip into a target frame.
+//!
+//! The clip is placed by an affine map `T(x) = at + L (x − anchor)`, `L = R · diag(scale)`,
+//! where `anchor` is a fixed point of the clip (its first frame's centre), so a clip pasted
+//! with `at = anchor`, no rotation and unit scale lands where it was copied from.
+//!
+//! - A mesh representation is transformed by T and appended to the target.
+//! - A stamp is inserted as the paper says: Π grows by dilation from the target vertex
+//!   nearest the placed stamp origin (Eq. 7), keeping the vertices whose preimage under T
+//!   projects onto a covered texel (and lies within one extent of its plane); Π is
+//!   relaxed to its membrane Π' (the footprint is where S' covered the maps, so pasting a
+//!   stamp back where it came from relaxes the same patch the cut did); each Π' vertex samples the maps bilinearly at its
+//!   projection; the displacement, mapped by L, is rotated by the rotation taking the
+//!   placed stamp normal to the Π' normal, and added to Π'. Where the stamp covers only
+//!   part of a vertex's texels the result blends toward the untouched target by the
+//!   covered fraction, so the target keeps its own detail outside the stamp.
+//! - `weight` scales the displacement (fade in and out); a mesh part is added only when
+//!   `weight ≥ 0.5` (meshes cannot be faded by displacement).
+//!
+//! Several pastes apply in order, each to the result of the previous one; overlapping
+//! stamps therefore compose (the later one relaxes and displaces the earlier result).
+
+use glam::{Mat3, Quat, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::clip::stamp::{boundary_vertices, membrane_positions, Stamp};
+use crate::clip::{sub_mesh, FrameRep};
+use crate::error::{Error, Result};
+use crate::mesh::{TriMesh, VertexAdjacency};
+
+/// Where and how a clip is placed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// The clip point that `at` receives.
+    pub anchor: Vec3,
+    pub at: Vec3,
+    pub rotation: Quat,
+    pub scale: Vec3,
+}
+
+impl Placement {
+    pub fn identity(anchor: Vec3) -> Self {
+        Self {
+            anchor,
+            at: anchor,
+            rotation: Quat::IDENTITY,
+            scale: Vec3::ONE,
+        }
+    }
+
+    fn linear(&self) -> Mat3 {
+        Mat3::from_quat(self.rotation) * Mat3::from_diagonal(self.scale)
+    }
+
+    pub fn target_from_clip(&self, x: Vec3) -> Vec3 {
+        self.at + self.linear() * (x - self.anchor)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let ok = self.anchor.is_finite()
+            && self.at.is_finite()
+            && self.rotation.is_finite()
+            && self.scale.is_finite()
+            && self.scale.abs().min_element() > 1e-6;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::invalid_parameter(
+                "placement must be finite with non-zero scale",
+            ))
+        }
+    }
+}
+
+/// When a clip plays in the target (DESIGN point 8): clip frame k of a clip pasted at
+/// target frame `t0` with time scale `time_scale` shows at target frame `t0 + k·time_scale`,
+/// so target frame t shows clip frame `(t − t0) / time_scale`, rounded to the nearest
+/// frame (meshes of different frames share no vertices, so nothing is interpolated).
+/// Fades ramp the displacement weight linearly over the first `fade_in` and the last
+/// `fade_out` target frames of the clip's span.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    pub t0: i64,
+    pub time_scale: f32,
+    pub fade_in: u32,
+    pub fade_out: u32,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Self {
+            t0: 0,
+            time_scale: 1.0,
+            fade_in: 0,
+            fade_out: 0,
+        }
+    }
+}
+
+impl Timing {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.time_scale.is_finite() && self.time_scale >= 0.01 && self.time_scale <= 100.0) {
+            return Err(Error::invalid_parameter(format!(
+                "time scale must be in [0.01, 100], got {}",
+                self.time_scale
+            )));
+        }
+        Ok(())
+    }
+
+    /// The clip frame shown at target frame `t` and its weight, if the clip plays then.
+    pub fn clip_frame_at(&self, clip_len: usize, t: i64) -> Option<(usize, f32)> {
+        if clip_len == 0 {
+            return None;
+        }
+        let span = ((clip_len - 1) as f32 * self.time_scale).round() as i64; // last target frame offset
+        let dt = t - self.t0;
+        if dt < 0 || dt > span {
+            return None;
+        }
+        let k = ((dt as f32 / self.time_scale).round() as usize).min(clip_len - 1);
+        let ramp = |n: u32, x: i64| {
+            if n == 0 {
+                1.0
+            } else {
+                ((x as f32 + 1.0) / (n as f32 + 1.0)).min(1.0)
+            }
+        };
+        let w = ramp(self.fade_in, dt).min(ramp(self.fade_out, span - dt));
+        Some((k, w))
+    }
+}
+
+/// Bilinear sample of a stamp at plane coordinates `p`: (covered fraction, displacement,
+/// normal), each texel weighted by its coverage.
+pub fn sample(stamp: &Stamp, p: Vec2) -> (f32, Vec3, Vec3) {
+    let g = stamp.grid();
+    let ts = g.texel_size();
+    let f = (p - g.min) / ts - 0.5;
+    let (fx, fy) = (f.x.floor(), f.y.floor());
+    let (tx, ty) = (f.x - fx, f.y - fy);
+    let mut cov = 0.0;
+    let mut d = Vec3::ZERO;
+    let mut n = Vec3::ZERO;
+    for (dx, dy, w) in [
+        (0, 0, (1.0 - tx) * (1.0 - ty)),
+        (1, 0, tx * (1.0 - ty)),
+        (0, 1, (1.0 - tx) * ty),
+        (1, 1, tx * ty),
+    ] {
+        let (i, j) = (fx as i64 + dx, fy as i64 + dy);
+        if i < 0 || j < 0 || i >= g.nx as i64 || j >= g.ny as i64 {
+            continue;
+        }
+        let k = j as usize * g.nx + i as usize;
+        if stamp.coverage[k] {
+            cov += w;
+            d += w * Vec3::from(stamp.displacement[k]);
+            n += w * Vec3::from(stamp.normal_map[k]);
+        }
+    }
+    if cov > 0.0 {
+        (cov, d / cov, (n / cov).normalize_or_zero())
+    } else {
+        (0.0, Vec3::ZERO, Vec3::ZERO)
+    }
+}
+
+/// Pastes one clip frame into `target` with displacement weight `weight`.
+pub fn paste_frame(
+    target: &TriMesh,
+    rep: &FrameRep,
+    placement: &Placement,
+    weight: f32,
+) -> Result<TriMesh> {
+    target.validate()?;
+    placement.validate()?;
+    match rep {
+        FrameRep::Mesh(m) => {
+            let mut out = target.clone();
+            if weight >= 0.5 {
+                let mut placed = m.clone();
+                for p in &mut placed.positions {
+                    *p = placement.target_from_clip(*p);
+                }
+                if placement.scale.x * placement.scale.y * placement.scale.z < 0.0 {
+                    placed.flip_winding(); // a mirror turns the surface inside out
+                }
+                out.append(&placed);
+            }
+            Ok(out)
+        }
+        FrameRep::Stamp(s) => paste_stamp(target, s, placement, weight),
+    }
+}
+
+fn paste_stamp(target: &TriMesh, s: &Stamp, placement: &Placement, weight: f32) -> Result<TriMesh> {
+    let l = placement.linear();
+    let l_inv = l.inverse();
+    let normal_map = l_inv.transpose();
+    // Stamp plane coordinates of a target point.
+    let to_stamp = |q: Vec3| -> Vec3 {
+        let w = placement.anchor + l_inv * (q - placement.at) - s.origin;
+        Vec3::new(w.dot(s.tangent_u), w.dot(s.tangent_v), w.dot(s.normal))
+    };
+    let (lo, hi) = (s.extent_min, s.extent_max);
+    let band = (hi - lo).length();
+    // Π covers the stamp's footprint: its extent, where S' covered a texel.
+    let inside = |q: Vec3| {
+        let c = to_stamp(q);
+        c.x >= lo.x
+            && c.x <= hi.x
+            && c.y >= lo.y
+            && c.y <= hi.y
+            && c.z.abs() <= band
+            && sample(s, c.truncate()).0 > 0.0
+    };
+    // Π: grown from the vertex nearest the placed origin (Eq. 7).
+    let origin = placement.target_from_clip(s.origin);
+    let start = (0..target.vertex_count())
+        .min_by(|&a, &b| {
+            target.positions[a]
+                .distance_squared(origin)
+                .total_cmp(&target.positions[b].distance_squared(origin))
+        })
+        .ok_or_else(|| Error::invalid_parameter("empty target"))?;
+    let adj = VertexAdjacency::from_mesh(target);
+    let mut in_pi = vec![false; target.vertex_count()];
+    let mut pi = vec![start as u32];
+    in_pi[start] = true;
+    let mut k = 0;
+    while k < pi.len() {
+        let v = pi[k] as usize;
+        k += 1;
+        for &w in adj.of(v) {
+            if !in_pi[w as usize] && inside(target.positions[w as usize]) {
+                in_pi[w as usize] = true;
+                pi.push(w);
+            }
+        }
+    }
+    pi.sort_unstable();
+    let (sub, source) = sub_mesh(target, &pi);
+    let mut out = target.clone();
+    if sub.triangles.is_empty() {
+        return Ok(out);
+    }
+    let boundary = boundary_vertices(&sub);
+    let relaxed = membrane_positions(&sub, &boundary);
+    let relaxed_mesh = TriMesh {
+        positions: relaxed,
+        triangles: sub.triangles.clone(),
+    };
+    let vt = crate::mesh::VertexTriangles::build(&relaxed_mesh);
+    let normals = crate::mesh::measures::vertex_normals(&relaxed_mesh, &vt);
+    let frame = Mat3::from_cols(s.tangent_u, s.tangent_v, s.normal);
+    for (i, &v) in source.iter().enumerate() {
+        let q = relaxed_mesh.positions[i];
+        let c = to_stamp(q);
+        let (cov, d, n0) = sample(s, c.truncate());
+        if cov <= 0.0 || boundary[i] {
+            continue;
+        }
+        let disp = l * (frame * d);
+        let n0_placed = (normal_map * (frame * n0)).normalize_or_zero();
+        let n_target = normals[i];
+        let rot = if n0_placed != Vec3::ZERO && n_target != Vec3::ZERO {
+            Quat::from_rotation_arc(n0_placed, n_target)
+        } else {
+            Quat::IDENTITY
+        };
+        let moved = q + weight * (rot * disp);
+        let orig = out.positions[v as usize];
+        out.positions[v as usize] = orig + cov.min(1.0) * (moved - orig);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clip::stamp::StampOptions;
+    use crate::synth::{grid_plane, icosphere};
+
+    fn bump_on(mut m: TriMesh, c: Vec3, amp: f32) -> TriMesh {
+        for p in &mut m.positions {
+            p.z += amp * (-(*p - c).truncate().length_squared() / 0.01).exp();
+        }
+        m
+    }
+
+    fn patch(m: &TriMesh, c: Vec3, r: f32) -> Vec<u32> {
+        (0..m.vertex_count() as u32)
+            .filter(|&v| (m.positions[v as usize] - c).truncate().length() < r)
+            .collect()
+    }
+
+    #[test]
+    fn stamp_pasted_on_a_flat_plane_reproduces_the_height_profile() {
+        let src = bump_on(
+            grid_plane(41, 41, 2.0, 0.0, 0),
+            Vec3::new(1.0, 1.0, 0.0),
+            0.1,
+        );
+        let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(1.0, 1.0, 0.0), 0.45));
+        let stamp = Stamp::build(&s_mesh, 3.0, &StampOptions::default()).unwrap();
+        // Paste at another place on a flat, differently triangulated plane.
+        let target = grid_plane(45, 45, 2.0, 0.3, 3);
+        let place = Placement {
+            at: Vec3::new(0.8, 1.1, 0.0),
+            ..Placement::identity(stamp.origin)
+        };
+        let out = paste_frame(&target, &FrameRep::Stamp(Box::new(stamp)), &place, 1.0).unwrap();
+        let mut se = 0.0;
+        let mut n = 0;
+        for p in &out.positions {
+            let e =
+                0.1 * (-(*p - Vec3::new(0.8, 1.1, 0.0)).truncate().length_squared() / 0.01).exp();
+            let r = (*p - Vec3::new(0.8, 1.1, 0.0)).truncate().length();
+            if r < 0.4 {
+                se += (p.z - e).powi(2);
+                n += 1;
+            }
+        }
+        let rms = (se / n as f32).sqrt();
+        assert!(rms < 0.005, "RMS height error {rms} (amplitude 0.1)");
+    }
+
+    #[test]
+    fn mesh_paste_is_the_transformed_mesh_and_fades_out() {
+        let ball = icosphere(0.1, 1);
+        let target = grid_plane(5, 5, 1.0, 0.0, 0);
+        let place = Placement {
+            at: Vec3::new(0.5, 0.5, 1.0),
+            scale: Vec3::splat(2.0),
+            ..Placement::identity(Vec3::ZERO)
+        };
+        let out = paste_frame(&target, &FrameRep::Mesh(ball.clone()), &place, 1.0).unwrap();
+        assert_eq!(
+            out.vertex_count(),
+            target.vertex_count() + ball.vertex_count()
+        );
+        let p = out.positions[target.vertex_count()];
+        assert!((p - (Vec3::new(0.5, 0.5, 1.0) + 2.0 * ball.positions[0])).length() < 1e-6);
+        let faded = paste_frame(&target, &FrameRep::Mesh(ball), &place, 0.2).unwrap();
+        assert_eq!(faded, target);
+    }
+
+    #[test]
+    fn timing_maps_frames_and_fades() {
+        let t = Timing {
+            t0: 10,
+            time_scale: 2.0,
+            fade_in: 3,
+            fade_out: 0,
+        };
+        assert_eq!(t.clip_frame_at(4, 9), None);
+        assert_eq!(t.clip_frame_at(4, 10).map(|x| x.0), Some(0));
+        assert_eq!(t.clip_frame_at(4, 14).map(|x| x.0), Some(2));
+        assert_eq!(t.clip_frame_at(4, 16).map(|x| x.0), Some(3));
+        assert_eq!(t.clip_frame_at(4, 17), None);
+        assert_eq!(t.clip_frame_at(4, 10).unwrap().1, 0.25);
+        assert_eq!(t.clip_frame_at(4, 13).unwrap().1, 1.0);
+        let out = Timing {
+            fade_out: 1,
+            ..Timing::default()
+        };
+        assert_eq!(out.clip_frame_at(3, 2).unwrap().1, 0.5);
+        assert_eq!(Timing::default().clip_frame_at(3, 1), Some((1, 1.0)));
+        assert!(Timing {
+            time_scale: 0.0,
+            ..Timing::default()
+        }
+        .validate()
+        .is_err());
+    }
+
+    #[test]
+    fn zero_weight_and_far_away_pastes_leave_the_target_alone() {
+        let src = bump_on(
+            grid_plane(21, 21, 1.0, 0.0, 0),
+            Vec3::new(0.5, 0.5, 0.0),
+            0.05,
+        );
+        let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(0.5, 0.5, 0.0), 0.3));
+        let stamp = Stamp::build(&s_mesh, 1.5, &StampOptions::default()).unwrap();
+        let target = grid_plane(21, 21, 1.0, 0.0, 0);
+        let rep = FrameRep::Stamp(Box::new(stamp.clone()));
+        let out = paste_frame(&target, &rep, &Placement::identity(stamp.origin), 0.0).unwrap();
+        for (a, b) in out.positions.iter().zip(&target.positions) {
+            assert!((*a - *b).length() < 1e-5);
+        }
+        let far = Placement {
+            at: Vec3::new(50.0, 0.0, 0.0),
+            ..Placement::identity(stamp.origin)
+        };
+        assert_eq!(
+            paste_frame(&target, &rep, &far, 1.0).unwrap().positions,
+            target.positions
+        );
+    }
+}
