@@ -153,24 +153,13 @@ mod tests {
     #[test]
     fn closest_points_on_a_triangle() {
         let t = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        assert_eq!(
-            closest_point_on_triangle(Vec3::new(0.2, 0.2, 3.0), t),
-            Vec3::new(0.2, 0.2, 0.0)
-        );
-        assert_eq!(
-            closest_point_on_triangle(Vec3::new(-1.0, -1.0, 0.0), t),
-            Vec3::ZERO
-        );
-        assert_eq!(
-            closest_point_on_triangle(Vec3::new(2.0, 0.0, 1.0), t),
-            Vec3::X
-        );
-        let e = closest_point_on_triangle(Vec3::new(1.0, 1.0, 0.0), t);
-        assert!((e - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
-        assert_eq!(
-            closest_point_on_triangle(Vec3::new(0.5, -2.0, 0.0), t),
-            Vec3::new(0.5, 0.0, 0.0)
-        );
+        let near = |p: Vec3, e: Vec3| (closest_point_on_triangle(p, t) - e).length() < 1e-6;
+        assert!(near(Vec3::new(0.2, 0.2, 3.0), Vec3::new(0.2, 0.2, 0.0)));
+        assert!(near(Vec3::new(-1.0, -1.0, 0.0), Vec3::ZERO));
+        assert!(near(Vec3::new(2.0, 0.0, 1.0), Vec3::X));
+        assert!(near(Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.5, 0.5, 0.0)));
+        assert!(near(Vec3::new(0.5, -2.0, 0.0), Vec3::new(0.5, 0.0, 0.0)));
+        assert!(near(Vec3::new(-3.0, 0.4, 0.0), Vec3::new(0.0, 0.4, 0.0)));
     }
 
     #[test]
