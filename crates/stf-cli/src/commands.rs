@@ -394,12 +394,88 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         true,
     )?;
     print_table(&set, 2);
+
+    // Copy the falling ball, then paste it again: moved, slowed down 1.5× and faded out,
+    // starting four frames later.
+    let ball = set
+        .features
+        .iter()
+        .filter(|f| f.start() == 0)
+        .max_by(|x, y| x.frames[0].centroid.z.total_cmp(&y.frames[0].centroid.z))
+        .context("the demo has no feature at frame 0")?;
+    let clip = stf_core::clip::FeatureClip::from_feature(
+        ball,
+        "built-in demo",
+        set.characteristic_length,
+        &stf_core::clip::StampOptions::default(),
+        |t| Ok(demo_drop_frame(&p, t)),
+    )?;
+    write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true)?;
+    let anchor = clip.anchor();
+    let placement = stf_core::edit::Placement {
+        at: anchor + glam::Vec3::new(0.25, 0.2, 0.0),
+        ..stf_core::edit::Placement::identity(anchor)
+    };
+    let timing = stf_core::edit::Timing {
+        t0: 4,
+        time_scale: 1.5,
+        fade_in: 0,
+        fade_out: 3,
+    };
+    let edited_dir = a.out_dir.join("edited");
+    std::fs::create_dir_all(&edited_dir)?;
+    let edited = DemoPaste {
+        demo: p,
+        clip: &clip,
+        placement,
+        timing,
+    };
+    write_sequence(&edited, &edited_dir, MeshFormat::Ply)?;
     println!(
-        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json",
+        "copied feature {} (frames {}..={}: {} meshes, {} stamps) to ball.stf and pasted it again \
+         0.25 m along x, 0.2 m along y, from frame 4, 1.5× slower, fading out",
+        ball.id,
+        ball.start(),
+        ball.end(),
+        clip.frames
+            .iter()
+            .filter(|f| matches!(f.rep, stf_core::clip::FrameRep::Mesh(_)))
+            .count(),
+        clip.frames
+            .iter()
+            .filter(|f| matches!(f.rep, stf_core::clip::FrameRep::Stamp(_)))
+            .count(),
+    );
+    println!(
+        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames)",
         a.out_dir.display(),
         p.frames
     );
     Ok(())
+}
+
+/// The demo animation with a clip pasted into it.
+struct DemoPaste<'a> {
+    demo: DemoDrop,
+    clip: &'a stf_core::clip::FeatureClip,
+    placement: stf_core::edit::Placement,
+    timing: stf_core::edit::Timing,
+}
+
+impl FrameSource for DemoPaste<'_> {
+    fn frame_count(&self) -> usize {
+        self.demo.frames
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        let m = demo_drop_frame(&self.demo, t);
+        match self.timing.clip_frame_at(self.clip.len(), t as i64) {
+            Some((k, w)) => Ok((
+                stf_core::edit::paste_frame(&m, &self.clip.frames[k].rep, &self.placement, w)?,
+                Default::default(),
+            )),
+            None => Ok((m, Default::default())),
+        }
+    }
 }
 
 // ---------------------------------------------------------------- subdivide
