@@ -525,13 +525,12 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
 
 // ---------------------------------------------------------------- copy
 
+/// Which feature a command acts on, and where the features come from.
 #[derive(Args)]
-pub struct CopyArgs {
-    #[command(flatten)]
-    seq: SequenceArgs,
+pub struct FeatureChoice {
     #[command(flatten)]
     params: ExtractOptions,
-    /// The feature to copy, by id (as `stf extract` lists them).
+    /// The feature, by id (as `stf extract` lists them).
     #[arg(long, conflicts_with = "pick")]
     feature: Option<usize>,
     /// Or the feature whose selected vertex is nearest to this point at --frame.
@@ -543,6 +542,35 @@ pub struct CopyArgs {
     /// Reuse features written by `stf extract -o` for this sequence instead of extracting.
     #[arg(long, value_name = "FEATURES.stfx")]
     features: Option<PathBuf>,
+}
+
+impl FeatureChoice {
+    /// The feature set of `seq` and the index of the chosen feature.
+    fn resolve(
+        &self,
+        seq: &stf_core::io::Sequence,
+        opts: ReadOptions,
+        name: &str,
+    ) -> Result<(FeatureSet, usize)> {
+        let set = feature_set(seq, opts, name, self.features.as_deref(), &self.params)?;
+        let index = select_feature(
+            &set,
+            seq,
+            opts,
+            self.feature,
+            self.pick.as_deref(),
+            self.frame,
+        )?;
+        Ok((set, index))
+    }
+}
+
+#[derive(Args)]
+pub struct CopyArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    choice: FeatureChoice,
     /// Also keep exact per-vertex values (vector stamps).
     #[arg(long)]
     vector: bool,
@@ -632,8 +660,7 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     use stf_core::clip::{FeatureClip, StampOptions};
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
-    let set = feature_set(&seq, opts, &name, a.features.as_deref(), &a.params)?;
-    let index = select_feature(&set, &seq, opts, a.feature, a.pick.as_deref(), a.frame)?;
+    let (set, index) = a.choice.resolve(&seq, opts, &name)?;
     let feature = &set.features[index];
     let options = StampOptions {
         max_resolution: a.max_resolution,
@@ -740,18 +767,7 @@ pub struct CutArgs {
     #[command(flatten)]
     seq: SequenceArgs,
     #[command(flatten)]
-    params: ExtractOptions,
-    /// The feature to cut, by id.
-    #[arg(long, conflicts_with = "pick")]
-    feature: Option<usize>,
-    /// Or the feature nearest to this point at --frame.
-    #[arg(long, value_name = "X,Y,Z", requires = "frame")]
-    pick: Option<String>,
-    #[arg(long)]
-    frame: Option<usize>,
-    /// Reuse features written by `stf extract -o` for this sequence.
-    #[arg(long, value_name = "FEATURES.stfx")]
-    features: Option<PathBuf>,
+    choice: FeatureChoice,
     /// Output directory for the edited frames (must not exist unless --force).
     #[arg(short, long)]
     output: PathBuf,
@@ -790,8 +806,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
         .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
-    let set = feature_set(&seq, opts, &name, a.features.as_deref(), &a.params)?;
-    let index = select_feature(&set, &seq, opts, a.feature, a.pick.as_deref(), a.frame)?;
+    let (set, index) = a.choice.resolve(&seq, opts, &name)?;
     let feature = &set.features[index];
     let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     prepare_out_dir(&a.output, a.force, &inputs)?;

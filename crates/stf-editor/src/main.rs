@@ -7,6 +7,5 @@ fn main() -> std::process::ExitCode {
          Use the command-line tool meanwhile: cargo run --release -p stf-cli -- --help",
         env!("CARGO_PKG_VERSION")
     );
-    let _ = stf_core::detect::DetectParams::default();
     std::process::ExitCode::from(2)
 }
