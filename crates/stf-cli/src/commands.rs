@@ -11,7 +11,7 @@ use stf_core::extract::{DiskSource, FeatureSet, FrameSource};
 use stf_core::io::{write_atomic, write_mesh, MeshFormat, ReadOptions};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 use stf_core::segment::frame_features;
-use stf_core::synth::{demo_drop_frame, DemoDrop};
+use stf_core::synth::{demo_drop_frame, demo_drop_sequence, DemoDrop};
 use stf_core::{ExtractParams, TriMesh};
 
 use crate::params::{ExtractOptions, SequenceArgs};
@@ -382,7 +382,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let reuse = marker.exists();
     prepare_out_dir(&a.out_dir, reuse, &[])?;
     write_file(&marker, b"made by stf demo\n", true)?;
-    let source = DemoSource(p);
+    // Made once: the frames are written, extracted, copied from and pasted into.
+    let source: Vec<TriMesh> = demo_drop_sequence(&p);
     let frames_dir = a.out_dir.join("frames");
     std::fs::create_dir_all(&frames_dir)?;
     write_sequence(&source, &frames_dir, MeshFormat::Ply)?;
@@ -408,7 +409,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         "built-in demo",
         set.characteristic_length,
         &stf_core::clip::StampOptions::default(),
-        |t| Ok(demo_drop_frame(&p, t)),
+        |t| source.load(t).map(|(m, _)| m),
     )?;
     write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true)?;
     let anchor = clip.anchor();
@@ -424,8 +425,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     };
     let edited_dir = a.out_dir.join("edited");
     std::fs::create_dir_all(&edited_dir)?;
-    let edited = DemoPaste {
-        demo: p,
+    let edited = PasteSource {
+        base: &source,
         clip: &clip,
         placement,
         timing,
@@ -452,30 +453,6 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         p.frames
     );
     Ok(())
-}
-
-/// The demo animation with a clip pasted into it.
-struct DemoPaste<'a> {
-    demo: DemoDrop,
-    clip: &'a stf_core::clip::FeatureClip,
-    placement: stf_core::edit::Placement,
-    timing: stf_core::edit::Timing,
-}
-
-impl FrameSource for DemoPaste<'_> {
-    fn frame_count(&self) -> usize {
-        self.demo.frames
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        let m = demo_drop_frame(&self.demo, t);
-        match self.timing.clip_frame_at(self.clip.len(), t as i64) {
-            Some((k, w)) => Ok((
-                stf_core::edit::paste_frame(&m, &self.clip.frames[k].rep, &self.placement, w)?,
-                Default::default(),
-            )),
-            None => Ok((m, Default::default())),
-        }
-    }
 }
 
 // ---------------------------------------------------------------- subdivide
@@ -633,16 +610,8 @@ fn select_feature(
             .position(|f| f.id == id)
             .with_context(|| format!("no feature {id} (there are {})", set.features.len())),
         (None, Some(p), Some(t)) => {
-            let xyz: Vec<f32> = p
-                .split(',')
-                .map(|x| x.trim().parse::<f32>())
-                .collect::<Result<_, _>>()
-                .map_err(|_| anyhow::anyhow!("--pick: expected X,Y,Z"))?;
-            if xyz.len() != 3 {
-                bail!("--pick: expected X,Y,Z");
-            }
+            let p = vec3_arg("pick", p)?;
             let (mesh, _) = seq.load(t, &opts)?;
-            let p = glam::Vec3::new(xyz[0], xyz[1], xyz[2]);
             stf_core::feature::pick(
                 &set.features,
                 &mesh,
@@ -780,17 +749,16 @@ pub struct CutArgs {
 
 /// Frames of a sequence with one feature cut out.
 struct CutSource<'a> {
-    sequence: &'a stf_core::io::Sequence,
-    options: ReadOptions,
+    base: &'a dyn FrameSource,
     feature: &'a stf_core::SpaceTimeFeature,
 }
 
 impl FrameSource for CutSource<'_> {
     fn frame_count(&self) -> usize {
-        self.sequence.len()
+        self.base.frame_count()
     }
     fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        let (m, r) = self.sequence.load(t, &self.options)?;
+        let (m, r) = self.base.load(t)?;
         match self.feature.at(t) {
             Some(ff) => Ok((
                 stf_core::edit::cut_frame(&m, ff).map_err(|e| e.with_frame(t))?,
@@ -810,10 +778,13 @@ pub fn cut(a: CutArgs) -> Result<()> {
     let feature = &set.features[index];
     let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     prepare_out_dir(&a.output, a.force, &inputs)?;
+    let base = DiskSource {
+        sequence: &seq,
+        options: opts,
+    };
     write_sequence(
         &CutSource {
-            sequence: &seq,
-            options: opts,
+            base: &base,
             feature,
         },
         &a.output,
@@ -882,10 +853,9 @@ fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
     }
 }
 
-/// Target frames with a clip pasted into those it plays in.
+/// Frames of `base` with a clip pasted into those it plays in.
 struct PasteSource<'a> {
-    sequence: &'a stf_core::io::Sequence,
-    options: ReadOptions,
+    base: &'a dyn FrameSource,
     clip: &'a stf_core::clip::FeatureClip,
     placement: stf_core::edit::Placement,
     timing: stf_core::edit::Timing,
@@ -893,10 +863,10 @@ struct PasteSource<'a> {
 
 impl FrameSource for PasteSource<'_> {
     fn frame_count(&self) -> usize {
-        self.sequence.len()
+        self.base.frame_count()
     }
     fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        let (m, r) = self.sequence.load(t, &self.options)?;
+        let (m, r) = self.base.load(t)?;
         match self.timing.clip_frame_at(self.clip.len(), t as i64) {
             Some((k, w)) => Ok((
                 stf_core::edit::paste_frame(&m, &self.clip.frames[k].rep, &self.placement, w)
@@ -955,10 +925,13 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let mut inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     inputs.push(&a.clip);
     prepare_out_dir(&a.output, a.force, &inputs)?;
+    let base = DiskSource {
+        sequence: &seq,
+        options: opts,
+    };
     write_sequence(
         &PasteSource {
-            sequence: &seq,
-            options: opts,
+            base: &base,
             clip: &clip,
             placement,
             timing,
