@@ -737,6 +737,13 @@ pub struct CutArgs {
     seq: SequenceArgs,
     #[command(flatten)]
     choice: FeatureChoice,
+    #[command(flatten)]
+    out: FramesOut,
+}
+
+/// Where a command writes edited frames.
+#[derive(Args)]
+pub struct FramesOut {
     /// Output directory for the edited frames (must not exist unless --force).
     #[arg(short, long)]
     output: PathBuf,
@@ -745,6 +752,16 @@ pub struct CutArgs {
     format: String,
     #[arg(long)]
     force: bool,
+}
+
+impl FramesOut {
+    /// Checks the format and prepares the directory (never one holding an input).
+    fn prepare(&self, inputs: &[&Path]) -> Result<MeshFormat> {
+        let format = MeshFormat::parse(&self.format)
+            .with_context(|| format!("--format: '{}' is not ply, obj or glb", self.format))?;
+        prepare_out_dir(&self.output, self.force, inputs)?;
+        Ok(format)
+    }
 }
 
 /// Frames of a sequence with one feature cut out.
@@ -770,14 +787,12 @@ impl FrameSource for CutSource<'_> {
 }
 
 pub fn cut(a: CutArgs) -> Result<()> {
-    let format = MeshFormat::parse(&a.format)
-        .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
     let (set, index) = a.choice.resolve(&seq, opts, &name)?;
     let feature = &set.features[index];
     let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
-    prepare_out_dir(&a.output, a.force, &inputs)?;
+    let format = a.out.prepare(&inputs)?;
     let base = DiskSource {
         sequence: &seq,
         options: opts,
@@ -787,7 +802,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
             base: &base,
             feature,
         },
-        &a.output,
+        &a.out.output,
         format,
     )?;
     println!(
@@ -797,7 +812,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
         feature.end(),
         feature.frames.iter().filter(|f| f.closed).count(),
         seq.len(),
-        a.output.display()
+        a.out.output.display()
     );
     Ok(())
 }
@@ -831,14 +846,8 @@ pub struct PasteArgs {
     /// Fade the displacement out over the last N target frames.
     #[arg(long, default_value_t = 0)]
     fade_out: u32,
-    /// Output directory for the edited frames.
-    #[arg(short, long)]
-    output: PathBuf,
-    /// ply, obj or glb.
-    #[arg(long, default_value = "ply")]
-    format: String,
-    #[arg(long)]
-    force: bool,
+    #[command(flatten)]
+    out: FramesOut,
 }
 
 fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
@@ -880,8 +889,6 @@ impl FrameSource for PasteSource<'_> {
 
 pub fn paste(a: PasteArgs) -> Result<()> {
     use stf_core::edit::{Placement, Timing};
-    let format = MeshFormat::parse(&a.format)
-        .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
     let bytes =
         std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
     let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
@@ -924,7 +931,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     timing.validate()?;
     let mut inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     inputs.push(&a.clip);
-    prepare_out_dir(&a.output, a.force, &inputs)?;
+    let format = a.out.prepare(&inputs)?;
     let base = DiskSource {
         sequence: &seq,
         options: opts,
@@ -936,7 +943,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
             placement,
             timing,
         },
-        &a.output,
+        &a.out.output,
         format,
     )?;
     let shown = (0..seq.len())
@@ -948,7 +955,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         shown,
         seq.len(),
         placement.at.to_array(),
-        a.output.display()
+        a.out.output.display()
     );
     Ok(())
 }
