@@ -3,7 +3,7 @@
 mod common;
 
 use stf::core::clip::{sub_mesh, FrameRep, Stamp, StampOptions};
-use stf::core::edit::{cut_frame, paste_frame, Placement};
+use stf::core::edit::{cut_frame, paste_frame, PasteOptions, Placement};
 use stf::core::extract::{extract, DiskSource, ExtractParams};
 use stf::core::io::{ReadOptions, Sequence};
 use stf::core::mesh::measures::distance_to_triangles;
@@ -50,9 +50,12 @@ fn boat_stamp_round_trip() {
             &FrameRep::Stamp(Box::new(stamp)),
             &Placement::identity(anchor),
             1.0,
+            &PasteOptions::default(),
         )
         .unwrap();
-        assert_eq!(back.vertex_count(), mesh.vertex_count());
+        // Refinement (on by default) only appends vertices, so source indices still hold.
+        assert!(back.vertex_count() >= mesh.vertex_count());
+        let added = back.vertex_count() - mesh.vertex_count();
         // Distance to the source surface, against the source triangles near the feature.
         let near: Vec<usize> = (0..mesh.triangle_count())
             .filter(|&t| {
@@ -73,7 +76,7 @@ fn boat_stamp_round_trip() {
             .map(|&v| (cut.positions[v as usize] - mesh.positions[v as usize]).length_squared())
             .sum();
         let cut_rms = (cut_se / ff.vertices.len() as f32).sqrt();
-        eprintln!("frame {}: amplitude {amplitude:.5}, cut moved {cut_rms:.5} RMS, round trip error {rms:.6} RMS ({:.2} %)", ff.frame, 100.0 * rms / amplitude);
+        eprintln!("frame {}: amplitude {amplitude:.5}, cut moved {cut_rms:.5} RMS, round trip error {rms:.6} RMS ({:.2} %), {added} vertices added by refinement", ff.frame, 100.0 * rms / amplitude);
         assert!(cut_rms > 0.2 * amplitude, "the cut removed nothing");
         worst = worst.max(rms / amplitude);
         sum += rms / amplitude;

@@ -412,40 +412,34 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         |t| source.load(t).map(|(m, _)| m),
     )?;
     write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true)?;
-    let anchor = clip.anchor();
-    let placement = stf_core::edit::Placement {
-        at: anchor + glam::Vec3::new(0.25, 0.2, 0.0),
-        ..stf_core::edit::Placement::identity(anchor)
-    };
-    let timing = stf_core::edit::Timing {
-        t0: 4,
+    let edit = stf_core::edit::ClipEdit {
+        at: Some(clip.anchor() + glam::Vec3::new(0.25, 0.2, 0.0)),
+        frame: 4,
         time_scale: 1.5,
-        fade_in: 0,
         fade_out: 3,
+        ..Default::default()
     };
     let edited_dir = a.out_dir.join("edited");
     std::fs::create_dir_all(&edited_dir)?;
     let edited = PasteSource {
         base: &source,
         clip: &clip,
-        placement,
-        timing,
+        edit,
     };
     write_sequence(&edited, &edited_dir, MeshFormat::Ply)?;
+    let count = |mesh: bool| {
+        clip.parts()
+            .filter(|(_, p)| matches!(p.rep, stf_core::clip::FrameRep::Mesh(_)) == mesh)
+            .count()
+    };
     println!(
         "copied feature {} (frames {}..={}: {} meshes, {} stamps) to ball.stf and pasted it again \
          0.25 m along x, 0.2 m along y, from frame 4, 1.5× slower, fading out",
         ball.id,
         ball.start(),
         ball.end(),
-        clip.frames
-            .iter()
-            .filter(|f| matches!(f.rep, stf_core::clip::FrameRep::Mesh(_)))
-            .count(),
-        clip.frames
-            .iter()
-            .filter(|f| matches!(f.rep, stf_core::clip::FrameRep::Stamp(_)))
-            .count(),
+        count(true),
+        count(false),
     );
     println!(
         "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames)",
@@ -507,9 +501,10 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
 pub struct FeatureChoice {
     #[command(flatten)]
     params: ExtractOptions,
-    /// The feature, by id (as `stf extract` lists them).
-    #[arg(long, conflicts_with = "pick")]
-    feature: Option<usize>,
+    /// The feature, by id (as `stf extract` lists them); several ids (8,10,13) make a
+    /// group, copied or cut together.
+    #[arg(long, conflicts_with = "pick", value_delimiter = ',', num_args = 1..)]
+    feature: Vec<usize>,
     /// Or the feature whose selected vertex is nearest to this point at --frame.
     #[arg(long, value_name = "X,Y,Z", requires = "frame")]
     pick: Option<String>,
@@ -522,23 +517,23 @@ pub struct FeatureChoice {
 }
 
 impl FeatureChoice {
-    /// The feature set of `seq` and the index of the chosen feature.
+    /// The feature set of `seq` and the indices of the chosen features.
     fn resolve(
         &self,
         seq: &stf_core::io::Sequence,
         opts: ReadOptions,
         name: &str,
-    ) -> Result<(FeatureSet, usize)> {
+    ) -> Result<(FeatureSet, Vec<usize>)> {
         let set = feature_set(seq, opts, name, self.features.as_deref(), &self.params)?;
-        let index = select_feature(
+        let indices = select_features(
             &set,
             seq,
             opts,
-            self.feature,
+            &self.feature,
             self.pick.as_deref(),
             self.frame,
         )?;
-        Ok((set, index))
+        Ok((set, indices))
     }
 }
 
@@ -594,22 +589,26 @@ fn feature_set(
     }
 }
 
-/// The index of the feature chosen by `--feature ID` or `--pick X,Y,Z --frame T`.
-fn select_feature(
+/// The indices of the features chosen by `--feature ID,...` or `--pick X,Y,Z --frame T`.
+fn select_features(
     set: &FeatureSet,
     seq: &stf_core::io::Sequence,
     opts: ReadOptions,
-    feature: Option<usize>,
+    feature: &[usize],
     pick: Option<&str>,
     frame: Option<usize>,
-) -> Result<usize> {
+) -> Result<Vec<usize>> {
     match (feature, pick, frame) {
-        (Some(id), _, _) => set
-            .features
+        ([_, ..], _, _) => feature
             .iter()
-            .position(|f| f.id == id)
-            .with_context(|| format!("no feature {id} (there are {})", set.features.len())),
-        (None, Some(p), Some(t)) => {
+            .map(|&id| {
+                set.features
+                    .iter()
+                    .position(|f| f.id == id)
+                    .with_context(|| format!("no feature {id} (there are {})", set.features.len()))
+            })
+            .collect(),
+        ([], Some(p), Some(t)) => {
             let p = vec3_arg("pick", p)?;
             let (mesh, _) = seq.load(t, &opts)?;
             stf_core::feature::pick(
@@ -619,6 +618,7 @@ fn select_feature(
                 stf_core::feature::PickQuery::Point(p),
                 f32::INFINITY,
             )
+            .map(|i| vec![i])
             .with_context(|| format!("no feature at frame {t}"))
         }
         _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
@@ -629,15 +629,17 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     use stf_core::clip::{FeatureClip, StampOptions};
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
-    let (set, index) = a.choice.resolve(&seq, opts, &name)?;
-    let feature = &set.features[index];
+    let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
+    let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
     let options = StampOptions {
         max_resolution: a.max_resolution,
         vector: a.vector,
     };
-    let pb = progress(feature.len(), "copying");
-    let clip = FeatureClip::from_feature(
-        feature,
+    let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
+        - features.iter().map(|f| f.start()).min().unwrap_or(0);
+    let pb = progress(span, "copying");
+    let clip = FeatureClip::from_features(
+        &features,
         &a.seq.seq.display().to_string(),
         set.characteristic_length,
         &options,
@@ -649,10 +651,15 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     pb.finish_and_clear();
     write_file(&a.output, &clip.to_bytes()?, a.force)?;
     println!(
-        "copied feature {} (frames {}..={}) to {}",
-        feature.id,
-        feature.start(),
-        feature.end(),
+        "copied feature{} {} (frames {}..={}) to {}",
+        if features.len() > 1 { "s" } else { "" },
+        features
+            .iter()
+            .map(|f| f.id.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        clip.start(),
+        clip.start() + clip.len() - 1,
         a.output.display()
     );
     print_clip(&clip);
@@ -667,36 +674,47 @@ pub struct ClipInfoArgs {
     json: bool,
 }
 
-fn clip_json(clip: &stf_core::clip::FeatureClip) -> serde_json::Value {
+fn part_json(frame: usize, p: &stf_core::clip::ClipPart) -> serde_json::Value {
     use stf_core::clip::FrameRep;
+    match &p.rep {
+        FrameRep::Mesh(m) => json!({"frame": frame, "feature": p.feature, "kind": "mesh",
+            "vertices": m.vertex_count(), "triangles": m.triangle_count()}),
+        FrameRep::Stamp(s) => json!({"frame": frame, "feature": p.feature, "kind": "stamp",
+            "resolution": [s.nx, s.ny], "origin": s.origin.to_array(), "normal": s.normal.to_array(),
+            "extent": (s.extent_max - s.extent_min).to_array(), "amplitude": s.amplitude,
+            "coverage": s.coverage_fraction(), "vector": s.vector.is_some()}),
+    }
+}
+
+fn clip_json(clip: &stf_core::clip::FeatureClip) -> serde_json::Value {
     json!({
         "source": clip.source.0,
         "source_characteristic_length": clip.source_characteristic_length,
+        "source_features": clip.features,
         "start": clip.start(),
-        "frames": clip.frames.iter().map(|f| match &f.rep {
-            FrameRep::Mesh(m) => json!({"frame": f.source_frame, "kind": "mesh", "vertices": m.vertex_count(), "triangles": m.triangle_count()}),
-            FrameRep::Stamp(s) => json!({"frame": f.source_frame, "kind": "stamp", "resolution": [s.nx, s.ny],
-                "origin": s.origin.to_array(), "normal": s.normal.to_array(), "extent": (s.extent_max - s.extent_min).to_array(),
-                "amplitude": s.amplitude, "coverage": s.coverage_fraction(), "vector": s.vector.is_some()}),
-        }).collect::<Vec<_>>(),
+        "anchor": clip.anchor().to_array(),
+        "parts": clip.parts().map(|(f, p)| part_json(f.source_frame, p)).collect::<Vec<_>>(),
     })
 }
 
 fn print_clip(clip: &stf_core::clip::FeatureClip) {
     use stf_core::clip::FrameRep;
-    println!("{:>6}  {:<6} details", "frame", "kind");
-    for f in &clip.frames {
-        match &f.rep {
+    println!("{:>6} {:>8}  {:<6} details", "frame", "feature", "kind");
+    for (f, p) in clip.parts() {
+        let id = clip.features.get(p.feature as usize).copied().unwrap_or(0);
+        match &p.rep {
             FrameRep::Mesh(m) => println!(
-                "{:>6}  {:<6} {} vertices, {} triangles",
+                "{:>6} {:>8}  {:<6} {} vertices, {} triangles",
                 f.source_frame,
+                id,
                 "mesh",
                 m.vertex_count(),
                 m.triangle_count()
             ),
             FrameRep::Stamp(s) => println!(
-                "{:>6}  {:<6} {}×{} texels over {:.3}×{:.3}, amplitude {:.4}, {:.0}% covered{}",
+                "{:>6} {:>8}  {:<6} {}×{} texels over {:.3}×{:.3}, amplitude {:.4}, {:.0}% covered{}",
                 f.source_frame,
+                id,
                 "stamp",
                 s.nx,
                 s.ny,
@@ -764,10 +782,10 @@ impl FramesOut {
     }
 }
 
-/// Frames of a sequence with one feature cut out.
+/// Frames of a sequence with features cut out.
 struct CutSource<'a> {
     base: &'a dyn FrameSource,
-    feature: &'a stf_core::SpaceTimeFeature,
+    features: Vec<&'a stf_core::SpaceTimeFeature>,
 }
 
 impl FrameSource for CutSource<'_> {
@@ -776,21 +794,22 @@ impl FrameSource for CutSource<'_> {
     }
     fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
         let (m, r) = self.base.load(t)?;
-        match self.feature.at(t) {
-            Some(ff) => Ok((
-                stf_core::edit::cut_frame(&m, ff).map_err(|e| e.with_frame(t))?,
-                r,
-            )),
-            None => Ok((m, r)),
+        let here: Vec<_> = self.features.iter().filter_map(|f| f.at(t)).collect();
+        if here.is_empty() {
+            return Ok((m, r));
         }
+        Ok((
+            stf_core::edit::cut_features(&m, &here).map_err(|e| e.with_frame(t))?,
+            r,
+        ))
     }
 }
 
 pub fn cut(a: CutArgs) -> Result<()> {
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
-    let (set, index) = a.choice.resolve(&seq, opts, &name)?;
-    let feature = &set.features[index];
+    let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
+    let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
     let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     let format = a.out.prepare(&inputs)?;
     let base = DiskSource {
@@ -800,20 +819,21 @@ pub fn cut(a: CutArgs) -> Result<()> {
     write_sequence(
         &CutSource {
             base: &base,
-            feature,
+            features: features.clone(),
         },
         &a.out.output,
         format,
     )?;
-    println!(
-        "cut feature {} (frames {}..={}, {} closed) and wrote {} frames to {}",
-        feature.id,
-        feature.start(),
-        feature.end(),
-        feature.frames.iter().filter(|f| f.closed).count(),
-        seq.len(),
-        a.out.output.display()
-    );
+    for f in &features {
+        println!(
+            "cut feature {} (frames {}..={}, {} closed)",
+            f.id,
+            f.start(),
+            f.end(),
+            f.frames.iter().filter(|f| f.closed).count(),
+        );
+    }
+    println!("wrote {} frames to {}", seq.len(), a.out.output.display());
     Ok(())
 }
 
@@ -846,11 +866,22 @@ pub struct PasteArgs {
     /// Fade the displacement out over the last N target frames.
     #[arg(long, default_value_t = 0)]
     fade_out: u32,
+    /// Per-frame path offsets: JSON [{"frame": K, "offset": [X,Y,Z]}, ...] (clip frames,
+    /// linear in between).
+    #[arg(long, value_name = "FILE")]
+    trajectory: Option<PathBuf>,
+    /// Keyframes: JSON {"translation"|"rotate_deg"|"scale"|"fade": [{"time": K, "value": V,
+    /// "interpolation": "linear"|"smooth"|"step"}, ...]}.
+    #[arg(long, value_name = "FILE")]
+    keyframes: Option<PathBuf>,
+    /// Do not refine coarse targets under stamps.
+    #[arg(long)]
+    no_refine: bool,
     #[command(flatten)]
     out: FramesOut,
 }
 
-fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
+pub(crate) fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
     let v: Vec<f32> = s
         .split(',')
         .map(|x| x.trim().parse::<f32>())
@@ -862,12 +893,17 @@ fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
     }
 }
 
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not valid", path.display()))
+}
+
 /// Frames of `base` with a clip pasted into those it plays in.
-struct PasteSource<'a> {
-    base: &'a dyn FrameSource,
-    clip: &'a stf_core::clip::FeatureClip,
-    placement: stf_core::edit::Placement,
-    timing: stf_core::edit::Timing,
+pub(crate) struct PasteSource<'a> {
+    pub base: &'a dyn FrameSource,
+    pub clip: &'a stf_core::clip::FeatureClip,
+    pub edit: stf_core::edit::ClipEdit,
 }
 
 impl FrameSource for PasteSource<'_> {
@@ -876,59 +912,56 @@ impl FrameSource for PasteSource<'_> {
     }
     fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
         let (m, r) = self.base.load(t)?;
-        match self.timing.clip_frame_at(self.clip.len(), t as i64) {
-            Some((k, w)) => Ok((
-                stf_core::edit::paste_frame(&m, &self.clip.frames[k].rep, &self.placement, w)
-                    .map_err(|e| e.with_frame(t))?,
-                r,
-            )),
-            None => Ok((m, r)),
-        }
+        Ok((
+            stf_core::edit::paste_clip_frame(&m, self.clip, &self.edit, t as i64)
+                .map_err(|e| e.with_frame(t))?,
+            r,
+        ))
     }
 }
 
 pub fn paste(a: PasteArgs) -> Result<()> {
-    use stf_core::edit::{Placement, Timing};
+    use stf_core::edit::{ClipEdit, PasteOptions};
     let bytes =
         std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
     let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
     let (seq, opts) = a.target.open()?;
-    let anchor = clip.anchor();
-    let rot = match &a.rotate_deg {
-        Some(r) => {
-            let d = vec3_arg("rotate-deg", r)?;
-            glam::Quat::from_euler(
-                glam::EulerRot::ZYX,
-                d.z.to_radians(),
-                d.y.to_radians(),
-                d.x.to_radians(),
-            )
-        }
-        None => glam::Quat::IDENTITY,
-    };
-    let placement = Placement {
-        anchor,
-        at: a
-            .at
+    let edit = ClipEdit {
+        at: a.at.as_deref().map(|s| vec3_arg("at", s)).transpose()?,
+        rotate_deg: a
+            .rotate_deg
             .as_deref()
-            .map(|s| vec3_arg("at", s))
+            .map(|s| vec3_arg("rotate-deg", s))
             .transpose()?
-            .unwrap_or(anchor),
-        rotation: rot,
+            .unwrap_or(glam::Vec3::ZERO),
         scale: a
             .scale
             .as_deref()
             .map(|s| vec3_arg("scale", s))
             .transpose()?
             .unwrap_or(glam::Vec3::ONE),
-    };
-    let timing = Timing {
-        t0: a.frame,
+        frame: a.frame,
         time_scale: a.time_scale,
         fade_in: a.fade_in,
         fade_out: a.fade_out,
+        trajectory: a
+            .trajectory
+            .as_deref()
+            .map(read_json)
+            .transpose()?
+            .unwrap_or_default(),
+        keyframes: a
+            .keyframes
+            .as_deref()
+            .map(read_json)
+            .transpose()?
+            .unwrap_or_default(),
+        paste: PasteOptions {
+            refine: !a.no_refine,
+            ..Default::default()
+        },
     };
-    timing.validate()?;
+    edit.validate()?;
     let mut inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
     inputs.push(&a.clip);
     let format = a.out.prepare(&inputs)?;
@@ -936,26 +969,86 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         sequence: &seq,
         options: opts,
     };
+    let timing = edit.timing();
+    let at = edit.at.unwrap_or(clip.anchor());
     write_sequence(
         &PasteSource {
             base: &base,
             clip: &clip,
-            placement,
-            timing,
+            edit,
         },
         &a.out.output,
         format,
     )?;
     let shown = (0..seq.len())
-        .filter(|&t| timing.clip_frame_at(clip.len(), t as i64).is_some())
+        .filter(|&t| timing.clip_time_at(clip.len(), t as i64).is_some())
         .count();
     println!(
         "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
         clip.len(),
         shown,
         seq.len(),
-        placement.at.to_array(),
+        at.to_array(),
         a.out.output.display()
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------- apply
+
+#[derive(Args)]
+pub struct ApplyArgs {
+    /// The edit project (JSON).
+    project: PathBuf,
+    /// Output format instead of the project's.
+    #[arg(long)]
+    format: Option<String>,
+    /// Output directory (must not exist unless --force).
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn apply(a: ApplyArgs) -> Result<()> {
+    use stf_core::project::{PreparedProject, Project};
+    let project = Project::read(&a.project)?;
+    let format = match &a.format {
+        Some(f) => MeshFormat::parse(f)
+            .with_context(|| format!("--format: '{f}' is not ply, obj or glb"))?,
+        None => project.format(),
+    };
+    let base = a
+        .project
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let pb = ProgressBar::new_spinner();
+    let prepared =
+        PreparedProject::prepare(project, &base, &|stage| pb.set_message(stage.to_string()))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
+    pb.finish_and_clear();
+    let mut inputs: Vec<PathBuf> = vec![a.project.clone()];
+    inputs.extend(
+        stf_core::project::SequenceFrames::open(&prepared.project.target, &base)?
+            .sequence
+            .frames,
+    );
+    for spec in prepared.project.sources.values() {
+        inputs.extend(
+            stf_core::project::SequenceFrames::open(spec, &base)?
+                .sequence
+                .frames,
+        );
+    }
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    prepare_out_dir(&a.output, a.force, &inputs)?;
+    write_sequence(&prepared, &a.output, format)?;
+    println!(
+        "applied {} operations to {} frames; wrote {}",
+        prepared.project.operations.len(),
+        prepared.frame_count(),
+        a.output.display()
     );
     Ok(())
 }

@@ -33,14 +33,16 @@ enum Command {
     DemoSequence(commands::DemoSequenceArgs),
     /// Midpoint-subdivides a mesh (each level multiplies the faces by 4).
     Subdivide(commands::SubdivideArgs),
-    /// Copies one space-time feature into a clip file (.stf): meshes and stamps per frame.
+    /// Copies space-time features into a clip file (.stf): meshes and stamps per frame.
     Copy(commands::CopyArgs),
     /// Describes a clip file.
     ClipInfo(commands::ClipInfoArgs),
-    /// Removes one feature from a sequence and writes the edited frames.
+    /// Removes features from a sequence and writes the edited frames.
     Cut(commands::CutArgs),
     /// Pastes a clip into a sequence (placed, rotated, scaled, retimed, faded).
     Paste(commands::PasteArgs),
+    /// Runs an edit project (JSON): cuts and pastes, and writes the edited frames.
+    Apply(commands::ApplyArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::ClipInfo(a) => commands::clip_info(a),
         Command::Cut(a) => commands::cut(a),
         Command::Paste(a) => commands::paste(a),
+        Command::Apply(a) => commands::apply(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

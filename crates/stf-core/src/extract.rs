@@ -20,6 +20,7 @@ use crate::segment::frame_features;
 
 /// Every parameter of extraction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ExtractParams {
     pub detect: DetectParams,
     pub aggregate: AggregateParams,

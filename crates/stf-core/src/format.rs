@@ -83,6 +83,12 @@ pub fn decode_container(bytes: &[u8], kind: [u8; 4], version: u32) -> Result<&[u
     Ok(body)
 }
 
+/// The format version in a container header, if the bytes start like an stf file.
+pub fn version_of(bytes: &[u8]) -> Option<u32> {
+    (bytes.len() >= HEADER_LEN && bytes[0..4] == MAGIC)
+        .then(|| u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]))
+}
+
 pub fn encode<T: Serialize>(kind: [u8; 4], version: u32, value: &T) -> Result<Vec<u8>> {
     let body = bincode::serde::encode_to_vec(value, config())
         .map_err(|e| Error::corrupt(format!("cannot encode: {e}")))?;

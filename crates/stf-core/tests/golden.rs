@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use glam::{DVec3, Vec3};
-use stf_core::clip::{FeatureClip, StampOptions};
+use stf_core::clip::{FeatureClip, FrameRep, StampOptions};
 use stf_core::extract::{extract, ExtractParams, FeatureSet};
 use stf_core::feature::{FrameFeature, SpaceTimeFeature};
 use stf_core::synth::{demo_drop_sequence, grid_plane, icosphere, DemoDrop};
@@ -47,8 +47,8 @@ fn scene() -> TriMesh {
     m
 }
 
-#[test]
-fn clip_v1() {
+/// The golden clip: a ball frame (a mesh) then a bump frame (a stamp).
+fn golden_clip() -> FeatureClip {
     let m = scene();
     let plane: Vec<u32> = (0..169)
         .filter(|&v| {
@@ -74,11 +74,43 @@ fn clip_v1() {
         max_resolution: 12,
         vector: true,
     };
-    let clip =
-        FeatureClip::from_feature(&feature, "golden", 1.5, &opts, |_| Ok(m.clone())).unwrap();
+    FeatureClip::from_feature(&feature, "golden", 1.5, &opts, |_| Ok(m.clone())).unwrap()
+}
+
+#[test]
+fn clip_v2() {
+    let clip = golden_clip();
     let bytes = clip.to_bytes().unwrap();
     assert_eq!(FeatureClip::from_bytes(&bytes).unwrap(), clip);
-    check("clip_v1.stf", &bytes);
+    check("clip_v2.stf", &bytes);
+}
+
+/// Version 1 files (one part per frame, stamps without `detail`) still decode, to the same
+/// clip apart from the stamp detail, which becomes two texels.
+#[test]
+fn clip_v1_still_decodes() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/clip_v1.stf");
+    let old = FeatureClip::from_bytes(&std::fs::read(path).unwrap()).unwrap();
+    let mut now = golden_clip();
+    for ((_, a), (_, b)) in old.parts().zip(now.parts()) {
+        if let (FrameRep::Stamp(a), FrameRep::Stamp(b)) = (&a.rep, &b.rep) {
+            let texel = ((a.extent_max - a.extent_min) / glam::Vec2::new(a.nx as f32, a.ny as f32))
+                .min_element();
+            assert_eq!(a.detail, 2.0 * texel);
+            assert!(b.detail > 0.0);
+        }
+    }
+    for f in &mut now.frames {
+        for p in &mut f.parts {
+            if let FrameRep::Stamp(s) = &mut p.rep {
+                s.detail = match &old.frames[f.source_frame].parts[0].rep {
+                    FrameRep::Stamp(o) => o.detail,
+                    FrameRep::Mesh(_) => unreachable!(),
+                };
+            }
+        }
+    }
+    assert_eq!(old, now);
 }
 
 #[test]

@@ -36,6 +36,7 @@ pub enum Assignment {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct AggregateParams {
     pub weights: CostWeights,
     /// ε: edges with ω > ε are discarded.

@@ -26,26 +26,79 @@ pub enum FrameRep {
     Stamp(Box<Stamp>),
 }
 
+/// One feature's representation in one clip frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClipPart {
+    /// Which of the clip's features this is (an index into [`FeatureClip::features`]);
+    /// parts of the same feature in consecutive frames are the same thing over time.
+    pub feature: u32,
+    pub rep: FrameRep,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipFrame {
     /// The source frame this was copied from.
     pub source_frame: usize,
-    pub rep: FrameRep,
+    /// The clip's features present in this frame (none where a group has a gap).
+    pub parts: Vec<ClipPart>,
 }
 
-/// A copied space-time feature.
+impl ClipFrame {
+    /// The part of clip feature `feature`, if present in this frame.
+    pub fn part(&self, feature: u32) -> Option<&FrameRep> {
+        self.parts
+            .iter()
+            .find(|p| p.feature == feature)
+            .map(|p| &p.rep)
+    }
+}
+
+/// A copied space-time feature, or a group of them copied together (the crown of a splash
+/// with its droplets).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FeatureClip {
     /// Where it came from (for display only).
     pub source: Text,
     /// L(M) of the source sequence, the scale the clip was extracted at.
     pub source_characteristic_length: f64,
+    /// The source feature ids, one per clip feature (for display only).
+    pub features: Vec<u64>,
     /// One entry per consecutive source frame.
     pub frames: Vec<ClipFrame>,
 }
 
 pub const CLIP_KIND: [u8; 4] = *b"CLIP";
-pub const CLIP_VERSION: u32 = 1;
+/// Version 2 holds several parts per frame; version 1 files (one part) still decode.
+pub const CLIP_VERSION: u32 = 2;
+
+/// Version 1 of the body: one feature, one representation per frame.
+#[derive(Deserialize)]
+struct FeatureClipV1 {
+    source: Text,
+    source_characteristic_length: f64,
+    frames: Vec<ClipFrameV1>,
+}
+
+#[derive(Deserialize)]
+struct ClipFrameV1 {
+    source_frame: usize,
+    rep: FrameRepV1,
+}
+
+#[derive(Deserialize)]
+enum FrameRepV1 {
+    Mesh(TriMesh),
+    Stamp(Box<stamp::StampV1>),
+}
+
+impl From<FrameRepV1> for FrameRep {
+    fn from(r: FrameRepV1) -> Self {
+        match r {
+            FrameRepV1::Mesh(m) => FrameRep::Mesh(m),
+            FrameRepV1::Stamp(s) => FrameRep::Stamp(Box::new(Stamp::from(*s))),
+        }
+    }
+}
 
 /// The part of `mesh` spanned by a frame feature: the triangles whose three vertices lie in
 /// it, with vertices renumbered in ascending source order. Returns the sub-mesh and, for
@@ -84,20 +137,61 @@ impl FeatureClip {
         source: &str,
         characteristic_length: f64,
         options: &StampOptions,
+        frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
+    ) -> Result<Self> {
+        Self::from_features(
+            &[feature],
+            source,
+            characteristic_length,
+            options,
+            frame_mesh,
+        )
+    }
+
+    /// Copies a group of space-time features as one clip spanning the union of their
+    /// frame ranges; each source frame is read once.
+    pub fn from_features(
+        features: &[&SpaceTimeFeature],
+        source: &str,
+        characteristic_length: f64,
+        options: &StampOptions,
         mut frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
     ) -> Result<Self> {
-        let mut frames = Vec::with_capacity(feature.len());
-        for ff in &feature.frames {
-            let mesh = frame_mesh(ff.frame)?;
+        let nonempty = features.iter().filter(|f| !f.frames.is_empty());
+        let start = nonempty.clone().map(|f| f.start()).min();
+        let end = nonempty.map(|f| f.end()).max();
+        let (Some(start), Some(end)) = (start, end) else {
+            return Err(Error::new(crate::error::ErrorKind::Empty(
+                "no feature frames to copy",
+            )));
+        };
+        let mut frames = Vec::with_capacity(end - start + 1);
+        for t in start..=end {
+            let present: Vec<(u32, &FrameFeature)> = features
+                .iter()
+                .enumerate()
+                .filter_map(|(i, f)| f.at(t).map(|ff| (i as u32, ff)))
+                .collect();
+            let mut parts = Vec::with_capacity(present.len());
+            if !present.is_empty() {
+                let mesh = frame_mesh(t)?;
+                for (i, ff) in present {
+                    parts.push(ClipPart {
+                        feature: i,
+                        rep: frame_rep(&mesh, ff, characteristic_length, options)
+                            .map_err(|e| e.with_frame(t))?,
+                    });
+                }
+            }
             frames.push(ClipFrame {
-                source_frame: ff.frame,
-                rep: frame_rep(&mesh, ff, characteristic_length, options)
-                    .map_err(|e| e.with_frame(ff.frame))?,
+                source_frame: t,
+                parts,
             });
         }
         Ok(Self {
             source: Text(source.to_string()),
             source_characteristic_length: characteristic_length,
+            features: features.iter().map(|f| f.id as u64).collect(),
             frames,
         })
     }
@@ -106,16 +200,25 @@ impl FeatureClip {
         self.frames.first().map_or(0, |f| f.source_frame)
     }
 
-    /// The clip's reference point: its first frame's centre (a mesh's bounding-box centre,
-    /// a stamp's origin). Placements move this point.
+    /// The clip's reference point: the centre of its first frame's parts (a mesh's
+    /// bounding box, a stamp's origin). Placements move this point.
     pub fn anchor(&self) -> glam::Vec3 {
-        match self.frames.first().map(|f| &f.rep) {
-            Some(FrameRep::Mesh(m)) => {
-                let b = m.bounding_box();
-                0.5 * (b.min + b.max)
-            }
-            Some(FrameRep::Stamp(s)) => s.origin,
-            None => glam::Vec3::ZERO,
+        let first = self.frames.iter().find(|f| !f.parts.is_empty());
+        let b = first.map_or(Aabb::EMPTY, |f| {
+            f.parts.iter().fold(Aabb::EMPTY, |b, p| {
+                b.union(match &p.rep {
+                    FrameRep::Mesh(m) => m.bounding_box(),
+                    FrameRep::Stamp(s) => Aabb {
+                        min: s.origin,
+                        max: s.origin,
+                    },
+                })
+            })
+        });
+        if b.min.is_finite() && b.max.is_finite() {
+            0.5 * (b.min + b.max)
+        } else {
+            glam::Vec3::ZERO
         }
     }
 
@@ -127,10 +230,17 @@ impl FeatureClip {
         self.frames.is_empty()
     }
 
+    /// Every part of every frame.
+    pub fn parts(&self) -> impl Iterator<Item = (&ClipFrame, &ClipPart)> {
+        self.frames
+            .iter()
+            .flat_map(|f| f.parts.iter().map(move |p| (f, p)))
+    }
+
     /// Bounding box of everything the clip places (meshes, and stamps' displaced patches).
     pub fn bounding_box(&self) -> Aabb {
-        self.frames.iter().fold(Aabb::EMPTY, |b, f| {
-            b.union(match &f.rep {
+        self.parts().fold(Aabb::EMPTY, |b, (_, p)| {
+            b.union(match &p.rep {
                 FrameRep::Mesh(m) => m.bounding_box(),
                 FrameRep::Stamp(s) => s.bounding_box(),
             })
@@ -141,32 +251,74 @@ impl FeatureClip {
         format::encode(CLIP_KIND, CLIP_VERSION, self)
     }
 
-    /// Decodes and checks a `.stf` clip.
+    /// Decodes and checks a `.stf` clip (version 2, or version 1 converted).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let c: FeatureClip = format::decode(bytes, CLIP_KIND, CLIP_VERSION)?;
+        let c: FeatureClip = if format::version_of(bytes) == Some(1) {
+            let v1: FeatureClipV1 = format::decode(bytes, CLIP_KIND, 1)?;
+            FeatureClip {
+                source: v1.source,
+                source_characteristic_length: v1.source_characteristic_length,
+                features: vec![0],
+                frames: v1
+                    .frames
+                    .into_iter()
+                    .map(|f| ClipFrame {
+                        source_frame: f.source_frame,
+                        parts: vec![ClipPart {
+                            feature: 0,
+                            rep: f.rep.into(),
+                        }],
+                    })
+                    .collect(),
+            }
+        } else {
+            format::decode(bytes, CLIP_KIND, CLIP_VERSION)?
+        };
         c.validate()?;
         Ok(c)
     }
 
-    /// Checks what decoding cannot: consecutive frames, valid meshes and stamps.
+    /// Checks what decoding cannot: consecutive frames, feature indices in range, at most
+    /// one part per feature and frame, valid meshes and stamps.
     pub fn validate(&self) -> Result<()> {
         if self.frames.is_empty() {
             return Err(Error::corrupt("clip has no frames"));
         }
+        if !self.characteristic_length_ok() {
+            return Err(Error::corrupt(format!(
+                "characteristic length {} is not a positive number",
+                self.source_characteristic_length
+            )));
+        }
+        let n = self.features.len();
         for (k, f) in self.frames.iter().enumerate() {
-            if f.source_frame != self.start() + k {
+            if Some(f.source_frame) != self.start().checked_add(k) {
                 return Err(Error::corrupt("clip frames are not consecutive")
                     .with_element(Element::Feature(k)));
             }
-            match &f.rep {
-                FrameRep::Mesh(m) => m.validate(),
-                FrameRep::Stamp(s) => s.validate(),
+            for (j, p) in f.parts.iter().enumerate() {
+                if p.feature as usize >= n || f.parts[..j].iter().any(|q| q.feature == p.feature) {
+                    return Err(Error::corrupt(format!(
+                        "clip frame {k}: part {j} names feature {} (the clip has {n}, each at most once per frame)",
+                        p.feature
+                    ))
+                    .with_frame(f.source_frame));
+                }
+                match &p.rep {
+                    FrameRep::Mesh(m) => m.validate(),
+                    FrameRep::Stamp(s) => s.validate(),
+                }
+                .map_err(|e| {
+                    Error::corrupt(format!("clip frame {k}, part {j}: {}", e.kind))
+                        .with_frame(f.source_frame)
+                })?;
             }
-            .map_err(|e| {
-                Error::corrupt(format!("clip frame {k}: {}", e.kind)).with_frame(f.source_frame)
-            })?;
         }
         Ok(())
+    }
+
+    fn characteristic_length_ok(&self) -> bool {
+        self.source_characteristic_length.is_finite() && self.source_characteristic_length > 0.0
     }
 }
 

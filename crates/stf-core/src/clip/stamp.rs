@@ -73,7 +73,55 @@ pub struct Stamp {
     pub coverage: Vec<bool>,
     /// Largest |S − S'| over the patch's vertices.
     pub amplitude: f32,
+    /// Median edge length of S: the finest detail the stamp carries (paste refines coarser
+    /// targets toward it).
+    pub detail: f32,
     pub vector: Option<VectorStamp>,
+}
+
+/// Version 1 of the clip format: a stamp without `detail`.
+#[derive(Deserialize)]
+pub(crate) struct StampV1 {
+    origin: Vec3,
+    tangent_u: Vec3,
+    tangent_v: Vec3,
+    normal: Vec3,
+    extent_min: Vec2,
+    extent_max: Vec2,
+    nx: u32,
+    ny: u32,
+    displacement: Vec<[f32; 3]>,
+    normal_map: Vec<[f32; 3]>,
+    height: Vec<f32>,
+    coverage: Vec<bool>,
+    amplitude: f32,
+    vector: Option<VectorStamp>,
+}
+
+impl From<StampV1> for Stamp {
+    /// `detail` becomes two texels, the least the resolution rule guarantees.
+    fn from(s: StampV1) -> Self {
+        let texel = ((s.extent_max - s.extent_min)
+            / Vec2::new(s.nx.max(1) as f32, s.ny.max(1) as f32))
+        .min_element();
+        Stamp {
+            origin: s.origin,
+            tangent_u: s.tangent_u,
+            tangent_v: s.tangent_v,
+            normal: s.normal,
+            extent_min: s.extent_min,
+            extent_max: s.extent_max,
+            nx: s.nx,
+            ny: s.ny,
+            displacement: s.displacement,
+            normal_map: s.normal_map,
+            height: s.height,
+            coverage: s.coverage,
+            amplitude: s.amplitude,
+            detail: 2.0 * texel,
+            vector: s.vector,
+        }
+    }
 }
 
 /// Largest texel count a decoded stamp may claim per axis.
@@ -307,6 +355,7 @@ impl Stamp {
             height: texels.iter().map(|a| a[6]).collect(),
             coverage,
             amplitude,
+            detail: median,
             vector: options.vector.then(|| VectorStamp {
                 base: local.clone(),
                 displacement: disp.clone(),
@@ -403,7 +452,9 @@ impl Stamp {
             .chain(&self.normal_map)
             .all(|a| a.iter().all(|x| x.is_finite()))
             && self.height.iter().all(|x| x.is_finite())
-            && self.amplitude.is_finite();
+            && self.amplitude.is_finite()
+            && self.detail.is_finite()
+            && self.detail > 0.0;
         if !finite {
             return Err(bad("non-finite map values"));
         }

@@ -14,51 +14,76 @@ use crate::mesh::TriMesh;
 
 /// The frame `mesh` with `feature` cut out.
 pub fn cut_frame(mesh: &TriMesh, feature: &FrameFeature) -> Result<TriMesh> {
+    cut_features(mesh, &[feature])
+}
+
+/// The frame `mesh` with several features of it cut out. Their vertex indices all refer to
+/// `mesh`: open patches are relaxed first (positions only), then the closed parts are
+/// removed together, so the order of `features` does not matter.
+pub fn cut_features(mesh: &TriMesh, features: &[&FrameFeature]) -> Result<TriMesh> {
     mesh.validate()?;
-    if feature.closed {
-        let mut gone = vec![false; mesh.vertex_count()];
-        for &v in &feature.vertices {
-            if let Some(g) = gone.get_mut(v as usize) {
-                *g = true;
-            }
-        }
-        let kept: Vec<[u32; 3]> = mesh
-            .triangles
-            .iter()
-            .copied()
-            .filter(|t| !t.iter().all(|&v| gone[v as usize]))
-            .collect();
-        let mut used = vec![false; mesh.vertex_count()];
-        for t in &kept {
-            for &v in t {
-                used[v as usize] = true;
-            }
-        }
-        let mut remap = vec![u32::MAX; mesh.vertex_count()];
-        let mut positions = Vec::with_capacity(mesh.vertex_count());
-        for (v, &u) in used.iter().enumerate() {
-            if u {
-                remap[v] = positions.len() as u32;
-                positions.push(mesh.positions[v]);
-            }
-        }
-        let triangles = kept.iter().map(|t| t.map(|v| remap[v as usize])).collect();
-        return Ok(TriMesh {
-            positions,
-            triangles,
-        });
-    }
-    let (sub, source) = sub_mesh(mesh, &feature.vertices);
     let mut out = mesh.clone();
-    if sub.triangles.is_empty() {
+    for f in features.iter().filter(|f| !f.closed) {
+        relax_patch(&mut out, mesh, f);
+    }
+    let closed: Vec<u32> = features
+        .iter()
+        .filter(|f| f.closed)
+        .flat_map(|f| f.vertices.iter().copied())
+        .collect();
+    if closed.is_empty() {
         return Ok(out);
+    }
+    Ok(remove_vertices(&out, &closed))
+}
+
+/// Removes the triangles whose three vertices are all in `vertices`, then the vertices no
+/// longer used; the rest keep their order.
+fn remove_vertices(mesh: &TriMesh, vertices: &[u32]) -> TriMesh {
+    let mut gone = vec![false; mesh.vertex_count()];
+    for &v in vertices {
+        if let Some(g) = gone.get_mut(v as usize) {
+            *g = true;
+        }
+    }
+    let kept: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .copied()
+        .filter(|t| !t.iter().all(|&v| gone[v as usize]))
+        .collect();
+    let mut used = vec![false; mesh.vertex_count()];
+    for t in &kept {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    let mut remap = vec![u32::MAX; mesh.vertex_count()];
+    let mut positions = Vec::with_capacity(mesh.vertex_count());
+    for (v, &u) in used.iter().enumerate() {
+        if u {
+            remap[v] = positions.len() as u32;
+            positions.push(mesh.positions[v]);
+        }
+    }
+    let triangles = kept.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    TriMesh {
+        positions,
+        triangles,
+    }
+}
+
+/// Replaces the interior of an open patch of `source` by its membrane, in `out`.
+fn relax_patch(out: &mut TriMesh, source: &TriMesh, feature: &FrameFeature) {
+    let (sub, source) = sub_mesh(source, &feature.vertices);
+    if sub.triangles.is_empty() {
+        return;
     }
     let boundary = boundary_vertices(&sub);
     let base = membrane_positions(&sub, &boundary);
     for (k, &v) in source.iter().enumerate() {
         out.positions[v as usize] = base[k];
     }
-    Ok(out)
 }
 
 #[cfg(test)]

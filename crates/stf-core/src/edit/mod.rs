@@ -1,7 +1,9 @@
-//! Edits of an animation (§6): cut and paste.
+//! Edits of an animation (§6): cut, paste and the edits of a pasted clip.
 
+pub mod clip_edit;
 pub mod cut;
 pub mod paste;
 
-pub use cut::cut_frame;
-pub use paste::{paste_frame, Placement, Timing};
+pub use clip_edit::{paste_clip_frame, ClipEdit, Interpolation, Key, Keyframes, TrajectoryPoint};
+pub use cut::{cut_features, cut_frame};
+pub use paste::{paste_frame, paste_stamps, PasteOptions, Placement, StampLayer, Timing};

@@ -56,7 +56,12 @@ impl Placement {
         self.at + self.linear() * (x - self.anchor)
     }
 
-    fn validate(&self) -> Result<()> {
+    /// A clip-space normal carried into the target (inverse transpose, normalised).
+    pub fn normal_to_target(&self, n: Vec3) -> Vec3 {
+        (self.linear().inverse().transpose() * n).normalize_or_zero()
+    }
+
+    pub fn validate(&self) -> Result<()> {
         let ok = self.anchor.is_finite()
             && self.at.is_finite()
             && self.rotation.is_finite()
@@ -108,17 +113,18 @@ impl Timing {
         Ok(())
     }
 
-    /// The clip frame shown at target frame `t` and its weight, if the clip plays then.
-    pub fn clip_frame_at(&self, clip_len: usize, t: i64) -> Option<(usize, f32)> {
+    /// The clip time (a fractional clip frame in `[0, clip_len − 1]`) at target frame `t`
+    /// and the fade weight, if the clip plays then.
+    pub fn clip_time_at(&self, clip_len: usize, t: i64) -> Option<(f32, f32)> {
         if clip_len == 0 {
             return None;
         }
         let span = ((clip_len - 1) as f32 * self.time_scale).round() as i64; // last target frame offset
-        let dt = t - self.t0;
+        let dt = t.checked_sub(self.t0)?;
         if dt < 0 || dt > span {
             return None;
         }
-        let k = ((dt as f32 / self.time_scale).round() as usize).min(clip_len - 1);
+        let u = (dt as f32 / self.time_scale).min((clip_len - 1) as f32);
         let ramp = |n: u32, x: i64| {
             if n == 0 {
                 1.0
@@ -127,7 +133,13 @@ impl Timing {
             }
         };
         let w = ramp(self.fade_in, dt).min(ramp(self.fade_out, span - dt));
-        Some((k, w))
+        Some((u, w))
+    }
+
+    /// The clip frame nearest the clip time at target frame `t`, and its weight.
+    pub fn clip_frame_at(&self, clip_len: usize, t: i64) -> Option<(usize, f32)> {
+        self.clip_time_at(clip_len, t)
+            .map(|(u, w)| ((u.round() as usize).min(clip_len - 1), w))
     }
 }
 
@@ -166,82 +178,212 @@ pub fn sample(stamp: &Stamp, p: Vec2) -> (f32, Vec3, Vec3) {
     }
 }
 
+/// How pastes are done.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PasteOptions {
+    /// Refine the target under a stamp before inserting it, splitting its edges longer
+    /// than `refine_factor` × the stamp's detail (the source's median edge, as placed).
+    pub refine: bool,
+    pub refine_factor: f32,
+}
+
+impl Default for PasteOptions {
+    fn default() -> Self {
+        Self {
+            refine: true,
+            refine_factor: 2.0,
+        }
+    }
+}
+
+/// One stamp to insert: `weight` scales its displacement (fades); `blend` is its share
+/// when stamps of neighbouring clip frames are blended in time (the shares sum to 1).
+#[derive(Debug, Clone, Copy)]
+pub struct StampLayer<'a> {
+    pub stamp: &'a Stamp,
+    pub placement: Placement,
+    pub weight: f32,
+    pub blend: f32,
+}
+
 /// Pastes one clip frame into `target` with displacement weight `weight`.
 pub fn paste_frame(
     target: &TriMesh,
     rep: &FrameRep,
     placement: &Placement,
     weight: f32,
+    options: &PasteOptions,
 ) -> Result<TriMesh> {
     target.validate()?;
     placement.validate()?;
     match rep {
         FrameRep::Mesh(m) => {
             let mut out = target.clone();
-            if weight >= 0.5 {
-                let mut placed = m.clone();
-                for p in &mut placed.positions {
-                    *p = placement.target_from_clip(*p);
-                }
-                if placement.scale.x * placement.scale.y * placement.scale.z < 0.0 {
-                    placed.flip_winding(); // a mirror turns the surface inside out
-                }
-                out.append(&placed);
-            }
+            append_mesh(&mut out, m, placement, weight);
             Ok(out)
         }
-        FrameRep::Stamp(s) => paste_stamp(target, s, placement, weight),
+        FrameRep::Stamp(s) => paste_stamps(
+            target,
+            &[StampLayer {
+                stamp: s,
+                placement: *placement,
+                weight,
+                blend: 1.0,
+            }],
+            options,
+        ),
     }
 }
 
-fn paste_stamp(target: &TriMesh, s: &Stamp, placement: &Placement, weight: f32) -> Result<TriMesh> {
-    let l = placement.linear();
-    let l_inv = l.inverse();
-    let normal_map = l_inv.transpose();
-    // Stamp plane coordinates of a target point.
-    let to_stamp = |q: Vec3| -> Vec3 {
-        let w = placement.anchor + l_inv * (q - placement.at) - s.origin;
-        Vec3::new(w.dot(s.tangent_u), w.dot(s.tangent_v), w.dot(s.normal))
-    };
-    let (lo, hi) = (s.extent_min, s.extent_max);
-    let band = (hi - lo).length();
-    // Π covers the stamp's footprint: its extent, where S' covered a texel.
-    let inside = |q: Vec3| {
-        let c = to_stamp(q);
+/// Appends a mesh part under `placement` if `weight ≥ ½`.
+pub fn append_mesh(out: &mut TriMesh, m: &TriMesh, placement: &Placement, weight: f32) {
+    if weight < 0.5 {
+        return;
+    }
+    let mut placed = m.clone();
+    for p in &mut placed.positions {
+        *p = placement.target_from_clip(*p);
+    }
+    if placement.scale.x * placement.scale.y * placement.scale.z < 0.0 {
+        placed.flip_winding(); // a mirror turns the surface inside out
+    }
+    out.append(&placed);
+}
+
+/// A stamp placed in the target: the map from target points to stamp coordinates.
+struct Placed<'a> {
+    s: &'a Stamp,
+    p: Placement,
+    l: Mat3,
+    l_inv: Mat3,
+    band: f32,
+}
+
+impl<'a> Placed<'a> {
+    fn new(s: &'a Stamp, p: Placement) -> Self {
+        let l = p.linear();
+        Self {
+            s,
+            p,
+            l,
+            l_inv: l.inverse(),
+            band: (s.extent_max - s.extent_min).length(),
+        }
+    }
+
+    /// Stamp coordinates (u, v, height above the plane) of a target point.
+    fn to_stamp(&self, q: Vec3) -> Vec3 {
+        let w = self.p.anchor + self.l_inv * (q - self.p.at) - self.s.origin;
+        Vec3::new(
+            w.dot(self.s.tangent_u),
+            w.dot(self.s.tangent_v),
+            w.dot(self.s.normal),
+        )
+    }
+
+    /// Whether a target point lies over a covered texel, within one extent of the plane.
+    fn covers(&self, q: Vec3) -> bool {
+        let c = self.to_stamp(q);
+        let (lo, hi) = (self.s.extent_min, self.s.extent_max);
         c.x >= lo.x
             && c.x <= hi.x
             && c.y >= lo.y
             && c.y <= hi.y
-            && c.z.abs() <= band
-            && sample(s, c.truncate()).0 > 0.0
+            && c.z.abs() <= self.band
+            && sample(self.s, c.truncate()).0 > 0.0
+    }
+
+    /// Whether a triangle's projection overlaps the stamp's extent grown by `margin`.
+    fn overlaps(&self, t: [Vec3; 3], margin: f32) -> bool {
+        let c = t.map(|q| self.to_stamp(q));
+        let lo = c[0].min(c[1]).min(c[2]);
+        let hi = c[0].max(c[1]).max(c[2]);
+        let (slo, shi) = (self.s.extent_min, self.s.extent_max);
+        hi.x >= slo.x - margin
+            && lo.x <= shi.x + margin
+            && hi.y >= slo.y - margin
+            && lo.y <= shi.y + margin
+            && lo.z <= self.band
+            && hi.z >= -self.band
+    }
+
+    /// The stamp's detail length as placed in the target.
+    fn detail(&self) -> f32 {
+        let su = (self.l * self.s.tangent_u).length();
+        let sv = (self.l * self.s.tangent_v).length();
+        self.s.detail * su.min(sv)
+    }
+}
+
+/// Inserts stamps into `target` (§5.2): the stamps of one clip frame, or of neighbouring
+/// clip frames blended in time. Π is the union of the layers' footprints, relaxed once.
+pub fn paste_stamps(
+    target: &TriMesh,
+    layers: &[StampLayer],
+    options: &PasteOptions,
+) -> Result<TriMesh> {
+    target.validate()?;
+    for l in layers {
+        l.placement.validate()?;
+    }
+    let placed: Vec<Placed> = layers
+        .iter()
+        .map(|l| Placed::new(l.stamp, l.placement))
+        .collect();
+    let refined;
+    let target = if options.refine && !placed.is_empty() {
+        let mut m = target.clone();
+        for p in &placed {
+            let h = options.refine_factor * p.detail();
+            let budget = 4 * (p.s.nx as usize * p.s.ny as usize) + 1024;
+            crate::mesh::refine::refine_long_edges(&mut m, h, budget, |t| p.overlaps(t, h));
+        }
+        refined = m;
+        &refined
+    } else {
+        target
     };
-    // Π: grown from the vertex nearest the placed origin (Eq. 7).
-    let origin = placement.target_from_clip(s.origin);
-    let start = (0..target.vertex_count())
-        .min_by(|&a, &b| {
-            target.positions[a]
-                .distance_squared(origin)
-                .total_cmp(&target.positions[b].distance_squared(origin))
-        })
-        .ok_or_else(|| Error::invalid_parameter("empty target"))?;
+    let mut out = target.clone();
+    if target.vertex_count() == 0 || placed.is_empty() {
+        return Ok(out);
+    }
+    // Π: for each layer, grown from the vertex nearest its placed origin (Eq. 7).
     let adj = VertexAdjacency::from_mesh(target);
     let mut in_pi = vec![false; target.vertex_count()];
-    let mut pi = vec![start as u32];
-    in_pi[start] = true;
-    let mut k = 0;
-    while k < pi.len() {
-        let v = pi[k] as usize;
-        k += 1;
-        for &w in adj.of(v) {
-            if !in_pi[w as usize] && inside(target.positions[w as usize]) {
-                in_pi[w as usize] = true;
-                pi.push(w);
+    let mut pi: Vec<u32> = Vec::new();
+    for p in &placed {
+        let origin = p.p.target_from_clip(p.s.origin);
+        let start = (0..target.vertex_count())
+            .min_by(|&a, &b| {
+                target.positions[a]
+                    .distance_squared(origin)
+                    .total_cmp(&target.positions[b].distance_squared(origin))
+            })
+            .unwrap_or(0);
+        let mut mine = vec![false; target.vertex_count()];
+        let mut queue = vec![start as u32];
+        mine[start] = true;
+        let mut k = 0;
+        while k < queue.len() {
+            let v = queue[k] as usize;
+            k += 1;
+            for &w in adj.of(v) {
+                if !mine[w as usize] && p.covers(target.positions[w as usize]) {
+                    mine[w as usize] = true;
+                    queue.push(w);
+                }
+            }
+        }
+        for v in queue {
+            if !in_pi[v as usize] {
+                in_pi[v as usize] = true;
+                pi.push(v);
             }
         }
     }
     pi.sort_unstable();
     let (sub, source) = sub_mesh(target, &pi);
-    let mut out = target.clone();
     if sub.triangles.is_empty() {
         return Ok(out);
     }
@@ -253,25 +395,38 @@ fn paste_stamp(target: &TriMesh, s: &Stamp, placement: &Placement, weight: f32) 
     };
     let vt = crate::mesh::VertexTriangles::build(&relaxed_mesh);
     let normals = crate::mesh::measures::vertex_normals(&relaxed_mesh, &vt);
-    let frame = Mat3::from_cols(s.tangent_u, s.tangent_v, s.normal);
     for (i, &v) in source.iter().enumerate() {
-        let q = relaxed_mesh.positions[i];
-        let c = to_stamp(q);
-        let (cov, d, n0) = sample(s, c.truncate());
-        if cov <= 0.0 || boundary[i] {
+        if boundary[i] {
             continue;
         }
-        let disp = l * (frame * d);
-        let n0_placed = (normal_map * (frame * n0)).normalize_or_zero();
-        let n_target = normals[i];
-        let rot = if n0_placed != Vec3::ZERO && n_target != Vec3::ZERO {
-            Quat::from_rotation_arc(n0_placed, n_target)
-        } else {
-            Quat::IDENTITY
-        };
-        let moved = q + weight * (rot * disp);
+        let q = relaxed_mesh.positions[i];
+        let (mut total, mut disp) = (0.0f32, Vec3::ZERO);
+        for (p, layer) in placed.iter().zip(layers) {
+            let s = p.s;
+            let (cov, d, n0) = sample(s, p.to_stamp(q).truncate());
+            if cov <= 0.0 {
+                continue;
+            }
+            let frame = Mat3::from_cols(s.tangent_u, s.tangent_v, s.normal);
+            let d_placed = p.l * (frame * d);
+            let n0_placed = (p.l_inv.transpose() * (frame * n0)).normalize_or_zero();
+            let n_target = normals[i];
+            let rot = if n0_placed != Vec3::ZERO && n_target != Vec3::ZERO {
+                Quat::from_rotation_arc(n0_placed, n_target)
+            } else {
+                Quat::IDENTITY
+            };
+            let c = layer.blend * cov.min(1.0);
+            total += c;
+            disp += c * layer.weight * (rot * d_placed);
+        }
+        if total <= 0.0 {
+            continue;
+        }
+        // Where the stamps cover only part of a vertex, blend toward the untouched target.
+        let moved = q + disp / total;
         let orig = out.positions[v as usize];
-        out.positions[v as usize] = orig + cov.min(1.0) * (moved - orig);
+        out.positions[v as usize] = orig + total.min(1.0) * (moved - orig);
     }
     Ok(out)
 }
@@ -281,6 +436,11 @@ mod tests {
     use super::*;
     use crate::clip::stamp::StampOptions;
     use crate::synth::{grid_plane, icosphere};
+
+    const NO_REFINE: PasteOptions = PasteOptions {
+        refine: false,
+        refine_factor: 2.0,
+    };
 
     fn bump_on(mut m: TriMesh, c: Vec3, amp: f32) -> TriMesh {
         for p in &mut m.positions {
@@ -310,7 +470,14 @@ mod tests {
             at: Vec3::new(0.8, 1.1, 0.0),
             ..Placement::identity(stamp.origin)
         };
-        let out = paste_frame(&target, &FrameRep::Stamp(Box::new(stamp)), &place, 1.0).unwrap();
+        let out = paste_frame(
+            &target,
+            &FrameRep::Stamp(Box::new(stamp)),
+            &place,
+            1.0,
+            &PasteOptions::default(),
+        )
+        .unwrap();
         let mut se = 0.0;
         let mut n = 0;
         for p in &out.positions {
@@ -335,14 +502,21 @@ mod tests {
             scale: Vec3::splat(2.0),
             ..Placement::identity(Vec3::ZERO)
         };
-        let out = paste_frame(&target, &FrameRep::Mesh(ball.clone()), &place, 1.0).unwrap();
+        let out = paste_frame(
+            &target,
+            &FrameRep::Mesh(ball.clone()),
+            &place,
+            1.0,
+            &NO_REFINE,
+        )
+        .unwrap();
         assert_eq!(
             out.vertex_count(),
             target.vertex_count() + ball.vertex_count()
         );
         let p = out.positions[target.vertex_count()];
         assert!((p - (Vec3::new(0.5, 0.5, 1.0) + 2.0 * ball.positions[0])).length() < 1e-6);
-        let faded = paste_frame(&target, &FrameRep::Mesh(ball), &place, 0.2).unwrap();
+        let faded = paste_frame(&target, &FrameRep::Mesh(ball), &place, 0.2, &NO_REFINE).unwrap();
         assert_eq!(faded, target);
     }
 
@@ -386,7 +560,14 @@ mod tests {
         let stamp = Stamp::build(&s_mesh, 1.5, &StampOptions::default()).unwrap();
         let target = grid_plane(21, 21, 1.0, 0.0, 0);
         let rep = FrameRep::Stamp(Box::new(stamp.clone()));
-        let out = paste_frame(&target, &rep, &Placement::identity(stamp.origin), 0.0).unwrap();
+        let out = paste_frame(
+            &target,
+            &rep,
+            &Placement::identity(stamp.origin),
+            0.0,
+            &NO_REFINE,
+        )
+        .unwrap();
         for (a, b) in out.positions.iter().zip(&target.positions) {
             assert!((*a - *b).length() < 1e-5);
         }
@@ -395,7 +576,9 @@ mod tests {
             ..Placement::identity(stamp.origin)
         };
         assert_eq!(
-            paste_frame(&target, &rep, &far, 1.0).unwrap().positions,
+            paste_frame(&target, &rep, &far, 1.0, &PasteOptions::default())
+                .unwrap()
+                .positions,
             target.positions
         );
     }

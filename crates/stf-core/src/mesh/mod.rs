@@ -9,6 +9,7 @@
 
 pub mod adjacency;
 pub mod measures;
+pub mod refine;
 pub mod subdivide;
 pub mod weld;
 

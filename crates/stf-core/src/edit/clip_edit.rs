@@ -1,0 +1,542 @@
+//! The edits of a pasted clip (§6, DESIGN point 8) and their evaluation at a target frame.
+//!
+//! A [`ClipEdit`] holds a base placement (translation, rotation, non-uniform scale about
+//! the clip's anchor), timing (time offset, time scale, fades), per-frame trajectory
+//! offsets and, beyond the paper, keyframed translation, rotation, scale and fade along the
+//! clip's time. At target frame t the clip time is `u = (t − t0) / time_scale`
+//! (fractional); then
+//!
+//! - translation `at + key_translation(u) + trajectory(u)`, rotation
+//!   `key_rotation(u) · rotation`, scale `scale ⊙ key_scale(u)`, and weight
+//!   `fade_ramp(t) · key_fade(u)`;
+//! - the animated offsets (trajectory and keyed translation) move mesh parts by the whole
+//!   offset and stamps only within their plane: a stamp lives on the surface it is pasted
+//!   on, so raising a splash's trajectory lifts its droplets and leaves its crown on the
+//!   water;
+//! - a stamp part between two clip frames that both hold a stamp of the same feature is the
+//!   blend of the two (weights `1 − α`, `α`, `α = u − ⌊u⌋`), so a clip slowed down moves
+//!   smoothly; a mesh part, or a stamp next to a mesh, shows the nearest clip frame
+//!   (meshes of different frames share no vertices);
+//! - a mesh part is shown while its weight is at least ½ (a mesh has no displacement to
+//!   scale);
+//! - in one frame the stamps are inserted first, in feature order, then the meshes are
+//!   appended, so a stamp's Π never grows onto a pasted droplet.
+//!
+//! Keys hold their first value before the first key and their last after the last;
+//! between keys, `linear`, `smooth` (smoothstep, zero velocity at the keys) or `step`.
+
+use glam::{EulerRot, Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::paste::{append_mesh, paste_stamps, PasteOptions, Placement, StampLayer, Timing};
+use crate::clip::{FeatureClip, FrameRep};
+use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    #[default]
+    Linear,
+    Smooth,
+    Step,
+}
+
+/// A value at a clip time; `interpolation` is the curve from this key to the next.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Key<T> {
+    /// Clip frame (0 is the clip's first frame; fractions allowed).
+    pub time: f32,
+    pub value: T,
+    #[serde(default)]
+    pub interpolation: Interpolation,
+}
+
+/// Values that keys interpolate.
+pub trait Lerp: Copy {
+    fn lerp_to(self, other: Self, s: f32) -> Self;
+    fn finite(self) -> bool;
+}
+
+impl Lerp for f32 {
+    fn lerp_to(self, other: Self, s: f32) -> Self {
+        self + (other - self) * s
+    }
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Lerp for Vec3 {
+    fn lerp_to(self, other: Self, s: f32) -> Self {
+        self.lerp(other, s)
+    }
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+/// The value of a track of keys at clip time `u`, or `None` for an empty track.
+pub fn evaluate<T: Lerp>(keys: &[Key<T>], u: f32) -> Option<T> {
+    let first = keys.first()?;
+    if u <= first.time {
+        return Some(first.value);
+    }
+    for w in keys.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if u < b.time {
+            let s = ((u - a.time) / (b.time - a.time)).clamp(0.0, 1.0);
+            let s = match a.interpolation {
+                Interpolation::Linear => s,
+                Interpolation::Smooth => s * s * (3.0 - 2.0 * s),
+                Interpolation::Step => 0.0,
+            };
+            return Some(a.value.lerp_to(b.value, s));
+        }
+    }
+    keys.last().map(|k| k.value)
+}
+
+fn validate_track<T: Lerp>(name: &str, keys: &[Key<T>]) -> Result<()> {
+    for (i, k) in keys.iter().enumerate() {
+        if !(k.time.is_finite() && k.value.finite()) {
+            return Err(Error::invalid_parameter(format!(
+                "{name} key {i}: time and value must be finite"
+            )));
+        }
+        if i > 0 && k.time <= keys[i - 1].time {
+            return Err(Error::invalid_parameter(format!(
+                "{name} key {i}: times must increase (got {} after {})",
+                k.time,
+                keys[i - 1].time
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Keyframed edit parameters along the clip's time; empty tracks change nothing.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Keyframes {
+    /// Added to the placement's translation.
+    pub translation: Vec<Key<Vec3>>,
+    /// Rotation in degrees about x, then y, then z, applied after the base rotation.
+    pub rotate_deg: Vec<Key<Vec3>>,
+    /// Multiplies the base scale per axis.
+    pub scale: Vec<Key<Vec3>>,
+    /// Multiplies the displacement weight; clamped to [0, 1].
+    pub fade: Vec<Key<f32>>,
+}
+
+/// A per-frame offset of the clip's path (§6, trajectory editing).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryPoint {
+    /// Clip frame.
+    pub frame: u32,
+    pub offset: Vec3,
+}
+
+/// Everything about one paste of a clip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClipEdit {
+    /// Where the clip's anchor goes; `None`: where it was copied from.
+    pub at: Option<Vec3>,
+    /// Rotation about the anchor in degrees about x, then y, then z.
+    pub rotate_deg: Vec3,
+    /// Non-uniform scale about the anchor.
+    pub scale: Vec3,
+    /// Target frame of the clip's first frame.
+    pub frame: i64,
+    /// 2 plays the clip at half speed.
+    pub time_scale: f32,
+    /// Linear fade of the displacement over the first and last N target frames.
+    pub fade_in: u32,
+    pub fade_out: u32,
+    /// Offsets of the path at clip frames, linear in between, held outside.
+    pub trajectory: Vec<TrajectoryPoint>,
+    pub keyframes: Keyframes,
+    pub paste: PasteOptions,
+}
+
+impl Default for ClipEdit {
+    fn default() -> Self {
+        Self {
+            at: None,
+            rotate_deg: Vec3::ZERO,
+            scale: Vec3::ONE,
+            frame: 0,
+            time_scale: 1.0,
+            fade_in: 0,
+            fade_out: 0,
+            trajectory: Vec::new(),
+            keyframes: Keyframes::default(),
+            paste: PasteOptions::default(),
+        }
+    }
+}
+
+fn rotation_from_deg(d: Vec3) -> Quat {
+    Quat::from_euler(
+        EulerRot::ZYX,
+        d.z.to_radians(),
+        d.y.to_radians(),
+        d.x.to_radians(),
+    )
+}
+
+/// A clip edit evaluated at one target frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EditAt {
+    /// Clip time (fractional clip frame).
+    pub u: f32,
+    pub weight: f32,
+    /// Placement without the animated offsets.
+    pub placement: Placement,
+    /// Trajectory plus keyed translation.
+    pub offset: Vec3,
+}
+
+impl ClipEdit {
+    pub fn timing(&self) -> Timing {
+        Timing {
+            t0: self.frame,
+            time_scale: self.time_scale,
+            fade_in: self.fade_in,
+            fade_out: self.fade_out,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.timing().validate()?;
+        let finite = self.at.is_none_or(|a| a.is_finite())
+            && self.rotate_deg.is_finite()
+            && self.scale.is_finite()
+            && self.scale.abs().min_element() > 1e-6;
+        if !finite {
+            return Err(Error::invalid_parameter(
+                "edit: at, rotate_deg and scale must be finite, scale non-zero",
+            ));
+        }
+        let traj: Vec<Key<Vec3>> = self.trajectory_keys();
+        validate_track("trajectory", &traj)?;
+        let k = &self.keyframes;
+        validate_track("translation", &k.translation)?;
+        validate_track("rotate_deg", &k.rotate_deg)?;
+        validate_track("scale", &k.scale)?;
+        validate_track("fade", &k.fade)?;
+        if k.scale.iter().any(|s| s.value.abs().min_element() <= 1e-6) {
+            return Err(Error::invalid_parameter("scale keys must be non-zero"));
+        }
+        Ok(())
+    }
+
+    fn trajectory_keys(&self) -> Vec<Key<Vec3>> {
+        self.trajectory
+            .iter()
+            .map(|p| Key {
+                time: p.frame as f32,
+                value: p.offset,
+                interpolation: Interpolation::Linear,
+            })
+            .collect()
+    }
+
+    /// The edit at target frame `t` for a clip, if the clip plays then.
+    pub fn at_frame(&self, clip: &FeatureClip, t: i64) -> Option<EditAt> {
+        let (u, ramp) = self.timing().clip_time_at(clip.len(), t)?;
+        let k = &self.keyframes;
+        let anchor = clip.anchor();
+        let rotation = evaluate(&k.rotate_deg, u).map_or(Quat::IDENTITY, rotation_from_deg)
+            * rotation_from_deg(self.rotate_deg);
+        let scale = self.scale * evaluate(&k.scale, u).unwrap_or(Vec3::ONE);
+        let fade = evaluate(&k.fade, u).unwrap_or(1.0).clamp(0.0, 1.0);
+        let offset = evaluate(&self.trajectory_keys(), u).unwrap_or(Vec3::ZERO)
+            + evaluate(&k.translation, u).unwrap_or(Vec3::ZERO);
+        Some(EditAt {
+            u,
+            weight: ramp * fade,
+            placement: Placement {
+                anchor,
+                at: self.at.unwrap_or(anchor),
+                rotation,
+                scale,
+            },
+            offset,
+        })
+    }
+}
+
+/// `target` with `clip` pasted as `edit` says at target frame `t` (a copy of `target` if
+/// the clip does not play then).
+pub fn paste_clip_frame(
+    target: &TriMesh,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: i64,
+) -> Result<TriMesh> {
+    edit.validate()?;
+    let Some(e) = edit.at_frame(clip, t) else {
+        return Ok(target.clone());
+    };
+    let last = clip.len() - 1;
+    let k0 = (e.u.floor() as usize).min(last);
+    let k1 = (k0 + 1).min(last);
+    let alpha = e.u - k0 as f32;
+    let nearest = if alpha < 0.5 { k0 } else { k1 };
+    let moved = |offset: Vec3| Placement {
+        at: e.placement.at + offset,
+        ..e.placement
+    };
+    let mut layers = Vec::new();
+    let mut meshes = Vec::new();
+    for f in 0..clip.features.len() as u32 {
+        let a = clip.frames[k0].part(f);
+        let b = clip.frames[k1].part(f);
+        match (a, b) {
+            (Some(FrameRep::Stamp(sa)), Some(FrameRep::Stamp(sb))) if k1 != k0 => {
+                for (s, blend) in [(sa, 1.0 - alpha), (sb, alpha)] {
+                    if blend > 0.0 {
+                        layers.push(StampLayer {
+                            stamp: s,
+                            placement: moved(in_plane(s, &e.placement, e.offset)),
+                            weight: e.weight,
+                            blend,
+                        });
+                    }
+                }
+            }
+            _ => match clip.frames[nearest].part(f) {
+                Some(FrameRep::Stamp(s)) => layers.push(StampLayer {
+                    stamp: s,
+                    placement: moved(in_plane(s, &e.placement, e.offset)),
+                    weight: e.weight,
+                    blend: 1.0,
+                }),
+                Some(FrameRep::Mesh(m)) => meshes.push(m),
+                None => {}
+            },
+        }
+    }
+    let mut out = if layers.is_empty() {
+        target.clone()
+    } else {
+        paste_stamps(target, &layers, &edit.paste)?
+    };
+    let mesh_placement = moved(e.offset);
+    for m in meshes {
+        append_mesh(&mut out, m, &mesh_placement, e.weight);
+    }
+    Ok(out)
+}
+
+/// The part of `offset` within the placed stamp's plane.
+fn in_plane(s: &crate::clip::Stamp, p: &Placement, offset: Vec3) -> Vec3 {
+    let n = p.normal_to_target(s.normal);
+    offset - offset.dot(n) * n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clip::{ClipFrame, ClipPart, Stamp, StampOptions};
+    use crate::format::Text;
+    use crate::synth::{grid_plane, icosphere};
+
+    fn key<T>(time: f32, value: T, interpolation: Interpolation) -> Key<T> {
+        Key {
+            time,
+            value,
+            interpolation,
+        }
+    }
+
+    #[test]
+    fn tracks_hold_outside_and_interpolate_inside() {
+        let k = [
+            key(1.0, 0.0f32, Interpolation::Linear),
+            key(3.0, 4.0, Interpolation::Smooth),
+            key(5.0, 0.0, Interpolation::Step),
+            key(6.0, 9.0, Interpolation::Linear),
+        ];
+        assert_eq!(evaluate::<f32>(&[], 2.0), None);
+        assert_eq!(evaluate(&k, -10.0), Some(0.0));
+        assert_eq!(evaluate(&k, 2.0), Some(2.0));
+        assert_eq!(evaluate(&k, 3.0), Some(4.0));
+        assert_eq!(evaluate(&k, 4.0), Some(2.0)); // smoothstep is ½ at the middle
+        let early = evaluate(&k, 3.2).unwrap();
+        assert!(
+            early > 4.0 - 0.2 * 4.0 && early < 4.0,
+            "smooth starts slowly"
+        );
+        assert_eq!(evaluate(&k, 5.5), Some(0.0));
+        assert_eq!(evaluate(&k, 6.0), Some(9.0));
+        assert_eq!(evaluate(&k, 60.0), Some(9.0));
+        let bad = ClipEdit {
+            keyframes: Keyframes {
+                fade: vec![
+                    key(2.0, 1.0, Interpolation::Linear),
+                    key(1.0, 0.0, Interpolation::Linear),
+                ],
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+
+    fn ball_clip(frames: usize) -> FeatureClip {
+        FeatureClip {
+            source: Text::from("test"),
+            source_characteristic_length: 1.0,
+            features: vec![7],
+            frames: (0..frames)
+                .map(|k| ClipFrame {
+                    source_frame: 10 + k,
+                    parts: vec![ClipPart {
+                        feature: 0,
+                        rep: FrameRep::Mesh({
+                            let mut b = icosphere(0.1, 1);
+                            for p in &mut b.positions {
+                                *p += Vec3::new(0.0, 0.0, k as f32);
+                            }
+                            b
+                        }),
+                    }],
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn trajectory_and_keys_move_a_mesh_part() {
+        let clip = ball_clip(4);
+        let target = grid_plane(3, 3, 1.0, 0.0, 0);
+        let edit = ClipEdit {
+            at: Some(Vec3::new(5.0, 0.0, 0.0)),
+            frame: 20,
+            trajectory: vec![
+                TrajectoryPoint {
+                    frame: 0,
+                    offset: Vec3::ZERO,
+                },
+                TrajectoryPoint {
+                    frame: 2,
+                    offset: Vec3::new(0.0, 0.0, 1.0),
+                },
+            ],
+            keyframes: Keyframes {
+                translation: vec![key(3.0, Vec3::new(0.0, 2.0, 0.0), Interpolation::Linear)],
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let centre = |t: i64| {
+            let out = paste_clip_frame(&target, &clip, &edit, t).unwrap();
+            let ball = &out.positions[target.vertex_count()..];
+            ball.iter().copied().sum::<Vec3>() / ball.len() as f32
+        };
+        // Clip frame 1 is one up in the source, the trajectory adds ½, the key adds y 2.
+        let c = centre(21);
+        assert!((c - Vec3::new(5.0, 2.0, 1.5)).length() < 1e-4, "{c}");
+        let c = centre(23);
+        assert!((c - Vec3::new(5.0, 2.0, 4.0)).length() < 1e-4, "{c}");
+        assert_eq!(paste_clip_frame(&target, &clip, &edit, 24).unwrap(), target);
+    }
+
+    #[test]
+    fn keyed_fade_hides_a_mesh_and_scale_keys_multiply() {
+        let clip = ball_clip(3);
+        let target = grid_plane(3, 3, 1.0, 0.0, 0);
+        let edit = ClipEdit {
+            keyframes: Keyframes {
+                fade: vec![
+                    key(0.0, 1.0, Interpolation::Linear),
+                    key(2.0, 0.0, Interpolation::Linear),
+                ],
+                scale: vec![key(0.0, Vec3::splat(2.0), Interpolation::Linear)],
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let n = |t| {
+            paste_clip_frame(&target, &clip, &edit, t)
+                .unwrap()
+                .vertex_count()
+        };
+        assert!(n(0) > target.vertex_count());
+        assert_eq!(n(2), target.vertex_count()); // fade 0 at the last frame
+        let out = paste_clip_frame(&target, &clip, &edit, 0).unwrap();
+        let r = out.positions[target.vertex_count()..]
+            .iter()
+            .map(|p| p.length())
+            .fold(0.0, f32::max);
+        assert!((r - 0.2).abs() < 1e-4, "radius {r}");
+    }
+
+    fn bump_stamp(centre: Vec3, amp: f32) -> Stamp {
+        let mut m = grid_plane(31, 31, 1.0, 0.0, 0);
+        for p in &mut m.positions {
+            p.z = amp * (-(*p - centre).truncate().length_squared() / 0.01).exp();
+        }
+        let keep: Vec<u32> = (0..m.vertex_count() as u32)
+            .filter(|&v| (m.positions[v as usize] - centre).truncate().length() < 0.35)
+            .collect();
+        let (s, _) = crate::clip::sub_mesh(&m, &keep);
+        Stamp::build(&s, 1.0, &StampOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn slowed_stamps_blend_between_clip_frames() {
+        let c = Vec3::new(0.5, 0.5, 0.0);
+        let clip = FeatureClip {
+            source: Text::from("bumps"),
+            source_characteristic_length: 1.0,
+            features: vec![0],
+            frames: [0.05f32, 0.15]
+                .iter()
+                .enumerate()
+                .map(|(k, &a)| ClipFrame {
+                    source_frame: k,
+                    parts: vec![ClipPart {
+                        feature: 0,
+                        rep: FrameRep::Stamp(Box::new(bump_stamp(c, a))),
+                    }],
+                })
+                .collect(),
+        };
+        let target = grid_plane(31, 31, 1.0, 0.0, 0);
+        let edit = ClipEdit {
+            time_scale: 2.0,
+            at: Some(c),
+            ..Default::default()
+        };
+        let peak = |t| {
+            paste_clip_frame(&target, &clip, &edit, t)
+                .unwrap()
+                .positions
+                .iter()
+                .map(|p| p.z)
+                .fold(f32::MIN, f32::max)
+        };
+        let (p0, p1, p2) = (peak(0), peak(1), peak(2));
+        assert!((p0 - 0.05).abs() < 0.01, "{p0}");
+        assert!((p2 - 0.15).abs() < 0.01, "{p2}");
+        // Halfway in time, halfway in height: blended, not the nearest frame.
+        assert!((p1 - 0.10).abs() < 0.01, "{p1}");
+        // A vertical trajectory offset leaves a stamp on the surface.
+        let raised = ClipEdit {
+            trajectory: vec![TrajectoryPoint {
+                frame: 0,
+                offset: Vec3::new(0.0, 0.0, 5.0),
+            }],
+            ..edit.clone()
+        };
+        let q = paste_clip_frame(&target, &clip, &raised, 0).unwrap();
+        let top = q.positions.iter().map(|p| p.z).fold(f32::MIN, f32::max);
+        assert!((top - p0).abs() < 1e-5);
+    }
+}

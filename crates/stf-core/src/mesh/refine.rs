@@ -1,0 +1,175 @@
+//! Local refinement by edge bisection, so that a stamp's detail survives on a coarse target
+//! (DESIGN point 7).
+//!
+//! Each pass collects the edges longer than `max_edge` of the triangles selected by a
+//! predicate, longest first, and splits each at its midpoint together with every triangle
+//! that shares it (two on a manifold edge, one on a border, all of them on a non-manifold
+//! edge), so the mesh stays conforming and keeps its manifoldness and orientation. A
+//! triangle is split at most once per pass; passes repeat until no selected edge is too
+//! long or the vertex budget is spent. Longest-edge-first bisection keeps the smallest
+//! angle bounded below (Rivara 1984), so repeated passes do not produce slivers.
+//!
+//! Boundary rules: new vertices lie on the straight edge (the target is relaxed and
+//! displaced afterwards, so no smoothing is done here). Triangles outside the predicate
+//! are split only where they share a split edge.
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+
+use super::TriMesh;
+
+/// Splits edges longer than `max_edge` in the triangles where `select(corners)` holds, and
+/// returns the number of vertices added (at most `max_new_vertices`).
+pub fn refine_long_edges(
+    mesh: &mut TriMesh,
+    max_edge: f32,
+    max_new_vertices: usize,
+    select: impl Fn([Vec3; 3]) -> bool,
+) -> usize {
+    if !(max_edge.is_finite() && max_edge > 0.0) {
+        return 0;
+    }
+    let limit2 = max_edge * max_edge;
+    let mut added = 0;
+    loop {
+        // Candidate edges of the selected triangles, keyed by their sorted end points.
+        let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
+        for t in &mesh.triangles {
+            let c = t.map(|v| mesh.positions[v as usize]);
+            if !select(c) {
+                continue;
+            }
+            for e in 0..3 {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                let l2 = c[e].distance_squared(c[(e + 1) % 3]);
+                if l2 > limit2 {
+                    candidates.push((l2, (a.min(b), a.max(b))));
+                }
+            }
+        }
+        if candidates.is_empty() || added >= max_new_vertices {
+            return added;
+        }
+        // Longest first; ties by vertex ids, so the result does not depend on hashing.
+        candidates.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        candidates.dedup_by(|x, y| x.1 == y.1);
+        let wanted: HashMap<(u32, u32), usize> = candidates
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.1, i))
+            .collect();
+        let mut faces: Vec<Vec<u32>> = vec![Vec::new(); candidates.len()];
+        for (f, t) in mesh.triangles.iter().enumerate() {
+            for e in 0..3 {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                if let Some(&i) = wanted.get(&(a.min(b), a.max(b))) {
+                    faces[i].push(f as u32);
+                }
+            }
+        }
+        let mut touched = vec![false; mesh.triangles.len()];
+        let mut split_any = false;
+        for (i, &(_, (a, b))) in candidates.iter().enumerate() {
+            if added >= max_new_vertices {
+                break;
+            }
+            if faces[i].iter().any(|&f| touched[f as usize]) {
+                continue; // a neighbour changed this pass; the edge comes back next pass
+            }
+            let m = mesh.positions.len() as u32;
+            mesh.positions
+                .push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
+            added += 1;
+            split_any = true;
+            for &f in &faces[i] {
+                let t = mesh.triangles[f as usize];
+                // Rotate so that the split edge is (t[0], t[1]) in the triangle's order.
+                let r = (0..3)
+                    .find(|&e| {
+                        let (p, q) = (t[e], t[(e + 1) % 3]);
+                        (p.min(q), p.max(q)) == (a, b)
+                    })
+                    .unwrap_or(0);
+                let (p, q, s) = (t[r], t[(r + 1) % 3], t[(r + 2) % 3]);
+                touched[f as usize] = true;
+                mesh.triangles[f as usize] = [p, m, s];
+                mesh.triangles.push([m, q, s]);
+                touched.push(true);
+            }
+        }
+        if !split_any {
+            return added;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::measures::surface_area as area;
+    use crate::synth::{grid_plane, icosphere};
+
+    fn edge_counts(m: &TriMesh) -> HashMap<(u32, u32), usize> {
+        let mut c = HashMap::new();
+        for t in &m.triangles {
+            for e in 0..3 {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                *c.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn a_closed_sphere_stays_closed_and_keeps_its_area() {
+        let mut m = icosphere(1.0, 1);
+        let before = area(&m) as f32;
+        let added = refine_long_edges(&mut m, 0.2, usize::MAX, |c| c[0].z > 0.3);
+        assert!(added > 0);
+        assert!(edge_counts(&m).values().all(|&n| n == 2), "not closed");
+        // Bisection on straight edges keeps the piecewise-flat surface: same area.
+        assert!((area(&m) as f32 - before).abs() < 1e-4 * before);
+        // Every selected edge is now short enough.
+        for t in &m.triangles {
+            let c = t.map(|v| m.positions[v as usize]);
+            if c[0].z > 0.3 {
+                for e in 0..3 {
+                    assert!(c[e].distance(c[(e + 1) % 3]) <= 0.2 + 1e-6);
+                }
+            }
+        }
+        // Euler characteristic of a sphere.
+        let (v, e, f) = (
+            m.vertex_count() as i64,
+            edge_counts(&m).len() as i64,
+            m.triangle_count() as i64,
+        );
+        assert_eq!(v - e + f, 2);
+    }
+
+    #[test]
+    fn orientation_is_kept_and_the_border_stays_a_border() {
+        let mut m = grid_plane(4, 4, 1.0, 0.0, 0);
+        refine_long_edges(&mut m, 0.05, usize::MAX, |c| c.iter().any(|p| p.x < 0.5));
+        for t in &m.triangles {
+            let c = t.map(|v| m.positions[v as usize]);
+            assert!((c[1] - c[0]).cross(c[2] - c[0]).z > 0.0, "flipped triangle");
+        }
+        let borders = edge_counts(&m).values().filter(|&&n| n == 1).count();
+        assert!(edge_counts(&m).values().all(|&n| n <= 2));
+        assert!(borders > 12);
+        assert!((area(&m) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_budget_and_bad_lengths_are_respected() {
+        let mut m = grid_plane(3, 3, 1.0, 0.0, 0);
+        let before = m.clone();
+        assert_eq!(refine_long_edges(&mut m, f32::NAN, 10, |_| true), 0);
+        assert_eq!(refine_long_edges(&mut m, 0.0, 10, |_| true), 0);
+        assert_eq!(m, before);
+        assert_eq!(refine_long_edges(&mut m, 1e-4, 7, |_| true), 7);
+        assert_eq!(m.vertex_count(), before.vertex_count() + 7);
+    }
+}

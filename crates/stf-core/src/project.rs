@@ -1,0 +1,475 @@
+//! Edit projects: the input sequences, detection parameters, ordered operations and output
+//! settings of an edit, as one JSON document that `stf apply` runs and the editor saves.
+//!
+//! ```json
+//! {
+//!   "version": 1,
+//!   "target": { "path": "plane/" },
+//!   "sources": { "drop": { "path": "../shared/data/drop" } },
+//!   "extract": { "detect": { "gamma": 12.0 } },
+//!   "operations": [
+//!     { "cut": { "features": [1] } },
+//!     { "paste": { "clip": { "features": { "sequence": "drop", "features": [8, 10] } },
+//!                  "edit": { "at": [0.5, 0.5, 0.0], "frame": 4, "time_scale": 2.0 } } },
+//!     { "paste": { "clip": { "file": "ball.stf" } } }
+//!   ],
+//!   "output": { "format": "ply" }
+//! }
+//! ```
+//!
+//! Rules: relative paths are relative to the project file's directory. A cut names
+//! features of the target as extracted from the unedited target (with `extract`), so cuts
+//! come before every paste; the cuts of a frame are applied together
+//! ([`crate::edit::cut::cut_features`]). Pastes then apply in order, each to the result of
+//! the previous one (so overlapping stamps compose). Every field but `target` and
+//! `operations` may be left out.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::clip::{FeatureClip, StampOptions};
+use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
+use crate::error::{Error, Result};
+use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
+use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
+use crate::mesh::{Repairs, TriMesh};
+
+pub const PROJECT_VERSION: u32 = 1;
+
+/// A mesh sequence on disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceSpec {
+    /// A directory of numbered frames, a `%04d` pattern, or one mesh file.
+    pub path: PathBuf,
+    /// Frame indices to use, as `stf --frames` takes them: `A..B`, `A..=B`, `A..`, `A`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<String>,
+    /// Weld vertices closer than this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weld: Option<f32>,
+    /// Repeat a one-file sequence (a static mesh) this many frames.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repeat: Option<usize>,
+}
+
+/// Where a pasted clip comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ClipRef {
+    /// A `.stf` file.
+    File(PathBuf),
+    /// Features of the target (`sequence` absent) or of a named source, copied as one
+    /// clip (a group: a crown with its droplets).
+    Features {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        sequence: Option<String>,
+        features: Vec<usize>,
+        #[serde(default)]
+        stamp: StampOptions,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Operation {
+    /// Removes features (ids of the unedited target's features).
+    Cut { features: Vec<usize> },
+    /// Pastes a clip with its edits.
+    Paste {
+        clip: ClipRef,
+        #[serde(default)]
+        edit: ClipEdit,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSettings {
+    /// `ply`, `obj` or `glb`.
+    pub format: String,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self {
+            format: "ply".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Project {
+    pub version: u32,
+    pub target: SequenceSpec,
+    #[serde(default)]
+    pub sources: BTreeMap<String, SequenceSpec>,
+    #[serde(default)]
+    pub extract: ExtractParams,
+    pub operations: Vec<Operation>,
+    #[serde(default)]
+    pub output: OutputSettings,
+}
+
+impl Project {
+    pub fn from_json(text: &str) -> Result<Self> {
+        let p: Project = serde_json::from_str(text).map_err(|e| {
+            Error::new(crate::error::ErrorKind::Malformed {
+                format: "project JSON",
+                detail: e.to_string(),
+            })
+        })?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string_pretty(self)
+            .map_err(|e| Error::invalid_parameter(format!("cannot encode the project: {e}")))
+    }
+
+    /// Reads a project file; errors name it.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_json(&text).map_err(|e| e.with_path(path))
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.version != PROJECT_VERSION {
+            return Err(Error::invalid_parameter(format!(
+                "project version {} is not supported (this build reads {PROJECT_VERSION})",
+                self.version
+            )));
+        }
+        self.extract.detect.validate()?;
+        self.extract.aggregate.validate()?;
+        if MeshFormat::parse(&self.output.format).is_none() {
+            return Err(Error::invalid_parameter(format!(
+                "output format '{}' is not ply, obj or glb",
+                self.output.format
+            )));
+        }
+        let mut pasted = false;
+        for (i, op) in self.operations.iter().enumerate() {
+            let at = |e: Error| Error::invalid_parameter(format!("operation {i}: {}", e.kind));
+            match op {
+                Operation::Cut { .. } if pasted => {
+                    return Err(Error::invalid_parameter(format!(
+                        "operation {i}: a cut must come before every paste (cuts name \
+                         features of the unedited target)"
+                    )))
+                }
+                Operation::Cut { .. } => {}
+                Operation::Paste { clip, edit } => {
+                    pasted = true;
+                    edit.validate().map_err(at)?;
+                    if let ClipRef::Features {
+                        sequence: Some(name),
+                        ..
+                    } = clip
+                    {
+                        if !self.sources.contains_key(name) {
+                            return Err(Error::invalid_parameter(format!(
+                                "operation {i}: no source named '{name}'"
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn format(&self) -> MeshFormat {
+        MeshFormat::parse(&self.output.format).unwrap_or(MeshFormat::Ply)
+    }
+}
+
+/// A sequence on disk that owns its file list.
+pub struct SequenceFrames {
+    pub sequence: Sequence,
+    pub options: ReadOptions,
+}
+
+impl SequenceFrames {
+    /// Opens a spec, resolving a relative path against `base`.
+    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
+        let path = if spec.path.is_absolute() {
+            spec.path.clone()
+        } else {
+            base.join(&spec.path)
+        };
+        let mut sequence = Sequence::open(&path)?;
+        if let Some(r) = &spec.frames {
+            sequence = sequence.select(r.parse::<FrameRange>()?)?;
+        }
+        if let Some(n) = spec.repeat {
+            if sequence.len() != 1 || n == 0 || n > 100_000 {
+                return Err(Error::invalid_parameter(format!(
+                    "{}: repeat needs a one-frame sequence and 1..=100000 frames",
+                    path.display()
+                )));
+            }
+            sequence = Sequence {
+                frames: vec![sequence.frames[0].clone(); n],
+                numbers: (0..n as u64).map(Some).collect(),
+            };
+        }
+        let weld = spec.weld.unwrap_or(0.0);
+        if !(weld.is_finite() && weld >= 0.0) {
+            return Err(Error::invalid_parameter(
+                "weld must be a non-negative number",
+            ));
+        }
+        Ok(Self {
+            sequence,
+            options: ReadOptions { weld_eps: weld },
+        })
+    }
+}
+
+impl FrameSource for SequenceFrames {
+    fn frame_count(&self) -> usize {
+        self.sequence.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.sequence.load(t, &self.options)
+    }
+}
+
+/// A project ready to produce edited frames: its sequences opened, features extracted
+/// where operations need them, clips built.
+pub struct PreparedProject {
+    pub project: Project,
+    pub target: Box<dyn FrameSource + Send>,
+    /// Features of the unedited target, when an operation names them.
+    pub target_features: Option<FeatureSet>,
+    /// Per cut operation, the cut features.
+    cuts: Vec<usize>,
+    /// Per paste operation, its clip and edit.
+    pub pastes: Vec<(FeatureClip, ClipEdit)>,
+}
+
+/// What [`PreparedProject::prepare`] reports while it works: a stage and a count.
+pub type Progress<'a> = &'a (dyn Fn(&str) + Sync);
+
+impl PreparedProject {
+    /// Opens a project whose relative paths are relative to `base`.
+    pub fn prepare(project: Project, base: &Path, progress: Progress) -> Result<Self> {
+        project.validate()?;
+        let target = SequenceFrames::open(&project.target, base)?;
+        Self::prepare_with(project, Box::new(target), base, progress)
+    }
+
+    /// As [`Self::prepare`] with the target frames given (a generated sequence).
+    pub fn prepare_with(
+        project: Project,
+        target: Box<dyn FrameSource + Send>,
+        base: &Path,
+        progress: Progress,
+    ) -> Result<Self> {
+        project.validate()?;
+        let needs_target = project.operations.iter().any(|op| match op {
+            Operation::Cut { .. } => true,
+            Operation::Paste { clip, .. } => {
+                matches!(clip, ClipRef::Features { sequence: None, .. })
+            }
+        });
+        let target_features = if needs_target {
+            progress("extracting the target's features");
+            Some(extract(
+                target.as_ref(),
+                &project.target.path.display().to_string(),
+                &project.extract,
+                &|| {},
+            )?)
+        } else {
+            None
+        };
+        let find = |set: &FeatureSet, id: usize| -> Result<usize> {
+            set.features.iter().position(|f| f.id == id).ok_or_else(|| {
+                Error::invalid_parameter(format!(
+                    "{}: no feature {id} (there are {})",
+                    set.source.0,
+                    set.features.len()
+                ))
+            })
+        };
+        let mut cuts = Vec::new();
+        let mut pastes = Vec::new();
+        let mut sources: BTreeMap<String, (SequenceFrames, FeatureSet)> = BTreeMap::new();
+        for op in &project.operations {
+            match op {
+                Operation::Cut { features } => {
+                    let set = target_features.as_ref().ok_or_else(|| {
+                        Error::invalid_parameter("a cut needs the target's features")
+                    })?;
+                    for &id in features {
+                        cuts.push(find(set, id)?);
+                    }
+                }
+                Operation::Paste { clip, edit } => {
+                    let clip = match clip {
+                        ClipRef::File(path) => {
+                            let p = if path.is_absolute() {
+                                path.clone()
+                            } else {
+                                base.join(path)
+                            };
+                            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+                            FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&p))?
+                        }
+                        ClipRef::Features {
+                            sequence,
+                            features,
+                            stamp,
+                        } => {
+                            let (frames, set): (&dyn FrameSource, &FeatureSet) = match sequence {
+                                None => (
+                                    target.as_ref(),
+                                    target_features.as_ref().ok_or_else(|| {
+                                        Error::invalid_parameter("no target features")
+                                    })?,
+                                ),
+                                Some(name) => {
+                                    if !sources.contains_key(name) {
+                                        let spec = &project.sources[name];
+                                        let s = SequenceFrames::open(spec, base)?;
+                                        progress(&format!("extracting the features of '{name}'"));
+                                        let set = extract(
+                                            &s,
+                                            &spec.path.display().to_string(),
+                                            &project.extract,
+                                            &|| {},
+                                        )?;
+                                        sources.insert(name.clone(), (s, set));
+                                    }
+                                    let (s, set) = &sources[name];
+                                    (s, set)
+                                }
+                            };
+                            let chosen = features
+                                .iter()
+                                .map(|&id| find(set, id).map(|i| &set.features[i]))
+                                .collect::<Result<Vec<_>>>()?;
+                            progress("copying the clip");
+                            FeatureClip::from_features(
+                                &chosen,
+                                &set.source.0,
+                                set.characteristic_length,
+                                stamp,
+                                |t| frames.load(t).map(|(m, _)| m),
+                            )?
+                        }
+                    };
+                    pastes.push((clip, edit.clone()));
+                }
+            }
+        }
+        Ok(Self {
+            project,
+            target,
+            target_features,
+            cuts,
+            pastes,
+        })
+    }
+}
+
+impl FrameSource for PreparedProject {
+    fn frame_count(&self) -> usize {
+        self.target.frame_count()
+    }
+
+    /// The edited frame `t`: the target's frame with the cuts, then the pastes, applied.
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        let (mut mesh, repairs) = self.target.load(t)?;
+        if let Some(set) = &self.target_features {
+            let here: Vec<_> = self
+                .cuts
+                .iter()
+                .filter_map(|&i| set.features[i].at(t))
+                .collect();
+            if !here.is_empty() {
+                mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(t))?;
+            }
+        }
+        for (clip, edit) in &self.pastes {
+            mesh = paste_clip_frame(&mesh, clip, edit, t as i64).map_err(|e| e.with_frame(t))?;
+        }
+        Ok((mesh, repairs))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimal_and_full_documents_parse_and_round_trip() {
+        let p = Project::from_json(r#"{"version": 1, "target": {"path": "t"}, "operations": []}"#)
+            .unwrap();
+        assert_eq!(p.extract, ExtractParams::default());
+        let full = r#"{
+          "version": 1,
+          "target": { "path": "plane.ply", "repeat": 10 },
+          "sources": { "drop": { "path": "drop", "frames": "0..40" } },
+          "extract": { "detect": { "gamma": 8.0 } },
+          "operations": [
+            { "cut": { "features": [1] } },
+            { "paste": { "clip": { "features": { "sequence": "drop", "features": [8, 10] } },
+                         "edit": { "at": [0.5, 0.5, 0.0], "frame": 4, "time_scale": 2.0,
+                                   "keyframes": { "fade": [ { "time": 0, "value": 1 },
+                                                            { "time": 9, "value": 0, "interpolation": "smooth" } ] } } } },
+            { "paste": { "clip": { "file": "ball.stf" } } }
+          ],
+          "output": { "format": "glb" }
+        }"#;
+        let p = Project::from_json(full).unwrap();
+        assert_eq!(p.extract.detect.gamma, 8.0);
+        assert_eq!(p.format(), MeshFormat::Glb);
+        let again = Project::from_json(&p.to_json().unwrap()).unwrap();
+        assert_eq!(again, p);
+    }
+
+    #[test]
+    fn bad_documents_are_refused_with_a_reason() {
+        let cases = [
+            (
+                r#"{"version": 2, "target": {"path": "t"}, "operations": []}"#,
+                "version",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [], "typo": 1}"#,
+                "typo",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [
+                   {"paste": {"clip": {"file": "a.stf"}}}, {"cut": {"features": [1]}}]}"#,
+                "before every paste",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [
+                   {"paste": {"clip": {"features": {"sequence": "nope", "features": [1]}}}}]}"#,
+                "no source named",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [
+                   {"paste": {"clip": {"file": "a.stf"}, "edit": {"time_scale": 0}}}]}"#,
+                "time scale",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [], "output": {"format": "stl"}}"#,
+                "stl",
+            ),
+            (r#"{"version": 1"#, "project JSON"),
+        ];
+        for (doc, needle) in cases {
+            let e = Project::from_json(doc).unwrap_err().to_string();
+            assert!(e.contains(needle), "{doc}: {e}");
+        }
+    }
+}
