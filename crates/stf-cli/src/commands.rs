@@ -293,17 +293,74 @@ pub fn print_table(set: &FeatureSet, min_frames: usize) {
 pub struct DemoSequenceArgs {
     /// Output directory (must not exist unless --force).
     out_dir: PathBuf,
+    /// drop: the demo splash; plane: a static flat sheet; ocean: a Tessendorf FFT ocean.
+    #[arg(long, value_parser = ["drop", "plane", "ocean"], default_value = "drop")]
+    kind: String,
     /// Number of frames (30 per second).
     #[arg(long, default_value_t = DemoDrop::default().frames)]
     frames: usize,
-    /// Grid cell of the polygonisation, metres (smaller: more vertices).
+    /// drop: grid cell of the polygonisation, metres (smaller: more vertices).
     #[arg(long, default_value_t = DemoDrop::default().cell)]
     cell: f32,
+    /// plane and ocean: vertices per side (a power of two for the ocean).
+    #[arg(long, default_value_t = 128)]
+    resolution: usize,
+    /// plane and ocean: side of the square, metres.
+    #[arg(long, default_value_t = 2.0)]
+    size: f32,
+    /// plane and ocean: corner of the square (its height is the water level).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        default_value = "0,0,0.08",
+        allow_hyphen_values = true
+    )]
+    origin: String,
+    /// ocean: RMS wave height, metres.
+    #[arg(long, default_value_t = stf_core::synth::Ocean::default().rms_height)]
+    rms_height: f32,
+    /// ocean: wind velocity X,Y in m/s (sets the wavelength and direction).
+    #[arg(
+        long,
+        value_name = "X,Y",
+        default_value = "1.5,0.5",
+        allow_hyphen_values = true
+    )]
+    wind: String,
+    /// ocean: random seed of the spectrum.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
     /// ply, obj or glb.
     #[arg(long, default_value = "ply")]
     format: String,
     #[arg(long)]
     force: bool,
+}
+
+/// A static mesh shown in every frame.
+struct StaticSource {
+    mesh: TriMesh,
+    frames: usize,
+}
+
+impl FrameSource for StaticSource {
+    fn frame_count(&self) -> usize {
+        self.frames
+    }
+    fn load(&self, _t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        Ok((self.mesh.clone(), Default::default()))
+    }
+}
+
+struct OceanSource(stf_core::synth::Ocean);
+
+impl FrameSource for OceanSource {
+    fn frame_count(&self) -> usize {
+        self.0.frames
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
+        Ok((self.0.frame(t), Default::default()))
+    }
 }
 
 struct DemoSource(DemoDrop);
@@ -351,12 +408,70 @@ fn write_sequence(source: &dyn FrameSource, dir: &Path, format: MeshFormat) -> R
 }
 
 pub fn demo_sequence(a: DemoSequenceArgs) -> Result<()> {
-    let p = demo_params(a.frames, a.cell)?;
     let format = MeshFormat::parse(&a.format)
         .with_context(|| format!("--format: '{}' is not ply, obj or glb", a.format))?;
+    if a.frames == 0 || a.frames > 10_000 {
+        bail!("--frames must be in 1..=10000, got {}", a.frames);
+    }
+    let origin = vec3_arg("origin", &a.origin)?;
+    if !(a.size.is_finite() && a.size > 0.0) {
+        bail!("--size must be a positive number of metres");
+    }
+    let source: Box<dyn FrameSource> = match a.kind.as_str() {
+        "plane" => {
+            if !(2..=4096).contains(&a.resolution) {
+                bail!("--resolution must be in 2..=4096");
+            }
+            let mut mesh = stf_core::synth::grid_plane(a.resolution, a.resolution, a.size, 0.0, 0);
+            for p in &mut mesh.positions {
+                *p += origin;
+            }
+            Box::new(StaticSource {
+                mesh,
+                frames: a.frames,
+            })
+        }
+        "ocean" => {
+            if !(a.resolution.is_power_of_two() && (4..=1024).contains(&a.resolution)) {
+                bail!("--resolution must be a power of two in 4..=1024 for the ocean");
+            }
+            let w: Vec<f32> = a
+                .wind
+                .split(',')
+                .map(|x| x.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--wind: expected X,Y"))?;
+            let [wx, wy] = w[..] else {
+                bail!("--wind: expected X,Y");
+            };
+            let wind = glam::Vec2::new(wx, wy);
+            if !(wind.is_finite() && wind.length() > 1e-3) {
+                bail!("--wind must be a non-zero velocity");
+            }
+            if !(a.rms_height.is_finite() && a.rms_height >= 0.0) {
+                bail!("--rms-height must be a non-negative number");
+            }
+            Box::new(OceanSource(stf_core::synth::Ocean {
+                n: a.resolution,
+                size: a.size,
+                origin,
+                wind,
+                rms_height: a.rms_height,
+                frames: a.frames,
+                seed: a.seed,
+                ..Default::default()
+            }))
+        }
+        _ => Box::new(DemoSource(demo_params(a.frames, a.cell)?)),
+    };
     prepare_out_dir(&a.out_dir, a.force, &[])?;
-    write_sequence(&DemoSource(p), &a.out_dir, format)?;
-    println!("wrote {} frames to {}", p.frames, a.out_dir.display());
+    write_sequence(source.as_ref(), &a.out_dir, format)?;
+    println!(
+        "wrote {} {} frames to {}",
+        source.frame_count(),
+        a.kind,
+        a.out_dir.display()
+    );
     Ok(())
 }
 
@@ -427,6 +542,18 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         edit,
     };
     write_sequence(&edited, &edited_dir, MeshFormat::Ply)?;
+    // Before (top row) and after (bottom row), every fourth frame from the paste on.
+    let shown: Vec<usize> = (4..p.frames).step_by(4).take(6).collect();
+    let sheet = crate::render::sheet_of(
+        &[&source, &edited],
+        &shown,
+        &crate::render::ViewArgs {
+            azimuth: -60.0,
+            elevation: 30.0,
+            tile: 240,
+        },
+    )?;
+    stf_core::io::images::write_png(&a.out_dir.join("contact_sheet.png"), &sheet)?;
     let count = |mesh: bool| {
         clip.parts()
             .filter(|(_, p)| matches!(p.rep, stf_core::clip::FrameRep::Mesh(_)) == mesh)
@@ -442,7 +569,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         count(false),
     );
     println!(
-        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames)",
+        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames), \
+         contact_sheet.png (before above, after below)",
         a.out_dir.display(),
         p.frames
     );

@@ -2,6 +2,7 @@
 
 mod commands;
 mod params;
+mod render;
 
 use std::process::ExitCode;
 
@@ -29,7 +30,7 @@ enum Command {
     Info(commands::InfoArgs),
     /// Detection, segmentation and aggregation: writes the space-time features.
     Extract(commands::ExtractArgs),
-    /// Writes the built-in demo animation as numbered mesh files.
+    /// Writes a built-in animation (the demo splash, a plane, an ocean) as numbered files.
     DemoSequence(commands::DemoSequenceArgs),
     /// Midpoint-subdivides a mesh (each level multiplies the faces by 4).
     Subdivide(commands::SubdivideArgs),
@@ -43,6 +44,10 @@ enum Command {
     Paste(commands::PasteArgs),
     /// Runs an edit project (JSON): cuts and pastes, and writes the edited frames.
     Apply(commands::ApplyArgs),
+    /// Writes one stamp of a clip as OpenEXR maps (and a PNG preview).
+    StampExport(render::StampExportArgs),
+    /// Renders frames of one or more sequences into a PNG contact sheet.
+    ContactSheet(render::ContactSheetArgs),
 }
 
 fn main() -> ExitCode {
@@ -67,6 +72,8 @@ fn main() -> ExitCode {
         Command::Cut(a) => commands::cut(a),
         Command::Paste(a) => commands::paste(a),
         Command::Apply(a) => commands::apply(a),
+        Command::StampExport(a) => render::stamp_export(a),
+        Command::ContactSheet(a) => render::contact_sheet_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

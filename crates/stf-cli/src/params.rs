@@ -19,6 +19,9 @@ pub struct SequenceArgs {
     /// Weld vertices closer than EPS (OBJ exporters split vertices at seams).
     #[arg(long, value_name = "EPS")]
     pub weld: Option<f32>,
+    /// Repeat a one-file sequence (a static mesh) N frames.
+    #[arg(long, value_name = "N")]
+    pub repeat: Option<usize>,
 }
 
 impl SequenceArgs {
@@ -26,6 +29,15 @@ impl SequenceArgs {
         let mut s = Sequence::open(&self.seq)?;
         if let Some(r) = self.frames {
             s = s.select(r)?;
+        }
+        if let Some(n) = self.repeat {
+            if s.len() != 1 || n == 0 || n > 100_000 {
+                bail!("--repeat needs a one-file sequence and 1..=100000 frames");
+            }
+            s = Sequence {
+                frames: vec![s.frames[0].clone(); n],
+                numbers: (0..n as u64).map(Some).collect(),
+            };
         }
         Ok((
             s,

@@ -37,6 +37,7 @@ pub mod format;
 pub mod io;
 pub mod laplacian;
 pub mod mesh;
+pub mod preview;
 pub mod project;
 pub mod segment;
 pub mod synth;

@@ -81,7 +81,7 @@ pub enum Operation {
     Paste {
         clip: ClipRef,
         #[serde(default)]
-        edit: ClipEdit,
+        edit: Box<ClipEdit>,
     },
 }
 
@@ -365,7 +365,7 @@ impl PreparedProject {
                             )?
                         }
                     };
-                    pastes.push((clip, edit.clone()));
+                    pastes.push((clip, (**edit).clone()));
                 }
             }
         }

@@ -257,7 +257,7 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
                     Some(ix) => ix.into_u32().map(|i| i as i64).collect(),
                     None => (0..n).collect(),
                 };
-                if idx.len() % 3 != 0 {
+                if !idx.len().is_multiple_of(3) {
                     return Err(Error::malformed(FMT, "index count is not a multiple of 3"));
                 }
                 for c in idx.chunks_exact(3) {

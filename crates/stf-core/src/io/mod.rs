@@ -1,6 +1,7 @@
 //! Reading frames (PLY, OBJ, glTF/GLB), sequences of frames, and atomic writers.
 
 pub mod gltf;
+pub mod images;
 pub mod obj;
 pub mod ply;
 pub mod sequence;

@@ -4,6 +4,7 @@
 //! and the demo give the same bytes on every machine.
 
 mod drop;
+mod ocean;
 
 use std::collections::HashMap;
 
@@ -12,6 +13,7 @@ use glam::Vec3;
 use crate::mesh::TriMesh;
 
 pub use drop::{demo_drop_frame, demo_drop_sequence, DemoDrop};
+pub use ocean::{fft, Ocean};
 
 /// SplitMix64: a tiny deterministic generator for jitter.
 #[derive(Debug, Clone)]
