@@ -551,6 +551,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             azimuth: -60.0,
             elevation: 30.0,
             tile: 240,
+            zoom: 1.0,
+            columns: None,
         },
     )?;
     stf_core::io::images::write_png(&a.out_dir.join("contact_sheet.png"), &sheet)?;
@@ -1157,17 +1159,9 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
     pb.finish_and_clear();
     let mut inputs: Vec<PathBuf> = vec![a.project.clone()];
-    inputs.extend(
-        stf_core::project::SequenceFrames::open(&prepared.project.target, &base)?
-            .sequence
-            .frames,
-    );
+    inputs.extend(prepared.project.target.input_files(&base)?);
     for spec in prepared.project.sources.values() {
-        inputs.extend(
-            stf_core::project::SequenceFrames::open(spec, &base)?
-                .sequence
-                .frames,
-        );
+        inputs.extend(spec.input_files(&base)?);
     }
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     prepare_out_dir(&a.output, a.force, &inputs)?;

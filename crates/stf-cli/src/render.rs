@@ -24,6 +24,12 @@ pub struct ViewArgs {
     /// Width of one tile, pixels (height is 3/4 of it).
     #[arg(long, default_value_t = 320)]
     pub tile: usize,
+    /// Magnification toward the centre of the shown meshes (1 shows all of them).
+    #[arg(long, default_value_t = 1.0)]
+    pub zoom: f32,
+    /// Frames per row when one sequence is shown (default: all in one row).
+    #[arg(long)]
+    pub columns: Option<usize>,
 }
 
 const WATER: Vec3 = Vec3::new(0.25, 0.5, 0.85);
@@ -33,6 +39,9 @@ const WATER: Vec3 = Vec3::new(0.25, 0.5, 0.85);
 pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) -> Result<Image> {
     if !(16..=2048).contains(&view.tile) {
         bail!("--tile must be in 16..=2048 pixels");
+    }
+    if !(view.zoom.is_finite() && (0.1..=100.0).contains(&view.zoom)) {
+        bail!("--zoom must be in [0.1, 100]");
     }
     let mut meshes = Vec::new();
     let mut bbox = Aabb::EMPTY;
@@ -46,7 +55,8 @@ pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) ->
             meshes.push(m);
         }
     }
-    let cam = View::framing(bbox, view.azimuth, view.elevation);
+    let mut cam = View::framing(bbox, view.azimuth, view.elevation);
+    cam.eye = cam.target + (cam.eye - cam.target) / view.zoom;
     let (w, h) = (view.tile, view.tile * 3 / 4);
     let tiles: Vec<Image> = {
         use rayon::prelude::*;
@@ -65,7 +75,11 @@ pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) ->
             })
             .collect()
     };
-    Ok(contact_sheet(&tiles, frames.len()))
+    let columns = match (rows.len(), view.columns) {
+        (1, Some(c)) => c,
+        _ => frames.len(),
+    };
+    Ok(contact_sheet(&tiles, columns))
 }
 
 #[derive(Args)]

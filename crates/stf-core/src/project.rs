@@ -4,7 +4,8 @@
 //! ```json
 //! {
 //!   "version": 1,
-//!   "target": { "path": "plane/" },
+//!   "target": { "generate": { "plane": { "resolution": 176, "size": 2.0,
+//!                "origin": [0.0, 0.0, 0.1], "frames": 80 } } },
 //!   "sources": { "drop": { "path": "../shared/data/drop" } },
 //!   "extract": { "detect": { "gamma": 12.0 } },
 //!   "operations": [
@@ -38,12 +39,183 @@ use crate::mesh::{Repairs, TriMesh};
 
 pub const PROJECT_VERSION: u32 = 1;
 
-/// A mesh sequence on disk.
+/// A built-in animation, so that a project needs no files for its target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Procedural {
+    /// A static flat square sheet of `resolution²` vertices, corner at `origin`.
+    Plane {
+        resolution: usize,
+        size: f32,
+        origin: glam::Vec3,
+        frames: usize,
+    },
+    /// A Tessendorf FFT ocean ([`crate::synth::Ocean`]).
+    Ocean {
+        resolution: usize,
+        size: f32,
+        origin: glam::Vec3,
+        wind: glam::Vec2,
+        rms_height: f32,
+        #[serde(default)]
+        choppiness: f32,
+        frames: usize,
+        #[serde(default)]
+        seed: u64,
+    },
+    /// The demo splash ([`crate::synth::DemoDrop`]).
+    Drop { frames: usize, cell: f32 },
+}
+
+impl Procedural {
+    /// Checks the sizes (bounded, so a project cannot ask for absurd work).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |d: &str| Err(Error::invalid_parameter(format!("generated target: {d}")));
+        let frames = match self {
+            Procedural::Plane { frames, .. }
+            | Procedural::Ocean { frames, .. }
+            | Procedural::Drop { frames, .. } => *frames,
+        };
+        if frames == 0 || frames > 10_000 {
+            return bad("frames must be in 1..=10000");
+        }
+        match self {
+            Procedural::Plane {
+                resolution,
+                size,
+                origin,
+                ..
+            } => {
+                if !(2..=4096).contains(resolution)
+                    || !(size.is_finite() && *size > 0.0)
+                    || !origin.is_finite()
+                {
+                    return bad(
+                        "plane resolution must be in 2..=4096, size positive, origin finite",
+                    );
+                }
+            }
+            Procedural::Ocean {
+                resolution,
+                size,
+                origin,
+                wind,
+                rms_height,
+                choppiness,
+                ..
+            } => {
+                let ok = resolution.is_power_of_two()
+                    && (4..=1024).contains(resolution)
+                    && size.is_finite()
+                    && *size > 0.0
+                    && origin.is_finite()
+                    && wind.is_finite()
+                    && wind.length() > 1e-3
+                    && rms_height.is_finite()
+                    && *rms_height >= 0.0
+                    && choppiness.is_finite();
+                if !ok {
+                    return bad("ocean resolution must be a power of two in 4..=1024, size positive, wind non-zero, values finite");
+                }
+            }
+            Procedural::Drop { cell, .. } => {
+                if !(0.002..=0.1).contains(cell) {
+                    return bad("drop cell must be in [0.002, 0.1] m");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The generated frames (made on demand, frame by frame).
+    pub fn source(&self) -> Result<Box<dyn FrameSource + Send>> {
+        self.validate()?;
+        Ok(match self {
+            Procedural::Plane {
+                resolution,
+                size,
+                origin,
+                frames,
+            } => {
+                let mut mesh = crate::synth::grid_plane(*resolution, *resolution, *size, 0.0, 0);
+                for p in &mut mesh.positions {
+                    *p += *origin;
+                }
+                Box::new(Repeated {
+                    mesh,
+                    frames: *frames,
+                })
+            }
+            Procedural::Ocean {
+                resolution,
+                size,
+                origin,
+                wind,
+                rms_height,
+                choppiness,
+                frames,
+                seed,
+            } => Box::new(OceanFrames(crate::synth::Ocean {
+                n: *resolution,
+                size: *size,
+                origin: *origin,
+                wind: *wind,
+                rms_height: *rms_height,
+                choppiness: *choppiness,
+                frames: *frames,
+                fps: 30.0,
+                seed: *seed,
+            })),
+            Procedural::Drop { frames, cell } => {
+                Box::new(crate::synth::demo_drop_sequence(&crate::synth::DemoDrop {
+                    frames: *frames,
+                    cell: *cell,
+                    ..Default::default()
+                }))
+            }
+        })
+    }
+}
+
+/// One mesh shown in every frame.
+pub struct Repeated {
+    pub mesh: TriMesh,
+    pub frames: usize,
+}
+
+impl FrameSource for Repeated {
+    fn frame_count(&self) -> usize {
+        self.frames
+    }
+    fn load(&self, _t: usize) -> Result<(TriMesh, Repairs)> {
+        Ok((self.mesh.clone(), Repairs::default()))
+    }
+}
+
+struct OceanFrames(crate::synth::Ocean);
+
+impl FrameSource for OceanFrames {
+    fn frame_count(&self) -> usize {
+        self.0.frames
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        if t >= self.0.frames {
+            return Err(Error::invalid_parameter(format!("no frame {t}")));
+        }
+        Ok((self.0.frame(t), Repairs::default()))
+    }
+}
+
+/// A mesh sequence: on disk (`path`) or generated (`generate`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SequenceSpec {
     /// A directory of numbered frames, a `%04d` pattern, or one mesh file.
-    pub path: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathBuf>,
+    /// A built-in animation instead of files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generate: Option<Procedural>,
     /// Frame indices to use, as `stf --frames` takes them: `A..B`, `A..=B`, `A..`, `A`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<String>,
@@ -144,6 +316,11 @@ impl Project {
                 self.version
             )));
         }
+        self.target.validate()?;
+        for (name, s) in &self.sources {
+            s.validate()
+                .map_err(|e| Error::invalid_parameter(format!("source '{name}': {}", e.kind)))?;
+        }
         self.extract.detect.validate()?;
         self.extract.aggregate.validate()?;
         if MeshFormat::parse(&self.output.format).is_none() {
@@ -194,13 +371,65 @@ pub struct SequenceFrames {
     pub options: ReadOptions,
 }
 
+impl SequenceSpec {
+    /// A sequence of files.
+    pub fn files(path: impl Into<PathBuf>) -> Self {
+        Self {
+            path: Some(path.into()),
+            generate: None,
+            frames: None,
+            weld: None,
+            repeat: None,
+        }
+    }
+
+    /// What it is called in messages and feature files.
+    pub fn name(&self) -> String {
+        match (&self.path, &self.generate) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(g)) => format!("generated {g:?}"),
+            (None, None) => "nothing".into(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        match (&self.path, &self.generate) {
+            (Some(_), None) => Ok(()),
+            (None, Some(g)) => g.validate(),
+            _ => Err(Error::invalid_parameter(
+                "a sequence needs exactly one of path and generate",
+            )),
+        }
+    }
+
+    /// The frames, with a relative path resolved against `base`.
+    pub fn open(&self, base: &Path) -> Result<Box<dyn FrameSource + Send>> {
+        self.validate()?;
+        match &self.generate {
+            Some(g) => g.source(),
+            None => Ok(Box::new(SequenceFrames::open(self, base)?)),
+        }
+    }
+
+    /// The files it reads (none when generated).
+    pub fn input_files(&self, base: &Path) -> Result<Vec<PathBuf>> {
+        Ok(match &self.generate {
+            Some(_) => Vec::new(),
+            None => SequenceFrames::open(self, base)?.sequence.frames,
+        })
+    }
+}
+
 impl SequenceFrames {
-    /// Opens a spec, resolving a relative path against `base`.
+    /// Opens a spec of files, resolving a relative path against `base`.
     pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
-        let path = if spec.path.is_absolute() {
-            spec.path.clone()
+        let Some(spec_path) = &spec.path else {
+            return Err(Error::invalid_parameter("the sequence has no path"));
+        };
+        let path = if spec_path.is_absolute() {
+            spec_path.clone()
         } else {
-            base.join(&spec.path)
+            base.join(spec_path)
         };
         let mut sequence = Sequence::open(&path)?;
         if let Some(r) = &spec.frames {
@@ -260,8 +489,8 @@ impl PreparedProject {
     /// Opens a project whose relative paths are relative to `base`.
     pub fn prepare(project: Project, base: &Path, progress: Progress) -> Result<Self> {
         project.validate()?;
-        let target = SequenceFrames::open(&project.target, base)?;
-        Self::prepare_with(project, Box::new(target), base, progress)
+        let target = project.target.open(base)?;
+        Self::prepare_with(project, target, base, progress)
     }
 
     /// As [`Self::prepare`] with the target frames given (a generated sequence).
@@ -282,7 +511,7 @@ impl PreparedProject {
             progress("extracting the target's features");
             Some(extract(
                 target.as_ref(),
-                &project.target.path.display().to_string(),
+                &project.target.name(),
                 &project.extract,
                 &|| {},
             )?)
@@ -300,7 +529,8 @@ impl PreparedProject {
         };
         let mut cuts = Vec::new();
         let mut pastes = Vec::new();
-        let mut sources: BTreeMap<String, (SequenceFrames, FeatureSet)> = BTreeMap::new();
+        type Opened = (Box<dyn FrameSource + Send>, FeatureSet);
+        let mut sources: BTreeMap<String, Opened> = BTreeMap::new();
         for op in &project.operations {
             match op {
                 Operation::Cut { features } => {
@@ -337,18 +567,18 @@ impl PreparedProject {
                                 Some(name) => {
                                     if !sources.contains_key(name) {
                                         let spec = &project.sources[name];
-                                        let s = SequenceFrames::open(spec, base)?;
+                                        let s = spec.open(base)?;
                                         progress(&format!("extracting the features of '{name}'"));
                                         let set = extract(
-                                            &s,
-                                            &spec.path.display().to_string(),
+                                            s.as_ref(),
+                                            &spec.name(),
                                             &project.extract,
                                             &|| {},
                                         )?;
                                         sources.insert(name.clone(), (s, set));
                                     }
                                     let (s, set) = &sources[name];
-                                    (s, set)
+                                    (s.as_ref(), set)
                                 }
                             };
                             let chosen = features
@@ -436,6 +666,20 @@ mod tests {
     }
 
     #[test]
+    fn a_generated_target_needs_no_files() {
+        let p = Project::from_json(
+            r#"{"version": 1, "target": {"generate": {"plane": {"resolution": 5, "size": 1,
+                "origin": [0, 0, 0.1], "frames": 3}}}, "operations": []}"#,
+        )
+        .unwrap();
+        let prepared = PreparedProject::prepare(p, Path::new("/nonexistent"), &|_| {}).unwrap();
+        assert_eq!(prepared.frame_count(), 3);
+        let (m, _) = prepared.load(2).unwrap();
+        assert_eq!(m.vertex_count(), 25);
+        assert!(m.positions.iter().all(|p| p.z == 0.1));
+    }
+
+    #[test]
     fn bad_documents_are_refused_with_a_reason() {
         let cases = [
             (
@@ -466,6 +710,15 @@ mod tests {
                 "stl",
             ),
             (r#"{"version": 1"#, "project JSON"),
+            (
+                r#"{"version": 1, "target": {}, "operations": []}"#,
+                "exactly one",
+            ),
+            (
+                r#"{"version": 1, "target": {"generate": {"ocean": {"resolution": 100, "size": 1,
+                   "origin": [0,0,0], "wind": [1,0], "rms_height": 0.01, "frames": 3}}}, "operations": []}"#,
+                "power of two",
+            ),
         ];
         for (doc, needle) in cases {
             let e = Project::from_json(doc).unwrap_err().to_string();

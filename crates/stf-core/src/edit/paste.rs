@@ -5,15 +5,22 @@
 //! with `at = anchor`, no rotation and unit scale lands where it was copied from.
 //!
 //! - A mesh representation is transformed by T and appended to the target.
-//! - A stamp is inserted as the paper says: Π grows by dilation from the target vertex
-//!   nearest the placed stamp origin (Eq. 7), keeping the vertices whose preimage under T
-//!   projects onto a covered texel (and lies within one extent of its plane); Π is
-//!   relaxed to its membrane Π' (the footprint is where S' covered the maps, so pasting a
-//!   stamp back where it came from relaxes the same patch the cut did); each Π' vertex samples the maps bilinearly at its
-//!   projection; the displacement, mapped by L, is rotated by the rotation taking the
-//!   placed stamp normal to the Π' normal, and added to Π'. Where the stamp covers only
-//!   part of a vertex's texels the result blends toward the untouched target by the
-//!   covered fraction, so the target keeps its own detail outside the stamp.
+//! - A stamp is inserted as the paper says, with two refinements:
+//!   1. if the target's edges under the stamp are longer than its detail (the source's
+//!      median edge, times `refine_factor`), they are bisected first ([`crate::mesh::refine`]);
+//!   2. Π grows by dilation from the target vertex nearest the placed stamp origin (Eq. 7)
+//!      through the vertices whose preimage under T lies over the stamp's extent (within
+//!      one extent of its plane), and keeps those over a covered texel. The paper grows
+//!      over the footprint itself, which finds nothing when the origin is uncovered (the
+//!      crater inside a crown).
+//!
+//!   Π is relaxed to its membrane Π' (the footprint is where S' covered the maps, so
+//!   pasting a stamp back where it came from relaxes the same patch the cut did); each Π'
+//!   vertex samples the maps bilinearly at its projection; the displacement, mapped by L,
+//!   is rotated by the rotation taking the placed stamp normal to the Π' normal, and added
+//!   to Π'. Where the stamp covers only part of a vertex's texels the result blends toward
+//!   the untouched target by the covered fraction, so the target keeps its own detail
+//!   outside the stamp.
 //! - `weight` scales the displacement (fade in and out); a mesh part is added only when
 //!   `weight ≥ 0.5` (meshes cannot be faded by displacement).
 //!
@@ -282,16 +289,16 @@ impl<'a> Placed<'a> {
         )
     }
 
-    /// Whether a target point lies over a covered texel, within one extent of the plane.
-    fn covers(&self, q: Vec3) -> bool {
+    /// Whether a target point lies over the stamp's extent, within one extent of its plane.
+    fn over_extent(&self, q: Vec3) -> bool {
         let c = self.to_stamp(q);
         let (lo, hi) = (self.s.extent_min, self.s.extent_max);
-        c.x >= lo.x
-            && c.x <= hi.x
-            && c.y >= lo.y
-            && c.y <= hi.y
-            && c.z.abs() <= self.band
-            && sample(self.s, c.truncate()).0 > 0.0
+        c.x >= lo.x && c.x <= hi.x && c.y >= lo.y && c.y <= hi.y && c.z.abs() <= self.band
+    }
+
+    /// Whether a target point lies over a covered texel (and over the extent).
+    fn covers(&self, q: Vec3) -> bool {
+        self.over_extent(q) && sample(self.s, self.to_stamp(q).truncate()).0 > 0.0
     }
 
     /// Whether a triangle's projection overlaps the stamp's extent grown by `margin`.
@@ -306,6 +313,18 @@ impl<'a> Placed<'a> {
             && lo.y <= shi.y + margin
             && lo.z <= self.band
             && hi.z >= -self.band
+    }
+
+    /// A target point moved by the stamp's displacement (without the membrane and the
+    /// normal rotation): the cheap estimate refinement measures edges with.
+    fn displaced(&self, q: Vec3) -> Vec3 {
+        let c = self.to_stamp(q);
+        let (cov, d, _) = sample(self.s, c.truncate());
+        if cov <= 0.0 {
+            return q;
+        }
+        let frame = Mat3::from_cols(self.s.tangent_u, self.s.tangent_v, self.s.normal);
+        q + cov.min(1.0) * (self.l * (frame * d))
     }
 
     /// The stamp's detail length as placed in the target.
@@ -336,8 +355,18 @@ pub fn paste_stamps(
         let mut m = target.clone();
         for p in &placed {
             let h = options.refine_factor * p.detail();
-            let budget = 4 * (p.s.nx as usize * p.s.ny as usize) + 1024;
-            crate::mesh::refine::refine_long_edges(&mut m, h, budget, |t| p.overlaps(t, h));
+            // At most twice the vertices the stamp already covers (bounded work per paste).
+            let under = m.positions.iter().filter(|&&q| p.over_extent(q)).count();
+            let budget = (2 * under + 256).min(200_000);
+            // Lengths after the displacement: edges split where the stamp stretches them
+            // (a jet's column), not only where the target is coarse.
+            crate::mesh::refine::refine_long_edges_by(
+                &mut m,
+                h,
+                budget,
+                |t| p.overlaps(t, h),
+                |a, b| p.displaced(a).distance(p.displaced(b)),
+            );
         }
         refined = m;
         &refined
@@ -348,7 +377,11 @@ pub fn paste_stamps(
     if target.vertex_count() == 0 || placed.is_empty() {
         return Ok(out);
     }
-    // Π: for each layer, grown from the vertex nearest its placed origin (Eq. 7).
+    // Π, for each layer (Eq. 7): a search grows from the target vertex nearest the placed
+    // stamp origin through the vertices over the stamp's extent, and keeps those over a
+    // covered texel. Walking the extent rather than the coverage finds every covered
+    // piece, so a ring-shaped stamp (a crown around its crater) is found whole even
+    // though its origin lies over the uncovered middle.
     let adj = VertexAdjacency::from_mesh(target);
     let mut in_pi = vec![false; target.vertex_count()];
     let mut pi: Vec<u32> = Vec::new();
@@ -361,22 +394,22 @@ pub fn paste_stamps(
                     .total_cmp(&target.positions[b].distance_squared(origin))
             })
             .unwrap_or(0);
-        let mut mine = vec![false; target.vertex_count()];
+        let mut seen = vec![false; target.vertex_count()];
         let mut queue = vec![start as u32];
-        mine[start] = true;
+        seen[start] = true;
         let mut k = 0;
         while k < queue.len() {
             let v = queue[k] as usize;
             k += 1;
             for &w in adj.of(v) {
-                if !mine[w as usize] && p.covers(target.positions[w as usize]) {
-                    mine[w as usize] = true;
+                if !seen[w as usize] && p.over_extent(target.positions[w as usize]) {
+                    seen[w as usize] = true;
                     queue.push(w);
                 }
             }
         }
         for v in queue {
-            if !in_pi[v as usize] {
+            if !in_pi[v as usize] && p.covers(target.positions[v as usize]) {
                 in_pi[v as usize] = true;
                 pi.push(v);
             }

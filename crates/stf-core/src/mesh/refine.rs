@@ -27,22 +27,38 @@ pub fn refine_long_edges(
     max_new_vertices: usize,
     select: impl Fn([Vec3; 3]) -> bool,
 ) -> usize {
+    refine_long_edges_by(mesh, max_edge, max_new_vertices, select, |a, b| a.distance(b))
+}
+
+/// As [`refine_long_edges`] with edge lengths measured by `length(a, b)`: for example
+/// after a displacement, so that edges are split where a stamp stretches them.
+pub fn refine_long_edges_by(
+    mesh: &mut TriMesh,
+    max_edge: f32,
+    max_new_vertices: usize,
+    select: impl Fn([Vec3; 3]) -> bool,
+    length: impl Fn(Vec3, Vec3) -> f32,
+) -> usize {
     if !(max_edge.is_finite() && max_edge > 0.0) {
         return 0;
     }
     let limit2 = max_edge * max_edge;
     let mut added = 0;
+    // Only triangles selected at the start, and the pieces split off them, are examined.
+    let corners = |m: &TriMesh, t: [u32; 3]| t.map(|v| m.positions[v as usize]);
+    let mut active: Vec<usize> = (0..mesh.triangles.len())
+        .filter(|&f| select(corners(mesh, mesh.triangles[f])))
+        .collect();
     loop {
-        // Candidate edges of the selected triangles, keyed by their sorted end points.
+        // Candidate edges of the active triangles, keyed by their sorted end points.
         let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
-        for t in &mesh.triangles {
-            let c = t.map(|v| mesh.positions[v as usize]);
-            if !select(c) {
-                continue;
-            }
+        for &f in &active {
+            let t = mesh.triangles[f];
+            let c = corners(mesh, t);
             for e in 0..3 {
                 let (a, b) = (t[e], t[(e + 1) % 3]);
-                let l2 = c[e].distance_squared(c[(e + 1) % 3]);
+                let l = length(c[e], c[(e + 1) % 3]);
+                let l2 = if l.is_finite() { l * l } else { 0.0 };
                 if l2 > limit2 {
                     candidates.push((l2, (a.min(b), a.max(b))));
                 }
@@ -59,6 +75,7 @@ pub fn refine_long_edges(
             .enumerate()
             .map(|(i, c)| (c.1, i))
             .collect();
+        // Every triangle on a candidate edge (neighbours outside the active set too).
         let mut faces: Vec<Vec<u32>> = vec![Vec::new(); candidates.len()];
         for (f, t) in mesh.triangles.iter().enumerate() {
             for e in 0..3 {
@@ -69,6 +86,10 @@ pub fn refine_long_edges(
             }
         }
         let mut touched = vec![false; mesh.triangles.len()];
+        let mut is_active = vec![false; mesh.triangles.len()];
+        for &f in &active {
+            is_active[f] = true;
+        }
         let mut split_any = false;
         for (i, &(_, (a, b))) in candidates.iter().enumerate() {
             if added >= max_new_vertices {
@@ -96,6 +117,17 @@ pub fn refine_long_edges(
                 mesh.triangles[f as usize] = [p, m, s];
                 mesh.triangles.push([m, q, s]);
                 touched.push(true);
+                let new = mesh.triangles.len() - 1;
+                let keep = is_active[f as usize] || select(corners(mesh, [p, m, s]));
+                if keep && !is_active[f as usize] {
+                    is_active[f as usize] = true;
+                    active.push(f as usize);
+                }
+                is_active.push(false);
+                if keep || select(corners(mesh, [m, q, s])) {
+                    is_active[new] = true;
+                    active.push(new);
+                }
             }
         }
         if !split_any {
