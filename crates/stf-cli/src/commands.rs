@@ -553,6 +553,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             tile: 240,
             zoom: 1.0,
             columns: None,
+            z_scale: 1.0,
         },
     )?;
     stf_core::io::images::write_png(&a.out_dir.join("contact_sheet.png"), &sheet)?;

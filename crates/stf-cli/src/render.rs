@@ -30,6 +30,9 @@ pub struct ViewArgs {
     /// Frames per row when one sequence is shown (default: all in one row).
     #[arg(long)]
     pub columns: Option<usize>,
+    /// Vertical exaggeration for display (small waves on a large surface).
+    #[arg(long, default_value_t = 1.0)]
+    pub z_scale: f32,
 }
 
 const WATER: Vec3 = Vec3::new(0.25, 0.5, 0.85);
@@ -54,6 +57,20 @@ pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) ->
             bbox = bbox.union(m.bounding_box());
             meshes.push(m);
         }
+    }
+    if !(view.z_scale.is_finite() && (0.1..=100.0).contains(&view.z_scale)) {
+        bail!("--z-scale must be in [0.1, 100]");
+    }
+    if view.z_scale != 1.0 {
+        let z0 = bbox.min.z;
+        for m in &mut meshes {
+            for p in &mut m.positions {
+                p.z = z0 + (p.z - z0) * view.z_scale;
+            }
+        }
+        bbox = meshes
+            .iter()
+            .fold(Aabb::EMPTY, |b, m| b.union(m.bounding_box()));
     }
     let mut cam = View::framing(bbox, view.azimuth, view.elevation);
     cam.eye = cam.target + (cam.eye - cam.target) / view.zoom;

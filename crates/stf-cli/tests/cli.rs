@@ -211,8 +211,8 @@ fn copy_a_feature_into_a_clip_and_describe_it() {
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["start"], 0);
-    assert_eq!(v["frames"][0]["kind"], "mesh");
-    assert!(v["frames"][0]["vertices"].as_u64().unwrap() > 100);
+    assert_eq!(v["parts"][0]["kind"], "mesh");
+    assert!(v["parts"][0]["vertices"].as_u64().unwrap() > 100);
     // A damaged clip is one error line.
     let mut bytes = std::fs::read(&clip).unwrap();
     let mid = bytes.len() / 2;
@@ -285,4 +285,169 @@ fn cut_removes_the_ball_and_never_writes_over_inputs() {
     );
     let _ = std::fs::remove_dir_all(&d);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn procedural_targets_a_project_and_image_outputs() {
+    let d = tmp("apply");
+    std::fs::create_dir_all(&d).unwrap();
+    let plane = d.join("plane");
+    let o = stf(&[
+        "demo-sequence",
+        s(&plane),
+        "--kind",
+        "plane",
+        "--resolution",
+        "20",
+        "--size",
+        "1",
+        "--frames",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(&plane).unwrap().count(), 4);
+    let ocean = d.join("ocean");
+    let o = stf(&[
+        "demo-sequence",
+        s(&ocean),
+        "--kind",
+        "ocean",
+        "--resolution",
+        "16",
+        "--frames",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_error_line(
+        &stf(&[
+            "demo-sequence",
+            s(&d.join("o2")),
+            "--kind",
+            "ocean",
+            "--resolution",
+            "100",
+        ]),
+        &["power of two"],
+    );
+    // A clip of the demo's ball, with the stamps of its impact frames.
+    let demo = d.join("demo");
+    assert!(stf(&[
+        "demo-sequence",
+        s(&demo),
+        "--frames",
+        "12",
+        "--cell",
+        "0.025"
+    ])
+    .status
+    .success());
+    let clip = d.join("ball.stf");
+    let o = stf(&[
+        "copy",
+        s(&demo),
+        "--pick",
+        "0,0,0.6",
+        "--frame",
+        "1",
+        "-o",
+        s(&clip),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info: serde_json::Value =
+        serde_json::from_slice(&stf(&["clip-info", s(&clip), "--json"]).stdout).unwrap();
+    let stamp_frame = info["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["kind"] == "stamp")
+        .map(|p| p["frame"].as_u64().unwrap())
+        .expect("the ball's clip holds a stamp after impact");
+    let exr = d.join("maps.exr");
+    let png = d.join("maps.png");
+    let o = stf(&[
+        "stamp-export",
+        s(&clip),
+        "--frame",
+        &stamp_frame.to_string(),
+        "-o",
+        s(&exr),
+        "--preview",
+        s(&png),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        &std::fs::read(&exr).unwrap()[..4],
+        &[0x76, 0x2f, 0x31, 0x01]
+    ); // EXR magic
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    assert_error_line(
+        &stf(&[
+            "stamp-export",
+            s(&clip),
+            "--frame",
+            "0",
+            "-o",
+            s(&exr),
+            "--force",
+        ]),
+        &["no such stamp"],
+    );
+    // A project: the plane generated, the ball pasted above it, then written twice.
+    let project = d.join("project.json");
+    std::fs::write(
+        &project,
+        r#"{"version": 1,
+            "target": {"generate": {"plane": {"resolution": 20, "size": 1.0, "origin": [0, 0, 0.1], "frames": 5}}},
+            "operations": [{"paste": {"clip": {"file": "ball.stf"},
+                                      "edit": {"at": [0.5, 0.5, 0.5], "frame": 1, "keyframes":
+                                               {"translation": [{"time": 0, "value": [0, 0, 0]},
+                                                                {"time": 2, "value": [0, 0, 0.2], "interpolation": "smooth"}]}}}}]}"#,
+    )
+    .unwrap();
+    let (out1, out2) = (d.join("out1"), d.join("out2"));
+    let o = stf(&["apply", s(&project), "-o", s(&out1)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = stf(&["--threads", "1", "apply", s(&project), "-o", s(&out2)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info: serde_json::Value =
+        serde_json::from_slice(&stf(&["info", s(&out1), "--json"]).stdout).unwrap();
+    assert_eq!(info["per_frame"][0]["components"], 1, "before the paste");
+    assert_eq!(info["per_frame"][1]["components"], 2, "plane and ball");
+    for t in 0..5 {
+        let name = format!("frame_{t:04}.ply");
+        assert_eq!(
+            std::fs::read(out1.join(&name)).unwrap(),
+            std::fs::read(out2.join(&name)).unwrap(),
+            "{name} depends on the thread count"
+        );
+    }
+    assert_error_line(
+        &stf(&["apply", s(&project), "-o", s(&out1)]),
+        &["already exists"],
+    );
+    std::fs::write(
+        &project,
+        r#"{"version": 1, "target": {"path": "x"}, "operations": [], "bogus": 1}"#,
+    )
+    .unwrap();
+    assert_error_line(
+        &stf(&["apply", s(&project), "-o", s(&d.join("o3"))]),
+        &["project.json", "bogus"],
+    );
+    // A contact sheet of two sequences.
+    let sheet = d.join("sheet.png");
+    let o = stf(&[
+        "contact-sheet",
+        s(&plane),
+        s(&out1),
+        "--frames",
+        "0,2",
+        "--tile",
+        "64",
+        "-o",
+        s(&sheet),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(&std::fs::read(&sheet).unwrap()[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&d);
 }

@@ -425,12 +425,42 @@ mod tests {
         assert_eq!(clip.start(), 4);
         let bytes = clip.to_bytes().unwrap();
         assert_eq!(FeatureClip::from_bytes(&bytes).unwrap(), clip);
-        for i in (0..bytes.len()).step_by(7) {
-            let mut b = bytes.clone();
-            b[i] ^= 0x10;
-            assert!(FeatureClip::from_bytes(&b).is_err(), "flip at {i}");
+        // Every single-byte change (each bit of every byte) and every truncation.
+        for i in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut b = bytes.clone();
+                b[i] ^= 1 << bit;
+                assert!(
+                    FeatureClip::from_bytes(&b).is_err(),
+                    "flip byte {i} bit {bit}"
+                );
+            }
         }
-        for n in (0..bytes.len()).step_by(11) {
+        // Behind a valid checksum (a hostile file, not a damaged one): every byte of the
+        // body changed and every body truncation decodes to an error or a valid clip,
+        // never a panic or an unbounded allocation.
+        let body = &bytes[format::HEADER_LEN..];
+        let mut accepted = 0;
+        for i in 0..body.len() {
+            let mut b = body.to_vec();
+            b[i] ^= 0xFF;
+            let file = format::encode_container(CLIP_KIND, CLIP_VERSION, &b);
+            if let Ok(c) = FeatureClip::from_bytes(&file) {
+                c.validate().unwrap();
+                accepted += 1;
+            }
+        }
+        for n in 0..body.len() {
+            let file = format::encode_container(CLIP_KIND, CLIP_VERSION, &body[..n]);
+            assert!(FeatureClip::from_bytes(&file).is_err(), "body cut to {n}");
+        }
+        // Float payload bytes may change to other valid values; structure bytes may not.
+        assert!(
+            accepted < body.len(),
+            "{accepted} of {} accepted",
+            body.len()
+        );
+        for n in 0..bytes.len() {
             assert!(
                 FeatureClip::from_bytes(&bytes[..n]).is_err(),
                 "truncated to {n}"

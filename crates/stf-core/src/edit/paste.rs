@@ -526,6 +526,98 @@ mod tests {
         assert!(rms < 0.005, "RMS height error {rms} (amplitude 0.1)");
     }
 
+    /// Height of a z-up sheet at (x, y): barycentric interpolation in the triangle that
+    /// contains the point seen from above (brute force; small meshes only).
+    fn height_at(m: &TriMesh, x: f32, y: f32) -> Option<f32> {
+        let p = Vec2::new(x, y);
+        for t in &m.triangles {
+            let [a, b, c] = t.map(|v| m.positions[v as usize]);
+            let (a2, b2, c2) = (a.truncate(), b.truncate(), c.truncate());
+            let area = (b2 - a2).perp_dot(c2 - a2);
+            if area.abs() < 1e-12 {
+                continue;
+            }
+            let wa = (b2 - p).perp_dot(c2 - p) / area;
+            let wb = (c2 - p).perp_dot(a2 - p) / area;
+            let wc = 1.0 - wa - wb;
+            if wa >= -1e-6 && wb >= -1e-6 && wc >= -1e-6 {
+                return Some(wa * a.z + wb * b.z + wc * c.z);
+            }
+        }
+        None
+    }
+
+    /// RMS of the pasted surface's height against the bump's, over a fine probe grid.
+    fn profile_rms(m: &TriMesh, centre: Vec2, amp: f32) -> f32 {
+        let mut se = 0.0;
+        let mut n = 0;
+        for j in 0..40 {
+            for i in 0..40 {
+                let q = centre + Vec2::new(i as f32 - 19.5, j as f32 - 19.5) * 0.02;
+                if (q - centre).length() > 0.35 {
+                    continue;
+                }
+                let want = amp * (-(q - centre).length_squared() / 0.01).exp();
+                if let Some(h) = height_at(m, q.x, q.y) {
+                    se += (h - want).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        (se / n.max(1) as f32).sqrt()
+    }
+
+    /// Fidelity (issue 3): a stamp of a bump pasted on a plane of similar resolution and on
+    /// one 4× coarser, with and without refinement; errors as a fraction of the height.
+    #[test]
+    fn refinement_keeps_detail_on_a_coarse_target() {
+        let c = Vec3::new(1.0, 1.0, 0.0);
+        let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
+        let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
+        let stamp = Stamp::build(&s_mesh, 3.0, &StampOptions::default()).unwrap();
+        let rep = FrameRep::Stamp(Box::new(stamp.clone()));
+        let at = Vec3::new(1.02, 0.97, 0.0);
+        let place = Placement {
+            at,
+            ..Placement::identity(stamp.origin)
+        };
+        let centre = at.truncate();
+        let run = |target: &TriMesh, refine: bool| {
+            let out = paste_frame(
+                target,
+                &rep,
+                &place,
+                1.0,
+                &PasteOptions {
+                    refine,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            (
+                profile_rms(&out, centre, 0.1) / 0.1,
+                out.vertex_count() - target.vertex_count(),
+            )
+        };
+        let similar = grid_plane(45, 45, 2.0, 0.3, 3);
+        let coarse = grid_plane(11, 11, 2.0, 0.3, 3); // edges 0.2 against the source's 0.05
+        let (e_similar, _) = run(&similar, true);
+        let (e_off, _) = run(&coarse, false);
+        let (e_on, added) = run(&coarse, true);
+        eprintln!(
+            "relative RMS: similar {:.2} %, 4x coarser without refinement {:.2} %, with {:.2} % ({added} vertices added)",
+            100.0 * e_similar,
+            100.0 * e_off,
+            100.0 * e_on
+        );
+        assert!(e_similar < 0.03, "similar resolution: {e_similar}");
+        assert!(
+            e_on < 0.5 * e_off,
+            "refinement must help: {e_on} vs {e_off}"
+        );
+        assert!(e_on < 0.06, "coarse with refinement: {e_on}");
+    }
+
     #[test]
     fn mesh_paste_is_the_transformed_mesh_and_fades_out() {
         let ball = icosphere(0.1, 1);

@@ -27,7 +27,9 @@ pub fn refine_long_edges(
     max_new_vertices: usize,
     select: impl Fn([Vec3; 3]) -> bool,
 ) -> usize {
-    refine_long_edges_by(mesh, max_edge, max_new_vertices, select, |a, b| a.distance(b))
+    refine_long_edges_by(mesh, max_edge, max_new_vertices, select, |a, b| {
+        a.distance(b)
+    })
 }
 
 /// As [`refine_long_edges`] with edge lengths measured by `length(a, b)`: for example

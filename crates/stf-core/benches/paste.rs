@@ -1,0 +1,95 @@
+//! Copy and paste speed on the real `drop` scene: copying the crown splash with its
+//! droplets (features 1, 8, 10, 13, 14, 15, 16, 19, 23 at the default parameters) as one
+//! clip, and pasting it, 2× slower, into the 72-frame `drop` sequence itself at another
+//! place (each target frame has about 20k vertices).
+//!
+//! `cargo bench -p stf-core --bench paste`. Skipped with a message without the data.
+
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use glam::Vec3;
+use stf_core::clip::{FeatureClip, StampOptions};
+use stf_core::edit::{paste_clip_frame, ClipEdit};
+use stf_core::extract::{extract, DiskSource, ExtractParams};
+use stf_core::io::{ReadOptions, Sequence};
+
+fn data_dir() -> Option<PathBuf> {
+    let p = match std::env::var_os("STF_DATA") {
+        Some(p) => PathBuf::from(p),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+    };
+    let p = if p.is_relative() {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(p)
+    } else {
+        p
+    };
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping real-data benchmarks: {} not found", p.display());
+        None
+    }
+}
+
+const CROWN: [usize; 9] = [1, 8, 10, 13, 14, 15, 16, 19, 23];
+
+fn benches(c: &mut Criterion) {
+    let Some(data) = data_dir() else { return };
+    let seq = Sequence::open(&data.join("drop")).expect("drop sequence");
+    let opts = ReadOptions::default();
+    let src = DiskSource {
+        sequence: &seq,
+        options: opts,
+    };
+    let set = extract(&src, "drop", &ExtractParams::default(), &|| {}).expect("extract");
+    let features: Vec<_> = CROWN
+        .iter()
+        .filter_map(|&id| set.features.iter().find(|f| f.id == id))
+        .collect();
+    let frames: Vec<_> = (0..seq.len())
+        .map(|t| seq.load(t, &opts).expect("frame").0)
+        .collect();
+    let copy = || {
+        FeatureClip::from_features(
+            &features,
+            "drop",
+            set.characteristic_length,
+            &StampOptions::default(),
+            |t| Ok(frames[t].clone()),
+        )
+        .expect("copy")
+    };
+    let mut g = c.benchmark_group("crown");
+    g.sample_size(10);
+    g.bench_function("copy_clip", |b| b.iter(copy));
+    let clip = copy();
+    let edit = ClipEdit {
+        at: Some(clip.anchor() + Vec3::new(0.2, -0.15, 0.0)),
+        time_scale: 2.0,
+        ..Default::default()
+    };
+    // One frame of each kind: crown ring (clip frame 12), jet (22), droplets (30).
+    for (name, t) in [
+        ("paste_frame_crown", 24),
+        ("paste_frame_jet", 44),
+        ("paste_frame_droplets", 60),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| paste_clip_frame(&frames[t], &clip, &edit, t as i64).expect("paste"))
+        });
+    }
+    g.bench_function("paste_72_frames", |b| {
+        b.iter(|| {
+            for (t, f) in frames.iter().enumerate() {
+                paste_clip_frame(f, &clip, &edit, t as i64).expect("paste");
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(paste, benches);
+criterion_main!(paste);
