@@ -86,10 +86,11 @@ impl Procedural {
                 origin,
                 ..
             } => {
-                if !(2..=4096).contains(resolution)
-                    || !(size.is_finite() && *size > 0.0)
-                    || !origin.is_finite()
-                {
+                let ok = (2..=4096).contains(resolution)
+                    && size.is_finite()
+                    && *size > 0.0
+                    && origin.is_finite();
+                if !ok {
                     return bad(
                         "plane resolution must be in 2..=4096, size positive, origin finite",
                     );
