@@ -360,12 +360,20 @@ pub fn paste_stamps(
             let budget = (2 * under + 256).min(200_000);
             // Lengths after the displacement: edges split where the stamp stretches them
             // (a jet's column), not only where the target is coarse.
+            let mut moved: Vec<Option<Vec3>> = Vec::new();
+            let mut at = |i: u32, q: Vec3| {
+                let i = i as usize;
+                if moved.len() <= i {
+                    moved.resize(i + 1, None);
+                }
+                *moved[i].get_or_insert_with(|| p.displaced(q))
+            };
             crate::mesh::refine::refine_long_edges_by(
                 &mut m,
                 h,
                 budget,
                 |t| p.overlaps(t, h),
-                |a, b| p.displaced(a).distance(p.displaced(b)),
+                |i, a, j, b| at(i, a).distance(at(j, b)),
             );
         }
         refined = m;

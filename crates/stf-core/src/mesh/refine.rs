@@ -13,8 +13,6 @@
 //! displaced afterwards, so no smoothing is done here). Triangles outside the predicate
 //! are split only where they share a split edge.
 
-use std::collections::HashMap;
-
 use glam::Vec3;
 
 use super::TriMesh;
@@ -27,19 +25,21 @@ pub fn refine_long_edges(
     max_new_vertices: usize,
     select: impl Fn([Vec3; 3]) -> bool,
 ) -> usize {
-    refine_long_edges_by(mesh, max_edge, max_new_vertices, select, |a, b| {
+    refine_long_edges_by(mesh, max_edge, max_new_vertices, select, |_, a, _, b| {
         a.distance(b)
     })
 }
 
-/// As [`refine_long_edges`] with edge lengths measured by `length(a, b)`: for example
-/// after a displacement, so that edges are split where a stamp stretches them.
+/// As [`refine_long_edges`] with edge lengths measured by `length(i, p_i, j, p_j)` for
+/// vertices i and j at p_i and p_j: for example after a displacement, so that edges are
+/// split where a stamp stretches them. Vertex indices are stable (new vertices are
+/// appended), so `length` may cache per vertex.
 pub fn refine_long_edges_by(
     mesh: &mut TriMesh,
     max_edge: f32,
     max_new_vertices: usize,
     select: impl Fn([Vec3; 3]) -> bool,
-    length: impl Fn(Vec3, Vec3) -> f32,
+    mut length: impl FnMut(u32, Vec3, u32, Vec3) -> f32,
 ) -> usize {
     if !(max_edge.is_finite() && max_edge > 0.0) {
         return 0;
@@ -51,6 +51,20 @@ pub fn refine_long_edges_by(
     let mut active: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&f| select(corners(mesh, mesh.triangles[f])))
         .collect();
+    if active.is_empty() {
+        return 0;
+    }
+    // Triangles at each vertex, kept up to date as edges split.
+    let mut vt: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
+    for (f, t) in mesh.triangles.iter().enumerate() {
+        for &v in t {
+            if let Some(l) = vt.get_mut(v as usize) {
+                if !l.contains(&(f as u32)) {
+                    l.push(f as u32);
+                }
+            }
+        }
+    }
     loop {
         // Candidate edges of the active triangles, keyed by their sorted end points.
         let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
@@ -59,7 +73,7 @@ pub fn refine_long_edges_by(
             let c = corners(mesh, t);
             for e in 0..3 {
                 let (a, b) = (t[e], t[(e + 1) % 3]);
-                let l = length(c[e], c[(e + 1) % 3]);
+                let l = length(a, c[e], b, c[(e + 1) % 3]);
                 let l2 = if l.is_finite() { l * l } else { 0.0 };
                 if l2 > limit2 {
                     candidates.push((l2, (a.min(b), a.max(b))));
@@ -69,43 +83,35 @@ pub fn refine_long_edges_by(
         if candidates.is_empty() || added >= max_new_vertices {
             return added;
         }
-        // Longest first; ties by vertex ids, so the result does not depend on hashing.
+        // Longest first; ties by vertex ids, so the result does not depend on the order.
         candidates.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
         candidates.dedup_by(|x, y| x.1 == y.1);
-        let wanted: HashMap<(u32, u32), usize> = candidates
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (c.1, i))
-            .collect();
-        // Every triangle on a candidate edge (neighbours outside the active set too).
-        let mut faces: Vec<Vec<u32>> = vec![Vec::new(); candidates.len()];
-        for (f, t) in mesh.triangles.iter().enumerate() {
-            for e in 0..3 {
-                let (a, b) = (t[e], t[(e + 1) % 3]);
-                if let Some(&i) = wanted.get(&(a.min(b), a.max(b))) {
-                    faces[i].push(f as u32);
-                }
-            }
-        }
         let mut touched = vec![false; mesh.triangles.len()];
         let mut is_active = vec![false; mesh.triangles.len()];
         for &f in &active {
             is_active[f] = true;
         }
         let mut split_any = false;
-        for (i, &(_, (a, b))) in candidates.iter().enumerate() {
+        for &(_, (a, b)) in &candidates {
             if added >= max_new_vertices {
                 break;
             }
-            if faces[i].iter().any(|&f| touched[f as usize]) {
+            // Every triangle on the edge (neighbours outside the active set too).
+            let faces: Vec<u32> = vt[a as usize]
+                .iter()
+                .copied()
+                .filter(|f| vt[b as usize].contains(f))
+                .collect();
+            if faces.is_empty() || faces.iter().any(|&f| touched[f as usize]) {
                 continue; // a neighbour changed this pass; the edge comes back next pass
             }
             let m = mesh.positions.len() as u32;
             mesh.positions
                 .push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
+            vt.push(Vec::new());
             added += 1;
             split_any = true;
-            for &f in &faces[i] {
+            for &f in &faces {
                 let t = mesh.triangles[f as usize];
                 // Rotate so that the split edge is (t[0], t[1]) in the triangle's order.
                 let r = (0..3)
@@ -119,7 +125,16 @@ pub fn refine_long_edges_by(
                 mesh.triangles[f as usize] = [p, m, s];
                 mesh.triangles.push([m, q, s]);
                 touched.push(true);
-                let new = mesh.triangles.len() - 1;
+                let g = (mesh.triangles.len() - 1) as u32;
+                // f keeps p and s and gains m; g takes q from f and shares s and m.
+                for x in vt[q as usize].iter_mut() {
+                    if *x == f {
+                        *x = g;
+                    }
+                }
+                vt[s as usize].push(g);
+                vt[m as usize].push(f);
+                vt[m as usize].push(g);
                 let keep = is_active[f as usize] || select(corners(mesh, [p, m, s]));
                 if keep && !is_active[f as usize] {
                     is_active[f as usize] = true;
@@ -127,8 +142,8 @@ pub fn refine_long_edges_by(
                 }
                 is_active.push(false);
                 if keep || select(corners(mesh, [m, q, s])) {
-                    is_active[new] = true;
-                    active.push(new);
+                    is_active[g as usize] = true;
+                    active.push(g as usize);
                 }
             }
         }
@@ -143,6 +158,7 @@ mod tests {
     use super::*;
     use crate::mesh::measures::surface_area as area;
     use crate::synth::{grid_plane, icosphere};
+    use std::collections::HashMap;
 
     fn edge_counts(m: &TriMesh) -> HashMap<(u32, u32), usize> {
         let mut c = HashMap::new();
