@@ -258,6 +258,82 @@ pub fn append_mesh(out: &mut TriMesh, m: &TriMesh, placement: &Placement, weight
     out.append(&placed);
 }
 
+/// Point location in a vector stamp's base triangles (their (u, v) projection), through a
+/// uniform grid of buckets.
+struct VectorLocator<'a> {
+    v: &'a crate::clip::stamp::VectorStamp,
+    min: Vec2,
+    cell: Vec2,
+    n: usize,
+    buckets: Vec<Vec<u32>>,
+}
+
+impl<'a> VectorLocator<'a> {
+    fn new(v: &'a crate::clip::stamp::VectorStamp) -> Option<Self> {
+        if v.triangles.is_empty() || v.base.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        for b in &v.base {
+            lo = lo.min(b.truncate());
+            hi = hi.max(b.truncate());
+        }
+        let n = ((v.triangles.len() as f32).sqrt().ceil() as usize).clamp(1, 512);
+        let cell = ((hi - lo) / n as f32).max(Vec2::splat(1e-12));
+        let mut buckets = vec![Vec::new(); n * n];
+        let idx = |x: f32, lo: f32, c: f32| (((x - lo) / c).floor().max(0.0) as usize).min(n - 1);
+        for (k, t) in v.triangles.iter().enumerate() {
+            let c = t.map(|i| v.base[i as usize].truncate());
+            let (a, b) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
+            for j in idx(a.y, lo.y, cell.y)..=idx(b.y, lo.y, cell.y) {
+                for i in idx(a.x, lo.x, cell.x)..=idx(b.x, lo.x, cell.x) {
+                    buckets[j * n + i].push(k as u32);
+                }
+            }
+        }
+        Some(Self {
+            v,
+            min: lo,
+            cell,
+            n,
+            buckets,
+        })
+    }
+
+    /// (covered, displacement, normal) at plane point `p`, interpolated at its exact
+    /// barycentric position in the base triangle under it.
+    fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
+        let f = (p - self.min) / self.cell;
+        if !(f.x >= 0.0 && f.y >= 0.0 && f.x <= self.n as f32 && f.y <= self.n as f32) {
+            return (0.0, Vec3::ZERO, Vec3::ZERO);
+        }
+        let (i, j) = (
+            (f.x as usize).min(self.n - 1),
+            (f.y as usize).min(self.n - 1),
+        );
+        for &k in &self.buckets[j * self.n + i] {
+            let t = self.v.triangles[k as usize].map(|x| x as usize);
+            let [a, b, c] = t.map(|x| self.v.base[x].truncate());
+            let area = (b - a).perp_dot(c - a);
+            if area.abs() <= 1e-20 {
+                continue;
+            }
+            let wa = (b - p).perp_dot(c - p) / area;
+            let wb = (c - p).perp_dot(a - p) / area;
+            let wc = 1.0 - wa - wb;
+            if wa >= -1e-6 && wb >= -1e-6 && wc >= -1e-6 {
+                let d = wa * self.v.displacement[t[0]]
+                    + wb * self.v.displacement[t[1]]
+                    + wc * self.v.displacement[t[2]];
+                let n =
+                    wa * self.v.normal[t[0]] + wb * self.v.normal[t[1]] + wc * self.v.normal[t[2]];
+                return (1.0, d, n.normalize_or_zero());
+            }
+        }
+        (0.0, Vec3::ZERO, Vec3::ZERO)
+    }
+}
+
 /// A stamp placed in the target: the map from target points to stamp coordinates.
 struct Placed<'a> {
     s: &'a Stamp,
@@ -265,6 +341,8 @@ struct Placed<'a> {
     l: Mat3,
     l_inv: Mat3,
     band: f32,
+    /// For vector stamps: exact sampling instead of the maps.
+    vector: Option<VectorLocator<'a>>,
 }
 
 impl<'a> Placed<'a> {
@@ -276,6 +354,15 @@ impl<'a> Placed<'a> {
             l,
             l_inv: l.inverse(),
             band: (s.extent_max - s.extent_min).length(),
+            vector: s.vector.as_ref().and_then(VectorLocator::new),
+        }
+    }
+
+    /// The stamp at plane point `p`: exact for a vector stamp, else bilinear in the maps.
+    fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
+        match &self.vector {
+            Some(v) => v.sample(p),
+            None => sample(self.s, p),
         }
     }
 
@@ -298,7 +385,7 @@ impl<'a> Placed<'a> {
 
     /// Whether a target point lies over a covered texel (and over the extent).
     fn covers(&self, q: Vec3) -> bool {
-        self.over_extent(q) && sample(self.s, self.to_stamp(q).truncate()).0 > 0.0
+        self.over_extent(q) && self.sample(self.to_stamp(q).truncate()).0 > 0.0
     }
 
     /// Whether a triangle's projection overlaps the stamp's extent grown by `margin`.
@@ -319,7 +406,7 @@ impl<'a> Placed<'a> {
     /// normal rotation): the cheap estimate refinement measures edges with.
     fn displaced(&self, q: Vec3) -> Vec3 {
         let c = self.to_stamp(q);
-        let (cov, d, _) = sample(self.s, c.truncate());
+        let (cov, d, _) = self.sample(c.truncate());
         if cov <= 0.0 {
             return q;
         }
@@ -355,9 +442,15 @@ pub fn paste_stamps(
         let mut m = target.clone();
         for p in &placed {
             let h = options.refine_factor * p.detail();
-            // At most twice the vertices the stamp already covers (bounded work per paste).
+            // Bounded work per paste: twice the vertices under the stamp, plus twice the
+            // source patch's (exact for a vector stamp; a quarter of the covered texels
+            // otherwise, from the two-texels-per-edge rule).
             let under = m.positions.iter().filter(|&&q| p.over_extent(q)).count();
-            let budget = (2 * under + 256).min(200_000);
+            let source = match &p.s.vector {
+                Some(v) => v.base.len(),
+                None => p.s.coverage.iter().filter(|&&c| c).count() / 4,
+            };
+            let budget = (2 * under + 2 * source + 256).min(200_000);
             // Lengths after the displacement: edges split where the stamp stretches them
             // (a jet's column), not only where the target is coarse.
             let mut moved: Vec<Option<Vec3>> = Vec::new();
@@ -444,7 +537,7 @@ pub fn paste_stamps(
         let (mut total, mut disp) = (0.0f32, Vec3::ZERO);
         for (p, layer) in placed.iter().zip(layers) {
             let s = p.s;
-            let (cov, d, n0) = sample(s, p.to_stamp(q).truncate());
+            let (cov, d, n0) = p.sample(p.to_stamp(q).truncate());
             if cov <= 0.0 {
                 continue;
             }
@@ -624,6 +717,56 @@ mod tests {
             "refinement must help: {e_on} vs {e_off}"
         );
         assert!(e_on < 0.06, "coarse with refinement: {e_on}");
+    }
+
+    /// A vector stamp pastes from the exact per-vertex values: on the bump it is at least
+    /// as faithful as the maps, and its sampling equals the source values at the vertices.
+    #[test]
+    fn vector_stamps_paste_from_exact_values() {
+        let c = Vec3::new(1.0, 1.0, 0.0);
+        let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
+        let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
+        let opts = StampOptions {
+            vector: true,
+            ..Default::default()
+        };
+        let stamp = Stamp::build(&s_mesh, 3.0, &opts).unwrap();
+        let v = stamp.vector.as_ref().unwrap();
+        let loc = VectorLocator::new(v).unwrap();
+        for k in (0..v.base.len()).step_by(17) {
+            let (cov, d, _) = loc.sample(v.base[k].truncate());
+            assert_eq!(cov, 1.0);
+            assert!((d - v.displacement[k]).length() < 1e-5, "vertex {k}");
+        }
+        assert_eq!(loc.sample(Vec2::splat(50.0)).0, 0.0);
+        let at = Vec3::new(1.02, 0.97, 0.0);
+        let place = Placement {
+            at,
+            ..Placement::identity(stamp.origin)
+        };
+        let target = grid_plane(45, 45, 2.0, 0.3, 3);
+        let rms = |st: &Stamp| {
+            let out = paste_frame(
+                &target,
+                &FrameRep::Stamp(Box::new(st.clone())),
+                &place,
+                1.0,
+                &PasteOptions::default(),
+            )
+            .unwrap();
+            profile_rms(&out, at.truncate(), 0.1) / 0.1
+        };
+        let raster = Stamp {
+            vector: None,
+            ..stamp.clone()
+        };
+        let (e_vector, e_raster) = (rms(&stamp), rms(&raster));
+        eprintln!(
+            "relative RMS: vector {:.2} %, maps {:.2} %",
+            100.0 * e_vector,
+            100.0 * e_raster
+        );
+        assert!(e_vector < 0.03 && e_vector <= e_raster * 1.1);
     }
 
     #[test]
