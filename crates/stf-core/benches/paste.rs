@@ -71,10 +71,13 @@ fn benches(c: &mut Criterion) {
         time_scale: 2.0,
         ..Default::default()
     };
-    // One frame of each kind: crown ring (clip frame 12), jet (22), droplets (30).
+    // One frame of each kind: crown ring (clip frame 12), jet (22), droplets (30); odd
+    // target frames fall between clip frames and blend two stamps.
     for (name, t) in [
         ("paste_frame_crown", 24),
+        ("paste_frame_crown_blended", 25),
         ("paste_frame_jet", 44),
+        ("paste_frame_jet_blended", 45),
         ("paste_frame_droplets", 60),
     ] {
         g.bench_function(name, |b| {
