@@ -567,7 +567,11 @@ impl PreparedProject {
                                 ),
                                 Some(name) => {
                                     if !sources.contains_key(name) {
-                                        let spec = &project.sources[name];
+                                        let spec = project.sources.get(name).ok_or_else(|| {
+                                            Error::invalid_parameter(format!(
+                                                "no source named '{name}'"
+                                            ))
+                                        })?;
                                         let s = spec.open(base)?;
                                         progress(&format!("extracting the features of '{name}'"));
                                         let set = extract(
@@ -578,7 +582,11 @@ impl PreparedProject {
                                         )?;
                                         sources.insert(name.clone(), (s, set));
                                     }
-                                    let (s, set) = &sources[name];
+                                    let (s, set) = sources.get(name).ok_or_else(|| {
+                                        Error::invalid_parameter(format!(
+                                            "source '{name}' was not opened"
+                                        ))
+                                    })?;
                                     (s.as_ref(), set)
                                 }
                             };

@@ -432,6 +432,8 @@ pub fn paste_stamps(
     target.validate()?;
     for l in layers {
         l.placement.validate()?;
+        // Sampling indexes the maps by the stamp's own sizes: a hand-built stamp is checked.
+        l.stamp.validate()?;
     }
     let placed: Vec<Placed> = layers
         .iter()
