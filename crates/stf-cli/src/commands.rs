@@ -11,7 +11,7 @@ use stf_core::extract::{DiskSource, FeatureSet, FrameSource};
 use stf_core::io::{write_atomic, write_mesh, MeshFormat, ReadOptions};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 use stf_core::segment::frame_features;
-use stf_core::synth::{demo_drop_frame, demo_drop_sequence, DemoDrop};
+use stf_core::synth::{demo_drop_sequence, DemoDrop};
 use stf_core::{ExtractParams, TriMesh};
 
 use crate::params::{ExtractOptions, SequenceArgs};
@@ -337,43 +337,6 @@ pub struct DemoSequenceArgs {
     force: bool,
 }
 
-/// A static mesh shown in every frame.
-struct StaticSource {
-    mesh: TriMesh,
-    frames: usize,
-}
-
-impl FrameSource for StaticSource {
-    fn frame_count(&self) -> usize {
-        self.frames
-    }
-    fn load(&self, _t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        Ok((self.mesh.clone(), Default::default()))
-    }
-}
-
-struct OceanSource(stf_core::synth::Ocean);
-
-impl FrameSource for OceanSource {
-    fn frame_count(&self) -> usize {
-        self.0.frames
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        Ok((self.0.frame(t), Default::default()))
-    }
-}
-
-struct DemoSource(DemoDrop);
-
-impl FrameSource for DemoSource {
-    fn frame_count(&self) -> usize {
-        self.0.frames
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        Ok((demo_drop_frame(&self.0, t), Default::default()))
-    }
-}
-
 fn demo_params(frames: usize, cell: f32) -> Result<DemoDrop> {
     if !(0.002..=0.1).contains(&cell) {
         bail!("--cell must be in [0.002, 0.1] metres, got {cell}");
@@ -417,24 +380,15 @@ pub fn demo_sequence(a: DemoSequenceArgs) -> Result<()> {
     if !(a.size.is_finite() && a.size > 0.0) {
         bail!("--size must be a positive number of metres");
     }
-    let source: Box<dyn FrameSource> = match a.kind.as_str() {
-        "plane" => {
-            if !(2..=4096).contains(&a.resolution) {
-                bail!("--resolution must be in 2..=4096");
-            }
-            let mut mesh = stf_core::synth::grid_plane(a.resolution, a.resolution, a.size, 0.0, 0);
-            for p in &mut mesh.positions {
-                *p += origin;
-            }
-            Box::new(StaticSource {
-                mesh,
-                frames: a.frames,
-            })
-        }
+    use stf_core::project::Procedural;
+    let kind = match a.kind.as_str() {
+        "plane" => Procedural::Plane {
+            resolution: a.resolution,
+            size: a.size,
+            origin,
+            frames: a.frames,
+        },
         "ocean" => {
-            if !(a.resolution.is_power_of_two() && (4..=1024).contains(&a.resolution)) {
-                bail!("--resolution must be a power of two in 4..=1024 for the ocean");
-            }
             let w: Vec<f32> = a
                 .wind
                 .split(',')
@@ -444,26 +398,26 @@ pub fn demo_sequence(a: DemoSequenceArgs) -> Result<()> {
             let [wx, wy] = w[..] else {
                 bail!("--wind: expected X,Y");
             };
-            let wind = glam::Vec2::new(wx, wy);
-            if !(wind.is_finite() && wind.length() > 1e-3) {
-                bail!("--wind must be a non-zero velocity");
-            }
-            if !(a.rms_height.is_finite() && a.rms_height >= 0.0) {
-                bail!("--rms-height must be a non-negative number");
-            }
-            Box::new(OceanSource(stf_core::synth::Ocean {
-                n: a.resolution,
+            Procedural::Ocean {
+                resolution: a.resolution,
                 size: a.size,
                 origin,
-                wind,
+                wind: glam::Vec2::new(wx, wy),
                 rms_height: a.rms_height,
+                choppiness: stf_core::synth::Ocean::default().choppiness,
                 frames: a.frames,
                 seed: a.seed,
-                ..Default::default()
-            }))
+            }
         }
-        _ => Box::new(DemoSource(demo_params(a.frames, a.cell)?)),
+        _ => {
+            let p = demo_params(a.frames, a.cell)?;
+            Procedural::Drop {
+                frames: p.frames,
+                cell: p.cell,
+            }
+        }
     };
+    let source = kind.source()?;
     prepare_out_dir(&a.out_dir, a.force, &[])?;
     write_sequence(source.as_ref(), &a.out_dir, format)?;
     println!(

@@ -31,13 +31,7 @@ impl SequenceArgs {
             s = s.select(r)?;
         }
         if let Some(n) = self.repeat {
-            if s.len() != 1 || n == 0 || n > 100_000 {
-                bail!("--repeat needs a one-file sequence and 1..=100000 frames");
-            }
-            s = Sequence {
-                frames: vec![s.frames[0].clone(); n],
-                numbers: (0..n as u64).map(Some).collect(),
-            };
+            s = s.repeated(n)?;
         }
         Ok((
             s,

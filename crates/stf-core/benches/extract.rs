@@ -4,34 +4,15 @@
 //! at `../shared/data` beside the repository; benchmarks that need it are skipped (with a
 //! message) when it is absent.
 
-use std::path::PathBuf;
+mod common;
 
+use common::data_dir;
 use criterion::{criterion_group, criterion_main, Criterion};
 use stf_core::aggregate::{aggregate, AggregateParams, Assignment};
 use stf_core::detect::{detect, FrameGeometry};
 use stf_core::extract::{analyze_frame, extract, DiskSource, ExtractParams};
 use stf_core::io::{read_mesh, ReadOptions, Sequence};
 use stf_core::mesh::subdivide::subdivide_midpoint;
-
-fn data_dir() -> Option<PathBuf> {
-    let p = match std::env::var_os("STF_DATA") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    };
-    let p = if p.is_relative() {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(p)
-    } else {
-        p
-    };
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping real-data benchmarks: {} not found", p.display());
-        None
-    }
-}
 
 fn benches(c: &mut Criterion) {
     let Some(data) = data_dir() else { return };

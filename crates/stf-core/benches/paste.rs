@@ -5,34 +5,15 @@
 //!
 //! `cargo bench -p stf-core --bench paste`. Skipped with a message without the data.
 
-use std::path::PathBuf;
+mod common;
 
+use common::data_dir;
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::Vec3;
 use stf_core::clip::{FeatureClip, StampOptions};
 use stf_core::edit::{paste_clip_frame, ClipEdit};
 use stf_core::extract::{extract, DiskSource, ExtractParams};
 use stf_core::io::{ReadOptions, Sequence};
-
-fn data_dir() -> Option<PathBuf> {
-    let p = match std::env::var_os("STF_DATA") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    };
-    let p = if p.is_relative() {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(p)
-    } else {
-        p
-    };
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping real-data benchmarks: {} not found", p.display());
-        None
-    }
-}
 
 const CROWN: [usize; 9] = [1, 8, 10, 13, 14, 15, 16, 19, 23];
 

@@ -167,13 +167,11 @@ impl Procedural {
                 fps: 30.0,
                 seed: *seed,
             })),
-            Procedural::Drop { frames, cell } => {
-                Box::new(crate::synth::demo_drop_sequence(&crate::synth::DemoDrop {
-                    frames: *frames,
-                    cell: *cell,
-                    ..Default::default()
-                }))
-            }
+            Procedural::Drop { frames, cell } => Box::new(DropFrames(crate::synth::DemoDrop {
+                frames: *frames,
+                cell: *cell,
+                ..Default::default()
+            })),
         })
     }
 }
@@ -190,6 +188,24 @@ impl FrameSource for Repeated {
     }
     fn load(&self, _t: usize) -> Result<(TriMesh, Repairs)> {
         Ok((self.mesh.clone(), Repairs::default()))
+    }
+}
+
+/// The demo splash, polygonised frame by frame on demand.
+struct DropFrames(crate::synth::DemoDrop);
+
+impl FrameSource for DropFrames {
+    fn frame_count(&self) -> usize {
+        self.0.frames
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        if t >= self.0.frames {
+            return Err(Error::invalid_parameter(format!("no frame {t}")));
+        }
+        Ok((
+            crate::synth::demo_drop_frame(&self.0, t),
+            Repairs::default(),
+        ))
     }
 }
 
@@ -437,16 +453,7 @@ impl SequenceFrames {
             sequence = sequence.select(r.parse::<FrameRange>()?)?;
         }
         if let Some(n) = spec.repeat {
-            if sequence.len() != 1 || n == 0 || n > 100_000 {
-                return Err(Error::invalid_parameter(format!(
-                    "{}: repeat needs a one-frame sequence and 1..=100000 frames",
-                    path.display()
-                )));
-            }
-            sequence = Sequence {
-                frames: vec![sequence.frames[0].clone(); n],
-                numbers: (0..n as u64).map(Some).collect(),
-            };
+            sequence = sequence.repeated(n).map_err(|e| e.with_path(&path))?;
         }
         let weld = spec.weld.unwrap_or(0.0);
         if !(weld.is_finite() && weld >= 0.0) {

@@ -242,6 +242,20 @@ impl Sequence {
     }
 
     /// Reads frame `t`; errors name the file and the frame.
+    /// A one-file sequence (a static mesh) shown for `n` frames.
+    pub fn repeated(&self, n: usize) -> Result<Self> {
+        if self.len() != 1 || n == 0 || n > 100_000 {
+            return Err(Error::invalid_parameter(format!(
+                "repeat needs a one-file sequence (this one has {} frames) and 1..=100000 frames",
+                self.len()
+            )));
+        }
+        Ok(Sequence {
+            frames: vec![self.frames[0].clone(); n],
+            numbers: (0..n as u64).map(Some).collect(),
+        })
+    }
+
     pub fn load(&self, t: usize, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
         let path = self.frames.get(t).ok_or_else(|| {
             Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
