@@ -978,7 +978,16 @@ pub(crate) fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
     }
 }
 
-fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+/// An optional X,Y,Z flag.
+fn opt_vec3(flag: &str, s: &Option<String>) -> Result<Option<glam::Vec3>> {
+    s.as_deref().map(|s| vec3_arg(flag, s)).transpose()
+}
+
+/// An optional JSON file flag; absent gives the default.
+fn opt_json<T: serde::de::DeserializeOwned + Default>(path: &Option<PathBuf>) -> Result<T> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not valid", path.display()))
@@ -1012,35 +1021,15 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
     let (seq, opts) = a.target.open()?;
     let edit = ClipEdit {
-        at: a.at.as_deref().map(|s| vec3_arg("at", s)).transpose()?,
-        rotate_deg: a
-            .rotate_deg
-            .as_deref()
-            .map(|s| vec3_arg("rotate-deg", s))
-            .transpose()?
-            .unwrap_or(glam::Vec3::ZERO),
-        scale: a
-            .scale
-            .as_deref()
-            .map(|s| vec3_arg("scale", s))
-            .transpose()?
-            .unwrap_or(glam::Vec3::ONE),
+        at: opt_vec3("at", &a.at)?,
+        rotate_deg: opt_vec3("rotate-deg", &a.rotate_deg)?.unwrap_or(glam::Vec3::ZERO),
+        scale: opt_vec3("scale", &a.scale)?.unwrap_or(glam::Vec3::ONE),
         frame: a.frame,
         time_scale: a.time_scale,
         fade_in: a.fade_in,
         fade_out: a.fade_out,
-        trajectory: a
-            .trajectory
-            .as_deref()
-            .map(read_json)
-            .transpose()?
-            .unwrap_or_default(),
-        keyframes: a
-            .keyframes
-            .as_deref()
-            .map(read_json)
-            .transpose()?
-            .unwrap_or_default(),
+        trajectory: opt_json(&a.trajectory)?,
+        keyframes: opt_json(&a.keyframes)?,
         paste: PasteOptions {
             refine: !a.no_refine,
             ..Default::default()

@@ -142,10 +142,7 @@ impl Procedural {
                 for p in &mut mesh.positions {
                     *p += *origin;
                 }
-                Box::new(Repeated {
-                    mesh,
-                    frames: *frames,
-                })
+                Box::new(Generated::new(*frames, move |_| mesh.clone()))
             }
             Procedural::Ocean {
                 resolution,
@@ -156,70 +153,58 @@ impl Procedural {
                 choppiness,
                 frames,
                 seed,
-            } => Box::new(OceanFrames(crate::synth::Ocean {
-                n: *resolution,
-                size: *size,
-                origin: *origin,
-                wind: *wind,
-                rms_height: *rms_height,
-                choppiness: *choppiness,
-                frames: *frames,
-                fps: 30.0,
-                seed: *seed,
-            })),
-            Procedural::Drop { frames, cell } => Box::new(DropFrames(crate::synth::DemoDrop {
-                frames: *frames,
-                cell: *cell,
-                ..Default::default()
-            })),
+            } => {
+                let ocean = crate::synth::Ocean {
+                    n: *resolution,
+                    size: *size,
+                    origin: *origin,
+                    wind: *wind,
+                    rms_height: *rms_height,
+                    choppiness: *choppiness,
+                    frames: *frames,
+                    fps: 30.0,
+                    seed: *seed,
+                };
+                Box::new(Generated::new(*frames, move |t| ocean.frame(t)))
+            }
+            Procedural::Drop { frames, cell } => {
+                let drop = crate::synth::DemoDrop {
+                    frames: *frames,
+                    cell: *cell,
+                    ..Default::default()
+                };
+                Box::new(Generated::new(*frames, move |t| {
+                    crate::synth::demo_drop_frame(&drop, t)
+                }))
+            }
         })
     }
 }
 
-/// One mesh shown in every frame.
-pub struct Repeated {
-    pub mesh: TriMesh,
-    pub frames: usize,
+/// Frames made on demand by a function of the frame index.
+pub struct Generated {
+    frames: usize,
+    make: Box<dyn Fn(usize) -> TriMesh + Send + Sync>,
 }
 
-impl FrameSource for Repeated {
+impl Generated {
+    pub fn new(frames: usize, make: impl Fn(usize) -> TriMesh + Send + Sync + 'static) -> Self {
+        Self {
+            frames,
+            make: Box::new(make),
+        }
+    }
+}
+
+impl FrameSource for Generated {
     fn frame_count(&self) -> usize {
         self.frames
     }
-    fn load(&self, _t: usize) -> Result<(TriMesh, Repairs)> {
-        Ok((self.mesh.clone(), Repairs::default()))
-    }
-}
-
-/// The demo splash, polygonised frame by frame on demand.
-struct DropFrames(crate::synth::DemoDrop);
-
-impl FrameSource for DropFrames {
-    fn frame_count(&self) -> usize {
-        self.0.frames
-    }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        if t >= self.0.frames {
+        if t >= self.frames {
             return Err(Error::invalid_parameter(format!("no frame {t}")));
         }
-        Ok((
-            crate::synth::demo_drop_frame(&self.0, t),
-            Repairs::default(),
-        ))
-    }
-}
-
-struct OceanFrames(crate::synth::Ocean);
-
-impl FrameSource for OceanFrames {
-    fn frame_count(&self) -> usize {
-        self.0.frames
-    }
-    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        if t >= self.0.frames {
-            return Err(Error::invalid_parameter(format!("no frame {t}")));
-        }
-        Ok((self.0.frame(t), Repairs::default()))
+        Ok(((self.make)(t), Repairs::default()))
     }
 }
 

@@ -86,8 +86,8 @@ impl Placement {
 
 /// When a clip plays in the target (DESIGN point 8): clip frame k of a clip pasted at
 /// target frame `t0` with time scale `time_scale` shows at target frame `t0 + k·time_scale`,
-/// so target frame t shows clip frame `(t − t0) / time_scale`, rounded to the nearest
-/// frame (meshes of different frames share no vertices, so nothing is interpolated).
+/// so target frame t shows clip time `(t − t0) / time_scale`, a fractional clip frame
+/// (what is shown between clip frames: [`super::clip_edit`]).
 /// Fades ramp the displacement weight linearly over the first `fade_in` and the last
 /// `fade_out` target frames of the clip's span.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -141,12 +141,6 @@ impl Timing {
         };
         let w = ramp(self.fade_in, dt).min(ramp(self.fade_out, span - dt));
         Some((u, w))
-    }
-
-    /// The clip frame nearest the clip time at target frame `t`, and its weight.
-    pub fn clip_frame_at(&self, clip_len: usize, t: i64) -> Option<(usize, f32)> {
-        self.clip_time_at(clip_len, t)
-            .map(|(u, w)| ((u.round() as usize).min(clip_len - 1), w))
     }
 }
 
@@ -340,6 +334,10 @@ struct Placed<'a> {
     p: Placement,
     l: Mat3,
     l_inv: Mat3,
+    /// World axes of the stamp frame (u, v, n) as columns.
+    frame: Mat3,
+    /// Carries clip normals into the target (the inverse transpose of `l`).
+    normal_map: Mat3,
     band: f32,
     /// For vector stamps: exact sampling instead of the maps.
     vector: Option<VectorLocator<'a>>,
@@ -353,6 +351,8 @@ impl<'a> Placed<'a> {
             p,
             l,
             l_inv: l.inverse(),
+            frame: Mat3::from_cols(s.tangent_u, s.tangent_v, s.normal),
+            normal_map: l.inverse().transpose(),
             band: (s.extent_max - s.extent_min).length(),
             vector: s.vector.as_ref().and_then(VectorLocator::new),
         }
@@ -410,8 +410,7 @@ impl<'a> Placed<'a> {
         if cov <= 0.0 {
             return q;
         }
-        let frame = Mat3::from_cols(self.s.tangent_u, self.s.tangent_v, self.s.normal);
-        q + cov.min(1.0) * (self.l * (frame * d))
+        q + cov.min(1.0) * (self.l * (self.frame * d))
     }
 
     /// The stamp's detail length as placed in the target.
@@ -538,14 +537,12 @@ pub fn paste_stamps(
         let q = relaxed_mesh.positions[i];
         let (mut total, mut disp) = (0.0f32, Vec3::ZERO);
         for (p, layer) in placed.iter().zip(layers) {
-            let s = p.s;
             let (cov, d, n0) = p.sample(p.to_stamp(q).truncate());
             if cov <= 0.0 {
                 continue;
             }
-            let frame = Mat3::from_cols(s.tangent_u, s.tangent_v, s.normal);
-            let d_placed = p.l * (frame * d);
-            let n0_placed = (p.l_inv.transpose() * (frame * n0)).normalize_or_zero();
+            let d_placed = p.l * (p.frame * d);
+            let n0_placed = (p.normal_map * (p.frame * n0)).normalize_or_zero();
             let n_target = normals[i];
             let rot = if n0_placed != Vec3::ZERO && n_target != Vec3::ZERO {
                 Quat::from_rotation_arc(n0_placed, n_target)
@@ -806,19 +803,21 @@ mod tests {
             fade_in: 3,
             fade_out: 0,
         };
-        assert_eq!(t.clip_frame_at(4, 9), None);
-        assert_eq!(t.clip_frame_at(4, 10).map(|x| x.0), Some(0));
-        assert_eq!(t.clip_frame_at(4, 14).map(|x| x.0), Some(2));
-        assert_eq!(t.clip_frame_at(4, 16).map(|x| x.0), Some(3));
-        assert_eq!(t.clip_frame_at(4, 17), None);
-        assert_eq!(t.clip_frame_at(4, 10).unwrap().1, 0.25);
-        assert_eq!(t.clip_frame_at(4, 13).unwrap().1, 1.0);
+        // Clip frame k shows at target frame 10 + 2k; frames between are halfway.
+        assert_eq!(t.clip_time_at(4, 9), None);
+        assert_eq!(t.clip_time_at(4, 10).map(|x| x.0), Some(0.0));
+        assert_eq!(t.clip_time_at(4, 13).map(|x| x.0), Some(1.5));
+        assert_eq!(t.clip_time_at(4, 14).map(|x| x.0), Some(2.0));
+        assert_eq!(t.clip_time_at(4, 16).map(|x| x.0), Some(3.0));
+        assert_eq!(t.clip_time_at(4, 17), None);
+        assert_eq!(t.clip_time_at(4, 10).unwrap().1, 0.25);
+        assert_eq!(t.clip_time_at(4, 13).unwrap().1, 1.0);
         let out = Timing {
             fade_out: 1,
             ..Timing::default()
         };
-        assert_eq!(out.clip_frame_at(3, 2).unwrap().1, 0.5);
-        assert_eq!(Timing::default().clip_frame_at(3, 1), Some((1, 1.0)));
+        assert_eq!(out.clip_time_at(3, 2).unwrap().1, 0.5);
+        assert_eq!(Timing::default().clip_time_at(3, 1), Some((1.0, 1.0)));
         assert!(Timing {
             time_scale: 0.0,
             ..Timing::default()
