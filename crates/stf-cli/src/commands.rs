@@ -210,13 +210,33 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
     Ok(())
 }
 
+static BACKEND: std::sync::OnceLock<stf_gpu::Backend> = std::sync::OnceLock::new();
+static KERNELS: std::sync::OnceLock<Result<Box<dyn stf_core::Kernels>, stf_gpu::GpuError>> =
+    std::sync::OnceLock::new();
+
+/// The `--backend` choice; resolved against the machine on first use only, so commands that
+/// run no kernel never probe for a GPU.
+pub fn set_backend(b: stf_gpu::Backend) {
+    let _ = BACKEND.set(b);
+}
+
+/// The kernels of the chosen backend.
+pub fn kernels() -> Result<&'static dyn stf_core::Kernels> {
+    let k = KERNELS.get_or_init(|| stf_gpu::kernels(BACKEND.get().copied().unwrap_or_default()));
+    match k {
+        Ok(k) => Ok(k.as_ref()),
+        Err(e) => bail!("--backend: {e}"),
+    }
+}
+
 pub fn run_extract(
     source: &dyn FrameSource,
     name: &str,
     params: &ExtractParams,
 ) -> Result<FeatureSet> {
+    let kernels = kernels()?;
     let pb = progress(source.frame_count(), "extracting");
-    let set = stf_core::extract(source, name, params, &|| pb.inc(1));
+    let set = stf_core::extract_with(kernels, source, name, params, &|| pb.inc(1));
     pb.finish_and_clear();
     Ok(set?)
 }
@@ -473,8 +493,9 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         .filter(|f| f.start() == 0)
         .max_by(|x, y| x.frames[0].centroid.z.total_cmp(&y.frames[0].centroid.z))
         .context("the demo has no feature at frame 0")?;
-    let clip = stf_core::clip::FeatureClip::from_feature(
-        ball,
+    let clip = stf_core::clip::FeatureClip::from_features_with(
+        kernels()?,
+        &[ball],
         "built-in demo",
         set.characteristic_length,
         &stf_core::clip::StampOptions::default(),
@@ -723,7 +744,8 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
         - features.iter().map(|f| f.start()).min().unwrap_or(0);
     let pb = progress(span, "copying");
-    let clip = FeatureClip::from_features(
+    let clip = FeatureClip::from_features_with(
+        kernels()?,
         &features,
         &a.seq.seq.display().to_string(),
         set.characteristic_length,
@@ -1098,9 +1120,16 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         .map(Path::to_path_buf)
         .unwrap_or_default();
     let pb = ProgressBar::new_spinner();
-    let prepared =
-        PreparedProject::prepare(project, &base, &|stage| pb.set_message(stage.to_string()))
-            .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
+    let kernels = kernels()?;
+    let prepared = project
+        .validate()
+        .and_then(|()| project.target.open(&base))
+        .and_then(|target| {
+            PreparedProject::prepare_with(kernels, project, target, &base, &|stage| {
+                pb.set_message(stage.to_string())
+            })
+        })
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
     pb.finish_and_clear();
     let mut inputs: Vec<PathBuf> = vec![a.project.clone()];
     inputs.extend(prepared.project.target.input_files(&base)?);

@@ -18,6 +18,10 @@ struct Cli {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Where detection and stamp rasters run: auto (a hardware GPU if there is one, else
+    /// the CPU), cpu, or gpu (any adapter, software ones such as lavapipe included).
+    #[arg(long, global = true, default_value = "auto")]
+    backend: stf_gpu::Backend,
     #[command(subcommand)]
     command: Command,
 }
@@ -61,6 +65,7 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     }
+    commands::set_backend(cli.backend);
     let result = match cli.command {
         Command::Demo(a) => commands::demo(a),
         Command::Info(a) => commands::info(a),

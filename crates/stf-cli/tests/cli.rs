@@ -6,6 +6,9 @@ use std::process::{Command, Output};
 fn stf(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_stf"))
         .args(args)
+        // Mesa's device-select layer prints an "error:" line about XDG_RUNTIME_DIR on
+        // headless machines; it is not stf's.
+        .env("NODEVICE_SELECT", "1")
         .output()
         .expect("run stf")
 }
@@ -20,11 +23,15 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Exit status 1 and exactly one line `error: ...` on stderr, never a panic (101).
+/// Exit status 1 and exactly one line `error: ...` on stderr, never a panic (101). The
+/// backend's one notice (`stf-gpu: ... using the CPU`) may precede it.
 fn assert_error_line(o: &Output, needles: &[&str]) {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with("stf-gpu: "))
+        .collect();
     assert_eq!(lines.len(), 1, "expected one line, got: {err}");
     assert!(lines[0].starts_with("error: "), "{err}");
     for n in needles {
@@ -450,4 +457,52 @@ fn procedural_targets_a_project_and_image_outputs() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(&std::fs::read(&sheet).unwrap()[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `stf extract --backend gpu` writes the same features as `--backend cpu` on the real
+/// `drop` scene: the JSON and the `.stfx` bytes.
+#[test]
+fn extract_on_the_gpu_backend_gives_the_cpu_features_on_real_data() {
+    if stf_gpu::test_context("extract_on_the_gpu_backend_gives_the_cpu_features").is_none() {
+        return;
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let data = match std::env::var_os("STF_DATA") {
+        Some(p) => root.join(p),
+        None => root.join("../shared/data"),
+    };
+    let drop = data.join("drop");
+    if !drop.is_dir() {
+        assert!(
+            std::env::var_os("STF_DATA").is_none(),
+            "STF_DATA has no drop scene"
+        );
+        eprintln!("skipping: no real data at {}", drop.display());
+        return;
+    }
+    let dir = tmp("backend");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut outputs = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let file = dir.join(format!("{backend}.stfx"));
+        let o = stf(&[
+            "--backend",
+            backend,
+            "extract",
+            s(&drop),
+            "--json",
+            "-o",
+            s(&file),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        outputs.push((o.stdout, std::fs::read(&file).unwrap()));
+    }
+    assert!(outputs[0].0.len() > 1000);
+    assert_eq!(outputs[0].0, outputs[1].0, "the JSON differs");
+    assert_eq!(outputs[0].1, outputs[1].1, "the .stfx bytes differ");
+    // A backend that does not exist is a usage error naming it.
+    let o = stf(&["--backend", "tpu", "info", s(&drop)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown backend 'tpu'"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

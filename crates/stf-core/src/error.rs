@@ -63,6 +63,8 @@ pub enum ErrorKind {
     Corrupt(String),
     #[error("refusing to overwrite: {0}")]
     WouldOverwrite(String),
+    #[error("kernel failed: {0}")]
+    Kernel(String),
 }
 
 /// An error with its location: file, frame and element, each when known.

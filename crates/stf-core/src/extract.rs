@@ -10,11 +10,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{detect, DetectParams, FrameGeometry};
+use crate::detect::{detect_with, DetectParams, FrameGeometry};
 use crate::error::{Error, Result};
 use crate::feature::{FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
+use crate::kernels::{CpuKernels, Kernels};
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features;
 
@@ -103,9 +104,19 @@ pub fn analyze_frame(
     t: usize,
     params: &ExtractParams,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    analyze_frame_with(&CpuKernels, mesh, t, params)
+}
+
+/// [`analyze_frame`] with detection's kernels run by `kernels`.
+pub fn analyze_frame_with(
+    kernels: &dyn Kernels,
+    mesh: &TriMesh,
+    t: usize,
+    params: &ExtractParams,
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
-    let det = detect(mesh, &geometry, &params.detect)?;
+    let det = detect_with(kernels, mesh, &geometry, &params.detect)?;
     let mut feats = frame_features(mesh, &geometry, &det.region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
@@ -129,6 +140,18 @@ pub fn extract(
     params: &ExtractParams,
     progress: &(dyn Fn() + Sync),
 ) -> Result<FeatureSet> {
+    extract_with(&CpuKernels, source, source_name, params, progress)
+}
+
+/// [`extract`] with detection's kernels run by `kernels` (stf-gpu's GPU path, say). Frames
+/// still run in parallel, so a kernel may be called from several threads at once.
+pub fn extract_with(
+    kernels: &dyn Kernels,
+    source: &dyn FrameSource,
+    source_name: &str,
+    params: &ExtractParams,
+    progress: &(dyn Fn() + Sync),
+) -> Result<FeatureSet> {
     params.detect.validate()?;
     params.aggregate.validate()?;
     let n = source.frame_count();
@@ -139,7 +162,8 @@ pub fn extract(
         .into_par_iter()
         .map(|t| {
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) = analyze_frame(&mesh, t, params).map_err(|e| e.with_frame(t))?;
+            let (mut s, f) =
+                analyze_frame_with(kernels, &mesh, t, params).map_err(|e| e.with_frame(t))?;
             s.repairs = repairs;
             progress();
             Ok((s, f))

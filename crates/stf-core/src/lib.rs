@@ -17,6 +17,7 @@
 //! | §4.3 Alg. 1 path cover (greedy, optimal) | [`aggregate::cover`] |
 //! | §6 selection (picking) | [`feature`] |
 //! | the whole of §4 over a sequence | [`extract`] |
+//! | the heavy kernels (CPU reference; GPU in stf-gpu) | [`kernels`] |
 //! | §5.1 feature representation (copy): meshes, stamps | [`clip`], [`clip::stamp`] |
 //! | §6 cut | [`edit::cut`] |
 //! | file container | [`format`] |
@@ -35,6 +36,7 @@ pub mod extract;
 pub mod feature;
 pub mod format;
 pub mod io;
+pub mod kernels;
 pub mod laplacian;
 pub mod mesh;
 pub mod preview;
@@ -43,6 +45,7 @@ pub mod segment;
 pub mod synth;
 
 pub use error::{Element, Error, ErrorKind, Result};
-pub use extract::{extract, ExtractParams, FeatureSet};
+pub use extract::{extract, extract_with, ExtractParams, FeatureSet};
 pub use feature::{FrameFeature, SpaceTimeFeature};
+pub use kernels::{CpuKernels, Kernels};
 pub use mesh::TriMesh;

@@ -33,8 +33,9 @@ use serde::{Deserialize, Serialize};
 use crate::clip::{FeatureClip, StampOptions};
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
-use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
+use crate::extract::{extract_with, ExtractParams, FeatureSet, FrameSource};
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
+use crate::kernels::{CpuKernels, Kernels};
 use crate::mesh::{Repairs, TriMesh};
 
 pub const PROJECT_VERSION: u32 = 1;
@@ -483,11 +484,13 @@ impl PreparedProject {
     pub fn prepare(project: Project, base: &Path, progress: Progress) -> Result<Self> {
         project.validate()?;
         let target = project.target.open(base)?;
-        Self::prepare_with(project, target, base, progress)
+        Self::prepare_with(&CpuKernels, project, target, base, progress)
     }
 
-    /// As [`Self::prepare`] with the target frames given (a generated sequence).
+    /// As [`Self::prepare`] with the target frames given (a generated sequence, say) and
+    /// extraction and copies run by `kernels`.
     pub fn prepare_with(
+        kernels: &dyn Kernels,
         project: Project,
         target: Box<dyn FrameSource + Send>,
         base: &Path,
@@ -502,7 +505,8 @@ impl PreparedProject {
         });
         let target_features = if needs_target {
             progress("extracting the target's features");
-            Some(extract(
+            Some(extract_with(
+                kernels,
                 target.as_ref(),
                 &project.target.name(),
                 &project.extract,
@@ -566,7 +570,8 @@ impl PreparedProject {
                                         })?;
                                         let s = spec.open(base)?;
                                         progress(&format!("extracting the features of '{name}'"));
-                                        let set = extract(
+                                        let set = extract_with(
+                                            kernels,
                                             s.as_ref(),
                                             &spec.name(),
                                             &project.extract,
@@ -587,7 +592,8 @@ impl PreparedProject {
                                 .map(|&id| find(set, id).map(|i| &set.features[i]))
                                 .collect::<Result<Vec<_>>>()?;
                             progress("copying the clip");
-                            FeatureClip::from_features(
+                            FeatureClip::from_features_with(
+                                kernels,
                                 &chosen,
                                 &set.source.0,
                                 set.characteristic_length,

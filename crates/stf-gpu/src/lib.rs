@@ -1,20 +1,45 @@
-//! # stf-gpu: backend selection for stf's heavy kernels
+//! # stf-gpu: stf's heavy kernels on the GPU with wgpu
 //!
-//! The GPU kernels (curvature diffusion over the CSR adjacency, stamp rasterisation) are
-//! not built yet: this crate currently offers the backend switch that callers program
-//! against, and the CPU reference path behind it. `Backend::Gpu` reports that no GPU path is
-//! available instead of silently running on the CPU; `Backend::Auto` falls back to the CPU
-//! and says so once.
+//! Two kernels (DESIGN "GPU"), written in WGSL under `shaders/` and run through wgpu:
+//! - Eq. 1–3 of §4.1 as compute shaders: signed curvature from the cotangent weights,
+//!   β diffusion steps ping-ponging two storage buffers over the CSR adjacency, and the
+//!   threshold into a one-bit-per-vertex mask ([`GpuContext::detect_region`]);
+//! - the stamp raster of §5.1 as a render pipeline into float targets
+//!   ([`GpuContext::rasterize_stamp`]).
+//!
+//! Both implement [`stf_core::Kernels`] through [`GpuKernels`], so
+//! [`stf_core::extract_with`] and [`stf_core::clip::FeatureClip::from_features_with`] run
+//! on the device unchanged. [`kernels`] picks the implementation from a [`Backend`]:
+//! `Auto` takes the GPU when an adapter opens and otherwise the CPU reference, saying so
+//! once on stderr; `Gpu` is an error without an adapter.
+//!
+//! Tolerances against the CPU reference (the parity tests): diffused curvature within a
+//! relative 1e-4 of the frame's largest |curvature| (the CPU sums Eq. 1 in f64, the
+//! shader in f32; Eq. 2 is f32 on both), selections equal except for vertices whose
+//! value lies within that tolerance of γ; stamp texels equal in coverage except where a
+//! texel centre lies on a triangle's edge (see [`raster`]) and in value within 2e-4 of the
+//! attribute's range with 32-bit targets (2e-3 of its magnitude with the 16-bit targets
+//! of the GL backend).
 
-use std::sync::Once;
+use std::sync::{Arc, Once};
 
-use stf_core::detect::{diffuse_curvature, signed_curvature, FrameGeometry};
-use stf_core::TriMesh;
+use glam::Vec2;
+use stf_core::clip::raster::Grid;
+use stf_core::detect::{DetectParams, Detection, FrameGeometry};
+use stf_core::kernels::{CpuKernels, Kernels, StampRaster, STAMP_ATTRIBUTES};
+use stf_core::{ErrorKind, TriMesh};
+
+pub mod context;
+pub mod detect;
+pub mod raster;
+
+pub use context::GpuContext;
+pub use detect::PendingDetection;
 
 /// Which implementation runs the heavy kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Backend {
-    /// The GPU when one is usable, else the CPU (with one log line).
+    /// The GPU when an adapter opens, else the CPU (with one log line).
     #[default]
     Auto,
     Cpu,
@@ -33,32 +58,117 @@ impl std::str::FromStr for Backend {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Backend::Auto => "auto",
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+        })
+    }
+}
+
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum GpuError {
     #[error("unknown backend '{0}' (expected auto, cpu or gpu)")]
     UnknownBackend(String),
-    #[error("no GPU path in this build: the wgpu kernels are not implemented yet")]
-    Unavailable,
+    #[error("no usable GPU adapter: {0}")]
+    NoAdapter(String),
+    #[error("GPU device error: {0}")]
+    Device(String),
+    #[error("too large for the GPU: {0}")]
+    TooLarge(String),
+    #[error("invalid kernel input: {0}")]
+    Input(String),
+}
+
+impl From<GpuError> for stf_core::Error {
+    fn from(e: GpuError) -> Self {
+        stf_core::Error::new(ErrorKind::Kernel(e.to_string()))
+    }
+}
+
+/// The kernels on one GPU context.
+#[derive(Debug, Clone)]
+pub struct GpuKernels {
+    pub context: Arc<GpuContext>,
+}
+
+impl Kernels for GpuKernels {
+    fn detect_region(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+    ) -> stf_core::Result<Detection> {
+        Ok(self.context.detect_region(mesh, geometry, params)?)
+    }
+
+    fn rasterize_stamp(
+        &self,
+        grid: &Grid,
+        points: &[Vec2],
+        depth: &[f32],
+        attributes: &[[f32; STAMP_ATTRIBUTES]],
+        triangles: &[[u32; 3]],
+    ) -> stf_core::Result<StampRaster> {
+        Ok(self
+            .context
+            .rasterize_stamp(grid, points, depth, attributes, triangles)?)
+    }
 }
 
 /// The backend that will actually run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub enum Resolved {
     Cpu,
+    Gpu(Arc<GpuContext>),
+}
+
+impl Resolved {
+    pub fn name(&self) -> String {
+        match self {
+            Resolved::Cpu => "cpu".into(),
+            Resolved::Gpu(c) => format!("gpu: {}", c.describe()),
+        }
+    }
 }
 
 static FALLBACK_NOTICE: Once = Once::new();
 
+/// Resolves `backend` against the machine. `Auto` becomes the GPU when the shared context
+/// opens on a hardware adapter, else the CPU, with one line on stderr: a software adapter
+/// (lavapipe, WARP) runs on the same cores as the CPU path and is slower, so only `Gpu`
+/// takes it.
 pub fn resolve(backend: Backend) -> Result<Resolved, GpuError> {
     match backend {
         Backend::Cpu => Ok(Resolved::Cpu),
-        Backend::Gpu => Err(GpuError::Unavailable),
-        Backend::Auto => {
-            FALLBACK_NOTICE
-                .call_once(|| eprintln!("stf-gpu: no GPU path in this build, using the CPU"));
-            Ok(Resolved::Cpu)
-        }
+        Backend::Gpu => Ok(Resolved::Gpu(GpuContext::shared()?)),
+        Backend::Auto => match GpuContext::shared() {
+            Ok(c) if c.info.device_type != wgpu::DeviceType::Cpu => Ok(Resolved::Gpu(c)),
+            Ok(c) => {
+                FALLBACK_NOTICE.call_once(|| {
+                    eprintln!(
+                        "stf-gpu: only a software adapter ({}); using the CPU (--backend gpu takes it)",
+                        c.info.name
+                    )
+                });
+                Ok(Resolved::Cpu)
+            }
+            Err(e) => {
+                FALLBACK_NOTICE.call_once(|| eprintln!("stf-gpu: {e}; using the CPU"));
+                Ok(Resolved::Cpu)
+            }
+        },
     }
+}
+
+/// The kernels for `backend`, for [`stf_core::extract_with`] and the other `_with` calls.
+pub fn kernels(backend: Backend) -> Result<Box<dyn Kernels>, GpuError> {
+    Ok(match resolve(backend)? {
+        Resolved::Cpu => Box::new(CpuKernels),
+        Resolved::Gpu(context) => Box::new(GpuKernels { context }),
+    })
 }
 
 /// Eq. 1 then β steps of Eq. 2 on the chosen backend.
@@ -69,37 +179,34 @@ pub fn diffused_curvature(
     beta: usize,
     lambda: f32,
 ) -> Result<Vec<f32>, GpuError> {
-    match resolve(backend)? {
-        Resolved::Cpu => {
-            let c = signed_curvature(mesh, &geometry.laplacian, &geometry.normals);
-            Ok(diffuse_curvature(&geometry.laplacian, &c, beta, lambda))
+    let params = DetectParams {
+        beta,
+        lambda,
+        ..DetectParams::default()
+    };
+    let det = match resolve(backend)? {
+        Resolved::Cpu => CpuKernels
+            .detect_region(mesh, geometry, &params)
+            .map_err(|e| GpuError::Input(e.to_string()))?,
+        Resolved::Gpu(c) => c.detect_region(mesh, geometry, &params)?,
+    };
+    Ok(det.diffused)
+}
+
+/// For tests: the shared context, or `None` after printing why the test is skipped.
+/// With `STF_REQUIRE_GPU=1` a missing adapter is a panic instead, so CI cannot skip.
+pub fn test_context(test: &str) -> Option<Arc<GpuContext>> {
+    match GpuContext::shared() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var("STF_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("{test}: STF_REQUIRE_GPU=1 but {e}");
+            }
+            eprintln!("{test}: skipped, {e} (set STF_REQUIRE_GPU=1 to fail instead)");
+            None
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn backends_parse_and_resolve() {
-        assert_eq!("cpu".parse::<Backend>().unwrap(), Backend::Cpu);
-        assert!("tpu".parse::<Backend>().is_err());
-        assert_eq!(resolve(Backend::Auto).unwrap(), Resolved::Cpu);
-        assert!(matches!(resolve(Backend::Gpu), Err(GpuError::Unavailable)));
-    }
-
-    #[test]
-    fn auto_equals_the_cpu_reference() {
-        let m = stf_core::synth::icosphere(1.0, 3);
-        let g = FrameGeometry::build(&m);
-        let a = diffused_curvature(Backend::Auto, &m, &g, 5, 1.0).unwrap();
-        let c = diffuse_curvature(
-            &g.laplacian,
-            &signed_curvature(&m, &g.laplacian, &g.normals),
-            5,
-            1.0,
-        );
-        assert_eq!(a, c);
-    }
-}
+mod tests;

@@ -155,6 +155,25 @@ impl FeatureClip {
         source: &str,
         characteristic_length: f64,
         options: &StampOptions,
+        frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
+    ) -> Result<Self> {
+        Self::from_features_with(
+            &crate::kernels::CpuKernels,
+            features,
+            source,
+            characteristic_length,
+            options,
+            frame_mesh,
+        )
+    }
+
+    /// [`FeatureClip::from_features`] with the stamp rasters run by `kernels`.
+    pub fn from_features_with(
+        kernels: &dyn crate::kernels::Kernels,
+        features: &[&SpaceTimeFeature],
+        source: &str,
+        characteristic_length: f64,
+        options: &StampOptions,
         mut frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
     ) -> Result<Self> {
         let nonempty = features.iter().filter(|f| !f.frames.is_empty());
@@ -178,7 +197,7 @@ impl FeatureClip {
                 for (i, ff) in present {
                     parts.push(ClipPart {
                         feature: i,
-                        rep: frame_rep(&mesh, ff, characteristic_length, options)
+                        rep: frame_rep(kernels, &mesh, ff, characteristic_length, options)
                             .map_err(|e| e.with_frame(t))?,
                     });
                 }
@@ -323,6 +342,7 @@ impl FeatureClip {
 }
 
 fn frame_rep(
+    kernels: &dyn crate::kernels::Kernels,
     mesh: &TriMesh,
     ff: &FrameFeature,
     l: f64,
@@ -337,7 +357,9 @@ fn frame_rep(
     if ff.closed {
         Ok(FrameRep::Mesh(sub))
     } else {
-        Ok(FrameRep::Stamp(Box::new(Stamp::build(&sub, l, options)?)))
+        Ok(FrameRep::Stamp(Box::new(Stamp::build_with(
+            kernels, &sub, l, options,
+        )?)))
     }
 }
 
@@ -380,7 +402,7 @@ mod tests {
         let sphere = feats.iter().find(|f| f.closed).unwrap();
         let bump = feats.iter().find(|f| !f.closed).unwrap();
         let opts = StampOptions::default();
-        match frame_rep(&both, sphere, 3.0, &opts).unwrap() {
+        match frame_rep(&crate::kernels::CpuKernels, &both, sphere, 3.0, &opts).unwrap() {
             FrameRep::Mesh(s) => {
                 assert_eq!(s.vertex_count(), m.vertex_count());
                 assert_eq!(s.triangle_count(), m.triangle_count());
@@ -388,7 +410,7 @@ mod tests {
             _ => panic!("sphere should be a mesh"),
         }
         assert!(matches!(
-            frame_rep(&both, bump, 3.0, &opts).unwrap(),
+            frame_rep(&crate::kernels::CpuKernels, &both, bump, 3.0, &opts).unwrap(),
             FrameRep::Stamp(_)
         ));
     }

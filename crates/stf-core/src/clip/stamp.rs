@@ -19,7 +19,7 @@
 use glam::{DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::raster::{rasterize, Grid};
+use super::raster::Grid;
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
@@ -260,6 +260,16 @@ pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
 impl Stamp {
     /// Builds the stamp of patch `s` (a sub-mesh); `l` is L(M) of the source sequence.
     pub fn build(s: &TriMesh, l: f64, options: &StampOptions) -> Result<Self> {
+        Self::build_with(&crate::kernels::CpuKernels, s, l, options)
+    }
+
+    /// [`Stamp::build`] with the raster run by `kernels`.
+    pub fn build_with(
+        kernels: &dyn crate::kernels::Kernels,
+        s: &TriMesh,
+        l: f64,
+        options: &StampOptions,
+    ) -> Result<Self> {
         s.validate()?;
         let boundary = boundary_vertices(s);
         let base_positions = membrane(s, &boundary);
@@ -340,7 +350,8 @@ impl Stamp {
             })
             .collect();
         let depth: Vec<f32> = local.iter().map(|p| p.z).collect();
-        let (texels, coverage) = rasterize(&grid, &pts, &depth, &attrs, &base.triangles);
+        let (texels, coverage) =
+            kernels.rasterize_stamp(&grid, &pts, &depth, &attrs, &base.triangles)?;
         let stamp = Stamp {
             origin,
             tangent_u,

@@ -198,18 +198,22 @@ pub fn detect(
     geometry: &FrameGeometry,
     params: &DetectParams,
 ) -> Result<Detection> {
+    detect_with(&crate::kernels::CpuKernels, mesh, geometry, params)
+}
+
+/// [`detect`] with Eq. 1–3 run by `kernels`.
+pub fn detect_with(
+    kernels: &dyn crate::kernels::Kernels,
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    params: &DetectParams,
+) -> Result<Detection> {
     params.validate()?;
-    let curvature = signed_curvature(mesh, &geometry.laplacian, &geometry.normals);
-    let diffused = diffuse_curvature(&geometry.laplacian, &curvature, params.beta, params.lambda);
-    let mut region = threshold(&diffused, params.gamma, params.mode);
+    let mut det = kernels.detect_region(mesh, geometry, params)?;
     for op in &params.morphology {
-        region = op.apply(&geometry.laplacian.adjacency, &region);
+        det.region = op.apply(&geometry.laplacian.adjacency, &det.region);
     }
-    Ok(Detection {
-        curvature,
-        diffused,
-        region,
-    })
+    Ok(det)
 }
 
 #[cfg(test)]
