@@ -23,10 +23,12 @@ fn frame() -> TriMesh {
     match common::data_dir() {
         Some(d) => {
             let seq = Sequence::open(&d.join("drop")).expect("open drop");
-            seq.load(30, &ReadOptions::default()).expect("frame 30").0
+            // The whole scene, or only frame_0030.ply (scripts/gpu-bench.sh).
+            let t = if seq.len() > 30 { 30 } else { 0 };
+            seq.load(t, &ReadOptions::default()).expect("frame 30").0
         }
         // Without the data, a sphere of about the same size.
-        None => stf_core::synth::icosphere(0.5, 6),
+        None => stf_core::synth::icosphere(0.5, 5),
     }
 }
 
@@ -51,8 +53,9 @@ fn bench(c: &mut Criterion) {
         context: context.clone(),
     };
     let small = frame();
+    // Three midpoint subdivisions of the 20k frame: 1.3M vertices.
     let mut big = small.clone();
-    for _ in 0..3 {
+    while big.vertex_count() < 1_000_000 {
         big = subdivide_midpoint(&big);
     }
     let gs = FrameGeometry::build(&small);
