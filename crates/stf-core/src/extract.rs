@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{detect_with, DetectParams, FrameGeometry};
+use crate::detect::{detect_with, DetectParams, FrameGeometry, PaintStroke};
 use crate::error::{Error, Result};
 use crate::feature::{FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
@@ -114,9 +114,24 @@ pub fn analyze_frame_with(
     t: usize,
     params: &ExtractParams,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    analyze_painted_frame(kernels, mesh, t, params, &[])
+}
+
+/// [`analyze_frame_with`], then the brush strokes of frame `t` among `paint` applied to
+/// the region after morphology (§4.1: painting corrects the detected region by hand).
+pub fn analyze_painted_frame(
+    kernels: &dyn Kernels,
+    mesh: &TriMesh,
+    t: usize,
+    params: &ExtractParams,
+    paint: &[PaintStroke],
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
-    let det = detect_with(kernels, mesh, &geometry, &params.detect)?;
+    let mut det = detect_with(kernels, mesh, &geometry, &params.detect)?;
+    for s in paint.iter().filter(|s| s.frame == t) {
+        crate::detect::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
+    }
     let mut feats = frame_features(mesh, &geometry, &det.region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
@@ -152,6 +167,18 @@ pub fn extract_with(
     params: &ExtractParams,
     progress: &(dyn Fn() + Sync),
 ) -> Result<FeatureSet> {
+    extract_painted(kernels, source, source_name, params, &[], progress)
+}
+
+/// [`extract_with`] with brush strokes applied to the regions of their frames.
+pub fn extract_painted(
+    kernels: &dyn Kernels,
+    source: &dyn FrameSource,
+    source_name: &str,
+    params: &ExtractParams,
+    paint: &[PaintStroke],
+    progress: &(dyn Fn() + Sync),
+) -> Result<FeatureSet> {
     params.detect.validate()?;
     params.aggregate.validate()?;
     let n = source.frame_count();
@@ -162,8 +189,8 @@ pub fn extract_with(
         .into_par_iter()
         .map(|t| {
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) =
-                analyze_frame_with(kernels, &mesh, t, params).map_err(|e| e.with_frame(t))?;
+            let (mut s, f) = analyze_painted_frame(kernels, &mesh, t, params, paint)
+                .map_err(|e| e.with_frame(t))?;
             s.repairs = repairs;
             progress();
             Ok((s, f))

@@ -31,9 +31,10 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::clip::{FeatureClip, StampOptions};
+use crate::detect::PaintStroke;
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
-use crate::extract::{extract_with, ExtractParams, FeatureSet, FrameSource};
+use crate::extract::{extract_painted, extract_with, ExtractParams, FeatureSet, FrameSource};
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
 use crate::kernels::{CpuKernels, Kernels};
 use crate::mesh::{Repairs, TriMesh};
@@ -287,6 +288,9 @@ pub struct Project {
     pub operations: Vec<Operation>,
     #[serde(default)]
     pub output: OutputSettings,
+    /// Brush strokes on the target's regions (§4.1 painting), applied after detection.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub paint: Vec<PaintStroke>,
 }
 
 impl Project {
@@ -326,6 +330,16 @@ impl Project {
         }
         self.extract.detect.validate()?;
         self.extract.aggregate.validate()?;
+        if let Some(s) = self
+            .paint
+            .iter()
+            .find(|s| !(s.center.is_finite() && s.radius.is_finite() && s.radius >= 0.0))
+        {
+            return Err(Error::invalid_parameter(format!(
+                "paint stroke at frame {}: centre and radius must be finite, radius ≥ 0",
+                s.frame
+            )));
+        }
         if MeshFormat::parse(&self.output.format).is_none() {
             return Err(Error::invalid_parameter(format!(
                 "output format '{}' is not ply, obj or glb",
@@ -505,40 +519,24 @@ impl PreparedProject {
         });
         let target_features = if needs_target {
             progress("extracting the target's features");
-            Some(extract_with(
+            Some(extract_painted(
                 kernels,
                 target.as_ref(),
                 &project.target.name(),
                 &project.extract,
+                &project.paint,
                 &|| {},
             )?)
         } else {
             None
         };
-        let find = |set: &FeatureSet, id: usize| -> Result<usize> {
-            set.features.iter().position(|f| f.id == id).ok_or_else(|| {
-                Error::invalid_parameter(format!(
-                    "{}: no feature {id} (there are {})",
-                    set.source.0,
-                    set.features.len()
-                ))
-            })
-        };
-        let mut cuts = Vec::new();
-        let mut pastes = Vec::new();
+        let mut clips = Vec::new();
         type Opened = (Box<dyn FrameSource + Send>, FeatureSet);
         let mut sources: BTreeMap<String, Opened> = BTreeMap::new();
         for op in &project.operations {
             match op {
-                Operation::Cut { features } => {
-                    let set = target_features.as_ref().ok_or_else(|| {
-                        Error::invalid_parameter("a cut needs the target's features")
-                    })?;
-                    for &id in features {
-                        cuts.push(find(set, id)?);
-                    }
-                }
-                Operation::Paste { clip, edit } => {
+                Operation::Cut { .. } => {}
+                Operation::Paste { clip, .. } => {
                     let clip = match clip {
                         ClipRef::File(path) => {
                             let p = if path.is_absolute() {
@@ -602,9 +600,46 @@ impl PreparedProject {
                             )?
                         }
                     };
+                    clips.push(clip);
+                }
+            }
+        }
+        Self::from_parts(project, target, target_features, clips)
+    }
+
+    /// Assembles a prepared project from work already done: the target's features (when
+    /// an operation needs them) and one clip per paste operation, in order. The editor
+    /// keeps these across edits, so changing an edit does not extract or copy again.
+    pub fn from_parts(
+        project: Project,
+        target: Box<dyn FrameSource + Send>,
+        target_features: Option<FeatureSet>,
+        clips: Vec<FeatureClip>,
+    ) -> Result<Self> {
+        project.validate()?;
+        let mut cuts = Vec::new();
+        let mut pastes = Vec::new();
+        let mut clips = clips.into_iter();
+        for op in &project.operations {
+            match op {
+                Operation::Cut { features } => {
+                    let set = target_features.as_ref().ok_or_else(|| {
+                        Error::invalid_parameter("a cut needs the target's features")
+                    })?;
+                    for &id in features {
+                        cuts.push(find(set, id)?);
+                    }
+                }
+                Operation::Paste { edit, .. } => {
+                    let clip = clips.next().ok_or_else(|| {
+                        Error::invalid_parameter("fewer clips than paste operations")
+                    })?;
                     pastes.push((clip, (**edit).clone()));
                 }
             }
+        }
+        if clips.next().is_some() {
+            return Err(Error::invalid_parameter("more clips than paste operations"));
         }
         Ok(Self {
             project,
@@ -614,6 +649,17 @@ impl PreparedProject {
             pastes,
         })
     }
+}
+
+/// The index of feature `id` in `set`.
+fn find(set: &FeatureSet, id: usize) -> Result<usize> {
+    set.features.iter().position(|f| f.id == id).ok_or_else(|| {
+        Error::invalid_parameter(format!(
+            "{}: no feature {id} (there are {})",
+            set.source.0,
+            set.features.len()
+        ))
+    })
 }
 
 impl FrameSource for PreparedProject {
