@@ -156,6 +156,10 @@ pub struct EditorApp {
     pub last_detect_ms: f64,
     pub frame_times: Vec<f64>,
     start_frame: Option<usize>,
+    /// Where the 3D view was last laid out (for tests and picking).
+    pub viewport_rect: Rect,
+    /// How often unsaved work is written to the recovery file.
+    pub autosave_every: std::time::Duration,
 }
 
 fn kernels_for(backend: stf_gpu::Backend) -> Arc<dyn Kernels> {
@@ -248,6 +252,8 @@ impl EditorApp {
             last_detect_ms: 0.0,
             frame_times: Vec::new(),
             start_frame: options.frame,
+            viewport_rect: Rect::NOTHING,
+            autosave_every: std::time::Duration::from_secs(10),
         };
         if let Some(r) = &app.recovery {
             if r.is_file() {
@@ -288,8 +294,23 @@ impl EditorApp {
         self.jobs.load.is_none()
             && self.jobs.extract.is_none()
             && self.jobs.copies.is_empty()
+            && self.jobs.export.is_none()
             && self.frames.is_some()
-            && self.features.is_some()
+            && self.features_key == extraction_key(&self.doc.project)
+    }
+
+    /// |R| of the current frame under the current parameters.
+    pub fn region_len(&self) -> Option<usize> {
+        self.current.as_ref().map(|c| c.detection.region.len())
+    }
+
+    /// Whether a dialog is open, and its heading.
+    pub fn modal_title(&self) -> Option<&'static str> {
+        self.modal.as_ref().map(|m| match m {
+            Modal::Discard(_) => "Unsaved changes",
+            Modal::Recover(_) => "Recover unsaved work?",
+            Modal::Error(_) => "Error",
+        })
     }
 
     pub fn frame_count(&self) -> usize {
@@ -848,7 +869,7 @@ impl EditorApp {
         let Some(path) = &self.recovery else { return };
         if !self.doc.is_dirty()
             || self.doc.version == self.autosaved_version
-            || self.last_autosave.elapsed().as_secs() < 10
+            || self.last_autosave.elapsed() < self.autosave_every
         {
             return;
         }
@@ -1029,10 +1050,11 @@ impl EditorApp {
         if ctx.egui_wants_keyboard_input() {
             return;
         }
-        let (undo, redo, redo_y, save, space, left, right, f) = ctx.input_mut(|i| {
+        // Redo first: Ctrl+Z also matches Ctrl+Shift+Z.
+        let (redo, undo, redo_y, save, space, left, right, f) = ctx.input_mut(|i| {
             (
-                i.consume_key(Modifiers::COMMAND, Key::Z),
                 i.consume_key(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z),
+                i.consume_key(Modifiers::COMMAND, Key::Z),
                 i.consume_key(Modifiers::COMMAND, Key::Y),
                 i.consume_key(Modifiers::COMMAND, Key::S),
                 i.consume_key(Modifiers::NONE, Key::Space),
@@ -1711,6 +1733,7 @@ impl EditorApp {
     fn viewport(&mut self, ui: &mut egui::Ui, has_gpu: bool) {
         let size = ui.available_size();
         let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
+        self.viewport_rect = rect;
         let response = response.on_hover_text_at_pointer(match self.tool {
             Tool::Select => {
                 "click: pick a feature (Ctrl: group); drag: orbit; right-drag: pan; wheel: zoom"

@@ -1,0 +1,237 @@
+//! The editor driven headless through egui_kittest on wgpu (lavapipe without a GPU): the
+//! demo opens, the γ slider changes the region, a click in the view picks a feature, copy
+//! and paste, undo and redo, save and reload, export against `stf apply`'s path, the
+//! unsaved-work prompt, autosave and recovery, and snapshot images.
+//!
+//! Skipped without a wgpu adapter unless `STF_REQUIRE_GPU=1`.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use eframe::egui::{self, accesskit::Role, Key, Modifiers};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use stf_core::extract::FrameSource;
+use stf_core::project::{PreparedProject, Project};
+use stf_editor::{EditorApp, Options};
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stf-editor-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn harness(options: Options) -> Option<Harness<'static, EditorApp>> {
+    stf_gpu::test_context("stf-editor kittest")?;
+    Some(
+        Harness::builder()
+            .with_size(egui::vec2(1280.0, 800.0))
+            .with_accessibility_check(false)
+            .wgpu()
+            .build_eframe(|cc| {
+                EditorApp::new(
+                    cc,
+                    Options {
+                        backend: stf_gpu::Backend::Cpu,
+                        ..options
+                    },
+                )
+            }),
+    )
+}
+
+/// Steps until the background work is done.
+fn settle(h: &mut Harness<'static, EditorApp>) {
+    let start = Instant::now();
+    while !h.state().is_idle() {
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the editor did not settle"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        h.step();
+    }
+    h.run_steps(2);
+}
+
+fn click_at(h: &mut Harness<'static, EditorApp>, p: egui::Pos2, modifiers: Modifiers) {
+    h.hover_at(p);
+    h.step();
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos: p,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers,
+        });
+        h.step();
+    }
+}
+
+/// The frames `stf apply` writes for a saved project: the same library path it takes.
+fn apply(project: &Path) -> Vec<Vec<u8>> {
+    let p = Project::read(project).unwrap();
+    let base = project.parent().unwrap().to_path_buf();
+    let prepared = PreparedProject::prepare(p, &base, &|_| {}).unwrap();
+    let format = prepared.project.format();
+    (0..prepared.frame_count())
+        .map(|t| format.encode(&prepared.load(t).unwrap().0))
+        .collect()
+}
+
+#[test]
+fn demo_pick_copy_paste_undo_save_export() {
+    let dir = tmp("main");
+    let Some(mut h) = harness(Options {
+        recovery: Some(dir.join("recovery.json")),
+        ..Default::default()
+    }) else {
+        return;
+    };
+    settle(&mut h);
+    assert_eq!(h.state().frame_count(), 48);
+    let features = h.state().features.clone().unwrap();
+    assert!(features.features.len() >= 3);
+
+    // The γ slider: a higher threshold selects fewer vertices, at once on this frame.
+    let before = h.state().region_len().unwrap();
+    h.get_by_role_and_label(Role::Slider, "γ")
+        .set_value_accesskit(30.0);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.project.extract.detect.gamma, 30.0);
+    let after = h.state().region_len().unwrap();
+    assert!(after < before, "region {before} -> {after}");
+    settle(&mut h);
+    h.get_by_role_and_label(Role::Slider, "γ")
+        .set_value_accesskit(12.0);
+    h.run_steps(2);
+    settle(&mut h);
+    assert_eq!(h.state().region_len(), Some(before));
+
+    // Pick the falling ball by clicking its centre in the view at frame 0.
+    let features = h.state().features.clone().unwrap();
+    let ball = features
+        .features
+        .iter()
+        .filter(|f| f.start() == 0)
+        .max_by(|a, b| a.frames[0].centroid.z.total_cmp(&b.frames[0].centroid.z))
+        .unwrap();
+    let c = ball.frames[0].centroid.as_vec3();
+    let rect = h.state().viewport_rect;
+    let p = h.state().camera.project(rect, c).unwrap();
+    assert!(rect.contains(p));
+    click_at(&mut h, p, Modifiers::NONE);
+    assert_eq!(h.state().selection, vec![ball.id], "{}", h.state().status);
+
+    // Copy it and paste it in place; the preview shows the pasted ball.
+    h.get_by_label("Copy").click();
+    h.run_steps(2);
+    settle(&mut h);
+    h.get_by_label("Paste in place").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert_eq!(h.state().doc.project.operations.len(), 1);
+    assert!(h.state().doc.is_dirty());
+    h.snapshot_options(
+        "demo_pasted",
+        &SnapshotOptions::new()
+            .threshold(2.0)
+            .max_failed_pixels(4000),
+    );
+
+    // Undo and redo, from the keyboard.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert!(h.state().doc.project.operations.is_empty());
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.project.operations.len(), 1);
+
+    // Move it in space and time, then save and reload.
+    h.state_mut()
+        .doc
+        .edit("edit paste", |p| {
+            if let Some(stf_core::project::Operation::Paste { edit, .. }) = p.operations.get_mut(0)
+            {
+                edit.at = Some(glam::Vec3::new(0.2, -0.1, 0.4));
+                edit.frame = 3;
+                edit.time_scale = 1.5;
+                edit.fade_out = 4;
+            }
+        })
+        .unwrap();
+    h.run_steps(2);
+    let saved = dir.join("project.json");
+    h.state_mut().save(&saved);
+    assert!(!h.state().doc.is_dirty());
+    let reread = Project::read(&saved).unwrap();
+    assert_eq!(reread, h.state().doc.project);
+
+    // Export off the UI thread, then compare with what `stf apply` makes of the saved
+    // project: the same bytes, frame by frame.
+    let out = dir.join("exported");
+    let ctx = h.ctx.clone();
+    h.state_mut().export_frames(&ctx, &out);
+    settle(&mut h);
+    assert!(
+        h.state().status.starts_with("exported 48 frames"),
+        "{}",
+        h.state().status
+    );
+    let expected = apply(&saved);
+    for (t, bytes) in expected.iter().enumerate() {
+        let got = std::fs::read(out.join(format!("frame_{t:04}.ply"))).unwrap();
+        assert!(got == *bytes, "frame {t} differs from stf apply's");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unsaved_work_is_asked_about_autosaved_and_recovered() {
+    let dir = tmp("recover");
+    let recovery = dir.join("recovery.json");
+    let Some(mut h) = harness(Options {
+        recovery: Some(recovery.clone()),
+        ..Default::default()
+    }) else {
+        return;
+    };
+    settle(&mut h);
+    h.state_mut().autosave_every = Duration::ZERO;
+    h.get_by_role_and_label(Role::Slider, "β steps")
+        .set_value_accesskit(25.0);
+    h.run_steps(3);
+    assert!(h.state().doc.is_dirty());
+    assert!(recovery.is_file(), "autosave wrote the recovery file");
+
+    // Starting over on the demo asks first.
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("New on the demo").click();
+    h.run_steps(2);
+    assert_eq!(h.state().modal_title(), Some("Unsaved changes"));
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().doc.project.extract.detect.beta,
+        25,
+        "nothing was dropped"
+    );
+    drop(h);
+
+    // The next start offers the recovery file.
+    let mut h = harness(Options {
+        recovery: Some(recovery.clone()),
+        ..Default::default()
+    })
+    .unwrap();
+    h.run_steps(2);
+    assert_eq!(h.state().modal_title(), Some("Recover unsaved work?"));
+    h.get_by_label("Recover").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert_eq!(h.state().doc.project.extract.detect.beta, 25);
+    assert!(h.state().doc.is_dirty(), "recovered work is unsaved");
+    let _ = std::fs::remove_dir_all(&dir);
+}
