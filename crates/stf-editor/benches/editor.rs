@@ -1,1 +1,100 @@
-fn main() {}
+//! Interaction latency of the editor, headless on wgpu (lavapipe without a GPU):
+//! - a γ change to the updated current frame: detection of the frame (geometry cached),
+//!   its colours, the view's vertex data, one UI pass and its rendering;
+//! - playback: one step of the timeline with its rendering, as frames per second.
+//!
+//! On the real `drop` scene (20k vertices per frame) when `../shared/data` or `STF_DATA`
+//! has it, else the built-in demo. `cargo bench -p stf-editor --bench editor`.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use eframe::egui;
+use egui_kittest::Harness;
+use stf_editor::{EditorApp, Options};
+
+fn data() -> Option<PathBuf> {
+    let p = match std::env::var_os("STF_DATA") {
+        Some(p) => PathBuf::from(p),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+    };
+    let p = if p.is_relative() {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(p)
+    } else {
+        p
+    };
+    p.join("drop").is_dir().then(|| p.join("drop"))
+}
+
+fn bench(c: &mut Criterion) {
+    if let Err(e) = stf_gpu::GpuContext::shared() {
+        eprintln!("skipping the editor benchmarks: {e}");
+        return;
+    }
+    let input = data();
+    eprintln!(
+        "input: {}",
+        input
+            .as_ref()
+            .map_or("the built-in demo".into(), |p| p.display().to_string())
+    );
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .with_accessibility_check(false)
+        .wgpu()
+        .build_eframe(|cc| {
+            EditorApp::new(
+                cc,
+                Options {
+                    input,
+                    backend: stf_gpu::Backend::Cpu,
+                    frame: Some(30),
+                    ..Default::default()
+                },
+            )
+        });
+    let start = Instant::now();
+    while !h.state().is_idle() && start.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(10));
+        h.step();
+    }
+    h.run_steps(2);
+    let _ = h.render();
+
+    let mut gamma = 12.0f32;
+    c.bench_function("gamma_change_to_rendered_frame", |b| {
+        b.iter(|| {
+            gamma = if gamma == 12.0 { 12.5 } else { 12.0 };
+            let _ = h
+                .state_mut()
+                .doc
+                .edit("bench", |p| p.extract.detect.gamma = gamma);
+            h.step();
+            let _ = h.render();
+        })
+    });
+    eprintln!(
+        "detection of the current frame alone: {:.2} ms",
+        h.state().last_detect_ms
+    );
+
+    h.state_mut().playing = true;
+    h.state_mut().fps = 120.0;
+    let mut g = c.benchmark_group("playback");
+    g.sample_size(20);
+    g.bench_function("step_and_render", |b| {
+        b.iter(|| {
+            // Advance one frame per iteration whatever the wall clock says.
+            h.state_mut().step(1);
+            h.step();
+            let _ = h.render();
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

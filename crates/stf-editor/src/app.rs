@@ -81,6 +81,7 @@ enum Then {
     Close,
     Open(PathBuf),
     Demo,
+    Target(SequenceSpec),
 }
 
 #[derive(Default)]
@@ -100,6 +101,8 @@ struct LibraryEntry {
 /// Text fields for paths (the dialogs of the editor: they work headless too).
 #[derive(Default)]
 pub struct Paths {
+    /// A static plane target: resolution, size (m), height (m), frames.
+    pub plane: (usize, f32, f32, usize),
     pub open: String,
     pub save: String,
     pub export: String,
@@ -116,6 +119,8 @@ pub struct EditorApp {
     features_key: String,
     current: Option<CurrentFrame>,
     clips: HashMap<String, Arc<FeatureClip>>,
+    /// Clips whose copy failed (not retried until the parameters change).
+    failed_clips: std::collections::HashSet<String>,
     pub current_clip: Option<ClipRef>,
     prepared: Option<PreparedProject>,
     prepared_key: String,
@@ -207,6 +212,7 @@ impl EditorApp {
             features_key: String::new(),
             current: None,
             clips: HashMap::new(),
+            failed_clips: Default::default(),
             current_clip: None,
             prepared: None,
             prepared_key: String::new(),
@@ -232,6 +238,7 @@ impl EditorApp {
             scene_key: String::new(),
             scene_version: 0,
             paths: Paths {
+                plane: (176, 2.0, 0.15, 80),
                 save: "project.json".into(),
                 export: "edited".into(),
                 clip: "clip.stf".into(),
@@ -275,6 +282,7 @@ impl EditorApp {
         self.features_key.clear();
         self.current = None;
         self.clips.clear();
+        self.failed_clips.clear();
         self.prepared = None;
         self.prepared_key.clear();
         self.edited = None;
@@ -369,7 +377,10 @@ impl EditorApp {
                         self.clips.insert(key, Arc::new(c));
                         self.prepared_key.clear();
                     }
-                    Err(e) => self.status = format!("copy failed: {e}"),
+                    Err(e) => {
+                        self.status = format!("copy failed: {e}");
+                        self.failed_clips.insert(key);
+                    }
                 }
                 false
             }
@@ -425,11 +436,12 @@ impl EditorApp {
                     .chain(self.current_clip.clone());
                 for clip in wanted {
                     let k = clip_key(&clip, &key);
-                    if !self.clips.contains_key(&k) {
+                    if !self.clips.contains_key(&k) && !self.failed_clips.contains(&k) {
                         self.jobs.copies.push(Job::copy(
                             self.kernels.clone(),
                             frames.clone(),
                             features.clone(),
+                            &self.doc.project,
                             clip,
                             k,
                             self.doc.base.clone(),
@@ -838,6 +850,12 @@ impl EditorApp {
         }
     }
 
+    /// Starts a new project on `target` (asking first if that drops unsaved work); a clip
+    /// file stays current.
+    pub fn new_target(&mut self, ctx: &egui::Context, target: SequenceSpec) {
+        self.guarded(ctx, Then::Target(target));
+    }
+
     /// Runs `then` now, or after asking when it would drop unsaved work.
     fn guarded(&mut self, ctx: &egui::Context, then: Then) {
         if self.doc.is_dirty() {
@@ -860,6 +878,15 @@ impl EditorApp {
             Then::Demo => {
                 self.doc = Document::on_target(demo_target(), PathBuf::from("."));
                 self.current_clip = None;
+                self.start_loading(ctx);
+            }
+            Then::Target(spec) => {
+                // A clip file stays current (copy from one sequence, paste into another);
+                // features of the old target mean nothing on the new one.
+                if !matches!(self.current_clip, Some(ClipRef::File(_))) {
+                    self.current_clip = None;
+                }
+                self.doc = Document::on_target(spec, PathBuf::from("."));
                 self.start_loading(ctx);
             }
         }
@@ -1123,6 +1150,36 @@ impl EditorApp {
                     self.guarded(ctx, Then::Demo);
                     ui.close();
                 }
+                ui.horizontal(|ui| {
+                    let (r, size, z, n) = &mut self.paths.plane;
+                    ui.add(egui::DragValue::new(r).range(2..=1024).prefix("res "));
+                    ui.add(
+                        egui::DragValue::new(size)
+                            .range(0.01..=1000.0)
+                            .speed(0.05)
+                            .prefix("size ")
+                            .suffix(" m"),
+                    );
+                    ui.add(egui::DragValue::new(z).speed(0.01).prefix("z "));
+                    ui.add(egui::DragValue::new(n).range(1..=10_000).prefix("frames "));
+                    if ui.button("New on a plane").clicked() {
+                        let (resolution, size, z, frames) = self.paths.plane;
+                        let spec = SequenceSpec {
+                            path: None,
+                            generate: Some(Procedural::Plane {
+                                resolution,
+                                size,
+                                origin: Vec3::new(0.0, 0.0, z),
+                                frames,
+                            }),
+                            frames: None,
+                            weld: None,
+                            repeat: None,
+                        };
+                        self.guarded(ctx, Then::Target(spec));
+                        ui.close();
+                    }
+                });
                 ui.horizontal(|ui| {
                     ui.add(
                         egui::TextEdit::singleline(&mut self.paths.open)

@@ -197,16 +197,21 @@ impl Job {
         )
     }
 
-    /// Copies the clip `clip` names (features of the target, or a file).
+    /// Copies the clip `clip` names: features of the target, of one of the project's
+    /// sources (extracted with the project's parameters, as `stf apply` does), or a file.
+    #[allow(clippy::too_many_arguments)]
     pub fn copy(
         kernels: Arc<dyn Kernels>,
         frames: SharedFrames,
         features: Arc<FeatureSet>,
+        project: &Project,
         clip: ClipRef,
         key: String,
         base: std::path::PathBuf,
         repaint: impl Fn() + Send + 'static,
     ) -> Self {
+        let sources = project.sources.clone();
+        let params = project.extract.clone();
         Self::spawn("copying the clip".into(), 1, repaint, move |done, _| {
             let result = (|| -> Result<FeatureClip, String> {
                 match &clip {
@@ -221,10 +226,40 @@ impl Job {
                         FeatureClip::from_bytes(&bytes).map_err(|e| format!("{}: {e}", p.display()))
                     }
                     ClipRef::Features {
-                        sequence: Some(s), ..
-                    } => Err(format!(
-                        "clips of source '{s}' are not supported in the editor yet"
-                    )),
+                        sequence: Some(name),
+                        features: ids,
+                        stamp,
+                    } => {
+                        let spec = sources
+                            .get(name)
+                            .ok_or_else(|| format!("no source named '{name}'"))?;
+                        let src = spec.open(&base).map_err(|e| e.to_string())?;
+                        let set = stf_core::extract::extract_with(
+                            kernels.as_ref(),
+                            src.as_ref(),
+                            &spec.name(),
+                            &params,
+                            &|| {},
+                        )
+                        .map_err(|e| format!("source '{name}': {e}"))?;
+                        let chosen =
+                            ids.iter()
+                                .map(|id| {
+                                    set.features.iter().find(|f| f.id == *id).ok_or_else(|| {
+                                        format!("source '{name}' has no feature {id}")
+                                    })
+                                })
+                                .collect::<Result<Vec<_>, _>>()?;
+                        FeatureClip::from_features_with(
+                            kernels.as_ref(),
+                            &chosen,
+                            &set.source.0,
+                            set.characteristic_length,
+                            stamp,
+                            |t| src.load(t).map(|(m, _)| m),
+                        )
+                        .map_err(|e| e.to_string())
+                    }
                     ClipRef::Features {
                         sequence: None,
                         features: ids,

@@ -235,3 +235,124 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     assert!(h.state().doc.is_dirty(), "recovered work is unsaved");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The paper's Figure 9 made in the editor from the real `drop` scene, as the README
+/// describes it, then checked against `stf apply` of the saved project.
+#[test]
+fn figure9_on_real_data_matches_stf_apply() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let data = match std::env::var_os("STF_DATA") {
+        Some(p) => root.join(p),
+        None => root.join("../shared/data"),
+    };
+    if !data.join("drop").is_dir() {
+        assert!(
+            std::env::var_os("STF_DATA").is_none(),
+            "STF_DATA has no drop scene"
+        );
+        eprintln!("skipping: no real data");
+        return;
+    }
+    let dir = tmp("figure9");
+    let Some(mut h) = harness(Options {
+        input: Some(data.join("drop")),
+        frame: Some(12),
+        ..Default::default()
+    }) else {
+        return;
+    };
+    settle(&mut h);
+    // The crown, the jet and seven droplets: the first clicked in the feature list, the
+    // group set as Ctrl-clicks would (kittest does not carry held modifiers into
+    // `InputState::modifiers`).
+    let group = [1usize, 8, 10, 13, 14, 15, 16, 19, 23];
+    h.get_by_label_contains("#1 frames").click();
+    h.run_steps(2);
+    assert_eq!(h.state().selection, vec![1]);
+    h.state_mut().selection = group.to_vec();
+    let mut chosen = h.state().selection.clone();
+    chosen.sort_unstable();
+    assert_eq!(chosen, group);
+    h.get_by_label("Copy").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let clip = dir.join("crown.stf");
+    h.state_mut().export_clip(&clip);
+    assert!(clip.is_file(), "{}", h.state().status);
+
+    // A static 2 m plane of 176² vertices at z = 0.15 for 80 frames.
+    let ctx = h.ctx.clone();
+    h.state_mut().new_target(
+        &ctx,
+        stf_core::project::SequenceSpec {
+            path: None,
+            generate: Some(stf_core::project::Procedural::Plane {
+                resolution: 176,
+                size: 2.0,
+                origin: glam::Vec3::new(0.0, 0.0, 0.15),
+                frames: 80,
+            }),
+            frames: None,
+            weld: None,
+            repeat: None,
+        },
+    );
+    settle(&mut h);
+    assert_eq!(h.state().frame_count(), 80);
+    h.state_mut().import_clip(&clip);
+    for (at, rot, frame) in [([0.6, 1.0, 0.62], 0.0, 0), ([1.4, 1.0, 0.62], 90.0, 10)] {
+        h.state_mut().t = frame;
+        h.state_mut().paste_at(Some(glam::Vec3::from_array(at)));
+        let k = h.state().doc.project.operations.len() - 1;
+        h.state_mut()
+            .doc
+            .edit("edit paste", |p| {
+                if let Some(stf_core::project::Operation::Paste { edit, .. }) =
+                    p.operations.get_mut(k)
+                {
+                    edit.rotate_deg = glam::Vec3::new(0.0, 0.0, rot);
+                    edit.time_scale = 2.0;
+                    edit.fade_out = 12;
+                    edit.trajectory = vec![
+                        stf_core::edit::clip_edit::TrajectoryPoint {
+                            frame: 24,
+                            offset: glam::Vec3::ZERO,
+                        },
+                        stf_core::edit::clip_edit::TrajectoryPoint {
+                            frame: 34,
+                            offset: glam::Vec3::new(0.0, 0.0, 0.15),
+                        },
+                    ];
+                }
+            })
+            .unwrap();
+        h.run_steps(2);
+    }
+    settle(&mut h);
+    h.state_mut().t = 24;
+    h.run_steps(3);
+    let saved = dir.join("figure9.json");
+    h.state_mut().save(&saved);
+    let out = dir.join("frames");
+    h.state_mut().export_frames(&ctx, &out);
+    settle(&mut h);
+    assert!(
+        h.state().status.starts_with("exported 80 frames"),
+        "{}",
+        h.state().status
+    );
+    let expected = apply(&saved);
+    assert_eq!(expected.len(), 80);
+    for (t, bytes) in expected.iter().enumerate() {
+        let got = std::fs::read(out.join(format!("frame_{t:04}.ply"))).unwrap();
+        assert!(got == *bytes, "frame {t} differs from stf apply's");
+    }
+    // The pastes raised the plane around both points at frame 24.
+    let (m, _) = stf_core::io::Sequence::open(&out)
+        .unwrap()
+        .load(24, &Default::default())
+        .unwrap();
+    let raised = m.positions.iter().filter(|p| p.z > 0.2).count();
+    assert!(raised > 40, "{raised} raised vertices");
+    let _ = std::fs::remove_dir_all(&dir);
+}
