@@ -1,6 +1,7 @@
 //! Interaction latency of the editor, headless on wgpu (lavapipe without a GPU):
 //! - a γ change to the updated current frame: detection of the frame (geometry cached),
-//!   its colours, the view's vertex data, one UI pass and its rendering;
+//!   its colours, the view's vertex data and one UI pass; then the same with the frame
+//!   rendered (egui and the 3D view, read back);
 //! - playback: one step of the timeline with its rendering, as frames per second.
 //!
 //! On the real `drop` scene (20k vertices per frame) when `../shared/data` or `STF_DATA`
@@ -64,7 +65,26 @@ fn bench(c: &mut Criterion) {
     h.run_steps(2);
     let _ = h.render();
 
+    // The same detection outside the UI, for comparison.
+    if let Some(dir) = data() {
+        let seq = stf_core::io::Sequence::open(&dir).expect("drop");
+        let (m, _) = seq.load(30, &Default::default()).expect("frame 30");
+        let g = stf_core::detect::FrameGeometry::build(&m);
+        let p = stf_core::extract::ExtractParams::default();
+        c.bench_function("detect_frame_20k_alone", |b| {
+            b.iter(|| stf_editor::scene::detect_frame(&stf_core::CpuKernels, &m, &g, 30, &p, &[]))
+        });
+    }
+    eprintln!("idle before the γ benchmark: {}", h.state().is_idle());
     let mut gamma = 12.0f32;
+    c.bench_function("gamma_change_to_updated_frame", |b| {
+        b.iter(|| {
+            gamma = if gamma == 12.0 { 12.5 } else { 12.0 };
+            h.state_mut()
+                .edit("gamma", |p| p.extract.detect.gamma = gamma);
+            h.step();
+        })
+    });
     c.bench_function("gamma_change_to_rendered_frame", |b| {
         b.iter(|| {
             gamma = if gamma == 12.0 { 12.5 } else { 12.0 };

@@ -117,6 +117,13 @@ pub struct EditorApp {
     bbox: Aabb,
     pub features: Option<Arc<FeatureSet>>,
     features_key: String,
+    /// The extraction key whose extraction failed (not retried until it changes).
+    failed_extraction: Option<String>,
+    /// The key of the extraction running in the background.
+    extracting: String,
+    /// Threads for the work a change waits for (the current frame), apart from rayon's
+    /// global pool where background extraction runs, so it never queues behind it.
+    interactive: Option<rayon::ThreadPool>,
     current: Option<CurrentFrame>,
     clips: HashMap<String, Arc<FeatureClip>>,
     /// Clips whose copy failed (not retried until the parameters change).
@@ -210,6 +217,12 @@ impl EditorApp {
             bbox: Aabb::EMPTY,
             features: None,
             features_key: String::new(),
+            failed_extraction: None,
+            extracting: String::new(),
+            interactive: rayon::ThreadPoolBuilder::new()
+                .thread_name(|i| format!("stf-editor interactive {i}"))
+                .build()
+                .ok(),
             current: None,
             clips: HashMap::new(),
             failed_clips: Default::default(),
@@ -280,6 +293,7 @@ impl EditorApp {
         self.frames = None;
         self.features = None;
         self.features_key.clear();
+        self.failed_extraction = None;
         self.current = None;
         self.clips.clear();
         self.failed_clips.clear();
@@ -304,7 +318,10 @@ impl EditorApp {
             && self.jobs.copies.is_empty()
             && self.jobs.export.is_none()
             && self.frames.is_some()
-            && self.features_key == extraction_key(&self.doc.project)
+            && {
+                let key = extraction_key(&self.doc.project);
+                self.features_key == key || self.failed_extraction.as_ref() == Some(&key)
+            }
     }
 
     /// |R| of the current frame under the current parameters.
@@ -364,7 +381,11 @@ impl EditorApp {
                             self.features_key = key;
                             self.prepared_key.clear();
                         }
-                        Err(e) => self.status = format!("extraction failed: {e}"),
+                        Err(e) if e == scene::CANCELLED => {}
+                        Err(e) => {
+                            self.status = format!("extraction failed: {e}");
+                            self.failed_extraction = Some(key);
+                        }
                     }
                 }
             }
@@ -403,13 +424,21 @@ impl EditorApp {
         }
         // Extraction follows the parameters once they have been still for a moment.
         let key = extraction_key(&self.doc.project);
+        if let Some(job) = &self.jobs.extract {
+            if self.extracting != key {
+                // The parameters moved on: stop the stale extraction.
+                job.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
         let dragging = ctx.input(|i| i.pointer.any_down());
         if let Some(frames) = &self.frames {
             if key != self.features_key
+                && self.failed_extraction.as_ref() != Some(&key)
                 && self.jobs.extract.is_none()
                 && !dragging
                 && self.last_change.elapsed().as_millis() > 250
             {
+                self.extracting = key.clone();
                 self.jobs.extract = Some(Job::extract(
                     self.kernels.clone(),
                     frames.clone(),
@@ -466,18 +495,29 @@ impl EditorApp {
             return;
         }
         let start = Instant::now();
-        let geometry = match self.current.take() {
-            Some(c) if c.t == self.t => c.geometry,
-            _ => FrameGeometry::build(mesh),
+        let t = self.t;
+        let previous = self.current.take();
+        let (kernels, project) = (self.kernels.as_ref(), &self.doc.project);
+        let work = || {
+            let geometry = match previous {
+                Some(c) if c.t == t => c.geometry,
+                _ => FrameGeometry::build(mesh),
+            };
+            let d = scene::detect_frame(
+                kernels,
+                mesh,
+                &geometry,
+                t,
+                &project.extract,
+                &project.paint,
+            );
+            (geometry, d)
         };
-        match scene::detect_frame(
-            self.kernels.as_ref(),
-            mesh,
-            &geometry,
-            self.t,
-            &self.doc.project.extract,
-            &self.doc.project.paint,
-        ) {
+        let (geometry, result) = match &self.interactive {
+            Some(pool) => pool.install(work),
+            None => work(),
+        };
+        match result {
             Ok(detection) => {
                 self.current = Some(CurrentFrame {
                     t: self.t,
@@ -646,7 +686,8 @@ impl EditorApp {
         self.scene_key = key;
     }
 
-    fn edit(&mut self, label: &str, change: impl FnOnce(&mut stf_core::project::Project)) {
+    /// One undoable change of the project, through which the UI makes every edit.
+    pub fn edit(&mut self, label: &str, change: impl FnOnce(&mut stf_core::project::Project)) {
         match self.doc.edit(label, change) {
             Ok(()) => self.last_change = Instant::now(),
             Err(e) => self.status = format!("{label}: {e}"),

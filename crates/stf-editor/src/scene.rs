@@ -35,6 +35,27 @@ impl FrameSource for SharedFrames {
     }
 }
 
+/// The error of a job that was cancelled.
+pub const CANCELLED: &str = "cancelled";
+
+/// Frames that stop loading once `cancel` is set.
+struct Cancellable<'a> {
+    frames: SharedFrames,
+    cancel: &'a AtomicBool,
+}
+
+impl FrameSource for Cancellable<'_> {
+    fn frame_count(&self) -> usize {
+        self.frames.frame_count()
+    }
+    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, Repairs)> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return Err(stf_core::Error::invalid_parameter(CANCELLED));
+        }
+        self.frames.load(t)
+    }
+}
+
 /// The key of everything extraction depends on, so results are matched to parameters.
 pub fn extraction_key(p: &Project) -> String {
     serde_json::to_string(&(&p.extract, &p.paint)).unwrap_or_default()
@@ -185,13 +206,22 @@ impl Job {
             "extracting features".into(),
             total,
             move || r2(),
-            move |done, _| {
+            move |done, cancel| {
+                // A cancelled extraction stops reading frames, so it ends within one
+                // frame's work per thread instead of finishing a sequence nobody wants.
+                let frames = Cancellable { frames, cancel };
                 let result =
                     extract_painted(kernels.as_ref(), &frames, &name, &params, &paint, &|| {
                         done.fetch_add(1, Ordering::Relaxed);
                         repaint();
                     })
-                    .map_err(|e| e.to_string());
+                    .map_err(|e| {
+                        if cancel.load(Ordering::Relaxed) {
+                            CANCELLED.to_string()
+                        } else {
+                            e.to_string()
+                        }
+                    });
                 JobResult::Extracted { key, result }
             },
         )
