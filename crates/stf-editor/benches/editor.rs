@@ -15,19 +15,13 @@ use eframe::egui;
 use egui_kittest::Harness;
 use stf_editor::{EditorApp, Options};
 
+#[path = "../../stf-core/benches/common/mod.rs"]
+mod common;
+
 fn data() -> Option<PathBuf> {
-    let p = match std::env::var_os("STF_DATA") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    };
-    let p = if p.is_relative() {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(p)
-    } else {
-        p
-    };
-    p.join("drop").is_dir().then(|| p.join("drop"))
+    common::data_dir()
+        .map(|d| d.join("drop"))
+        .filter(|d| d.is_dir())
 }
 
 fn bench(c: &mut Criterion) {

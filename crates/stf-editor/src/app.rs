@@ -533,7 +533,9 @@ impl EditorApp {
 
     /// The prepared project for the live preview, when every clip it needs is ready.
     fn update_prepared(&mut self) {
-        let Some(frames) = &self.frames else { return };
+        if self.frames.is_none() {
+            return;
+        }
         let ext = extraction_key(&self.doc.project);
         let needs = needs_features(&self.doc.project);
         if needs && self.features_key != ext {
@@ -583,25 +585,13 @@ impl EditorApp {
             self.prepared_key = structure;
             return;
         }
-        let Some(clips) = clips_for(&self.doc.project, &ext, &self.clips) else {
-            return;
-        };
-        let features = if needs {
-            self.features.as_ref().map(|f| (**f).clone())
-        } else {
-            None
-        };
-        match PreparedProject::from_parts(
-            self.doc.project.clone(),
-            Box::new(frames.clone()),
-            features,
-            clips,
-        ) {
+        match self.assemble() {
             Ok(p) => {
                 self.prepared = Some(p);
                 self.prepared_key = structure;
             }
-            Err(e) => self.status = format!("preview: {e}"),
+            Err(Unready::Waiting(_)) => {}
+            Err(Unready::Failed(e)) => self.status = format!("preview: {e}"),
         }
     }
 
@@ -840,34 +830,41 @@ impl EditorApp {
         }
     }
 
-    /// Exports every edited frame to `dir` in the background.
-    pub fn export_frames(&mut self, ctx: &egui::Context, dir: &Path) {
-        let Some(frames) = &self.frames else { return };
+    /// The project assembled from the frames, features and clips at hand, the way
+    /// `stf apply` would prepare it.
+    fn assemble(&self) -> Result<PreparedProject, Unready> {
+        let Some(frames) = &self.frames else {
+            return Err(Unready::Waiting("the frames are loading"));
+        };
         let ext = extraction_key(&self.doc.project);
         let needs = needs_features(&self.doc.project);
         if needs && self.features_key != ext {
-            self.status = "wait for the extraction to finish".into();
-            return;
+            return Err(Unready::Waiting("wait for the extraction to finish"));
         }
-        let Some(clips) = clips_for(&self.doc.project, &ext, &self.clips) else {
-            self.status = "wait for the clips to be copied".into();
-            return;
-        };
+        let clips = clips_for(&self.doc.project, &ext, &self.clips)
+            .ok_or(Unready::Waiting("wait for the clips to be copied"))?;
         let features = if needs {
             self.features.as_ref().map(|f| (**f).clone())
         } else {
             None
         };
-        match PreparedProject::from_parts(
+        PreparedProject::from_parts(
             self.doc.project.clone(),
             Box::new(frames.clone()),
             features,
             clips,
-        ) {
+        )
+        .map_err(|e| Unready::Failed(e.to_string()))
+    }
+
+    /// Exports every edited frame to `dir` in the background.
+    pub fn export_frames(&mut self, ctx: &egui::Context, dir: &Path) {
+        match self.assemble() {
             Ok(p) => {
                 self.jobs.export = Some(Job::export(p, dir.to_path_buf(), Self::repaint_fn(ctx)))
             }
-            Err(e) => self.status = format!("export: {e}"),
+            Err(Unready::Waiting(why)) => self.status = why.into(),
+            Err(Unready::Failed(e)) => self.status = format!("export: {e}"),
         }
     }
 
@@ -2254,6 +2251,12 @@ pub(crate) fn blank_like(p: &stf_core::project::Project) -> stf_core::project::P
     b.paint.clear();
     b.extract = ExtractParams::default();
     b
+}
+
+/// Why the edited result cannot be produced yet.
+enum Unready {
+    Waiting(&'static str),
+    Failed(String),
 }
 
 fn toggle(selection: &mut Vec<usize>, id: usize, multi: bool) {
