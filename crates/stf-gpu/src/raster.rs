@@ -11,7 +11,7 @@
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec2;
-use stf_core::clip::raster::Grid;
+use stf_core::clip::raster::{self, Grid};
 use stf_core::kernels::{StampRaster, STAMP_ATTRIBUTES};
 
 use crate::context::{lock, GpuContext};
@@ -201,23 +201,15 @@ impl RasterBuffers {
     }
 }
 
-/// The CPU reference's triangle filter: out-of-range indices and triangles too thin to
-/// measure are skipped (so the device never sees a sliver the CPU would not draw).
+/// The indices of the triangles the CPU reference draws (so the device never sees a sliver
+/// the CPU would skip).
 fn drawable(points: &[Vec2], triangles: &[[u32; 3]]) -> Vec<u32> {
-    let mut out = Vec::with_capacity(triangles.len() * 3);
-    for t in triangles {
-        let [a, b, c] = t.map(|v| v as usize);
-        if a.max(b).max(c) >= points.len() {
-            continue;
-        }
-        let (pa, pb, pc) = (points[a], points[b], points[c]);
-        let area = (pb - pa).perp_dot(pc - pa);
-        if area.abs() <= f32::EPSILON * (pb - pa).length_squared().max((pc - pa).length_squared()) {
-            continue;
-        }
-        out.extend_from_slice(t);
-    }
-    out
+    triangles
+        .iter()
+        .filter(|t| raster::drawable(points, t))
+        .flatten()
+        .copied()
+        .collect()
 }
 
 impl GpuContext {

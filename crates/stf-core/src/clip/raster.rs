@@ -28,6 +28,19 @@ impl Grid {
     }
 }
 
+/// Whether the raster draws triangle `t`: its indices are in range and it is not too thin
+/// to measure (area at most ε times its longest edge from the first corner, squared).
+/// Every rasteriser of stamps (the GPU one too) draws exactly these.
+pub fn drawable(points: &[Vec2], t: &[u32; 3]) -> bool {
+    let [a, b, c] = t.map(|v| v as usize);
+    if a.max(b).max(c) >= points.len() {
+        return false;
+    }
+    let (pa, pb, pc) = (points[a], points[b], points[c]);
+    let area = (pb - pa).perp_dot(pc - pa);
+    area.abs() > f32::EPSILON * (pb - pa).length_squared().max((pc - pa).length_squared())
+}
+
 /// Rasterises `triangles` over `points` (2D) with `depth` and `K` attributes per vertex.
 /// Returns the attributes per texel and the coverage mask.
 pub fn rasterize<const K: usize>(
@@ -46,15 +59,12 @@ pub fn rasterize<const K: usize>(
         return (out, covered);
     }
     for t in triangles {
-        let [a, b, c] = t.map(|v| v as usize);
-        if a.max(b).max(c) >= points.len() {
+        if !drawable(points, t) {
             continue;
         }
+        let [a, b, c] = t.map(|v| v as usize);
         let (pa, pb, pc) = (points[a], points[b], points[c]);
         let area = (pb - pa).perp_dot(pc - pa);
-        if area.abs() <= f32::EPSILON * (pb - pa).length_squared().max((pc - pa).length_squared()) {
-            continue;
-        }
         let lo = pa.min(pb).min(pc);
         let hi = pa.max(pb).max(pc);
         let i0 = (((lo.x - grid.min.x) / ts.x - 0.5).floor().max(0.0)) as usize;
