@@ -67,6 +67,10 @@ enum Axis {
     X,
     Y,
     Z,
+    /// The ring: rotation about the vertical.
+    TurnZ,
+    /// The square: uniform scale.
+    Scale,
 }
 
 enum Modal {
@@ -2005,6 +2009,32 @@ impl EditorApp {
         );
     }
 
+    fn gizmo_length(&self) -> f32 {
+        0.12 * self.bbox.diagonal().max(1e-3)
+    }
+
+    /// Where the selected paste's gizmo handles are on screen: the centre, the x, y and z
+    /// arrow tips, a point of the ring (on −x−y, away from the other handles) and the
+    /// scale square.
+    pub fn gizmo_handles(&self) -> Option<[Pos2; 6]> {
+        let op = *self.paste_indices().get(self.selected_op?)?;
+        let clip = self.clip_of(op)?;
+        let Some(Operation::Paste { edit, .. }) = self.doc.project.operations.get(op) else {
+            return None;
+        };
+        let at = edit.at.unwrap_or(clip.anchor());
+        let (len, rect) = (self.gizmo_length(), self.viewport_rect);
+        let p = |x: Vec3| self.camera.project(rect, at + x);
+        Some([
+            p(Vec3::ZERO)?,
+            p(Vec3::X * len)?,
+            p(Vec3::Y * len)?,
+            p(Vec3::Z * len)?,
+            p(RING * len * Vec3::new(-1.0, -1.0, 0.0).normalize())?,
+            p(SQUARE * len * Vec3::new(1.0, 1.0, 0.0).normalize())?,
+        ])
+    }
+
     /// The selected paste's gizmo and trajectory, drawn over the view; returns whether the
     /// pointer is using one of them.
     fn overlays(
@@ -2122,7 +2152,7 @@ impl EditorApp {
         let Some(o) = self.camera.project(rect, at) else {
             return used;
         };
-        let len = 0.12 * self.bbox.diagonal().max(1e-3);
+        let len = self.gizmo_length();
         for (axis, dir, color) in [
             (Axis::X, Vec3::X, Color32::from_rgb(230, 70, 70)),
             (Axis::Y, Vec3::Y, Color32::from_rgb(70, 200, 70)),
@@ -2152,6 +2182,86 @@ impl EditorApp {
                     self.edit("move paste", |p| {
                         if let Some(Operation::Paste { edit, .. }) = p.operations.get_mut(op) {
                             edit.at = Some(new);
+                        }
+                    });
+                }
+            }
+        }
+        // A ring in the horizontal plane turns the paste about z.
+        let ring: Vec<Pos2> = (0..=48)
+            .filter_map(|k| {
+                let a = k as f32 / 48.0 * std::f32::consts::TAU;
+                self.camera
+                    .project(rect, at + RING * len * Vec3::new(a.cos(), a.sin(), 0.0))
+            })
+            .collect();
+        let on_ring = pointer.is_some_and(|p| {
+            ring.windows(2)
+                .any(|w| distance_to_segment(p, w[0], w[1]) < 5.0)
+        });
+        let ring_color = Color32::from_rgb(240, 200, 60);
+        let ring_width = if on_ring || self.gizmo_drag == Some(Axis::TurnZ) {
+            3.0
+        } else {
+            1.5
+        };
+        painter.add(egui::Shape::line(ring, Stroke::new(ring_width, ring_color)));
+        if on_ring && pressed && self.gizmo_drag.is_none() && self.trajectory_drag.is_none() {
+            self.gizmo_drag = Some(Axis::TurnZ);
+            used = true;
+        }
+        if self.gizmo_drag == Some(Axis::TurnZ) {
+            if let Some(p) = pointer {
+                let (a, b) = (p - response.drag_delta() - o, p - o);
+                // Screen y points down, so a turn that looks counter-clockwise from above
+                // is a negative screen angle; seen from below it flips.
+                let from_above = if self.camera.eye().z >= at.z {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let d = -(a.x * b.y - a.y * b.x)
+                    .atan2(a.x * b.x + a.y * b.y)
+                    .to_degrees()
+                    * from_above;
+                if d.is_finite() && d != 0.0 {
+                    self.edit("turn paste", |p| {
+                        if let Some(Operation::Paste { edit, .. }) = p.operations.get_mut(op) {
+                            edit.rotate_deg.z += d;
+                        }
+                    });
+                }
+            }
+        }
+        // A square on the diagonal scales it uniformly.
+        if let Some(q) = self.camera.project(
+            rect,
+            at + SQUARE * len * Vec3::new(1.0, 1.0, 0.0).normalize(),
+        ) {
+            let hot = pointer.is_some_and(|p| p.distance(q) < 7.0);
+            let r = Rect::from_center_size(q, egui::vec2(9.0, 9.0));
+            let active = hot || self.gizmo_drag == Some(Axis::Scale);
+            painter.rect_filled(
+                r,
+                1.0,
+                if active {
+                    Color32::WHITE
+                } else {
+                    Color32::LIGHT_GRAY
+                },
+            );
+            if hot && pressed && self.gizmo_drag.is_none() && self.trajectory_drag.is_none() {
+                self.gizmo_drag = Some(Axis::Scale);
+                used = true;
+            }
+            if self.gizmo_drag == Some(Axis::Scale) {
+                let dir = q - o;
+                let f = 1.0 + response.drag_delta().dot(dir) / dir.length_sq().max(1.0);
+                if f.is_finite() && f > 0.0 && f != 1.0 {
+                    self.edit("scale paste", |p| {
+                        if let Some(Operation::Paste { edit, .. }) = p.operations.get_mut(op) {
+                            edit.scale =
+                                (edit.scale * f).clamp(Vec3::splat(1e-3), Vec3::splat(1e3));
                         }
                     });
                 }
@@ -2252,6 +2362,10 @@ pub(crate) fn blank_like(p: &stf_core::project::Project) -> stf_core::project::P
     b.extract = ExtractParams::default();
     b
 }
+
+/// Ring and scale-square distances from the gizmo centre, in arrow lengths.
+const RING: f32 = 0.8;
+const SQUARE: f32 = 0.6;
 
 /// Why the edited result cannot be produced yet.
 enum Unready {

@@ -356,3 +356,64 @@ fn figure9_on_real_data_matches_stf_apply() {
     assert!(raised > 40, "{raised} raised vertices");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn drag(h: &mut Harness<'static, EditorApp>, from: egui::Pos2, to: egui::Pos2) {
+    h.hover_at(from);
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(from + (to - from) * (k as f32 / 4.0));
+        h.step();
+    }
+    h.drop_at(to);
+    h.run_steps(2);
+}
+
+#[test]
+fn the_gizmo_moves_turns_and_scales_a_paste() {
+    let Some(mut h) = harness(Options::default()) else {
+        return;
+    };
+    settle(&mut h);
+    h.get_by_label_contains("#1 frames").click();
+    h.run_steps(2);
+    h.get_by_label("Copy").click();
+    h.run_steps(2);
+    settle(&mut h);
+    h.get_by_label("Paste in place").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let edit = |h: &Harness<'static, EditorApp>| match &h.state().doc.project.operations[0] {
+        stf_core::project::Operation::Paste { edit, .. } => (**edit).clone(),
+        _ => unreachable!("a paste"),
+    };
+    let [o, x, ..] = h.state().gizmo_handles().expect("a selected paste");
+    let anchor = edit(&h).at;
+    assert!(anchor.is_none(), "pasted in place");
+
+    // Drag the x arrow's tip further out: the paste moves along +x only.
+    drag(&mut h, x, x + (x - o) * 0.5);
+    let at = edit(&h).at.expect("moved");
+    let [o2, ..] = h.state().gizmo_handles().unwrap();
+    assert!(o2.distance(o) > 5.0, "the gizmo followed the paste");
+    assert!(at.x.is_finite());
+
+    // Drag the ring a quarter turn: rotate_deg.z changes; the scale square: scale grows.
+    let [o, _, _, _, ring2, square2] = h.state().gizmo_handles().unwrap();
+    let r = ring2 - o;
+    let quarter = o + egui::vec2(-r.y, r.x);
+    drag(&mut h, ring2, o + (r + (quarter - o)) * 0.7);
+    let turned = edit(&h).rotate_deg.z;
+    assert!(turned.abs() > 10.0, "turned by {turned}°");
+    drag(&mut h, square2, square2 + (square2 - o) * 0.8);
+    let s = edit(&h).scale;
+    assert!(
+        s.x > 1.2 && (s.x - s.y).abs() < 1e-5 && (s.x - s.z).abs() < 1e-5,
+        "scale {s}"
+    );
+    // All of it is one undo step per handle.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(edit(&h).scale, glam::Vec3::ONE);
+}
