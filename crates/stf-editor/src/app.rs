@@ -1833,13 +1833,7 @@ impl EditorApp {
         let size = ui.available_size();
         let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
         self.viewport_rect = rect;
-        let response = response.on_hover_text_at_pointer(match self.tool {
-            Tool::Select => {
-                "click: pick a feature (Ctrl: group); drag: orbit; right-drag: pan; wheel: zoom"
-            }
-            Tool::Paint => "drag: paint the region",
-            Tool::Place => "click: place the clip",
-        });
+
         let painter = ui.painter_at(rect);
         if has_gpu {
             let ppp = ui.pixels_per_point();
@@ -1996,6 +1990,20 @@ impl EditorApp {
                 Color32::WHITE,
             );
         }
+        let hint = match self.tool {
+            Tool::Select => {
+                "click: pick a feature (Ctrl: group) · drag: orbit · right drag: pan · wheel: zoom"
+            }
+            Tool::Paint => "drag: paint the region · right drag: pan · wheel: zoom",
+            Tool::Place => "click the surface to place the clip",
+        };
+        painter.text(
+            rect.left_bottom() + egui::vec2(8.0, -8.0),
+            egui::Align2::LEFT_BOTTOM,
+            hint,
+            egui::FontId::proportional(12.0),
+            Color32::from_gray(170),
+        );
         painter.text(
             rect.right_bottom() - egui::vec2(8.0, 8.0),
             egui::Align2::RIGHT_BOTTOM,
