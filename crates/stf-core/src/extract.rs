@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{detect_with, DetectParams, FrameGeometry, PaintStroke};
+use crate::detect::{detect_painted, DetectParams, FrameGeometry, PaintStroke};
 use crate::error::{Error, Result};
 use crate::feature::{FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
@@ -128,10 +128,7 @@ pub fn analyze_painted_frame(
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
-    let mut det = detect_with(kernels, mesh, &geometry, &params.detect)?;
-    for s in paint.iter().filter(|s| s.frame == t) {
-        crate::detect::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
-    }
+    let det = detect_painted(kernels, mesh, &geometry, t, &params.detect, paint)?;
     let mut feats = frame_features(mesh, &geometry, &det.region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {

@@ -66,7 +66,9 @@ fn bench(c: &mut Criterion) {
         let g = stf_core::detect::FrameGeometry::build(&m);
         let p = stf_core::extract::ExtractParams::default();
         c.bench_function("detect_frame_20k_alone", |b| {
-            b.iter(|| stf_editor::scene::detect_frame(&stf_core::CpuKernels, &m, &g, 30, &p, &[]))
+            b.iter(|| {
+                stf_core::detect::detect_painted(&stf_core::CpuKernels, &m, &g, 30, &p.detect, &[])
+            })
         });
     }
     eprintln!("idle before the γ benchmark: {}", h.state().is_idle());

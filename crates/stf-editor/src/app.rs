@@ -507,14 +507,15 @@ impl EditorApp {
                 Some(c) if c.t == t => c.geometry,
                 _ => FrameGeometry::build(mesh),
             };
-            let d = scene::detect_frame(
+            let d = stf_core::detect::detect_painted(
                 kernels,
                 mesh,
                 &geometry,
                 t,
-                &project.extract,
+                &project.extract.detect,
                 &project.paint,
-            );
+            )
+            .map_err(|e| e.to_string());
             (geometry, d)
         };
         let (geometry, result) = match &self.interactive {
@@ -1785,17 +1786,10 @@ impl EditorApp {
                 self.selected_op = Some(k);
             }
             if body.dragged() {
-                if let Some(p) = body.interact_pointer_pos() {
-                    let start = body
-                        .interact_pointer_pos()
-                        .map(|_| ())
-                        .map(|_| t_of(p.x - body.drag_delta().x));
-                    let _ = start;
-                    let frame =
-                        edit.frame + (body.drag_delta().x / rect.width() * n as f32).round() as i64;
-                    if frame != edit.frame {
-                        change = Some((op, frame, edit.time_scale));
-                    }
+                let frame =
+                    edit.frame + (body.drag_delta().x / rect.width() * n as f32).round() as i64;
+                if frame != edit.frame {
+                    change = Some((op, frame, edit.time_scale));
                 }
             }
             if handle.dragged() {

@@ -9,8 +9,8 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use stf_core::clip::FeatureClip;
-use stf_core::detect::{detect_with, Detection, FrameGeometry, PaintStroke};
-use stf_core::extract::{extract_painted, ExtractParams, FeatureSet, FrameSource};
+use stf_core::detect::{Detection, FrameGeometry};
+use stf_core::extract::{extract_painted, FeatureSet, FrameSource};
 use stf_core::kernels::Kernels;
 use stf_core::mesh::{Aabb, Repairs};
 use stf_core::project::{ClipRef, Operation, PreparedProject, Project};
@@ -75,23 +75,6 @@ pub struct CurrentFrame {
     pub key: String,
     pub geometry: FrameGeometry,
     pub detection: Detection,
-}
-
-/// Eq. 1–3, morphology and the frame's brush strokes for frame `t`: what a slider change
-/// recomputes at once (the whole sequence follows in the background).
-pub fn detect_frame(
-    kernels: &dyn Kernels,
-    mesh: &TriMesh,
-    geometry: &FrameGeometry,
-    t: usize,
-    params: &ExtractParams,
-    paint: &[PaintStroke],
-) -> Result<Detection, String> {
-    let mut d = detect_with(kernels, mesh, geometry, &params.detect).map_err(|e| e.to_string())?;
-    for s in paint.iter().filter(|s| s.frame == t) {
-        stf_core::detect::paint(mesh, &mut d.region, s.center, s.radius, s.mode);
-    }
-    Ok(d)
 }
 
 /// Long work off the UI thread: progress, cancel, and one result.

@@ -80,6 +80,30 @@ fn apply(project: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// Exports the editor's frames to `out` off the UI thread and checks them, byte for byte,
+/// against what `stf apply` makes of the project saved at `saved`.
+fn export_equals_apply(
+    h: &mut Harness<'static, EditorApp>,
+    saved: &Path,
+    out: &Path,
+    frames: usize,
+) {
+    let ctx = h.ctx.clone();
+    h.state_mut().export_frames(&ctx, out);
+    settle(h);
+    let status = h.state().status.clone();
+    assert!(
+        status.starts_with(&format!("exported {frames} frames")),
+        "{status}"
+    );
+    let expected = apply(saved);
+    assert_eq!(expected.len(), frames);
+    for (t, bytes) in expected.iter().enumerate() {
+        let got = std::fs::read(out.join(format!("frame_{t:04}.ply"))).unwrap();
+        assert!(got == *bytes, "frame {t} differs from stf apply's");
+    }
+}
+
 #[test]
 fn demo_pick_copy_paste_undo_save_export() {
     let dir = tmp("main");
@@ -171,19 +195,7 @@ fn demo_pick_copy_paste_undo_save_export() {
     // Export off the UI thread, then compare with what `stf apply` makes of the saved
     // project: the same bytes, frame by frame.
     let out = dir.join("exported");
-    let ctx = h.ctx.clone();
-    h.state_mut().export_frames(&ctx, &out);
-    settle(&mut h);
-    assert!(
-        h.state().status.starts_with("exported 48 frames"),
-        "{}",
-        h.state().status
-    );
-    let expected = apply(&saved);
-    for (t, bytes) in expected.iter().enumerate() {
-        let got = std::fs::read(out.join(format!("frame_{t:04}.ply"))).unwrap();
-        assert!(got == *bytes, "frame {t} differs from stf apply's");
-    }
+    export_equals_apply(&mut h, &saved, &out, 48);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -334,19 +346,7 @@ fn figure9_on_real_data_matches_stf_apply() {
     let saved = dir.join("figure9.json");
     h.state_mut().save(&saved);
     let out = dir.join("frames");
-    h.state_mut().export_frames(&ctx, &out);
-    settle(&mut h);
-    assert!(
-        h.state().status.starts_with("exported 80 frames"),
-        "{}",
-        h.state().status
-    );
-    let expected = apply(&saved);
-    assert_eq!(expected.len(), 80);
-    for (t, bytes) in expected.iter().enumerate() {
-        let got = std::fs::read(out.join(format!("frame_{t:04}.ply"))).unwrap();
-        assert!(got == *bytes, "frame {t} differs from stf apply's");
-    }
+    export_equals_apply(&mut h, &saved, &out, 80);
     // The pastes raised the plane around both points at frame 24.
     let (m, _) = stf_core::io::Sequence::open(&out)
         .unwrap()

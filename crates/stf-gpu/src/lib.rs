@@ -171,28 +171,6 @@ pub fn kernels(backend: Backend) -> Result<Box<dyn Kernels>, GpuError> {
     })
 }
 
-/// Eq. 1 then β steps of Eq. 2 on the chosen backend.
-pub fn diffused_curvature(
-    backend: Backend,
-    mesh: &TriMesh,
-    geometry: &FrameGeometry,
-    beta: usize,
-    lambda: f32,
-) -> Result<Vec<f32>, GpuError> {
-    let params = DetectParams {
-        beta,
-        lambda,
-        ..DetectParams::default()
-    };
-    let det = match resolve(backend)? {
-        Resolved::Cpu => CpuKernels
-            .detect_region(mesh, geometry, &params)
-            .map_err(|e| GpuError::Input(e.to_string()))?,
-        Resolved::Gpu(c) => c.detect_region(mesh, geometry, &params)?,
-    };
-    Ok(det.diffused)
-}
-
 /// For tests: the shared context, or `None` after printing why the test is skipped.
 /// With `STF_REQUIRE_GPU=1` a missing adapter is a panic instead, so CI cannot skip.
 pub fn test_context(test: &str) -> Option<Arc<GpuContext>> {

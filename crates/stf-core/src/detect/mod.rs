@@ -201,6 +201,23 @@ pub fn detect(
     detect_with(&crate::kernels::CpuKernels, mesh, geometry, params)
 }
 
+/// [`detect_with`], then the brush strokes of frame `t` among `paint` applied to the region
+/// (§4.1: painting corrects the detected region by hand, after morphology).
+pub fn detect_painted(
+    kernels: &dyn crate::kernels::Kernels,
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    t: usize,
+    params: &DetectParams,
+    paint: &[PaintStroke],
+) -> Result<Detection> {
+    let mut det = detect_with(kernels, mesh, geometry, params)?;
+    for s in paint.iter().filter(|s| s.frame == t) {
+        paint::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
+    }
+    Ok(det)
+}
+
 /// [`detect`] with Eq. 1–3 run by `kernels`.
 pub fn detect_with(
     kernels: &dyn crate::kernels::Kernels,
