@@ -82,6 +82,11 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
     let Some(data) = common::data_dir() else {
         return;
     };
+    let context_precision = context.stamp_precision();
+    eprintln!(
+        "stamp targets: {:?} (precision {context_precision:.1e})",
+        context.stamp_format
+    );
     let gpu = GpuKernels { context };
     let seq = Sequence::open(&data.join("drop")).expect("open");
     let src = DiskSource {
@@ -132,7 +137,15 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
     }
     errors.sort_by(f32::total_cmp);
     let q = |f: f64| errors[((errors.len() - 1) as f64 * f) as usize];
-    let large = errors.iter().filter(|&&e| e > 1e-3).count();
+    // Tolerances from the target format actually used (ARCHITECTURE.md D14): values are
+    // at most about 1 in these units (displacements over the amplitude, unit normals), so
+    // rounding one value to the target moves it by at most `eps`; 16-bit targets (the GL
+    // backend) round to 2⁻¹¹, 32-bit ones to 2⁻²⁴, where float noise of the two pipelines
+    // dominates.
+    let eps = context_precision;
+    let typical = (2.0 * eps).max(1e-5);
+    let large_at = (4.0 * eps).max(1e-3);
+    let large = errors.iter().filter(|&&e| e > large_at).count();
     eprintln!(
         "covered {}: median {:.2e}, 99% {:.2e}, 99.99% {:.2e}, {large} above 1e-3",
         errors.len(),
@@ -153,12 +166,12 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
     );
     assert!(
         (large as f64) < 1e-4 * errors.len() as f64,
-        "{large} of {} covered texels differ by more than 1e-3",
+        "{large} of {} covered texels differ by more than {large_at:.1e}",
         errors.len()
     );
     assert!(
-        q(0.99) < 1e-5,
-        "99th percentile of the value error: {}",
+        q(0.99) < typical,
+        "99th percentile of the value error: {} (tolerance {typical:.1e})",
         q(0.99)
     );
     assert!(worst.is_finite());

@@ -8,7 +8,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use stf_core::detect::Region;
 use stf_core::extract::{DiskSource, FeatureSet, FrameSource};
-use stf_core::io::{write_atomic, write_mesh, MeshFormat, ReadOptions};
+use stf_core::io::output::{write_frames, FrameNaming, Inputs};
+use stf_core::io::{MeshFormat, ReadOptions};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 use stf_core::segment::frame_features;
 use stf_core::synth::{demo_drop_sequence, DemoDrop};
@@ -29,38 +30,60 @@ fn progress(len: usize, what: &str) -> ProgressBar {
     pb
 }
 
-/// Refuses to write into an existing directory unless allowed, and never into an input.
-fn prepare_out_dir(dir: &Path, force: bool, inputs: &[&Path]) -> Result<()> {
-    for i in inputs {
-        if let (Ok(a), Ok(b)) = (dir.canonicalize(), i.canonicalize()) {
-            if a == b || b.starts_with(&a) {
-                bail!(
-                    "{}: is (or holds) an input; choose another output directory",
-                    dir.display()
-                );
-            }
-        }
-    }
-    if dir.exists() && !force {
-        bail!(
-            "{}: already exists; pass --force to write into it",
-            dir.display()
-        );
-    }
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("{}: cannot create the directory", dir.display()))?;
+/// The output directory, checked and created under the one output policy of
+/// `stf_core::io::output`: never an input, new unless `force`.
+fn prepare_out_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> {
+    stf_core::io::output::prepare_output_dir(dir, force, inputs)?;
     Ok(())
 }
 
-fn write_file(path: &Path, bytes: &[u8], force: bool) -> Result<()> {
-    if path.exists() && !force {
-        bail!(
-            "{}: already exists; pass --force to replace it",
-            path.display()
-        );
-    }
-    write_atomic(path, bytes)?;
+/// One output file under the same policy, written atomically.
+fn write_file(path: &Path, bytes: &[u8], force: bool, inputs: &Inputs) -> Result<()> {
+    stf_core::io::output::write_output_file(path, bytes, force, inputs)?;
     Ok(())
+}
+
+/// `--max-output-gb`: the output size a command may write before it refuses to start.
+#[derive(Args, Clone, Copy)]
+pub struct OutputLimit {
+    /// Refuse to start when the output is estimated above this many gigabytes.
+    #[arg(long, value_name = "GB", default_value_t = 100.0)]
+    max_output_gb: f64,
+}
+
+impl OutputLimit {
+    fn limits(&self) -> Result<stf_core::project::WorkLimits> {
+        if !(self.max_output_gb.is_finite() && self.max_output_gb > 0.0) {
+            bail!("--max-output-gb must be a positive number");
+        }
+        Ok(stf_core::project::WorkLimits {
+            max_output_bytes: (self.max_output_gb * 1e9).min(u64::MAX as f64) as u64,
+        })
+    }
+
+    /// Checks a sequence's output, estimated from its first file's size.
+    fn check_sequence(&self, seq: &stf_core::io::Sequence) -> Result<()> {
+        let first = match seq.frames.first() {
+            Some(p) => stf_core::io::file::regular_file_size(p)?,
+            None => 0,
+        };
+        stf_core::project::WorkEstimate {
+            frames: seq.len(),
+            vertices_per_frame: None,
+            output_bytes: (seq.len() as u64).saturating_mul(first),
+        }
+        .check(&self.limits()?)?;
+        Ok(())
+    }
+}
+
+/// The input paths of a sequence (and any other input files).
+fn inputs_of(seq: &stf_core::io::Sequence, more: &[&Path]) -> Inputs {
+    let mut inputs = Inputs::new(&seq.frames);
+    for p in more {
+        inputs.add(p);
+    }
+    inputs
 }
 
 // ---------------------------------------------------------------- info
@@ -114,7 +137,7 @@ pub fn info(a: InfoArgs) -> Result<()> {
     }
     let l = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&json!({
                 "frames": frames.len(),
@@ -126,20 +149,25 @@ pub fn info(a: InfoArgs) -> Result<()> {
         );
         return Ok(());
     }
-    println!(
+    outln!(
         "{} frames, bounding box {:?} .. {:?}, L(M) = {:.4}",
         frames.len(),
         lo,
         hi,
         l
     );
-    println!(
+    outln!(
         "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10}  file",
-        "frame", "vertices", "faces", "comps", "closed", "volume"
+        "frame",
+        "vertices",
+        "faces",
+        "comps",
+        "closed",
+        "volume"
     );
     for f in &frames {
         let n = |k: &str| f[k].as_u64().unwrap_or(0);
-        println!(
+        outln!(
             "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
             n("frame"),
             n("vertices"),
@@ -182,14 +210,9 @@ pub struct ExtractArgs {
 pub fn extract(a: ExtractArgs) -> Result<()> {
     let params = a.params.to_params()?;
     let (seq, opts) = a.seq.open()?;
+    let inputs = inputs_of(&seq, &[]);
     if let Some(o) = &a.output {
-        if seq
-            .frames
-            .iter()
-            .any(|f| f.canonicalize().ok() == o.canonicalize().ok() && o.exists())
-        {
-            bail!("{}: is an input frame", o.display());
-        }
+        stf_core::io::output::check_output_file(o, a.force, &inputs)?;
     }
     let source = DiskSource {
         sequence: &seq,
@@ -197,14 +220,14 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
     };
     let set = run_extract(&source, &a.seq.seq.display().to_string(), &params)?;
     if let Some(o) = &a.output {
-        write_file(o, &set.to_bytes()?, a.force)?;
+        write_file(o, &set.to_bytes()?, a.force, &inputs)?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&features_json(&set))?);
+        outln!("{}", serde_json::to_string_pretty(&features_json(&set))?);
     } else {
-        print_table(&set, a.min_frames);
+        print_table(&set, a.min_frames)?;
         if let Some(o) = &a.output {
-            println!("wrote {}", o.display());
+            outln!("wrote {}", o.display());
         }
     }
     Ok(())
@@ -275,9 +298,9 @@ pub fn features_json(set: &FeatureSet) -> serde_json::Value {
     })
 }
 
-pub fn print_table(set: &FeatureSet, min_frames: usize) {
+pub fn print_table(set: &FeatureSet, min_frames: usize) -> Result<()> {
     let shown: Vec<_> = set.long_features(min_frames).collect();
-    println!(
+    outln!(
         "{} frames, L(M) = {:.4}, {} space-time features ({} spanning >= {} frames)",
         set.frames.len(),
         set.characteristic_length,
@@ -285,15 +308,22 @@ pub fn print_table(set: &FeatureSet, min_frames: usize) {
         shown.len(),
         min_frames
     );
-    println!(
+    outln!(
         "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
-        "id", "start", "end", "frames", "closed", "mean |C|", "first centroid", "last centroid"
+        "id",
+        "start",
+        "end",
+        "frames",
+        "closed",
+        "mean |C|",
+        "first centroid",
+        "last centroid"
     );
     for f in shown {
         let closed = f.frames.iter().filter(|x| x.closed).count();
         let mean = f.frames.iter().map(|x| x.vertices.len()).sum::<usize>() / f.len().max(1);
         let c = |x: glam::DVec3| format!("({:7.3},{:7.3},{:7.3})", x.x, x.y, x.z);
-        println!(
+        outln!(
             "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
             f.id,
             f.start(),
@@ -305,6 +335,7 @@ pub fn print_table(set: &FeatureSet, min_frames: usize) {
             c(f.frames[f.len() - 1].centroid)
         );
     }
+    Ok(())
 }
 
 // ---------------------------------------------------------------- demo data
@@ -355,6 +386,8 @@ pub struct DemoSequenceArgs {
     format: String,
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    limit: OutputLimit,
 }
 
 fn demo_params(frames: usize, cell: f32) -> Result<DemoDrop> {
@@ -372,20 +405,8 @@ fn demo_params(frames: usize, cell: f32) -> Result<DemoDrop> {
 }
 
 fn write_sequence(source: &dyn FrameSource, dir: &Path, format: MeshFormat) -> Result<()> {
-    use rayon::prelude::*;
     let pb = progress(source.frame_count(), "writing");
-    (0..source.frame_count())
-        .into_par_iter()
-        .try_for_each(|t| -> Result<()> {
-            let (m, _) = source.load(t)?;
-            write_mesh(
-                &dir.join(format!("frame_{t:04}.{}", format.extension())),
-                &m,
-                format,
-            )?;
-            pb.inc(1);
-            Ok(())
-        })?;
+    write_frames(source, dir, format, &FrameNaming::default(), &|| pb.inc(1))?;
     pb.finish_and_clear();
     Ok(())
 }
@@ -437,10 +458,17 @@ pub fn demo_sequence(a: DemoSequenceArgs) -> Result<()> {
             }
         }
     };
+    let (frames, v, t) = kind.size();
+    stf_core::project::WorkEstimate {
+        frames,
+        vertices_per_frame: Some(v),
+        output_bytes: (frames as u64).saturating_mul(format.estimated_size(v, t)),
+    }
+    .check(&a.limit.limits()?)?;
     let source = kind.source()?;
-    prepare_out_dir(&a.out_dir, a.force, &[])?;
+    prepare_out_dir(&a.out_dir, a.force, &Inputs::default())?;
     write_sequence(source.as_ref(), &a.out_dir, format)?;
-    println!(
+    outln!(
         "wrote {} {} frames to {}",
         source.frame_count(),
         a.kind,
@@ -469,21 +497,28 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     // A directory made by an earlier demo run may be reused; anything else is refused.
     let marker = a.out_dir.join(".stf-demo");
     let reuse = marker.exists();
-    prepare_out_dir(&a.out_dir, reuse, &[])?;
-    write_file(&marker, b"made by stf demo\n", true)?;
+    let none = Inputs::default();
+    prepare_out_dir(&a.out_dir, reuse, &none)?;
+    write_file(&marker, b"made by stf demo\n", true, &none)?;
     // Made once: the frames are written, extracted, copied from and pasted into.
     let source: Vec<TriMesh> = demo_drop_sequence(&p);
     let frames_dir = a.out_dir.join("frames");
     std::fs::create_dir_all(&frames_dir)?;
     write_sequence(&source, &frames_dir, MeshFormat::Ply)?;
     let set = run_extract(&source, "built-in demo (stf demo-sequence)", &params)?;
-    write_file(&a.out_dir.join("features.stfx"), &set.to_bytes()?, true)?;
+    write_file(
+        &a.out_dir.join("features.stfx"),
+        &set.to_bytes()?,
+        true,
+        &none,
+    )?;
     write_file(
         &a.out_dir.join("features.json"),
         serde_json::to_string_pretty(&features_json(&set))?.as_bytes(),
         true,
+        &none,
     )?;
-    print_table(&set, 2);
+    print_table(&set, 2)?;
 
     // Copy the falling ball, then paste it again: moved, slowed down 1.5× and faded out,
     // starting four frames later.
@@ -501,7 +536,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         &stf_core::clip::StampOptions::default(),
         |t| source.load(t).map(|(m, _)| m),
     )?;
-    write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true)?;
+    write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true, &none)?;
     let edit = stf_core::edit::ClipEdit {
         at: Some(clip.anchor() + glam::Vec3::new(0.25, 0.2, 0.0)),
         frame: 4,
@@ -537,7 +572,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             .filter(|(_, p)| matches!(p.rep, stf_core::clip::FrameRep::Mesh(_)) == mesh)
             .count()
     };
-    println!(
+    outln!(
         "copied feature {} (frames {}..={}: {} meshes, {} stamps) to ball.stf and pasted it again \
          0.25 m along x, 0.2 m along y, from frame 4, 1.5× slower, fading out",
         ball.id,
@@ -546,7 +581,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         count(true),
         count(false),
     );
-    println!(
+    outln!(
         "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames), \
          contact_sheet.png (before above, after below)",
         a.out_dir.display(),
@@ -576,9 +611,8 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
             4u64.pow(a.levels)
         );
     }
-    if a.input.canonicalize().ok() == a.output.canonicalize().ok() {
-        bail!("{}: output would overwrite the input", a.output.display());
-    }
+    let inputs = Inputs::new([&a.input]);
+    stf_core::io::output::check_output_file(&a.output, a.force, &inputs)?;
     let (mut m, _) = stf_core::io::read_mesh(&a.input, &ReadOptions::default())?;
     for _ in 0..a.levels {
         m = subdivide_midpoint(&m);
@@ -590,8 +624,9 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
         .unwrap_or("ply");
     let format = MeshFormat::parse(ext)
         .with_context(|| format!("{}: unknown output format", a.output.display()))?;
-    write_file(&a.output, &format.encode(&m), a.force)?;
-    println!(
+    m.validate()?;
+    write_file(&a.output, &format.encode(&m), a.force, &inputs)?;
+    outln!(
         "wrote {} ({} vertices, {} faces)",
         a.output.display(),
         m.vertex_count(),
@@ -639,6 +674,14 @@ impl FeatureChoice {
             self.pick.as_deref(),
             self.frame,
         )?;
+        // A feature file made for another sequence is caught before anything is written:
+        // the first frame of the first chosen feature must match (every frame read later
+        // is checked too).
+        if self.features.is_some() {
+            if let Some(t) = indices.iter().map(|&i| set.features[i].start()).min() {
+                set.check_frame(t, &seq.load(t, &opts)?.0)?;
+            }
+        }
         Ok((set, indices))
     }
 }
@@ -672,9 +715,7 @@ fn feature_set(
 ) -> Result<FeatureSet> {
     match file {
         Some(f) => {
-            let bytes =
-                std::fs::read(f).with_context(|| format!("{}: cannot read", f.display()))?;
-            let set = FeatureSet::from_bytes(&bytes).map_err(|e| e.with_path(f))?;
+            let set = FeatureSet::read(f)?;
             if set.frames.len() != seq.len() {
                 bail!(
                     "{}: holds {} frames, the sequence has {}",
@@ -717,6 +758,7 @@ fn select_features(
         ([], Some(p), Some(t)) => {
             let p = vec3_arg("pick", p)?;
             let (mesh, _) = seq.load(t, &opts)?;
+            set.check_frame(t, &mesh)?;
             stf_core::feature::pick(
                 &set.features,
                 &mesh,
@@ -734,6 +776,10 @@ fn select_features(
 pub fn copy(a: CopyArgs) -> Result<()> {
     use stf_core::clip::{FeatureClip, StampOptions};
     let (seq, opts) = a.seq.open()?;
+    let mut more: Vec<&Path> = Vec::new();
+    more.extend(a.choice.features.as_deref());
+    let inputs = inputs_of(&seq, &more);
+    stf_core::io::output::check_output_file(&a.output, a.force, &inputs)?;
     let name = a.seq.seq.display().to_string();
     let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
     let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
@@ -752,12 +798,14 @@ pub fn copy(a: CopyArgs) -> Result<()> {
         &options,
         |t| {
             pb.inc(1);
-            Ok(seq.load(t, &opts)?.0)
+            let (m, _) = seq.load(t, &opts)?;
+            set.check_frame(t, &m)?;
+            Ok(m)
         },
     )?;
     pb.finish_and_clear();
-    write_file(&a.output, &clip.to_bytes()?, a.force)?;
-    println!(
+    write_file(&a.output, &clip.to_bytes()?, a.force, &inputs)?;
+    outln!(
         "copied feature{} {} (frames {}..={}) to {}",
         if features.len() > 1 { "s" } else { "" },
         features
@@ -769,7 +817,7 @@ pub fn copy(a: CopyArgs) -> Result<()> {
         clip.start() + clip.len() - 1,
         a.output.display()
     );
-    print_clip(&clip);
+    print_clip(&clip)?;
     Ok(())
 }
 
@@ -804,13 +852,13 @@ fn clip_json(clip: &stf_core::clip::FeatureClip) -> serde_json::Value {
     })
 }
 
-fn print_clip(clip: &stf_core::clip::FeatureClip) {
+fn print_clip(clip: &stf_core::clip::FeatureClip) -> Result<()> {
     use stf_core::clip::FrameRep;
-    println!("{:>6} {:>8}  {:<6} details", "frame", "feature", "kind");
+    outln!("{:>6} {:>8}  {:<6} details", "frame", "feature", "kind");
     for (f, p) in clip.parts() {
         let id = clip.features.get(p.feature as usize).copied().unwrap_or(0);
         match &p.rep {
-            FrameRep::Mesh(m) => println!(
+            FrameRep::Mesh(m) => outln!(
                 "{:>6} {:>8}  {:<6} {} vertices, {} triangles",
                 f.source_frame,
                 id,
@@ -818,7 +866,7 @@ fn print_clip(clip: &stf_core::clip::FeatureClip) {
                 m.vertex_count(),
                 m.triangle_count()
             ),
-            FrameRep::Stamp(s) => println!(
+            FrameRep::Stamp(s) => outln!(
                 "{:>6} {:>8}  {:<6} {}×{} texels over {:.3}×{:.3}, amplitude {:.4}, {:.0}% covered{}",
                 f.source_frame,
                 id,
@@ -833,23 +881,22 @@ fn print_clip(clip: &stf_core::clip::FeatureClip) {
             ),
         }
     }
+    Ok(())
 }
 
 pub fn clip_info(a: ClipInfoArgs) -> Result<()> {
-    let bytes =
-        std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
-    let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
+    let clip = stf_core::clip::FeatureClip::read(&a.clip)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&clip_json(&clip))?);
+        outln!("{}", serde_json::to_string_pretty(&clip_json(&clip))?);
     } else {
-        println!(
+        outln!(
             "clip of {} frames from {} (source frames {}..={})",
             clip.len(),
             clip.source.0,
             clip.start(),
             clip.start() + clip.len() - 1
         );
-        print_clip(&clip);
+        print_clip(&clip)?;
     }
     Ok(())
 }
@@ -877,13 +924,17 @@ pub struct FramesOut {
     format: String,
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    limit: OutputLimit,
 }
 
 impl FramesOut {
-    /// Checks the format and prepares the directory (never one holding an input).
-    fn prepare(&self, inputs: &[&Path]) -> Result<MeshFormat> {
+    /// Checks the format and the output size of `seq`'s frames, and prepares the directory
+    /// (never one holding an input).
+    fn prepare(&self, seq: &stf_core::io::Sequence, inputs: &Inputs) -> Result<MeshFormat> {
         let format = MeshFormat::parse(&self.format)
             .with_context(|| format!("--format: '{}' is not ply, obj or glb", self.format))?;
+        self.limit.check_sequence(seq)?;
         prepare_out_dir(&self.output, self.force, inputs)?;
         Ok(format)
     }
@@ -892,6 +943,7 @@ impl FramesOut {
 /// Frames of a sequence with features cut out.
 struct CutSource<'a> {
     base: &'a dyn FrameSource,
+    set: &'a FeatureSet,
     features: Vec<&'a stf_core::SpaceTimeFeature>,
 }
 
@@ -905,6 +957,7 @@ impl FrameSource for CutSource<'_> {
         if here.is_empty() {
             return Ok((m, r));
         }
+        self.set.check_frame(t, &m)?;
         Ok((
             stf_core::edit::cut_features(&m, &here).map_err(|e| e.with_frame(t))?,
             r,
@@ -916,9 +969,11 @@ pub fn cut(a: CutArgs) -> Result<()> {
     let (seq, opts) = a.seq.open()?;
     let name = a.seq.seq.display().to_string();
     let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
+    stf_core::edit::cut::check_cut_leaves_frames(&set, &indices)?;
     let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
-    let inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
-    let format = a.out.prepare(&inputs)?;
+    let mut more: Vec<&Path> = Vec::new();
+    more.extend(a.choice.features.as_deref());
+    let format = a.out.prepare(&seq, &inputs_of(&seq, &more))?;
     let base = DiskSource {
         sequence: &seq,
         options: opts,
@@ -926,13 +981,14 @@ pub fn cut(a: CutArgs) -> Result<()> {
     write_sequence(
         &CutSource {
             base: &base,
+            set: &set,
             features: features.clone(),
         },
         &a.out.output,
         format,
     )?;
     for f in &features {
-        println!(
+        outln!(
             "cut feature {} (frames {}..={}, {} closed)",
             f.id,
             f.start(),
@@ -940,7 +996,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
             f.frames.iter().filter(|f| f.closed).count(),
         );
     }
-    println!("wrote {} frames to {}", seq.len(), a.out.output.display());
+    outln!("wrote {} frames to {}", seq.len(), a.out.output.display());
     Ok(())
 }
 
@@ -1010,9 +1066,12 @@ fn opt_json<T: serde::de::DeserializeOwned + Default>(path: &Option<PathBuf>) ->
     let Some(path) = path else {
         return Ok(T::default());
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not valid", path.display()))
+    let text = stf_core::io::file::read_document(path)?;
+    serde_json::from_str(&text).map_err(|e| {
+        anyhow::Error::from(
+            stf_core::Error::malformed("JSON", e.to_string()).with_path(path.as_path()),
+        )
+    })
 }
 
 /// Frames of `base` with a clip pasted into those it plays in.
@@ -1038,9 +1097,7 @@ impl FrameSource for PasteSource<'_> {
 
 pub fn paste(a: PasteArgs) -> Result<()> {
     use stf_core::edit::{ClipEdit, PasteOptions};
-    let bytes =
-        std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
-    let clip = stf_core::clip::FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
+    let clip = stf_core::clip::FeatureClip::read(&a.clip)?;
     let (seq, opts) = a.target.open()?;
     let edit = ClipEdit {
         at: opt_vec3("at", &a.at)?,
@@ -1058,9 +1115,10 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         },
     };
     edit.validate()?;
-    let mut inputs: Vec<&Path> = seq.frames.iter().map(|p| p.as_path()).collect();
-    inputs.push(&a.clip);
-    let format = a.out.prepare(&inputs)?;
+    let mut more: Vec<&Path> = vec![&a.clip];
+    more.extend(a.trajectory.as_deref());
+    more.extend(a.keyframes.as_deref());
+    let format = a.out.prepare(&seq, &inputs_of(&seq, &more))?;
     let base = DiskSource {
         sequence: &seq,
         options: opts,
@@ -1079,7 +1137,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let shown = (0..seq.len())
         .filter(|&t| timing.clip_time_at(clip.len(), t as i64).is_some())
         .count();
-    println!(
+    outln!(
         "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
         clip.len(),
         shown,
@@ -1104,6 +1162,8 @@ pub struct ApplyArgs {
     output: PathBuf,
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    limit: OutputLimit,
 }
 
 pub fn apply(a: ApplyArgs) -> Result<()> {
@@ -1119,6 +1179,13 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_default();
+    // Before any work: a small project must not be able to ask for terabytes.
+    let limits = a.limit.limits()?;
+    project
+        .validate()
+        .and_then(|()| project.target.estimate(&base, format))
+        .and_then(|e| e.check(&limits))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
     let pb = ProgressBar::new_spinner();
     let kernels = kernels()?;
     let prepared = project
@@ -1131,15 +1198,13 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         })
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
     pb.finish_and_clear();
-    let mut inputs: Vec<PathBuf> = vec![a.project.clone()];
-    inputs.extend(prepared.project.target.input_files(&base)?);
-    for spec in prepared.project.sources.values() {
-        inputs.extend(spec.input_files(&base)?);
+    let mut inputs = Inputs::new([&a.project]);
+    for p in prepared.project.input_files(&base)? {
+        inputs.add(&p);
     }
-    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     prepare_out_dir(&a.output, a.force, &inputs)?;
     write_sequence(&prepared, &a.output, format)?;
-    println!(
+    outln!(
         "applied {} operations to {} frames; wrote {}",
         prepared.project.operations.len(),
         prepared.frame_count(),

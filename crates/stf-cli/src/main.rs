@@ -1,8 +1,32 @@
 //! `stf`: batch extraction of space-time features from liquid mesh sequences.
 
+/// `println!` that fails instead of panicking when stdout is closed (`stf ... | head`):
+/// the error reaches `main`, which ends quietly on a broken pipe.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        crate::write_stdout(format_args!($($arg)*))?
+    };
+}
+
 mod commands;
 mod params;
 mod render;
+
+/// One line to stdout.
+pub(crate) fn write_stdout(line: std::fmt::Arguments) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(line)?;
+    out.write_all(b"\n")
+}
+
+/// Whether `e` is a write to a closed pipe, which ends the command without complaint.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
 
 use std::process::ExitCode;
 
@@ -82,9 +106,14 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the innermost stf error already names file, frame and element.
-            eprintln!("error: {e:#}");
+            // One line: the innermost stf error already names file, frame and element;
+            // whatever came from the input is escaped and cut short.
+            eprintln!(
+                "error: {}",
+                stf_core::error::one_line(&format!("{e:#}"), 2000)
+            );
             ExitCode::from(1)
         }
     }

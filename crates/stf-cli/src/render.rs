@@ -138,10 +138,14 @@ pub fn contact_sheet_cmd(a: ContactSheetArgs) -> Result<()> {
         })
         .collect();
     let rows: Vec<&dyn FrameSource> = sources.iter().map(|s| s as &dyn FrameSource).collect();
+    let inputs: Vec<PathBuf> = opened
+        .iter()
+        .flat_map(|(s, _)| s.frames.iter().cloned())
+        .collect();
+    check_new(&a.output, a.force, &inputs)?;
     let sheet = sheet_of(&rows, &a.frames, &a.view)?;
-    check_new(&a.output, a.force, &a.seqs)?;
     write_png(&a.output, &sheet)?;
-    println!(
+    outln!(
         "wrote {} ({}×{} pixels: {} rows × {} frames)",
         a.output.display(),
         sheet.width,
@@ -152,21 +156,10 @@ pub fn contact_sheet_cmd(a: ContactSheetArgs) -> Result<()> {
     Ok(())
 }
 
-/// Refuses an existing file without `--force`, and any input path.
+/// Refuses an existing file without `--force`, and any input path whatever the flags.
 fn check_new(out: &Path, force: bool, inputs: &[PathBuf]) -> Result<()> {
-    if let Ok(o) = out.canonicalize() {
-        for i in inputs {
-            if i.canonicalize().is_ok_and(|i| i == o || o.starts_with(&i)) {
-                bail!("{}: is an input; choose another output", out.display());
-            }
-        }
-    }
-    if out.exists() && !force {
-        bail!(
-            "{}: already exists; pass --force to replace it",
-            out.display()
-        );
-    }
+    let inputs = stf_core::io::output::Inputs::new(inputs);
+    stf_core::io::output::check_output_file(out, force, &inputs)?;
     Ok(())
 }
 
@@ -192,9 +185,7 @@ pub struct StampExportArgs {
 
 pub fn stamp_export(a: StampExportArgs) -> Result<()> {
     use stf_core::clip::{FeatureClip, FrameRep};
-    let bytes =
-        std::fs::read(&a.clip).with_context(|| format!("{}: cannot read", a.clip.display()))?;
-    let clip = FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&a.clip))?;
+    let clip = FeatureClip::read(&a.clip)?;
     let frame = clip
         .frames
         .iter()
@@ -223,7 +214,7 @@ pub fn stamp_export(a: StampExportArgs) -> Result<()> {
     let inputs = [a.clip.clone()];
     check_new(&a.output, a.force, &inputs)?;
     write_stamp_exr(&a.output, stamp)?;
-    println!(
+    outln!(
         "wrote {} ({}×{} texels: disp.u/v/n, normal.u/v/n, height, coverage)",
         a.output.display(),
         stamp.nx,
@@ -232,7 +223,7 @@ pub fn stamp_export(a: StampExportArgs) -> Result<()> {
     if let Some(p) = &a.preview {
         check_new(p, a.force, &inputs)?;
         write_png(p, &height_preview(stamp))?;
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     Ok(())
 }

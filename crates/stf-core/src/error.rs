@@ -65,6 +65,16 @@ pub enum ErrorKind {
     WouldOverwrite(String),
     #[error("kernel failed: {0}")]
     Kernel(String),
+    #[error("not a regular file (it is {0})")]
+    NotAFile(&'static str),
+    #[error("{what} of {size} bytes is larger than the limit of {limit} bytes")]
+    TooLarge {
+        what: &'static str,
+        size: u64,
+        limit: u64,
+    },
+    #[error("coordinate {value:e} is beyond ±{limit:e}: areas and volumes would overflow")]
+    CoordinateRange { value: f32, limit: f32 },
 }
 
 /// An error with its location: file, frame and element, each when known.
@@ -137,12 +147,33 @@ impl Error {
     }
 }
 
+/// The longest message part (a path, a description that may quote input) kept whole.
+const MAX_PART: usize = 400;
+
+/// `s` made safe for a one-line message: control characters (terminal escapes, bell,
+/// line breaks) written as `\u{..}` escapes, and at most `max_chars` characters kept.
+pub fn one_line(s: &str, max_chars: usize) -> String {
+    let mut out = String::with_capacity(s.len().min(4 * max_chars));
+    for (n, c) in s.chars().enumerate() {
+        if n == max_chars {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if let Some(p) = &self.path {
-            write!(f, "{}: ", p.display())?;
+            write!(f, "{}: ", one_line(&p.display().to_string(), MAX_PART))?;
         }
-        write!(f, "{}", self.kind)?;
+        write!(f, "{}", one_line(&self.kind.to_string(), MAX_PART))?;
         match (self.frame, self.element) {
             (Some(t), Some(e)) => write!(f, " (frame {t}, {e})"),
             (Some(t), None) => write!(f, " (frame {t})"),
@@ -181,6 +212,17 @@ mod tests {
             e.to_string(),
             "a/frame_0003.ply: non-finite coordinate (NaN or infinity) (frame 3, vertex 17)"
         );
+    }
+
+    #[test]
+    fn input_bytes_cannot_break_the_line() {
+        let e = Error::malformed("PLY", "header: bad: '\u{1b}[2J\u{7}title\r\nnext'")
+            .with_path("a\nb.ply");
+        let s = e.to_string();
+        assert!(!s.chars().any(char::is_control), "{s:?}");
+        assert!(s.contains("\\u{1b}[2J"), "{s}");
+        let long = Error::malformed("OBJ", "x".repeat(200_000)).to_string();
+        assert!(long.chars().count() <= MAX_PART + 1, "{}", long.len());
     }
 
     #[test]

@@ -21,7 +21,7 @@ use crate::segment::frame_features;
 
 /// Every parameter of extraction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExtractParams {
     pub detect: DetectParams,
     pub aggregate: AggregateParams,
@@ -218,8 +218,19 @@ impl FeatureSet {
         format::encode(FEATURES_KIND, FEATURES_VERSION, self)
     }
 
+    /// Reads a `.stfx` file (a regular file of at most
+    /// [`crate::io::file::MAX_CLIP_BYTES`]); errors name it.
+    pub fn read(path: &std::path::Path) -> Result<Self> {
+        let bytes = crate::io::file::read_bounded(
+            path,
+            crate::io::file::MAX_CLIP_BYTES,
+            "the feature file",
+        )?;
+        Self::from_bytes(&bytes).map_err(|e| e.with_path(path))
+    }
+
     /// Decodes and checks a `.stfx` file: frames in range and consecutive, vertex indices
-    /// below the frame's vertex count.
+    /// below the frame's vertex count, L(M), centroids, areas and volumes finite.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let s: FeatureSet = format::decode(bytes, FEATURES_KIND, FEATURES_VERSION)?;
         s.validate()?;
@@ -230,12 +241,28 @@ impl FeatureSet {
         use crate::error::Element;
         self.params.detect.validate()?;
         self.params.aggregate.validate()?;
+        let l = self.characteristic_length;
+        if !(l.is_finite() && l > 0.0) {
+            return Err(Error::corrupt(format!(
+                "characteristic length L(M) = {l} is not a positive number"
+            )));
+        }
         for (i, f) in self.features.iter().enumerate() {
             let bad = |d: String| Error::corrupt(d).with_element(Element::Feature(i));
             if f.frames.is_empty() {
                 return Err(bad("feature has no frames".into()));
             }
             for (k, ff) in f.frames.iter().enumerate() {
+                let measures_ok = ff.centroid.is_finite()
+                    && ff.area.is_finite()
+                    && ff.area >= 0.0
+                    && ff.volume.is_none_or(f64::is_finite);
+                if !measures_ok {
+                    return Err(bad(format!(
+                        "frame {}: centroid, area or volume is not a finite number",
+                        ff.frame
+                    )));
+                }
                 if ff.frame != f.start() + k {
                     return Err(bad(format!("frames are not consecutive at {}", ff.frame)));
                 }
@@ -255,6 +282,44 @@ impl FeatureSet {
             }
         }
         Ok(())
+    }
+
+    /// Checks that `mesh` is frame `t` of the sequence this set was extracted from: the
+    /// vertex and triangle counts stored per frame must match, so that a feature file made
+    /// for another sequence cannot cut or copy the wrong vertices.
+    pub fn check_frame(&self, t: usize, mesh: &TriMesh) -> Result<()> {
+        let Some(f) = self.frames.get(t) else {
+            return Err(Error::invalid_parameter(format!(
+                "the feature file has {} frames, frame {t} is past its end",
+                self.frames.len()
+            )));
+        };
+        if (f.vertices, f.triangles) != (mesh.vertex_count(), mesh.triangle_count()) {
+            return Err(Error::invalid_parameter(format!(
+                "the features were extracted from another sequence: its frame {t} had {} \
+                 vertices and {} triangles, this one has {} and {}",
+                f.vertices,
+                f.triangles,
+                mesh.vertex_count(),
+                mesh.triangle_count()
+            ))
+            .with_frame(t));
+        }
+        Ok(())
+    }
+
+    /// The index of the feature with id `id`.
+    pub fn position_of(&self, id: usize) -> Result<usize> {
+        self.features
+            .iter()
+            .position(|f| f.id == id)
+            .ok_or_else(|| {
+                Error::invalid_parameter(format!(
+                    "{}: no feature {id} (there are {})",
+                    self.source.0,
+                    self.features.len()
+                ))
+            })
     }
 
     /// Features that span at least `min_frames` frames.

@@ -183,6 +183,72 @@ impl Procedural {
     }
 }
 
+impl Procedural {
+    /// Frames, and vertices and triangles per frame, without generating anything (the
+    /// demo splash's count is its surface area over the cell area, within a few percent).
+    pub fn size(&self) -> (usize, u64, u64) {
+        match self {
+            Procedural::Plane {
+                resolution, frames, ..
+            }
+            | Procedural::Ocean {
+                resolution, frames, ..
+            } => {
+                let n = *resolution as u64;
+                (*frames, n * n, 2 * (n - 1).pow(2))
+            }
+            Procedural::Drop { frames, cell } => {
+                let v = (2.4 / (cell * cell)) as u64;
+                (*frames, v, 2 * v)
+            }
+        }
+    }
+}
+
+/// How much a run would write, estimated before any frame is made or read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkEstimate {
+    pub frames: usize,
+    /// Vertices per frame, when known without reading (generated targets).
+    pub vertices_per_frame: Option<u64>,
+    pub output_bytes: u64,
+}
+
+/// Bounds on the work a run may ask for; a user raises them on purpose (`stf apply
+/// --max-output-gb`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkLimits {
+    pub max_output_bytes: u64,
+}
+
+impl Default for WorkLimits {
+    fn default() -> Self {
+        Self {
+            max_output_bytes: 100_000_000_000,
+        }
+    }
+}
+
+impl WorkEstimate {
+    /// An error naming the estimate when it exceeds `limits`.
+    pub fn check(&self, limits: &WorkLimits) -> Result<()> {
+        if self.output_bytes <= limits.max_output_bytes {
+            return Ok(());
+        }
+        let per_frame = match self.vertices_per_frame {
+            Some(v) => format!(" of {v} vertices"),
+            None => String::new(),
+        };
+        Err(Error::invalid_parameter(format!(
+            "the output would be about {:.1} GB ({} frames{per_frame}), more than the limit of \
+             {:.1} GB; raise the limit (--max-output-gb) if that is meant",
+            self.output_bytes as f64 / 1e9,
+            self.frames,
+            limits.max_output_bytes as f64 / 1e9
+        )))
+    }
+}
+
 /// Frames made on demand by a function of the frame index.
 pub struct Generated {
     frames: usize,
@@ -312,7 +378,7 @@ impl Project {
 
     /// Reads a project file; errors name it.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::file::read_document(path)?;
         Self::from_json(&text).map_err(|e| e.with_path(path))
     }
 
@@ -380,6 +446,25 @@ impl Project {
     pub fn format(&self) -> MeshFormat {
         MeshFormat::parse(&self.output.format).unwrap_or(MeshFormat::Ply)
     }
+
+    /// Every file the project reads: the target's and sources' frames and the clip files,
+    /// relative paths resolved against `base`. Outputs must not be any of them.
+    pub fn input_files(&self, base: &Path) -> Result<Vec<PathBuf>> {
+        let mut files = self.target.input_files(base)?;
+        for spec in self.sources.values() {
+            files.extend(spec.input_files(base)?);
+        }
+        for op in &self.operations {
+            if let Operation::Paste {
+                clip: ClipRef::File(path),
+                ..
+            } = op
+            {
+                files.push(base.join(path));
+            }
+        }
+        Ok(files)
+    }
 }
 
 /// A sequence on disk that owns its file list.
@@ -426,6 +511,33 @@ impl SequenceSpec {
             Some(g) => g.source(),
             None => Ok(Box::new(SequenceFrames::open(self, base)?)),
         }
+    }
+
+    /// The output size of this sequence's frames in `format`, from the generator's sizes or
+    /// from the input files' sizes (the first frame's size for every frame), reading no
+    /// frame.
+    pub fn estimate(&self, base: &Path, format: MeshFormat) -> Result<WorkEstimate> {
+        if let Some(g) = &self.generate {
+            g.validate()?;
+            let (frames, v, t) = g.size();
+            return Ok(WorkEstimate {
+                frames,
+                vertices_per_frame: Some(v),
+                output_bytes: (frames as u64).saturating_mul(format.estimated_size(v, t)),
+            });
+        }
+        let opened = SequenceFrames::open(self, base)?;
+        let frames = opened.sequence.len();
+        let first = opened
+            .sequence
+            .frames
+            .first()
+            .map_or(Ok(0), |p| crate::io::file::regular_file_size(p))?;
+        Ok(WorkEstimate {
+            frames,
+            vertices_per_frame: None,
+            output_bytes: (frames as u64).saturating_mul(first),
+        })
     }
 
     /// The files it reads (none when generated).
@@ -544,8 +656,7 @@ impl PreparedProject {
                             } else {
                                 base.join(path)
                             };
-                            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-                            FeatureClip::from_bytes(&bytes).map_err(|e| e.with_path(&p))?
+                            FeatureClip::read(&p)?
                         }
                         ClipRef::Features {
                             sequence,
@@ -587,7 +698,7 @@ impl PreparedProject {
                             };
                             let chosen = features
                                 .iter()
-                                .map(|&id| find(set, id).map(|i| &set.features[i]))
+                                .map(|&id| set.position_of(id).map(|i| &set.features[i]))
                                 .collect::<Result<Vec<_>>>()?;
                             progress("copying the clip");
                             FeatureClip::from_features_with(
@@ -627,8 +738,9 @@ impl PreparedProject {
                         Error::invalid_parameter("a cut needs the target's features")
                     })?;
                     for &id in features {
-                        cuts.push(find(set, id)?);
+                        cuts.push(set.position_of(id)?);
                     }
+                    crate::edit::cut::check_cut_leaves_frames(set, &cuts)?;
                 }
                 Operation::Paste { edit, .. } => {
                     let clip = clips.next().ok_or_else(|| {
@@ -649,17 +761,6 @@ impl PreparedProject {
             pastes,
         })
     }
-}
-
-/// The index of feature `id` in `set`.
-fn find(set: &FeatureSet, id: usize) -> Result<usize> {
-    set.features.iter().position(|f| f.id == id).ok_or_else(|| {
-        Error::invalid_parameter(format!(
-            "{}: no feature {id} (there are {})",
-            set.source.0,
-            set.features.len()
-        ))
-    })
 }
 
 impl FrameSource for PreparedProject {
@@ -763,6 +864,21 @@ mod tests {
                 "stl",
             ),
             (r#"{"version": 1"#, "project JSON"),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
+                   "extract": {"detect": {"gama": 3}}}"#,
+                "gama",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
+                   "extract": {"min_vertice": 3}}"#,
+                "min_vertice",
+            ),
+            (
+                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
+                   "extract": {"aggregate": {"weights": {"distance": 1, "area": 0, "volume": 0, "x": 1}}}}"#,
+                "`x`",
+            ),
             (
                 r#"{"version": 1, "target": {}, "operations": []}"#,
                 "exactly one",

@@ -2,6 +2,11 @@
 //! either format (or to what extraction computes) fails here until the files are
 //! regenerated on purpose with `STF_BLESS=1 cargo test -p stf-core --test golden` and the
 //! format version is bumped if old files no longer decode.
+//!
+//! Re-blessing alone cannot hide a regression: each golden file, decoded from disk, is
+//! also checked against an expectation computed without stf's encoder (the clip's mesh is
+//! the source ball, its stamp reproduces the source patch; the feature file's ball has the
+//! volume and height of the analytic ball).
 
 use std::path::PathBuf;
 
@@ -83,6 +88,133 @@ fn clip_v2() {
     let bytes = clip.to_bytes().unwrap();
     assert_eq!(FeatureClip::from_bytes(&bytes).unwrap(), clip);
     check("clip_v2.stf", &bytes);
+}
+
+fn golden_path(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(name)
+}
+
+/// Distance from `p` to triangle `abc` (closest point by projection and edges).
+fn distance_to_triangle(p: Vec3, [a, b, c]: [Vec3; 3]) -> f32 {
+    let n = (b - a).cross(c - a);
+    if n.length() > 0.0 {
+        let n = n.normalize();
+        let q = p - n * n.dot(p - a);
+        let inside = [(a, b), (b, c), (c, a)]
+            .iter()
+            .all(|&(u, v)| (v - u).cross(q - u).dot(n) >= -1e-9);
+        if inside {
+            return (p - q).length();
+        }
+    }
+    [(a, b), (b, c), (c, a)]
+        .iter()
+        .map(|&(u, v)| {
+            let t = ((p - u).dot(v - u) / (v - u).length_squared().max(1e-30)).clamp(0.0, 1.0);
+            (p - (u + t * (v - u))).length()
+        })
+        .fold(f32::INFINITY, f32::min)
+}
+
+#[test]
+fn golden_clip_reproduces_its_sources() {
+    let clip =
+        FeatureClip::from_bytes(&std::fs::read(golden_path("clip_v2.stf")).unwrap()).unwrap();
+    let m = scene();
+    // Frame 0: the ball, vertex for vertex, as the icosphere it was made from.
+    let FrameRep::Mesh(ball) = &clip.frames[0].parts[0].rep else {
+        panic!("frame 0 is not a mesh");
+    };
+    let source = icosphere(0.1, 1);
+    assert_eq!(ball.triangles, source.triangles);
+    for (p, q) in ball.positions.iter().zip(&source.positions) {
+        assert!((*p - (*q + Vec3::splat(0.5))).length() < 1e-6);
+    }
+    // Frame 1: the bump patch. The vector values give back each source vertex, and every
+    // covered texel's displaced point lies on the source surface (both maps are linear
+    // over each triangle of S', so S' + τ_d is S's own triangle).
+    let FrameRep::Stamp(st) = &clip.frames[1].parts[0].rep else {
+        panic!("frame 1 is not a stamp");
+    };
+    let plane: Vec<usize> = (0..169)
+        .filter(|&v| {
+            let p = m.positions[v];
+            (p.x - 0.5).abs() < 0.3 && (p.y - 0.5).abs() < 0.3
+        })
+        .collect();
+    let v = st.vector.as_ref().expect("vector values");
+    for (k, &src) in plane.iter().enumerate() {
+        let back = st.world_from_stamp(v.base[k] + v.displacement[k]);
+        assert!((back - m.positions[src]).length() < 1e-5, "vertex {src}");
+    }
+    let patch: Vec<[Vec3; 3]> = m.triangles[..]
+        .iter()
+        .filter(|t| t.iter().all(|i| plane.contains(&(*i as usize))))
+        .map(|t| t.map(|i| m.positions[i as usize]))
+        .collect();
+    let g = st.grid();
+    let mut covered = 0;
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            let k = j * g.nx + i;
+            if !st.coverage[k] {
+                continue;
+            }
+            covered += 1;
+            let c = g.center(i, j);
+            let d = st.displacement[k];
+            let p = st.world_from_stamp(Vec3::new(c.x + d[0], c.y + d[1], st.height[k] + d[2]));
+            let e = patch
+                .iter()
+                .map(|&t| distance_to_triangle(p, t))
+                .fold(f32::INFINITY, f32::min);
+            assert!(
+                e < 1e-4 * st.amplitude.max(1e-3) + 1e-6,
+                "texel ({i}, {j}): {e}"
+            );
+        }
+    }
+    assert!(
+        covered as f32 > 0.5 * (g.nx * g.ny) as f32,
+        "{covered} covered"
+    );
+}
+
+#[test]
+fn golden_features_hold_the_analytic_ball() {
+    let set =
+        FeatureSet::from_bytes(&std::fs::read(golden_path("features_v1.stfx")).unwrap()).unwrap();
+    assert_eq!(set.frames.len(), 3);
+    // The demo ball: radius 0.075 m, centre at 0.55 m at frame 0, falling at 1 m/s.
+    let ball = set
+        .features
+        .iter()
+        .find(|f| f.start() == 0 && f.frames[0].centroid.z > 0.4)
+        .expect("the ball");
+    // At a 5 cm cell the ball is 1.5 cells in radius: the polygonised ball holds between
+    // half and all of the analytic volume.
+    let volume = 4.0 / 3.0 * std::f64::consts::PI * 0.075f64.powi(3);
+    for ff in &ball.frames {
+        assert!(ff.closed);
+        let v = ff.volume.unwrap();
+        assert!(
+            (0.5 * volume..=volume).contains(&v),
+            "frame {}: {v}",
+            ff.frame
+        );
+        let z = 0.55 - ff.frame as f64 / 30.0 - 0.5 * 9.81 * (ff.frame as f64 / 30.0).powi(2);
+        assert!(
+            (ff.centroid.z - z).abs() < 0.02,
+            "frame {}: {}",
+            ff.frame,
+            ff.centroid.z
+        );
+    }
+    // L(M) is the diagonal of the 1 m tank and its contents.
+    let l = set.characteristic_length;
+    assert!((1.4..1.8).contains(&l), "{l}");
 }
 
 /// Version 1 files (one part per frame, stamps without `detail`) still decode, to the same

@@ -42,6 +42,17 @@ pub const THRESHOLD_WGSL: &str = include_str!("../../../shaders/threshold.wgsl")
 pub const STAMP_WGSL: &str = include_str!("../../../shaders/stamp.wgsl");
 
 impl GpuContext {
+    /// The relative rounding error of one value stored in the stamp targets: 2⁻²⁴ for
+    /// 32-bit floats, 2⁻¹¹ for the 16-bit ones of the GL backend. Parity tolerances on
+    /// stamp values are multiples of it (ARCHITECTURE.md D14).
+    pub fn stamp_precision(&self) -> f32 {
+        if self.stamp_format == wgpu::TextureFormat::Rgba16Float {
+            2f32.powi(-11)
+        } else {
+            2f32.powi(-24)
+        }
+    }
+
     /// Opens the best adapter wgpu finds (`WGPU_BACKEND` and the other wgpu environment
     /// variables apply) and compiles the pipelines.
     pub fn new() -> Result<Self, GpuError> {

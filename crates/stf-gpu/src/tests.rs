@@ -251,8 +251,8 @@ fn cpu_fallback_selects_what_the_gpu_selects() {
 }
 
 /// Compares the GPU raster with the CPU reference; returns (coverage mismatches, largest
-/// value error over its tolerance). The tolerance is 2e-4 of each attribute's range with
-/// 32-bit targets and 2e-3 of its largest magnitude with 16-bit ones (the GL backend).
+/// value error over its tolerance). The tolerance is 2e-4 of each attribute's range, or
+/// four roundings to the target format of its largest magnitude where that is larger.
 pub(crate) fn check_raster(
     ctx: &GpuContext,
     grid: &Grid,
@@ -268,7 +268,9 @@ pub(crate) fn check_raster(
         .rasterize_stamp(grid, points, depth, attributes, triangles)
         .unwrap();
     assert_eq!(gv.len(), cv.len());
-    let half = ctx.stamp_format == wgpu::TextureFormat::Rgba16Float;
+    // 2e-4 of the attribute's range (float noise of two pipelines), or four roundings to
+    // the target format where that is coarser (16-bit on GL; ARCHITECTURE.md D14).
+    let rounding = 4.0 * ctx.stamp_precision();
     let mut tolerance = [0f32; STAMP_ATTRIBUTES];
     for (q, t) in tolerance.iter_mut().enumerate() {
         let (lo, hi) = attributes
@@ -276,12 +278,9 @@ pub(crate) fn check_raster(
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), a| {
                 (l.min(a[q]), h.max(a[q]))
             });
-        *t = if half {
-            2e-3 * lo.abs().max(hi.abs())
-        } else {
-            2e-4 * (hi - lo)
-        }
-        .max(1e-7);
+        *t = (2e-4 * (hi - lo))
+            .max(rounding * lo.abs().max(hi.abs()))
+            .max(1e-7);
     }
     let mut mismatched = 0;
     let mut worst = 0f32;

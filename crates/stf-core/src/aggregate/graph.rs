@@ -11,6 +11,7 @@ use crate::feature::FrameFeature;
 
 /// `(ω_d, ω_s, ω_v)`; the paper uses (0.6, 0.2, 0.2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CostWeights {
     pub distance: f64,
     pub area: f64,

@@ -36,7 +36,7 @@ pub enum Assignment {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AggregateParams {
     pub weights: CostWeights,
     /// ε: edges with ω > ε are discarded.

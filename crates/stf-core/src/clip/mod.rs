@@ -270,6 +270,14 @@ impl FeatureClip {
         format::encode(CLIP_KIND, CLIP_VERSION, self)
     }
 
+    /// Reads a `.stf` file (a regular file of at most
+    /// [`crate::io::file::MAX_CLIP_BYTES`]); errors name it.
+    pub fn read(path: &std::path::Path) -> Result<Self> {
+        let bytes =
+            crate::io::file::read_bounded(path, crate::io::file::MAX_CLIP_BYTES, "the clip file")?;
+        Self::from_bytes(&bytes).map_err(|e| e.with_path(path))
+    }
+
     /// Decodes and checks a `.stf` clip (version 2, or version 1 converted).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let c: FeatureClip = if format::version_of(bytes) == Some(1) {

@@ -25,6 +25,7 @@ use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StampOptions {
     /// Largest number of texels along either axis.
     pub max_resolution: usize,

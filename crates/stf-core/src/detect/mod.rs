@@ -129,7 +129,7 @@ pub fn threshold(curvature: &[f32], gamma: f32, mode: ThresholdMode) -> Region {
 /// Parameters of detection. Curvature is in inverse length units of the input (1/m for
 /// the real data), so γ is too.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DetectParams {
     /// β: number of diffusion steps.
     pub beta: usize,

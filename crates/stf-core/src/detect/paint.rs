@@ -14,6 +14,7 @@ pub enum PaintMode {
 
 /// One brush stroke: a ball of `radius` around `center`, applied to one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PaintStroke {
     pub frame: usize,
     pub center: Vec3,

@@ -31,7 +31,10 @@ use serde::{Deserialize, Serialize};
 use super::paste::{append_mesh, paste_stamps, PasteOptions, Placement, StampLayer, Timing};
 use crate::clip::{FeatureClip, FrameRep};
 use crate::error::{Error, Result};
-use crate::mesh::TriMesh;
+use crate::mesh::{TriMesh, COORDINATE_LIMIT};
+
+/// The largest scale factor of a paste (a millimetre droplet made a kilometre wide).
+pub const MAX_SCALE: f32 = 1e6;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -220,6 +223,27 @@ impl ClipEdit {
             return Err(Error::invalid_parameter(
                 "edit: at, rotate_deg and scale must be finite, scale non-zero",
             ));
+        }
+        // Placed coordinates must stay within the range every reader accepts.
+        let far = |v: Vec3| v.abs().max_element() > COORDINATE_LIMIT;
+        if self.at.is_some_and(far) || self.scale.abs().max_element() > MAX_SCALE {
+            return Err(Error::invalid_parameter(format!(
+                "edit: |at| must be at most {COORDINATE_LIMIT:e} and |scale| at most {MAX_SCALE:e}"
+            )));
+        }
+        let k = &self.keyframes;
+        let offsets = self.trajectory.iter().map(|p| p.offset);
+        if offsets
+            .chain(k.translation.iter().map(|k| k.value))
+            .any(far)
+            || k.scale
+                .iter()
+                .any(|s| s.value.abs().max_element() > MAX_SCALE)
+        {
+            return Err(Error::invalid_parameter(format!(
+                "edit: trajectory offsets and translation keys must be at most \
+                 {COORDINATE_LIMIT:e}, scale keys at most {MAX_SCALE:e}"
+            )));
         }
         let traj: Vec<Key<Vec3>> = self.trajectory_keys();
         validate_track("trajectory", &traj)?;

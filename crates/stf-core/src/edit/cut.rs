@@ -8,9 +8,37 @@
 
 use crate::clip::stamp::{boundary_vertices, membrane_positions};
 use crate::clip::sub_mesh;
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::extract::FeatureSet;
 use crate::feature::FrameFeature;
 use crate::mesh::TriMesh;
+
+/// Checks, before any frame is cut, that cutting the features at `indices` of `set` leaves
+/// every frame something: a frame whose vertices all belong to cut closed features would be
+/// empty, and stf neither writes nor reads empty frames. The error names the frame.
+pub fn check_cut_leaves_frames(set: &FeatureSet, indices: &[usize]) -> Result<()> {
+    for (t, summary) in set.frames.iter().enumerate() {
+        let removed: usize = indices
+            .iter()
+            .filter_map(|&i| set.features.get(i)?.at(t))
+            .filter(|f| f.closed)
+            .map(|f| f.vertices.len())
+            .sum();
+        if removed >= summary.vertices {
+            let ids: Vec<String> = indices
+                .iter()
+                .filter_map(|&i| set.features.get(i).map(|f| f.id.to_string()))
+                .collect();
+            return Err(Error::invalid_parameter(format!(
+                "cutting feature {} removes every vertex of frame {t}, and stf does not \
+                 write empty frames; cut fewer features or choose frames with --frames",
+                ids.join(",")
+            ))
+            .with_frame(t));
+        }
+    }
+    Ok(())
+}
 
 /// The frame `mesh` with `feature` cut out.
 pub fn cut_frame(mesh: &TriMesh, feature: &FrameFeature) -> Result<TriMesh> {

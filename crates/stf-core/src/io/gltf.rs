@@ -20,6 +20,8 @@ use crate::error::{Element, Error, Result};
 
 const FMT: &str = "glTF";
 const MAX_DEPTH: usize = 64;
+/// How many times its own size a file may expand into through instancing.
+const EXPANSION_LIMIT: u64 = 16;
 
 fn load_buffers(
     doc: &gltf::Document,
@@ -63,6 +65,10 @@ fn load_buffers(
 }
 
 /// A buffer's bytes from a base64 `data:` URI or a file relative to `base`.
+///
+/// A file URI is percent-decoded (`my%20mesh.bin` names `my mesh.bin`, as RFC 3986
+/// requires), must be relative without `..`, and must resolve, links followed, to a regular
+/// file inside `base`: a link out of the directory is refused like an absolute path.
 fn read_uri(uri: &str, base: Option<&Path>) -> Result<Vec<u8>> {
     if let Some(rest) = uri.strip_prefix("data:") {
         let (_, payload) = rest
@@ -72,24 +78,64 @@ fn read_uri(uri: &str, base: Option<&Path>) -> Result<Vec<u8>> {
             .decode(payload)
             .map_err(|e| Error::malformed(FMT, format!("bad base64 buffer: {e}")));
     }
-    let rel = Path::new(uri);
+    let decoded = percent_decode(uri).ok_or_else(|| Error::unsupported_uri(uri))?;
+    let rel = Path::new(&decoded);
     if rel.is_absolute()
         || uri.contains("://")
-        || rel
-            .components()
-            .any(|c| matches!(c, std::path::Component::ParentDir))
+        || decoded.contains('\0')
+        || rel.components().any(|c| {
+            !matches!(
+                c,
+                std::path::Component::Normal(_) | std::path::Component::CurDir
+            )
+        })
     {
         return Err(Error::unsupported_uri(uri));
     }
-    let p = base.unwrap_or(Path::new(".")).join(rel);
-    std::fs::read(&p).map_err(|e| Error::io(&p, e))
+    let dir = base
+        .filter(|b| !b.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let p = dir.join(rel);
+    let (Ok(real_dir), Ok(real)) = (dir.canonicalize(), p.canonicalize()) else {
+        return Err(Error::io(
+            &p,
+            std::io::Error::from(std::io::ErrorKind::NotFound),
+        ));
+    };
+    if !real.starts_with(&real_dir) {
+        return Err(Error::new(crate::error::ErrorKind::Unsupported(format!(
+            "buffer URI '{}' resolves outside the glTF file's directory",
+            crate::error::one_line(uri, 100)
+        ))));
+    }
+    super::file::read_bounded(&real, super::file::MAX_MESH_BYTES, "the glTF buffer")
+        .map_err(|e| e.with_path(&p))
+}
+
+/// Decodes `%XX` escapes; `None` for a malformed escape or a result that is not UTF-8.
+fn percent_decode(s: &str) -> Option<String> {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = std::str::from_utf8(b.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 impl Error {
     fn unsupported_uri(uri: &str) -> Error {
         let shown: String = uri.chars().take(60).collect();
         Error::new(crate::error::ErrorKind::Unsupported(format!(
-            "buffer URI '{shown}'"
+            "buffer URI '{}' (only relative paths inside the file's directory and data: URIs)",
+            crate::error::one_line(&shown, 60)
         )))
     }
 }
@@ -193,10 +239,8 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
         .default_scene()
         .or_else(|| document.scenes().next())
         .ok_or_else(|| Error::malformed(FMT, "no scene"))?;
-    let mut positions = Vec::new();
-    let mut faces = Vec::new();
-    // Instancing may repeat a mesh, but not past what the input justifies.
-    let budget = 64 * (bytes.len() + buffers.iter().map(|b| b.len()).sum::<usize>()) / 12;
+    // The meshes of the scene under their world transforms, in depth-first order.
+    let mut instances: Vec<(gltf::Mesh, Mat4)> = Vec::new();
     let mut visited = vec![false; document.nodes().len()];
     let mut stack: Vec<(gltf::Node, Mat4, usize)> =
         scene.nodes().map(|n| (n, Mat4::IDENTITY, 0)).collect();
@@ -217,65 +261,94 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(mesh) = node.mesh() {
-            for prim in mesh.primitives() {
-                if prim.mode() != Mode::Triangles {
-                    return Err(Error::new(crate::error::ErrorKind::Unsupported(format!(
-                        "primitive mode {:?}",
-                        prim.mode()
-                    ))));
-                }
-                let pos_acc = prim
-                    .get(&gltf::Semantic::Positions)
-                    .ok_or_else(|| Error::malformed(FMT, "primitive without POSITION"))?;
-                check_accessor(&pos_acc, &buffers, &[(DataType::F32, Dimensions::Vec3)])?;
-                if let Some(ia) = prim.indices() {
-                    check_accessor(
-                        &ia,
-                        &buffers,
-                        &[
-                            (DataType::U8, Dimensions::Scalar),
-                            (DataType::U16, Dimensions::Scalar),
-                            (DataType::U32, Dimensions::Scalar),
-                        ],
-                    )?;
-                }
-                let reader = prim.reader(|b| buffers.get(b.index()).map(|v| &v[..]));
-                let base_index = positions.len() as i64;
-                let Some(iter) = reader.read_positions() else {
-                    return Err(Error::malformed(FMT, "unreadable POSITION"));
-                };
-                if positions.len() + pos_acc.count() > budget {
-                    return Err(Error::malformed(
-                        FMT,
-                        "instancing expands the meshes past 64 times the file size",
-                    ));
-                }
-                let count_before = positions.len();
-                positions.extend(iter.map(|p| world.transform_point3(Vec3::from(p))));
-                let n = (positions.len() - count_before) as i64;
-                let idx: Vec<i64> = match reader.read_indices() {
-                    Some(ix) => ix.into_u32().map(|i| i as i64).collect(),
-                    None => (0..n).collect(),
-                };
-                if !idx.len().is_multiple_of(3) {
-                    return Err(Error::malformed(FMT, "index count is not a multiple of 3"));
-                }
-                for c in idx.chunks_exact(3) {
-                    // Indices out of the primitive's range are caught by TriMesh::from_raw
-                    // only if they leave the whole mesh, so check per primitive here.
-                    if let Some(&bad) = c.iter().find(|&&i| i >= n) {
-                        return Err(Error::new(crate::error::ErrorKind::IndexOutOfRange {
-                            index: bad,
-                            vertices: n as usize,
-                        })
-                        .with_element(Element::Face(faces.len())));
-                    }
-                    faces.push([base_index + c[0], base_index + c[1], base_index + c[2]]);
-                }
-            }
+            instances.push((mesh, world));
         }
         for child in node.children() {
             stack.push((child, world, depth + 1));
+        }
+    }
+    // Instancing (several nodes on one mesh, one primitive listed many times) may repeat
+    // data, but the expanded mesh must stay within a bound of the input's size; it is
+    // counted before anything is allocated.
+    let input_bytes = (bytes.len() + buffers.iter().map(|b| b.len()).sum::<usize>()) as u64;
+    let (mut vertex_total, mut index_total) = (0u64, 0u64);
+    for (mesh, _) in &instances {
+        for prim in mesh.primitives() {
+            let v = prim
+                .get(&gltf::Semantic::Positions)
+                .map_or(0, |a| a.count() as u64);
+            vertex_total = vertex_total.saturating_add(v);
+            index_total =
+                index_total.saturating_add(prim.indices().map_or(v, |a| a.count() as u64));
+        }
+    }
+    let expanded = vertex_total
+        .saturating_mul(12)
+        .saturating_add(index_total.saturating_mul(8));
+    let allowed = EXPANSION_LIMIT * input_bytes + (1 << 20);
+    if expanded > allowed {
+        return Err(Error::malformed(
+            FMT,
+            format!(
+                "the scene expands {input_bytes} bytes into {vertex_total} vertices and {} \
+                 triangles ({expanded} bytes), more than {EXPANSION_LIMIT} times the input",
+                index_total / 3
+            ),
+        ));
+    }
+    let mut positions = Vec::with_capacity(vertex_total as usize);
+    let mut faces = Vec::with_capacity((index_total / 3) as usize);
+    for (mesh, world) in &instances {
+        let world = *world;
+        for prim in mesh.primitives() {
+            if prim.mode() != Mode::Triangles {
+                return Err(Error::new(crate::error::ErrorKind::Unsupported(format!(
+                    "primitive mode {:?}",
+                    prim.mode()
+                ))));
+            }
+            let pos_acc = prim
+                .get(&gltf::Semantic::Positions)
+                .ok_or_else(|| Error::malformed(FMT, "primitive without POSITION"))?;
+            check_accessor(&pos_acc, &buffers, &[(DataType::F32, Dimensions::Vec3)])?;
+            if let Some(ia) = prim.indices() {
+                check_accessor(
+                    &ia,
+                    &buffers,
+                    &[
+                        (DataType::U8, Dimensions::Scalar),
+                        (DataType::U16, Dimensions::Scalar),
+                        (DataType::U32, Dimensions::Scalar),
+                    ],
+                )?;
+            }
+            let reader = prim.reader(|b| buffers.get(b.index()).map(|v| &v[..]));
+            let base_index = positions.len() as i64;
+            let Some(iter) = reader.read_positions() else {
+                return Err(Error::malformed(FMT, "unreadable POSITION"));
+            };
+            let count_before = positions.len();
+            positions.extend(iter.map(|p| world.transform_point3(Vec3::from(p))));
+            let n = (positions.len() - count_before) as i64;
+            let idx: Vec<i64> = match reader.read_indices() {
+                Some(ix) => ix.into_u32().map(|i| i as i64).collect(),
+                None => (0..n).collect(),
+            };
+            if !idx.len().is_multiple_of(3) {
+                return Err(Error::malformed(FMT, "index count is not a multiple of 3"));
+            }
+            for c in idx.chunks_exact(3) {
+                // Indices out of the primitive's range are caught by TriMesh::from_raw
+                // only if they leave the whole mesh, so check per primitive here.
+                if let Some(&bad) = c.iter().find(|&&i| i >= n) {
+                    return Err(Error::new(crate::error::ErrorKind::IndexOutOfRange {
+                        index: bad,
+                        vertices: n as usize,
+                    })
+                    .with_element(Element::Face(faces.len())));
+                }
+                faces.push([base_index + c[0], base_index + c[1], base_index + c[2]]);
+            }
         }
     }
     Ok((positions, faces))
@@ -378,6 +451,137 @@ mod tests {
         let bad = json.replace(r#""count":3,"type":"VEC3""#, r#""count":4,"type":"VEC3""#);
         let e = parse(bad.as_bytes(), None).unwrap_err();
         assert_eq!(e.element, Some(Element::Accessor(0)), "{e}");
+    }
+
+    /// A one-triangle glTF whose buffer is the file `uri` (36 bytes of positions, 6 of
+    /// indices).
+    fn triangle_gltf(uri: &str) -> (String, Vec<u8>) {
+        let mut bin = Vec::new();
+        for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+        for i in [0u16, 1, 2] {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+        let json = format!(
+            r#"{{"asset":{{"version":"2.0"}},"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],"buffers":[{{"byteLength":42,"uri":"{uri}"}}],"bufferViews":[{{"buffer":0,"byteLength":36}},{{"buffer":0,"byteOffset":36,"byteLength":6}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}},{{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}}]}}"#
+        );
+        (json, bin)
+    }
+
+    #[test]
+    fn buffer_uris_are_decoded_and_confined_to_the_directory() {
+        let d = std::env::temp_dir().join(format!("stf-gltf-uri-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let inner = d.join("scene");
+        std::fs::create_dir_all(&inner).unwrap();
+        let (json, bin) = triangle_gltf("my%20mesh.bin");
+        std::fs::write(inner.join("my mesh.bin"), &bin).unwrap();
+        let (p, f) = parse(json.as_bytes(), Some(&inner)).unwrap();
+        assert_eq!((p.len(), f.len()), (3, 1));
+        // Malformed escapes, absolute paths, `..` and schemes are refused.
+        for uri in [
+            "my%2",
+            "my%zzmesh.bin",
+            "/etc/passwd",
+            "../scene/my%20mesh.bin",
+            "file:///etc/passwd",
+            "%2e%2e/x.bin",
+        ] {
+            let (json, _) = triangle_gltf(uri);
+            assert!(parse(json.as_bytes(), Some(&inner)).is_err(), "{uri}");
+        }
+        #[cfg(unix)]
+        {
+            // A link to a file outside, a linked directory, and a link to a device.
+            std::fs::write(d.join("outside.bin"), &bin).unwrap();
+            std::os::unix::fs::symlink(d.join("outside.bin"), inner.join("link.bin")).unwrap();
+            std::os::unix::fs::symlink(&d, inner.join("up")).unwrap();
+            std::os::unix::fs::symlink("/dev/zero", inner.join("zero.bin")).unwrap();
+            for uri in ["link.bin", "up/outside.bin"] {
+                let (json, _) = triangle_gltf(uri);
+                let e = parse(json.as_bytes(), Some(&inner)).unwrap_err();
+                assert!(e.to_string().contains("outside"), "{uri}: {e}");
+            }
+            let (json, _) = triangle_gltf("zero.bin");
+            assert!(parse(json.as_bytes(), Some(&inner)).is_err());
+            // A link that stays inside the directory is fine.
+            std::os::unix::fs::symlink(inner.join("my mesh.bin"), inner.join("alias.bin")).unwrap();
+            let (json, _) = triangle_gltf("alias.bin");
+            assert!(parse(json.as_bytes(), Some(&inner)).is_ok());
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn instancing_is_bounded_before_anything_is_allocated() {
+        // One 162-vertex primitive listed 90,000 times in one mesh: 5 MB of JSON that would
+        // expand to 14.6M vertices.
+        let m = icosphere(1.0, 2);
+        assert_eq!(m.vertex_count(), 162);
+        let glb = write_glb(&m);
+        let json_len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+        let json = std::str::from_utf8(&glb[20..20 + json_len]).unwrap();
+        let prim = r#"{"attributes":{"POSITION":0},"indices":1,"mode":4}"#;
+        let many = vec![prim; 90_000].join(",");
+        let json = json.replace(prim, &many);
+        let bin = &glb[20 + json_len + 8..];
+        let mut doc = json.into_bytes();
+        while doc.len() % 4 != 0 {
+            doc.push(b' ');
+        }
+        let total = 12 + 8 + doc.len() + 8 + bin.len();
+        let mut out = b"glTF".to_vec();
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&(total as u32).to_le_bytes());
+        out.extend_from_slice(&(doc.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&doc);
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(bin);
+        assert!(out.len() > 4_000_000);
+        let e = parse(&out, None).unwrap_err();
+        assert!(e.to_string().contains("14580000 vertices"), "{e}");
+        // Sixteen instances of a mesh through distinct nodes stay within the bound.
+        let nodes = vec![r#"{"mesh":0}"#; 16].join(",");
+        let json = std::str::from_utf8(&glb[20..20 + json_len])
+            .unwrap()
+            .replace(r#""nodes":[{"mesh":0}]"#, &format!(r#""nodes":[{nodes}]"#))
+            .replace(
+                r#""scenes":[{"nodes":[0]}]"#,
+                &format!(
+                    r#""scenes":[{{"nodes":[{}]}}]"#,
+                    (0..16).map(|i| i.to_string()).collect::<Vec<_>>().join(",")
+                ),
+            );
+        let uri = base64::engine::general_purpose::STANDARD.encode(bin);
+        let json = json.replace(
+            r#""buffers":[{"byteLength""#,
+            &format!(
+                r#""buffers":[{{"uri":"data:application/octet-stream;base64,{uri}","byteLength""#
+            ),
+        );
+        let (p, _) = parse(json.as_bytes(), None).unwrap();
+        assert_eq!(p.len(), 16 * 162);
+    }
+
+    #[test]
+    fn a_huge_node_matrix_gives_a_coordinate_error() {
+        let (json, bin) = triangle_gltf("x");
+        let uri = base64::engine::general_purpose::STANDARD.encode(&bin);
+        let json = json
+            .replace(
+                r#""uri":"x""#,
+                &format!(r#""uri":"data:application/octet-stream;base64,{uri}""#),
+            )
+            .replace(r#"{"mesh":0}"#, r#"{"mesh":0,"scale":[1e30,1e30,1e30]}"#);
+        let (p, f) = parse(json.as_bytes(), None).unwrap();
+        let e = TriMesh::from_raw(p, f).unwrap_err();
+        assert!(
+            matches!(e.kind, crate::error::ErrorKind::CoordinateRange { .. }),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,8 +1,10 @@
 //! Reading frames (PLY, OBJ, glTF/GLB), sequences of frames, and atomic writers.
 
+pub mod file;
 pub mod gltf;
 pub mod images;
 pub mod obj;
+pub mod output;
 pub mod ply;
 pub mod sequence;
 pub mod write;
@@ -58,7 +60,7 @@ pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriM
 
 /// Reads one mesh file.
 pub fn read_mesh(path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
     parse_mesh(&bytes, path, opts)
 }
 

@@ -1,5 +1,8 @@
 //! Wavefront OBJ reader (tobj), merging all objects and groups into one mesh, and writer.
 //!
+//! Objects and groups only name parts of one vertex list, so they are merged by index:
+//! a vertex shared by two groups stays one vertex.
+//!
 //! Only positions and faces are read (texture coordinates, normals and materials are
 //! ignored). Polygons are triangulated by tobj. tobj renumbers vertices in order of first use by a
 //! face and drops unused ones, so vertex indices can differ from the file's; faces keep
@@ -22,16 +25,18 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
         ignore_points: true,
         ignore_lines: true,
     };
-    // Only positions are used: keep `v`, `o`, `g` lines and the position index of each face
-    // corner, so that texture and normal indices (whose arithmetic overflows inside tobj on
-    // hostile files) never reach tobj. One output line per input line.
+    // Only positions are used: keep `v` lines and the position index of each face corner, so
+    // that texture and normal indices (whose arithmetic overflows inside tobj on hostile
+    // files) never reach tobj. `o` and `g` lines are dropped: tobj splits models apart and
+    // duplicates the positions they share, which would cut one closed surface written as
+    // two groups into open pieces. One output line per input line.
     let text = String::from_utf8_lossy(bytes);
     let mut clean = String::with_capacity(text.len());
     for line in text.lines() {
         let t = line.trim_start();
         let mut w = t.split_whitespace();
         match w.next() {
-            Some("v" | "o" | "g") => clean.push_str(t),
+            Some("v") => clean.push_str(t),
             Some("f") => {
                 clean.push('f');
                 for tok in w {
@@ -135,6 +140,40 @@ pub(crate) mod tests {
         assert_eq!(f.len(), 3);
         let (m, _) = TriMesh::from_raw(p, f).unwrap();
         assert_eq!(m.triangles[2], [4, 5, 6]);
+    }
+
+    #[test]
+    fn groups_sharing_vertices_stay_one_closed_surface() {
+        let m = icosphere(1.0, 2);
+        let text = String::from_utf8(write(&m)).unwrap();
+        // The same faces split into two groups after the vertex list.
+        let mut split = String::new();
+        let half = m.triangle_count() / 2;
+        let mut face = 0;
+        for line in text.lines() {
+            if line.starts_with("f ") {
+                if face == 0 {
+                    split.push_str("g first\n");
+                }
+                if face == half {
+                    split.push_str("o second\ng second\n");
+                }
+                face += 1;
+            }
+            split.push_str(line);
+            split.push('\n');
+        }
+        let (p, f) = parse(split.as_bytes()).unwrap();
+        let (r, _) = TriMesh::from_raw(p, f).unwrap();
+        assert_eq!(r.vertex_count(), m.vertex_count());
+        let comps = crate::segment::frame_features(
+            &r,
+            &crate::detect::FrameGeometry::build(&r),
+            &crate::detect::Region::full(r.vertex_count()),
+            0,
+        );
+        assert_eq!(comps.len(), 1);
+        assert!(comps[0].closed);
     }
 
     #[test]

@@ -90,16 +90,24 @@ fn parse_header(bytes: &[u8]) -> Result<Header> {
     if !bytes.starts_with(b"ply") {
         return Err(Error::malformed(FMT, "missing 'ply' magic").with_element(Element::Line(1)));
     }
-    let end =
-        find(bytes, b"end_header").ok_or_else(|| Error::truncated(FMT, "no 'end_header' line"))?;
-    let mut body_start = end + b"end_header".len();
-    // The header ends with one newline ("\n" or "\r\n").
-    if bytes.get(body_start) == Some(&b'\r') {
-        body_start += 1;
+    // The header is lines up to one that is exactly `end_header` (a comment may contain
+    // the word); the body starts after that line's newline ("\n" or "\r\n").
+    let mut end = None;
+    let mut line_start = 0;
+    while let Some(k) = bytes[line_start..].iter().position(|&b| b == b'\n') {
+        let line = &bytes[line_start..line_start + k];
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        if line.trim_ascii() == b"end_header" {
+            end = Some((line_start, line_start + k + 1));
+            break;
+        }
+        line_start += k + 1;
     }
-    if bytes.get(body_start) == Some(&b'\n') {
-        body_start += 1;
+    // A header whose last line has no newline ends the file: there is no body.
+    if end.is_none() && bytes[line_start..].trim_ascii() == b"end_header" {
+        end = Some((line_start, bytes.len()));
     }
+    let (end, body_start) = end.ok_or_else(|| Error::truncated(FMT, "no 'end_header' line"))?;
     let text = std::str::from_utf8(&bytes[..end])
         .map_err(|_| Error::malformed(FMT, "header is not text"))?;
     let mut encoding = None;
@@ -171,10 +179,6 @@ fn parse_header(bytes: &[u8]) -> Result<Header> {
         elements,
         body_start,
     })
-}
-
-fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
-    hay.windows(needle.len()).position(|w| w == needle)
 }
 
 /// A cursor over the body that reads scalars in the file's encoding.
@@ -664,6 +668,20 @@ mod tests {
         assert!(parse(b).is_err());
         let b = b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0\xff\xff\xff\xff";
         assert!(parse(b).is_err());
+    }
+
+    #[test]
+    fn the_header_ends_at_the_end_header_line_only() {
+        let m = icosphere(0.3, 1);
+        let b = write_binary(&m);
+        let mut tricky =
+            b"ply\ncomment end_header is in this comment\nobj_info xend_header\n".to_vec();
+        tricky.extend_from_slice(&b[4..]);
+        round_trip(&m, &tricky);
+        // CRLF line ends and trailing blanks on the end line.
+        let text = String::from_utf8(write_ascii(&m)).unwrap();
+        let crlf = text.replacen("end_header\n", "end_header  \r\n", 1);
+        round_trip(&m, crlf.as_bytes());
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //!
 //! Frames are ordered by the number in their names (`frame_2` before `frame_10`). A gap in
 //! the numbering is an error naming the missing file, since a silently skipped frame would
-//! break every time-based edit. Frames are read lazily, one [`Sequence::load`] at a time.
+//! break every time-based edit, and so is an entry named like a frame that is not a
+//! readable regular file (a dangling link, a directory, a FIFO), wherever it falls in the
+//! numbering. Frames are read lazily, one [`Sequence::load`] at a time.
 
 use std::path::{Path, PathBuf};
 
@@ -97,7 +99,9 @@ impl Sequence {
             let entry = entry.map_err(|e| Error::io(spec, e))?;
             let path = entry.path();
             let name = entry.file_name().to_string_lossy().into_owned();
-            if name.starts_with('.') || !is_mesh_file(&path) || !path.is_file() {
+            // Every entry named like a frame counts, whatever it is: a dangling link or a
+            // directory where a frame should be is an error, not a shorter sequence.
+            if name.starts_with('.') || !is_mesh_file(&path) {
                 continue;
             }
             match split_number(&name) {
@@ -179,6 +183,9 @@ impl Sequence {
     }
 
     fn from_numbered(files: Vec<(Option<u64>, PathBuf)>, spec: &Path) -> Result<Self> {
+        for (_, p) in &files {
+            super::file::regular_file_size(p)?;
+        }
         for w in files.windows(2) {
             if let (Some(a), Some(b)) = (w[0].0, w[1].0) {
                 if b == a {
@@ -325,6 +332,51 @@ mod tests {
         assert!(e.to_string().contains("a_1.ply"), "{e}");
         assert!(Sequence::open(&d.join("nothing")).is_err());
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_bad_entry_named_like_a_frame_is_an_error_wherever_it_is() {
+        let m = icosphere(1.0, 0);
+        type Make = fn(&Path);
+        let makers: [(&str, Make); 4] = [
+            ("dangling link", |p| {
+                std::os::unix::fs::symlink("/nonexistent-stf", p).unwrap()
+            }),
+            ("link loop", |p| std::os::unix::fs::symlink(p, p).unwrap()),
+            ("directory", |p| std::fs::create_dir(p).unwrap()),
+            ("fifo", |p| {
+                let _ = std::process::Command::new("mkfifo").arg(p).status();
+            }),
+        ];
+        for (what, make) in makers {
+            for bad in [1, 3] {
+                let d = tmpdir(&format!("badentry-{}-{bad}", what.replace(' ', "-")));
+                for i in 0..4 {
+                    let p = d.join(format!("frame_{i:04}.ply"));
+                    if i == bad {
+                        make(&p);
+                    } else {
+                        write_mesh(&p, &m, MeshFormat::Ply).unwrap();
+                    }
+                }
+                if !d
+                    .join(format!("frame_{bad:04}.ply"))
+                    .symlink_metadata()
+                    .is_ok()
+                {
+                    continue; // mkfifo is missing
+                }
+                for spec in [d.clone(), d.join("frame_%04d.ply")] {
+                    let e = Sequence::open(&spec).unwrap_err();
+                    assert!(
+                        e.to_string().contains(&format!("frame_{bad:04}.ply")),
+                        "{what} at {bad}: {e}"
+                    );
+                }
+                std::fs::remove_dir_all(&d).unwrap();
+            }
+        }
     }
 
     #[test]

@@ -36,6 +36,16 @@ impl MeshFormat {
         }
     }
 
+    /// About how many bytes a mesh of `vertices` and `triangles` takes in this format.
+    pub fn estimated_size(self, vertices: u64, triangles: u64) -> u64 {
+        let (v, t) = match self {
+            MeshFormat::Ply => (12, 13),
+            MeshFormat::Obj => (30, 24),
+            MeshFormat::Glb => (12, 12),
+        };
+        (v * vertices).saturating_add(t * triangles) + 200
+    }
+
     pub fn encode(self, mesh: &TriMesh) -> Vec<u8> {
         match self {
             MeshFormat::Ply => super::ply::write_binary(mesh),
@@ -72,7 +82,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Writes a mesh atomically. A mesh that stf could not read back (no triangles, a
+/// coordinate that is not finite or beyond [`crate::mesh::COORDINATE_LIMIT`], an index out
+/// of range) is refused before anything is written.
 pub fn write_mesh(path: &Path, mesh: &TriMesh, format: MeshFormat) -> Result<()> {
+    if mesh.triangles.is_empty() {
+        return Err(Error::new(crate::error::ErrorKind::Empty(
+            "the frame has no triangles left, and stf does not write frames it cannot read",
+        ))
+        .with_path(path));
+    }
+    mesh.validate().map_err(|e| e.with_path(path))?;
     write_atomic(path, &format.encode(mesh))
 }
 

@@ -81,6 +81,29 @@ impl Aabb {
     }
 }
 
+/// The largest coordinate magnitude accepted. Areas grow with its square and volumes with
+/// its cube, and both are summed in f32 and f64: 1e9 keeps a cube (1e27) and sums of
+/// millions of them far from f32's 3.4e38, and is a million kilometres in metres.
+pub const COORDINATE_LIMIT: f32 = 1e9;
+
+/// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
+fn check_coordinates(positions: &[Vec3]) -> Result<()> {
+    for (i, p) in positions.iter().enumerate() {
+        if !p.is_finite() {
+            return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
+        }
+        let m = p.abs().max_element();
+        if m > COORDINATE_LIMIT {
+            return Err(Error::new(ErrorKind::CoordinateRange {
+                value: m,
+                limit: COORDINATE_LIMIT,
+            })
+            .with_element(Element::Vertex(i)));
+        }
+    }
+    Ok(())
+}
+
 /// Indices and CSR offsets are u32: a mesh must fit them.
 fn check_sizes(vertices: usize, triangles: usize) -> Result<()> {
     if vertices >= u32::MAX as usize || triangles.saturating_mul(6) >= u32::MAX as usize {
@@ -94,15 +117,13 @@ fn check_sizes(vertices: usize, triangles: usize) -> Result<()> {
 impl TriMesh {
     /// Builds a mesh from raw, untrusted arrays.
     ///
-    /// Errors (naming the element): a non-finite coordinate, a face index out of range, no
-    /// vertices or no triangles. Repairs: faces that repeat an index are dropped.
+    /// Errors (naming the element): a non-finite coordinate or one beyond
+    /// [`COORDINATE_LIMIT`], a face index out of range, no vertices or no triangles. Repairs: faces that repeat an index are dropped.
     pub fn from_raw(positions: Vec<Vec3>, raw_faces: Vec<[i64; 3]>) -> Result<(Self, Repairs)> {
         if positions.is_empty() {
             return Err(Error::new(ErrorKind::Empty("no vertices")));
         }
-        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
-        }
+        check_coordinates(&positions)?;
         let n = positions.len();
         let mut repairs = Repairs::default();
         let mut triangles = Vec::with_capacity(raw_faces.len());
@@ -140,9 +161,7 @@ impl TriMesh {
     /// are public): finite coordinates and triangle indices in range.
     pub fn validate(&self) -> Result<()> {
         check_sizes(self.positions.len(), self.triangles.len())?;
-        if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
-            return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
-        }
+        check_coordinates(&self.positions)?;
         let n = self.positions.len();
         for (fi, t) in self.triangles.iter().enumerate() {
             if let Some(&v) = t.iter().find(|&&v| v as usize >= n) {
@@ -229,6 +248,18 @@ mod tests {
         let e = TriMesh::from_raw(p, vec![[0, 1, 2]]).unwrap_err();
         assert!(matches!(e.kind, ErrorKind::NonFinite));
         assert_eq!(e.element, Some(Element::Vertex(2)));
+    }
+
+    #[test]
+    fn huge_finite_coordinates_name_the_vertex() {
+        let mut p = quad();
+        p[1].x = 3.0e37;
+        let e = TriMesh::from_raw(p, vec![[0, 1, 2]]).unwrap_err();
+        assert!(matches!(e.kind, ErrorKind::CoordinateRange { .. }), "{e}");
+        assert_eq!(e.element, Some(Element::Vertex(1)));
+        let mut p = quad();
+        p[3].z = -COORDINATE_LIMIT;
+        assert!(TriMesh::from_raw(p, vec![[0, 1, 3]]).is_ok());
     }
 
     #[test]
