@@ -787,10 +787,7 @@ impl EditorApp {
     }
 
     pub fn import_clip(&mut self, path: &Path) {
-        match std::fs::read(path)
-            .map_err(|e| e.to_string())
-            .and_then(|b| FeatureClip::from_bytes(&b).map_err(|e| e.to_string()))
-        {
+        match FeatureClip::read(path).map_err(|e| e.to_string()) {
             Ok(c) => {
                 let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
                 let r = ClipRef::File(abs);
@@ -968,9 +965,7 @@ impl EditorApp {
             .collect();
         paths.sort();
         for path in paths.into_iter().take(64) {
-            let clip = std::fs::read(&path)
-                .ok()
-                .and_then(|b| FeatureClip::from_bytes(&b).ok());
+            let clip = FeatureClip::read(&path).ok();
             let (frames, thumbnail) = match clip {
                 Some(c) => (c.len(), thumbnail(ctx, &path, &c)),
                 None => (0, None),

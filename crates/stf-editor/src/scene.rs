@@ -234,9 +234,7 @@ impl Job {
                         } else {
                             base.join(p)
                         };
-                        let bytes =
-                            std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-                        FeatureClip::from_bytes(&bytes).map_err(|e| format!("{}: {e}", p.display()))
+                        FeatureClip::read(&p).map_err(|e| e.to_string())
                     }
                     ClipRef::Features {
                         sequence: Some(name),

@@ -527,7 +527,7 @@ mod tests {
         let json = json.replace(prim, &many);
         let bin = &glb[20 + json_len + 8..];
         let mut doc = json.into_bytes();
-        while doc.len() % 4 != 0 {
+        while !doc.len().is_multiple_of(4) {
             doc.push(b' ');
         }
         let total = 12 + 8 + doc.len() + 8 + bin.len();

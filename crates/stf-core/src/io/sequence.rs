@@ -360,10 +360,9 @@ mod tests {
                         write_mesh(&p, &m, MeshFormat::Ply).unwrap();
                     }
                 }
-                if !d
-                    .join(format!("frame_{bad:04}.ply"))
+                if d.join(format!("frame_{bad:04}.ply"))
                     .symlink_metadata()
-                    .is_ok()
+                    .is_err()
                 {
                     continue; // mkfifo is missing
                 }
