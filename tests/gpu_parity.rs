@@ -94,11 +94,11 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
         options: ReadOptions::default(),
     };
     let set = extract_with(&CpuKernels, &src, "drop", &ExtractParams::default(), &|| {}).unwrap();
-    // The crown (feature 1) and the jet (8): open patches, so stamps.
+    // The crown (feature 3) and the jet (11): open patches, so stamps.
     let chosen: Vec<_> = set
         .features
         .iter()
-        .filter(|f| [1, 8].contains(&f.id))
+        .filter(|f| [3, 11].contains(&f.id))
         .collect();
     assert_eq!(chosen.len(), 2);
     let load = |t| seq.load(t, &ReadOptions::default()).map(|(m, _)| m);

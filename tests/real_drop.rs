@@ -129,15 +129,106 @@ fn extraction_bytes_do_not_depend_on_thread_count() {
     assert_eq!(bytes(1), bytes(3));
 }
 
+/// The paper's tracker (`--tracker paper`), greedy and optimal, also holds the falling
+/// drop and the static rims.
 #[test]
-fn greedy_and_optimal_covers_both_hold_the_drop() {
-    let mut p = ExtractParams::default();
-    p.aggregate.assignment = stf::core::aggregate::Assignment::Optimal;
-    let Some((_, set)) = run(&p) else { return };
-    let drop = set
-        .features
-        .iter()
-        .find(|f| f.start() == 0 && f.frames[0].centroid.z > 0.5)
-        .unwrap();
-    assert!(drop.frames[..5].iter().all(|f| f.closed));
+fn paper_tracker_greedy_and_optimal_both_hold_the_drop() {
+    use stf::core::aggregate::{AggregateParams, Assignment};
+    for assignment in [Assignment::Greedy, Assignment::Optimal] {
+        let p = ExtractParams {
+            aggregate: AggregateParams {
+                assignment,
+                ..AggregateParams::paper()
+            },
+            ..ExtractParams::default()
+        };
+        let Some((_, set)) = run(&p) else { return };
+        assert!(set.gravity.is_none());
+        let drop = set
+            .features
+            .iter()
+            .find(|f| f.start() == 0 && f.frames[0].centroid.z > 0.5)
+            .unwrap();
+        assert!(drop.frames[..5].iter().all(|f| f.closed));
+        assert!(set.features.iter().any(|f| f.len() == 72));
+    }
+}
+
+/// Each droplet of the jet's break-up is one feature for its whole flight. Flights are
+/// found here independently of the tracker: closed components above the pool (z > 0.17 m)
+/// in frames 25–34 are chained frame to frame when the continuation is unambiguous: within
+/// 1.5 cm of the ballistic prediction with the scene's true gravity (9.81 m/s² at 30 fps,
+/// from the data's README) and no other candidate within 3 cm (the first link: the nearest
+/// within 8 cm, no other within twice that), with the volume changing by less than 35 %.
+#[test]
+fn jet_droplets_are_one_feature_each_for_their_whole_flight() {
+    let Some((_, set)) = run(&ExtractParams::default()) else {
+        return;
+    };
+    let g = glam::DVec3::new(0.0, 0.0, -9.81 / 900.0);
+    // (frame, feature index, frame feature)
+    let droplets: Vec<Vec<(usize, &stf::core::FrameFeature)>> = (25..=34)
+        .map(|t| {
+            set.features
+                .iter()
+                .enumerate()
+                .filter_map(|(i, f)| f.at(t).map(|ff| (i, ff)))
+                .filter(|(_, ff)| ff.closed && ff.centroid.z > 0.17)
+                .collect()
+        })
+        .collect();
+    let mut flights: Vec<Vec<(usize, usize)>> = Vec::new(); // (frame, feature index)
+    let mut claimed = std::collections::HashSet::new();
+    for (k0, here) in droplets.iter().enumerate() {
+        for &(i0, ff0) in here {
+            if claimed.contains(&(k0, ff0.component)) {
+                continue;
+            }
+            let mut flight = vec![(25 + k0, i0)];
+            let mut chain = vec![ff0];
+            let mut k = k0;
+            while k + 1 < droplets.len() {
+                let last = *chain.last().unwrap();
+                let v0 = last.volume.unwrap();
+                let mut cands: Vec<(f64, usize, &stf::core::FrameFeature)> = droplets[k + 1]
+                    .iter()
+                    .filter(|(_, b)| (b.volume.unwrap() / v0 - 1.0).abs() < 0.35)
+                    .map(|&(i, b)| {
+                        let at = match chain.len() {
+                            1 => last.centroid,
+                            n => 2.0 * last.centroid - chain[n - 2].centroid + g,
+                        };
+                        ((b.centroid - at).length(), i, b)
+                    })
+                    .collect();
+                cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let Some(&(d, i, b)) = cands.first() else {
+                    break;
+                };
+                let second = cands.get(1).map_or(f64::INFINITY, |c| c.0);
+                let ok = if chain.len() == 1 {
+                    d < 0.08 && second > 2.0 * d
+                } else {
+                    d < 0.015 && second > 0.03
+                };
+                if !ok {
+                    break;
+                }
+                k += 1;
+                claimed.insert((k, b.component));
+                chain.push(b);
+                flight.push((25 + k, i));
+            }
+            if flight.len() >= 3 {
+                flights.push(flight);
+            }
+        }
+    }
+    assert!(flights.len() >= 5, "only {} flights found", flights.len());
+    for f in &flights {
+        let ids: std::collections::BTreeSet<usize> =
+            f.iter().map(|&(_, i)| set.features[i].id).collect();
+        assert_eq!(ids.len(), 1, "the flight {f:?} spans features {ids:?}");
+    }
+    eprintln!("{} jet droplet flights, each one feature", flights.len());
 }

@@ -268,6 +268,7 @@ pub fn features_json(set: &FeatureSet) -> serde_json::Value {
     json!({
         "frames": set.frames.len(),
         "characteristic_length": set.characteristic_length,
+        "gravity": set.gravity.map(|g| g.to_array()),
         "bbox_min": set.bbox.min.to_array(),
         "bbox_max": set.bbox.max.to_array(),
         "params": {
@@ -276,6 +277,7 @@ pub fn features_json(set: &FeatureSet) -> serde_json::Value {
             "gamma": set.params.detect.gamma,
             "mode": format!("{:?}", set.params.detect.mode),
             "morphology": set.params.detect.morphology.iter().map(|m| m.to_string()).collect::<Vec<_>>(),
+            "tracker": format!("{:?}", set.params.aggregate.tracker).to_lowercase(),
             "weights": [set.params.aggregate.weights.distance, set.params.aggregate.weights.area, set.params.aggregate.weights.volume],
             "epsilon": set.params.aggregate.epsilon,
             "assign": format!("{:?}", set.params.aggregate.assignment).to_lowercase(),

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use stf_core::aggregate::{AggregateParams, Assignment, CostWeights};
+use stf_core::aggregate::{AggregateParams, Assignment, CostWeights, Tracker};
 use stf_core::detect::{DetectParams, MorphOp, ThresholdMode};
 use stf_core::io::{FrameRange, ReadOptions, Sequence};
 use stf_core::ExtractParams;
@@ -71,16 +71,25 @@ pub struct ExtractOptions {
     /// Closing of order K (after opening).
     #[arg(long, value_name = "K")]
     pub close: Option<usize>,
-    /// Eq. 5 weights of distance, area and volume.
+    /// Tracker linking frame features: motion (a motion model per feature, gates scaled by
+    /// size and speed) or paper (Eq. 5 and Algorithm 1, with --weights, --epsilon,
+    /// --assign and --predict).
+    #[arg(long, value_parser = ["motion", "paper"], default_value = "motion")]
+    pub tracker: String,
+    /// Motion tracker: the acceleration free-flying features share, in length units per
+    /// frame² (z-up metres at 30 fps: 0,0,-0.0109); default: estimated from the data.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    pub gravity: Option<String>,
+    /// Paper tracker: Eq. 5 weights of distance, area and volume.
     #[arg(long, value_name = "D,S,V", default_value = "0.6,0.2,0.2")]
     pub weights: String,
-    /// ε: dimensionless cutoff on the edge cost.
+    /// Paper tracker: ε, dimensionless cutoff on the edge cost.
     #[arg(long, default_value_t = AggregateParams::default().epsilon)]
     pub epsilon: f64,
-    /// Path cover: the paper's greedy rule or the optimal matching.
+    /// Paper tracker: the greedy rule of Algorithm 1 or the optimal matching.
     #[arg(long, value_parser = ["greedy", "optimal"], default_value = "greedy")]
     pub assign: String,
-    /// Predict centroids from the previous motion before measuring distances.
+    /// Paper tracker: predict centroids from the previous motion before measuring.
     #[arg(long)]
     pub predict: bool,
     /// Drop frame features with fewer vertices.
@@ -137,6 +146,15 @@ impl ExtractOptions {
                 morphology,
             },
             aggregate: AggregateParams {
+                tracker: if self.tracker == "paper" {
+                    Tracker::Paper
+                } else {
+                    Tracker::Motion
+                },
+                gravity: match &self.gravity {
+                    Some(g) => Some(crate::commands::vec3_arg("gravity", g)?.as_dvec3()),
+                    None => None,
+                },
                 weights: CostWeights {
                     distance: w[0],
                     area: w[1],

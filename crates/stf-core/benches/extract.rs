@@ -15,6 +15,29 @@ use stf_core::io::{read_mesh, ReadOptions, Sequence};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 
 fn benches(c: &mut Criterion) {
+    // The motion tracker on the mixed spray (40 frames, about 750 droplets in all).
+    let spray = stf_core::synth::SprayScene::generate(stf_core::synth::SprayKind::Mixed, 40, 1000);
+    let params = ExtractParams::default();
+    let spray_frames: Vec<_> = (0..spray.frames)
+        .map(|t| {
+            analyze_frame(&spray.frame(t), t, &params)
+                .expect("analyze")
+                .1
+        })
+        .collect();
+    let mut g = c.benchmark_group("spray_mixed_40_frames");
+    g.bench_function("aggregate_motion", |b| {
+        b.iter(|| {
+            aggregate(spray_frames.clone(), 4.3, &AggregateParams::default()).expect("aggregate")
+        })
+    });
+    g.bench_function("aggregate_paper", |b| {
+        b.iter(|| {
+            aggregate(spray_frames.clone(), 4.3, &AggregateParams::paper()).expect("aggregate")
+        })
+    });
+    g.finish();
+
     let Some(data) = data_dir() else { return };
     let drop = data.join("drop");
     let params = ExtractParams::default();
@@ -52,12 +75,17 @@ fn benches(c: &mut Criterion) {
         let (m, _) = seq.load(t, &ReadOptions::default()).expect("load");
         per_frame.push(analyze_frame(&m, t, &params).expect("analyze").1);
     }
+    g.bench_function("aggregate_motion", |b| {
+        b.iter(|| {
+            aggregate(per_frame.clone(), 1.5589, &AggregateParams::default()).expect("aggregate")
+        })
+    });
     for a in [Assignment::Greedy, Assignment::Optimal] {
         let p = AggregateParams {
             assignment: a,
-            ..Default::default()
+            ..AggregateParams::paper()
         };
-        g.bench_function(format!("aggregate_{a:?}").to_lowercase(), |b| {
+        g.bench_function(format!("aggregate_paper_{a:?}").to_lowercase(), |b| {
             b.iter(|| aggregate(per_frame.clone(), 1.5589, &p).expect("aggregate"))
         });
     }

@@ -1,5 +1,5 @@
 //! Copy and paste speed on the real `drop` scene: copying the crown splash with its
-//! droplets (features 1, 8, 10, 13, 14, 15, 16, 19, 23 at the default parameters) as one
+//! droplets (features 1, 3, 11, 13, 16, 19, 20, 21, 24, 29 at the default parameters) as one
 //! clip, and pasting it, 2× slower, into the 72-frame `drop` sequence itself at another
 //! place (each target frame has about 20k vertices).
 //!
@@ -15,7 +15,7 @@ use stf_core::edit::{paste_clip_frame, ClipEdit};
 use stf_core::extract::{extract, DiskSource, ExtractParams};
 use stf_core::io::{ReadOptions, Sequence};
 
-const CROWN: [usize; 9] = [1, 8, 10, 13, 14, 15, 16, 19, 23];
+const CROWN: [usize; 10] = [1, 3, 11, 13, 16, 19, 20, 21, 24, 29];
 
 fn benches(c: &mut Criterion) {
     let Some(data) = data_dir() else { return };

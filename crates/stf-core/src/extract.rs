@@ -93,10 +93,66 @@ pub struct FeatureSet {
     /// L(M).
     pub characteristic_length: f64,
     pub features: Vec<SpaceTimeFeature>,
+    /// The gravity the motion tracker used, length units per frame² (given or estimated);
+    /// `None` with the paper's tracker.
+    pub gravity: Option<glam::DVec3>,
 }
 
 pub const FEATURES_KIND: [u8; 4] = *b"FEAT";
-pub const FEATURES_VERSION: u32 = 1;
+/// Version 2 added the tracker and gravity; version 1 files decode as the paper's tracker.
+pub const FEATURES_VERSION: u32 = 2;
+
+/// Version 1 of the feature file: the paper's tracker only.
+#[derive(Deserialize)]
+struct FeatureSetV1 {
+    source: Text,
+    params: ExtractParamsV1,
+    frames: Vec<FrameSummary>,
+    bbox: Aabb,
+    characteristic_length: f64,
+    features: Vec<SpaceTimeFeature>,
+}
+
+#[derive(Deserialize)]
+struct ExtractParamsV1 {
+    detect: DetectParams,
+    aggregate: AggregateParamsV1,
+    min_vertices: usize,
+}
+
+#[derive(Deserialize)]
+struct AggregateParamsV1 {
+    weights: crate::aggregate::CostWeights,
+    epsilon: f64,
+    assignment: crate::aggregate::Assignment,
+    predict: bool,
+}
+
+impl From<FeatureSetV1> for FeatureSet {
+    fn from(v: FeatureSetV1) -> Self {
+        let a = v.params.aggregate;
+        FeatureSet {
+            source: v.source,
+            params: ExtractParams {
+                detect: v.params.detect,
+                aggregate: AggregateParams {
+                    tracker: crate::aggregate::Tracker::Paper,
+                    gravity: None,
+                    weights: a.weights,
+                    epsilon: a.epsilon,
+                    assignment: a.assignment,
+                    predict: a.predict,
+                },
+                min_vertices: v.params.min_vertices,
+            },
+            frames: v.frames,
+            bbox: v.bbox,
+            characteristic_length: v.characteristic_length,
+            features: v.features,
+            gravity: None,
+        }
+    }
+}
 
 /// Detection and segmentation of one frame.
 pub fn analyze_frame(
@@ -210,6 +266,7 @@ pub fn extract_painted(
         bbox,
         characteristic_length: l,
         features: agg.features,
+        gravity: agg.gravity,
     })
 }
 
@@ -232,7 +289,11 @@ impl FeatureSet {
     /// Decodes and checks a `.stfx` file: frames in range and consecutive, vertex indices
     /// below the frame's vertex count, L(M), centroids, areas and volumes finite.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let s: FeatureSet = format::decode(bytes, FEATURES_KIND, FEATURES_VERSION)?;
+        let s: FeatureSet = if format::version_of(bytes) == Some(1) {
+            format::decode::<FeatureSetV1>(bytes, FEATURES_KIND, 1)?.into()
+        } else {
+            format::decode(bytes, FEATURES_KIND, FEATURES_VERSION)?
+        };
         s.validate()?;
         Ok(s)
     }
@@ -242,6 +303,9 @@ impl FeatureSet {
         self.params.detect.validate()?;
         self.params.aggregate.validate()?;
         let l = self.characteristic_length;
+        if self.gravity.is_some_and(|g| !g.is_finite()) {
+            return Err(Error::corrupt("gravity is not a finite vector"));
+        }
         if !(l.is_finite() && l > 0.0) {
             return Err(Error::corrupt(format!(
                 "characteristic length L(M) = {l} is not a positive number"

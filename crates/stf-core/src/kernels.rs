@@ -1,7 +1,7 @@
 //! The heavy per-frame kernels behind one trait, so that another crate (stf-gpu) can run
 //! them on other hardware while the rest of the pipeline stays on the CPU.
 //!
-//! Two kernels, the ones DESIGN's "GPU" section names:
+//! Two kernels, the heavy ones (ARCHITECTURE.md D14):
 //! - Eq. 1–3 of §4.1: signed curvature, β steps of diffusion, threshold into a region
 //!   (morphology stays with the caller: it is cheap and order-dependent);
 //! - the stamp raster of §5.1: triangles of S' projected in the stamp frame, seven

@@ -1,6 +1,6 @@
 //! Cotangent Laplace–Beltrami operator and the normalised diffusion operator built from it.
 //!
-//! Conventions (DESIGN point 1). The operator is the positive semidefinite one of geometry
+//! Conventions (ARCHITECTURE.md D1). The operator is the positive semidefinite one of geometry
 //! processing,
 //!
 //! ```text

@@ -245,15 +245,38 @@ fn clip_v1_still_decodes() {
     assert_eq!(old, now);
 }
 
-#[test]
-fn features_v1() {
-    let frames = demo_drop_sequence(&DemoDrop {
+fn golden_frames() -> Vec<TriMesh> {
+    demo_drop_sequence(&DemoDrop {
         frames: 3,
         cell: 0.05,
         ..DemoDrop::default()
-    });
-    let set = extract(&frames, "golden", &ExtractParams::default(), &|| {}).unwrap();
+    })
+}
+
+#[test]
+fn features_v2() {
+    let set = extract(
+        &golden_frames(),
+        "golden",
+        &ExtractParams::default(),
+        &|| {},
+    )
+    .unwrap();
     let bytes = set.to_bytes().unwrap();
     assert_eq!(FeatureSet::from_bytes(&bytes).unwrap(), set);
-    check("features_v1.stfx", &bytes);
+    check("features_v2.stfx", &bytes);
+}
+
+/// Version 1 feature files (the paper's tracker only) still decode, to what the paper's
+/// tracker extracts today.
+#[test]
+fn features_v1_still_decode() {
+    let old =
+        FeatureSet::from_bytes(&std::fs::read(golden_path("features_v1.stfx")).unwrap()).unwrap();
+    let params = ExtractParams {
+        aggregate: stf_core::aggregate::AggregateParams::paper(),
+        ..ExtractParams::default()
+    };
+    let now = extract(&golden_frames(), "golden", &params, &|| {}).unwrap();
+    assert_eq!(old, now);
 }

@@ -277,7 +277,7 @@ fn figure9_on_real_data_matches_stf_apply() {
     // The crown, the jet and seven droplets: the first clicked in the feature list, the
     // group set as Ctrl-clicks would (kittest does not carry held modifiers into
     // `InputState::modifiers`).
-    let group = [1usize, 8, 10, 13, 14, 15, 16, 19, 23];
+    let group = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29];
     h.get_by_label_contains("#1 frames").click();
     h.run_steps(2);
     assert_eq!(h.state().selection, vec![1]);

@@ -1,6 +1,6 @@
 //! # stf-gpu: stf's heavy kernels on the GPU with wgpu
 //!
-//! Two kernels (DESIGN "GPU"), written in WGSL under `shaders/` and run through wgpu:
+//! Two kernels (ARCHITECTURE.md D14), written in WGSL under `shaders/` and run through wgpu:
 //! - Eq. 1–3 of §4.1 as compute shaders: signed curvature from the cotangent weights,
 //!   β diffusion steps ping-ponging two storage buffers over the CSR adjacency, and the
 //!   threshold into a one-bit-per-vertex mask ([`GpuContext::detect_region`]);

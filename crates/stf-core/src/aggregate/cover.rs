@@ -40,30 +40,10 @@ pub fn assign_optimal(
     n_head: usize,
     edges: &[(usize, usize, f64)],
 ) -> Vec<(usize, usize, f64)> {
+    let _ = n_head;
     let n_tail = n_tail.max(edges.iter().map(|e| e.0 + 1).max().unwrap_or(0));
-    let n_head = n_head.max(edges.iter().map(|e| e.1 + 1).max().unwrap_or(0));
-    // Split into connected parts (union-find over tails 0..n_tail and heads n_tail..).
-    let mut parent: Vec<usize> = (0..n_tail + n_head).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    for &(i, j, _) in edges {
-        let (a, b) = (find(&mut parent, i), find(&mut parent, n_tail + j));
-        if a != b {
-            parent[a.max(b)] = a.min(b);
-        }
-    }
-    let mut parts: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
-    for (k, &(i, _, _)) in edges.iter().enumerate() {
-        let root = find(&mut parent, i);
-        parts.entry(root).or_default().push(k);
-    }
     let mut chosen = Vec::new();
-    for ks in parts.values() {
+    for ks in &connected_parts(n_tail, edges) {
         let mut tails: Vec<usize> = ks.iter().map(|&k| edges[k].0).collect();
         let mut heads: Vec<usize> = ks.iter().map(|&k| edges[k].1).collect();
         tails.sort_unstable();
@@ -114,9 +94,101 @@ pub fn assign_optimal(
     chosen
 }
 
+/// Minimum-cost matching where every tail left without a successor and every head without a
+/// predecessor costs `unmatched`: the links chosen minimise Σ cost + `unmatched` × (tails
+/// and heads left over). A link is worth taking only if its cost is below 2·`unmatched`;
+/// among those, the total is least (a maximum-weight matching of weights 2·`unmatched` −
+/// cost, Hungarian on each connected part of at most `track::MAX_EXACT` nodes, greedy by
+/// ascending cost on larger ones).
+pub fn assign_min_cost(
+    n_tail: usize,
+    n_head: usize,
+    edges: &[(usize, usize, f64)],
+    unmatched: f64,
+) -> Vec<(usize, usize, f64)> {
+    let worth: Vec<(usize, usize, f64)> = edges
+        .iter()
+        .copied()
+        .filter(|e| e.2.is_finite() && e.2 < 2.0 * unmatched)
+        .collect();
+    let _ = n_head;
+    let n_tail = n_tail.max(worth.iter().map(|e| e.0 + 1).max().unwrap_or(0));
+    let mut chosen = Vec::new();
+    for ks in connected_parts(n_tail, &worth) {
+        let part: Vec<(usize, usize, f64)> = ks.iter().map(|&k| worth[k]).collect();
+        let mut tails: Vec<usize> = part.iter().map(|e| e.0).collect();
+        let mut heads: Vec<usize> = part.iter().map(|e| e.1).collect();
+        tails.sort_unstable();
+        tails.dedup();
+        heads.sort_unstable();
+        heads.dedup();
+        if part.len() == 1 {
+            chosen.push(part[0]);
+            continue;
+        }
+        if tails.len() + heads.len() > super::track::MAX_EXACT {
+            chosen.extend(assign_greedy(&part));
+            continue;
+        }
+        let (rows, cols, transposed) = if tails.len() <= heads.len() {
+            (&tails, &heads, false)
+        } else {
+            (&heads, &tails, true)
+        };
+        let mut cost = vec![0f64; rows.len() * cols.len()];
+        let mut exists: Vec<Option<usize>> = vec![None; rows.len() * cols.len()];
+        for (k, &(i, j, w)) in part.iter().enumerate() {
+            let ti = tails.binary_search(&i).unwrap_or(0);
+            let hj = heads.binary_search(&j).unwrap_or(0);
+            let (r, c) = if transposed { (hj, ti) } else { (ti, hj) };
+            let cell = r * cols.len() + c;
+            if exists[cell].is_none_or(|e| w < part[e].2) {
+                cost[cell] = w - 2.0 * unmatched;
+                exists[cell] = Some(k);
+            }
+        }
+        for (r, c) in hungarian(rows.len(), cols.len(), &cost)
+            .into_iter()
+            .enumerate()
+        {
+            if let Some(k) = exists[r * cols.len() + c] {
+                chosen.push(part[k]);
+            }
+        }
+    }
+    chosen.sort_by_key(|e| (e.0, e.1));
+    chosen
+}
+
+/// The edges of each connected part of a bipartite graph (tails 0..n_tail, heads after),
+/// as indices into `edges`, parts in order of their smallest tail.
+fn connected_parts(n_tail: usize, edges: &[(usize, usize, f64)]) -> Vec<Vec<usize>> {
+    let n_head = edges.iter().map(|e| e.1 + 1).max().unwrap_or(0);
+    let mut parent: Vec<usize> = (0..n_tail + n_head).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for &(i, j, _) in edges {
+        let (a, b) = (find(&mut parent, i), find(&mut parent, n_tail + j));
+        if a != b {
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    let mut parts: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for (k, &(i, _, _)) in edges.iter().enumerate() {
+        let root = find(&mut parent, i);
+        parts.entry(root).or_default().push(k);
+    }
+    parts.into_values().collect()
+}
+
 /// Hungarian algorithm (Kuhn–Munkres with potentials, O(n²m)) for an n×m cost matrix
 /// (row-major), n ≤ m: the column assigned to each row, minimising the total.
-fn hungarian(n: usize, m: usize, a: &[f64]) -> Vec<usize> {
+pub(crate) fn hungarian(n: usize, m: usize, a: &[f64]) -> Vec<usize> {
     let inf = f64::INFINITY;
     let mut u = vec![0f64; n + 1];
     let mut v = vec![0f64; m + 1];

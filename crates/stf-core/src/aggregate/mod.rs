@@ -1,14 +1,19 @@
 //! Aggregation (§4.3): frame features linked over time into space-time features.
 //!
+//! Two trackers ([`Tracker`]). The default, [`track`], links by a motion model of each
+//! feature's own history with scale-free shape terms, gates scaled by size and speed and a
+//! minimum-cost association per frame pair (ARCHITECTURE.md D5): right on sprays where
+//! Eq. 5 swaps droplets. The paper's tracker (`Tracker::Paper`) is kept for comparison:
+//!
 //! 1. [`graph::build_frame_pair`] gives the candidate edges between frames t and t+1 with
 //!    the cost of Eq. 5, keeping an edge iff its cost is at most ε (a dimensionless cutoff,
-//!    DESIGN point 4).
+//!    ARCHITECTURE.md D4).
 //! 2. [`cover`] chooses a vertex-disjoint path cover. Because every edge joins consecutive
 //!    frames, a path cover is exactly one bipartite matching per frame pair (each frame
 //!    feature has at most one successor and one predecessor). The paper's Algorithm 1,
 //!    with the in/out-degree rule its proof intends, is [`cover::assign_greedy`]; the
 //!    optimal matching (most links, then least total cost) is [`cover::assign_optimal`].
-//! 3. Optionally (DESIGN point 5, beyond the paper) the distance term measures from the
+//! 3. Optionally (beyond the paper) the distance term measures from the
 //!    centroid predicted by the previous link, `c_i + (c_i − c_pred(i))`, which keeps fast
 //!    droplets linked.
 //!
@@ -16,6 +21,8 @@
 
 pub mod cover;
 pub mod graph;
+pub mod metrics;
+pub mod track;
 
 use petgraph::graph::{DiGraph, NodeIndex};
 use serde::{Deserialize, Serialize};
@@ -35,23 +42,53 @@ pub enum Assignment {
     Optimal,
 }
 
+/// Which tracker links frame features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tracker {
+    /// The motion tracker ([`track`]).
+    #[default]
+    Motion,
+    /// Eq. 5 and Algorithm 1 (`weights`, `epsilon`, `assignment`, `predict`).
+    Paper,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AggregateParams {
+    pub tracker: Tracker,
+    /// Motion tracker: the acceleration free-flying features share, in length units per
+    /// frame² (z-up metres at 30 fps: (0, 0, −0.0109)); `None` estimates it.
+    pub gravity: Option<glam::DVec3>,
+    /// Paper tracker: Eq. 5's weights.
     pub weights: CostWeights,
-    /// ε: edges with ω > ε are discarded.
+    /// Paper tracker: ε, edges with ω > ε are discarded.
     pub epsilon: f64,
+    /// Paper tracker: greedy (Algorithm 1) or optimal matching.
     pub assignment: Assignment,
+    /// Paper tracker: measure distances from the centroid predicted by the previous link.
     pub predict: bool,
 }
 
 impl Default for AggregateParams {
     fn default() -> Self {
         Self {
+            tracker: Tracker::Motion,
+            gravity: None,
             weights: CostWeights::default(),
             epsilon: 0.01,
             assignment: Assignment::Greedy,
             predict: false,
+        }
+    }
+}
+
+impl AggregateParams {
+    /// The paper's tracker with its defaults (Eq. 5, ε = 0.01, greedy Algorithm 1).
+    pub fn paper() -> Self {
+        Self {
+            tracker: Tracker::Paper,
+            ..Self::default()
         }
     }
 }
@@ -75,6 +112,14 @@ impl AggregateParams {
                 "cost weights and epsilon must be at most 1e6",
             ));
         }
+        if self
+            .gravity
+            .is_some_and(|g| !g.is_finite() || g.abs().max_element() > 1e9)
+        {
+            return Err(Error::invalid_parameter(
+                "gravity must be three finite numbers (length units per frame²)",
+            ));
+        }
         Ok(())
     }
 }
@@ -94,6 +139,8 @@ pub struct Aggregation {
     /// The chosen links `(t, i) → (t + 1, j)` with their costs.
     pub links: Vec<(FrameFeatureId, FrameFeatureId, f64)>,
     pub features: Vec<SpaceTimeFeature>,
+    /// The gravity the motion tracker used (given or estimated); `None` for the paper's.
+    pub gravity: Option<glam::DVec3>,
 }
 
 /// Links the frame features of consecutive frames into space-time features.
@@ -127,37 +174,25 @@ pub fn aggregate(
                 .collect()
         })
         .collect();
+    let (pairs, gravity) = match params.tracker {
+        Tracker::Motion => {
+            let tracking = track::track(&frames, characteristic_length, params.gravity);
+            let pairs: Vec<_> = tracking
+                .candidates
+                .into_iter()
+                .zip(tracking.links)
+                .collect();
+            (pairs, Some(tracking.gravity))
+        }
+        Tracker::Paper => (paper_links(&frames, characteristic_length, params), None),
+    };
     let mut next: Vec<Vec<Option<usize>>> = frames.iter().map(|f| vec![None; f.len()]).collect();
     let mut prev: Vec<Vec<Option<usize>>> = next.clone();
     let mut links = Vec::new();
-    for t in 0..frames.len().saturating_sub(1) {
-        let predicted: Vec<glam::DVec3> = frames[t]
-            .iter()
-            .enumerate()
-            .map(
-                |(i, f)| match (params.predict, t.checked_sub(1).and_then(|_| prev[t][i])) {
-                    (true, Some(p)) => 2.0 * f.centroid - frames[t - 1][p].centroid,
-                    _ => f.centroid,
-                },
-            )
-            .collect();
-        let edges = graph::build_frame_pair(
-            &frames[t],
-            &frames[t + 1],
-            &predicted,
-            characteristic_length,
-            &params.weights,
-            params.epsilon,
-        );
+    for (t, (edges, chosen)) in pairs.into_iter().enumerate() {
         for &(i, j, w) in &edges {
             g.add_edge(nodes[t][i], nodes[t + 1][j], w);
         }
-        let chosen = match params.assignment {
-            Assignment::Greedy => cover::assign_greedy(&edges),
-            Assignment::Optimal => {
-                cover::assign_optimal(frames[t].len(), frames[t + 1].len(), &edges)
-            }
-        };
         for (i, j, w) in chosen {
             next[t][i] = Some(j);
             prev[t + 1][j] = Some(i);
@@ -209,7 +244,51 @@ pub fn aggregate(
         graph: g,
         links,
         features,
+        gravity,
     })
+}
+
+/// The paper's tracker: per frame pair, the candidate edges of Eq. 5 under ε and the links
+/// Algorithm 1 (or the optimal matching) chooses.
+#[allow(clippy::type_complexity)]
+fn paper_links(
+    frames: &[Vec<FrameFeature>],
+    characteristic_length: f64,
+    params: &AggregateParams,
+) -> Vec<(Vec<(usize, usize, f64)>, Vec<(usize, usize, f64)>)> {
+    let mut prev: Vec<Vec<Option<usize>>> = frames.iter().map(|f| vec![None; f.len()]).collect();
+    let mut out = Vec::new();
+    for t in 0..frames.len().saturating_sub(1) {
+        let predicted: Vec<glam::DVec3> = frames[t]
+            .iter()
+            .enumerate()
+            .map(
+                |(i, f)| match (params.predict, t.checked_sub(1).and_then(|_| prev[t][i])) {
+                    (true, Some(p)) => 2.0 * f.centroid - frames[t - 1][p].centroid,
+                    _ => f.centroid,
+                },
+            )
+            .collect();
+        let edges = graph::build_frame_pair(
+            &frames[t],
+            &frames[t + 1],
+            &predicted,
+            characteristic_length,
+            &params.weights,
+            params.epsilon,
+        );
+        let chosen = match params.assignment {
+            Assignment::Greedy => cover::assign_greedy(&edges),
+            Assignment::Optimal => {
+                cover::assign_optimal(frames[t].len(), frames[t + 1].len(), &edges)
+            }
+        };
+        for &(i, j, _) in &chosen {
+            prev[t + 1][j] = Some(i);
+        }
+        out.push((edges, chosen));
+    }
+    out
 }
 
 #[cfg(test)]
@@ -241,8 +320,13 @@ mod tests {
                 ]
             })
             .collect();
-        for assignment in [Assignment::Greedy, Assignment::Optimal] {
+        for (tracker, assignment) in [
+            (Tracker::Paper, Assignment::Greedy),
+            (Tracker::Paper, Assignment::Optimal),
+            (Tracker::Motion, Assignment::Greedy),
+        ] {
             let params = AggregateParams {
+                tracker,
                 assignment,
                 ..Default::default()
             };
@@ -268,12 +352,14 @@ mod tests {
             seed in 0u64..1000,
             greedy in proptest::bool::ANY,
             predict in proptest::bool::ANY,
+            paper in proptest::bool::ANY,
         ) {
             let mut rng = crate::synth::SplitMix64(seed);
             let frames: Vec<Vec<FrameFeature>> = counts.iter().enumerate().map(|(t, &n)| {
                 (0..n).map(|k| ff(t, k, [rng.next_f32() as f64, rng.next_f32() as f64, 0.0], rng.next_f32() as f64 * 0.1)).collect()
             }).collect();
             let params = AggregateParams {
+                tracker: if paper { Tracker::Paper } else { Tracker::Motion },
                 assignment: if greedy { Assignment::Greedy } else { Assignment::Optimal },
                 predict,
                 epsilon: 0.05,
@@ -292,9 +378,10 @@ mod tests {
             }
             let total: usize = counts.iter().sum();
             proptest::prop_assert_eq!(seen.len(), total);
+            let cutoff = if paper { params.epsilon } else { track::GATE };
             for (s, t, w) in &a.links {
                 proptest::prop_assert_eq!(t.frame, s.frame + 1);
-                proptest::prop_assert!(*w <= params.epsilon);
+                proptest::prop_assert!(*w <= cutoff);
             }
         }
     }
@@ -307,7 +394,7 @@ mod tests {
         ];
         let params = AggregateParams {
             epsilon: 0.3,
-            ..Default::default()
+            ..AggregateParams::paper()
         };
         let a = aggregate(frames, 10.0, &params).unwrap();
         // ω = 0.6 · 0.81 > 0.3: no edge, two one-frame features.
@@ -332,7 +419,7 @@ mod tests {
         let params = AggregateParams {
             predict: true,
             epsilon: 1.0,
-            ..Default::default()
+            ..AggregateParams::paper()
         };
         let a = aggregate(frames, l, &params).unwrap();
         let drop = a

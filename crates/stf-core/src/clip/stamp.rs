@@ -1,4 +1,4 @@
-//! Differential stamps (§5.1, DESIGN point 6): an open patch S as maps over a local frame.
+//! Differential stamps (§5.1, ARCHITECTURE.md D6): an open patch S as maps over a local frame.
 //!
 //! 1. S' is S with its interior relaxed to the membrane spanning its boundary (the solution
 //!    of Δ S' = 0 with ∂S fixed, clamped cotangent weights, conjugate gradients). The paper

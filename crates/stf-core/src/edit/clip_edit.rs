@@ -1,4 +1,4 @@
-//! The edits of a pasted clip (§6, DESIGN point 8) and their evaluation at a target frame.
+//! The edits of a pasted clip (§6, ARCHITECTURE.md D8) and their evaluation at a target frame.
 //!
 //! A [`ClipEdit`] holds a base placement (translation, rotation, non-uniform scale about
 //! the clip's anchor), timing (time offset, time scale, fades), per-frame trajectory

@@ -1,4 +1,4 @@
-//! Cut (§6, DESIGN point 9): remove a feature from its source animation.
+//! Cut (§6, ARCHITECTURE.md D9): remove a feature from its source animation.
 //!
 //! A closed frame feature (a droplet) is removed with its triangles; vertices no longer
 //! used are dropped and the rest renumbered in order. An open frame feature (a wave on a

@@ -1,4 +1,4 @@
-//! Paste (§5.2, DESIGN point 7): insert one frame of a clip into a target frame.
+//! Paste (§5.2, ARCHITECTURE.md D7): insert one frame of a clip into a target frame.
 //!
 //! The clip is placed by an affine map `T(x) = at + L (x − anchor)`, `L = R · diag(scale)`,
 //! where `anchor` is a fixed point of the clip (its first frame's centre), so a clip pasted
@@ -84,7 +84,7 @@ impl Placement {
     }
 }
 
-/// When a clip plays in the target (DESIGN point 8): clip frame k of a clip pasted at
+/// When a clip plays in the target (ARCHITECTURE.md D8): clip frame k of a clip pasted at
 /// target frame `t0` with time scale `time_scale` shows at target frame `t0 + k·time_scale`,
 /// so target frame t shows clip time `(t − t0) / time_scale`, a fractional clip frame
 /// (what is shown between clip frames: [`super::clip_edit`]).

@@ -1,5 +1,5 @@
 //! Local refinement by edge bisection, so that a stamp's detail survives on a coarse target
-//! (DESIGN point 7).
+//! (ARCHITECTURE.md D7).
 //!
 //! Each pass collects the edges longer than `max_edge` of the triangles selected by a
 //! predicate, longest first, and splits each at its midpoint together with every triangle

@@ -5,6 +5,7 @@
 
 mod drop;
 mod ocean;
+pub mod spray;
 
 use std::collections::HashMap;
 
@@ -14,6 +15,7 @@ use crate::mesh::TriMesh;
 
 pub use drop::{demo_drop_frame, demo_drop_sequence, DemoDrop};
 pub use ocean::{fft, Ocean};
+pub use spray::{SprayKind, SprayScene};
 
 /// SplitMix64: a tiny deterministic generator for jitter.
 #[derive(Debug, Clone)]
