@@ -694,9 +694,13 @@ pub struct CopyArgs {
     seq: SequenceArgs,
     #[command(flatten)]
     choice: FeatureChoice,
-    /// Also keep exact per-vertex values (vector stamps).
-    #[arg(long)]
+    /// Also keep exact per-vertex values (vector stamps) for every stamp; by default only
+    /// patches that fold over their base (a jet, a crown's wall) keep them.
+    #[arg(long, conflicts_with = "maps_only")]
     vector: bool,
+    /// Keep maps only, even for patches that fold over their base.
+    #[arg(long)]
+    maps_only: bool,
     /// Largest stamp resolution per axis.
     #[arg(long, default_value_t = stf_core::clip::StampOptions::default().max_resolution)]
     max_resolution: usize,
@@ -788,6 +792,7 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     let options = StampOptions {
         max_resolution: a.max_resolution,
         vector: a.vector,
+        auto_vector: !a.maps_only,
     };
     let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
         - features.iter().map(|f| f.start()).min().unwrap_or(0);
@@ -1010,13 +1015,23 @@ pub struct PasteArgs {
     target: SequenceArgs,
     /// The clip (.stf) to paste.
     clip: PathBuf,
-    /// Where the clip's anchor (its first frame's centre) goes; default: where it was copied.
-    #[arg(long, value_name = "X,Y,Z")]
+    /// A point on or near the target: the clip's base (its first stamp) lands on the
+    /// surface there, its normal turned to the surface's; default: where it was copied.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     at: Option<String>,
+    /// With --at: keep the clip's own orientation and move its anchor (its first frame's
+    /// centre) to the point; stamps project along their own normal.
+    #[arg(long)]
+    no_align: bool,
+    /// add: displace the target under a stamp, keeping its own detail (§5.2); replace:
+    /// relax it to its membrane first, replacing its detail (pasting over a feature).
+    #[arg(long, value_parser = ["add", "replace"], default_value = "add")]
+    mode: String,
     /// Target frame of the clip's first frame.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     frame: i64,
-    /// Rotation about the anchor, degrees about x, then y, then z.
+    /// Rotation in the clip's frame, degrees about x, then y, then z (with --at, z is the
+    /// surface normal: AZ turns the clip about it).
     #[arg(long, value_name = "AX,AY,AZ", allow_hyphen_values = true)]
     rotate_deg: Option<String>,
     /// Non-uniform scale about the anchor.
@@ -1103,6 +1118,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let (seq, opts) = a.target.open()?;
     let edit = ClipEdit {
         at: opt_vec3("at", &a.at)?,
+        align: !a.no_align,
         rotate_deg: opt_vec3("rotate-deg", &a.rotate_deg)?.unwrap_or(glam::Vec3::ZERO),
         scale: opt_vec3("scale", &a.scale)?.unwrap_or(glam::Vec3::ONE),
         frame: a.frame,
@@ -1113,6 +1129,11 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         keyframes: opt_json(&a.keyframes)?,
         paste: PasteOptions {
             refine: !a.no_refine,
+            mode: if a.mode == "replace" {
+                stf_core::edit::PasteMode::Replace
+            } else {
+                stf_core::edit::PasteMode::Add
+            },
             ..Default::default()
         },
     };

@@ -78,6 +78,7 @@ fn golden_clip() -> FeatureClip {
     let opts = StampOptions {
         max_resolution: 12,
         vector: true,
+        auto_vector: true,
     };
     FeatureClip::from_feature(&feature, "golden", 1.5, &opts, |_| Ok(m.clone())).unwrap()
 }

@@ -241,6 +241,16 @@ impl FeatureClip {
         }
     }
 
+    /// The clip's base on its source surface, for placing it on a target surface: its first
+    /// stamp (in clip time), whose origin lands on the surface and whose normal turns to the
+    /// surface's normal. `None` for a clip of meshes only (droplets have no surface).
+    pub fn base(&self) -> Option<&Stamp> {
+        self.parts().find_map(|(_, p)| match &p.rep {
+            FrameRep::Stamp(s) => Some(s.as_ref()),
+            FrameRep::Mesh(_) => None,
+        })
+    }
+
     pub fn len(&self) -> usize {
         self.frames.len()
     }

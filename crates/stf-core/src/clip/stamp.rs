@@ -25,20 +25,49 @@ use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct StampOptions {
     /// Largest number of texels along either axis.
     pub max_resolution: usize,
     /// Also keep the exact per-vertex values (a vector stamp).
     pub vector: bool,
+    /// Keep them too when the patch is not a height field over its base S' (more than
+    /// [`FOLD_LIMIT`] of its area faces against S': a jet's column, a crown's wall), which
+    /// maps cannot hold (ARCHITECTURE.md D6).
+    pub auto_vector: bool,
 }
+
+/// The share of a patch's area that may face against its base before it is kept as a
+/// vector stamp.
+pub const FOLD_LIMIT: f64 = 0.01;
 
 impl Default for StampOptions {
     fn default() -> Self {
         Self {
             max_resolution: 512,
             vector: false,
+            auto_vector: true,
         }
+    }
+}
+
+/// The share of `s`'s area whose triangles face against the same triangles of its base
+/// `base` (the map S' → S folds there, so the patch is no height field over S').
+pub fn folded_fraction(s: &TriMesh, base: &TriMesh) -> f64 {
+    let (mut folded, mut total) = (0.0f64, 0.0f64);
+    for t in 0..s.triangle_count() {
+        let a = measures::triangle_cross(s.corners(t));
+        let b = measures::triangle_cross(base.corners(t));
+        let area = a.length() as f64;
+        total += area;
+        if a.dot(b) < 0.0 {
+            folded += area;
+        }
+    }
+    if total > 0.0 {
+        folded / total
+    } else {
+        0.0
     }
 }
 
@@ -368,12 +397,14 @@ impl Stamp {
             coverage,
             amplitude,
             detail: median,
-            vector: options.vector.then(|| VectorStamp {
-                base: local.clone(),
-                displacement: disp.clone(),
-                normal: nrm.clone(),
-                triangles: base.triangles.clone(),
-            }),
+            vector: (options.vector
+                || (options.auto_vector && folded_fraction(s, &base) > FOLD_LIMIT))
+                .then(|| VectorStamp {
+                    base: local.clone(),
+                    displacement: disp.clone(),
+                    normal: nrm.clone(),
+                    triangles: base.triangles.clone(),
+                }),
         };
         stamp.validate()?;
         Ok(stamp)
@@ -568,6 +599,7 @@ mod tests {
             &StampOptions {
                 vector: true,
                 max_resolution: 16,
+                ..StampOptions::default()
             },
         )
         .unwrap();

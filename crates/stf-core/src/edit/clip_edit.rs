@@ -28,7 +28,9 @@
 use glam::{EulerRot, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::paste::{append_mesh, paste_stamps, PasteOptions, Placement, StampLayer, Timing};
+use super::paste::{
+    append_mesh, paste_stamps_with_stats, PasteOptions, PasteStats, Placement, StampLayer, Timing,
+};
 use crate::clip::{FeatureClip, FrameRep};
 use crate::error::{Error, Result};
 use crate::mesh::{TriMesh, COORDINATE_LIMIT};
@@ -146,9 +148,16 @@ pub struct TrajectoryPoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClipEdit {
-    /// Where the clip's anchor goes; `None`: where it was copied from.
+    /// Where the clip goes; `None`: where it was copied from. With `align`, a point on or
+    /// near the target surface where the clip's base (its first stamp) lands; without, the
+    /// point the clip's anchor (its first frame's centre) goes to.
     pub at: Option<Vec3>,
-    /// Rotation about the anchor in degrees about x, then y, then z.
+    /// With `at`: snap to the target surface nearest `at`, turn the clip's base normal to
+    /// the surface's normal there, and find stamps' footprints over the surface (default).
+    /// Off: the clip keeps its own orientation and stamps project along their normal.
+    pub align: bool,
+    /// Rotation in degrees about x, then y, then z, in the clip's frame (aligned: z is the
+    /// surface normal, so `rotate_deg.z` turns the clip about it).
     pub rotate_deg: Vec3,
     /// Non-uniform scale about the anchor.
     pub scale: Vec3,
@@ -169,6 +178,7 @@ impl Default for ClipEdit {
     fn default() -> Self {
         Self {
             at: None,
+            align: true,
             rotate_deg: Vec3::ZERO,
             scale: Vec3::ONE,
             frame: 0,
@@ -302,18 +312,33 @@ pub fn paste_clip_frame(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<TriMesh> {
+    paste_clip_frame_with_stats(target, clip, edit, t).map(|(m, _)| m)
+}
+
+/// [`paste_clip_frame`] and what the stamps did to the target.
+pub fn paste_clip_frame_with_stats(
+    target: &TriMesh,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: i64,
+) -> Result<(TriMesh, PasteStats)> {
     edit.validate()?;
     let Some(e) = edit.at_frame(clip, t) else {
-        return Ok(target.clone());
+        return Ok((target.clone(), PasteStats::default()));
     };
     let last = clip.len() - 1;
     let k0 = (e.u.floor() as usize).min(last);
     let k1 = (k0 + 1).min(last);
     let alpha = e.u - k0 as f32;
     let nearest = if alpha < 0.5 { k0 } else { k1 };
+    let on_surface = edit.align && edit.at.is_some() && clip.base().is_some();
+    let placement = match (on_surface, clip.base()) {
+        (true, Some(base)) => placed_on_surface(target, base, &e.placement)?,
+        _ => e.placement,
+    };
     let moved = |offset: Vec3| Placement {
-        at: e.placement.at + offset,
-        ..e.placement
+        at: placement.at + offset,
+        ..placement
     };
     let mut layers = Vec::new();
     let mut meshes = Vec::new();
@@ -326,9 +351,10 @@ pub fn paste_clip_frame(
                     if blend > 0.0 {
                         layers.push(StampLayer {
                             stamp: s,
-                            placement: moved(in_plane(s, &e.placement, e.offset)),
+                            placement: moved(in_plane(s, &placement, e.offset)),
                             weight: e.weight,
                             blend,
+                            on_surface,
                         });
                     }
                 }
@@ -336,25 +362,76 @@ pub fn paste_clip_frame(
             _ => match clip.frames[nearest].part(f) {
                 Some(FrameRep::Stamp(s)) => layers.push(StampLayer {
                     stamp: s,
-                    placement: moved(in_plane(s, &e.placement, e.offset)),
+                    placement: moved(in_plane(s, &placement, e.offset)),
                     weight: e.weight,
                     blend: 1.0,
+                    on_surface,
                 }),
                 Some(FrameRep::Mesh(m)) => meshes.push(m),
                 None => {}
             },
         }
     }
-    let mut out = if layers.is_empty() {
-        target.clone()
+    let (mut out, stats) = if layers.is_empty() {
+        (target.clone(), PasteStats::default())
     } else {
-        paste_stamps(target, &layers, &edit.paste)?
+        paste_stamps_with_stats(target, &layers, &edit.paste)?
     };
     let mesh_placement = moved(e.offset);
     for m in meshes {
         append_mesh(&mut out, m, &mesh_placement, e.weight);
     }
-    Ok(out)
+    Ok((out, stats))
+}
+
+/// The placement of a clip whose base stamp lands on the target surface: the surface point
+/// nearest `p.at` (within four times the base stamp's placed size, else an error naming the
+/// point) receives the base's origin, and the base's normal (as `p` rotates and
+/// scales it) turns to the surface's normal there, averaged over a quarter of the placed
+/// stamp's size. The user's rotation and scale apply in the clip's frame before that
+/// turn, so `rotate_deg.z` turns the clip about the surface normal.
+pub fn placed_on_surface(
+    target: &TriMesh,
+    base: &crate::clip::Stamp,
+    p: &Placement,
+) -> Result<Placement> {
+    let user = Placement {
+        anchor: base.origin,
+        at: p.at,
+        ..*p
+    };
+    let ext = base.extent_max - base.extent_min;
+    let size = (ext.x * (user.linear() * base.tangent_u))
+        .length()
+        .max((ext.y * (user.linear() * base.tangent_v)).length());
+    let Some((tri, point, d)) = super::footprint::closest_point(target, p.at) else {
+        return Err(Error::invalid_parameter("the target has no triangles"));
+    };
+    if d > 4.0 * size {
+        return Err(Error::invalid_parameter(format!(
+            "paste at ({:.4}, {:.4}, {:.4}): the nearest target surface is {d:.4} away, more \
+             than four times the size of the clip's base stamp ({size:.4})",
+            p.at.x, p.at.y, p.at.z
+        )));
+    }
+    let adj = crate::mesh::VertexAdjacency::from_mesh(target);
+    let n_target = super::footprint::surface_normal(target, &adj, tri, point, 0.25 * size);
+    // The point under `at` along that normal, not the closest one: on a rippled surface the
+    // closest point slides sideways with the ripple's slope.
+    let point =
+        super::footprint::along_line(target, p.at, n_target, 2.0 * d + 1e-6).unwrap_or(point);
+    let n_base = user.normal_to_target(base.normal);
+    let turn = if n_base != Vec3::ZERO && n_target != Vec3::ZERO {
+        Quat::from_rotation_arc(n_base, n_target)
+    } else {
+        Quat::IDENTITY
+    };
+    Ok(Placement {
+        anchor: base.origin,
+        at: point,
+        rotation: turn * p.rotation,
+        scale: p.scale,
+    })
 }
 
 /// The part of `offset` within the placed stamp's plane.

@@ -2,8 +2,15 @@
 
 pub mod clip_edit;
 pub mod cut;
+pub mod footprint;
 pub mod paste;
 
-pub use clip_edit::{paste_clip_frame, ClipEdit, Interpolation, Key, Keyframes, TrajectoryPoint};
+pub use clip_edit::{
+    paste_clip_frame, paste_clip_frame_with_stats, placed_on_surface, ClipEdit, Interpolation, Key,
+    Keyframes, TrajectoryPoint,
+};
 pub use cut::{cut_features, cut_frame};
-pub use paste::{paste_frame, paste_stamps, PasteOptions, Placement, StampLayer, Timing};
+pub use paste::{
+    paste_frame, paste_stamps, paste_stamps_with_stats, PasteMode, PasteOptions, PasteStats,
+    Placement, StampLayer, Timing,
+};

@@ -30,6 +30,7 @@
 use glam::{Mat3, Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::footprint::{self, Footprint};
 use crate::clip::stamp::{boundary_vertices, membrane_positions, Stamp};
 use crate::clip::{sub_mesh, FrameRep};
 use crate::error::{Error, Result};
@@ -55,7 +56,7 @@ impl Placement {
         }
     }
 
-    fn linear(&self) -> Mat3 {
+    pub fn linear(&self) -> Mat3 {
         Mat3::from_quat(self.rotation) * Mat3::from_diagonal(self.scale)
     }
 
@@ -179,6 +180,20 @@ pub fn sample(stamp: &Stamp, p: Vec2) -> (f32, Vec3, Vec3) {
     }
 }
 
+/// What a stamp does to the surface under it (ARCHITECTURE.md D7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PasteMode {
+    /// §5.2 as the paper writes it: the vertices of Π are displaced, so the target keeps
+    /// its own detail under the stamp (waves under a pasted wake).
+    #[default]
+    Add,
+    /// The detail of Π is replaced: Π is relaxed to its membrane Π' and displaced from
+    /// there. For pasting over a feature of the same kind to substitute it (equivalent to
+    /// cutting it first); after a cut the surface is already relaxed and both agree.
+    Replace,
+}
+
 /// How pastes are done.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -187,6 +202,7 @@ pub struct PasteOptions {
     /// than `refine_factor` × the stamp's detail (the source's median edge, as placed).
     pub refine: bool,
     pub refine_factor: f32,
+    pub mode: PasteMode,
 }
 
 impl Default for PasteOptions {
@@ -194,18 +210,22 @@ impl Default for PasteOptions {
         Self {
             refine: true,
             refine_factor: 2.0,
+            mode: PasteMode::Add,
         }
     }
 }
 
 /// One stamp to insert: `weight` scales its displacement (fades); `blend` is its share
 /// when stamps of neighbouring clip frames are blended in time (the shares sum to 1).
+/// `on_surface` finds its footprint over the target surface from the point nearest its
+/// placed origin instead of by projection on its plane ([`super::footprint`]).
 #[derive(Debug, Clone, Copy)]
 pub struct StampLayer<'a> {
     pub stamp: &'a Stamp,
     pub placement: Placement,
     pub weight: f32,
     pub blend: f32,
+    pub on_surface: bool,
 }
 
 /// Pastes one clip frame into `target` with displacement weight `weight`.
@@ -231,6 +251,7 @@ pub fn paste_frame(
                 placement: *placement,
                 weight,
                 blend: 1.0,
+                on_surface: false,
             }],
             options,
         ),
@@ -329,7 +350,7 @@ impl<'a> VectorLocator<'a> {
 }
 
 /// A stamp placed in the target: the map from target points to stamp coordinates.
-struct Placed<'a> {
+pub(super) struct Placed<'a> {
     s: &'a Stamp,
     p: Placement,
     l: Mat3,
@@ -359,7 +380,7 @@ impl<'a> Placed<'a> {
     }
 
     /// The stamp at plane point `p`: exact for a vector stamp, else bilinear in the maps.
-    fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
+    pub(super) fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
         match &self.vector {
             Some(v) => v.sample(p),
             None => sample(self.s, p),
@@ -367,7 +388,7 @@ impl<'a> Placed<'a> {
     }
 
     /// Stamp coordinates (u, v, height above the plane) of a target point.
-    fn to_stamp(&self, q: Vec3) -> Vec3 {
+    pub(super) fn to_stamp(&self, q: Vec3) -> Vec3 {
         let w = self.p.anchor + self.l_inv * (q - self.p.at) - self.s.origin;
         Vec3::new(
             w.dot(self.s.tangent_u),
@@ -377,40 +398,54 @@ impl<'a> Placed<'a> {
     }
 
     /// Whether a target point lies over the stamp's extent, within one extent of its plane.
-    fn over_extent(&self, q: Vec3) -> bool {
+    pub(super) fn over_extent(&self, q: Vec3) -> bool {
         let c = self.to_stamp(q);
         let (lo, hi) = (self.s.extent_min, self.s.extent_max);
         c.x >= lo.x && c.x <= hi.x && c.y >= lo.y && c.y <= hi.y && c.z.abs() <= self.band
     }
 
-    /// Whether a target point lies over a covered texel (and over the extent).
-    fn covers(&self, q: Vec3) -> bool {
-        self.over_extent(q) && self.sample(self.to_stamp(q).truncate()).0 > 0.0
+    /// Whether stamp-plane coordinates lie over the extent.
+    pub(super) fn inside_extent(&self, c: Vec2) -> bool {
+        self.inside_extent_by(c, 0.0)
     }
 
-    /// Whether a triangle's projection overlaps the stamp's extent grown by `margin`.
-    fn overlaps(&self, t: [Vec3; 3], margin: f32) -> bool {
-        let c = t.map(|q| self.to_stamp(q));
-        let lo = c[0].min(c[1]).min(c[2]);
-        let hi = c[0].max(c[1]).max(c[2]);
-        let (slo, shi) = (self.s.extent_min, self.s.extent_max);
-        hi.x >= slo.x - margin
-            && lo.x <= shi.x + margin
-            && hi.y >= slo.y - margin
-            && lo.y <= shi.y + margin
-            && lo.z <= self.band
-            && hi.z >= -self.band
+    /// Whether stamp-plane coordinates lie over the extent grown by `margin`.
+    fn inside_extent_by(&self, c: Vec2, margin: f32) -> bool {
+        let (lo, hi) = (self.s.extent_min - margin, self.s.extent_max + margin);
+        c.x >= lo.x && c.x <= hi.x && c.y >= lo.y && c.y <= hi.y
     }
 
-    /// A target point moved by the stamp's displacement (without the membrane and the
-    /// normal rotation): the cheap estimate refinement measures edges with.
-    fn displaced(&self, q: Vec3) -> Vec3 {
-        let c = self.to_stamp(q);
-        let (cov, d, _) = self.sample(c.truncate());
-        if cov <= 0.0 {
-            return q;
-        }
-        q + cov.min(1.0) * (self.l * (self.frame * d))
+    pub(super) fn placed_origin(&self) -> Vec3 {
+        self.p.target_from_clip(self.s.origin)
+    }
+
+    /// The placed stamp's tangent axes: a unit step in stamp u or v, in the target.
+    pub(super) fn axis_u(&self) -> Vec3 {
+        self.l * self.s.tangent_u
+    }
+
+    pub(super) fn axis_v(&self) -> Vec3 {
+        self.l * self.s.tangent_v
+    }
+
+    /// The placed stamp normal.
+    pub(super) fn normal(&self) -> Vec3 {
+        (self.normal_map * self.s.normal).normalize_or(Vec3::Z)
+    }
+
+    /// The farthest placed extent corner from the placed origin.
+    pub(super) fn radius(&self) -> f32 {
+        let (lo, hi) = (self.s.extent_min, self.s.extent_max);
+        [lo, hi, Vec2::new(lo.x, hi.y), Vec2::new(hi.x, lo.y)]
+            .iter()
+            .map(|c| (c.x * self.axis_u() + c.y * self.axis_v()).length())
+            .fold(0.0, f32::max)
+    }
+
+    /// The radius the target's normals are smoothed over: a quarter of the placed extent.
+    pub(super) fn smoothing_radius(&self) -> f32 {
+        let e = self.s.extent_max - self.s.extent_min;
+        0.25 * (e.x * self.axis_u() + e.y * self.axis_v()).length()
     }
 
     /// The stamp's detail length as placed in the target.
@@ -422,146 +457,263 @@ impl<'a> Placed<'a> {
 }
 
 /// Inserts stamps into `target` (§5.2): the stamps of one clip frame, or of neighbouring
-/// clip frames blended in time. Π is the union of the layers' footprints, relaxed once.
+/// clip frames blended in time.
+///
+/// 1. Each layer's footprint: target vertices with their stamp coordinates, by projection
+///    on the stamp's plane or over the surface ([`super::footprint`]). A layer whose
+///    footprint is empty (no target surface under or near it) is an error naming the
+///    point; layers of zero weight are skipped.
+/// 2. Refinement (`options.refine`): triangles of a footprint whose edges, once displaced,
+///    are longer than `refine_factor` × the stamp's detail are bisected (bounded work:
+///    twice the vertices under the stamp plus twice the source patch's); new vertices
+///    interpolate the footprint.
+/// 3. Π is the set of footprint vertices over a covered texel of some layer. Each samples
+///    the maps; the displacement, carried into the target by the placement and the
+///    footprint's transport, is turned by the rotation taking the placed S' normal to the
+///    smoothed target normal (§5.2's rot) and added to the vertex of Π
+///    ([`PasteMode::Add`]) or of its membrane Π' ([`PasteMode::Replace`], whose border
+///    stays put). Where the stamps cover only part of a vertex's texels the result blends
+///    toward the untouched target by the covered fraction.
 pub fn paste_stamps(
     target: &TriMesh,
     layers: &[StampLayer],
     options: &PasteOptions,
 ) -> Result<TriMesh> {
+    paste_stamps_with_stats(target, layers, options).map(|(m, _)| m)
+}
+
+/// What one insertion did to the target.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PasteStats {
+    /// Vertices added by refinement.
+    pub refined: usize,
+    /// Vertices of Π moved by the stamps.
+    pub displaced: usize,
+    /// Triangles at Π whose orientation reversed (normal against its own before).
+    pub flipped: usize,
+    /// Triangles at Π whose area fell below 1e-6 of what it was.
+    pub degenerate: usize,
+}
+
+/// [`paste_stamps`] and what it did ([`PasteStats`]).
+pub fn paste_stamps_with_stats(
+    target: &TriMesh,
+    layers: &[StampLayer],
+    options: &PasteOptions,
+) -> Result<(TriMesh, PasteStats)> {
+    let mut stats = PasteStats::default();
     target.validate()?;
     for l in layers {
         l.placement.validate()?;
         // Sampling indexes the maps by the stamp's own sizes: a hand-built stamp is checked.
         l.stamp.validate()?;
     }
+    let layers: Vec<&StampLayer> = layers.iter().filter(|l| l.weight > 0.0).collect();
     let placed: Vec<Placed> = layers
         .iter()
         .map(|l| Placed::new(l.stamp, l.placement))
         .collect();
-    let refined;
-    let target = if options.refine && !placed.is_empty() {
-        let mut m = target.clone();
-        for p in &placed {
+    if placed.is_empty() || target.vertex_count() == 0 {
+        return Ok((target.clone(), stats));
+    }
+    let mut mesh = target.clone();
+    let mut adj = VertexAdjacency::from_mesh(&mesh);
+    let footprint = |mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed, on_surface: bool| {
+        // A later clip frame's stamp sits on its own S' (a crater below the pool's level):
+        // its origin may lie a little off the surface.
+        let reach = 3.0 * p.radius();
+        let fp = if on_surface {
+            footprint::on_surface(mesh, adj, p, reach)
+        } else {
+            Some(footprint::projected(mesh, adj, p)).filter(|f| !f.is_empty())
+        };
+        fp.ok_or_else(|| {
+            let o = p.placed_origin();
+            Error::invalid_parameter(format!(
+                "paste at ({:.4}, {:.4}, {:.4}): no target surface within {:.4} of the placed \
+                 stamp (the stamp would change nothing)",
+                o.x,
+                o.y,
+                o.z,
+                if on_surface { reach } else { p.radius() }
+            ))
+        })
+    };
+    if options.refine {
+        for (p, layer) in placed.iter().zip(&layers) {
+            let mut fp = footprint(&mesh, &adj, p, layer.on_surface)?;
             let h = options.refine_factor * p.detail();
-            // Bounded work per paste: twice the vertices under the stamp, plus twice the
-            // source patch's (exact for a vector stamp; a quarter of the covered texels
-            // otherwise, from the two-texels-per-edge rule).
-            let under = m.positions.iter().filter(|&&q| p.over_extent(q)).count();
+            let under = fp.vertices().count();
             let source = match &p.s.vector {
                 Some(v) => v.base.len(),
                 None => p.s.coverage.iter().filter(|&&c| c).count() / 4,
             };
             let budget = (2 * under + 2 * source + 256).min(200_000);
-            // Lengths after the displacement: edges split where the stamp stretches them
-            // (a jet's column), not only where the target is coarse.
-            let mut moved: Vec<Option<Vec3>> = Vec::new();
-            let mut at = |i: u32, q: Vec3| {
-                let i = i as usize;
-                if moved.len() <= i {
-                    moved.resize(i + 1, None);
-                }
-                *moved[i].get_or_insert_with(|| p.displaced(q))
+            let margin = h / p.axis_u().length().min(p.axis_v().length()).max(1e-12);
+            let mut guide = RefineByDisplacement {
+                p,
+                fp: &mut fp,
+                margin,
+                moved: Vec::new(),
             };
-            crate::mesh::refine::refine_long_edges_by(
-                &mut m,
-                h,
-                budget,
-                |t| p.overlaps(t, h),
-                |i, a, j, b| at(i, a).distance(at(j, b)),
-            );
-        }
-        refined = m;
-        &refined
-    } else {
-        target
-    };
-    let mut out = target.clone();
-    if target.vertex_count() == 0 || placed.is_empty() {
-        return Ok(out);
-    }
-    // Π, for each layer (Eq. 7): a search grows from the target vertex nearest the placed
-    // stamp origin through the vertices over the stamp's extent, and keeps those over a
-    // covered texel. Walking the extent rather than the coverage finds every covered
-    // piece, so a ring-shaped stamp (a crown around its crater) is found whole even
-    // though its origin lies over the uncovered middle.
-    let adj = VertexAdjacency::from_mesh(target);
-    let mut in_pi = vec![false; target.vertex_count()];
-    let mut pi: Vec<u32> = Vec::new();
-    for p in &placed {
-        let origin = p.p.target_from_clip(p.s.origin);
-        let start = (0..target.vertex_count())
-            .min_by(|&a, &b| {
-                target.positions[a]
-                    .distance_squared(origin)
-                    .total_cmp(&target.positions[b].distance_squared(origin))
-            })
-            .unwrap_or(0);
-        let mut seen = vec![false; target.vertex_count()];
-        let mut queue = vec![start as u32];
-        seen[start] = true;
-        let mut k = 0;
-        while k < queue.len() {
-            let v = queue[k] as usize;
-            k += 1;
-            for &w in adj.of(v) {
-                if !seen[w as usize] && p.over_extent(target.positions[w as usize]) {
-                    seen[w as usize] = true;
-                    queue.push(w);
-                }
-            }
-        }
-        for v in queue {
-            if !in_pi[v as usize] && p.covers(target.positions[v as usize]) {
-                in_pi[v as usize] = true;
-                pi.push(v);
+            let added = crate::mesh::refine::refine_guided(&mut mesh, h, budget, &mut guide);
+            if added > 0 {
+                stats.refined += added;
+                adj = VertexAdjacency::from_mesh(&mesh);
             }
         }
     }
-    pi.sort_unstable();
-    let (sub, source) = sub_mesh(target, &pi);
-    if sub.triangles.is_empty() {
-        return Ok(out);
+    let footprints: Vec<Footprint> = placed
+        .iter()
+        .zip(&layers)
+        .map(|(p, l)| footprint(&mesh, &adj, p, l.on_surface))
+        .collect::<Result<_>>()?;
+    let mut in_pi = vec![false; mesh.vertex_count()];
+    for (p, fp) in placed.iter().zip(&footprints) {
+        for (v, c) in fp.vertices() {
+            if p.inside_extent(c) && p.sample(c).0 > 0.0 {
+                in_pi[v] = true;
+            }
+        }
     }
-    let boundary = boundary_vertices(&sub);
-    let relaxed = membrane_positions(&sub, &boundary);
-    let relaxed_mesh = TriMesh {
-        positions: relaxed,
-        triangles: sub.triangles.clone(),
-    };
-    let vt = crate::mesh::VertexTriangles::build(&relaxed_mesh);
-    let normals = crate::mesh::measures::vertex_normals(&relaxed_mesh, &vt);
-    for (i, &v) in source.iter().enumerate() {
-        if boundary[i] {
+    let pi: Vec<u32> = (0..mesh.vertex_count() as u32)
+        .filter(|&v| in_pi[v as usize])
+        .collect();
+    let mut out = mesh.clone();
+    if pi.is_empty() {
+        return Ok((out, stats));
+    }
+    // Replace: Π relaxed to its membrane Π' is the base, its normals the target's.
+    let mut base: Option<(Vec<Vec3>, Vec<Vec3>, Vec<bool>)> = None;
+    if options.mode == PasteMode::Replace {
+        let (sub, source) = sub_mesh(&mesh, &pi);
+        let boundary = boundary_vertices(&sub);
+        let relaxed = TriMesh {
+            positions: membrane_positions(&sub, &boundary),
+            triangles: sub.triangles.clone(),
+        };
+        let vt = crate::mesh::VertexTriangles::build(&relaxed);
+        let normals = crate::mesh::measures::vertex_normals(&relaxed, &vt);
+        let n = mesh.vertex_count();
+        let (mut pos, mut nrm, mut fixed) =
+            (mesh.positions.clone(), vec![Vec3::ZERO; n], vec![false; n]);
+        for (i, &v) in source.iter().enumerate() {
+            pos[v as usize] = relaxed.positions[i];
+            nrm[v as usize] = normals[i];
+            fixed[v as usize] = boundary[i];
+        }
+        base = Some((pos, nrm, fixed));
+    }
+    for &v in &pi {
+        let v = v as usize;
+        if base.as_ref().is_some_and(|b| b.2[v]) {
             continue;
         }
-        let q = relaxed_mesh.positions[i];
         let (mut total, mut disp) = (0.0f32, Vec3::ZERO);
-        for (p, layer) in placed.iter().zip(layers) {
-            let (cov, d, n0) = p.sample(p.to_stamp(q).truncate());
+        for ((p, layer), fp) in placed.iter().zip(&layers).zip(&footprints) {
+            let Some(c) = fp.coords.get(v).copied().flatten() else {
+                continue;
+            };
+            if !p.inside_extent(c) {
+                continue;
+            }
+            let (cov, d, n0) = p.sample(c);
             if cov <= 0.0 {
                 continue;
             }
-            let d_placed = p.l * (p.frame * d);
-            let n0_placed = (p.normal_map * (p.frame * n0)).normalize_or_zero();
-            let n_target = normals[i];
+            let carry = fp.transport[v];
+            let d_placed = carry * (p.l * (p.frame * d));
+            let n0_placed = (carry * (p.normal_map * (p.frame * n0))).normalize_or_zero();
+            let n_target = match &base {
+                Some(b) => b.1[v],
+                None => fp.normal[v],
+            };
             let rot = if n0_placed != Vec3::ZERO && n_target != Vec3::ZERO {
                 Quat::from_rotation_arc(n0_placed, n_target)
             } else {
                 Quat::IDENTITY
             };
-            let c = layer.blend * cov.min(1.0);
-            total += c;
-            disp += c * layer.weight * (rot * d_placed);
+            let share = layer.blend * cov.min(1.0);
+            total += share;
+            disp += share * layer.weight * (rot * d_placed);
         }
         if total <= 0.0 {
             continue;
         }
-        // Where the stamps cover only part of a vertex, blend toward the untouched target.
-        let moved = q + disp / total;
-        let orig = out.positions[v as usize];
-        out.positions[v as usize] = orig + total.min(1.0) * (moved - orig);
+        let from = base.as_ref().map_or(mesh.positions[v], |b| b.0[v]);
+        let moved = from + disp / total;
+        let orig = mesh.positions[v];
+        out.positions[v] = orig + total.min(1.0) * (moved - orig);
+        stats.displaced += 1;
     }
-    Ok(out)
+    for (k, t) in mesh.triangles.iter().enumerate() {
+        if !t.iter().any(|&v| in_pi[v as usize]) {
+            continue;
+        }
+        let before = crate::mesh::measures::triangle_cross(mesh.corners(k));
+        let after = crate::mesh::measures::triangle_cross(out.corners(k));
+        if after.length() < 1e-6 * before.length() {
+            stats.degenerate += 1;
+        } else if after.dot(before) < 0.0 {
+            stats.flipped += 1;
+        }
+    }
+    Ok((out, stats))
+}
+
+/// Refinement guided by a footprint: triangles in it near the stamp's extent, edge lengths
+/// after the stamp's displacement (so edges split where the stamp stretches the surface, a
+/// jet's column, not only where the target is coarse), new vertices added to the footprint.
+struct RefineByDisplacement<'a, 'b> {
+    p: &'a Placed<'b>,
+    fp: &'a mut Footprint,
+    /// How far outside the extent triangles are still refined, in stamp coordinates.
+    margin: f32,
+    moved: Vec<Option<Vec3>>,
+}
+
+impl RefineByDisplacement<'_, '_> {
+    fn displaced(&mut self, mesh: &TriMesh, v: u32) -> Vec3 {
+        let v = v as usize;
+        if self.moved.len() <= v {
+            self.moved.resize(v + 1, None);
+        }
+        if let Some(m) = self.moved[v] {
+            return m;
+        }
+        let q = mesh.positions[v];
+        let m = match self.fp.coords.get(v).copied().flatten() {
+            Some(c) => {
+                let (cov, d, _) = self.p.sample(c);
+                if cov > 0.0 {
+                    q + cov.min(1.0) * (self.fp.transport[v] * (self.p.l * (self.p.frame * d)))
+                } else {
+                    q
+                }
+            }
+            None => q,
+        };
+        self.moved[v] = Some(m);
+        m
+    }
+}
+
+impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
+    fn select(&mut self, _mesh: &TriMesh, t: [u32; 3]) -> bool {
+        let c: Vec<Vec2> = t
+            .iter()
+            .filter_map(|&v| self.fp.coords.get(v as usize).copied().flatten())
+            .collect();
+        c.len() == 3 && c.iter().any(|&c| self.p.inside_extent_by(c, self.margin))
+    }
+
+    fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
+        self.displaced(mesh, a).distance(self.displaced(mesh, b))
+    }
+
+    fn split(&mut self, new: u32, a: u32, b: u32) {
+        self.fp.split(new, a, b);
+    }
 }
 
 #[cfg(test)]
@@ -573,6 +725,7 @@ mod tests {
     const NO_REFINE: PasteOptions = PasteOptions {
         refine: false,
         refine_factor: 2.0,
+        mode: PasteMode::Add,
     };
 
     fn bump_on(mut m: TriMesh, c: Vec3, amp: f32) -> TriMesh {
@@ -827,7 +980,7 @@ mod tests {
     }
 
     #[test]
-    fn zero_weight_and_far_away_pastes_leave_the_target_alone() {
+    fn zero_weight_leaves_the_target_alone_and_far_away_is_an_error() {
         let src = bump_on(
             grid_plane(21, 21, 1.0, 0.0, 0),
             Vec3::new(0.5, 0.5, 0.0),
@@ -852,11 +1005,8 @@ mod tests {
             at: Vec3::new(50.0, 0.0, 0.0),
             ..Placement::identity(stamp.origin)
         };
-        assert_eq!(
-            paste_frame(&target, &rep, &far, 1.0, &PasteOptions::default())
-                .unwrap()
-                .positions,
-            target.positions
-        );
+        let e = paste_frame(&target, &rep, &far, 1.0, &PasteOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("no target surface"), "{e}");
+        assert!(e.to_string().contains("(50.0000, 0.0000, 0.0000)"), "{e}");
     }
 }

@@ -116,6 +116,20 @@ pub fn closest_point_on_triangle(p: Vec3, t: [Vec3; 3]) -> Vec3 {
     a + ab * v + ac * w
 }
 
+/// Barycentric weights of `p` (projected on the triangle's plane) in triangle `t`; the
+/// first corner's when the triangle is degenerate.
+pub fn barycentric(p: Vec3, t: [Vec3; 3]) -> [f32; 3] {
+    let [a, b, c] = t;
+    let n = (b - a).cross(c - a);
+    let area2 = n.length_squared();
+    if area2 <= f32::MIN_POSITIVE {
+        return [1.0, 0.0, 0.0];
+    }
+    let wa = (b - p).cross(c - p).dot(n) / area2;
+    let wb = (c - p).cross(a - p).dot(n) / area2;
+    [wa, wb, 1.0 - wa - wb]
+}
+
 /// Distance from `p` to the nearest of `triangles` of `mesh` (brute force).
 pub fn distance_to_triangles(mesh: &TriMesh, triangles: &[usize], p: Vec3) -> f32 {
     triangles

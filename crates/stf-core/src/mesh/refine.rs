@@ -30,6 +30,19 @@ pub fn refine_long_edges(
     })
 }
 
+/// What guides [`refine_guided`]: which triangles to refine, how long an edge is, and what
+/// to do when an edge is split (per-vertex data for the new vertex, say).
+pub trait RefineGuide {
+    /// Whether triangle `t` (vertex indices into `mesh`) is refined.
+    fn select(&mut self, mesh: &TriMesh, t: [u32; 3]) -> bool;
+    /// The length of edge (a, b) that is compared with the limit.
+    fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
+        mesh.positions[a as usize].distance(mesh.positions[b as usize])
+    }
+    /// Vertex `new` was made at the midpoint of edge (a, b).
+    fn split(&mut self, _new: u32, _a: u32, _b: u32) {}
+}
+
 /// As [`refine_long_edges`] with edge lengths measured by `length(i, p_i, j, p_j)` for
 /// vertices i and j at p_i and p_j: for example after a displacement, so that edges are
 /// split where a stamp stretches them. Vertex indices are stable (new vertices are
@@ -39,7 +52,35 @@ pub fn refine_long_edges_by(
     max_edge: f32,
     max_new_vertices: usize,
     select: impl Fn([Vec3; 3]) -> bool,
-    mut length: impl FnMut(u32, Vec3, u32, Vec3) -> f32,
+    length: impl FnMut(u32, Vec3, u32, Vec3) -> f32,
+) -> usize {
+    struct Closures<S, L>(S, L);
+    impl<S: Fn([Vec3; 3]) -> bool, L: FnMut(u32, Vec3, u32, Vec3) -> f32> RefineGuide
+        for Closures<S, L>
+    {
+        fn select(&mut self, mesh: &TriMesh, t: [u32; 3]) -> bool {
+            (self.0)(t.map(|v| mesh.positions[v as usize]))
+        }
+        fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
+            (self.1)(a, mesh.positions[a as usize], b, mesh.positions[b as usize])
+        }
+    }
+    refine_guided(
+        mesh,
+        max_edge,
+        max_new_vertices,
+        &mut Closures(select, length),
+    )
+}
+
+/// Bisects the edges longer than `max_edge` (as `guide` measures them) of the triangles
+/// `guide` selects, and returns the number of vertices added (at most
+/// `max_new_vertices`).
+pub fn refine_guided(
+    mesh: &mut TriMesh,
+    max_edge: f32,
+    max_new_vertices: usize,
+    guide: &mut impl RefineGuide,
 ) -> usize {
     if !(max_edge.is_finite() && max_edge > 0.0) {
         return 0;
@@ -47,9 +88,8 @@ pub fn refine_long_edges_by(
     let limit2 = max_edge * max_edge;
     let mut added = 0;
     // Only triangles selected at the start, and the pieces split off them, are examined.
-    let corners = |m: &TriMesh, t: [u32; 3]| t.map(|v| m.positions[v as usize]);
     let mut active: Vec<usize> = (0..mesh.triangles.len())
-        .filter(|&f| select(corners(mesh, mesh.triangles[f])))
+        .filter(|&f| guide.select(mesh, mesh.triangles[f]))
         .collect();
     if active.is_empty() {
         return 0;
@@ -70,10 +110,9 @@ pub fn refine_long_edges_by(
         let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
         for &f in &active {
             let t = mesh.triangles[f];
-            let c = corners(mesh, t);
             for e in 0..3 {
                 let (a, b) = (t[e], t[(e + 1) % 3]);
-                let l = length(a, c[e], b, c[(e + 1) % 3]);
+                let l = guide.length(mesh, a, b);
                 let l2 = if l.is_finite() { l * l } else { 0.0 };
                 if l2 > limit2 {
                     candidates.push((l2, (a.min(b), a.max(b))));
@@ -109,6 +148,7 @@ pub fn refine_long_edges_by(
             mesh.positions
                 .push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
             vt.push(Vec::new());
+            guide.split(m, a, b);
             added += 1;
             split_any = true;
             for &f in &faces {
@@ -135,13 +175,13 @@ pub fn refine_long_edges_by(
                 vt[s as usize].push(g);
                 vt[m as usize].push(f);
                 vt[m as usize].push(g);
-                let keep = is_active[f as usize] || select(corners(mesh, [p, m, s]));
+                let keep = is_active[f as usize] || guide.select(mesh, [p, m, s]);
                 if keep && !is_active[f as usize] {
                     is_active[f as usize] = true;
                     active.push(f as usize);
                 }
                 is_active.push(false);
-                if keep || select(corners(mesh, [m, q, s])) {
+                if keep || guide.select(mesh, [m, q, s]) {
                     is_active[g as usize] = true;
                     active.push(g as usize);
                 }

@@ -1,0 +1,403 @@
+//! Where a stamp lands on a target (§5.2's Π) and the stamp coordinates of each target
+//! vertex there (ARCHITECTURE.md D7).
+//!
+//! Two ways, both giving for each vertex of the region its stamp-plane coordinates, the
+//! rotation that carries the placed stamp frame to it, and a smoothed target normal:
+//!
+//! - **Projection** (a paste that keeps the clip's own orientation): coordinates are the
+//!   orthogonal projection on the placed stamp's plane, the rotation is the identity. Exact
+//!   on a plane; on a curved target the footprint projects through the surface.
+//! - **Surface** (a paste placed on the surface, the default with a paste point): the
+//!   footprint grows over the surface from the target point nearest the placed stamp origin,
+//!   and coordinates come from a discrete exponential map (Schmidt, Grimm, Wyvill 2006):
+//!   each vertex's coordinates are its neighbours' plus the edge projected on their tangent
+//!   planes, whose frames are the seed frame carried by the rotation between the seed's
+//!   normal and theirs (parallel transport along a great circle on a sphere). The footprint
+//!   wraps a sphere, a head or a wall, and on a plane it is the projection.
+//!
+//! Normals are smoothed over a quarter of the placed stamp's size, so the target's own
+//! detail under the stamp (ripples, a rough wall) neither turns the displacement nor
+//! stretches the footprint, while the large-scale shape (a head) is followed.
+//!
+//! Degenerate cases: an empty region gives an empty footprint (the caller reports it); a
+//! zero normal falls back to the seed's; vertices reached through zero-length edges take
+//! their neighbour's coordinates.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use glam::{Mat2, Quat, Vec2, Vec3};
+
+use super::paste::Placed;
+use crate::mesh::{measures, TriMesh, VertexAdjacency, VertexTriangles};
+
+/// Per vertex of a target mesh: where the stamp is there.
+#[derive(Debug, Clone)]
+pub struct Footprint {
+    /// Stamp-plane coordinates (u, v) of the vertex, `None` outside the region.
+    pub coords: Vec<Option<Vec2>>,
+    /// Rotation from the placed stamp frame at its origin to the frame at the vertex.
+    pub transport: Vec<Quat>,
+    /// Smoothed target normal at the vertex (zero outside the region).
+    pub normal: Vec<Vec3>,
+}
+
+impl Footprint {
+    fn empty(n: usize) -> Self {
+        Self {
+            coords: vec![None; n],
+            transport: vec![Quat::IDENTITY; n],
+            normal: vec![Vec3::ZERO; n],
+        }
+    }
+
+    /// Records vertex `new`, made at the midpoint of edge (a, b), by interpolation.
+    pub fn split(&mut self, new: u32, a: u32, b: u32) {
+        let (a, b, new) = (a as usize, b as usize, new as usize);
+        if self.coords.len() <= new {
+            self.coords.resize(new + 1, None);
+            self.transport.resize(new + 1, Quat::IDENTITY);
+            self.normal.resize(new + 1, Vec3::ZERO);
+        }
+        self.coords[new] = match (self.coords[a], self.coords[b]) {
+            (Some(x), Some(y)) => Some(0.5 * (x + y)),
+            _ => None,
+        };
+        self.transport[new] = self.transport[a].slerp(self.transport[b], 0.5);
+        self.normal[new] = (self.normal[a] + self.normal[b]).normalize_or_zero();
+    }
+
+    /// The vertices in the region.
+    pub fn vertices(&self) -> impl Iterator<Item = (usize, Vec2)> + '_ {
+        self.coords
+            .iter()
+            .enumerate()
+            .filter_map(|(v, c)| c.map(|c| (v, c)))
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.coords.iter().all(Option::is_none)
+    }
+}
+
+/// A distance in a priority queue (smallest first).
+#[derive(PartialEq)]
+struct Near(f32, u32);
+
+impl Eq for Near {}
+
+impl Ord for Near {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
+impl PartialOrd for Near {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+/// The closest point of `mesh` to `q`: (triangle, point, distance).
+pub fn closest_point(mesh: &TriMesh, q: Vec3) -> Option<(usize, Vec3, f32)> {
+    let mut best: Option<(usize, Vec3, f32)> = None;
+    for t in 0..mesh.triangle_count() {
+        let c = mesh.corners(t);
+        let p = measures::closest_point_on_triangle(q, c);
+        let d = p.distance_squared(q);
+        if best.is_none_or(|b| d < b.2) {
+            best = Some((t, p, d));
+        }
+    }
+    best.map(|(t, p, d)| (t, p, d.sqrt()))
+}
+
+/// Vertices within `radius` of the seeds along the surface (Dijkstra over edges), in the
+/// order reached, with their distances. Seeds are (vertex, initial distance).
+fn grow(
+    adj: &VertexAdjacency,
+    positions: &[Vec3],
+    seeds: &[(u32, f32)],
+    radius: f32,
+) -> Vec<(u32, f32)> {
+    let mut dist = vec![f32::INFINITY; positions.len()];
+    let mut heap = BinaryHeap::new();
+    for &(v, d) in seeds {
+        if d < dist[v as usize] {
+            dist[v as usize] = d;
+            heap.push(Near(d, v));
+        }
+    }
+    let mut done = vec![false; positions.len()];
+    let mut order = Vec::new();
+    while let Some(Near(d, v)) = heap.pop() {
+        if done[v as usize] || d > radius {
+            continue;
+        }
+        done[v as usize] = true;
+        order.push((v, d));
+        let p = positions[v as usize];
+        for &w in adj.of(v as usize) {
+            let nd = d + p.distance(positions[w as usize]);
+            if nd < dist[w as usize] && nd <= radius {
+                dist[w as usize] = nd;
+                heap.push(Near(nd, w));
+            }
+        }
+    }
+    order
+}
+
+/// Area-weighted vertex normals smoothed `steps` times over the region (each step averages
+/// a vertex with its neighbours in the region), dense over the mesh.
+fn smoothed_normals(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    region: &[(u32, f32)],
+    steps: usize,
+) -> Vec<Vec3> {
+    let vt = VertexTriangles::build(mesh);
+    let raw = measures::vertex_normals(mesh, &vt);
+    let mut inside = vec![false; mesh.vertex_count()];
+    for &(v, _) in region {
+        inside[v as usize] = true;
+    }
+    let mut n = vec![Vec3::ZERO; mesh.vertex_count()];
+    for &(v, _) in region {
+        n[v as usize] = raw[v as usize];
+    }
+    let mut next = n.clone();
+    for _ in 0..steps {
+        for &(v, _) in region {
+            let mut s = n[v as usize];
+            for &w in adj.of(v as usize) {
+                if inside[w as usize] {
+                    s += n[w as usize];
+                }
+            }
+            next[v as usize] = s.normalize_or_zero();
+        }
+        std::mem::swap(&mut n, &mut next);
+    }
+    n
+}
+
+/// Smoothing steps for a radius: diffusion spreads about √steps edges.
+fn steps_for(radius: f32, edge: f32) -> usize {
+    if edge <= 0.0 || !radius.is_finite() {
+        return 0;
+    }
+    ((radius / edge).powi(2).ceil() as usize).clamp(1, 64)
+}
+
+/// Median edge length around the given vertices.
+fn median_edge(adj: &VertexAdjacency, positions: &[Vec3], region: &[(u32, f32)]) -> f32 {
+    let mut l: Vec<f32> = region
+        .iter()
+        .take(2000)
+        .flat_map(|&(v, _)| {
+            adj.of(v as usize)
+                .iter()
+                .map(move |&w| positions[v as usize].distance(positions[w as usize]))
+        })
+        .collect();
+    if l.is_empty() {
+        return 0.0;
+    }
+    let k = l.len() / 2;
+    *l.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// The footprint by orthogonal projection on the placed stamp's plane: the vertices reached
+/// from the target vertex nearest the placed origin through vertices over the stamp's
+/// extent (ARCHITECTURE.md D7: walking the extent, not the coverage, finds a ring-shaped
+/// crown whole around its uncovered crater).
+pub(super) fn projected(mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed) -> Footprint {
+    let mut fp = Footprint::empty(mesh.vertex_count());
+    let origin = p.placed_origin();
+    let Some(start) = (0..mesh.vertex_count()).min_by(|&a, &b| {
+        mesh.positions[a]
+            .distance_squared(origin)
+            .total_cmp(&mesh.positions[b].distance_squared(origin))
+    }) else {
+        return fp;
+    };
+    let mut seen = vec![false; mesh.vertex_count()];
+    let mut queue = vec![start as u32];
+    seen[start] = true;
+    let mut k = 0;
+    while k < queue.len() {
+        let v = queue[k] as usize;
+        k += 1;
+        for &w in adj.of(v) {
+            if !seen[w as usize] && p.over_extent(mesh.positions[w as usize]) {
+                seen[w as usize] = true;
+                queue.push(w);
+            }
+        }
+    }
+    let region: Vec<(u32, f32)> = queue
+        .iter()
+        .copied()
+        .filter(|&v| p.over_extent(mesh.positions[v as usize]))
+        .map(|v| (v, 0.0))
+        .collect();
+    let edge = median_edge(adj, &mesh.positions, &region);
+    let normals = smoothed_normals(mesh, adj, &region, steps_for(p.smoothing_radius(), edge));
+    for &(v, _) in &region {
+        fp.coords[v as usize] = Some(p.to_stamp(mesh.positions[v as usize]).truncate());
+        fp.normal[v as usize] = normals[v as usize];
+    }
+    fp
+}
+
+/// The footprint over the surface, from the target point nearest the placed origin, by a
+/// discrete exponential map. `None` when no target point lies within `reach` of the placed
+/// origin.
+pub(super) fn on_surface(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    p: &Placed,
+    reach: f32,
+) -> Option<Footprint> {
+    let origin = p.placed_origin();
+    let (tri, seed, d) = closest_point(mesh, origin)?;
+    if d > reach {
+        return None;
+    }
+    let mut fp = Footprint::empty(mesh.vertex_count());
+    let corners = mesh.triangles[tri];
+    let seeds: Vec<(u32, f32)> = corners
+        .iter()
+        .map(|&v| (v, mesh.positions[v as usize].distance(seed)))
+        .collect();
+    let rho = p.smoothing_radius();
+    let radius = p.radius();
+    let region = grow(adj, &mesh.positions, &seeds, radius + rho);
+    let edge = median_edge(adj, &mesh.positions, &region);
+    let normals = smoothed_normals(mesh, adj, &region, steps_for(rho, edge));
+    // The seed normal: the corners' smoothed normals at the seed's barycentric position.
+    let w = measures::barycentric(seed, mesh.corners(tri));
+    let mut n_seed = Vec3::ZERO;
+    for k in 0..3 {
+        n_seed += w[k] * normals[corners[k] as usize];
+    }
+    let n_seed = n_seed.normalize_or(p.normal());
+    // Seed tangent basis, and the map from it to stamp coordinates.
+    let e1 = (p.axis_u() - p.axis_u().dot(n_seed) * n_seed)
+        .normalize_or(n_seed.any_orthonormal_vector());
+    let e2 = n_seed.cross(e1);
+    let (au, av) = (p.axis_u(), p.axis_v());
+    let m = Mat2::from_cols(
+        Vec2::new(au.dot(e1), au.dot(e2)),
+        Vec2::new(av.dot(e1), av.dot(e2)),
+    );
+    if m.determinant().abs() < 1e-12 {
+        return None;
+    }
+    let m_inv = m.inverse();
+    let c_seed = p.to_stamp(seed).truncate();
+    // The exponential map in the seed basis, vertex by vertex in Dijkstra order.
+    let mut dem: Vec<Option<Vec2>> = vec![None; mesh.vertex_count()];
+    let frame = |v: usize| -> (Quat, Vec3, Vec3) {
+        let n = if normals[v] == Vec3::ZERO {
+            n_seed
+        } else {
+            normals[v]
+        };
+        let q = Quat::from_rotation_arc(n_seed, n);
+        (q, q * e1, q * e2)
+    };
+    for &(v, _) in &region {
+        let vi = v as usize;
+        let pv = mesh.positions[vi];
+        let mut sum = Vec2::ZERO;
+        let mut wsum = 0.0;
+        for &u in adj.of(vi) {
+            let Some(du) = dem[u as usize] else { continue };
+            let (_, f1, f2) = frame(u as usize);
+            let e = pv - mesh.positions[u as usize];
+            let wgt = 1.0 / (e.length() + 1e-12);
+            sum += wgt * (du + Vec2::new(e.dot(f1), e.dot(f2)));
+            wsum += wgt;
+        }
+        let here = if wsum > 0.0 {
+            sum / wsum
+        } else {
+            // A seed corner: straight from the seed point.
+            let e = pv - seed;
+            Vec2::new(e.dot(e1), e.dot(e2))
+        };
+        dem[vi] = Some(here);
+        fp.coords[vi] = Some(c_seed + m_inv * here);
+        fp.transport[vi] = frame(vi).0;
+        fp.normal[vi] = if normals[vi] == Vec3::ZERO {
+            n_seed
+        } else {
+            normals[vi]
+        };
+    }
+    Some(fp)
+}
+
+/// The target's normal at `point` (on triangle `tri`), smoothed over `radius` as footprints
+/// smooth it: the direction a stamp placed there is turned to. Detail finer than the
+/// radius (a ripple) does not tilt it; shape coarser than it (a head) does.
+pub fn surface_normal(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    tri: usize,
+    point: Vec3,
+    radius: f32,
+) -> Vec3 {
+    let corners = mesh.triangles[tri];
+    let seeds: Vec<(u32, f32)> = corners
+        .iter()
+        .map(|&v| (v, mesh.positions[v as usize].distance(point)))
+        .collect();
+    let region = grow(adj, &mesh.positions, &seeds, 2.0 * radius.max(1e-12));
+    let edge = median_edge(adj, &mesh.positions, &region);
+    let normals = smoothed_normals(mesh, adj, &region, steps_for(radius, edge));
+    let w = measures::barycentric(point, mesh.corners(tri));
+    let mut n = Vec3::ZERO;
+    for k in 0..3 {
+        n += w[k] * normals[corners[k] as usize];
+    }
+    let face = measures::triangle_cross(mesh.corners(tri)).normalize_or_zero();
+    n.normalize_or(face)
+}
+
+/// The intersection of the line `from + s·dir` with `mesh` nearest `from`, within `|s| ≤
+/// reach` (brute force over the triangles).
+pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<Vec3> {
+    let d = dir.normalize_or_zero();
+    if d == Vec3::ZERO {
+        return None;
+    }
+    let mut best: Option<f32> = None;
+    for t in 0..mesh.triangle_count() {
+        let [a, b, c] = mesh.corners(t);
+        let (e1, e2) = (b - a, c - a);
+        let h = d.cross(e2);
+        let det = e1.dot(h);
+        if det.abs() < 1e-20 {
+            continue;
+        }
+        let f = 1.0 / det;
+        let s = from - a;
+        let u = f * s.dot(h);
+        if !(-1e-6..=1.0 + 1e-6).contains(&u) {
+            continue;
+        }
+        let q = s.cross(e1);
+        let v = f * d.dot(q);
+        if v < -1e-6 || u + v > 1.0 + 1e-6 {
+            continue;
+        }
+        let along = f * e2.dot(q);
+        if along.abs() <= reach && best.is_none_or(|b| along.abs() < b.abs()) {
+            best = Some(along);
+        }
+    }
+    best.map(|s| from + s * d)
+}
