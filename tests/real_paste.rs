@@ -271,3 +271,98 @@ fn the_ball_cut_and_pasted_back_restores_the_volume() {
     eprintln!("ball cut and pasted back: worst volume difference {worst:.1e} m³");
     assert!(worst < 1e-9, "volume differs by {worst}");
 }
+
+/// A tall feature keeps its height: the Worthington jet of `drop` (feature 11) copied with
+/// the default options (its column folds over its base, so it is kept as a vector stamp)
+/// and pasted back where it was on the frame with its features cut reaches at least 90 %
+/// of its source height at every frame where it stands taller than 10 cm.
+#[test]
+fn the_jet_keeps_its_height() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let (seq, set) = drop_features(&data);
+    let jet = &set.features[set.position_of(11).unwrap()];
+    let clip = clip_of(&seq, &set, &[11], None);
+    let mut worst = f32::INFINITY;
+    for ff in jet.frames.iter().filter(|f| !f.closed) {
+        let t = ff.frame;
+        let (source, _) = seq.load(t, &ReadOptions::default()).unwrap();
+        let top = ff
+            .vertices
+            .iter()
+            .map(|&v| source.positions[v as usize].z)
+            .fold(f32::MIN, f32::max);
+        let cut = stf::core::edit::cut_frame(&source, ff).unwrap();
+        let base = ff
+            .vertices
+            .iter()
+            .map(|&v| cut.positions[v as usize].z)
+            .fold(f32::MAX, f32::min);
+        if top - base < 0.1 {
+            continue;
+        }
+        let when = ClipEdit {
+            frame: clip.start() as i64,
+            ..ClipEdit::default()
+        };
+        let (back, stats) = paste_clip_frame_with_stats(&cut, &clip, &when, t as i64).unwrap();
+        // The top of what the paste moved or added.
+        let pasted = back
+            .positions
+            .iter()
+            .enumerate()
+            .filter(|&(i, p)| {
+                cut.positions
+                    .get(i)
+                    .is_none_or(|q| (*p - *q).length() > 1e-6)
+            })
+            .map(|(_, p)| p.z)
+            .fold(f32::MIN, f32::max);
+        let vector = clip
+            .frames
+            .iter()
+            .find(|f| f.source_frame == t)
+            .is_some_and(|f| {
+                f.parts.iter().any(
+                    |p| matches!(&p.rep, stf::core::clip::FrameRep::Stamp(s) if s.vector.is_some()),
+                )
+            });
+        eprintln!("frame {t}: vector {vector}, {stats:?}");
+        let share = (pasted - base) / (top - base);
+        eprintln!(
+            "jet at frame {t}: source top {top:.3}, pasted {pasted:.3} ({:.0} %)",
+            100.0 * share
+        );
+        worst = worst.min(share);
+    }
+    assert!(worst.is_finite(), "no tall jet frame");
+    assert!(worst >= 0.9, "the jet keeps only {worst} of its height");
+    // On Figure 9's plane (176² vertices over 2 m) at source frame 22, heights along the
+    // stamp's normal from its origin (the stamp lands with its origin on the plane): the
+    // source jet's top against the pasted one's.
+    let mut plane = grid_plane(176, 176, 2.0, 0.0, 0);
+    for p in &mut plane.positions {
+        p.z = 0.15;
+    }
+    let edit = ClipEdit {
+        at: Some(Vec3::new(1.0, 1.0, 0.15)),
+        ..ClipEdit::default()
+    };
+    let k = 22 - clip.start();
+    let (out, stats) = paste_clip_frame_with_stats(&plane, &clip, &edit, k as i64).unwrap();
+    let top = out.positions.iter().map(|p| p.z).fold(f32::MIN, f32::max) - 0.15;
+    let stf::core::clip::FrameRep::Stamp(stamp) = &clip.frames[k].parts[0].rep else {
+        panic!("the jet is a stamp at frame 22");
+    };
+    let (source, _) = seq.load(22, &ReadOptions::default()).unwrap();
+    let src_top = jet
+        .at(22)
+        .unwrap()
+        .vertices
+        .iter()
+        .map(|&v| (source.positions[v as usize] - stamp.origin).dot(stamp.normal))
+        .fold(f32::MIN, f32::max);
+    eprintln!("jet on the plane at source frame 22: {top:.3} of {src_top:.3} m, {stats:?}");
+    assert!(top >= 0.9 * src_top, "{top} of {src_top}");
+}

@@ -92,8 +92,8 @@ fn figure8_wave_pasted_three_times_on_the_ocean() {
     let fig = prepare(p);
     assert_eq!(fig.frame_count(), 60);
     for t in [20, 30] {
-        // The wave is a narrow crest along the hull (a few dozen target vertices at the
-        // ocean's 1.6 cm spacing), so the counts are small.
+        // The wake around and behind the hull (its cavity painted out of the source), at the
+        // ocean's 1.6 cm spacing: hundreds of vertices per paste.
         let (m, _) = fig.load(t).unwrap();
         let (o, _) = ocean.load(t).unwrap();
         // Refinement only appends vertices: the ocean's own keep their indices.
@@ -107,10 +107,10 @@ fn figure8_wave_pasted_three_times_on_the_ocean() {
         let n = moved.iter().filter(|&&d| d > 2e-4).count();
         let worst = moved.iter().copied().fold(0.0, f32::max);
         eprintln!("frame {t}: {n} ocean vertices moved more than 0.2 mm, the most {worst} m");
-        assert!(n >= 10, "frame {t}: only {n} vertices moved");
+        assert!(n >= 150, "frame {t}: only {n} vertices moved");
         assert!(
-            worst > 0.01,
-            "frame {t}: the wave is missing (largest move {worst} m)"
+            worst > 0.004,
+            "frame {t}: the wake is missing (largest move {worst} m)"
         );
         assert!(worst < 0.1, "frame {t}: a vertex moved {worst} m");
         // Three separate regions moved: cluster the moved vertices along y (the pastes

@@ -34,7 +34,7 @@ use crate::clip::{FeatureClip, StampOptions};
 use crate::detect::PaintStroke;
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
-use crate::extract::{extract_painted, extract_with, ExtractParams, FeatureSet, FrameSource};
+use crate::extract::{extract_painted, ExtractParams, FeatureSet, FrameSource};
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
 use crate::kernels::{CpuKernels, Kernels};
 use crate::mesh::{Repairs, TriMesh};
@@ -295,6 +295,10 @@ pub struct SequenceSpec {
     /// Repeat a one-file sequence (a static mesh) this many frames.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub repeat: Option<usize>,
+    /// Brush strokes on this sequence's regions, applied after detection (§4.1
+    /// painting): for a source, what a user erased or added before copying from it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub paint: Vec<PaintStroke>,
 }
 
 /// Where a pasted clip comes from.
@@ -482,6 +486,7 @@ impl SequenceSpec {
             frames: None,
             weld: None,
             repeat: None,
+            paint: Vec::new(),
         }
     }
 
@@ -495,6 +500,16 @@ impl SequenceSpec {
     }
 
     pub fn validate(&self) -> Result<()> {
+        if let Some(s) = self
+            .paint
+            .iter()
+            .find(|s| !(s.center.is_finite() && s.radius.is_finite() && s.radius >= 0.0))
+        {
+            return Err(Error::invalid_parameter(format!(
+                "paint stroke at frame {}: centre and radius must be finite, radius ≥ 0",
+                s.frame
+            )));
+        }
         match (&self.path, &self.generate) {
             (Some(_), None) => Ok(()),
             (None, Some(g)) => g.validate(),
@@ -631,12 +646,18 @@ impl PreparedProject {
         });
         let target_features = if needs_target {
             progress("extracting the target's features");
+            let strokes: Vec<PaintStroke> = project
+                .paint
+                .iter()
+                .chain(&project.target.paint)
+                .copied()
+                .collect();
             Some(extract_painted(
                 kernels,
                 target.as_ref(),
                 &project.target.name(),
                 &project.extract,
-                &project.paint,
+                &strokes,
                 &|| {},
             )?)
         } else {
@@ -679,11 +700,12 @@ impl PreparedProject {
                                         })?;
                                         let s = spec.open(base)?;
                                         progress(&format!("extracting the features of '{name}'"));
-                                        let set = extract_with(
+                                        let set = extract_painted(
                                             kernels,
                                             s.as_ref(),
                                             &spec.name(),
                                             &project.extract,
+                                            &spec.paint,
                                             &|| {},
                                         )?;
                                         sources.insert(name.clone(), (s, set));

@@ -219,7 +219,9 @@ fn golden_features_hold_the_analytic_ball() {
 }
 
 /// Version 1 files (one part per frame, stamps without `detail`) still decode, to the same
-/// clip apart from the stamp detail, which becomes two texels.
+/// clip apart from the stamp detail, which becomes two texels, and the normal map, which
+/// stf now smooths over a quarter of the stamp's extent when it copies (both are unit
+/// normals; ARCHITECTURE.md D6).
 #[test]
 fn clip_v1_still_decodes() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/clip_v1.stf");
@@ -240,6 +242,27 @@ fn clip_v1_still_decodes() {
                     FrameRep::Stamp(o) => o.detail,
                     FrameRep::Mesh(_) => unreachable!(),
                 };
+            }
+        }
+    }
+    let mut old = old;
+    for clip in [&mut old, &mut now] {
+        for f in &mut clip.frames {
+            for p in &mut f.parts {
+                if let FrameRep::Stamp(s) = &mut p.rep {
+                    for (n, &c) in s.normal_map.iter_mut().zip(&s.coverage) {
+                        if c {
+                            assert!((glam::Vec3::from(*n).length() - 1.0).abs() < 1e-4);
+                        }
+                        *n = [0.0; 3];
+                    }
+                    if let Some(v) = &mut s.vector {
+                        for n in &mut v.normal {
+                            assert!((n.length() - 1.0).abs() < 1e-4);
+                            *n = glam::Vec3::ZERO;
+                        }
+                    }
+                }
             }
         }
     }

@@ -12,7 +12,7 @@ use glam::Vec3;
 use stf_core::clip::FeatureClip;
 use stf_core::detect::{FrameGeometry, MorphOp, PaintMode, PaintStroke, ThresholdMode};
 use stf_core::edit::clip_edit::{Interpolation, Key as EditKey, TrajectoryPoint};
-use stf_core::edit::ClipEdit;
+use stf_core::edit::{ClipEdit, Placement};
 use stf_core::extract::{ExtractParams, FeatureSet};
 use stf_core::kernels::Kernels;
 use stf_core::mesh::Aabb;
@@ -49,6 +49,7 @@ pub fn demo_target() -> SequenceSpec {
         frames: None,
         weld: None,
         repeat: None,
+        paint: Vec::new(),
     }
 }
 
@@ -166,6 +167,9 @@ pub struct EditorApp {
     autosaved_version: u64,
     gizmo_drag: Option<Axis>,
     trajectory_drag: Option<u32>,
+    /// The selected paste's placement on the surface and footprint at a frame, for the
+    /// gizmo and the footprint overlay: (paste, frame, edit) it was made for.
+    preview: Option<(usize, usize, ClipEdit, Option<PastePreview>)>,
     morph_kind: usize,
     morph_order: usize,
     /// Milliseconds from the last parameter change to its detected current frame.
@@ -271,6 +275,7 @@ impl EditorApp {
             autosaved_version: 0,
             gizmo_drag: None,
             trajectory_drag: None,
+            preview: None,
             morph_kind: 3,
             morph_order: 2,
             last_detect_ms: 0.0,
@@ -1213,6 +1218,7 @@ impl EditorApp {
                             frames: None,
                             weld: None,
                             repeat: None,
+                            paint: Vec::new(),
                         };
                         self.guarded(ctx, Then::Target(spec));
                         ui.close();
@@ -2006,6 +2012,49 @@ impl EditorApp {
         );
     }
 
+    /// Where the selected paste `op` lands at the current frame (or its first frame when it
+    /// does not play now): its point on the surface, the surface normal the clip is turned
+    /// to, and the target vertices its stamps move. Cached per paste, frame and edit.
+    fn paste_preview(
+        &mut self,
+        op: usize,
+        edit: &ClipEdit,
+        clip: &FeatureClip,
+    ) -> Option<PastePreview> {
+        let plays = edit.at_frame(clip, self.t as i64).is_some();
+        let t = if plays {
+            self.t
+        } else {
+            (edit.frame.max(0) as usize).min(self.frame_count().saturating_sub(1))
+        };
+        if let Some((o, ct, e, p)) = &self.preview {
+            if *o == op && *ct == t && e == edit {
+                return p.clone();
+            }
+        }
+        let mesh = self.frames.as_ref().and_then(|f| f.0.get(t))?;
+        let at_t = if plays { t as i64 } else { edit.frame };
+        let made = stf_core::edit::paste_preview(mesh, clip, edit, at_t)
+            .ok()
+            .flatten()
+            .map(|(placement, footprint)| {
+                let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
+                let turn = placement.rotation * user.inverse();
+                PastePreview {
+                    at: placement.at,
+                    turn,
+                    normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
+                    footprint: footprint
+                        .iter()
+                        .step_by((footprint.len() / 3000).max(1))
+                        .map(|&v| mesh.positions[v as usize])
+                        .collect(),
+                }
+            });
+        self.preview = Some((op, t, edit.clone(), made.clone()));
+        made
+    }
+
     fn gizmo_length(&self) -> f32 {
         0.12 * self.bbox.diagonal().max(1e-3)
     }
@@ -2019,7 +2068,8 @@ impl EditorApp {
         let Some(Operation::Paste { edit, .. }) = self.doc.project.operations.get(op) else {
             return None;
         };
-        let at = edit.at.unwrap_or(clip.anchor());
+        let (at, normal) = self.gizmo_frame(op, edit, &clip);
+        let (u, v) = plane_axes(normal);
         let (len, rect) = (self.gizmo_length(), self.viewport_rect);
         let p = |x: Vec3| self.camera.project(rect, at + x);
         Some([
@@ -2027,9 +2077,18 @@ impl EditorApp {
             p(Vec3::X * len)?,
             p(Vec3::Y * len)?,
             p(Vec3::Z * len)?,
-            p(RING * len * Vec3::new(-1.0, -1.0, 0.0).normalize())?,
-            p(SQUARE * len * Vec3::new(1.0, 1.0, 0.0).normalize())?,
+            p(RING * len * (-u - v).normalize())?,
+            p(SQUARE * len * (u + v).normalize())?,
         ])
+    }
+
+    /// The gizmo's centre and the normal its ring turns about: the paste's point on the
+    /// surface when it is known (the last preview), else its `at` and z.
+    fn gizmo_frame(&self, op: usize, edit: &ClipEdit, clip: &FeatureClip) -> (Vec3, Vec3) {
+        match &self.preview {
+            Some((o, _, e, Some(p))) if *o == op && e == edit => (p.at, p.normal),
+            _ => (edit.at.unwrap_or(clip.anchor()), Vec3::Z),
+        }
     }
 
     /// The selected paste's gizmo and trajectory, drawn over the view; returns whether the
@@ -2052,8 +2111,18 @@ impl EditorApp {
             return false;
         };
         let edit = (**edit).clone();
-        let anchor = clip.anchor();
-        let at = edit.at.unwrap_or(anchor);
+        // Where the paste lands on the surface now; its footprint as dots.
+        let preview = self.paste_preview(op, &edit, &clip);
+        if let Some(p) = &preview {
+            let dot = Color32::from_rgba_unmultiplied(255, 170, 40, 150);
+            for q in &p.footprint {
+                if let Some(s) = self.camera.project(rect, *q) {
+                    painter.circle_filled(s, 1.5, dot);
+                }
+            }
+        }
+        let (at, normal) = self.gizmo_frame(op, &edit, &clip);
+        let (ring_u, ring_v) = plane_axes(normal);
         let pointer = ui.input(|i| i.pointer.hover_pos());
         let pressed = ui.input(|i| i.pointer.primary_pressed());
         let down = ui.input(|i| i.pointer.primary_down());
@@ -2082,7 +2151,17 @@ impl EditorApp {
             if !b.min.is_finite() {
                 continue;
             }
-            let c = e.placement.target_from_clip(0.5 * (b.min + b.max)) + e.offset;
+            // Aligned on the surface: the base lands on the preview's point, turned.
+            let placement = match (&preview, clip.base()) {
+                (Some(p), Some(base)) if edit.align && edit.at.is_some() => Placement {
+                    anchor: base.origin,
+                    at: p.at,
+                    rotation: p.turn * e.placement.rotation,
+                    scale: e.placement.scale,
+                },
+                _ => e.placement,
+            };
+            let c = placement.target_from_clip(0.5 * (b.min + b.max)) + e.offset;
             path.push((k as u32, c));
         }
         let screen: Vec<(u32, Vec3, Pos2)> = path
@@ -2184,12 +2263,15 @@ impl EditorApp {
                 }
             }
         }
-        // A ring in the horizontal plane turns the paste about z.
+        // A ring about the surface normal turns the paste about it (about z when the paste
+        // keeps its own orientation).
         let ring: Vec<Pos2> = (0..=48)
             .filter_map(|k| {
                 let a = k as f32 / 48.0 * std::f32::consts::TAU;
-                self.camera
-                    .project(rect, at + RING * len * Vec3::new(a.cos(), a.sin(), 0.0))
+                self.camera.project(
+                    rect,
+                    at + RING * len * (a.cos() * ring_u + a.sin() * ring_v),
+                )
             })
             .collect();
         let on_ring = pointer.is_some_and(|p| {
@@ -2212,7 +2294,7 @@ impl EditorApp {
                 let (a, b) = (p - response.drag_delta() - o, p - o);
                 // Screen y points down, so a turn that looks counter-clockwise from above
                 // is a negative screen angle; seen from below it flips.
-                let from_above = if self.camera.eye().z >= at.z {
+                let from_above = if (self.camera.eye() - at).dot(normal) >= 0.0 {
                     1.0
                 } else {
                     -1.0
@@ -2231,10 +2313,10 @@ impl EditorApp {
             }
         }
         // A square on the diagonal scales it uniformly.
-        if let Some(q) = self.camera.project(
-            rect,
-            at + SQUARE * len * Vec3::new(1.0, 1.0, 0.0).normalize(),
-        ) {
+        if let Some(q) = self
+            .camera
+            .project(rect, at + SQUARE * len * (ring_u + ring_v).normalize())
+        {
             let hot = pointer.is_some_and(|p| p.distance(q) < 7.0);
             let r = Rect::from_center_size(q, egui::vec2(9.0, 9.0));
             let active = hot || self.gizmo_drag == Some(Axis::Scale);
@@ -2352,12 +2434,32 @@ impl EditorApp {
 }
 
 /// A project with the same target and no edits (the "saved" state of recovered work).
+/// A paste as it lands at one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PastePreview {
+    /// The point the clip's base lands on.
+    pub at: Vec3,
+    /// The turn that takes the clip's base normal to the surface's.
+    pub turn: glam::Quat,
+    /// The surface normal the clip is turned to (its ring turns about it).
+    pub normal: Vec3,
+    /// Target vertices its stamps move (at most about 3000 shown).
+    pub footprint: Vec<Vec3>,
+}
+
 pub(crate) fn blank_like(p: &stf_core::project::Project) -> stf_core::project::Project {
     let mut b = p.clone();
     b.operations.clear();
     b.paint.clear();
     b.extract = ExtractParams::default();
     b
+}
+
+/// Two unit axes spanning the plane perpendicular to `n` (x and y for z).
+fn plane_axes(n: Vec3) -> (Vec3, Vec3) {
+    let n = n.normalize_or(Vec3::Z);
+    let u = (Vec3::X - Vec3::X.dot(n) * n).normalize_or(Vec3::Y);
+    (u, n.cross(u))
 }
 
 /// Ring and scale-square distances from the gizmo centre, in arrow lengths.

@@ -307,6 +307,7 @@ fn figure9_on_real_data_matches_stf_apply() {
             frames: None,
             weld: None,
             repeat: None,
+            paint: Vec::new(),
         },
     );
     settle(&mut h);

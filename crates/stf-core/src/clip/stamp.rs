@@ -33,7 +33,8 @@ pub struct StampOptions {
     pub vector: bool,
     /// Keep them too when the patch is not a height field over its base S' (more than
     /// [`FOLD_LIMIT`] of its area faces against S': a jet's column, a crown's wall), which
-    /// maps cannot hold (ARCHITECTURE.md D6).
+    /// maps cannot hold, and S' itself projects on its plane without folding (ARCHITECTURE.md
+    /// D6).
     pub auto_vector: bool,
 }
 
@@ -48,6 +49,66 @@ impl Default for StampOptions {
             vector: false,
             auto_vector: true,
         }
+    }
+}
+
+/// The normals of S' averaged over about a quarter of its extent (Jacobi steps over its
+/// edges, at most 64): τ_n. Paste compares them with the target's normals smoothed at the
+/// same scale (§5.2's rotation), so neither surface's fine relief turns the displacement,
+/// and neighbouring points of a squeezed membrane (a jet's base) turn alike instead of
+/// shredding a tall feature (ARCHITECTURE.md D6).
+fn smoothed_base_normals(base: &TriMesh, raw: &[Vec3]) -> Vec<Vec3> {
+    let adj = crate::mesh::VertexAdjacency::from_mesh(base);
+    let b = base.bounding_box();
+    let rho = 0.25 * (b.max - b.min).length();
+    let mut lengths: Vec<f32> = base
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |e| (t[e], t[(e + 1) % 3])))
+        .map(|(a, c)| (base.positions[a as usize] - base.positions[c as usize]).length())
+        .filter(|l| *l > 0.0)
+        .collect();
+    let steps = if lengths.is_empty() {
+        0
+    } else {
+        let k = lengths.len() / 2;
+        let h = *lengths.select_nth_unstable_by(k, f32::total_cmp).1;
+        ((rho / h.max(1e-12)).powi(2).ceil() as usize).clamp(1, 64)
+    };
+    let mut n = raw.to_vec();
+    let mut next = n.clone();
+    for _ in 0..steps {
+        for v in 0..n.len() {
+            let mut s = n[v];
+            for &w in adj.of(v) {
+                s += n[w as usize];
+            }
+            next[v] = s.normalize_or(raw[v]);
+        }
+        std::mem::swap(&mut n, &mut next);
+    }
+    n
+}
+
+/// The share of the projected area of S' (stamp coordinates `local`) that lies on
+/// triangles turned over by the projection on the stamp plane: where S' itself folds, a
+/// point of the plane lies on several layers and exact sampling would pick among them from
+/// vertex to vertex, so such patches stay maps (whose raster keeps the top layer).
+pub fn projection_folds(local: &[glam::Vec3], triangles: &[[u32; 3]]) -> f64 {
+    let (mut pos, mut neg) = (0.0f64, 0.0f64);
+    for t in triangles {
+        let [a, b, c] = t.map(|i| local[i as usize].truncate());
+        let area = (b - a).perp_dot(c - a) as f64;
+        if area > 0.0 {
+            pos += area;
+        } else {
+            neg -= area;
+        }
+    }
+    if pos + neg > 0.0 {
+        neg / (pos + neg)
+    } else {
+        0.0
     }
 }
 
@@ -308,7 +369,7 @@ impl Stamp {
             triangles: s.triangles.clone(),
         };
         let vt = crate::mesh::VertexTriangles::build(&base);
-        let normals = measures::vertex_normals(&base, &vt);
+        let raw_normals = measures::vertex_normals(&base, &vt);
         let mean: Vec3 = (0..base.triangle_count())
             .map(|t| measures::triangle_cross(base.corners(t)))
             .sum();
@@ -338,6 +399,7 @@ impl Stamp {
             .zip(&base.positions)
             .map(|(&a, &b)| to_frame(a - b))
             .collect();
+        let normals = smoothed_base_normals(&base, &raw_normals);
         let nrm: Vec<Vec3> = normals.iter().map(|&n| to_frame(n)).collect();
         let amplitude = disp.iter().map(|d| d.length()).fold(0.0, f32::max);
 

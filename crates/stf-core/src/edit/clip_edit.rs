@@ -192,7 +192,8 @@ impl Default for ClipEdit {
     }
 }
 
-fn rotation_from_deg(d: Vec3) -> Quat {
+/// The rotation of `rotate_deg`: degrees about x, then y, then z.
+pub fn rotation_from_deg(d: Vec3) -> Quat {
     Quat::from_euler(
         EulerRot::ZYX,
         d.z.to_radians(),
@@ -322,66 +323,108 @@ pub fn paste_clip_frame_with_stats(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<(TriMesh, PasteStats)> {
-    edit.validate()?;
-    let Some(e) = edit.at_frame(clip, t) else {
+    let Some(frame) = FramePaste::new(target, clip, edit, t)? else {
         return Ok((target.clone(), PasteStats::default()));
     };
-    let last = clip.len() - 1;
-    let k0 = (e.u.floor() as usize).min(last);
-    let k1 = (k0 + 1).min(last);
-    let alpha = e.u - k0 as f32;
-    let nearest = if alpha < 0.5 { k0 } else { k1 };
-    let on_surface = edit.align && edit.at.is_some() && clip.base().is_some();
-    let placement = match (on_surface, clip.base()) {
-        (true, Some(base)) => placed_on_surface(target, base, &e.placement)?,
-        _ => e.placement,
-    };
-    let moved = |offset: Vec3| Placement {
-        at: placement.at + offset,
-        ..placement
-    };
-    let mut layers = Vec::new();
-    let mut meshes = Vec::new();
-    for f in 0..clip.features.len() as u32 {
-        let a = clip.frames[k0].part(f);
-        let b = clip.frames[k1].part(f);
-        match (a, b) {
-            (Some(FrameRep::Stamp(sa)), Some(FrameRep::Stamp(sb))) if k1 != k0 => {
-                for (s, blend) in [(sa, 1.0 - alpha), (sb, alpha)] {
-                    if blend > 0.0 {
-                        layers.push(StampLayer {
-                            stamp: s,
-                            placement: moved(in_plane(s, &placement, e.offset)),
-                            weight: e.weight,
-                            blend,
-                            on_surface,
-                        });
-                    }
-                }
-            }
-            _ => match clip.frames[nearest].part(f) {
-                Some(FrameRep::Stamp(s)) => layers.push(StampLayer {
-                    stamp: s,
-                    placement: moved(in_plane(s, &placement, e.offset)),
-                    weight: e.weight,
-                    blend: 1.0,
-                    on_surface,
-                }),
-                Some(FrameRep::Mesh(m)) => meshes.push(m),
-                None => {}
-            },
-        }
-    }
-    let (mut out, stats) = if layers.is_empty() {
+    let (mut out, stats) = if frame.layers.is_empty() {
         (target.clone(), PasteStats::default())
     } else {
-        paste_stamps_with_stats(target, &layers, &edit.paste)?
+        paste_stamps_with_stats(target, &frame.layers, &edit.paste)?
     };
-    let mesh_placement = moved(e.offset);
-    for m in meshes {
-        append_mesh(&mut out, m, &mesh_placement, e.weight);
+    for m in frame.meshes {
+        append_mesh(&mut out, m, &frame.mesh_placement, frame.weight);
     }
     Ok((out, stats))
+}
+
+/// What a paste does at target frame `t`, before it is done: where the clip lands (its
+/// base placed on the surface, when aligned) and the target vertices its stamps would
+/// move (Π, without refinement), for a preview. `None` when the clip does not play then.
+pub fn paste_preview(
+    target: &TriMesh,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: i64,
+) -> Result<Option<(Placement, Vec<u32>)>> {
+    let Some(frame) = FramePaste::new(target, clip, edit, t)? else {
+        return Ok(None);
+    };
+    let footprint = super::paste::footprint_vertices(target, &frame.layers)?;
+    Ok(Some((frame.mesh_placement, footprint)))
+}
+
+/// The parts of a clip placed for one target frame.
+struct FramePaste<'a> {
+    layers: Vec<StampLayer<'a>>,
+    meshes: Vec<&'a TriMesh>,
+    mesh_placement: Placement,
+    weight: f32,
+}
+
+impl<'a> FramePaste<'a> {
+    fn new(
+        target: &TriMesh,
+        clip: &'a FeatureClip,
+        edit: &ClipEdit,
+        t: i64,
+    ) -> Result<Option<Self>> {
+        edit.validate()?;
+        let Some(e) = edit.at_frame(clip, t) else {
+            return Ok(None);
+        };
+        let last = clip.len() - 1;
+        let k0 = (e.u.floor() as usize).min(last);
+        let k1 = (k0 + 1).min(last);
+        let alpha = e.u - k0 as f32;
+        let nearest = if alpha < 0.5 { k0 } else { k1 };
+        let on_surface = edit.align && edit.at.is_some() && clip.base().is_some();
+        let placement = match (on_surface, clip.base()) {
+            (true, Some(base)) => placed_on_surface(target, base, &e.placement)?,
+            _ => e.placement,
+        };
+        let moved = |offset: Vec3| Placement {
+            at: placement.at + offset,
+            ..placement
+        };
+        let mut layers = Vec::new();
+        let mut meshes = Vec::new();
+        for f in 0..clip.features.len() as u32 {
+            let a = clip.frames[k0].part(f);
+            let b = clip.frames[k1].part(f);
+            match (a, b) {
+                (Some(FrameRep::Stamp(sa)), Some(FrameRep::Stamp(sb))) if k1 != k0 => {
+                    for (s, blend) in [(sa, 1.0 - alpha), (sb, alpha)] {
+                        if blend > 0.0 {
+                            layers.push(StampLayer {
+                                stamp: s,
+                                placement: moved(in_plane(s, &placement, e.offset)),
+                                weight: e.weight,
+                                blend,
+                                on_surface,
+                            });
+                        }
+                    }
+                }
+                _ => match clip.frames[nearest].part(f) {
+                    Some(FrameRep::Stamp(s)) => layers.push(StampLayer {
+                        stamp: s,
+                        placement: moved(in_plane(s, &placement, e.offset)),
+                        weight: e.weight,
+                        blend: 1.0,
+                        on_surface,
+                    }),
+                    Some(FrameRep::Mesh(m)) => meshes.push(m),
+                    None => {}
+                },
+            }
+        }
+        Ok(Some(Self {
+            layers,
+            meshes,
+            mesh_placement: moved(e.offset),
+            weight: e.weight,
+        }))
+    }
 }
 
 /// The placement of a clip whose base stamp lands on the target surface: the surface point

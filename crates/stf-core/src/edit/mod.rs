@@ -6,8 +6,8 @@ pub mod footprint;
 pub mod paste;
 
 pub use clip_edit::{
-    paste_clip_frame, paste_clip_frame_with_stats, placed_on_surface, ClipEdit, Interpolation, Key,
-    Keyframes, TrajectoryPoint,
+    paste_clip_frame, paste_clip_frame_with_stats, paste_preview, placed_on_surface, ClipEdit,
+    Interpolation, Key, Keyframes, TrajectoryPoint,
 };
 pub use cut::{cut_features, cut_frame};
 pub use paste::{

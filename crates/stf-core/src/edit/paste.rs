@@ -326,6 +326,11 @@ impl<'a> VectorLocator<'a> {
             (f.x as usize).min(self.n - 1),
             (f.y as usize).min(self.n - 1),
         );
+        // A point on a shared edge or vertex (as the vertices of a relaxed patch are) is
+        // inside the triangles there only up to rounding, so a small tolerance; where S'
+        // folds over itself several triangles contain the point, and the top one (largest
+        // height above the plane) is taken, as the raster's depth test does.
+        let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
         for &k in &self.buckets[j * self.n + i] {
             let t = self.v.triangles[k as usize].map(|x| x as usize);
             let [a, b, c] = t.map(|x| self.v.base[x].truncate());
@@ -335,17 +340,32 @@ impl<'a> VectorLocator<'a> {
             }
             let wa = (b - p).perp_dot(c - p) / area;
             let wb = (c - p).perp_dot(a - p) / area;
-            let wc = 1.0 - wa - wb;
-            if wa >= -1e-6 && wb >= -1e-6 && wc >= -1e-6 {
-                let d = wa * self.v.displacement[t[0]]
-                    + wb * self.v.displacement[t[1]]
-                    + wc * self.v.displacement[t[2]];
-                let n =
-                    wa * self.v.normal[t[0]] + wb * self.v.normal[t[1]] + wc * self.v.normal[t[2]];
-                return (1.0, d, n.normalize_or_zero());
+            let w = [wa, wb, 1.0 - wa - wb];
+            if w[0].min(w[1]).min(w[2]) < -1e-3 {
+                continue;
+            }
+            let height = w[0] * self.v.base[t[0]].z
+                + w[1] * self.v.base[t[1]].z
+                + w[2] * self.v.base[t[2]].z;
+            if best.is_none_or(|(h, _, _)| height > h) {
+                best = Some((height, t, w));
             }
         }
-        (0.0, Vec3::ZERO, Vec3::ZERO)
+        match best {
+            Some((_, t, w)) => {
+                let w = w.map(|x| x.max(0.0));
+                let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
+                let w = w.map(|x| x / sum);
+                let d = w[0] * self.v.displacement[t[0]]
+                    + w[1] * self.v.displacement[t[1]]
+                    + w[2] * self.v.displacement[t[2]];
+                let n = w[0] * self.v.normal[t[0]]
+                    + w[1] * self.v.normal[t[1]]
+                    + w[2] * self.v.normal[t[2]];
+                (1.0, d, n.normalize_or_zero())
+            }
+            _ => (0.0, Vec3::ZERO, Vec3::ZERO),
+        }
     }
 }
 
@@ -465,7 +485,7 @@ impl<'a> Placed<'a> {
 ///    point; layers of zero weight are skipped.
 /// 2. Refinement (`options.refine`): triangles of a footprint whose edges, once displaced,
 ///    are longer than `refine_factor` × the stamp's detail are bisected (bounded work:
-///    twice the vertices under the stamp plus twice the source patch's); new vertices
+///    twice the vertices under the stamp plus four times the source patch's); new vertices
 ///    interpolate the footprint.
 /// 3. Π is the set of footprint vertices over a covered texel of some layer. Each samples
 ///    the maps; the displacement, carried into the target by the placement and the
@@ -548,7 +568,7 @@ pub fn paste_stamps_with_stats(
                 Some(v) => v.base.len(),
                 None => p.s.coverage.iter().filter(|&&c| c).count() / 4,
             };
-            let budget = (2 * under + 2 * source + 256).min(200_000);
+            let budget = (2 * under + 4 * source + 256).min(200_000);
             let margin = h / p.axis_u().length().min(p.axis_v().length()).max(1e-12);
             let mut guide = RefineByDisplacement {
                 p,
@@ -659,6 +679,30 @@ pub fn paste_stamps_with_stats(
         }
     }
     Ok((out, stats))
+}
+
+/// The target vertices that `layers` would move (Π, without refinement): a preview of a
+/// paste's footprint. An error, as for a paste, when a layer finds no surface.
+pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec<u32>> {
+    let adj = VertexAdjacency::from_mesh(target);
+    let mut in_pi = vec![false; target.vertex_count()];
+    for l in layers.iter().filter(|l| l.weight > 0.0) {
+        l.stamp.validate()?;
+        let p = Placed::new(l.stamp, l.placement);
+        let fp = if l.on_surface {
+            footprint::on_surface(target, &adj, &p, 3.0 * p.radius())
+        } else {
+            Some(footprint::projected(target, &adj, &p))
+        };
+        for (v, c) in fp.iter().flat_map(|f| f.vertices()) {
+            if p.inside_extent(c) && p.sample(c).0 > 0.0 {
+                in_pi[v] = true;
+            }
+        }
+    }
+    Ok((0..target.vertex_count() as u32)
+        .filter(|&v| in_pi[v as usize])
+        .collect())
 }
 
 /// Refinement guided by a footprint: triangles in it near the stamp's extent, edge lengths
