@@ -47,8 +47,10 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("copy_clip", |b| b.iter(copy));
     let clip = copy();
+    // On the pool beside where the splash was (the base, its first stamp, lands there).
+    let base = clip.base().expect("the crown has stamps").origin;
     let edit = ClipEdit {
-        at: Some(clip.anchor() + Vec3::new(0.2, -0.15, 0.0)),
+        at: Some(base + Vec3::new(0.2, -0.15, 0.0)),
         time_scale: 2.0,
         ..Default::default()
     };

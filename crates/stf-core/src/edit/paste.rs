@@ -274,81 +274,132 @@ pub fn append_mesh(out: &mut TriMesh, m: &TriMesh, placement: &Placement, weight
 }
 
 /// Point location in a vector stamp's base triangles (their (u, v) projection), through a
-/// uniform grid of buckets.
+/// bounding-box hierarchy: a membrane squeezes most of a tall patch's triangles into a small
+/// spot, where a uniform grid would put them all in one bucket.
 struct VectorLocator<'a> {
     v: &'a crate::clip::stamp::VectorStamp,
-    min: Vec2,
-    cell: Vec2,
-    n: usize,
-    buckets: Vec<Vec<u32>>,
+    /// Triangle indices, ordered so that every node's triangles are contiguous.
+    order: Vec<u32>,
+    nodes: Vec<BoxNode>,
 }
+
+/// A node of the hierarchy: its box, and either its two children or its triangles.
+struct BoxNode {
+    lo: Vec2,
+    hi: Vec2,
+    /// Children (left, right) when `count` is 0, else `order[first..first + count]`.
+    first: u32,
+    count: u32,
+}
+
+const LEAF: usize = 8;
 
 impl<'a> VectorLocator<'a> {
     fn new(v: &'a crate::clip::stamp::VectorStamp) -> Option<Self> {
         if v.triangles.is_empty() || v.base.is_empty() {
             return None;
         }
-        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-        for b in &v.base {
-            lo = lo.min(b.truncate());
-            hi = hi.max(b.truncate());
-        }
-        let n = ((v.triangles.len() as f32).sqrt().ceil() as usize).clamp(1, 512);
-        let cell = ((hi - lo) / n as f32).max(Vec2::splat(1e-12));
-        let mut buckets = vec![Vec::new(); n * n];
-        let idx = |x: f32, lo: f32, c: f32| (((x - lo) / c).floor().max(0.0) as usize).min(n - 1);
-        for (k, t) in v.triangles.iter().enumerate() {
-            let c = t.map(|i| v.base[i as usize].truncate());
-            let (a, b) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
-            for j in idx(a.y, lo.y, cell.y)..=idx(b.y, lo.y, cell.y) {
-                for i in idx(a.x, lo.x, cell.x)..=idx(b.x, lo.x, cell.x) {
-                    buckets[j * n + i].push(k as u32);
-                }
+        let boxes: Vec<(Vec2, Vec2)> = v
+            .triangles
+            .iter()
+            .map(|t| {
+                let c = t.map(|i| v.base[i as usize].truncate());
+                (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]))
+            })
+            .collect();
+        let mut order: Vec<u32> = (0..v.triangles.len() as u32).collect();
+        let mut nodes = Vec::new();
+        // Iterative build: (node index, range start, range end).
+        nodes.push(BoxNode {
+            lo: Vec2::ZERO,
+            hi: Vec2::ZERO,
+            first: 0,
+            count: 0,
+        });
+        let mut stack = vec![(0usize, 0usize, order.len())];
+        while let Some((node, a, b)) = stack.pop() {
+            let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+            for &k in &order[a..b] {
+                lo = lo.min(boxes[k as usize].0);
+                hi = hi.max(boxes[k as usize].1);
             }
+            nodes[node].lo = lo;
+            nodes[node].hi = hi;
+            if b - a <= LEAF {
+                nodes[node].first = a as u32;
+                nodes[node].count = (b - a) as u32;
+                continue;
+            }
+            let axis = usize::from(hi.y - lo.y > hi.x - lo.x);
+            let mid = (a + b) / 2;
+            let centre = |k: &u32| {
+                let (l, h) = boxes[*k as usize];
+                (l + h)[axis]
+            };
+            order[a..b].select_nth_unstable_by(mid - a, |x, y| centre(x).total_cmp(&centre(y)));
+            let left = nodes.len();
+            nodes.push(BoxNode {
+                lo,
+                hi,
+                first: 0,
+                count: 0,
+            });
+            nodes.push(BoxNode {
+                lo,
+                hi,
+                first: 0,
+                count: 0,
+            });
+            nodes[node].first = left as u32;
+            stack.push((left, a, mid));
+            stack.push((left + 1, mid, b));
         }
-        Some(Self {
-            v,
-            min: lo,
-            cell,
-            n,
-            buckets,
-        })
+        Some(Self { v, order, nodes })
     }
 
     /// (covered, displacement, normal) at plane point `p`, interpolated at its exact
     /// barycentric position in the base triangle under it.
     fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
-        let f = (p - self.min) / self.cell;
-        if !(f.x >= 0.0 && f.y >= 0.0 && f.x <= self.n as f32 && f.y <= self.n as f32) {
-            return (0.0, Vec3::ZERO, Vec3::ZERO);
-        }
-        let (i, j) = (
-            (f.x as usize).min(self.n - 1),
-            (f.y as usize).min(self.n - 1),
-        );
+        const SLACK: f32 = 1e-6;
         // A point on a shared edge or vertex (as the vertices of a relaxed patch are) is
         // inside the triangles there only up to rounding, so a small tolerance; where S'
         // folds over itself several triangles contain the point, and the top one (largest
         // height above the plane) is taken, as the raster's depth test does.
         let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
-        for &k in &self.buckets[j * self.n + i] {
-            let t = self.v.triangles[k as usize].map(|x| x as usize);
-            let [a, b, c] = t.map(|x| self.v.base[x].truncate());
-            let area = (b - a).perp_dot(c - a);
-            if area.abs() <= 1e-20 {
+        let mut stack = vec![0usize];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n];
+            if p.x < node.lo.x - SLACK
+                || p.y < node.lo.y - SLACK
+                || p.x > node.hi.x + SLACK
+                || p.y > node.hi.y + SLACK
+            {
                 continue;
             }
-            let wa = (b - p).perp_dot(c - p) / area;
-            let wb = (c - p).perp_dot(a - p) / area;
-            let w = [wa, wb, 1.0 - wa - wb];
-            if w[0].min(w[1]).min(w[2]) < -1e-3 {
+            if node.count == 0 {
+                stack.push(node.first as usize);
+                stack.push(node.first as usize + 1);
                 continue;
             }
-            let height = w[0] * self.v.base[t[0]].z
-                + w[1] * self.v.base[t[1]].z
-                + w[2] * self.v.base[t[2]].z;
-            if best.is_none_or(|(h, _, _)| height > h) {
-                best = Some((height, t, w));
+            for &k in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                let t = self.v.triangles[k as usize].map(|x| x as usize);
+                let [a, b, c] = t.map(|x| self.v.base[x].truncate());
+                let area = (b - a).perp_dot(c - a);
+                if area.abs() <= 1e-20 {
+                    continue;
+                }
+                let wa = (b - p).perp_dot(c - p) / area;
+                let wb = (c - p).perp_dot(a - p) / area;
+                let w = [wa, wb, 1.0 - wa - wb];
+                if w[0].min(w[1]).min(w[2]) < -1e-3 {
+                    continue;
+                }
+                let height = w[0] * self.v.base[t[0]].z
+                    + w[1] * self.v.base[t[1]].z
+                    + w[2] * self.v.base[t[2]].z;
+                if best.is_none_or(|(h, _, _)| height > h) {
+                    best = Some((height, t, w));
+                }
             }
         }
         match best {
@@ -485,7 +536,8 @@ impl<'a> Placed<'a> {
 ///    point; layers of zero weight are skipped.
 /// 2. Refinement (`options.refine`): triangles of a footprint whose edges, once displaced,
 ///    are longer than `refine_factor` × the stamp's detail are bisected (bounded work:
-///    twice the vertices under the stamp plus four times the source patch's); new vertices
+///    twice the vertices under the stamp, plus four times a vector stamp's patch or half
+///    a map's covered texels, one budget shared by the layers of a frame); new vertices
 ///    interpolate the footprint.
 /// 3. Π is the set of footprint vertices over a covered texel of some layer. Each samples
 ///    the maps; the displacement, carried into the target by the placement and the
@@ -537,7 +589,6 @@ pub fn paste_stamps_with_stats(
         return Ok((target.clone(), stats));
     }
     let mut mesh = target.clone();
-    let mut adj = VertexAdjacency::from_mesh(&mesh);
     let footprint = |mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed, on_surface: bool| {
         // A later clip frame's stamp sits on its own S' (a crater below the pool's level):
         // its origin may lie a little off the surface.
@@ -559,35 +610,51 @@ pub fn paste_stamps_with_stats(
             ))
         })
     };
-    if options.refine {
-        for (p, layer) in placed.iter().zip(&layers) {
-            let mut fp = footprint(&mesh, &adj, p, layer.on_surface)?;
-            let h = options.refine_factor * p.detail();
-            let under = fp.vertices().count();
-            let source = match &p.s.vector {
-                Some(v) => v.base.len(),
-                None => p.s.coverage.iter().filter(|&&c| c).count() / 4,
-            };
-            let budget = (2 * under + 4 * source + 256).min(200_000);
-            let margin = h / p.axis_u().length().min(p.axis_v().length()).max(1e-12);
-            let mut guide = RefineByDisplacement {
-                p,
-                fp: &mut fp,
-                margin,
-                moved: Vec::new(),
-            };
-            let added = crate::mesh::refine::refine_guided(&mut mesh, h, budget, &mut guide);
-            if added > 0 {
-                stats.refined += added;
-                adj = VertexAdjacency::from_mesh(&mesh);
-            }
-        }
-    }
-    let footprints: Vec<Footprint> = placed
+    let adj = VertexAdjacency::from_mesh(&mesh);
+    // Footprints once, on the target as given; refinement keeps every one of them up to
+    // date as it splits edges, so they hold for the refined mesh too.
+    let mut footprints: Vec<Footprint> = placed
         .iter()
         .zip(&layers)
         .map(|(p, l)| footprint(&mesh, &adj, p, l.on_surface))
         .collect::<Result<_>>()?;
+    if options.refine {
+        // Layers of one frame (or the two clip frames blended in time) share one budget,
+        // the largest any of them would have alone, spent by the heaviest layer first: the
+        // layers of a blend cover nearly the same vertices.
+        let budgets: Vec<usize> = placed
+            .iter()
+            .zip(&footprints)
+            .map(|(p, fp)| {
+                // A vector stamp's patch is rebuilt at its own resolution, so it may take
+                // four times its vertices; maps half their covered texels.
+                let source = match &p.s.vector {
+                    Some(v) => 4 * v.base.len(),
+                    None => p.s.coverage.iter().filter(|&&c| c).count() / 2,
+                };
+                (2 * fp.vertices().count() + source + 256).min(200_000)
+            })
+            .collect();
+        let mut left = budgets.iter().copied().max().unwrap_or(0);
+        let mut order: Vec<usize> = (0..placed.len()).collect();
+        order.sort_by(|&a, &b| layers[b].blend.total_cmp(&layers[a].blend).then(a.cmp(&b)));
+        for k in order {
+            let p = &placed[k];
+            let h = options.refine_factor * p.detail();
+            let margin = h / p.axis_u().length().min(p.axis_v().length()).max(1e-12);
+            let mut guide = RefineByDisplacement {
+                p,
+                layer: k,
+                footprints: &mut footprints,
+                margin,
+                moved: Vec::new(),
+            };
+            let added =
+                crate::mesh::refine::refine_guided(&mut mesh, h, left.min(budgets[k]), &mut guide);
+            stats.refined += added;
+            left = left.saturating_sub(added);
+        }
+    }
     let mut in_pi = vec![false; mesh.vertex_count()];
     for (p, fp) in placed.iter().zip(&footprints) {
         for (v, c) in fp.vertices() {
@@ -710,7 +777,9 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
 /// jet's column, not only where the target is coarse), new vertices added to the footprint.
 struct RefineByDisplacement<'a, 'b> {
     p: &'a Placed<'b>,
-    fp: &'a mut Footprint,
+    /// The layer refined; every layer's footprint learns of the new vertices.
+    layer: usize,
+    footprints: &'a mut [Footprint],
     /// How far outside the extent triangles are still refined, in stamp coordinates.
     margin: f32,
     moved: Vec<Option<Vec3>>,
@@ -726,11 +795,12 @@ impl RefineByDisplacement<'_, '_> {
             return m;
         }
         let q = mesh.positions[v];
-        let m = match self.fp.coords.get(v).copied().flatten() {
+        let fp = &self.footprints[self.layer];
+        let m = match fp.coords.get(v).copied().flatten() {
             Some(c) => {
                 let (cov, d, _) = self.p.sample(c);
                 if cov > 0.0 {
-                    q + cov.min(1.0) * (self.fp.transport[v] * (self.p.l * (self.p.frame * d)))
+                    q + cov.min(1.0) * (fp.transport[v] * (self.p.l * (self.p.frame * d)))
                 } else {
                     q
                 }
@@ -744,9 +814,10 @@ impl RefineByDisplacement<'_, '_> {
 
 impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
     fn select(&mut self, _mesh: &TriMesh, t: [u32; 3]) -> bool {
+        let fp = &self.footprints[self.layer];
         let c: Vec<Vec2> = t
             .iter()
-            .filter_map(|&v| self.fp.coords.get(v as usize).copied().flatten())
+            .filter_map(|&v| fp.coords.get(v as usize).copied().flatten())
             .collect();
         c.len() == 3 && c.iter().any(|&c| self.p.inside_extent_by(c, self.margin))
     }
@@ -756,7 +827,9 @@ impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
     }
 
     fn split(&mut self, new: u32, a: u32, b: u32) {
-        self.fp.split(new, a, b);
+        for fp in self.footprints.iter_mut() {
+            fp.split(new, a, b);
+        }
     }
 }
 
