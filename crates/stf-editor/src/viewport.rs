@@ -237,7 +237,7 @@ pub struct ViewportResources {
     target: Option<Target>,
 }
 
-pub const VIEWPORT_WGSL: &str = include_str!("../../../shaders/viewport.wgsl");
+pub const VIEWPORT_WGSL: &str = include_str!("../shaders/viewport.wgsl");
 
 impl ViewportResources {
     pub fn new(device: &wgpu::Device, egui_format: wgpu::TextureFormat) -> Self {

@@ -36,10 +36,10 @@ impl std::fmt::Debug for GpuContext {
     }
 }
 
-pub const CURVATURE_WGSL: &str = include_str!("../../../shaders/curvature.wgsl");
-pub const DIFFUSE_WGSL: &str = include_str!("../../../shaders/diffuse.wgsl");
-pub const THRESHOLD_WGSL: &str = include_str!("../../../shaders/threshold.wgsl");
-pub const STAMP_WGSL: &str = include_str!("../../../shaders/stamp.wgsl");
+pub const CURVATURE_WGSL: &str = include_str!("../shaders/curvature.wgsl");
+pub const DIFFUSE_WGSL: &str = include_str!("../shaders/diffuse.wgsl");
+pub const THRESHOLD_WGSL: &str = include_str!("../shaders/threshold.wgsl");
+pub const STAMP_WGSL: &str = include_str!("../shaders/stamp.wgsl");
 
 impl GpuContext {
     /// The relative rounding error of one value stored in the stamp targets: 2⁻²⁴ for
