@@ -2,6 +2,7 @@
 //! and pick the feature under a click.
 //!
 //! `cargo run --release --example extract_demo`
+#![allow(clippy::unwrap_used, clippy::expect_used)] // an example: failures may panic
 
 use stf::core::extract::{extract, ExtractParams};
 use stf::core::feature::{pick, PickQuery};

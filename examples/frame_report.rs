@@ -2,6 +2,7 @@
 //! of it the default detection selects.
 //!
 //! `cargo run --release --example frame_report -- FRAME.ply [GAMMA]`
+#![allow(clippy::unwrap_used, clippy::expect_used)] // an example: failures may panic
 
 use stf::core::detect::{detect, DetectParams, FrameGeometry, Region};
 use stf::core::io::{read_mesh, ReadOptions};

@@ -4,6 +4,7 @@
 //!
 //! `cargo run --release --example spray_tracking -- [SEEDS] [FRAMES] [FPS] [y]` (default 5
 //! seeds of 40 frames at 30 fps, z up; `y` turns the scenes y-up; the README's table).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // an example: failures may panic
 
 use stf::core::aggregate::metrics::{tracking_scores, TrackingScores};
 use stf::core::aggregate::AggregateParams;

@@ -2,6 +2,7 @@
 //! same features from extraction, diffused curvature within 1e-4, and the same stamps.
 //! Skips without a GPU adapter unless `STF_REQUIRE_GPU=1`, and without the data unless
 //! `STF_DATA` is set.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 mod common;
 

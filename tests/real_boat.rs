@@ -1,4 +1,5 @@
 //! Copy, cut and paste on the real Mantaflow `boat` scene (60 frames, ~22k vertices).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 mod common;
 

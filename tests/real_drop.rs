@@ -1,4 +1,5 @@
 //! End-to-end extraction on the real Mantaflow `drop` scene (72 frames, ~20k vertices).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 mod common;
 

@@ -3,6 +3,7 @@
 //! Blender's Suzanne, a static non-fluid object) lands around its paste points along the
 //! head's normal without flipping triangles; cutting the ball and pasting it back restores
 //! every frame's volume.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 mod common;
 

@@ -2,6 +2,7 @@
 //! splash of `drop` with its droplets, slowed 2×, pasted twice on a plane, the droplets
 //! raised, faded out) and Figure 8 (the `boat` wave pasted three times on an FFT ocean).
 //! A few frames of each are checked (the whole runs take `stf apply`).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 mod common;
 

@@ -2,6 +2,7 @@
 //! issue's bars (IDF1 ≥ 0.95 on mixed and fast-jet scenes, ≥ 0.99 on sparse and
 //! spawn/land) on seeds the README's table does not use, the full pipeline from meshes,
 //! and the same scenes turned y-up at 24 fps (gravity estimated whatever its axis).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use stf::core::aggregate::metrics::{tracking_scores, TrackingScores};
 use stf::core::extract::{extract, ExtractParams};

@@ -1,4 +1,5 @@
 //! Locating the real simulations of `shared/data`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::PathBuf;
 

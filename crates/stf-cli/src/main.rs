@@ -79,6 +79,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    stf_core::notice::show_on_stderr();
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()

@@ -1,4 +1,5 @@
 //! The `stf` binary end to end: outputs, JSON shape, refusals and error lines.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

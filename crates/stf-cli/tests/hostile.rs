@@ -1,6 +1,7 @@
 //! Hostile and odd inputs through the `stf` binary, one test per defect of the
 //! reliability review: each failed before its fix (a wrong exit 0, a hang, a panic, a lost
 //! input) and gives one clear error line, or the right result, after.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

@@ -3,6 +3,7 @@
 //! `cargo bench -p stf-core --bench extract`. The real data is found through `STF_DATA` or
 //! at `../shared/data` beside the repository; benchmarks that need it are skipped (with a
 //! message) when it is absent.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 mod common;
 

@@ -4,6 +4,7 @@
 //! place (each target frame has about 20k vertices).
 //!
 //! `cargo bench -p stf-core --bench paste`. Skipped with a message without the data.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 mod common;
 

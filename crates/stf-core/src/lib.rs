@@ -39,6 +39,7 @@ pub mod io;
 pub mod kernels;
 pub mod laplacian;
 pub mod mesh;
+pub mod notice;
 pub mod preview;
 pub mod project;
 pub mod segment;

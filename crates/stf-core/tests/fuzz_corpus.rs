@@ -1,6 +1,7 @@
 //! The fuzz targets' seeds and every input the fuzzers ever found a crash with
 //! (`fuzz/seeds/<target>/`, `fuzz/regressions/<target>/`), run through the same checks as
 //! the targets, so a fixed crash stays fixed without a fuzzer installed.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::{Path, PathBuf};
 

@@ -7,6 +7,7 @@
 //! also checked against an expectation computed without stf's encoder (the clip's mesh is
 //! the source ball, its stamp reproduces the source patch; the feature file's ball has the
 //! volume and height of the analytic ball).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::PathBuf;
 

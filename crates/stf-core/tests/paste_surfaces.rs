@@ -2,6 +2,7 @@
 //! D7): a Gaussian bump stamp on tilted planes, a wall and a sphere keeps its height
 //! profile along the local normal and lands on the paste point; rotation about the normal
 //! and non-uniform scale act as they should; the target's own ripple survives under it.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use glam::{Quat, Vec2, Vec3};
 use stf_core::clip::{sub_mesh, ClipFrame, ClipPart, FeatureClip, FrameRep, Stamp, StampOptions};

@@ -6,6 +6,7 @@
 //!
 //! On the real `drop` scene (20k vertices per frame) when `../shared/data` or `STF_DATA`
 //! has it, else the built-in demo. `cargo bench -p stf-editor --bench editor`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

@@ -186,7 +186,7 @@ fn kernels_for(backend: stf_gpu::Backend) -> Arc<dyn Kernels> {
     match stf_gpu::kernels(backend) {
         Ok(k) => Arc::from(k),
         Err(e) => {
-            eprintln!("stf-editor: {e}; using the CPU");
+            log::warn!("{e}; using the CPU");
             Arc::new(stf_core::CpuKernels)
         }
     }

@@ -53,6 +53,7 @@ fn recovery_path() -> Option<PathBuf> {
 }
 
 fn main() -> Result<()> {
+    stf_core::notice::show_on_stderr();
     let args = Args::parse();
     let options = Options {
         input: args.input.clone(),

@@ -4,6 +4,7 @@
 //! unsaved-work prompt, autosave and recovery, and snapshot images.
 //!
 //! Skipped without a wgpu adapter unless `STF_REQUIRE_GPU=1`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

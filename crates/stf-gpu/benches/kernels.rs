@@ -5,6 +5,7 @@
 //! (Mesa's software Vulkan) the "GPU" runs on the same CPU cores. After the criterion
 //! groups, the per-step cost of Eq. 2 on the 1.3M-vertex frame is estimated from
 //! (time at β = 100 − time at β = 0) / 100 and set against the memory traffic of one step.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 #[path = "../../stf-core/benches/common/mod.rs"]
 mod common;

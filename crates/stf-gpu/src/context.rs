@@ -135,9 +135,7 @@ impl GpuContext {
             .map_err(|e| GpuError::NoAdapter(format!("{}: {e}", info.name)))?;
         // Errors are caught by scopes around each call; anything else is reported, not a
         // panic (wgpu's default).
-        device.on_uncaptured_error(Arc::new(|e| {
-            eprintln!("stf-gpu: uncaptured wgpu error: {e}")
-        }));
+        device.on_uncaptured_error(Arc::new(|e| log::error!("uncaptured wgpu error: {e}")));
 
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let compute = |label: &str, source: &str| {

@@ -137,7 +137,7 @@ impl Resolved {
 static FALLBACK_NOTICE: Once = Once::new();
 
 /// Resolves `backend` against the machine. `Auto` becomes the GPU when the shared context
-/// opens on a hardware adapter, else the CPU, with one line on stderr: a software adapter
+/// opens on a hardware adapter, else the CPU, with one notice (`log::warn!`): a software adapter
 /// (lavapipe, WARP) runs on the same cores as the CPU path and is slower, so only `Gpu`
 /// takes it.
 pub fn resolve(backend: Backend) -> Result<Resolved, GpuError> {
@@ -148,15 +148,15 @@ pub fn resolve(backend: Backend) -> Result<Resolved, GpuError> {
             Ok(c) if c.info.device_type != wgpu::DeviceType::Cpu => Ok(Resolved::Gpu(c)),
             Ok(c) => {
                 FALLBACK_NOTICE.call_once(|| {
-                    eprintln!(
-                        "stf-gpu: only a software adapter ({}); using the CPU (--backend gpu takes it)",
+                    log::warn!(
+                        "only a software adapter ({}); using the CPU (--backend gpu takes it)",
                         c.info.name
                     )
                 });
                 Ok(Resolved::Cpu)
             }
             Err(e) => {
-                FALLBACK_NOTICE.call_once(|| eprintln!("stf-gpu: {e}; using the CPU"));
+                FALLBACK_NOTICE.call_once(|| log::warn!("{e}; using the CPU"));
                 Ok(Resolved::Cpu)
             }
         },

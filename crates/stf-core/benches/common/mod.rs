@@ -1,4 +1,5 @@
 //! Locating the real simulations for the benchmarks.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 use std::path::PathBuf;
 

@@ -47,15 +47,14 @@ pub fn tracking_scores(
             }
         }
     }
-    let mut objects: Vec<usize> = by_object.keys().copied().collect();
-    objects.sort_unstable();
+    let mut objects: Vec<(usize, Vec<(usize, usize)>)> = by_object.into_iter().collect();
+    objects.sort_unstable_by_key(|o| o.0);
     let mut switches = 0;
     let mut fragments = 0;
     let mut completeness = 0.0;
     let mut overlap: Vec<HashMap<usize, usize>> = Vec::with_capacity(objects.len());
     let mut object_frames = 0usize;
-    for o in &objects {
-        let frames = by_object.get_mut(o).expect("present");
+    for (_, frames) in &mut objects {
         frames.sort_unstable();
         object_frames += frames.len();
         let mut count: HashMap<usize, usize> = HashMap::new();

@@ -239,7 +239,9 @@ fn big_small_pass(b: &mut Builder, rng: &mut SplitMix64, region: (DVec3, f64), c
     if !b.propose(big_r, 0.0, start, v_big) {
         return;
     }
-    let big = b.droplets.last().cloned().expect("just added");
+    let Some(big) = b.droplets.last().cloned() else {
+        return;
+    };
     let mut kept = 0;
     for _ in 0..count * 60 {
         if kept == count {
