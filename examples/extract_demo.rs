@@ -13,7 +13,12 @@ fn main() -> stf::Result<()> {
         frames: 24,
         ..DemoDrop::default()
     });
-    let set = extract(&frames, "demo", &ExtractParams::default(), &|| {})?;
+    let set = extract(
+        &frames,
+        "demo",
+        &ExtractParams::default(),
+        &stf::core::Run::default(),
+    )?;
     println!(
         "{} frames, L(M) = {:.3}, {} features",
         set.frames.len(),

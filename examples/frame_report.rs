@@ -17,7 +17,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let (mesh, _) = read_mesh(path.as_ref(), &ReadOptions::default())?;
     let geo = FrameGeometry::build(&mesh);
-    let det = detect(&mesh, &geo, &params)?;
+    let det = detect(&mesh, &geo, 0, &params, &stf::core::Run::default())?;
     let comps = frame_features(&mesh, &geo, &Region::full(mesh.vertex_count()), 0);
     println!(
         "{} vertices, {} triangles, {} mesh components",

@@ -17,7 +17,13 @@ fn score(scene: &SprayScene, aggregate: AggregateParams) -> TrackingScores {
         aggregate,
         ..ExtractParams::default()
     };
-    let set = extract(scene, scene.kind.name(), &params, &|| {}).expect("extract");
+    let set = extract(
+        scene,
+        scene.kind.name(),
+        &params,
+        &stf::core::Run::default(),
+    )
+    .expect("extract");
     tracking_scores(&set.features, &|t, f, k| {
         scene.identify(t, set.features[f].frames[k].centroid)
     })

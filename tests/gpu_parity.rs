@@ -8,7 +8,7 @@ mod common;
 
 use stf::core::clip::{FeatureClip, FrameRep, StampOptions};
 use stf::core::detect::{DetectParams, FrameGeometry};
-use stf::core::extract::{extract_with, DiskSource, ExtractParams};
+use stf::core::extract::{extract, DiskSource, ExtractParams};
 use stf::core::io::{ReadOptions, Sequence};
 use stf::core::kernels::{CpuKernels, Kernels};
 use stf::gpu::{test_context, GpuKernels};
@@ -30,8 +30,8 @@ fn real_scenes_extract_to_the_same_features_on_gpu_and_cpu() {
             options: ReadOptions::default(),
         };
         let params = ExtractParams::default();
-        let cpu_set = extract_with(&CpuKernels, &src, scene, &params, &|| {}).unwrap();
-        let gpu_set = extract_with(&gpu, &src, scene, &params, &|| {}).unwrap();
+        let cpu_set = extract(&src, scene, &params, &stf::core::Run::on(&CpuKernels)).unwrap();
+        let gpu_set = extract(&src, scene, &params, &stf::core::Run::on(&gpu)).unwrap();
         assert!(
             cpu_set.features.len() > 3,
             "{scene}: {} features",
@@ -94,7 +94,13 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
         sequence: &seq,
         options: ReadOptions::default(),
     };
-    let set = extract_with(&CpuKernels, &src, "drop", &ExtractParams::default(), &|| {}).unwrap();
+    let set = extract(
+        &src,
+        "drop",
+        &ExtractParams::default(),
+        &stf::core::Run::on(&CpuKernels),
+    )
+    .unwrap();
     // The crown (feature 3) and the jet (11): open patches, so stamps.
     let chosen: Vec<_> = set
         .features
@@ -105,9 +111,8 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
     let load = |t| seq.load(t, &ReadOptions::default()).map(|(m, _)| m);
     let options = StampOptions::default();
     let l = set.characteristic_length;
-    let a =
-        FeatureClip::from_features_with(&CpuKernels, &chosen, "drop", l, &options, load).unwrap();
-    let b = FeatureClip::from_features_with(&gpu, &chosen, "drop", l, &options, load).unwrap();
+    let a = FeatureClip::from_features(&chosen, "drop", l, &options, &CpuKernels, load).unwrap();
+    let b = FeatureClip::from_features(&chosen, "drop", l, &options, &gpu, load).unwrap();
     let (mut stamps, mut texels, mut mismatched, mut worst) = (0, 0usize, 0usize, 0f32);
     let mut errors: Vec<f32> = Vec::new();
     for (fa, fb) in a.frames.iter().zip(&b.frames) {

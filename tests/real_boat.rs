@@ -23,7 +23,13 @@ fn boat_stamp_round_trip() {
         sequence: &seq,
         options: ReadOptions::default(),
     };
-    let set = extract(&src, "boat", &ExtractParams::default(), &|| {}).unwrap();
+    let set = extract(
+        &src,
+        "boat",
+        &ExtractParams::default(),
+        &stf::core::Run::default(),
+    )
+    .unwrap();
     // The bow wave: the open feature that travels furthest along the boat's path (x).
     let travel =
         |f: &stf::SpaceTimeFeature| f.frames[f.len() - 1].centroid.x - f.frames[0].centroid.x;
@@ -41,8 +47,13 @@ fn boat_stamp_round_trip() {
     for ff in wave.frames.iter().step_by(7) {
         let (mesh, _) = seq.load(ff.frame, &ReadOptions::default()).unwrap();
         let (patch, _) = sub_mesh(&mesh, &ff.vertices);
-        let stamp =
-            Stamp::build(&patch, set.characteristic_length, &StampOptions::default()).unwrap();
+        let stamp = Stamp::build(
+            &patch,
+            set.characteristic_length,
+            &StampOptions::default(),
+            &stf::core::CpuKernels,
+        )
+        .unwrap();
         let amplitude = stamp.amplitude;
         let anchor = stamp.origin;
         let cut = cut_frame(&mesh, ff).unwrap();

@@ -15,7 +15,7 @@ fn run(params: &ExtractParams) -> Option<(Sequence, FeatureSet)> {
         sequence: &seq,
         options: ReadOptions::default(),
     };
-    let set = extract(&src, "drop", params, &|| {}).expect("extract drop");
+    let set = extract(&src, "drop", params, &stf::core::Run::default()).expect("extract drop");
     Some((seq, set))
 }
 
@@ -121,10 +121,15 @@ fn extraction_bytes_do_not_depend_on_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            extract(&src, "drop", &ExtractParams::default(), &|| {})
-                .unwrap()
-                .to_bytes()
-                .unwrap()
+            extract(
+                &src,
+                "drop",
+                &ExtractParams::default(),
+                &stf::core::Run::default(),
+            )
+            .unwrap()
+            .to_bytes()
+            .unwrap()
         })
     };
     assert_eq!(bytes(1), bytes(3));

@@ -24,7 +24,13 @@ fn drop_features(data: &Path) -> (Sequence, FeatureSet) {
         sequence: &seq,
         options: ReadOptions::default(),
     };
-    let set = extract(&src, "drop", &ExtractParams::default(), &|| {}).unwrap();
+    let set = extract(
+        &src,
+        "drop",
+        &ExtractParams::default(),
+        &stf::core::Run::default(),
+    )
+    .unwrap();
     (seq, set)
 }
 
@@ -43,6 +49,7 @@ fn clip_of(
         "drop",
         set.characteristic_length,
         &StampOptions::default(),
+        &stf::core::CpuKernels,
         |t| Ok(seq.load(t, &ReadOptions::default())?.0),
     )
     .unwrap();
@@ -223,7 +230,13 @@ fn figure1_splashes_land_on_the_head_along_its_normal() {
         })
         .collect();
     let (s_mesh, _) = stf::core::clip::sub_mesh(&src, &patch);
-    let stamp = stf::core::clip::Stamp::build(&s_mesh, 1.0, &StampOptions::default()).unwrap();
+    let stamp = stf::core::clip::Stamp::build(
+        &s_mesh,
+        1.0,
+        &StampOptions::default(),
+        &stf::core::CpuKernels,
+    )
+    .unwrap();
     let bump = FeatureClip {
         source: stf::core::format::Text("bump".into()),
         source_characteristic_length: 1.0,

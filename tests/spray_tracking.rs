@@ -10,7 +10,13 @@ use stf::core::synth::spray::SprayOptions;
 use stf::core::synth::{SprayKind, SprayScene};
 
 fn score(scene: &SprayScene) -> TrackingScores {
-    let set = extract(scene, scene.kind.name(), &ExtractParams::default(), &|| {}).unwrap();
+    let set = extract(
+        scene,
+        scene.kind.name(),
+        &ExtractParams::default(),
+        &stf::core::Run::default(),
+    )
+    .unwrap();
     // Every droplet was detected as one closed frame feature in every frame it lives.
     let detected: usize = set
         .features

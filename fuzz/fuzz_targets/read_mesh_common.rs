@@ -15,7 +15,8 @@ pub fn check(data: &[u8], name: &str) {
                     min_vertices: 1,
                     ..ExtractParams::default()
                 };
-                let _ = analyze_frame(&mesh, 0, &params).expect("a valid mesh analyses");
+                let _ = analyze_frame(&mesh, 0, &params, &stf_core::Run::default())
+                    .expect("a valid mesh analyses");
             }
         }
     }

@@ -259,7 +259,13 @@ pub fn run_extract(
 ) -> Result<FeatureSet> {
     let kernels = kernels()?;
     let pb = progress(source.frame_count(), "extracting");
-    let set = stf_core::extract_with(kernels, source, name, params, &|| pb.inc(1));
+    let progress = || pb.inc(1);
+    let set = stf_core::extract(
+        source,
+        name,
+        params,
+        &stf_core::Run::on(kernels).with_progress(&progress),
+    );
     pb.finish_and_clear();
     Ok(set?)
 }
@@ -530,12 +536,12 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         .filter(|f| f.start() == 0)
         .max_by(|x, y| x.frames[0].centroid.z.total_cmp(&y.frames[0].centroid.z))
         .context("the demo has no feature at frame 0")?;
-    let clip = stf_core::clip::FeatureClip::from_features_with(
-        kernels()?,
+    let clip = stf_core::clip::FeatureClip::from_features(
         &[ball],
         "built-in demo",
         set.characteristic_length,
         &stf_core::clip::StampOptions::default(),
+        kernels()?,
         |t| source.load(t).map(|(m, _)| m),
     )?;
     write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true, &none)?;
@@ -797,12 +803,12 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
         - features.iter().map(|f| f.start()).min().unwrap_or(0);
     let pb = progress(span, "copying");
-    let clip = FeatureClip::from_features_with(
-        kernels()?,
+    let clip = FeatureClip::from_features(
         &features,
         &a.seq.seq.display().to_string(),
         set.characteristic_length,
         &options,
+        kernels()?,
         |t| {
             pb.inc(1);
             let (m, _) = seq.load(t, &opts)?;

@@ -21,7 +21,7 @@ fn benches(c: &mut Criterion) {
     let params = ExtractParams::default();
     let spray_frames: Vec<_> = (0..spray.frames)
         .map(|t| {
-            analyze_frame(&spray.frame(t), t, &params)
+            analyze_frame(&spray.frame(t), t, &params, &stf_core::Run::default())
                 .expect("analyze")
                 .1
         })
@@ -52,7 +52,7 @@ fn benches(c: &mut Criterion) {
                 sequence: &seq,
                 options: ReadOptions::default(),
             };
-            extract(&src, "drop", &params, &|| {}).expect("extract")
+            extract(&src, "drop", &params, &stf_core::Run::default()).expect("extract")
         })
     });
     let frame = drop.join("frame_0030.ply");
@@ -65,16 +65,22 @@ fn benches(c: &mut Criterion) {
     });
     let geo = FrameGeometry::build(&mesh);
     g.bench_function("detect_frame_30", |b| {
-        b.iter(|| detect(&mesh, &geo, &params.detect).expect("detect"))
+        b.iter(|| {
+            detect(&mesh, &geo, 30, &params.detect, &stf_core::Run::default()).expect("detect")
+        })
     });
     g.bench_function("analyze_frame_30", |b| {
-        b.iter(|| analyze_frame(&mesh, 30, &params).expect("analyze"))
+        b.iter(|| analyze_frame(&mesh, 30, &params, &stf_core::Run::default()).expect("analyze"))
     });
 
     let mut per_frame = Vec::new();
     for t in 0..seq.len() {
         let (m, _) = seq.load(t, &ReadOptions::default()).expect("load");
-        per_frame.push(analyze_frame(&m, t, &params).expect("analyze").1);
+        per_frame.push(
+            analyze_frame(&m, t, &params, &stf_core::Run::default())
+                .expect("analyze")
+                .1,
+        );
     }
     g.bench_function("aggregate_motion", |b| {
         b.iter(|| {
@@ -102,7 +108,7 @@ fn benches(c: &mut Criterion) {
     ));
     g.sample_size(10);
     g.bench_function("analyze", |b| {
-        b.iter(|| analyze_frame(&big, 0, &params).expect("analyze"))
+        b.iter(|| analyze_frame(&big, 0, &params, &stf_core::Run::default()).expect("analyze"))
     });
     g.bench_function("geometry", |b| b.iter(|| FrameGeometry::build(&big)));
     g.finish();

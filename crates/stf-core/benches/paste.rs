@@ -26,7 +26,13 @@ fn benches(c: &mut Criterion) {
         sequence: &seq,
         options: opts,
     };
-    let set = extract(&src, "drop", &ExtractParams::default(), &|| {}).expect("extract");
+    let set = extract(
+        &src,
+        "drop",
+        &ExtractParams::default(),
+        &stf_core::Run::default(),
+    )
+    .expect("extract");
     let features: Vec<_> = CROWN
         .iter()
         .filter_map(|&id| set.features.iter().find(|f| f.id == id))
@@ -40,6 +46,7 @@ fn benches(c: &mut Criterion) {
             "drop",
             set.characteristic_length,
             &StampOptions::default(),
+            &stf_core::CpuKernels,
             |t| Ok(frames[t].clone()),
         )
         .expect("copy")

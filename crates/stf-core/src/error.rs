@@ -65,6 +65,8 @@ pub enum ErrorKind {
     WouldOverwrite(String),
     #[error("kernel failed: {0}")]
     Kernel(String),
+    #[error("cancelled")]
+    Cancelled,
     #[error("not a regular file (it is {0})")]
     NotAFile(&'static str),
     #[error("{what} of {size} bytes is larger than the limit of {limit} bytes")]

@@ -10,12 +10,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{detect_painted, DetectParams, FrameGeometry, PaintStroke};
+use crate::detect::{detect, DetectParams, FrameGeometry};
 use crate::error::{Error, Result};
 use crate::feature::{FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
-use crate::kernels::{CpuKernels, Kernels};
+use crate::kernels::Run;
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features;
 
@@ -154,37 +154,17 @@ impl From<FeatureSetV1> for FeatureSet {
     }
 }
 
-/// Detection and segmentation of one frame.
+/// Detection (with `run`'s kernels and brush strokes) and segmentation of frame `t`: the
+/// frame's summary and its frame features with at least `params.min_vertices` vertices.
 pub fn analyze_frame(
     mesh: &TriMesh,
     t: usize,
     params: &ExtractParams,
-) -> Result<(FrameSummary, Vec<FrameFeature>)> {
-    analyze_frame_with(&CpuKernels, mesh, t, params)
-}
-
-/// [`analyze_frame`] with detection's kernels run by `kernels`.
-pub fn analyze_frame_with(
-    kernels: &dyn Kernels,
-    mesh: &TriMesh,
-    t: usize,
-    params: &ExtractParams,
-) -> Result<(FrameSummary, Vec<FrameFeature>)> {
-    analyze_painted_frame(kernels, mesh, t, params, &[])
-}
-
-/// [`analyze_frame_with`], then the brush strokes of frame `t` among `paint` applied to
-/// the region after morphology (§4.1: painting corrects the detected region by hand).
-pub fn analyze_painted_frame(
-    kernels: &dyn Kernels,
-    mesh: &TriMesh,
-    t: usize,
-    params: &ExtractParams,
-    paint: &[PaintStroke],
+    run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
-    let det = detect_painted(kernels, mesh, &geometry, t, &params.detect, paint)?;
+    let det = detect(mesh, &geometry, t, &params.detect, run)?;
     let mut feats = frame_features(mesh, &geometry, &det.region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
@@ -200,37 +180,15 @@ pub fn analyze_painted_frame(
     Ok((summary, feats))
 }
 
-/// Runs detection, segmentation and aggregation over a whole sequence. `progress` is called
-/// once per analysed frame, from worker threads.
+/// Detection, segmentation and aggregation over a whole sequence (§4). Frames are
+/// analysed in parallel (so `run.kernels` may be called from several threads at once);
+/// `run.progress` is called once per analysed frame, from worker threads; `run.cancel`
+/// stops the work between frames with [`crate::ErrorKind::Cancelled`].
 pub fn extract(
     source: &dyn FrameSource,
     source_name: &str,
     params: &ExtractParams,
-    progress: &(dyn Fn() + Sync),
-) -> Result<FeatureSet> {
-    extract_with(&CpuKernels, source, source_name, params, progress)
-}
-
-/// [`extract`] with detection's kernels run by `kernels` (stf-gpu's GPU path, say). Frames
-/// still run in parallel, so a kernel may be called from several threads at once.
-pub fn extract_with(
-    kernels: &dyn Kernels,
-    source: &dyn FrameSource,
-    source_name: &str,
-    params: &ExtractParams,
-    progress: &(dyn Fn() + Sync),
-) -> Result<FeatureSet> {
-    extract_painted(kernels, source, source_name, params, &[], progress)
-}
-
-/// [`extract_with`] with brush strokes applied to the regions of their frames.
-pub fn extract_painted(
-    kernels: &dyn Kernels,
-    source: &dyn FrameSource,
-    source_name: &str,
-    params: &ExtractParams,
-    paint: &[PaintStroke],
-    progress: &(dyn Fn() + Sync),
+    run: &Run,
 ) -> Result<FeatureSet> {
     params.detect.validate()?;
     params.aggregate.validate()?;
@@ -241,11 +199,11 @@ pub fn extract_painted(
     let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = (0..n)
         .into_par_iter()
         .map(|t| {
+            run.check()?;
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) = analyze_painted_frame(kernels, &mesh, t, params, paint)
-                .map_err(|e| e.with_frame(t))?;
+            let (mut s, f) = analyze_frame(&mesh, t, params, run).map_err(|e| e.with_frame(t))?;
             s.repairs = repairs;
-            progress();
+            (run.progress)();
             Ok((s, f))
         })
         .collect();
@@ -418,14 +376,14 @@ mod tests {
             min_vertices: 1,
             ..Default::default()
         };
-        let (s, feats) = analyze_frame(&m, 0, &params).unwrap();
+        let (s, feats) = analyze_frame(&m, 0, &params, &Run::default()).unwrap();
         assert_eq!(s.vertices, m.positions.len());
         for f in &feats {
             assert!(f.centroid.is_finite() && f.area.is_finite());
             assert!(f.volume.is_none_or(|v| v.is_finite()));
         }
         let frames = vec![m.clone(), m];
-        let set = extract(&frames, "degenerate", &params, &|| {}).unwrap();
+        let set = extract(&frames, "degenerate", &params, &Run::default()).unwrap();
         assert!(set.characteristic_length.is_finite());
     }
 
@@ -433,10 +391,10 @@ mod tests {
     fn hand_built_invalid_meshes_are_errors() {
         let mut m = icosphere(1.0, 0);
         m.triangles.push([0, 1, 999]);
-        assert!(analyze_frame(&m, 0, &ExtractParams::default()).is_err());
+        assert!(analyze_frame(&m, 0, &ExtractParams::default(), &Run::default()).is_err());
         let mut m = icosphere(1.0, 0);
         m.positions[3].x = f32::INFINITY;
-        assert!(analyze_frame(&m, 0, &ExtractParams::default()).is_err());
+        assert!(analyze_frame(&m, 0, &ExtractParams::default(), &Run::default()).is_err());
     }
 
     #[test]
@@ -446,7 +404,7 @@ mod tests {
             cell: 0.04,
             ..Default::default()
         });
-        let set = extract(&frames, "demo", &ExtractParams::default(), &|| {}).unwrap();
+        let set = extract(&frames, "demo", &ExtractParams::default(), &Run::default()).unwrap();
         assert!(!set.features.is_empty());
         let bytes = set.to_bytes().unwrap();
         assert_eq!(FeatureSet::from_bytes(&bytes).unwrap(), set);

@@ -45,6 +45,70 @@ pub trait Kernels: Send + Sync {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuKernels;
 
+/// How a computation runs, beside its parameters (which say what it computes): where the
+/// kernels run, the user's brush strokes (§4.1 painting), a progress callback called once
+/// per unit of work from worker threads, and a cancel flag checked between units. Every
+/// long entry point ([`crate::extract::extract`], [`crate::detect::detect`],
+/// [`crate::project::PreparedProject::prepare`]) takes one.
+#[derive(Clone, Copy)]
+pub struct Run<'a> {
+    pub kernels: &'a dyn Kernels,
+    pub paint: &'a [crate::detect::PaintStroke],
+    pub progress: &'a (dyn Fn() + Sync),
+    pub cancel: Option<&'a std::sync::atomic::AtomicBool>,
+}
+
+static CPU: CpuKernels = CpuKernels;
+
+fn no_progress() {}
+
+impl Default for Run<'_> {
+    /// The CPU kernels, no strokes, no progress, no cancel.
+    fn default() -> Self {
+        Self {
+            kernels: &CPU,
+            paint: &[],
+            progress: &no_progress,
+            cancel: None,
+        }
+    }
+}
+
+impl<'a> Run<'a> {
+    /// The default run on other kernels.
+    pub fn on(kernels: &'a dyn Kernels) -> Self {
+        Self {
+            kernels,
+            ..Self::default()
+        }
+    }
+
+    pub fn painted(self, paint: &'a [crate::detect::PaintStroke]) -> Self {
+        Self { paint, ..self }
+    }
+
+    pub fn with_progress(self, progress: &'a (dyn Fn() + Sync)) -> Self {
+        Self { progress, ..self }
+    }
+
+    pub fn cancelled_by(self, cancel: &'a std::sync::atomic::AtomicBool) -> Self {
+        Self {
+            cancel: Some(cancel),
+            ..self
+        }
+    }
+
+    /// [`crate::ErrorKind::Cancelled`] once the cancel flag is set.
+    pub fn check(&self) -> Result<()> {
+        match self.cancel {
+            Some(c) if c.load(std::sync::atomic::Ordering::Relaxed) => {
+                Err(crate::Error::new(crate::ErrorKind::Cancelled))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 impl Kernels for CpuKernels {
     fn detect_region(
         &self,

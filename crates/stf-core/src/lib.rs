@@ -46,7 +46,7 @@ pub mod segment;
 pub mod synth;
 
 pub use error::{Element, Error, ErrorKind, Result};
-pub use extract::{extract, extract_with, ExtractParams, FeatureSet};
+pub use extract::{extract, ExtractParams, FeatureSet};
 pub use feature::{FrameFeature, SpaceTimeFeature};
-pub use kernels::{CpuKernels, Kernels};
+pub use kernels::{CpuKernels, Kernels, Run};
 pub use mesh::TriMesh;

@@ -34,9 +34,9 @@ use crate::clip::{FeatureClip, StampOptions};
 use crate::detect::PaintStroke;
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
-use crate::extract::{extract_painted, ExtractParams, FeatureSet, FrameSource};
+use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
-use crate::kernels::{CpuKernels, Kernels};
+use crate::kernels::{CpuKernels, Kernels, Run};
 use crate::mesh::{Repairs, TriMesh};
 
 pub const PROJECT_VERSION: u32 = 1;
@@ -652,13 +652,11 @@ impl PreparedProject {
                 .chain(&project.target.paint)
                 .copied()
                 .collect();
-            Some(extract_painted(
-                kernels,
+            Some(extract(
                 target.as_ref(),
                 &project.target.name(),
                 &project.extract,
-                &strokes,
-                &|| {},
+                &Run::on(kernels).painted(&strokes),
             )?)
         } else {
             None
@@ -700,13 +698,11 @@ impl PreparedProject {
                                         })?;
                                         let s = spec.open(base)?;
                                         progress(&format!("extracting the features of '{name}'"));
-                                        let set = extract_painted(
-                                            kernels,
+                                        let set = extract(
                                             s.as_ref(),
                                             &spec.name(),
                                             &project.extract,
-                                            &spec.paint,
-                                            &|| {},
+                                            &Run::on(kernels).painted(&spec.paint),
                                         )?;
                                         sources.insert(name.clone(), (s, set));
                                     }
@@ -723,12 +719,12 @@ impl PreparedProject {
                                 .map(|&id| set.position_of(id).map(|i| &set.features[i]))
                                 .collect::<Result<Vec<_>>>()?;
                             progress("copying the clip");
-                            FeatureClip::from_features_with(
-                                kernels,
+                            FeatureClip::from_features(
                                 &chosen,
                                 &set.source.0,
                                 set.characteristic_length,
                                 stamp,
+                                kernels,
                                 |t| frames.load(t).map(|(m, _)| m),
                             )?
                         }

@@ -37,7 +37,7 @@ fn mesh_target(target: &str, ext: &str) {
                     min_vertices: 1,
                     ..ExtractParams::default()
                 };
-                analyze_frame(&mesh, 0, &params).unwrap();
+                analyze_frame(&mesh, 0, &params, &stf_core::Run::default()).unwrap();
             }
         }
     }

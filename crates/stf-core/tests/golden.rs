@@ -81,7 +81,15 @@ fn golden_clip() -> FeatureClip {
         vector: true,
         auto_vector: true,
     };
-    FeatureClip::from_feature(&feature, "golden", 1.5, &opts, |_| Ok(m.clone())).unwrap()
+    FeatureClip::from_features(
+        &[&feature],
+        "golden",
+        1.5,
+        &opts,
+        &stf_core::CpuKernels,
+        |_| Ok(m.clone()),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -284,7 +292,7 @@ fn features_v2() {
         &golden_frames(),
         "golden",
         &ExtractParams::default(),
-        &|| {},
+        &stf_core::Run::default(),
     )
     .unwrap();
     let bytes = set.to_bytes().unwrap();
@@ -302,6 +310,12 @@ fn features_v1_still_decode() {
         aggregate: stf_core::aggregate::AggregateParams::paper(),
         ..ExtractParams::default()
     };
-    let now = extract(&golden_frames(), "golden", &params, &|| {}).unwrap();
+    let now = extract(
+        &golden_frames(),
+        "golden",
+        &params,
+        &stf_core::Run::default(),
+    )
+    .unwrap();
     assert_eq!(old, now);
 }

@@ -42,6 +42,7 @@ fn bump_clip(sx: f32) -> FeatureClip {
             max_resolution: 256,
             ..StampOptions::default()
         },
+        &stf_core::CpuKernels,
     )
     .unwrap();
     FeatureClip {

@@ -67,9 +67,7 @@ fn bench(c: &mut Criterion) {
         let g = stf_core::detect::FrameGeometry::build(&m);
         let p = stf_core::extract::ExtractParams::default();
         c.bench_function("detect_frame_20k_alone", |b| {
-            b.iter(|| {
-                stf_core::detect::detect_painted(&stf_core::CpuKernels, &m, &g, 30, &p.detect, &[])
-            })
+            b.iter(|| stf_core::detect::detect(&m, &g, 30, &p.detect, &stf_core::Run::default()))
         });
     }
     eprintln!("idle before the γ benchmark: {}", h.state().is_idle());

@@ -512,13 +512,12 @@ impl EditorApp {
                 Some(c) if c.t == t => c.geometry,
                 _ => FrameGeometry::build(mesh),
             };
-            let d = stf_core::detect::detect_painted(
-                kernels,
+            let d = stf_core::detect::detect(
                 mesh,
                 &geometry,
                 t,
                 &project.extract.detect,
-                &project.paint,
+                &stf_core::Run::on(kernels).painted(&project.paint),
             )
             .map_err(|e| e.to_string());
             (geometry, d)

@@ -10,10 +10,11 @@ use std::sync::Arc;
 use glam::Vec3;
 use stf_core::clip::FeatureClip;
 use stf_core::detect::{Detection, FrameGeometry};
-use stf_core::extract::{extract_painted, FeatureSet, FrameSource};
+use stf_core::extract::{extract, FeatureSet, FrameSource};
 use stf_core::kernels::Kernels;
 use stf_core::mesh::{Aabb, Repairs};
 use stf_core::project::{ClipRef, Operation, PreparedProject, Project};
+use stf_core::Run;
 use stf_core::TriMesh;
 
 use crate::viewport::{SceneData, SceneVertex};
@@ -37,24 +38,6 @@ impl FrameSource for SharedFrames {
 
 /// The error of a job that was cancelled.
 pub const CANCELLED: &str = "cancelled";
-
-/// Frames that stop loading once `cancel` is set.
-struct Cancellable<'a> {
-    frames: SharedFrames,
-    cancel: &'a AtomicBool,
-}
-
-impl FrameSource for Cancellable<'_> {
-    fn frame_count(&self) -> usize {
-        self.frames.frame_count()
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, Repairs)> {
-        if self.cancel.load(Ordering::Relaxed) {
-            return Err(stf_core::Error::invalid_parameter(CANCELLED));
-        }
-        self.frames.load(t)
-    }
-}
 
 /// The key of everything extraction depends on, so results are matched to parameters.
 pub fn extraction_key(p: &Project) -> String {
@@ -190,21 +173,20 @@ impl Job {
             total,
             move || r2(),
             move |done, cancel| {
-                // A cancelled extraction stops reading frames, so it ends within one
+                // A cancelled extraction stops between frames, so it ends within one
                 // frame's work per thread instead of finishing a sequence nobody wants.
-                let frames = Cancellable { frames, cancel };
-                let result =
-                    extract_painted(kernels.as_ref(), &frames, &name, &params, &paint, &|| {
-                        done.fetch_add(1, Ordering::Relaxed);
-                        repaint();
-                    })
-                    .map_err(|e| {
-                        if cancel.load(Ordering::Relaxed) {
-                            CANCELLED.to_string()
-                        } else {
-                            e.to_string()
-                        }
-                    });
+                let progress = || {
+                    done.fetch_add(1, Ordering::Relaxed);
+                    repaint();
+                };
+                let run = Run::on(kernels.as_ref())
+                    .painted(&paint)
+                    .with_progress(&progress)
+                    .cancelled_by(cancel);
+                let result = extract(&frames, &name, &params, &run).map_err(|e| match e.kind {
+                    stf_core::ErrorKind::Cancelled => CANCELLED.to_string(),
+                    _ => e.to_string(),
+                });
                 JobResult::Extracted { key, result }
             },
         )
@@ -245,12 +227,11 @@ impl Job {
                             .get(name)
                             .ok_or_else(|| format!("no source named '{name}'"))?;
                         let src = spec.open(&base).map_err(|e| e.to_string())?;
-                        let set = stf_core::extract::extract_with(
-                            kernels.as_ref(),
+                        let set = extract(
                             src.as_ref(),
                             &spec.name(),
                             &params,
-                            &|| {},
+                            &Run::on(kernels.as_ref()).painted(&spec.paint),
                         )
                         .map_err(|e| format!("source '{name}': {e}"))?;
                         let chosen =
@@ -261,12 +242,12 @@ impl Job {
                                     })
                                 })
                                 .collect::<Result<Vec<_>, _>>()?;
-                        FeatureClip::from_features_with(
-                            kernels.as_ref(),
+                        FeatureClip::from_features(
                             &chosen,
                             &set.source.0,
                             set.characteristic_length,
                             stamp,
+                            kernels.as_ref(),
                             |t| src.load(t).map(|(m, _)| m),
                         )
                         .map_err(|e| e.to_string())
@@ -286,12 +267,12 @@ impl Job {
                                     .ok_or_else(|| format!("no feature {id}"))
                             })
                             .collect::<Result<Vec<_>, _>>()?;
-                        FeatureClip::from_features_with(
-                            kernels.as_ref(),
+                        FeatureClip::from_features(
                             &chosen,
                             &features.source.0,
                             features.characteristic_length,
                             stamp,
+                            kernels.as_ref(),
                             |t| frames.load(t).map(|(m, _)| m),
                         )
                         .map_err(|e| e.to_string())

@@ -8,7 +8,7 @@
 //!   ([`GpuContext::rasterize_stamp`]).
 //!
 //! Both implement [`stf_core::Kernels`] through [`GpuKernels`], so
-//! [`stf_core::extract_with`] and [`stf_core::clip::FeatureClip::from_features_with`] run
+//! [`stf_core::extract`] (with `stf_core::Run::on`) and [`stf_core::clip::FeatureClip::from_features`] run
 //! on the device unchanged. [`kernels`] picks the implementation from a [`Backend`]:
 //! `Auto` takes the GPU when an adapter opens and otherwise the CPU reference, saying so
 //! once on stderr; `Gpu` is an error without an adapter.
@@ -163,7 +163,7 @@ pub fn resolve(backend: Backend) -> Result<Resolved, GpuError> {
     }
 }
 
-/// The kernels for `backend`, for [`stf_core::extract_with`] and the other `_with` calls.
+/// The kernels for `backend`, for a [`stf_core::Run`] and the other calls that take kernels.
 pub fn kernels(backend: Backend) -> Result<Box<dyn Kernels>, GpuError> {
     Ok(match resolve(backend)? {
         Resolved::Cpu => Box::new(CpuKernels),

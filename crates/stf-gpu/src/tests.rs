@@ -238,10 +238,22 @@ fn cpu_fallback_selects_what_the_gpu_selects() {
         gamma: 2.0,
         ..DetectParams::default()
     };
-    let cpu =
-        stf_core::detect::detect_with(&*kernels(Backend::Cpu).unwrap(), &m, &g, &params).unwrap();
-    let gpu =
-        stf_core::detect::detect_with(&*kernels(Backend::Gpu).unwrap(), &m, &g, &params).unwrap();
+    let cpu = stf_core::detect::detect(
+        &m,
+        &g,
+        0,
+        &params,
+        &stf_core::Run::on(&*kernels(Backend::Cpu).unwrap()),
+    )
+    .unwrap();
+    let gpu = stf_core::detect::detect(
+        &m,
+        &g,
+        0,
+        &params,
+        &stf_core::Run::on(&*kernels(Backend::Gpu).unwrap()),
+    )
+    .unwrap();
     assert!(
         cpu.region.len() > 50,
         "the test selects something: {}",

@@ -131,49 +131,16 @@ pub fn sub_mesh(mesh: &TriMesh, vertices: &[u32]) -> (TriMesh, Vec<u32>) {
 }
 
 impl FeatureClip {
-    /// Copies a space-time feature; `frame_mesh(t)` yields source frame t.
-    pub fn from_feature(
-        feature: &SpaceTimeFeature,
-        source: &str,
-        characteristic_length: f64,
-        options: &StampOptions,
-        frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
-    ) -> Result<Self> {
-        Self::from_features(
-            &[feature],
-            source,
-            characteristic_length,
-            options,
-            frame_mesh,
-        )
-    }
-
-    /// Copies a group of space-time features as one clip spanning the union of their
-    /// frame ranges; each source frame is read once.
+    /// Copies a group of space-time features (§6 copy) as one clip spanning the union of
+    /// their frame ranges (one feature is a group of one): each frame feature becomes a
+    /// mesh when closed and a stamp otherwise (§5.1), the stamps rasterised by `kernels`.
+    /// `frame_mesh(t)` yields source frame t; each is read once.
     pub fn from_features(
         features: &[&SpaceTimeFeature],
         source: &str,
         characteristic_length: f64,
         options: &StampOptions,
-        frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
-    ) -> Result<Self> {
-        Self::from_features_with(
-            &crate::kernels::CpuKernels,
-            features,
-            source,
-            characteristic_length,
-            options,
-            frame_mesh,
-        )
-    }
-
-    /// [`FeatureClip::from_features`] with the stamp rasters run by `kernels`.
-    pub fn from_features_with(
         kernels: &dyn crate::kernels::Kernels,
-        features: &[&SpaceTimeFeature],
-        source: &str,
-        characteristic_length: f64,
-        options: &StampOptions,
         mut frame_mesh: impl FnMut(usize) -> Result<TriMesh>,
     ) -> Result<Self> {
         let nonempty = features.iter().filter(|f| !f.frames.is_empty());
@@ -375,8 +342,8 @@ fn frame_rep(
     if ff.closed {
         Ok(FrameRep::Mesh(sub))
     } else {
-        Ok(FrameRep::Stamp(Box::new(Stamp::build_with(
-            kernels, &sub, l, options,
+        Ok(FrameRep::Stamp(Box::new(Stamp::build(
+            &sub, l, options, kernels,
         )?)))
     }
 }
@@ -460,8 +427,15 @@ mod tests {
             max_resolution: 24,
             ..Default::default()
         };
-        let clip =
-            FeatureClip::from_feature(&feature, "bump", 3.0, &opts, |_| Ok(plane.clone())).unwrap();
+        let clip = FeatureClip::from_features(
+            &[&feature],
+            "bump",
+            3.0,
+            &opts,
+            &crate::kernels::CpuKernels,
+            |_| Ok(plane.clone()),
+        )
+        .unwrap();
         assert_eq!(clip.start(), 4);
         let bytes = clip.to_bytes().unwrap();
         assert_eq!(FeatureClip::from_bytes(&bytes).unwrap(), clip);

@@ -349,17 +349,13 @@ pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
 }
 
 impl Stamp {
-    /// Builds the stamp of patch `s` (a sub-mesh); `l` is L(M) of the source sequence.
-    pub fn build(s: &TriMesh, l: f64, options: &StampOptions) -> Result<Self> {
-        Self::build_with(&crate::kernels::CpuKernels, s, l, options)
-    }
-
-    /// [`Stamp::build`] with the raster run by `kernels`.
-    pub fn build_with(
-        kernels: &dyn crate::kernels::Kernels,
+    /// Builds the stamp of patch `s` (a sub-mesh; §5.1) with its raster run by `kernels`;
+    /// `l` is L(M) of the source sequence.
+    pub fn build(
         s: &TriMesh,
         l: f64,
         options: &StampOptions,
+        kernels: &dyn crate::kernels::Kernels,
     ) -> Result<Self> {
         s.validate()?;
         let boundary = boundary_vertices(s);
@@ -621,7 +617,13 @@ mod tests {
     #[test]
     fn bump_stamp_holds_the_bump_height_profile() {
         let m = bump(31, 0.1);
-        let s = Stamp::build(&m, 1.5, &StampOptions::default()).unwrap();
+        let s = Stamp::build(
+            &m,
+            1.5,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         // The border is flat, so S' is the plane and the displacement is the bump itself.
         assert!((s.normal - Vec3::Z).length() < 1e-3);
         assert!(
@@ -663,6 +665,7 @@ mod tests {
                 max_resolution: 16,
                 ..StampOptions::default()
             },
+            &crate::kernels::CpuKernels,
         )
         .unwrap();
         let v = s.vector.as_ref().unwrap();
@@ -675,7 +678,13 @@ mod tests {
     #[test]
     fn corrupted_stamps_are_rejected() {
         let m = bump(9, 0.05);
-        let s = Stamp::build(&m, 1.5, &StampOptions::default()).unwrap();
+        let s = Stamp::build(
+            &m,
+            1.5,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         let mut b = s.clone();
         b.height.pop();
         assert!(b.validate().is_err());

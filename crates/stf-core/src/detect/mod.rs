@@ -192,43 +192,23 @@ pub struct Detection {
 
 pub use crate::laplacian::FrameGeometry;
 
-/// Curvature, diffusion and threshold, then morphology, for one frame.
+/// Detection of one frame t (§4.1): Eq. 1–3 by `run`'s kernels, the morphology steps of
+/// `params` in order (Appendix B), then `run`'s brush strokes of frame `t` applied to the
+/// region (painting corrects the detected region by hand, after morphology).
 pub fn detect(
-    mesh: &TriMesh,
-    geometry: &FrameGeometry,
-    params: &DetectParams,
-) -> Result<Detection> {
-    detect_with(&crate::kernels::CpuKernels, mesh, geometry, params)
-}
-
-/// [`detect_with`], then the brush strokes of frame `t` among `paint` applied to the region
-/// (§4.1: painting corrects the detected region by hand, after morphology).
-pub fn detect_painted(
-    kernels: &dyn crate::kernels::Kernels,
     mesh: &TriMesh,
     geometry: &FrameGeometry,
     t: usize,
     params: &DetectParams,
-    paint: &[PaintStroke],
-) -> Result<Detection> {
-    let mut det = detect_with(kernels, mesh, geometry, params)?;
-    for s in paint.iter().filter(|s| s.frame == t) {
-        paint::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
-    }
-    Ok(det)
-}
-
-/// [`detect`] with Eq. 1–3 run by `kernels`.
-pub fn detect_with(
-    kernels: &dyn crate::kernels::Kernels,
-    mesh: &TriMesh,
-    geometry: &FrameGeometry,
-    params: &DetectParams,
+    run: &crate::kernels::Run,
 ) -> Result<Detection> {
     params.validate()?;
-    let mut det = kernels.detect_region(mesh, geometry, params)?;
+    let mut det = run.kernels.detect_region(mesh, geometry, params)?;
     for op in &params.morphology {
         det.region = op.apply(&geometry.laplacian.adjacency, &det.region);
+    }
+    for s in run.paint.iter().filter(|s| s.frame == t) {
+        paint::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
     }
     Ok(det)
 }

@@ -630,7 +630,13 @@ mod tests {
             .filter(|&v| (m.positions[v as usize] - centre).truncate().length() < 0.35)
             .collect();
         let (s, _) = crate::clip::sub_mesh(&m, &keep);
-        Stamp::build(&s, 1.0, &StampOptions::default()).unwrap()
+        Stamp::build(
+            &s,
+            1.0,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap()
     }
 
     #[test]

@@ -866,7 +866,13 @@ mod tests {
             0.1,
         );
         let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(1.0, 1.0, 0.0), 0.45));
-        let stamp = Stamp::build(&s_mesh, 3.0, &StampOptions::default()).unwrap();
+        let stamp = Stamp::build(
+            &s_mesh,
+            3.0,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         // Paste at another place on a flat, differently triangulated plane.
         let target = grid_plane(45, 45, 2.0, 0.3, 3);
         let place = Placement {
@@ -944,7 +950,13 @@ mod tests {
         let c = Vec3::new(1.0, 1.0, 0.0);
         let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
         let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
-        let stamp = Stamp::build(&s_mesh, 3.0, &StampOptions::default()).unwrap();
+        let stamp = Stamp::build(
+            &s_mesh,
+            3.0,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         let rep = FrameRep::Stamp(Box::new(stamp.clone()));
         let at = Vec3::new(1.02, 0.97, 0.0);
         let place = Placement {
@@ -999,7 +1011,7 @@ mod tests {
             vector: true,
             ..Default::default()
         };
-        let stamp = Stamp::build(&s_mesh, 3.0, &opts).unwrap();
+        let stamp = Stamp::build(&s_mesh, 3.0, &opts, &crate::kernels::CpuKernels).unwrap();
         let v = stamp.vector.as_ref().unwrap();
         let loc = VectorLocator::new(v).unwrap();
         for k in (0..v.base.len()).step_by(17) {
@@ -1104,7 +1116,13 @@ mod tests {
             0.05,
         );
         let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(0.5, 0.5, 0.0), 0.3));
-        let stamp = Stamp::build(&s_mesh, 1.5, &StampOptions::default()).unwrap();
+        let stamp = Stamp::build(
+            &s_mesh,
+            1.5,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         let target = grid_plane(21, 21, 1.0, 0.0, 0);
         let rep = FrameRep::Stamp(Box::new(stamp.clone()));
         let out = paste_frame(

@@ -164,7 +164,13 @@ mod tests {
             .filter(|&v| (m.positions[v as usize] - Vec3::new(0.5, 0.5, 0.0)).length() < 0.3)
             .collect();
         let (s, _) = sub_mesh(&m, &keep);
-        let stamp = Stamp::build(&s, 1.0, &StampOptions::default()).unwrap();
+        let stamp = Stamp::build(
+            &s,
+            1.0,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
         let bytes = encode_stamp_exr(&stamp).unwrap();
         let layer = read_exr_channels(&bytes).unwrap();
         assert_eq!(
