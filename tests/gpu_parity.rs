@@ -105,7 +105,7 @@ fn real_crown_stamps_match_on_gpu_and_cpu() {
     let chosen: Vec<_> = set
         .features
         .iter()
-        .filter(|f| [3, 11].contains(&f.id))
+        .filter(|f| [3, 11].contains(&f.id.0))
         .collect();
     assert_eq!(chosen.len(), 2);
     let load = |t| seq.load(t, &ReadOptions::default()).map(|(m, _)| m);

@@ -232,7 +232,7 @@ fn jet_droplets_are_one_feature_each_for_their_whole_flight() {
     }
     assert!(flights.len() >= 5, "only {} flights found", flights.len());
     for f in &flights {
-        let ids: std::collections::BTreeSet<usize> =
+        let ids: std::collections::BTreeSet<stf::core::FeatureId> =
             f.iter().map(|&(_, i)| set.features[i].id).collect();
         assert_eq!(ids.len(), 1, "the flight {f:?} spans features {ids:?}");
     }

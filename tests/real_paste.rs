@@ -42,7 +42,7 @@ fn clip_of(
 ) -> FeatureClip {
     let chosen: Vec<_> = ids
         .iter()
-        .map(|&id| &set.features[set.position_of(id).unwrap()])
+        .map(|&id| &set.features[set.position_of(stf::core::FeatureId(id)).unwrap()])
         .collect();
     let clip = FeatureClip::from_features(
         &chosen,
@@ -240,11 +240,11 @@ fn figure1_splashes_land_on_the_head_along_its_normal() {
     let bump = FeatureClip {
         source: stf::core::format::Text("bump".into()),
         source_characteristic_length: 1.0,
-        features: vec![0],
+        features: vec![stf::core::FeatureId(0)],
         frames: vec![stf::core::clip::ClipFrame {
             source_frame: 0,
             parts: vec![stf::core::clip::ClipPart {
-                feature: 0,
+                feature: stf::core::clip::ClipFeatureIndex(0),
                 rep: stf::core::clip::FrameRep::Stamp(Box::new(stamp)),
             }],
         }],
@@ -269,7 +269,7 @@ fn the_ball_cut_and_pasted_back_restores_the_volume() {
         return;
     };
     let (seq, set) = drop_features(&data);
-    let ball = &set.features[set.position_of(1).unwrap()];
+    let ball = &set.features[set.position_of(stf::core::FeatureId(1)).unwrap()];
     let clip = clip_of(&seq, &set, &[1], None);
     let edit = ClipEdit::default();
     let mut worst = 0f64;
@@ -296,7 +296,7 @@ fn the_jet_keeps_its_height() {
         return;
     };
     let (seq, set) = drop_features(&data);
-    let jet = &set.features[set.position_of(11).unwrap()];
+    let jet = &set.features[set.position_of(stf::core::FeatureId(11)).unwrap()];
     let clip = clip_of(&seq, &set, &[11], None);
     let mut worst = f32::INFINITY;
     for ff in jet.frames.iter().filter(|f| !f.closed) {

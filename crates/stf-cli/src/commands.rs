@@ -653,7 +653,7 @@ pub struct FeatureChoice {
     /// The feature, by id (as `stf extract` lists them); several ids (8,10,13) make a
     /// group, copied or cut together.
     #[arg(long, conflicts_with = "pick", value_delimiter = ',', num_args = 1..)]
-    feature: Vec<usize>,
+    feature: Vec<stf_core::FeatureId>,
     /// Or the feature whose selected vertex is nearest to this point at --frame.
     #[arg(long, value_name = "X,Y,Z", requires = "frame")]
     pick: Option<String>,
@@ -753,7 +753,7 @@ fn select_features(
     set: &FeatureSet,
     seq: &stf_core::io::Sequence,
     opts: ReadOptions,
-    feature: &[usize],
+    feature: &[stf_core::FeatureId],
     pick: Option<&str>,
     frame: Option<usize>,
 ) -> Result<Vec<usize>> {
@@ -869,7 +869,11 @@ fn print_clip(clip: &stf_core::clip::FeatureClip) -> Result<()> {
     use stf_core::clip::FrameRep;
     outln!("{:>6} {:>8}  {:<6} details", "frame", "feature", "kind");
     for (f, p) in clip.parts() {
-        let id = clip.features.get(p.feature as usize).copied().unwrap_or(0);
+        let id = clip
+            .features
+            .get(p.feature.index())
+            .copied()
+            .unwrap_or_default();
         match &p.rep {
             FrameRep::Mesh(m) => outln!(
                 "{:>6} {:>8}  {:<6} {} vertices, {} triangles",

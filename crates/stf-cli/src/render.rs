@@ -172,7 +172,7 @@ pub struct StampExportArgs {
     frame: usize,
     /// Which feature of a group clip (by source feature id); default: the first stamp.
     #[arg(long)]
-    feature: Option<u64>,
+    feature: Option<stf_core::FeatureId>,
     /// Output OpenEXR file.
     #[arg(short, long)]
     output: PathBuf,
@@ -204,7 +204,7 @@ pub fn stamp_export(a: StampExportArgs) -> Result<()> {
         .iter()
         .filter(|p| {
             a.feature
-                .is_none_or(|id| clip.features.get(p.feature as usize) == Some(&id))
+                .is_none_or(|id| clip.features.get(p.feature.index()) == Some(&id))
         })
         .find_map(|p| match &p.rep {
             FrameRep::Stamp(s) => Some(s),

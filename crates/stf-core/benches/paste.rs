@@ -35,7 +35,11 @@ fn benches(c: &mut Criterion) {
     .expect("extract");
     let features: Vec<_> = CROWN
         .iter()
-        .filter_map(|&id| set.features.iter().find(|f| f.id == id))
+        .filter_map(|&id| {
+            set.features
+                .iter()
+                .find(|f| f.id == stf_core::FeatureId(id))
+        })
         .collect();
     let frames: Vec<_> = (0..seq.len())
         .map(|t| seq.load(t, &opts).expect("frame").0)

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::aggregate::{aggregate, AggregateParams};
 use crate::detect::{detect, DetectParams, FrameGeometry};
 use crate::error::{Error, Result};
-use crate::feature::{FrameFeature, SpaceTimeFeature};
+use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
@@ -331,7 +331,7 @@ impl FeatureSet {
     }
 
     /// The index of the feature with id `id`.
-    pub fn position_of(&self, id: usize) -> Result<usize> {
+    pub fn position_of(&self, id: FeatureId) -> Result<usize> {
         self.features
             .iter()
             .position(|f| f.id == id)

@@ -22,10 +22,32 @@ pub struct FrameFeature {
     pub closed: bool,
 }
 
+/// The id of a space-time feature within its [`crate::FeatureSet`]: features are numbered
+/// by first frame, then component (what `stf extract` lists and projects name). Not an
+/// index into a slice of features ([`crate::FeatureSet::position_of`] finds that).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+#[serde(transparent)]
+pub struct FeatureId(pub usize);
+
+impl std::fmt::Display for FeatureId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+impl std::str::FromStr for FeatureId {
+    type Err = std::num::ParseIntError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.trim().parse().map(FeatureId)
+    }
+}
+
 /// A chain of frame features over consecutive frames: one path of the path cover.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpaceTimeFeature {
-    pub id: usize,
+    pub id: FeatureId,
     /// One frame feature per frame, frames consecutive and ascending.
     pub frames: Vec<FrameFeature>,
 }
@@ -165,11 +187,11 @@ mod tests {
             .collect();
         let feats = vec![
             SpaceTimeFeature {
-                id: 0,
+                id: crate::feature::FeatureId(0),
                 frames: vec![ff(4, top.clone()), ff(5, top)],
             },
             SpaceTimeFeature {
-                id: 1,
+                id: crate::feature::FeatureId(1),
                 frames: vec![ff(5, bottom)],
             },
         ];
@@ -201,7 +223,7 @@ mod tests {
     #[test]
     fn at_finds_the_frame() {
         let f = SpaceTimeFeature {
-            id: 0,
+            id: crate::feature::FeatureId(0),
             frames: vec![ff(3, vec![]), ff(4, vec![])],
         };
         assert_eq!((f.start(), f.end()), (3, 4));

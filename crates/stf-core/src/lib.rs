@@ -47,6 +47,6 @@ pub mod synth;
 
 pub use error::{Element, Error, ErrorKind, Result};
 pub use extract::{extract, ExtractParams, FeatureSet};
-pub use feature::{FrameFeature, SpaceTimeFeature};
+pub use feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 pub use kernels::{CpuKernels, Kernels, Run};
 pub use mesh::TriMesh;

@@ -35,6 +35,7 @@ use crate::detect::PaintStroke;
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
 use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
+use crate::feature::FeatureId;
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
 use crate::kernels::{CpuKernels, Kernels, Run};
 use crate::mesh::{Repairs, TriMesh};
@@ -312,7 +313,7 @@ pub enum ClipRef {
     Features {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         sequence: Option<String>,
-        features: Vec<usize>,
+        features: Vec<FeatureId>,
         #[serde(default)]
         stamp: StampOptions,
     },
@@ -322,7 +323,7 @@ pub enum ClipRef {
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Operation {
     /// Removes features (ids of the unedited target's features).
-    Cut { features: Vec<usize> },
+    Cut { features: Vec<FeatureId> },
     /// Pastes a clip with its edits.
     Paste {
         clip: ClipRef,

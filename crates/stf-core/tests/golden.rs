@@ -73,7 +73,7 @@ fn golden_clip() -> FeatureClip {
         closed,
     };
     let feature = SpaceTimeFeature {
-        id: 0,
+        id: stf_core::FeatureId(0),
         frames: vec![ff(0, ball, true), ff(1, plane, false)],
     };
     let opts = StampOptions {

@@ -48,11 +48,11 @@ fn bump_clip(sx: f32) -> FeatureClip {
     FeatureClip {
         source: Text("bump".into()),
         source_characteristic_length: 3.0,
-        features: vec![0],
+        features: vec![stf_core::FeatureId(0)],
         frames: vec![ClipFrame {
             source_frame: 0,
             parts: vec![ClipPart {
-                feature: 0,
+                feature: stf_core::clip::ClipFeatureIndex(0),
                 rep: FrameRep::Stamp(Box::new(stamp)),
             }],
         }],

@@ -152,7 +152,7 @@ pub struct EditorApp {
     pub tool: Tool,
     pub brush_radius: f32,
     pub brush_mode: PaintMode,
-    pub selection: Vec<usize>,
+    pub selection: Vec<stf_core::FeatureId>,
     pub selected_op: Option<usize>,
     scene: Arc<SceneData>,
     scene_key: String,
@@ -2471,7 +2471,7 @@ enum Unready {
     Failed(String),
 }
 
-fn toggle(selection: &mut Vec<usize>, id: usize, multi: bool) {
+fn toggle(selection: &mut Vec<stf_core::FeatureId>, id: stf_core::FeatureId, multi: bool) {
     if multi {
         if let Some(k) = selection.iter().position(|&x| x == id) {
             selection.remove(k);

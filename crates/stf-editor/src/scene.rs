@@ -381,7 +381,8 @@ pub fn diverging(x: f32) -> [f32; 3] {
 }
 
 /// A distinct colour per feature id (golden-ratio hues).
-pub fn feature_color(id: usize) -> [f32; 3] {
+pub fn feature_color(id: stf_core::FeatureId) -> [f32; 3] {
+    let id = id.0;
     let h = (id as f32 * 0.618_034).fract();
     let k = |n: f32| {
         let k = (n + h * 6.0) % 6.0;
@@ -401,7 +402,7 @@ pub fn source_colors(
     detection: Option<&Detection>,
     gamma: f32,
     features: Option<&FeatureSet>,
-    selected: &[usize],
+    selected: &[stf_core::FeatureId],
 ) -> Vec<[f32; 3]> {
     let n = mesh.vertex_count();
     let mut c = match (mode, detection) {
@@ -517,8 +518,8 @@ mod tests {
             assert!(diverging(x).iter().all(|c| (0.0..=1.0).contains(c)));
         }
         assert_eq!(diverging(0.0), [0.87, 0.87, 0.87]);
-        let a = feature_color(1);
-        let b = feature_color(2);
+        let a = feature_color(stf_core::FeatureId(1));
+        let b = feature_color(stf_core::FeatureId(2));
         assert!(a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() > 0.2);
     }
 }

@@ -278,10 +278,10 @@ fn figure9_on_real_data_matches_stf_apply() {
     // The crown, the jet and seven droplets: the first clicked in the feature list, the
     // group set as Ctrl-clicks would (kittest does not carry held modifiers into
     // `InputState::modifiers`).
-    let group = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29];
+    let group = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29].map(stf_core::FeatureId);
     h.get_by_label_contains("#1 frames").click();
     h.run_steps(2);
-    assert_eq!(h.state().selection, vec![1]);
+    assert_eq!(h.state().selection, vec![stf_core::FeatureId(1)]);
     h.state_mut().selection = group.to_vec();
     let mut chosen = h.state().selection.clone();
     chosen.sort_unstable();
@@ -314,7 +314,7 @@ fn figure9_on_real_data_matches_stf_apply() {
     settle(&mut h);
     assert_eq!(h.state().frame_count(), 80);
     h.state_mut().import_clip(&clip);
-    for (at, rot, frame) in [([0.6, 1.0, 0.62], 0.0, 0), ([1.4, 1.0, 0.62], 90.0, 10)] {
+    for (at, rot, frame) in [([0.6, 1.0, 0.15], 0.0, 0), ([1.4, 1.0, 0.15], 90.0, 10)] {
         h.state_mut().t = frame;
         h.state_mut().paste_at(Some(glam::Vec3::from_array(at)));
         let k = h.state().doc.project.operations.len() - 1;

@@ -118,7 +118,7 @@ mod tests {
 
     fn feature(id: usize, frames: &[usize]) -> SpaceTimeFeature {
         SpaceTimeFeature {
-            id,
+            id: crate::feature::FeatureId(id),
             frames: frames
                 .iter()
                 .map(|&t| FrameFeature {

@@ -235,7 +235,7 @@ pub fn aggregate(
                 }
             }
             features.push(SpaceTimeFeature {
-                id: features.len(),
+                id: crate::feature::FeatureId(features.len()),
                 frames: path,
             });
         }

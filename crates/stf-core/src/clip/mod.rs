@@ -11,7 +11,7 @@ pub mod stamp;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Element, Error, Result};
-use crate::feature::{FrameFeature, SpaceTimeFeature};
+use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::mesh::{Aabb, TriMesh};
 
@@ -26,12 +26,27 @@ pub enum FrameRep {
     Stamp(Box<Stamp>),
 }
 
+/// Which of a clip's features a part is: an index into [`FeatureClip::features`] (not a
+/// source [`FeatureId`]).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+#[serde(transparent)]
+pub struct ClipFeatureIndex(pub u32);
+
+impl ClipFeatureIndex {
+    /// The index into [`FeatureClip::features`].
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
 /// One feature's representation in one clip frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipPart {
-    /// Which of the clip's features this is (an index into [`FeatureClip::features`]);
-    /// parts of the same feature in consecutive frames are the same thing over time.
-    pub feature: u32,
+    /// Which of the clip's features this is; parts of the same feature in consecutive
+    /// frames are the same thing over time.
+    pub feature: ClipFeatureIndex,
     pub rep: FrameRep,
 }
 
@@ -45,7 +60,7 @@ pub struct ClipFrame {
 
 impl ClipFrame {
     /// The part of clip feature `feature`, if present in this frame.
-    pub fn part(&self, feature: u32) -> Option<&FrameRep> {
+    pub fn part(&self, feature: ClipFeatureIndex) -> Option<&FrameRep> {
         self.parts
             .iter()
             .find(|p| p.feature == feature)
@@ -62,7 +77,7 @@ pub struct FeatureClip {
     /// L(M) of the source sequence, the scale the clip was extracted at.
     pub source_characteristic_length: f64,
     /// The source feature ids, one per clip feature (for display only).
-    pub features: Vec<u64>,
+    pub features: Vec<FeatureId>,
     /// One entry per consecutive source frame.
     pub frames: Vec<ClipFrame>,
 }
@@ -163,7 +178,7 @@ impl FeatureClip {
                 let mesh = frame_mesh(t)?;
                 for (i, ff) in present {
                     parts.push(ClipPart {
-                        feature: i,
+                        feature: ClipFeatureIndex(i),
                         rep: frame_rep(kernels, &mesh, ff, characteristic_length, options)
                             .map_err(|e| e.with_frame(t))?,
                     });
@@ -177,7 +192,7 @@ impl FeatureClip {
         Ok(Self {
             source: Text(source.to_string()),
             source_characteristic_length: characteristic_length,
-            features: features.iter().map(|f| f.id as u64).collect(),
+            features: features.iter().map(|f| f.id).collect(),
             frames,
         })
     }
@@ -222,6 +237,11 @@ impl FeatureClip {
         self.frames.len()
     }
 
+    /// The clip's features, by index.
+    pub fn feature_indices(&self) -> impl Iterator<Item = ClipFeatureIndex> {
+        (0..self.features.len() as u32).map(ClipFeatureIndex)
+    }
+
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -262,14 +282,14 @@ impl FeatureClip {
             FeatureClip {
                 source: v1.source,
                 source_characteristic_length: v1.source_characteristic_length,
-                features: vec![0],
+                features: vec![FeatureId(0)],
                 frames: v1
                     .frames
                     .into_iter()
                     .map(|f| ClipFrame {
                         source_frame: f.source_frame,
                         parts: vec![ClipPart {
-                            feature: 0,
+                            feature: ClipFeatureIndex(0),
                             rep: f.rep.into(),
                         }],
                     })
@@ -301,10 +321,10 @@ impl FeatureClip {
                     .with_element(Element::Feature(k)));
             }
             for (j, p) in f.parts.iter().enumerate() {
-                if p.feature as usize >= n || f.parts[..j].iter().any(|q| q.feature == p.feature) {
+                if p.feature.index() >= n || f.parts[..j].iter().any(|q| q.feature == p.feature) {
                     return Err(Error::corrupt(format!(
                         "clip frame {k}: part {j} names feature {} (the clip has {n}, each at most once per frame)",
-                        p.feature
+                        p.feature.0
                     ))
                     .with_frame(f.source_frame));
                 }
@@ -410,7 +430,7 @@ mod tests {
             })
             .collect();
         let feature = SpaceTimeFeature {
-            id: 0,
+            id: crate::feature::FeatureId(0),
             frames: (0..2)
                 .map(|t| FrameFeature {
                     frame: 4 + t,

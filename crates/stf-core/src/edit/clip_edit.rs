@@ -388,7 +388,7 @@ impl<'a> FramePaste<'a> {
         };
         let mut layers = Vec::new();
         let mut meshes = Vec::new();
-        for f in 0..clip.features.len() as u32 {
+        for f in clip.feature_indices() {
             let a = clip.frames[k0].part(f);
             let b = clip.frames[k1].part(f);
             match (a, b) {
@@ -536,12 +536,12 @@ mod tests {
         FeatureClip {
             source: Text::from("test"),
             source_characteristic_length: 1.0,
-            features: vec![7],
+            features: vec![crate::feature::FeatureId(7)],
             frames: (0..frames)
                 .map(|k| ClipFrame {
                     source_frame: 10 + k,
                     parts: vec![ClipPart {
-                        feature: 0,
+                        feature: crate::clip::ClipFeatureIndex(0),
                         rep: FrameRep::Mesh({
                             let mut b = icosphere(0.1, 1);
                             for p in &mut b.positions {
@@ -645,14 +645,14 @@ mod tests {
         let clip = FeatureClip {
             source: Text::from("bumps"),
             source_characteristic_length: 1.0,
-            features: vec![0],
+            features: vec![crate::feature::FeatureId(0)],
             frames: [0.05f32, 0.15]
                 .iter()
                 .enumerate()
                 .map(|(k, &a)| ClipFrame {
                     source_frame: k,
                     parts: vec![ClipPart {
-                        feature: 0,
+                        feature: crate::clip::ClipFeatureIndex(0),
                         rep: FrameRep::Stamp(Box::new(bump_stamp(c, a))),
                     }],
                 })

@@ -1,5 +1,6 @@
 //! Reading frames (PLY, OBJ, glTF/GLB), sequences of frames, and atomic writers.
 
+pub mod bobj;
 pub mod file;
 pub mod gltf;
 pub mod images;
@@ -7,6 +8,7 @@ pub mod obj;
 pub mod output;
 pub mod ply;
 pub mod sequence;
+pub mod usd;
 pub mod write;
 
 use std::path::Path;
