@@ -148,7 +148,9 @@ fn figure1_splashes_land_on_the_head_along_its_normal() {
             Operation::Cut { .. } => None,
         })
         .collect();
-    let prepared = PreparedProject::prepare(project, Path::new("."), &|_| {}).unwrap();
+    let prepared =
+        PreparedProject::prepare(project, Path::new("."), &stf_core::Run::default(), &|_| {})
+            .unwrap();
     let vt = stf::core::mesh::VertexTriangles::build(&head);
     let normals = stf::core::mesh::measures::vertex_normals(&head, &vt);
     let (mut flipped, mut degenerate, mut displaced) = (0, 0, 0);

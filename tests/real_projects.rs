@@ -20,7 +20,7 @@ fn project(name: &str, data: &Path, source: &str) -> Project {
 }
 
 fn prepare(p: Project) -> PreparedProject {
-    PreparedProject::prepare(p, Path::new("."), &|_| {}).unwrap()
+    PreparedProject::prepare(p, Path::new("."), &stf_core::Run::default(), &|_| {}).unwrap()
 }
 
 fn components(m: &TriMesh) -> usize {

@@ -6,14 +6,19 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
+use std::sync::Arc;
 use stf_core::detect::Region;
-use stf_core::extract::{DiskSource, FeatureSet, FrameSource};
+
+use stf_core::extract::{FeatureSet, FrameSource};
 use stf_core::io::output::{write_frames, FrameNaming, Inputs};
 use stf_core::io::{MeshFormat, ReadOptions};
 use stf_core::mesh::subdivide::subdivide_midpoint;
+use stf_core::project::{ClipRef, Operation, Project, SequenceSpec};
 use stf_core::segment::frame_features;
+use stf_core::session::{EditSession, FramesOutput, SequenceId, SharedSource};
 use stf_core::synth::{demo_drop_sequence, DemoDrop};
-use stf_core::{ExtractParams, TriMesh};
+use stf_core::FeatureId;
+use stf_core::TriMesh;
 
 use crate::params::{ExtractOptions, SequenceArgs};
 
@@ -61,29 +66,15 @@ impl OutputLimit {
         })
     }
 
-    /// Checks a sequence's output, estimated from its first file's size.
-    fn check_sequence(&self, seq: &stf_core::io::Sequence) -> Result<()> {
-        let first = match seq.frames.first() {
-            Some(p) => stf_core::io::file::regular_file_size(p)?,
-            None => 0,
-        };
-        stf_core::project::WorkEstimate {
-            frames: seq.len(),
-            vertices_per_frame: None,
-            output_bytes: (seq.len() as u64).saturating_mul(first),
-        }
-        .check(&self.limits()?)?;
+    /// Checks a project's output in `format`, estimated from the target's generator or its
+    /// first file's size.
+    fn check_project(&self, project: &Project, base: &Path, format: MeshFormat) -> Result<()> {
+        project
+            .validate()
+            .and_then(|()| project.target.estimate(base, format))?
+            .check(&self.limits()?)?;
         Ok(())
     }
-}
-
-/// The input paths of a sequence (and any other input files).
-fn inputs_of(seq: &stf_core::io::Sequence, more: &[&Path]) -> Inputs {
-    let mut inputs = Inputs::new(&seq.frames);
-    for p in more {
-        inputs.add(p);
-    }
-    inputs
 }
 
 // ---------------------------------------------------------------- info
@@ -97,54 +88,75 @@ pub struct InfoArgs {
     json: bool,
 }
 
+/// What `stf info` reports of one frame.
+struct FrameInfo {
+    file: String,
+    vertices: usize,
+    faces: usize,
+    bbox: stf_core::mesh::Aabb,
+    components: usize,
+    closed_components: usize,
+    volume: f64,
+    repairs: stf_core::mesh::Repairs,
+}
+
+impl FrameInfo {
+    fn json(&self, t: usize) -> serde_json::Value {
+        json!({
+            "frame": t,
+            "file": self.file,
+            "vertices": self.vertices,
+            "faces": self.faces,
+            "bbox_min": self.bbox.min.to_array(),
+            "bbox_max": self.bbox.max.to_array(),
+            "components": self.components,
+            "closed_components": self.closed_components,
+            "closed": self.components == self.closed_components,
+            "volume": self.volume,
+            "dropped_faces": self.repairs.dropped_repeated_index_faces,
+            "welded_vertices": self.repairs.welded_vertices,
+        })
+    }
+}
+
 pub fn info(a: InfoArgs) -> Result<()> {
     use rayon::prelude::*;
     let (seq, opts) = a.seq.open()?;
     let pb = progress(seq.len(), "reading");
-    let frames: Vec<Result<serde_json::Value>> = (0..seq.len())
+    let frames: Vec<FrameInfo> = (0..seq.len())
         .into_par_iter()
         .map(|t| {
             let (m, repairs) = seq.load(t, &opts)?;
             let geo = stf_core::detect::FrameGeometry::build(&m);
             let comps = frame_features(&m, &geo, &Region::full(m.vertex_count()), t);
-            let bb = m.bounding_box();
             pb.inc(1);
-            Ok(json!({
-                "frame": t,
-                "file": seq.frames[t].display().to_string(),
-                "vertices": m.vertex_count(),
-                "faces": m.triangle_count(),
-                "bbox_min": bb.min.to_array(),
-                "bbox_max": bb.max.to_array(),
-                "components": comps.len(),
-                "closed_components": comps.iter().filter(|c| c.closed).count(),
-                "closed": comps.iter().all(|c| c.closed),
-                "volume": stf_core::mesh::measures::signed_volume(&m),
-                "dropped_faces": repairs.dropped_repeated_index_faces,
-                "welded_vertices": repairs.welded_vertices,
-            }))
+            Ok(FrameInfo {
+                file: seq.frames[t].display().to_string(),
+                vertices: m.vertex_count(),
+                faces: m.triangle_count(),
+                bbox: m.bounding_box(),
+                components: comps.len(),
+                closed_components: comps.iter().filter(|c| c.closed).count(),
+                volume: stf_core::mesh::measures::signed_volume(&m),
+                repairs,
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     pb.finish_and_clear();
-    let frames: Vec<serde_json::Value> = frames.into_iter().collect::<Result<_>>()?;
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for f in &frames {
-        for k in 0..3 {
-            lo[k] = lo[k].min(f["bbox_min"][k].as_f64().unwrap_or(0.0) as f32);
-            hi[k] = hi[k].max(f["bbox_max"][k].as_f64().unwrap_or(0.0) as f32);
-        }
-    }
-    let l = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    let bbox = frames
+        .iter()
+        .fold(stf_core::mesh::Aabb::EMPTY, |b, f| b.union(f.bbox));
+    // L(M), as extraction computes it: the diagonal of the whole sequence's box.
+    let l = bbox.diagonal();
     if a.json {
         outln!(
             "{}",
             serde_json::to_string_pretty(&json!({
                 "frames": frames.len(),
-                "bbox_min": lo,
-                "bbox_max": hi,
+                "bbox_min": bbox.min.to_array(),
+                "bbox_max": bbox.max.to_array(),
                 "characteristic_length": l,
-                "per_frame": frames,
+                "per_frame": frames.iter().enumerate().map(|(t, f)| f.json(t)).collect::<Vec<_>>(),
             }))?
         );
         return Ok(());
@@ -152,8 +164,8 @@ pub fn info(a: InfoArgs) -> Result<()> {
     outln!(
         "{} frames, bounding box {:?} .. {:?}, L(M) = {:.4}",
         frames.len(),
-        lo,
-        hi,
+        bbox.min.to_array(),
+        bbox.max.to_array(),
         l
     );
     outln!(
@@ -165,21 +177,20 @@ pub fn info(a: InfoArgs) -> Result<()> {
         "closed",
         "volume"
     );
-    for f in &frames {
-        let n = |k: &str| f[k].as_u64().unwrap_or(0);
+    for (t, f) in frames.iter().enumerate() {
         outln!(
             "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
-            n("frame"),
-            n("vertices"),
-            n("faces"),
-            n("components"),
-            if f["closed"].as_bool().unwrap_or(false) {
+            t,
+            f.vertices,
+            f.faces,
+            f.components,
+            if f.components == f.closed_components {
                 "yes"
             } else {
                 "no"
             },
-            f["volume"].as_f64().unwrap_or(0.0),
-            f["file"].as_str().unwrap_or("")
+            f.volume,
+            f.file
         );
     }
     Ok(())
@@ -208,19 +219,15 @@ pub struct ExtractArgs {
 }
 
 pub fn extract(a: ExtractArgs) -> Result<()> {
-    let params = a.params.to_params()?;
-    let (seq, opts) = a.seq.open()?;
-    let inputs = inputs_of(&seq, &[]);
+    let mut project = Project::on_target(a.seq.spec());
+    project.extract = a.params.to_params()?;
+    let mut session = EditSession::open(project, Path::new(""))?;
     if let Some(o) = &a.output {
-        stf_core::io::output::check_output_file(o, a.force, &inputs)?;
+        stf_core::io::output::check_output_file(o, a.force, &session.inputs()?)?;
     }
-    let source = DiskSource {
-        sequence: &seq,
-        options: opts,
-    };
-    let set = run_extract(&source, &a.seq.seq.display().to_string(), &params)?;
+    let set = session_features(&mut session, &SequenceId::Target)?;
     if let Some(o) = &a.output {
-        write_file(o, &set.to_bytes()?, a.force, &inputs)?;
+        write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
     }
     if a.json {
         outln!("{}", serde_json::to_string_pretty(&features_json(&set))?);
@@ -231,6 +238,36 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The features of `seq` in `session`: cached, or extracted now with a progress bar.
+fn session_features(session: &mut EditSession, seq: &SequenceId) -> Result<Arc<FeatureSet>> {
+    if let Some(set) = session.cached_features(seq) {
+        return Ok(set);
+    }
+    let pb = progress(session.features_task(seq)?.frame_count(), "extracting");
+    let tick = || pb.inc(1);
+    let set = session.features(seq, &stf_core::Run::on(kernels()?).with_progress(&tick));
+    pb.finish_and_clear();
+    Ok(set?)
+}
+
+/// Runs the session's project and writes its edited frames, with progress: the one path
+/// of `stf cut`, `stf paste`, `stf apply`, `stf demo` and the editor's export.
+fn write_edited(
+    session: &mut EditSession,
+    output: FramesOutput,
+    extra_inputs: &[&Path],
+) -> Result<usize> {
+    let pb = progress(session.target().frame_count(), "preparing");
+    let tick = || pb.inc(1);
+    let run = stf_core::Run::on(kernels()?).with_progress(&tick);
+    let files = session.write_frames(output, extra_inputs, &run, &|stage| {
+        pb.set_position(0);
+        pb.set_message(stage.to_string());
+    });
+    pb.finish_and_clear();
+    Ok(files?.len())
 }
 
 static BACKEND: std::sync::OnceLock<stf_gpu::Backend> = std::sync::OnceLock::new();
@@ -250,24 +287,6 @@ pub fn kernels() -> Result<&'static dyn stf_core::Kernels> {
         Ok(k) => Ok(k.as_ref()),
         Err(e) => bail!("--backend: {e}"),
     }
-}
-
-pub fn run_extract(
-    source: &dyn FrameSource,
-    name: &str,
-    params: &ExtractParams,
-) -> Result<FeatureSet> {
-    let kernels = kernels()?;
-    let pb = progress(source.frame_count(), "extracting");
-    let progress = || pb.inc(1);
-    let set = stf_core::extract(
-        source,
-        name,
-        params,
-        &stf_core::Run::on(kernels).with_progress(&progress),
-    );
-    pb.finish_and_clear();
-    Ok(set?)
 }
 
 pub fn features_json(set: &FeatureSet) -> serde_json::Value {
@@ -513,7 +532,13 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let frames_dir = a.out_dir.join("frames");
     std::fs::create_dir_all(&frames_dir)?;
     write_sequence(&source, &frames_dir, MeshFormat::Ply)?;
-    let set = run_extract(&source, "built-in demo (stf demo-sequence)", &params)?;
+    // One edit session over the frames in memory; the project it runs is saved as
+    // project.json, which `stf apply` and the editor reproduce from frames/.
+    let target: SharedSource = Arc::new(source);
+    let mut project = Project::on_target(SequenceSpec::files("frames"));
+    project.extract = params;
+    let mut session = EditSession::with_target(project, target.clone(), &a.out_dir)?;
+    let set = session_features(&mut session, &SequenceId::Target)?;
     write_file(
         &a.out_dir.join("features.stfx"),
         &set.to_bytes()?,
@@ -536,14 +561,12 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         .filter(|f| f.start() == 0)
         .max_by(|x, y| x.frames[0].centroid.z.total_cmp(&y.frames[0].centroid.z))
         .context("the demo has no feature at frame 0")?;
-    let clip = stf_core::clip::FeatureClip::from_features(
-        &[ball],
-        "built-in demo",
-        set.characteristic_length,
-        &stf_core::clip::StampOptions::default(),
-        kernels()?,
-        |t| source.load(t).map(|(m, _)| m),
-    )?;
+    let clip_ref = ClipRef::Features {
+        sequence: None,
+        features: vec![ball.id],
+        stamp: Default::default(),
+    };
+    let clip = session.clip(&clip_ref, &stf_core::Run::on(kernels()?))?;
     write_file(&a.out_dir.join("ball.stf"), &clip.to_bytes()?, true, &none)?;
     let edit = stf_core::edit::ClipEdit {
         at: Some(clip.anchor() + glam::Vec3::new(0.25, 0.2, 0.0)),
@@ -552,18 +575,30 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         fade_out: 3,
         ..Default::default()
     };
-    let edited_dir = a.out_dir.join("edited");
-    std::fs::create_dir_all(&edited_dir)?;
-    let edited = PasteSource {
-        base: &source,
-        clip: &clip,
-        edit,
+    let mut project = session.project().clone();
+    project.operations = vec![Operation::Paste {
+        clip: clip_ref,
+        edit: Box::new(edit),
+    }];
+    session.set_project(project)?;
+    write_file(
+        &a.out_dir.join("project.json"),
+        session.project().to_json()?.as_bytes(),
+        true,
+        &none,
+    )?;
+    let output = FramesOutput {
+        force: true,
+        ..FramesOutput::new(a.out_dir.join("edited"), MeshFormat::Ply)
     };
-    write_sequence(&edited, &edited_dir, MeshFormat::Ply)?;
+    write_edited(&mut session, output, &[])?;
+    let edited = session
+        .prepared_from_cache()
+        .context("the edited project is not at hand")?;
     // Before (top row) and after (bottom row), every fourth frame from the paste on.
     let shown: Vec<usize> = (4..p.frames).step_by(4).take(6).collect();
     let sheet = crate::render::sheet_of(
-        &[&source, &edited],
+        &[target.as_ref(), &edited],
         &shown,
         &crate::render::ViewArgs {
             azimuth: -60.0,
@@ -590,8 +625,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         count(false),
     );
     outln!(
-        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, edited/ (the edited frames), \
-         contact_sheet.png (before above, after below)",
+        "wrote {}: frames/ ({} PLY frames), features.stfx, features.json, ball.stf, project.json (the edit, \
+         for stf apply and the editor), edited/ (the edited frames), contact_sheet.png (before above, after below)",
         a.out_dir.display(),
         p.frames
     );
@@ -666,32 +701,92 @@ pub struct FeatureChoice {
 }
 
 impl FeatureChoice {
-    /// The feature set of `seq` and the indices of the chosen features.
-    fn resolve(
-        &self,
-        seq: &stf_core::io::Sequence,
-        opts: ReadOptions,
-        name: &str,
-    ) -> Result<(FeatureSet, Vec<usize>)> {
-        let set = feature_set(seq, opts, name, self.features.as_deref(), &self.params)?;
-        let indices = select_features(
-            &set,
-            seq,
-            opts,
-            &self.feature,
-            self.pick.as_deref(),
-            self.frame,
-        )?;
+    /// An edit session on `seq` with these extraction parameters; with --features, the
+    /// features read from that file stand for the sequence's (and their parameters for
+    /// these).
+    fn session(&self, seq: &SequenceArgs) -> Result<EditSession> {
+        let mut project = Project::on_target(seq.spec());
+        project.extract = self.params.to_params()?;
+        let known = match &self.features {
+            Some(f) => {
+                let set = FeatureSet::read(f)?;
+                project.extract = set.params.clone();
+                Some(set)
+            }
+            None => None,
+        };
+        let mut session = EditSession::open(project, Path::new(""))?;
+        if let (Some(set), Some(f)) = (known, &self.features) {
+            let n = session.target().frame_count();
+            if set.frames.len() != n {
+                bail!(
+                    "{}: holds {} frames, the sequence has {n}",
+                    f.display(),
+                    set.frames.len(),
+                );
+            }
+            let key = session.features_key(&SequenceId::Target)?;
+            session.store_features(key, Arc::new(set));
+        }
+        Ok(session)
+    }
+
+    /// The extra files the command reads.
+    fn inputs(&self) -> Vec<&Path> {
+        self.features.iter().map(PathBuf::as_path).collect()
+    }
+
+    /// The target's features and the ids chosen by `--feature ID,...` or `--pick X,Y,Z
+    /// --frame T`.
+    fn chosen(&self, session: &mut EditSession) -> Result<(Arc<FeatureSet>, Vec<FeatureId>)> {
+        let set = session_features(session, &SequenceId::Target)?;
+        let ids = match (&self.feature[..], self.pick.as_deref(), self.frame) {
+            ([_, ..], _, _) => {
+                for &id in &self.feature {
+                    if set.features.iter().all(|f| f.id != id) {
+                        bail!("no feature {id} (there are {})", set.features.len());
+                    }
+                }
+                self.feature.clone()
+            }
+            ([], Some(p), Some(t)) => {
+                let p = vec3_arg("pick", p)?;
+                let (mesh, _) = session.target().load(t)?;
+                set.check_frame(t, &mesh)?;
+                let i = stf_core::feature::pick(
+                    &set.features,
+                    &mesh,
+                    t,
+                    stf_core::feature::PickQuery::Point(p),
+                    f32::INFINITY,
+                )
+                .with_context(|| format!("no feature at frame {t}"))?;
+                vec![set.features[i].id]
+            }
+            _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
+        };
         // A feature file made for another sequence is caught before anything is written:
         // the first frame of the first chosen feature must match (every frame read later
         // is checked too).
         if self.features.is_some() {
-            if let Some(t) = indices.iter().map(|&i| set.features[i].start()).min() {
-                set.check_frame(t, &seq.load(t, &opts)?.0)?;
+            let first = ids
+                .iter()
+                .filter_map(|&id| set.position_of(id).ok())
+                .map(|i| set.features[i].start())
+                .min();
+            if let Some(t) = first {
+                set.check_frame(t, &session.target().load(t)?.0)?;
             }
         }
-        Ok((set, indices))
+        Ok((set, ids))
     }
+}
+
+/// The features `ids` of `set`.
+fn features_of(set: &FeatureSet, ids: &[FeatureId]) -> Result<Vec<stf_core::SpaceTimeFeature>> {
+    ids.iter()
+        .map(|&id| Ok(set.features[set.position_of(id)?].clone()))
+        .collect()
 }
 
 #[derive(Args)]
@@ -717,85 +812,17 @@ pub struct CopyArgs {
     force: bool,
 }
 
-/// The features of `seq`: read from a `.stfx` file made for it, or extracted now.
-fn feature_set(
-    seq: &stf_core::io::Sequence,
-    opts: ReadOptions,
-    name: &str,
-    file: Option<&Path>,
-    params: &ExtractOptions,
-) -> Result<FeatureSet> {
-    match file {
-        Some(f) => {
-            let set = FeatureSet::read(f)?;
-            if set.frames.len() != seq.len() {
-                bail!(
-                    "{}: holds {} frames, the sequence has {}",
-                    f.display(),
-                    set.frames.len(),
-                    seq.len()
-                );
-            }
-            Ok(set)
-        }
-        None => {
-            let source = DiskSource {
-                sequence: seq,
-                options: opts,
-            };
-            run_extract(&source, name, &params.to_params()?)
-        }
-    }
-}
-
-/// The indices of the features chosen by `--feature ID,...` or `--pick X,Y,Z --frame T`.
-fn select_features(
-    set: &FeatureSet,
-    seq: &stf_core::io::Sequence,
-    opts: ReadOptions,
-    feature: &[stf_core::FeatureId],
-    pick: Option<&str>,
-    frame: Option<usize>,
-) -> Result<Vec<usize>> {
-    match (feature, pick, frame) {
-        ([_, ..], _, _) => feature
-            .iter()
-            .map(|&id| {
-                set.features
-                    .iter()
-                    .position(|f| f.id == id)
-                    .with_context(|| format!("no feature {id} (there are {})", set.features.len()))
-            })
-            .collect(),
-        ([], Some(p), Some(t)) => {
-            let p = vec3_arg("pick", p)?;
-            let (mesh, _) = seq.load(t, &opts)?;
-            set.check_frame(t, &mesh)?;
-            stf_core::feature::pick(
-                &set.features,
-                &mesh,
-                t,
-                stf_core::feature::PickQuery::Point(p),
-                f32::INFINITY,
-            )
-            .map(|i| vec![i])
-            .with_context(|| format!("no feature at frame {t}"))
-        }
-        _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
-    }
-}
-
 pub fn copy(a: CopyArgs) -> Result<()> {
-    use stf_core::clip::{FeatureClip, StampOptions};
-    let (seq, opts) = a.seq.open()?;
-    let mut more: Vec<&Path> = Vec::new();
-    more.extend(a.choice.features.as_deref());
-    let inputs = inputs_of(&seq, &more);
+    use stf_core::clip::StampOptions;
+    let mut session = a.choice.session(&a.seq)?;
+    let mut inputs = session.inputs()?;
+    for p in a.choice.inputs() {
+        inputs.add(p);
+    }
     stf_core::io::output::check_output_file(&a.output, a.force, &inputs)?;
-    let name = a.seq.seq.display().to_string();
-    let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
-    let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
-    let options = StampOptions {
+    let (set, ids) = a.choice.chosen(&mut session)?;
+    let features = features_of(&set, &ids)?;
+    let stamp = StampOptions {
         max_resolution: a.max_resolution,
         vector: a.vector,
         auto_vector: !a.maps_only,
@@ -803,20 +830,17 @@ pub fn copy(a: CopyArgs) -> Result<()> {
     let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
         - features.iter().map(|f| f.start()).min().unwrap_or(0);
     let pb = progress(span, "copying");
-    let clip = FeatureClip::from_features(
-        &features,
-        &a.seq.seq.display().to_string(),
-        set.characteristic_length,
-        &options,
-        kernels()?,
-        |t| {
-            pb.inc(1);
-            let (m, _) = seq.load(t, &opts)?;
-            set.check_frame(t, &m)?;
-            Ok(m)
+    let tick = || pb.inc(1);
+    let clip = session.clip(
+        &ClipRef::Features {
+            sequence: None,
+            features: ids,
+            stamp,
         },
-    )?;
+        &stf_core::Run::on(kernels()?).with_progress(&tick),
+    );
     pb.finish_and_clear();
+    let clip = clip?;
     write_file(&a.output, &clip.to_bytes()?, a.force, &inputs)?;
     outln!(
         "copied feature{} {} (frames {}..={}) to {}",
@@ -946,65 +970,33 @@ pub struct FramesOut {
 }
 
 impl FramesOut {
-    /// Checks the format and the output size of `seq`'s frames, and prepares the directory
-    /// (never one holding an input).
-    fn prepare(&self, seq: &stf_core::io::Sequence, inputs: &Inputs) -> Result<MeshFormat> {
+    /// The output of `session`'s edited frames, its format checked and its size estimated
+    /// against --max-output-gb before any work.
+    fn output(&self, session: &EditSession) -> Result<FramesOutput> {
         let format = MeshFormat::parse(&self.format)
             .with_context(|| format!("--format: '{}' is not ply, obj or glb", self.format))?;
-        self.limit.check_sequence(seq)?;
-        prepare_out_dir(&self.output, self.force, inputs)?;
-        Ok(format)
-    }
-}
-
-/// Frames of a sequence with features cut out.
-struct CutSource<'a> {
-    base: &'a dyn FrameSource,
-    set: &'a FeatureSet,
-    features: Vec<&'a stf_core::SpaceTimeFeature>,
-}
-
-impl FrameSource for CutSource<'_> {
-    fn frame_count(&self) -> usize {
-        self.base.frame_count()
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        let (m, r) = self.base.load(t)?;
-        let here: Vec<_> = self.features.iter().filter_map(|f| f.at(t)).collect();
-        if here.is_empty() {
-            return Ok((m, r));
-        }
-        self.set.check_frame(t, &m)?;
-        Ok((
-            stf_core::edit::cut_features(&m, &here).map_err(|e| e.with_frame(t))?,
-            r,
-        ))
+        self.limit
+            .check_project(session.project(), session.base(), format)?;
+        Ok(FramesOutput {
+            force: self.force,
+            ..FramesOutput::new(&self.output, format)
+        })
     }
 }
 
 pub fn cut(a: CutArgs) -> Result<()> {
-    let (seq, opts) = a.seq.open()?;
-    let name = a.seq.seq.display().to_string();
-    let (set, indices) = a.choice.resolve(&seq, opts, &name)?;
-    stf_core::edit::cut::check_cut_leaves_frames(&set, &indices)?;
-    let features: Vec<_> = indices.iter().map(|&i| &set.features[i]).collect();
-    let mut more: Vec<&Path> = Vec::new();
-    more.extend(a.choice.features.as_deref());
-    let format = a.out.prepare(&seq, &inputs_of(&seq, &more))?;
-    let base = DiskSource {
-        sequence: &seq,
-        options: opts,
-    };
-    write_sequence(
-        &CutSource {
-            base: &base,
-            set: &set,
-            features: features.clone(),
-        },
-        &a.out.output,
-        format,
-    )?;
-    for f in &features {
+    let mut session = a.choice.session(&a.seq)?;
+    let output = a.out.output(&session)?;
+    let extra = a.choice.inputs();
+    session.check_output(&output, &extra)?;
+    let (set, ids) = a.choice.chosen(&mut session)?;
+    let mut project = session.project().clone();
+    project.operations = vec![Operation::Cut {
+        features: ids.clone(),
+    }];
+    session.set_project(project)?;
+    let frames = write_edited(&mut session, output, &extra)?;
+    for f in features_of(&set, &ids)? {
         outln!(
             "cut feature {} (frames {}..={}, {} closed)",
             f.id,
@@ -1013,7 +1005,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
             f.frames.iter().filter(|f| f.closed).count(),
         );
     }
-    outln!("wrote {} frames to {}", seq.len(), a.out.output.display());
+    outln!("wrote {frames} frames to {}", a.out.output.display());
     Ok(())
 }
 
@@ -1101,31 +1093,8 @@ fn opt_json<T: serde::de::DeserializeOwned + Default>(path: &Option<PathBuf>) ->
     })
 }
 
-/// Frames of `base` with a clip pasted into those it plays in.
-pub(crate) struct PasteSource<'a> {
-    pub base: &'a dyn FrameSource,
-    pub clip: &'a stf_core::clip::FeatureClip,
-    pub edit: stf_core::edit::ClipEdit,
-}
-
-impl FrameSource for PasteSource<'_> {
-    fn frame_count(&self) -> usize {
-        self.base.frame_count()
-    }
-    fn load(&self, t: usize) -> stf_core::Result<(TriMesh, stf_core::mesh::Repairs)> {
-        let (m, r) = self.base.load(t)?;
-        Ok((
-            stf_core::edit::paste_clip_frame(&m, self.clip, &self.edit, t as i64)
-                .map_err(|e| e.with_frame(t))?,
-            r,
-        ))
-    }
-}
-
 pub fn paste(a: PasteArgs) -> Result<()> {
     use stf_core::edit::{ClipEdit, PasteOptions};
-    let clip = stf_core::clip::FeatureClip::read(&a.clip)?;
-    let (seq, opts) = a.target.open()?;
     let edit = ClipEdit {
         at: opt_vec3("at", &a.at)?,
         align: !a.no_align,
@@ -1148,34 +1117,32 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         },
     };
     edit.validate()?;
-    let mut more: Vec<&Path> = vec![&a.clip];
-    more.extend(a.trajectory.as_deref());
-    more.extend(a.keyframes.as_deref());
-    let format = a.out.prepare(&seq, &inputs_of(&seq, &more))?;
-    let base = DiskSource {
-        sequence: &seq,
-        options: opts,
-    };
     let timing = edit.timing();
-    let at = edit.at.unwrap_or(clip.anchor());
-    write_sequence(
-        &PasteSource {
-            base: &base,
-            clip: &clip,
-            edit,
-        },
-        &a.out.output,
-        format,
-    )?;
-    let shown = (0..seq.len())
+    let at = edit.at;
+    let mut project = Project::on_target(a.target.spec());
+    let clip_ref = ClipRef::File(a.clip.clone());
+    project.operations = vec![Operation::Paste {
+        clip: clip_ref.clone(),
+        edit: Box::new(edit),
+    }];
+    let mut session = EditSession::open(project, Path::new(""))?;
+    let output = a.out.output(&session)?;
+    let mut extra: Vec<&Path> = Vec::new();
+    extra.extend(a.trajectory.as_deref());
+    extra.extend(a.keyframes.as_deref());
+    let frames = write_edited(&mut session, output, &extra)?;
+    let clip = session
+        .cached_clip(&clip_ref)
+        .context("the pasted clip is not at hand")?;
+    let shown = (0..frames)
         .filter(|&t| timing.clip_time_at(clip.len(), t as i64).is_some())
         .count();
     outln!(
         "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
         clip.len(),
         shown,
-        seq.len(),
-        at.to_array(),
+        frames,
+        at.unwrap_or(clip.anchor()).to_array(),
         a.out.output.display()
     );
     Ok(())
@@ -1200,7 +1167,6 @@ pub struct ApplyArgs {
 }
 
 pub fn apply(a: ApplyArgs) -> Result<()> {
-    use stf_core::project::{PreparedProject, Project};
     let project = Project::read(&a.project)?;
     let format = match &a.format {
         Some(f) => MeshFormat::parse(f)
@@ -1212,35 +1178,23 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_default();
+    let in_project = |e: stf_core::Error| anyhow::anyhow!("{}: {e}", a.project.display());
     // Before any work: a small project must not be able to ask for terabytes.
-    let limits = a.limit.limits()?;
-    project
-        .validate()
-        .and_then(|()| project.target.estimate(&base, format))
-        .and_then(|e| e.check(&limits))
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
-    let pb = ProgressBar::new_spinner();
-    let kernels = kernels()?;
-    let prepared = project
-        .validate()
-        .and_then(|()| project.target.open(&base))
-        .and_then(|target| {
-            PreparedProject::prepare_with(kernels, project, target, &base, &|stage| {
-                pb.set_message(stage.to_string())
-            })
-        })
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.project.display()))?;
-    pb.finish_and_clear();
-    let mut inputs = Inputs::new([&a.project]);
-    for p in prepared.project.input_files(&base)? {
-        inputs.add(&p);
-    }
-    prepare_out_dir(&a.output, a.force, &inputs)?;
-    write_sequence(&prepared, &a.output, format)?;
+    a.limit
+        .check_project(&project, &base, format)
+        .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
+    let mut session = EditSession::open(project, &base).map_err(in_project)?;
+    let output = FramesOutput {
+        force: a.force,
+        ..FramesOutput::new(&a.output, format)
+    };
+    let extra = [a.project.as_path()];
+    session.check_output(&output, &extra)?;
+    let frames = write_edited(&mut session, output, &extra)
+        .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
     outln!(
-        "applied {} operations to {} frames; wrote {}",
-        prepared.project.operations.len(),
-        prepared.frame_count(),
+        "applied {} operations to {frames} frames; wrote {}",
+        session.project().operations.len(),
         a.output.display()
     );
     Ok(())

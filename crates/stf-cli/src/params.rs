@@ -25,6 +25,18 @@ pub struct SequenceArgs {
 }
 
 impl SequenceArgs {
+    /// The sequence as a project names it (relative to the working directory).
+    pub fn spec(&self) -> stf_core::project::SequenceSpec {
+        stf_core::project::SequenceSpec {
+            path: Some(self.seq.clone()),
+            generate: None,
+            frames: self.frames.map(|r| r.to_string()),
+            weld: self.weld,
+            repeat: self.repeat,
+            paint: Vec::new(),
+        }
+    }
+
     pub fn open(&self) -> Result<(Sequence, ReadOptions)> {
         let mut s = Sequence::open(&self.seq)?;
         if let Some(r) = self.frames {

@@ -179,6 +179,21 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     }
     assert!(d.join("features.stfx").is_file());
     assert!(d.join("frames/frame_0011.ply").is_file());
+    // The demo's edit is a project: `stf apply` of it, reading frames/ back, writes the
+    // same edited frames byte for byte (one edit session under both).
+    let again = d.with_extension("applied");
+    let _ = std::fs::remove_dir_all(&again);
+    let o = stf(&["apply", s(&d.join("project.json")), "-o", s(&again)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for t in 0..12 {
+        let name = format!("frame_{t:04}.ply");
+        let (a, b) = (
+            std::fs::read(d.join("edited").join(&name)).unwrap(),
+            std::fs::read(again.join(&name)).unwrap(),
+        );
+        assert!(a == b, "{name}: the demo and stf apply differ");
+    }
+    let _ = std::fs::remove_dir_all(&again);
     // A directory that an earlier demo did not make is refused.
     let other = tmp("demo-other");
     std::fs::create_dir_all(&other).unwrap();

@@ -43,6 +43,7 @@ pub mod notice;
 pub mod preview;
 pub mod project;
 pub mod segment;
+pub mod session;
 pub mod synth;
 
 pub use error::{Element, Error, ErrorKind, Result};

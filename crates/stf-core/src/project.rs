@@ -27,6 +27,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -34,10 +35,10 @@ use crate::clip::{FeatureClip, StampOptions};
 use crate::detect::PaintStroke;
 use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
 use crate::error::{Error, Result};
-use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
+use crate::extract::{ExtractParams, FeatureSet, FrameSource};
 use crate::feature::FeatureId;
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
-use crate::kernels::{CpuKernels, Kernels, Run};
+use crate::kernels::Run;
 use crate::mesh::{Repairs, TriMesh};
 
 pub const PROJECT_VERSION: u32 = 1;
@@ -132,7 +133,7 @@ impl Procedural {
     }
 
     /// The generated frames (made on demand, frame by frame).
-    pub fn source(&self) -> Result<Box<dyn FrameSource + Send>> {
+    pub fn source(&self) -> Result<Box<dyn FrameSource + Send + Sync>> {
         self.validate()?;
         Ok(match self {
             Procedural::Plane {
@@ -365,6 +366,20 @@ pub struct Project {
 }
 
 impl Project {
+    /// A project on `target` with default parameters and no operations.
+    pub fn on_target(target: SequenceSpec) -> Self {
+        Self {
+            version: PROJECT_VERSION,
+            target,
+            sources: BTreeMap::new(),
+            extract: ExtractParams::default(),
+            operations: Vec::new(),
+            output: OutputSettings::default(),
+            paint: Vec::new(),
+        }
+    }
+
+    /// Reads a project from JSON text and validates it.
     pub fn from_json(text: &str) -> Result<Self> {
         let p: Project = serde_json::from_str(text).map_err(|e| {
             Error::new(crate::error::ErrorKind::Malformed {
@@ -521,7 +536,7 @@ impl SequenceSpec {
     }
 
     /// The frames, with a relative path resolved against `base`.
-    pub fn open(&self, base: &Path) -> Result<Box<dyn FrameSource + Send>> {
+    pub fn open(&self, base: &Path) -> Result<Box<dyn FrameSource + Send + Sync>> {
         self.validate()?;
         match &self.generate {
             Some(g) => g.source(),
@@ -606,135 +621,23 @@ impl FrameSource for SequenceFrames {
 }
 
 /// A project ready to produce edited frames: its sequences opened, features extracted
-/// where operations need them, clips built.
+/// where operations need them, clips built ([`crate::session::EditSession::prepare`]).
 pub struct PreparedProject {
     pub project: Project,
-    pub target: Box<dyn FrameSource + Send>,
+    pub target: crate::session::SharedSource,
     /// Features of the unedited target, when an operation names them.
-    pub target_features: Option<FeatureSet>,
+    pub target_features: Option<Arc<FeatureSet>>,
     /// Per cut operation, the cut features.
     cuts: Vec<usize>,
     /// Per paste operation, its clip and edit.
-    pub pastes: Vec<(FeatureClip, ClipEdit)>,
+    pub pastes: Vec<(Arc<FeatureClip>, ClipEdit)>,
 }
 
-/// What [`PreparedProject::prepare`] reports while it works: a stage and a count.
-pub type Progress<'a> = &'a (dyn Fn(&str) + Sync);
-
 impl PreparedProject {
-    /// Opens a project whose relative paths are relative to `base`.
-    pub fn prepare(project: Project, base: &Path, progress: Progress) -> Result<Self> {
-        project.validate()?;
-        let target = project.target.open(base)?;
-        Self::prepare_with(&CpuKernels, project, target, base, progress)
-    }
-
-    /// As [`Self::prepare`] with the target frames given (a generated sequence, say) and
-    /// extraction and copies run by `kernels`.
-    pub fn prepare_with(
-        kernels: &dyn Kernels,
-        project: Project,
-        target: Box<dyn FrameSource + Send>,
-        base: &Path,
-        progress: Progress,
-    ) -> Result<Self> {
-        project.validate()?;
-        let needs_target = project.operations.iter().any(|op| match op {
-            Operation::Cut { .. } => true,
-            Operation::Paste { clip, .. } => {
-                matches!(clip, ClipRef::Features { sequence: None, .. })
-            }
-        });
-        let target_features = if needs_target {
-            progress("extracting the target's features");
-            let strokes: Vec<PaintStroke> = project
-                .paint
-                .iter()
-                .chain(&project.target.paint)
-                .copied()
-                .collect();
-            Some(extract(
-                target.as_ref(),
-                &project.target.name(),
-                &project.extract,
-                &Run::on(kernels).painted(&strokes),
-            )?)
-        } else {
-            None
-        };
-        let mut clips = Vec::new();
-        type Opened = (Box<dyn FrameSource + Send>, FeatureSet);
-        let mut sources: BTreeMap<String, Opened> = BTreeMap::new();
-        for op in &project.operations {
-            match op {
-                Operation::Cut { .. } => {}
-                Operation::Paste { clip, .. } => {
-                    let clip = match clip {
-                        ClipRef::File(path) => {
-                            let p = if path.is_absolute() {
-                                path.clone()
-                            } else {
-                                base.join(path)
-                            };
-                            FeatureClip::read(&p)?
-                        }
-                        ClipRef::Features {
-                            sequence,
-                            features,
-                            stamp,
-                        } => {
-                            let (frames, set): (&dyn FrameSource, &FeatureSet) = match sequence {
-                                None => (
-                                    target.as_ref(),
-                                    target_features.as_ref().ok_or_else(|| {
-                                        Error::invalid_parameter("no target features")
-                                    })?,
-                                ),
-                                Some(name) => {
-                                    if !sources.contains_key(name) {
-                                        let spec = project.sources.get(name).ok_or_else(|| {
-                                            Error::invalid_parameter(format!(
-                                                "no source named '{name}'"
-                                            ))
-                                        })?;
-                                        let s = spec.open(base)?;
-                                        progress(&format!("extracting the features of '{name}'"));
-                                        let set = extract(
-                                            s.as_ref(),
-                                            &spec.name(),
-                                            &project.extract,
-                                            &Run::on(kernels).painted(&spec.paint),
-                                        )?;
-                                        sources.insert(name.clone(), (s, set));
-                                    }
-                                    let (s, set) = sources.get(name).ok_or_else(|| {
-                                        Error::invalid_parameter(format!(
-                                            "source '{name}' was not opened"
-                                        ))
-                                    })?;
-                                    (s.as_ref(), set)
-                                }
-                            };
-                            let chosen = features
-                                .iter()
-                                .map(|&id| set.position_of(id).map(|i| &set.features[i]))
-                                .collect::<Result<Vec<_>>>()?;
-                            progress("copying the clip");
-                            FeatureClip::from_features(
-                                &chosen,
-                                &set.source.0,
-                                set.characteristic_length,
-                                stamp,
-                                kernels,
-                                |t| frames.load(t).map(|(m, _)| m),
-                            )?
-                        }
-                    };
-                    clips.push(clip);
-                }
-            }
-        }
-        Self::from_parts(project, target, target_features, clips)
+    /// Opens a project whose relative paths are relative to `base` and prepares it with
+    /// `run` (an [`crate::session::EditSession`] of one use; `stage` names each long step).
+    pub fn prepare(project: Project, base: &Path, run: &Run, stage: &dyn Fn(&str)) -> Result<Self> {
+        crate::session::EditSession::open(project, base)?.prepare(run, stage)
     }
 
     /// Assembles a prepared project from work already done: the target's features (when
@@ -742,9 +645,9 @@ impl PreparedProject {
     /// keeps these across edits, so changing an edit does not extract or copy again.
     pub fn from_parts(
         project: Project,
-        target: Box<dyn FrameSource + Send>,
-        target_features: Option<FeatureSet>,
-        clips: Vec<FeatureClip>,
+        target: crate::session::SharedSource,
+        target_features: Option<Arc<FeatureSet>>,
+        clips: Vec<Arc<FeatureClip>>,
     ) -> Result<Self> {
         project.validate()?;
         let mut cuts = Vec::new();
@@ -797,6 +700,8 @@ impl FrameSource for PreparedProject {
                 .filter_map(|&i| set.features[i].at(t))
                 .collect();
             if !here.is_empty() {
+                // Features made for another sequence are refused, not cut at random.
+                set.check_frame(t, &mesh)?;
                 mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(t))?;
             }
         }
@@ -845,7 +750,9 @@ mod tests {
                 "origin": [0, 0, 0.1], "frames": 3}}}, "operations": []}"#,
         )
         .unwrap();
-        let prepared = PreparedProject::prepare(p, Path::new("/nonexistent"), &|_| {}).unwrap();
+        let prepared =
+            PreparedProject::prepare(p, Path::new("/nonexistent"), &Run::default(), &|_| {})
+                .unwrap();
         assert_eq!(prepared.frame_count(), 3);
         let (m, _) = prepared.load(2).unwrap();
         assert_eq!(m.vertex_count(), 25);

@@ -849,16 +849,12 @@ impl EditorApp {
         }
         let clips = clips_for(&self.doc.project, &ext, &self.clips)
             .ok_or(Unready::Waiting("wait for the clips to be copied"))?;
-        let features = if needs {
-            self.features.as_ref().map(|f| (**f).clone())
-        } else {
-            None
-        };
+        let features = if needs { self.features.clone() } else { None };
         PreparedProject::from_parts(
             self.doc.project.clone(),
-            Box::new(frames.clone()),
+            Arc::new(frames.clone()),
             features,
-            clips,
+            clips.into_iter().map(Arc::new).collect(),
         )
         .map_err(|e| Unready::Failed(e.to_string()))
     }

@@ -74,7 +74,7 @@ fn click_at(h: &mut Harness<'static, EditorApp>, p: egui::Pos2, modifiers: Modif
 fn apply(project: &Path) -> Vec<Vec<u8>> {
     let p = Project::read(project).unwrap();
     let base = project.parent().unwrap().to_path_buf();
-    let prepared = PreparedProject::prepare(p, &base, &|_| {}).unwrap();
+    let prepared = PreparedProject::prepare(p, &base, &stf_core::Run::default(), &|_| {}).unwrap();
     let format = prepared.project.format();
     (0..prepared.frame_count())
         .map(|t| format.encode(&prepared.load(t).unwrap().0))

@@ -503,6 +503,42 @@ impl Stamp {
         b
     }
 
+    /// The displaced patch S as a mesh: one vertex per texel centre, displaced, and two
+    /// triangles per grid cell whose four texels are covered (for previews; the exact
+    /// patch is in the clip's meshes or vector stamp).
+    pub fn surface_mesh(&self) -> TriMesh {
+        let g = self.grid();
+        let mut m = TriMesh::default();
+        for j in 0..g.ny {
+            for i in 0..g.nx {
+                let k = j * g.nx + i;
+                let c = g.center(i, j);
+                let d = self.displacement.get(k).copied().unwrap_or_default();
+                let h = self.height.get(k).copied().unwrap_or_default();
+                m.positions.push(self.world_from_stamp(Vec3::new(
+                    c.x + d[0],
+                    c.y + d[1],
+                    h + d[2],
+                )));
+            }
+        }
+        let covered =
+            |i: usize, j: usize| self.coverage.get(j * g.nx + i).copied().unwrap_or(false);
+        let index = |i: usize, j: usize| (j * g.nx + i) as u32;
+        for j in 0..g.ny.saturating_sub(1) {
+            for i in 0..g.nx.saturating_sub(1) {
+                if covered(i, j) && covered(i + 1, j) && covered(i, j + 1) && covered(i + 1, j + 1)
+                {
+                    m.triangles
+                        .push([index(i, j), index(i + 1, j), index(i + 1, j + 1)]);
+                    m.triangles
+                        .push([index(i, j), index(i + 1, j + 1), index(i, j + 1)]);
+                }
+            }
+        }
+        m
+    }
+
     /// Fraction of texels covered by S'.
     pub fn coverage_fraction(&self) -> f32 {
         self.coverage.iter().filter(|&&c| c).count() as f32 / self.coverage.len().max(1) as f32
@@ -652,6 +688,40 @@ mod tests {
         assert!(worst < 0.01, "worst texel error {worst}");
         // Resolution: at least two texels per median edge.
         assert!(g.nx >= 60 && g.ny >= 60, "{} × {}", g.nx, g.ny);
+    }
+
+    #[test]
+    fn surface_mesh_lies_on_the_bump_and_covers_the_patch() {
+        let m = bump(31, 0.1);
+        let s = Stamp::build(
+            &m,
+            1.5,
+            &StampOptions::default(),
+            &crate::kernels::CpuKernels,
+        )
+        .unwrap();
+        let surface = s.surface_mesh();
+        assert_eq!(surface.vertex_count(), s.nx as usize * s.ny as usize);
+        // Every vertex of a covered cell is on the analytic bump (to the map's error).
+        let used: std::collections::BTreeSet<u32> =
+            surface.triangles.iter().flatten().copied().collect();
+        for &v in &used {
+            let p = surface.positions[v as usize];
+            let r2 = (p - Vec3::new(0.5, 0.5, 0.0)).truncate().length_squared();
+            assert!((p.z - 0.1 * (-r2 / 0.02).exp()).abs() < 0.01, "{p}");
+        }
+        // Its area is the patch's, less the half-texel rim the cells cannot reach.
+        let area = |m: &TriMesh| {
+            m.triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|i| m.positions[i as usize]);
+                    0.5 * (b - a).cross(c - a).length()
+                })
+                .sum::<f32>()
+        };
+        let (a, b) = (area(&surface), area(&m));
+        assert!(a < b && a > 0.95 * b, "surface {a} of {b}");
     }
 
     #[test]

@@ -121,13 +121,25 @@ impl Timing {
         Ok(())
     }
 
+    /// The target frame where clip frame `k` shows (rounded to the nearest frame).
+    pub fn target_frame_of(&self, k: usize) -> i64 {
+        self.t0 + (k as f32 * self.time_scale).round() as i64
+    }
+
+    /// The target frames a clip of `clip_len` frames plays in, first and last included
+    /// (`None` for an empty clip).
+    pub fn target_frames(&self, clip_len: usize) -> Option<std::ops::RangeInclusive<i64>> {
+        let last = clip_len.checked_sub(1)?;
+        Some(self.t0..=self.target_frame_of(last))
+    }
+
     /// The clip time (a fractional clip frame in `[0, clip_len − 1]`) at target frame `t`
     /// and the fade weight, if the clip plays then.
     pub fn clip_time_at(&self, clip_len: usize, t: i64) -> Option<(f32, f32)> {
         if clip_len == 0 {
             return None;
         }
-        let span = ((clip_len - 1) as f32 * self.time_scale).round() as i64; // last target frame offset
+        let span = self.target_frame_of(clip_len - 1) - self.t0; // last target frame offset
         let dt = t.checked_sub(self.t0)?;
         if dt < 0 || dt > span {
             return None;

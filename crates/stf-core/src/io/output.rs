@@ -96,9 +96,9 @@ pub fn write_output_file(path: &Path, bytes: &[u8], force: bool, inputs: &Inputs
     super::write_atomic(path, bytes)
 }
 
-/// Checks and creates an output directory: neither an input nor holding one, new unless
-/// `force`.
-pub fn prepare_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> {
+/// Checks an output directory without creating it: neither an input nor holding one, new
+/// unless `force` (and then a directory).
+pub fn check_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> {
     if let Some(r) = resolved(dir) {
         if inputs.contains(&r) || inputs.any_under(&r) {
             return Err(refuse(
@@ -118,6 +118,12 @@ pub fn prepare_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()
             return Err(refuse(dir, "it exists and is not a directory".into()));
         }
     }
+    Ok(())
+}
+
+/// [`check_output_dir`], then creates it.
+pub fn prepare_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> {
+    check_output_dir(dir, force, inputs)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
 }
 

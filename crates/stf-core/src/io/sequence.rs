@@ -30,6 +30,16 @@ pub struct FrameRange {
     pub end: Option<usize>,
 }
 
+/// Written as [`FrameRange`]'s parser reads it (`A..B`, `A..`), so it round-trips.
+impl std::fmt::Display for FrameRange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.end {
+            Some(e) => write!(f, "{}..{e}", self.start),
+            None => write!(f, "{}..", self.start),
+        }
+    }
+}
+
 impl std::str::FromStr for FrameRange {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
@@ -389,6 +399,10 @@ mod tests {
             }
         );
         assert_eq!("3..=7".parse::<FrameRange>().unwrap().end, Some(8));
+        for text in ["3..7", "0..", "12..13"] {
+            let r: FrameRange = text.parse().unwrap();
+            assert_eq!(r.to_string().parse::<FrameRange>().unwrap(), r);
+        }
         assert_eq!("5..".parse::<FrameRange>().unwrap().end, None);
         assert_eq!(
             "4".parse::<FrameRange>().unwrap(),

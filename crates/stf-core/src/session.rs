@@ -1,0 +1,714 @@
+//! One edit session: a project, its sequences and kernels, and everything derived from
+//! them, computed when first required and kept until what it depends on changes (the
+//! require/ensure style of geometry-central). `stf cut`, `stf paste` and `stf apply` run
+//! one-operation or many-operation projects through it, and the editor is UI over it, so
+//! both write the same frames by the same code (ARCHITECTURE.md D15).
+//!
+//! Derived quantities and what they depend on:
+//!
+//! - the features of a sequence: the sequence, the extraction parameters and its brush
+//!   strokes ([`FeaturesKey`]);
+//! - a clip: its [`ClipRef`] and, for features copied from a sequence, that sequence's
+//!   features key ([`ClipKey`]);
+//! - the prepared project: the project's operations with those clips and the target's
+//!   features (cheap to assemble from the caches);
+//! - edited frames: the prepared project, frame by frame.
+//!
+//! Keys are typed values compared for equality (no strings built from them), and each
+//! cache keeps its [`CACHE_ENTRIES`] most recent entries. Long work takes a [`Run`]:
+//! progress, cancel, kernels. For work off the caller's thread (the editor), each
+//! quantity has a task value ([`FeaturesTask`], [`ClipTask`]) that holds only shared
+//! frames and plain data, runs anywhere, and whose result is stored back with
+//! [`EditSession::store_features`] or [`EditSession::store_clip`].
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::clip::FeatureClip;
+use crate::detect::{detect, Detection, FrameGeometry, PaintStroke};
+use crate::error::{Error, Result};
+use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
+use crate::io::output::{check_output_dir, prepare_output_dir, write_frames, FrameNaming, Inputs};
+use crate::io::MeshFormat;
+use crate::kernels::Run;
+use crate::project::{ClipRef, Operation, PreparedProject, Project, SequenceSpec};
+use crate::TriMesh;
+
+/// Frames shared between the session and work on other threads.
+pub type SharedSource = Arc<dyn FrameSource + Send + Sync>;
+
+/// How many entries each cache keeps.
+pub const CACHE_ENTRIES: usize = 8;
+
+/// Which sequence of a project.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum SequenceId {
+    Target,
+    Source(String),
+}
+
+/// Everything a feature set depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeaturesKey {
+    pub sequence: SequenceId,
+    /// The sequence's specification (a changed path, range or weld changes its frames).
+    pub spec: SequenceSpec,
+    pub params: ExtractParams,
+    pub paint: Vec<PaintStroke>,
+}
+
+/// Everything a clip depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipKey {
+    pub clip: ClipRef,
+    /// For features copied from a sequence: that sequence's features.
+    pub features: Option<FeaturesKey>,
+}
+
+/// A bounded cache of the most recent values under typed keys.
+#[derive(Debug)]
+struct Cache<K, V> {
+    entries: Vec<(K, Arc<V>)>,
+}
+
+impl<K: PartialEq, V> Default for Cache<K, V> {
+    fn default() -> Self {
+        Self {
+            entries: Vec::new(),
+        }
+    }
+}
+
+impl<K: PartialEq, V> Cache<K, V> {
+    fn get(&mut self, k: &K) -> Option<Arc<V>> {
+        let i = self.entries.iter().position(|(x, _)| x == k)?;
+        let e = self.entries.remove(i);
+        let v = e.1.clone();
+        self.entries.push(e);
+        Some(v)
+    }
+
+    fn put(&mut self, k: K, v: Arc<V>) {
+        self.entries.retain(|(x, _)| x != &k);
+        if self.entries.len() >= CACHE_ENTRIES {
+            self.entries.remove(0);
+        }
+        self.entries.push((k, v));
+    }
+}
+
+/// Extracting the features of one sequence, ready to run on any thread.
+pub struct FeaturesTask {
+    pub key: FeaturesKey,
+    source: SharedSource,
+    name: String,
+}
+
+impl FeaturesTask {
+    /// The extraction, with `run`'s kernels and progress (its brush strokes are the key's).
+    pub fn run(&self, run: &Run) -> Result<FeatureSet> {
+        extract(
+            self.source.as_ref(),
+            &self.name,
+            &self.key.params,
+            &run.painted(&self.key.paint),
+        )
+    }
+
+    /// The frames it reads.
+    pub fn frame_count(&self) -> usize {
+        self.source.frame_count()
+    }
+}
+
+/// Copying one clip, ready to run on any thread: its features extracted first when they
+/// are not known yet.
+pub struct ClipTask {
+    pub key: ClipKey,
+    kind: ClipWork,
+}
+
+enum ClipWork {
+    /// Read from a file.
+    File(PathBuf),
+    /// Copied from a sequence's features (`None`: extract them first).
+    Features {
+        source: SharedSource,
+        features: Option<Arc<FeatureSet>>,
+        extraction: Option<FeaturesTask>,
+    },
+}
+
+impl ClipTask {
+    /// The clip, and the features it extracted on the way (to store too).
+    pub fn run(&self, run: &Run) -> Result<(FeatureClip, Option<FeatureSet>)> {
+        match &self.kind {
+            ClipWork::File(path) => Ok((FeatureClip::read(path)?, None)),
+            ClipWork::Features {
+                source,
+                features,
+                extraction,
+            } => {
+                let (set, fresh) = match (features, extraction) {
+                    (Some(set), _) => (set.clone(), None),
+                    (None, Some(task)) => {
+                        let set = Arc::new(task.run(run)?);
+                        (set.clone(), Some(set))
+                    }
+                    (None, None) => {
+                        return Err(Error::invalid_parameter("a clip task without features"))
+                    }
+                };
+                let ClipRef::Features {
+                    features: ids,
+                    stamp,
+                    ..
+                } = &self.key.clip
+                else {
+                    return Err(Error::invalid_parameter("a feature clip task of a file"));
+                };
+                let chosen = ids
+                    .iter()
+                    .map(|&id| set.position_of(id).map(|i| &set.features[i]))
+                    .collect::<Result<Vec<_>>>()?;
+                let clip = FeatureClip::from_features(
+                    &chosen,
+                    &set.source.0,
+                    set.characteristic_length,
+                    stamp,
+                    run.kernels,
+                    |t| {
+                        run.check()?;
+                        let (m, _) = source.load(t)?;
+                        // Features read from a file made for another sequence are refused.
+                        set.check_frame(t, &m)?;
+                        (run.progress)();
+                        Ok(m)
+                    },
+                )?;
+                Ok((clip, fresh.map(|s| (*s).clone())))
+            }
+        }
+    }
+}
+
+/// A project being edited, with its sequences open and its derived quantities cached.
+pub struct EditSession {
+    project: Project,
+    base: PathBuf,
+    target: SharedSource,
+    sources: BTreeMap<String, (SequenceSpec, SharedSource)>,
+    features: Cache<FeaturesKey, FeatureSet>,
+    clips: Cache<ClipKey, FeatureClip>,
+    /// Target frames with their geometry, by frame (cleared with the target).
+    geometry: Cache<usize, TargetFrame>,
+    detections: Cache<DetectionKey, FrameDetection>,
+}
+
+/// Everything the detection of one target frame depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectionKey {
+    pub t: usize,
+    pub features: FeaturesKey,
+}
+
+/// One unedited target frame and its geometry (normals, cotangent weights).
+pub struct TargetFrame {
+    pub mesh: TriMesh,
+    pub geometry: FrameGeometry,
+}
+
+/// One target frame and its detection (§4.1) under the current parameters.
+pub struct FrameDetection {
+    pub t: usize,
+    pub frame: Arc<TargetFrame>,
+    pub detection: Detection,
+}
+
+impl EditSession {
+    /// Opens `project`, whose relative paths are relative to `base`.
+    pub fn open(project: Project, base: &Path) -> Result<Self> {
+        project.validate()?;
+        let target: SharedSource = Arc::from(project.target.open(base)?);
+        Self::with_target(project, target, base)
+    }
+
+    /// As [`Self::open`] with the target's frames given (held in memory, say).
+    pub fn with_target(project: Project, target: SharedSource, base: &Path) -> Result<Self> {
+        project.validate()?;
+        let mut s = Self {
+            project,
+            base: base.to_path_buf(),
+            target,
+            sources: BTreeMap::new(),
+            features: Cache::default(),
+            clips: Cache::default(),
+            geometry: Cache::default(),
+            detections: Cache::default(),
+        };
+        s.open_sources()?;
+        Ok(s)
+    }
+
+    /// (Re)opens the sources whose specifications changed; drops those removed.
+    fn open_sources(&mut self) -> Result<()> {
+        let wanted = self.project.sources.clone();
+        self.sources
+            .retain(|name, (spec, _)| wanted.get(name) == Some(spec));
+        for (name, spec) in wanted {
+            if !self.sources.contains_key(&name) {
+                let s: SharedSource = Arc::from(
+                    spec.open(&self.base)
+                        .map_err(|e| Error::invalid_parameter(format!("source '{name}': {e}")))?,
+                );
+                self.sources.insert(name, (spec, s));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn project(&self) -> &Project {
+        &self.project
+    }
+
+    pub fn base(&self) -> &Path {
+        &self.base
+    }
+
+    /// The target's frames (unedited).
+    pub fn target(&self) -> &SharedSource {
+        &self.target
+    }
+
+    /// Replaces the project; the caches stay, their keys decide what still holds. The
+    /// target is reopened when its specification changed.
+    pub fn set_project(&mut self, project: Project) -> Result<()> {
+        project.validate()?;
+        let retarget = project.target != self.project.target;
+        let old = std::mem::replace(&mut self.project, project);
+        if retarget {
+            match self.project.target.open(&self.base) {
+                Ok(t) => {
+                    self.target = Arc::from(t);
+                    self.forget_target_frames();
+                }
+                Err(e) => {
+                    self.project = old;
+                    return Err(e);
+                }
+            }
+        }
+        self.open_sources()
+    }
+
+    /// Replaces the target's frames (the editor's in-memory frames for a new sequence).
+    pub fn set_target(&mut self, project: Project, target: SharedSource) -> Result<()> {
+        project.validate()?;
+        self.project = project;
+        self.target = target;
+        self.forget_target_frames();
+        self.open_sources()
+    }
+
+    fn forget_target_frames(&mut self) {
+        self.geometry = Cache::default();
+        self.detections = Cache::default();
+    }
+
+    /// The detection of target frame `t` under the current parameters and brush strokes:
+    /// cached, or computed now with `run`'s kernels (the frame's geometry is kept, so a
+    /// parameter change only detects again).
+    pub fn detection(&mut self, t: usize, run: &Run) -> Result<Arc<FrameDetection>> {
+        let key = DetectionKey {
+            t,
+            features: self.features_key(&SequenceId::Target)?,
+        };
+        if let Some(d) = self.detections.get(&key) {
+            return Ok(d);
+        }
+        let frame = match self.geometry.get(&t) {
+            Some(f) => f,
+            None => {
+                run.check()?;
+                let (mesh, _) = self.target.load(t)?;
+                let geometry = FrameGeometry::build(&mesh);
+                let f = Arc::new(TargetFrame { mesh, geometry });
+                self.geometry.put(t, f.clone());
+                f
+            }
+        };
+        let detection = detect(
+            &frame.mesh,
+            &frame.geometry,
+            t,
+            &key.features.params.detect,
+            &run.painted(&key.features.paint),
+        )?;
+        let d = Arc::new(FrameDetection {
+            t,
+            frame,
+            detection,
+        });
+        self.detections.put(key, d.clone());
+        Ok(d)
+    }
+
+    fn source(&self, seq: &SequenceId) -> Result<(SequenceSpec, SharedSource)> {
+        match seq {
+            SequenceId::Target => Ok((self.project.target.clone(), self.target.clone())),
+            SequenceId::Source(name) => self
+                .sources
+                .get(name)
+                .cloned()
+                .ok_or_else(|| Error::invalid_parameter(format!("no source named '{name}'"))),
+        }
+    }
+
+    /// What the features of `seq` depend on now.
+    pub fn features_key(&self, seq: &SequenceId) -> Result<FeaturesKey> {
+        let (spec, _) = self.source(seq)?;
+        let paint = match seq {
+            SequenceId::Target => self
+                .project
+                .paint
+                .iter()
+                .chain(&self.project.target.paint)
+                .copied()
+                .collect(),
+            SequenceId::Source(_) => spec.paint.clone(),
+        };
+        Ok(FeaturesKey {
+            sequence: seq.clone(),
+            spec,
+            params: self.project.extract.clone(),
+            paint,
+        })
+    }
+
+    /// The features of `seq` if they are known for the current parameters.
+    pub fn cached_features(&mut self, seq: &SequenceId) -> Option<Arc<FeatureSet>> {
+        let key = self.features_key(seq).ok()?;
+        self.features.get(&key)
+    }
+
+    /// The extraction of `seq`'s features, to run anywhere.
+    pub fn features_task(&self, seq: &SequenceId) -> Result<FeaturesTask> {
+        let (spec, source) = self.source(seq)?;
+        Ok(FeaturesTask {
+            key: self.features_key(seq)?,
+            source,
+            name: spec.name(),
+        })
+    }
+
+    /// Stores features computed by a [`FeaturesTask`] (or read from a `.stfx` file made for
+    /// the sequence with these parameters).
+    pub fn store_features(&mut self, key: FeaturesKey, set: Arc<FeatureSet>) {
+        self.features.put(key, set);
+    }
+
+    /// The features of `seq`: cached, or extracted now with `run`.
+    pub fn features(&mut self, seq: &SequenceId, run: &Run) -> Result<Arc<FeatureSet>> {
+        if let Some(f) = self.cached_features(seq) {
+            return Ok(f);
+        }
+        let task = self.features_task(seq)?;
+        let set = Arc::new(task.run(run)?);
+        self.store_features(task.key, set.clone());
+        Ok(set)
+    }
+
+    /// What a clip depends on now.
+    pub fn clip_key(&self, clip: &ClipRef) -> Result<ClipKey> {
+        let features = match clip {
+            ClipRef::File(_) => None,
+            ClipRef::Features { sequence, .. } => Some(self.features_key(&sequence_of(sequence))?),
+        };
+        Ok(ClipKey {
+            clip: clip.clone(),
+            features,
+        })
+    }
+
+    /// The clip `clip` names, if it is known.
+    pub fn cached_clip(&mut self, clip: &ClipRef) -> Option<Arc<FeatureClip>> {
+        let key = self.clip_key(clip).ok()?;
+        self.clips.get(&key)
+    }
+
+    /// Copying the clip `clip` names, to run anywhere.
+    pub fn clip_task(&mut self, clip: &ClipRef) -> Result<ClipTask> {
+        let key = self.clip_key(clip)?;
+        let kind = match clip {
+            ClipRef::File(path) => ClipWork::File(if path.is_absolute() {
+                path.clone()
+            } else {
+                self.base.join(path)
+            }),
+            ClipRef::Features { sequence, .. } => {
+                let seq = sequence_of(sequence);
+                let (_, source) = self.source(&seq)?;
+                let features = self.cached_features(&seq);
+                let extraction = match features {
+                    Some(_) => None,
+                    None => Some(self.features_task(&seq)?),
+                };
+                ClipWork::Features {
+                    source,
+                    features,
+                    extraction,
+                }
+            }
+        };
+        Ok(ClipTask { key, kind })
+    }
+
+    /// Stores a clip computed by a [`ClipTask`] (and the features it extracted).
+    pub fn store_clip(
+        &mut self,
+        task: &ClipTask,
+        clip: Arc<FeatureClip>,
+        features: Option<FeatureSet>,
+    ) {
+        if let (Some(set), Some(fk)) = (features, &task.key.features) {
+            self.store_features(fk.clone(), Arc::new(set));
+        }
+        self.clips.put(task.key.clone(), clip);
+    }
+
+    /// The clip `clip` names: cached, or copied now with `run`.
+    pub fn clip(&mut self, clip: &ClipRef, run: &Run) -> Result<Arc<FeatureClip>> {
+        if let Some(c) = self.cached_clip(clip) {
+            return Ok(c);
+        }
+        let task = self.clip_task(clip)?;
+        let (c, set) = task.run(run)?;
+        let c = Arc::new(c);
+        self.store_clip(&task, c.clone(), set);
+        Ok(c)
+    }
+
+    /// Whether the target's features are needed (a cut, or a clip of the target).
+    pub fn needs_target_features(&self) -> bool {
+        self.project.operations.iter().any(|op| match op {
+            Operation::Cut { .. } => true,
+            Operation::Paste { clip, .. } => {
+                matches!(clip, ClipRef::Features { sequence: None, .. })
+            }
+        })
+    }
+
+    /// The project ready to make edited frames, from the caches where they hold and with
+    /// `run` where they do not; `stage` names each long step before it starts.
+    pub fn prepare(&mut self, run: &Run, stage: &dyn Fn(&str)) -> Result<PreparedProject> {
+        let target_features = if self.needs_target_features() {
+            if self.cached_features(&SequenceId::Target).is_none() {
+                stage("extracting the target's features");
+            }
+            Some(self.features(&SequenceId::Target, run)?)
+        } else {
+            None
+        };
+        let refs: Vec<ClipRef> = self
+            .project
+            .operations
+            .iter()
+            .filter_map(|op| match op {
+                Operation::Paste { clip, .. } => Some(clip.clone()),
+                Operation::Cut { .. } => None,
+            })
+            .collect();
+        let mut clips = Vec::with_capacity(refs.len());
+        for r in &refs {
+            if self.cached_clip(r).is_none() {
+                match r {
+                    ClipRef::Features {
+                        sequence: Some(name),
+                        ..
+                    } if self
+                        .cached_features(&SequenceId::Source(name.clone()))
+                        .is_none() =>
+                    {
+                        stage(&format!("extracting the features of '{name}'"))
+                    }
+                    ClipRef::Features { .. } => stage("copying the clip"),
+                    ClipRef::File(_) => {}
+                }
+            }
+            clips.push(self.clip(r, run)?);
+        }
+        self.assemble(target_features, clips)
+    }
+
+    /// The prepared project from what the caches hold now, or `None` when something it
+    /// needs is not computed yet (the editor's preview while work runs in the background).
+    pub fn prepared_from_cache(&mut self) -> Option<PreparedProject> {
+        let target_features = if self.needs_target_features() {
+            Some(self.cached_features(&SequenceId::Target)?)
+        } else {
+            None
+        };
+        let refs: Vec<ClipRef> = self
+            .project
+            .operations
+            .iter()
+            .filter_map(|op| match op {
+                Operation::Paste { clip, .. } => Some(clip.clone()),
+                Operation::Cut { .. } => None,
+            })
+            .collect();
+        let clips = refs
+            .iter()
+            .map(|r| self.cached_clip(r))
+            .collect::<Option<Vec<_>>>()?;
+        self.assemble(target_features, clips).ok()
+    }
+
+    fn assemble(
+        &self,
+        target_features: Option<Arc<FeatureSet>>,
+        clips: Vec<Arc<FeatureClip>>,
+    ) -> Result<PreparedProject> {
+        PreparedProject::from_parts(
+            self.project.clone(),
+            self.target.clone(),
+            target_features,
+            clips,
+        )
+    }
+
+    /// Every file the project reads (outputs must not be any of them).
+    pub fn inputs(&self) -> Result<Inputs> {
+        Ok(Inputs::new(self.project.input_files(&self.base)?))
+    }
+
+    /// Writing `prepared`'s frames to `output`, checked now against the output policy
+    /// ([`crate::io::output`]: never over an input nor `extra_inputs`, a new directory
+    /// unless `force`) and runnable on any thread. The editor's export and
+    /// [`Self::write_frames`] both end in [`ExportTask::run`].
+    pub fn export_task(
+        &self,
+        prepared: PreparedProject,
+        output: FramesOutput,
+        extra_inputs: &[&Path],
+    ) -> Result<ExportTask> {
+        let inputs = self.inputs_with(extra_inputs)?;
+        check_output_dir(&output.dir, output.force, &inputs)?;
+        Ok(ExportTask {
+            prepared,
+            output,
+            inputs,
+        })
+    }
+
+    /// Refuses `output` now, before any work, when the output policy forbids it.
+    pub fn check_output(&self, output: &FramesOutput, extra_inputs: &[&Path]) -> Result<()> {
+        check_output_dir(&output.dir, output.force, &self.inputs_with(extra_inputs)?)
+    }
+
+    fn inputs_with(&self, extra_inputs: &[&Path]) -> Result<Inputs> {
+        let mut inputs = self.inputs()?;
+        for p in extra_inputs {
+            inputs.add(p);
+        }
+        Ok(inputs)
+    }
+
+    /// Prepares the project and writes every edited frame to `output`; the output is
+    /// refused before any work is done when the policy forbids it. Returns the files
+    /// written.
+    pub fn write_frames(
+        &mut self,
+        output: FramesOutput,
+        extra_inputs: &[&Path],
+        run: &Run,
+        stage: &dyn Fn(&str),
+    ) -> Result<Vec<PathBuf>> {
+        self.check_output(&output, extra_inputs)?;
+        let prepared = self.prepare(run, stage)?;
+        let task = self.export_task(prepared, output, extra_inputs)?;
+        stage("writing");
+        task.run(run)
+    }
+}
+
+/// Where and how edited frames are written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FramesOutput {
+    pub dir: PathBuf,
+    pub format: MeshFormat,
+    pub naming: FrameNaming,
+    /// Write into an existing directory (its earlier frames of this naming are replaced).
+    pub force: bool,
+}
+
+impl FramesOutput {
+    /// Frames `frame_0000.ply`, … in a new directory `dir`.
+    pub fn new(dir: impl Into<PathBuf>, format: MeshFormat) -> Self {
+        Self {
+            dir: dir.into(),
+            format,
+            naming: FrameNaming::default(),
+            force: false,
+        }
+    }
+}
+
+/// Writing a prepared project's frames, ready to run on any thread.
+pub struct ExportTask {
+    prepared: PreparedProject,
+    output: FramesOutput,
+    inputs: Inputs,
+}
+
+impl ExportTask {
+    /// The frames it writes.
+    pub fn frame_count(&self) -> usize {
+        self.prepared.frame_count()
+    }
+
+    pub fn output(&self) -> &FramesOutput {
+        &self.output
+    }
+
+    /// Creates the directory and writes the frames, one progress tick each; a cancelled
+    /// run stops between frames. Returns the files written.
+    pub fn run(&self, run: &Run) -> Result<Vec<PathBuf>> {
+        prepare_output_dir(&self.output.dir, self.output.force, &self.inputs)?;
+        let cancellable = Cancellable {
+            inner: &self.prepared,
+            run,
+        };
+        write_frames(
+            &cancellable,
+            &self.output.dir,
+            self.output.format,
+            &self.output.naming,
+            run.progress,
+        )
+    }
+}
+
+/// A frame source that stops between frames when its run is cancelled.
+struct Cancellable<'a> {
+    inner: &'a PreparedProject,
+    run: &'a Run<'a>,
+}
+
+impl FrameSource for Cancellable<'_> {
+    fn frame_count(&self) -> usize {
+        self.inner.frame_count()
+    }
+    fn load(&self, t: usize) -> Result<(crate::TriMesh, crate::mesh::Repairs)> {
+        self.run.check()?;
+        self.inner.load(t)
+    }
+}
+
+fn sequence_of(name: &Option<String>) -> SequenceId {
+    match name {
+        Some(n) => SequenceId::Source(n.clone()),
+        None => SequenceId::Target,
+    }
+}
