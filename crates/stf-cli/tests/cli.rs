@@ -197,6 +197,7 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     // A directory that an earlier demo did not make is refused.
     let other = tmp("demo-other");
     std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
     assert_error_line(
         &stf(&["demo", s(&other), "--frames", "3"]),
         &["already exists"],

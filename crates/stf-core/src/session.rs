@@ -81,6 +81,15 @@ impl<K: PartialEq, V> Default for Cache<K, V> {
 }
 
 impl<K: PartialEq, V> Cache<K, V> {
+    /// The value under `k`, leaving the order of use alone.
+    fn peek(&self, k: &K) -> Option<Arc<V>> {
+        self.entries
+            .iter()
+            .find(|(x, _)| x == k)
+            .map(|(_, v)| v.clone())
+    }
+
+    /// The value under `k`, now the most recently used.
     fn get(&mut self, k: &K) -> Option<Arc<V>> {
         let i = self.entries.iter().position(|(x, _)| x == k)?;
         let e = self.entries.remove(i);
@@ -136,7 +145,7 @@ enum ClipWork {
     Features {
         source: SharedSource,
         features: Option<Arc<FeatureSet>>,
-        extraction: Option<FeaturesTask>,
+        extraction: Option<Box<FeaturesTask>>,
     },
 }
 
@@ -387,9 +396,9 @@ impl EditSession {
     }
 
     /// The features of `seq` if they are known for the current parameters.
-    pub fn cached_features(&mut self, seq: &SequenceId) -> Option<Arc<FeatureSet>> {
+    pub fn cached_features(&self, seq: &SequenceId) -> Option<Arc<FeatureSet>> {
         let key = self.features_key(seq).ok()?;
-        self.features.get(&key)
+        self.features.peek(&key)
     }
 
     /// The extraction of `seq`'s features, to run anywhere.
@@ -410,7 +419,7 @@ impl EditSession {
 
     /// The features of `seq`: cached, or extracted now with `run`.
     pub fn features(&mut self, seq: &SequenceId, run: &Run) -> Result<Arc<FeatureSet>> {
-        if let Some(f) = self.cached_features(seq) {
+        if let Some(f) = self.features.get(&self.features_key(seq)?) {
             return Ok(f);
         }
         let task = self.features_task(seq)?;
@@ -432,13 +441,13 @@ impl EditSession {
     }
 
     /// The clip `clip` names, if it is known.
-    pub fn cached_clip(&mut self, clip: &ClipRef) -> Option<Arc<FeatureClip>> {
+    pub fn cached_clip(&self, clip: &ClipRef) -> Option<Arc<FeatureClip>> {
         let key = self.clip_key(clip).ok()?;
-        self.clips.get(&key)
+        self.clips.peek(&key)
     }
 
     /// Copying the clip `clip` names, to run anywhere.
-    pub fn clip_task(&mut self, clip: &ClipRef) -> Result<ClipTask> {
+    pub fn clip_task(&self, clip: &ClipRef) -> Result<ClipTask> {
         let key = self.clip_key(clip)?;
         let kind = match clip {
             ClipRef::File(path) => ClipWork::File(if path.is_absolute() {
@@ -452,7 +461,7 @@ impl EditSession {
                 let features = self.cached_features(&seq);
                 let extraction = match features {
                     Some(_) => None,
-                    None => Some(self.features_task(&seq)?),
+                    None => Some(Box::new(self.features_task(&seq)?)),
                 };
                 ClipWork::Features {
                     source,
@@ -479,7 +488,7 @@ impl EditSession {
 
     /// The clip `clip` names: cached, or copied now with `run`.
     pub fn clip(&mut self, clip: &ClipRef, run: &Run) -> Result<Arc<FeatureClip>> {
-        if let Some(c) = self.cached_clip(clip) {
+        if let Some(c) = self.clips.get(&self.clip_key(clip)?) {
             return Ok(c);
         }
         let task = self.clip_task(clip)?;
@@ -543,7 +552,7 @@ impl EditSession {
 
     /// The prepared project from what the caches hold now, or `None` when something it
     /// needs is not computed yet (the editor's preview while work runs in the background).
-    pub fn prepared_from_cache(&mut self) -> Option<PreparedProject> {
+    pub fn prepared_from_cache(&self) -> Option<PreparedProject> {
         let target_features = if self.needs_target_features() {
             Some(self.cached_features(&SequenceId::Target)?)
         } else {

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use eframe::egui;
 use egui_kittest::Harness;
-use stf_editor::{EditorApp, Options};
+use stf_editor::{Command, EditorApp, Options};
 
 #[path = "../../stf-core/benches/common/mod.rs"]
 mod common;
@@ -71,39 +71,46 @@ fn bench(c: &mut Criterion) {
         });
     }
     eprintln!("idle before the γ benchmark: {}", h.state().is_idle());
-    let mut gamma = 12.0f32;
+    // A new γ every iteration: the session keeps recent detections, so a value seen
+    // before would be a cache hit, not a detection.
+    let mut k = 0u32;
+    let mut next_gamma = move || {
+        k += 1;
+        12.0 + (k % 4000) as f32 * 1e-4
+    };
     c.bench_function("gamma_change_to_updated_frame", |b| {
         b.iter(|| {
-            gamma = if gamma == 12.0 { 12.5 } else { 12.0 };
-            h.state_mut()
-                .edit("gamma", |p| p.extract.detect.gamma = gamma);
+            let mut d = h.state().state.doc.project.extract.detect.clone();
+            d.gamma = next_gamma();
+            let _ = h.state_mut().state.apply(Command::SetDetection(d));
             h.step();
         })
     });
     c.bench_function("gamma_change_to_rendered_frame", |b| {
         b.iter(|| {
-            gamma = if gamma == 12.0 { 12.5 } else { 12.0 };
-            let _ = h
-                .state_mut()
-                .doc
-                .edit("bench", |p| p.extract.detect.gamma = gamma);
+            let mut d = h.state().state.doc.project.extract.detect.clone();
+            d.gamma = next_gamma();
+            let _ = h.state_mut().state.apply(Command::SetDetection(d));
             h.step();
             let _ = h.render();
         })
     });
     eprintln!(
         "detection of the current frame alone: {:.2} ms",
-        h.state().last_detect_ms
+        h.state().state.last_detect_ms()
     );
 
-    h.state_mut().playing = true;
-    h.state_mut().fps = 120.0;
+    h.state_mut().view.playing = true;
+    h.state_mut().view.fps = 120.0;
     let mut g = c.benchmark_group("playback");
     g.sample_size(20);
     g.bench_function("step_and_render", |b| {
         b.iter(|| {
             // Advance one frame per iteration whatever the wall clock says.
-            h.state_mut().step(1);
+            let _ = h
+                .state_mut()
+                .state
+                .apply(Command::Step { by: 1, wrap: true });
             h.step();
             let _ = h.render();
         })

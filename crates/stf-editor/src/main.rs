@@ -6,9 +6,8 @@
 //! ```
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Parser;
 use eframe::egui;
 use stf_editor::{EditorApp, Options};
@@ -85,8 +84,20 @@ fn main() -> Result<()> {
     }
 }
 
+/// Without the `screenshot` feature, says how to build with it.
+#[cfg(not(feature = "screenshot"))]
+fn screenshot(_: Options, _: &std::path::Path, _: &str) -> Result<()> {
+    anyhow::bail!(
+        "this stf-editor was built without --screenshot; build it with \
+         `cargo run --release -p stf-editor --features screenshot -- --screenshot OUT.png`"
+    )
+}
+
 /// Renders the editor headless (egui_kittest's wgpu renderer, lavapipe without a GPU).
+#[cfg(feature = "screenshot")]
 fn screenshot(options: Options, out: &std::path::Path, size: &str) -> Result<()> {
+    use anyhow::{bail, Context};
+    use std::time::{Duration, Instant};
     let (w, h) = size
         .split_once('x')
         .and_then(|(w, h)| Some((w.parse::<f32>().ok()?, h.parse::<f32>().ok()?)))

@@ -14,7 +14,7 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use stf_core::extract::FrameSource;
 use stf_core::project::{PreparedProject, Project};
-use stf_editor::{EditorApp, Options};
+use stf_editor::{Command, EditorApp, Options};
 
 fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stf-editor-{tag}-{}", std::process::id()));
@@ -89,10 +89,12 @@ fn export_equals_apply(
     out: &Path,
     frames: usize,
 ) {
-    let ctx = h.ctx.clone();
-    h.state_mut().export_frames(&ctx, out);
+    h.state_mut()
+        .state
+        .apply(Command::ExportFrames(out.to_path_buf()))
+        .unwrap();
     settle(h);
-    let status = h.state().status.clone();
+    let status = h.state().state.status.clone();
     assert!(
         status.starts_with(&format!("exported {frames} frames")),
         "{status}"
@@ -115,27 +117,27 @@ fn demo_pick_copy_paste_undo_save_export() {
         return;
     };
     settle(&mut h);
-    assert_eq!(h.state().frame_count(), 48);
-    let features = h.state().features.clone().unwrap();
+    assert_eq!(h.state().state.frame_count(), 48);
+    let features = h.state().state.features().cloned().unwrap();
     assert!(features.features.len() >= 3);
 
     // The γ slider: a higher threshold selects fewer vertices, at once on this frame.
-    let before = h.state().region_len().unwrap();
+    let before = h.state().state.region_len().unwrap();
     h.get_by_role_and_label(Role::Slider, "γ")
         .set_value_accesskit(30.0);
     h.run_steps(2);
-    assert_eq!(h.state().doc.project.extract.detect.gamma, 30.0);
-    let after = h.state().region_len().unwrap();
+    assert_eq!(h.state().state.doc.project.extract.detect.gamma, 30.0);
+    let after = h.state().state.region_len().unwrap();
     assert!(after < before, "region {before} -> {after}");
     settle(&mut h);
     h.get_by_role_and_label(Role::Slider, "γ")
         .set_value_accesskit(12.0);
     h.run_steps(2);
     settle(&mut h);
-    assert_eq!(h.state().region_len(), Some(before));
+    assert_eq!(h.state().state.region_len(), Some(before));
 
     // Pick the falling ball by clicking its centre in the view at frame 0.
-    let features = h.state().features.clone().unwrap();
+    let features = h.state().state.features().cloned().unwrap();
     let ball = features
         .features
         .iter()
@@ -143,11 +145,16 @@ fn demo_pick_copy_paste_undo_save_export() {
         .max_by(|a, b| a.frames[0].centroid.z.total_cmp(&b.frames[0].centroid.z))
         .unwrap();
     let c = ball.frames[0].centroid.as_vec3();
-    let rect = h.state().viewport_rect;
-    let p = h.state().camera.project(rect, c).unwrap();
+    let rect = h.state().view.viewport_rect;
+    let p = h.state().view.camera.project(rect, c).unwrap();
     assert!(rect.contains(p));
     click_at(&mut h, p, Modifiers::NONE);
-    assert_eq!(h.state().selection, vec![ball.id], "{}", h.state().status);
+    assert_eq!(
+        h.state().state.selection,
+        vec![ball.id],
+        "{}",
+        h.state().state.status
+    );
 
     // Copy it and paste it in place; the preview shows the pasted ball.
     h.get_by_label("Copy").click();
@@ -156,8 +163,8 @@ fn demo_pick_copy_paste_undo_save_export() {
     h.get_by_label("Paste in place").click();
     h.run_steps(2);
     settle(&mut h);
-    assert_eq!(h.state().doc.project.operations.len(), 1);
-    assert!(h.state().doc.is_dirty());
+    assert_eq!(h.state().state.doc.project.operations.len(), 1);
+    assert!(h.state().state.doc.is_dirty());
     h.snapshot_options(
         "demo_pasted",
         &SnapshotOptions::new()
@@ -168,13 +175,14 @@ fn demo_pick_copy_paste_undo_save_export() {
     // Undo and redo, from the keyboard.
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);
-    assert!(h.state().doc.project.operations.is_empty());
+    assert!(h.state().state.doc.project.operations.is_empty());
     h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
     h.run_steps(2);
-    assert_eq!(h.state().doc.project.operations.len(), 1);
+    assert_eq!(h.state().state.doc.project.operations.len(), 1);
 
     // Move it in space and time, then save and reload.
     h.state_mut()
+        .state
         .doc
         .edit("edit paste", |p| {
             if let Some(stf_core::project::Operation::Paste { edit, .. }) = p.operations.get_mut(0)
@@ -189,9 +197,9 @@ fn demo_pick_copy_paste_undo_save_export() {
     h.run_steps(2);
     let saved = dir.join("project.json");
     h.state_mut().save(&saved);
-    assert!(!h.state().doc.is_dirty());
+    assert!(!h.state().state.doc.is_dirty());
     let reread = Project::read(&saved).unwrap();
-    assert_eq!(reread, h.state().doc.project);
+    assert_eq!(reread, h.state().state.doc.project);
 
     // Export off the UI thread, then compare with what `stf apply` makes of the saved
     // project: the same bytes, frame by frame.
@@ -215,7 +223,7 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     h.get_by_role_and_label(Role::Slider, "β steps")
         .set_value_accesskit(25.0);
     h.run_steps(3);
-    assert!(h.state().doc.is_dirty());
+    assert!(h.state().state.doc.is_dirty());
     assert!(recovery.is_file(), "autosave wrote the recovery file");
 
     // Starting over on the demo asks first.
@@ -227,7 +235,7 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     h.get_by_label("Cancel").click();
     h.run_steps(2);
     assert_eq!(
-        h.state().doc.project.extract.detect.beta,
+        h.state().state.doc.project.extract.detect.beta,
         25,
         "nothing was dropped"
     );
@@ -244,8 +252,8 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     h.get_by_label("Recover").click();
     h.run_steps(2);
     settle(&mut h);
-    assert_eq!(h.state().doc.project.extract.detect.beta, 25);
-    assert!(h.state().doc.is_dirty(), "recovered work is unsaved");
+    assert_eq!(h.state().state.doc.project.extract.detect.beta, 25);
+    assert!(h.state().state.doc.is_dirty(), "recovered work is unsaved");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -281,44 +289,47 @@ fn figure9_on_real_data_matches_stf_apply() {
     let group = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29].map(stf_core::FeatureId);
     h.get_by_label_contains("#1 frames").click();
     h.run_steps(2);
-    assert_eq!(h.state().selection, vec![stf_core::FeatureId(1)]);
-    h.state_mut().selection = group.to_vec();
-    let mut chosen = h.state().selection.clone();
+    assert_eq!(h.state().state.selection, vec![stf_core::FeatureId(1)]);
+    h.state_mut().state.selection = group.to_vec();
+    let mut chosen = h.state().state.selection.clone();
     chosen.sort_unstable();
     assert_eq!(chosen, group);
     h.get_by_label("Copy").click();
     h.run_steps(2);
     settle(&mut h);
     let clip = dir.join("crown.stf");
-    h.state_mut().export_clip(&clip);
-    assert!(clip.is_file(), "{}", h.state().status);
+    let _ = h.state_mut().state.apply(Command::ExportClip(clip.clone()));
+    assert!(clip.is_file(), "{}", h.state().state.status);
 
     // A static 2 m plane of 176² vertices at z = 0.15 for 80 frames.
-    let ctx = h.ctx.clone();
-    h.state_mut().new_target(
-        &ctx,
-        stf_core::project::SequenceSpec {
-            path: None,
-            generate: Some(stf_core::project::Procedural::Plane {
-                resolution: 176,
-                size: 2.0,
-                origin: glam::Vec3::new(0.0, 0.0, 0.15),
-                frames: 80,
-            }),
-            frames: None,
-            weld: None,
-            repeat: None,
-            paint: Vec::new(),
-        },
-    );
+    h.state_mut().new_target(stf_core::project::SequenceSpec {
+        path: None,
+        generate: Some(stf_core::project::Procedural::Plane {
+            resolution: 176,
+            size: 2.0,
+            origin: glam::Vec3::new(0.0, 0.0, 0.15),
+            frames: 80,
+        }),
+        frames: None,
+        weld: None,
+        repeat: None,
+        paint: Vec::new(),
+    });
     settle(&mut h);
-    assert_eq!(h.state().frame_count(), 80);
-    h.state_mut().import_clip(&clip);
+    assert_eq!(h.state().state.frame_count(), 80);
+    h.state_mut()
+        .state
+        .apply(Command::ImportClip(clip.clone()))
+        .unwrap();
     for (at, rot, frame) in [([0.6, 1.0, 0.15], 0.0, 0), ([1.4, 1.0, 0.15], 90.0, 10)] {
-        h.state_mut().t = frame;
-        h.state_mut().paste_at(Some(glam::Vec3::from_array(at)));
-        let k = h.state().doc.project.operations.len() - 1;
+        h.state_mut().state.apply(Command::SetFrame(frame)).unwrap();
         h.state_mut()
+            .state
+            .apply(Command::PasteAt(Some(glam::Vec3::from_array(at))))
+            .unwrap();
+        let k = h.state().state.doc.project.operations.len() - 1;
+        h.state_mut()
+            .state
             .doc
             .edit("edit paste", |p| {
                 if let Some(stf_core::project::Operation::Paste { edit, .. }) =
@@ -343,7 +354,7 @@ fn figure9_on_real_data_matches_stf_apply() {
         h.run_steps(2);
     }
     settle(&mut h);
-    h.state_mut().t = 24;
+    h.state_mut().state.apply(Command::SetFrame(24)).unwrap();
     h.run_steps(3);
     let saved = dir.join("figure9.json");
     h.state_mut().save(&saved);
@@ -386,23 +397,23 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     h.get_by_label("Paste in place").click();
     h.run_steps(2);
     settle(&mut h);
-    let edit = |h: &Harness<'static, EditorApp>| match &h.state().doc.project.operations[0] {
+    let edit = |h: &Harness<'static, EditorApp>| match &h.state().state.doc.project.operations[0] {
         stf_core::project::Operation::Paste { edit, .. } => (**edit).clone(),
         _ => unreachable!("a paste"),
     };
-    let [o, x, ..] = h.state().gizmo_handles().expect("a selected paste");
+    let [o, x, ..] = h.state_mut().gizmo_handles().expect("a selected paste");
     let anchor = edit(&h).at;
     assert!(anchor.is_none(), "pasted in place");
 
     // Drag the x arrow's tip further out: the paste moves along +x only.
     drag(&mut h, x, x + (x - o) * 0.5);
     let at = edit(&h).at.expect("moved");
-    let [o2, ..] = h.state().gizmo_handles().unwrap();
+    let [o2, ..] = h.state_mut().gizmo_handles().unwrap();
     assert!(o2.distance(o) > 5.0, "the gizmo followed the paste");
     assert!(at.x.is_finite());
 
     // Drag the ring a quarter turn: rotate_deg.z changes; the scale square: scale grows.
-    let [o, _, _, _, ring2, square2] = h.state().gizmo_handles().unwrap();
+    let [o, _, _, _, ring2, square2] = h.state_mut().gizmo_handles().unwrap();
     let r = ring2 - o;
     let quarter = o + egui::vec2(-r.y, r.x);
     drag(&mut h, ring2, o + (r + (quarter - o)) * 0.7);
@@ -418,4 +429,27 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);
     assert_eq!(edit(&h).scale, glam::Vec3::ONE);
+
+    // The rings about x and y turn about those axes only; an axis square scales along
+    // its axis only.
+    use stf_editor::ui::gizmo_ui::{Axis, Handle};
+    for (axis, k) in [(Axis::X, 0), (Axis::Y, 1)] {
+        let before = edit(&h).rotate_deg;
+        let o = h.state_mut().gizmo_handles().unwrap()[0];
+        let p = h.state_mut().gizmo_handle(Handle::Turn(axis)).unwrap();
+        let r = p - o;
+        drag(&mut h, p, o + (r + egui::vec2(-r.y, r.x)) * 0.7);
+        let after = edit(&h).rotate_deg;
+        let d = after - before;
+        assert!(d[k].abs() > 5.0, "turn about {axis:?}: {d}");
+        assert!(
+            (0..3).filter(|&j| j != k).all(|j| d[j] == 0.0),
+            "turn about {axis:?}: {d}"
+        );
+    }
+    let o = h.state_mut().gizmo_handles().unwrap()[0];
+    let q = h.state_mut().gizmo_handle(Handle::Scale(Axis::Y)).unwrap();
+    drag(&mut h, q, q + (q - o) * 0.5);
+    let s = edit(&h).scale;
+    assert!(s.y > 1.1 && s.x == 1.0 && s.z == 1.0, "scale along y: {s}");
 }

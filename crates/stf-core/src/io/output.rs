@@ -97,7 +97,8 @@ pub fn write_output_file(path: &Path, bytes: &[u8], force: bool, inputs: &Inputs
 }
 
 /// Checks an output directory without creating it: neither an input nor holding one, new
-/// unless `force` (and then a directory).
+/// (or an empty directory, where nothing can be lost: what a file dialog's "new folder"
+/// makes) unless `force` (and then a directory).
 pub fn check_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> {
     if let Some(r) = resolved(dir) {
         if inputs.contains(&r) || inputs.any_under(&r) {
@@ -108,7 +109,11 @@ pub fn check_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()> 
         }
     }
     if dir.symlink_metadata().is_ok() {
-        if !force {
+        let empty_dir = dir.is_dir()
+            && std::fs::read_dir(dir)
+                .map(|mut entries| entries.next().is_none())
+                .unwrap_or(false);
+        if !force && !empty_dir {
             return Err(refuse(
                 dir,
                 "it already exists; pass --force to write into it".into(),
@@ -251,6 +256,12 @@ mod tests {
             std::os::unix::fs::symlink(&frame, &link).unwrap();
             assert!(check_output_file(&link, true, &inputs).is_err());
         }
+        // An existing empty directory is as good as a new one; a non-empty one is not.
+        let empty = d.join("empty");
+        std::fs::create_dir_all(&empty).unwrap();
+        assert!(check_output_dir(&empty, false, &inputs).is_ok());
+        std::fs::write(empty.join("x"), b"x").unwrap();
+        assert!(check_output_dir(&empty, false, &inputs).is_err());
         // Other files: refused when they exist, unless forced.
         let other = d.join("out.stf");
         assert!(check_output_file(&other, false, &inputs).is_ok());

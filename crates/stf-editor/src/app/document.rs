@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use stf_core::project::{Project, SequenceSpec, PROJECT_VERSION};
+use stf_core::project::{Project, SequenceSpec};
+
+use super::error::{EditorError, EditorResult};
 
 /// Consecutive changes with the same label this close in time are one undo step (a
 /// slider drag is one edit, not sixty).
@@ -43,32 +45,23 @@ impl Document {
 
     /// A new project on a target sequence.
     pub fn on_target(target: SequenceSpec, base: PathBuf) -> Self {
-        Self::new(
-            Project {
-                version: PROJECT_VERSION,
-                target,
-                sources: Default::default(),
-                extract: Default::default(),
-                operations: Vec::new(),
-                output: Default::default(),
-                paint: Vec::new(),
-            },
-            None,
-            base,
-        )
+        Self::new(Project::on_target(target), None, base)
     }
 
     /// Applies `change` as one undoable step named `label`. A change that leaves the
     /// project invalid is refused and reported.
-    pub fn edit(&mut self, label: &str, change: impl FnOnce(&mut Project)) -> Result<(), String> {
+    pub fn edit(&mut self, label: &str, change: impl FnOnce(&mut Project)) -> EditorResult<()> {
         let before = self.project.clone();
         change(&mut self.project);
         if self.project == before {
             return Ok(());
         }
-        if let Err(e) = self.project.validate() {
+        if let Err(source) = self.project.validate() {
             self.project = before;
-            return Err(e.to_string());
+            return Err(EditorError::Refused {
+                label: label.to_string(),
+                source: Box::new(source),
+            });
         }
         let merge =
             matches!(&self.last_edit, Some((l, at)) if l == label && at.elapsed() < MERGE_WITHIN);
@@ -157,10 +150,10 @@ impl Document {
     }
 
     /// Writes the project as JSON to `path` (through a temporary file and a rename).
-    pub fn save_as(&mut self, path: &Path) -> Result<(), String> {
+    pub fn save_as(&mut self, path: &Path) -> EditorResult<()> {
         let project = self.absolute();
-        let json = project.to_json().map_err(|e| e.to_string())?;
-        stf_core::io::write::write_atomic(path, json.as_bytes()).map_err(|e| e.to_string())?;
+        let json = project.to_json()?;
+        stf_core::io::write::write_atomic(path, json.as_bytes())?;
         self.project = project;
         self.saved = self.project.clone();
         self.path = Some(path.to_path_buf());
@@ -169,15 +162,29 @@ impl Document {
     }
 
     /// Reads a project; relative paths in it are relative to its directory.
-    pub fn open(path: &Path) -> Result<Self, String> {
-        let project = Project::read(path).map_err(|e| e.to_string())?;
+    pub fn open(path: &Path) -> EditorResult<Self> {
+        let project = Project::read(path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Self::new(project, Some(path.to_path_buf()), base))
     }
 
     /// The recovery copy: the project with absolute paths, for autosave.
-    pub fn recovery_json(&self) -> Result<String, String> {
-        self.absolute().to_json().map_err(|e| e.to_string())
+    pub fn recovery_json(&self) -> EditorResult<String> {
+        Ok(self.absolute().to_json()?)
+    }
+
+    /// Work recovered from an autosave: the recovered project over a blank one on the
+    /// same target, so it is unsaved (and undoable) until saved again.
+    pub fn recovered(path: &Path) -> EditorResult<Self> {
+        let read = Self::open(path)?;
+        let mut blank = read.project.clone();
+        blank.operations.clear();
+        blank.paint.clear();
+        blank.extract = Default::default();
+        let mut d = Self::new(blank, None, read.base.clone());
+        let project = read.project;
+        d.edit("recover", |p| *p = project)?;
+        Ok(d)
     }
 }
 

@@ -1,0 +1,876 @@
+//! The editor without its window: the document, the edit session over the target's frames
+//! in memory, background jobs, the selection, and the commands that change them. Nothing
+//! here draws, so all of it runs (and is tested) on the CPU.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+use stf_core::clip::FeatureClip;
+use stf_core::extract::{FeatureSet, FrameSource};
+use stf_core::kernels::Kernels;
+use stf_core::mesh::Aabb;
+use stf_core::project::{ClipRef, Operation, PreparedProject};
+use stf_core::session::{
+    ClipKey, EditSession, FeaturesKey, FrameDetection, FramesOutput, SequenceId, SharedSource,
+};
+use stf_core::{ErrorKind, FeatureId, Run, TriMesh};
+
+use super::command::{Command, PasteIndex};
+use super::document::Document;
+use super::error::{EditorError, EditorResult};
+use super::jobs::{self, Copied, Job, Repaint};
+
+/// How long parameters must be still before the whole sequence is extracted again.
+const SETTLE: Duration = Duration::from_millis(250);
+
+/// The kernels of `backend`, or the CPU's with a notice when it cannot start.
+pub fn kernels_for(backend: stf_gpu::Backend) -> Arc<dyn Kernels> {
+    match stf_gpu::kernels(backend) {
+        Ok(k) => Arc::from(k),
+        Err(e) => {
+            log::warn!("{e}; using the CPU");
+            Arc::new(stf_core::CpuKernels)
+        }
+    }
+}
+
+#[derive(Default)]
+struct Jobs {
+    load: Option<Job<stf_core::Result<Vec<TriMesh>>>>,
+    extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
+    copy: Option<Job<Copied>>,
+    export: Option<(
+        std::path::PathBuf,
+        Job<stf_core::Result<Vec<std::path::PathBuf>>>,
+    )>,
+}
+
+/// A background job as the UI shows it.
+pub struct JobView<'a> {
+    pub label: &'a str,
+    pub fraction: f32,
+}
+
+/// An edited frame for the view.
+pub struct EditedFrame {
+    pub mesh: Arc<TriMesh>,
+    pub normals: Vec<Vec3>,
+}
+
+/// A paste as it lands at one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PastePreview {
+    /// The target frame it was made for.
+    pub t: usize,
+    /// The point the clip's base lands on.
+    pub at: Vec3,
+    /// The turn that takes the clip's base normal to the surface's.
+    pub turn: glam::Quat,
+    /// The surface normal the clip is turned to (the gizmo's rings turn about it).
+    pub normal: Vec3,
+    /// Target vertices its stamps move (at most about 3000 shown).
+    pub footprint: Vec<Vec3>,
+}
+
+/// What a paste preview was made for: the paste, the frame, the document version and
+/// the clips' generation.
+type PreviewKey = (PasteIndex, usize, u64, u64);
+
+/// The state of the editor apart from its window.
+pub struct EditorState {
+    pub doc: Document,
+    /// The target's frames in memory, shared with the session and background jobs.
+    frames: Option<Arc<Vec<TriMesh>>>,
+    bbox: Aabb,
+    session: Option<EditSession>,
+    /// The document version the session's project is at.
+    synced: Option<u64>,
+    kernels: Arc<dyn Kernels>,
+    /// Threads for the work a change waits for (the current frame's detection), apart
+    /// from rayon's global pool where background extraction runs, so it never queues
+    /// behind it.
+    interactive: Option<rayon::ThreadPool>,
+    /// The latest features of the target, kept on screen while newer ones are extracted.
+    features: Option<(FeaturesKey, Arc<FeatureSet>)>,
+    failed_features: Option<FeaturesKey>,
+    failed_clips: Vec<ClipKey>,
+    current: Option<Arc<FrameDetection>>,
+    /// (frame, document version) the current detection was asked for.
+    current_for: Option<(usize, u64)>,
+    last_detect_ms: f64,
+    /// What Copy or Import made, ready to paste.
+    pub current_clip: Option<ClipRef>,
+    pub selection: Vec<FeatureId>,
+    selected_paste: Option<PasteIndex>,
+    /// Bumped whenever features or a clip arrive, so previews are remade.
+    generation: u64,
+    prepared: Option<((u64, u64), PreparedProject)>,
+    edited: Option<((usize, u64, u64), Arc<EditedFrame>)>,
+    preview: Option<(PreviewKey, Option<PastePreview>)>,
+    jobs: Jobs,
+    t: usize,
+    /// The last thing that happened, for the status line.
+    pub status: String,
+    /// An error to show in a dialog (a sequence that cannot be read).
+    pub alert: Option<EditorError>,
+    last_change: Instant,
+    repaint: Repaint,
+    start_frame: Option<usize>,
+}
+
+impl EditorState {
+    /// A state on `doc` with `kernels`; `repaint` is called from background threads when
+    /// they have news. Call [`Self::load`] to read the target.
+    pub fn new(doc: Document, kernels: Arc<dyn Kernels>, repaint: Repaint) -> Self {
+        Self {
+            doc,
+            frames: None,
+            bbox: Aabb::EMPTY,
+            session: None,
+            synced: None,
+            kernels,
+            interactive: rayon::ThreadPoolBuilder::new()
+                .thread_name(|i| format!("stf-editor interactive {i}"))
+                .build()
+                .ok(),
+            features: None,
+            failed_features: None,
+            failed_clips: Vec::new(),
+            current: None,
+            current_for: None,
+            last_detect_ms: 0.0,
+            current_clip: None,
+            selection: Vec::new(),
+            selected_paste: None,
+            generation: 0,
+            prepared: None,
+            edited: None,
+            preview: None,
+            jobs: Jobs::default(),
+            t: 0,
+            status: String::new(),
+            alert: None,
+            last_change: Instant::now(),
+            repaint,
+            start_frame: None,
+        }
+    }
+
+    /// Replaces the document and reads its target in the background, showing frame
+    /// `start` (clamped) once it is read. A clip file stays current (copy from one
+    /// sequence, paste into another); features of the old target mean nothing here.
+    pub fn load(&mut self, doc: Document, start: Option<usize>) {
+        let clip = match self.current_clip.take() {
+            Some(c @ ClipRef::File(_)) => Some(c),
+            _ => None,
+        };
+        let (kernels, repaint, status) = (
+            self.kernels.clone(),
+            self.repaint.clone(),
+            std::mem::take(&mut self.status),
+        );
+        *self = Self::new(doc, kernels, repaint);
+        self.current_clip = clip;
+        self.status = status;
+        self.start_frame = start;
+        match jobs::load(
+            &self.doc.project.target,
+            &self.doc.base,
+            self.kernels.clone(),
+            self.repaint.clone(),
+        ) {
+            Ok(job) => self.jobs.load = Some(job),
+            Err(e) => self.alert = Some(e),
+        }
+    }
+
+    // --- queries ----------------------------------------------------------------------
+
+    pub fn frame_count(&self) -> usize {
+        self.frames.as_ref().map_or(0, |f| f.len())
+    }
+
+    /// The frame shown.
+    pub fn t(&self) -> usize {
+        self.t
+    }
+
+    /// Unedited frame `t` of the target.
+    pub fn source_mesh(&self, t: usize) -> Option<&TriMesh> {
+        self.frames.as_ref().and_then(|f| f.get(t))
+    }
+
+    /// The box of every target frame.
+    pub fn bbox(&self) -> Aabb {
+        self.bbox
+    }
+
+    /// The latest features of the target (perhaps of earlier parameters while new ones
+    /// are extracted: [`Self::features_are_current`]).
+    pub fn features(&self) -> Option<&Arc<FeatureSet>> {
+        self.features.as_ref().map(|(_, f)| f)
+    }
+
+    pub fn features_are_current(&self) -> bool {
+        match (&self.session, &self.features) {
+            (Some(s), Some((k, _))) => s.features_key(&SequenceId::Target).is_ok_and(|c| c == *k),
+            _ => false,
+        }
+    }
+
+    /// The current frame's detection under the current parameters.
+    pub fn detection(&self) -> Option<&FrameDetection> {
+        self.current.as_deref().filter(|c| c.t == self.t)
+    }
+
+    /// |R| of the current frame under the current parameters.
+    pub fn region_len(&self) -> Option<usize> {
+        self.detection().map(|c| c.detection.region.len())
+    }
+
+    /// Milliseconds from the last change to the current frame's detection.
+    pub fn last_detect_ms(&self) -> f64 {
+        self.last_detect_ms
+    }
+
+    /// Operation indices of the paste operations, in order.
+    pub fn pastes(&self) -> Vec<usize> {
+        self.doc
+            .project
+            .operations
+            .iter()
+            .enumerate()
+            .filter(|(_, op)| matches!(op, Operation::Paste { .. }))
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// How many cut operations the project has.
+    pub fn cut_count(&self) -> usize {
+        self.doc.project.operations.len() - self.pastes().len()
+    }
+
+    pub fn selected_paste(&self) -> Option<PasteIndex> {
+        self.selected_paste
+    }
+
+    /// Paste `k`'s clip reference and edit.
+    pub fn paste(&self, k: PasteIndex) -> Option<(&ClipRef, &stf_core::edit::ClipEdit)> {
+        let op = *self.pastes().get(k.0)?;
+        match self.doc.project.operations.get(op)? {
+            Operation::Paste { clip, edit } => Some((clip, edit)),
+            Operation::Cut { .. } => None,
+        }
+    }
+
+    /// A clip, when it has been copied or read.
+    pub fn clip(&self, r: &ClipRef) -> Option<Arc<FeatureClip>> {
+        self.session.as_ref()?.cached_clip(r)
+    }
+
+    /// Paste `k`'s clip, when it is ready.
+    pub fn clip_of(&self, k: PasteIndex) -> Option<Arc<FeatureClip>> {
+        self.clip(self.paste(k)?.0)
+    }
+
+    /// Whether the edited result is ready to show.
+    pub fn has_edits(&self) -> bool {
+        !self.doc.project.operations.is_empty() && self.prepared.is_some()
+    }
+
+    /// Running jobs, for progress bars: loading, extraction, copy, export.
+    pub fn job_views(&self) -> [Option<JobView<'_>>; 4] {
+        fn view<T>(j: &Option<Job<T>>) -> Option<JobView<'_>> {
+            j.as_ref().map(|j| JobView {
+                label: &j.label,
+                fraction: j.fraction(),
+            })
+        }
+        [
+            view(&self.jobs.load),
+            self.jobs.extract.as_ref().map(|(_, j)| JobView {
+                label: &j.label,
+                fraction: j.fraction(),
+            }),
+            view(&self.jobs.copy),
+            self.jobs.export.as_ref().map(|(_, j)| JobView {
+                label: &j.label,
+                fraction: j.fraction(),
+            }),
+        ]
+    }
+
+    pub fn is_loading(&self) -> bool {
+        self.jobs.load.is_some()
+    }
+
+    pub fn is_exporting(&self) -> bool {
+        self.jobs.export.is_some()
+    }
+
+    /// Whether loading, extraction, copies and exports are done (or failed), so the
+    /// window can stop polling and the screenshot mode can shoot.
+    pub fn is_idle(&self) -> bool {
+        let Some(session) = &self.session else {
+            return self.jobs.load.is_none();
+        };
+        let key = session.features_key(&SequenceId::Target).ok();
+        self.jobs.load.is_none()
+            && self.jobs.extract.is_none()
+            && self.jobs.copy.is_none()
+            && self.jobs.export.is_none()
+            && (self.features_are_current()
+                || self.failed_features.is_some() && self.failed_features == key)
+            && self.wanted_clips().is_empty()
+    }
+
+    // --- the frame loop ---------------------------------------------------------------
+
+    /// Takes finished jobs' results, brings the session up to the document, starts the
+    /// work the current parameters need (the whole sequence's extraction once they have
+    /// been still for a moment and `input_busy` is false: no drag in progress) and
+    /// detects the current frame.
+    pub fn update(&mut self, input_busy: bool) {
+        self.poll_jobs();
+        self.sync_session();
+        self.start_work(input_busy);
+        self.update_current();
+        self.update_prepared();
+    }
+
+    /// Whether it waits for the parameters to settle (the window should come back).
+    pub fn wants_update(&self) -> bool {
+        !self.is_idle()
+    }
+
+    fn poll_jobs(&mut self) {
+        if let Some(r) = self.jobs.load.as_ref().and_then(Job::poll) {
+            self.jobs.load = None;
+            match r.and_then(|r| r.map_err(EditorError::from)) {
+                Ok(frames) => self.loaded(frames),
+                Err(e) => self.alert = Some(e),
+            }
+        }
+        if let Some(r) = self.jobs.extract.as_ref().and_then(|(_, j)| j.poll()) {
+            let key = self.jobs.extract.take().map(|(k, _)| k);
+            match r.map(|r| (key, r)) {
+                Ok((Some(key), Ok(set))) => {
+                    let set = Arc::new(set);
+                    if let Some(s) = &mut self.session {
+                        s.store_features(key.clone(), set.clone());
+                    }
+                    self.features = Some((key, set));
+                    self.generation += 1;
+                }
+                Ok((_, Err(e))) if matches!(e.kind, ErrorKind::Cancelled) => {}
+                Ok((key, Err(e))) => {
+                    self.status = format!("extraction failed: {e}");
+                    self.failed_features = key;
+                }
+                Ok((None, Ok(_))) => {}
+                Err(e) => self.status = e.to_string(),
+            }
+        }
+        if let Some(r) = self.jobs.copy.as_ref().and_then(Job::poll) {
+            self.jobs.copy = None;
+            match r {
+                Ok((task, Ok((clip, set)))) => {
+                    if let Some(s) = &mut self.session {
+                        s.store_clip(&task, Arc::new(clip), set);
+                    }
+                    self.generation += 1;
+                }
+                Ok((task, Err(e))) => {
+                    self.status = format!("copy failed: {e}");
+                    self.failed_clips.push(task.key);
+                }
+                Err(e) => self.status = e.to_string(),
+            }
+        }
+        if let Some(r) = self.jobs.export.as_ref().and_then(|(_, j)| j.poll()) {
+            let dir = self.jobs.export.take().map(|(d, _)| d).unwrap_or_default();
+            self.status = match r {
+                Ok(Ok(files)) => format!("exported {} frames to {}", files.len(), dir.display()),
+                Ok(Err(e)) if matches!(e.kind, ErrorKind::Cancelled) => "export cancelled".into(),
+                Ok(Err(e)) => format!("export: {e}"),
+                Err(e) => e.to_string(),
+            };
+        }
+    }
+
+    fn loaded(&mut self, frames: Vec<TriMesh>) {
+        self.bbox = frames
+            .iter()
+            .fold(Aabb::EMPTY, |b, m| b.union(m.bounding_box()));
+        self.t = self
+            .start_frame
+            .take()
+            .unwrap_or(0)
+            .min(frames.len().saturating_sub(1));
+        let frames = Arc::new(frames);
+        let target: SharedSource = frames.clone();
+        match EditSession::with_target(self.doc.project.clone(), target, &self.doc.base) {
+            Ok(s) => {
+                self.session = Some(s);
+                self.synced = Some(self.doc.version);
+            }
+            Err(e) => self.alert = Some(e.into()),
+        }
+        self.status = format!(
+            "loaded {} ({} frames)",
+            self.doc.project.target.name(),
+            frames.len()
+        );
+        self.frames = Some(frames);
+    }
+
+    fn sync_session(&mut self) {
+        let Some(session) = &mut self.session else {
+            return;
+        };
+        if self.synced == Some(self.doc.version) {
+            return;
+        }
+        self.synced = Some(self.doc.version);
+        if let Err(e) = session.set_project(self.doc.project.clone()) {
+            self.status = format!("project: {e}");
+        }
+        // Back to parameters seen before (an undo): their features are at hand.
+        if let (Ok(key), Some(set)) = (
+            session.features_key(&SequenceId::Target),
+            session.cached_features(&SequenceId::Target),
+        ) {
+            if self.features.as_ref().is_none_or(|(k, _)| *k != key) {
+                self.features = Some((key, set));
+                self.generation += 1;
+            }
+        }
+    }
+
+    /// The clips the pastes and the current clip need that are neither at hand nor failed.
+    fn wanted_clips(&self) -> Vec<ClipRef> {
+        let Some(session) = &self.session else {
+            return Vec::new();
+        };
+        self.doc
+            .project
+            .operations
+            .iter()
+            .filter_map(|op| match op {
+                Operation::Paste { clip, .. } => Some(clip),
+                Operation::Cut { .. } => None,
+            })
+            .chain(&self.current_clip)
+            .filter(|r| session.cached_clip(r).is_none())
+            .filter(|r| {
+                session
+                    .clip_key(r)
+                    .is_ok_and(|k| !self.failed_clips.contains(&k))
+            })
+            .cloned()
+            .collect()
+    }
+
+    fn start_work(&mut self, input_busy: bool) {
+        let Some(session) = &self.session else {
+            return;
+        };
+        let Ok(key) = session.features_key(&SequenceId::Target) else {
+            return;
+        };
+        if let Some((k, job)) = &self.jobs.extract {
+            if *k != key {
+                // The parameters moved on: stop the stale extraction.
+                job.cancel();
+            }
+        }
+        let current = session.cached_features(&SequenceId::Target).is_some();
+        if !current
+            && self.failed_features.as_ref() != Some(&key)
+            && self.jobs.extract.is_none()
+            && !input_busy
+            && self.last_change.elapsed() > SETTLE
+        {
+            let started = session
+                .features_task(&SequenceId::Target)
+                .map_err(EditorError::from)
+                .and_then(|task| jobs::extract(task, self.kernels.clone(), self.repaint.clone()));
+            match started {
+                Ok(job) => self.jobs.extract = Some((key, job)),
+                Err(e) => self.status = format!("extraction: {e}"),
+            }
+        }
+        // One copy at a time; clips of the target wait for its features.
+        if self.jobs.copy.is_none() {
+            let next = self
+                .wanted_clips()
+                .into_iter()
+                .find(|r| current || !matches!(r, ClipRef::Features { sequence: None, .. }));
+            if let Some(r) = next {
+                let Some(session) = &self.session else {
+                    return;
+                };
+                let started = session
+                    .clip_task(&r)
+                    .map_err(EditorError::from)
+                    .and_then(|task| jobs::copy(task, self.kernels.clone(), self.repaint.clone()));
+                match started {
+                    Ok(job) => self.jobs.copy = Some(job),
+                    Err(e) => {
+                        self.status = format!("copy: {e}");
+                        if let Ok(k) = session.clip_key(&r) {
+                            self.failed_clips.push(k);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The current frame's detection under the current parameters, recomputed when
+    /// either changed (its geometry is kept by the session).
+    fn update_current(&mut self) {
+        let want = (self.t, self.doc.version);
+        if self.current_for == Some(want) {
+            return;
+        }
+        let (Some(session), kernels) = (&mut self.session, &self.kernels) else {
+            return;
+        };
+        if self.synced != Some(self.doc.version) {
+            return;
+        }
+        let start = Instant::now();
+        let t = self.t;
+        let mut work = || session.detection(t, &Run::on(kernels.as_ref()));
+        let result = match &self.interactive {
+            Some(pool) => pool.install(work),
+            None => work(),
+        };
+        self.current_for = Some(want);
+        match result {
+            Ok(d) => {
+                self.current = Some(d);
+                self.last_detect_ms = start.elapsed().as_secs_f64() * 1e3;
+            }
+            Err(e) => self.status = format!("detection: {e}"),
+        }
+    }
+
+    /// The prepared project for the live preview, when everything it needs is at hand.
+    fn update_prepared(&mut self) {
+        let key = (self.doc.version, self.generation);
+        if self.prepared.as_ref().is_some_and(|(k, _)| *k == key) {
+            return;
+        }
+        let made = match &self.session {
+            Some(s) if self.synced == Some(self.doc.version) => s.prepared_from_cache(),
+            _ => None,
+        };
+        self.prepared = made.map(|p| (key, p));
+    }
+
+    /// The edited frame shown now, when the edits are ready (cached per frame, document
+    /// version and clips).
+    pub fn edited_frame(&mut self) -> Option<Arc<EditedFrame>> {
+        let (pkey, prepared) = self.prepared.as_ref()?;
+        let key = (self.t, pkey.0, pkey.1);
+        if let Some((k, f)) = &self.edited {
+            if *k == key {
+                return Some(f.clone());
+            }
+        }
+        match prepared.load(self.t) {
+            Ok((m, _)) => {
+                let vt = stf_core::mesh::VertexTriangles::build(&m);
+                let normals = stf_core::mesh::measures::vertex_normals(&m, &vt);
+                let f = Arc::new(EditedFrame {
+                    mesh: Arc::new(m),
+                    normals,
+                });
+                self.edited = Some((key, f.clone()));
+                Some(f)
+            }
+            Err(e) => {
+                self.status = format!("preview frame {}: {e}", self.t);
+                None
+            }
+        }
+    }
+
+    /// Where paste `k` lands at the current frame (or at its first frame when it does
+    /// not play now): its point on the surface, the normal it is turned to, and the
+    /// target vertices its stamps move. Cached per paste, frame and edit.
+    pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
+        let (_, edit) = self.paste(k)?;
+        let edit = edit.clone();
+        let clip = self.clip_of(k)?;
+        let plays = edit.at_frame(&clip, self.t as i64).is_some();
+        let t = if plays {
+            self.t
+        } else {
+            (edit.frame.max(0) as usize).min(self.frame_count().saturating_sub(1))
+        };
+        let key = (k, t, self.doc.version, self.generation);
+        if let Some((pk, p)) = &self.preview {
+            if *pk == key {
+                return p.clone();
+            }
+        }
+        let mesh = self.source_mesh(t)?;
+        let at_t = if plays { t as i64 } else { edit.frame };
+        let made = stf_core::edit::paste_preview(mesh, &clip, &edit, at_t)
+            .ok()
+            .flatten()
+            .map(|(placement, footprint)| {
+                let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
+                let turn = placement.rotation * user.inverse();
+                PastePreview {
+                    t,
+                    at: placement.at,
+                    turn,
+                    normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
+                    footprint: footprint
+                        .iter()
+                        .step_by((footprint.len() / 3000).max(1))
+                        .filter_map(|&v| mesh.positions.get(v as usize).copied())
+                        .collect(),
+                }
+            });
+        self.preview = Some((key, made.clone()));
+        made
+    }
+
+    // --- commands ---------------------------------------------------------------------
+
+    /// One undoable change of the project named `label`.
+    pub fn edit(
+        &mut self,
+        label: &str,
+        change: impl FnOnce(&mut stf_core::project::Project),
+    ) -> EditorResult<()> {
+        self.doc.edit(label, change)?;
+        self.last_change = Instant::now();
+        Ok(())
+    }
+
+    /// Carries out `command`, and says what happened in the status line (the error too).
+    pub fn apply(&mut self, command: Command) -> EditorResult<()> {
+        let name = command.name();
+        let r = self.run(command);
+        if let Err(e) = &r {
+            self.status = match e {
+                EditorError::NotReady(why) => (*why).to_string(),
+                _ => format!("{name}: {e}"),
+            };
+        }
+        r
+    }
+
+    fn run(&mut self, command: Command) -> EditorResult<()> {
+        match command {
+            Command::Undo => {
+                if self.doc.undo() {
+                    self.status = "undone".into();
+                    self.changed();
+                }
+            }
+            Command::Redo => {
+                if self.doc.redo() {
+                    self.status = "redone".into();
+                    self.changed();
+                }
+            }
+            Command::SetDetection(d) => {
+                self.edit("detection parameters", |p| p.extract.detect = d)?
+            }
+            Command::ResetDetection => self.edit("reset detection", |p| {
+                p.extract = Default::default();
+                p.paint.clear();
+            })?,
+            Command::Paint(stroke) => self.edit("paint", |p| p.paint.push(stroke))?,
+            Command::Pick { feature, add } => {
+                if add {
+                    match self.selection.iter().position(|&x| x == feature) {
+                        Some(k) => {
+                            self.selection.remove(k);
+                        }
+                        None => self.selection.push(feature),
+                    }
+                } else {
+                    self.selection = vec![feature];
+                }
+                self.status = format!("picked feature {feature}");
+                // Show the first picked feature if it is not in this frame.
+                let start = self.selection.first().and_then(|id| {
+                    let set = self.features()?;
+                    let f = &set.features[set.position_of(*id).ok()?];
+                    f.at(self.t).is_none().then(|| f.start())
+                });
+                if let Some(t) = start {
+                    self.t = t;
+                }
+            }
+            Command::Select(ids) => self.selection = ids,
+            Command::Copy => {
+                let ids = self.sorted_selection()?;
+                self.status = format!(
+                    "copied feature{} {}",
+                    if ids.len() > 1 { "s" } else { "" },
+                    ids.iter()
+                        .map(|i| i.to_string())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                );
+                self.current_clip = Some(ClipRef::Features {
+                    sequence: None,
+                    features: ids,
+                    stamp: Default::default(),
+                });
+            }
+            Command::Cut => {
+                let ids = self.sorted_selection()?;
+                self.edit("cut", |p| {
+                    let at = p
+                        .operations
+                        .iter()
+                        .position(|op| matches!(op, Operation::Paste { .. }))
+                        .unwrap_or(p.operations.len());
+                    p.operations.insert(at, Operation::Cut { features: ids });
+                })?;
+                self.run(Command::Copy)?;
+            }
+            Command::PasteAt(at) => {
+                let clip = self.current_clip.clone().ok_or(EditorError::NoClip)?;
+                let edit = stf_core::edit::ClipEdit {
+                    at,
+                    frame: self.t as i64,
+                    ..Default::default()
+                };
+                self.edit("paste", |p| {
+                    p.operations.push(Operation::Paste {
+                        clip,
+                        edit: Box::new(edit),
+                    })
+                })?;
+                self.selected_paste = self.pastes().len().checked_sub(1).map(PasteIndex);
+                self.status = "pasted".into();
+            }
+            Command::SelectPaste(k) => self.selected_paste = k,
+            Command::EditPaste { paste, edit, label } => {
+                let op = *self
+                    .pastes()
+                    .get(paste.0)
+                    .ok_or(EditorError::NoPaste(paste.0))?;
+                self.edit(label, |p| {
+                    if let Some(Operation::Paste { edit: e, .. }) = p.operations.get_mut(op) {
+                        *e = edit;
+                    }
+                })?;
+            }
+            Command::DeletePaste(paste) => {
+                let op = *self
+                    .pastes()
+                    .get(paste.0)
+                    .ok_or(EditorError::NoPaste(paste.0))?;
+                self.edit("delete paste", |p| {
+                    p.operations.remove(op);
+                })?;
+                self.changed();
+            }
+            Command::ImportClip(path) => self.import_clip(&path)?,
+            Command::ExportClip(path) => {
+                let r = self.current_clip.as_ref().ok_or(EditorError::NoClip)?;
+                let clip = self
+                    .clip(r)
+                    .ok_or(EditorError::NotReady("the clip is still being copied"))?;
+                stf_core::io::write_atomic(&path, &clip.to_bytes()?)?;
+                self.status = format!("wrote {}", path.display());
+            }
+            Command::Save(path) => {
+                self.doc.save_as(&path)?;
+                self.status = format!("saved {}", path.display());
+            }
+            Command::ExportFrames(dir) => self.export_frames(&dir)?,
+            Command::SetFrame(t) => self.t = t.min(self.frame_count().saturating_sub(1)),
+            Command::Step { by, wrap } => {
+                let n = self.frame_count() as i64;
+                if n > 0 {
+                    let t = self.t as i64 + by;
+                    self.t = if wrap {
+                        t.rem_euclid(n)
+                    } else {
+                        t.clamp(0, n - 1)
+                    } as usize;
+                }
+            }
+            Command::CancelExport => {
+                if let Some((_, j)) = &self.jobs.export {
+                    j.cancel();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// After undo, redo or a deleted paste: the selected paste stays in range.
+    fn changed(&mut self) {
+        self.last_change = Instant::now();
+        let n = self.pastes().len();
+        if self.selected_paste.is_some_and(|k| k.0 >= n) {
+            self.selected_paste = n.checked_sub(1).map(PasteIndex);
+        }
+    }
+
+    fn sorted_selection(&self) -> EditorResult<Vec<FeatureId>> {
+        if self.selection.is_empty() {
+            return Err(EditorError::NothingSelected);
+        }
+        let mut ids = self.selection.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        Ok(ids)
+    }
+
+    fn import_clip(&mut self, path: &Path) -> EditorResult<()> {
+        let session = self
+            .session
+            .as_mut()
+            .ok_or(EditorError::NotReady("the frames are loading"))?;
+        let clip = FeatureClip::read(path)?;
+        let abs = std::fs::canonicalize(path).map_err(|e| stf_core::Error::io(path, e))?;
+        let r = ClipRef::File(abs);
+        let task = session.clip_task(&r)?;
+        self.status = format!("imported {} ({} frames)", path.display(), clip.len());
+        session.store_clip(&task, Arc::new(clip), None);
+        self.generation += 1;
+        self.current_clip = Some(r);
+        Ok(())
+    }
+
+    /// Writes every edited frame into `dir` in the background: the session's export, the
+    /// same code `stf apply` runs.
+    fn export_frames(&mut self, dir: &Path) -> EditorResult<()> {
+        if self.jobs.export.is_some() {
+            return Err(EditorError::NotReady("an export is running"));
+        }
+        let session = self
+            .session
+            .as_ref()
+            .ok_or(EditorError::NotReady("the frames are loading"))?;
+        if self.synced != Some(self.doc.version) {
+            return Err(EditorError::NotReady("the project is being updated"));
+        }
+        let prepared = session.prepared_from_cache().ok_or(EditorError::NotReady(
+            "wait for the extraction and the copies to finish",
+        ))?;
+        let output = FramesOutput::new(dir, self.doc.project.format());
+        let task = session.export_task(prepared, output, &[])?;
+        let job = jobs::export(task, self.kernels.clone(), self.repaint.clone())?;
+        self.jobs.export = Some((dir.to_path_buf(), job));
+        self.status = format!("exporting to {}", dir.display());
+        Ok(())
+    }
+}

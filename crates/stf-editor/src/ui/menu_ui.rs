@@ -1,0 +1,186 @@
+//! The menu bar (new, open, save, export, quit; undo and redo) and keyboard shortcuts.
+
+use std::path::PathBuf;
+
+use eframe::egui::{self, Key, Modifiers};
+use glam::Vec3;
+use stf_core::project::{Procedural, SequenceSpec};
+
+use super::path_field;
+use crate::app::{Dialog, Then};
+use crate::{Command, EditorApp};
+
+impl EditorApp {
+    pub(crate) fn menu_ui(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| self.file_menu(ui));
+            ui.menu_button("Edit", |ui| {
+                let doc = &self.state.doc;
+                let u = doc
+                    .undo_label()
+                    .map_or("Undo".into(), |l| format!("Undo {l}"));
+                if ui
+                    .add_enabled(doc.can_undo(), egui::Button::new(u))
+                    .clicked()
+                {
+                    self.send(Command::Undo);
+                    ui.close();
+                }
+                let doc = &self.state.doc;
+                let r = doc
+                    .redo_label()
+                    .map_or("Redo".into(), |l| format!("Redo {l}"));
+                if ui
+                    .add_enabled(doc.can_redo(), egui::Button::new(r))
+                    .clicked()
+                {
+                    self.send(Command::Redo);
+                    ui.close();
+                }
+            });
+            ui.separator();
+            let doc = &self.state.doc;
+            ui.label(format!(
+                "{}{}",
+                doc.path
+                    .as_ref()
+                    .map_or("untitled".to_string(), |p| p.display().to_string()),
+                if doc.is_dirty() { " *" } else { "" }
+            ));
+            ui.separator();
+            ui.label(&self.state.status);
+        });
+    }
+
+    fn file_menu(&mut self, ui: &mut egui::Ui) {
+        if ui.button("New on the demo").clicked() {
+            self.guarded(Then::Demo);
+            ui.close();
+        }
+        ui.horizontal(|ui| {
+            let (r, size, z, n) = &mut self.view.paths.plane;
+            ui.add(egui::DragValue::new(r).range(2..=1024).prefix("res "));
+            ui.add(
+                egui::DragValue::new(size)
+                    .range(0.01..=1000.0)
+                    .speed(0.05)
+                    .prefix("size ")
+                    .suffix(" m"),
+            );
+            ui.add(egui::DragValue::new(z).speed(0.01).prefix("z "));
+            ui.add(egui::DragValue::new(n).range(1..=10_000).prefix("frames "));
+            if ui.button("New on a plane").clicked() {
+                let (resolution, size, z, frames) = self.view.paths.plane;
+                let spec = SequenceSpec {
+                    path: None,
+                    generate: Some(Procedural::Plane {
+                        resolution,
+                        size,
+                        origin: Vec3::new(0.0, 0.0, z),
+                        frames,
+                    }),
+                    frames: None,
+                    weld: None,
+                    repeat: None,
+                    paint: Vec::new(),
+                };
+                self.guarded(Then::Target(spec));
+                ui.close();
+            }
+        });
+        ui.horizontal(|ui| {
+            if path_field(
+                ui,
+                &mut self.view.paths.open,
+                "sequence or project.json",
+                220.0,
+            ) {
+                self.open_dialog(Dialog::Open);
+                ui.close();
+            }
+            if ui.button("Open").clicked() {
+                let p = PathBuf::from(&self.view.paths.open);
+                self.guarded(Then::Open(p));
+                ui.close();
+            }
+        });
+        ui.separator();
+        ui.horizontal(|ui| {
+            if path_field(ui, &mut self.view.paths.save, "project.json", 220.0) {
+                self.open_dialog(Dialog::Save);
+                ui.close();
+            }
+            if ui.button("Save project").clicked() {
+                let p = PathBuf::from(&self.view.paths.save);
+                self.save(&p);
+                ui.close();
+            }
+        });
+        ui.horizontal(|ui| {
+            if path_field(
+                ui,
+                &mut self.view.paths.export,
+                "new or empty folder",
+                220.0,
+            ) {
+                self.open_dialog(Dialog::ExportFrames);
+                ui.close();
+            }
+            if ui.button("Export frames").clicked() {
+                self.send(Command::ExportFrames(PathBuf::from(
+                    &self.view.paths.export,
+                )));
+                ui.close();
+            }
+        });
+        ui.separator();
+        if ui.button("Quit").clicked() {
+            self.guarded(Then::Close);
+            ui.close();
+        }
+    }
+
+    /// Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y, Ctrl+S, Space (play), ← → (step), F (frame all).
+    pub(crate) fn shortcuts(&mut self) {
+        let ctx = self.ctx().clone();
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        // Redo first: Ctrl+Z also matches Ctrl+Shift+Z.
+        let (redo, undo, redo_y, save, space, left, right, f) = ctx.input_mut(|i| {
+            (
+                i.consume_key(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z),
+                i.consume_key(Modifiers::COMMAND, Key::Z),
+                i.consume_key(Modifiers::COMMAND, Key::Y),
+                i.consume_key(Modifiers::COMMAND, Key::S),
+                i.consume_key(Modifiers::NONE, Key::Space),
+                i.consume_key(Modifiers::NONE, Key::ArrowLeft),
+                i.consume_key(Modifiers::NONE, Key::ArrowRight),
+                i.consume_key(Modifiers::NONE, Key::F),
+            )
+        });
+        if redo || redo_y {
+            self.send(Command::Redo);
+        } else if undo {
+            self.send(Command::Undo);
+        }
+        if save {
+            let p = PathBuf::from(&self.view.paths.save);
+            self.save(&p);
+        }
+        if space {
+            self.view.playing = !self.view.playing;
+        }
+        let wrap = self.view.looping;
+        if left {
+            self.send(Command::Step { by: -1, wrap });
+        }
+        if right {
+            self.send(Command::Step { by: 1, wrap });
+        }
+        if f {
+            let b = self.state.bbox();
+            self.view.camera.frame_box(b.min, b.max);
+        }
+    }
+}

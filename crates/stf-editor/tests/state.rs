@@ -1,0 +1,319 @@
+//! The editor's logic on the CPU, without a window or a wgpu adapter: the state is driven
+//! by the same commands the panels send, and its export is compared byte for byte with
+//! what `stf apply` writes for the saved project (one code path: the session's export).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use stf_core::project::{Operation, Project};
+use stf_core::session::{EditSession, FramesOutput};
+use stf_editor::app::{demo_target, document_for};
+use stf_editor::{Command, Document, EditorError, EditorState, PasteIndex};
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stf-editor-state-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn open(doc: Document, start: Option<usize>) -> EditorState {
+    let mut s = EditorState::new(
+        Document::on_target(demo_target(), PathBuf::from(".")),
+        Arc::new(stf_core::CpuKernels),
+        Arc::new(|| {}),
+    );
+    s.load(doc, start);
+    settle(&mut s);
+    s
+}
+
+/// Runs the frame loop until the background work is done.
+fn settle(s: &mut EditorState) {
+    let start = Instant::now();
+    loop {
+        s.update(false);
+        if s.is_idle() {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "the editor did not settle: {}",
+            s.status
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// What `stf apply` writes for the project saved at `saved`, file name → bytes.
+fn apply(saved: &Path, dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let project = Project::read(saved).unwrap();
+    let mut session = EditSession::open(project, saved.parent().unwrap()).unwrap();
+    let format = session.project().format();
+    session
+        .write_frames(
+            FramesOutput::new(dir, format),
+            &[saved],
+            &stf_core::Run::default(),
+            &|_| {},
+        )
+        .unwrap();
+    files(dir)
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// Exports the state's frames and checks them against `stf apply` of the saved project.
+fn export_equals_apply(s: &mut EditorState, dir: &Path, frames: usize) {
+    let saved = dir.join("project.json");
+    s.apply(Command::Save(saved.clone())).unwrap();
+    assert!(!s.doc.is_dirty());
+    let exported = dir.join("exported");
+    s.apply(Command::ExportFrames(exported.clone())).unwrap();
+    settle(s);
+    assert!(
+        s.status.starts_with(&format!("exported {frames} frames")),
+        "{}",
+        s.status
+    );
+    let got = files(&exported);
+    let expected = apply(&saved, &dir.join("applied"));
+    assert_eq!(got.len(), frames);
+    assert_eq!(
+        got.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+        expected.iter().map(|(n, _)| n).collect::<Vec<_>>()
+    );
+    for ((name, a), (_, b)) in got.iter().zip(&expected) {
+        assert!(
+            a == b,
+            "{name}: the editor's export differs from stf apply's"
+        );
+    }
+}
+
+#[test]
+fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
+    let dir = tmp("demo");
+    let mut s = open(document_for(None).unwrap(), None);
+    assert_eq!(s.frame_count(), 48);
+    let set = s.features().cloned().unwrap();
+    assert!(set.features.len() >= 3);
+    assert!(s.features_are_current());
+
+    // A higher γ selects fewer vertices of the current frame at once (before the whole
+    // sequence is extracted again); back to the old γ, the old region and features.
+    let before = s.region_len().unwrap();
+    let mut d = s.doc.project.extract.detect.clone();
+    d.gamma = 30.0;
+    s.apply(Command::SetDetection(d.clone())).unwrap();
+    s.update(true);
+    assert!(s.region_len().unwrap() < before);
+    assert!(
+        !s.features_are_current(),
+        "the sequence waits for the parameters to settle"
+    );
+    s.apply(Command::Undo).unwrap();
+    s.update(true);
+    assert_eq!(s.region_len(), Some(before));
+    assert!(s.features_are_current(), "the earlier features are kept");
+
+    // Pick the falling ball, copy it, paste it moved, slowed and faded.
+    let ball = set
+        .features
+        .iter()
+        .filter(|f| f.start() == 0)
+        .max_by(|a, b| a.frames[0].centroid.z.total_cmp(&b.frames[0].centroid.z))
+        .unwrap();
+    s.apply(Command::Pick {
+        feature: ball.id,
+        add: false,
+    })
+    .unwrap();
+    assert_eq!(s.selection, vec![ball.id]);
+    s.apply(Command::Copy).unwrap();
+    settle(&mut s);
+    let clip = s.clip(s.current_clip.as_ref().unwrap()).unwrap();
+    s.apply(Command::PasteAt(Some(
+        clip.anchor() + glam::Vec3::new(0.25, 0.2, 0.0),
+    )))
+    .unwrap();
+    assert_eq!(s.selected_paste(), Some(PasteIndex(0)));
+    let mut edit = s.paste(PasteIndex(0)).unwrap().1.clone();
+    edit.frame = 3;
+    edit.time_scale = 1.5;
+    edit.fade_out = 4;
+    s.apply(Command::EditPaste {
+        paste: PasteIndex(0),
+        edit: Box::new(edit),
+        label: "edit paste",
+    })
+    .unwrap();
+    settle(&mut s);
+    assert!(s.has_edits());
+    // At frame 5 the pasted ball is there: more vertices than the source frame.
+    s.apply(Command::SetFrame(5)).unwrap();
+    let shown = s.edited_frame().unwrap();
+    assert!(shown.mesh.vertex_count() > s.source_mesh(5).unwrap().vertex_count());
+
+    // Undo and redo the paste.
+    s.apply(Command::Undo).unwrap();
+    s.apply(Command::Undo).unwrap();
+    assert!(s.doc.project.operations.is_empty());
+    s.apply(Command::Redo).unwrap();
+    s.apply(Command::Redo).unwrap();
+    assert_eq!(s.doc.project.operations.len(), 1);
+    settle(&mut s);
+    export_equals_apply(&mut s, &dir, 48);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn commands_that_cannot_run_say_why_and_change_nothing() {
+    let dir = tmp("refused");
+    let mut s = open(document_for(None).unwrap(), None);
+    let version = s.doc.version;
+    assert!(matches!(
+        s.apply(Command::Copy),
+        Err(EditorError::NothingSelected)
+    ));
+    assert!(matches!(
+        s.apply(Command::PasteAt(None)),
+        Err(EditorError::NoClip)
+    ));
+    assert!(matches!(
+        s.apply(Command::DeletePaste(PasteIndex(3))),
+        Err(EditorError::NoPaste(3))
+    ));
+    let mut d = s.doc.project.extract.detect.clone();
+    d.lambda = 3.0;
+    assert!(matches!(
+        s.apply(Command::SetDetection(d)),
+        Err(EditorError::Refused { .. })
+    ));
+    assert!(
+        s.status.contains("lambda") || s.status.contains("λ"),
+        "{}",
+        s.status
+    );
+    // An export into a folder that holds something is refused before anything is written.
+    let busy = dir.join("busy");
+    std::fs::create_dir_all(&busy).unwrap();
+    std::fs::write(busy.join("notes.txt"), "mine").unwrap();
+    assert!(matches!(
+        s.apply(Command::ExportFrames(busy.clone())),
+        Err(EditorError::Core(_))
+    ));
+    assert_eq!(files(&busy).len(), 1);
+    assert_eq!(s.doc.version, version, "nothing changed the project");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The paper's Figure 9 as the README makes it in the editor, from the real `drop` scene,
+/// on the CPU: the crown with its jet and droplets copied as one clip, exported, then
+/// pasted twice into a still plane, turned, slowed and faded; the export is `stf apply`'s.
+#[test]
+fn figure9_on_real_data_exports_what_stf_apply_writes() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let data = match std::env::var_os("STF_DATA") {
+        Some(p) => root.join(p),
+        None => root.join("../shared/data"),
+    };
+    if !data.join("drop").is_dir() {
+        assert!(
+            std::env::var_os("STF_DATA").is_none(),
+            "STF_DATA has no drop scene"
+        );
+        eprintln!("skipping: no real data");
+        return;
+    }
+    let dir = tmp("figure9");
+    let mut s = open(document_for(Some(&data.join("drop"))).unwrap(), Some(12));
+    assert_eq!(s.t(), 12);
+    let group: Vec<_> = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29]
+        .map(stf_core::FeatureId)
+        .to_vec();
+    s.apply(Command::Select(group)).unwrap();
+    s.apply(Command::Copy).unwrap();
+    settle(&mut s);
+    let clip_file = dir.join("crown.stf");
+    s.apply(Command::ExportClip(clip_file.clone())).unwrap();
+
+    let plane = stf_core::project::SequenceSpec {
+        path: None,
+        generate: Some(stf_core::project::Procedural::Plane {
+            resolution: 176,
+            size: 2.0,
+            origin: glam::Vec3::new(0.0, 0.0, 0.15),
+            frames: 80,
+        }),
+        frames: None,
+        weld: None,
+        repeat: None,
+        paint: Vec::new(),
+    };
+    s.load(Document::on_target(plane, PathBuf::from(".")), None);
+    settle(&mut s);
+    assert_eq!(s.frame_count(), 80);
+    s.apply(Command::ImportClip(clip_file)).unwrap();
+    for (k, (at, turn, frame)) in [([0.6, 1.0, 0.15], 0.0, 0), ([1.4, 1.0, 0.15], 90.0, 10)]
+        .into_iter()
+        .enumerate()
+    {
+        s.apply(Command::SetFrame(frame)).unwrap();
+        s.apply(Command::PasteAt(Some(glam::Vec3::from_array(at))))
+            .unwrap();
+        let mut e = s.paste(PasteIndex(k)).unwrap().1.clone();
+        e.rotate_deg = glam::Vec3::new(0.0, 0.0, turn);
+        e.time_scale = 2.0;
+        e.fade_out = 12;
+        e.trajectory = vec![
+            stf_core::edit::clip_edit::TrajectoryPoint {
+                frame: 24,
+                offset: glam::Vec3::ZERO,
+            },
+            stf_core::edit::clip_edit::TrajectoryPoint {
+                frame: 34,
+                offset: glam::Vec3::new(0.0, 0.0, 0.15),
+            },
+        ];
+        s.apply(Command::EditPaste {
+            paste: PasteIndex(k),
+            edit: Box::new(e),
+            label: "edit paste",
+        })
+        .unwrap();
+    }
+    assert!(s
+        .doc
+        .project
+        .operations
+        .iter()
+        .all(|op| matches!(op, Operation::Paste { .. })));
+    settle(&mut s);
+    export_equals_apply(&mut s, &dir, 80);
+    // The pastes raised the plane around both points at frame 24.
+    let m = stf_core::io::read_mesh(
+        &dir.join("exported").join("frame_0024.ply"),
+        &Default::default(),
+    )
+    .unwrap()
+    .0;
+    let raised = m.positions.iter().filter(|p| p.z > 0.2).count();
+    assert!(raised > 40, "{raised} raised vertices");
+    let _ = std::fs::remove_dir_all(&dir);
+}
