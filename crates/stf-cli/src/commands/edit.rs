@@ -1,0 +1,531 @@
+//! `stf copy`, `clip-info`, `cut`, `paste` and `apply`: each builds a project (one operation
+//! or many) and runs it through an edit session, the code the editor runs.
+
+use super::*;
+
+// ---------------------------------------------------------------- copy
+
+/// Which feature a command acts on, and where the features come from.
+#[derive(Args)]
+pub struct FeatureChoice {
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// The feature, by id (as `stf extract` lists them); several ids (8,10,13) make a
+    /// group, copied or cut together.
+    #[arg(long, conflicts_with = "pick", value_delimiter = ',', num_args = 1..)]
+    feature: Vec<stf_core::FeatureId>,
+    /// Or the feature whose selected vertex is nearest to this point at --frame.
+    #[arg(long, value_name = "X,Y,Z", requires = "frame")]
+    pick: Option<String>,
+    /// Frame of --pick.
+    #[arg(long)]
+    frame: Option<usize>,
+    /// Reuse features written by `stf extract -o` for this sequence instead of extracting.
+    #[arg(long, value_name = "FEATURES.stfx")]
+    features: Option<PathBuf>,
+}
+
+impl FeatureChoice {
+    /// An edit session on `seq` with these extraction parameters; with --features, the
+    /// features read from that file stand for the sequence's (and their parameters for
+    /// these).
+    fn session(&self, seq: &SequenceArgs) -> Result<EditSession> {
+        let mut project = Project::on_target(seq.spec());
+        project.extract = self.params.to_params()?;
+        let known = match &self.features {
+            Some(f) => {
+                let set = FeatureSet::read(f)?;
+                project.extract = set.params.clone();
+                Some(set)
+            }
+            None => None,
+        };
+        let mut session = EditSession::open(project, Path::new(""))?;
+        if let (Some(set), Some(f)) = (known, &self.features) {
+            let n = session.target().frame_count();
+            if set.frames.len() != n {
+                bail!(
+                    "{}: holds {} frames, the sequence has {n}",
+                    f.display(),
+                    set.frames.len(),
+                );
+            }
+            let key = session.features_key(&SequenceId::Target)?;
+            session.store_features(key, Arc::new(set));
+        }
+        Ok(session)
+    }
+
+    /// The extra files the command reads.
+    fn inputs(&self) -> Vec<&Path> {
+        self.features.iter().map(PathBuf::as_path).collect()
+    }
+
+    /// The target's features and the ids chosen by `--feature ID,...` or `--pick X,Y,Z
+    /// --frame T`.
+    fn chosen(&self, session: &mut EditSession) -> Result<(Arc<FeatureSet>, Vec<FeatureId>)> {
+        let set = session_features(session, &SequenceId::Target)?;
+        let ids = match (&self.feature[..], self.pick.as_deref(), self.frame) {
+            ([_, ..], _, _) => {
+                for &id in &self.feature {
+                    if set.features.iter().all(|f| f.id != id) {
+                        bail!("no feature {id} (there are {})", set.features.len());
+                    }
+                }
+                self.feature.clone()
+            }
+            ([], Some(p), Some(t)) => {
+                let p = vec3_arg("pick", p)?;
+                let (mesh, _) = session.target().load(t)?;
+                set.check_frame(t, &mesh)?;
+                let i = stf_core::feature::pick(
+                    &set.features,
+                    &mesh,
+                    t,
+                    stf_core::feature::PickQuery::Point(p),
+                    f32::INFINITY,
+                )
+                .with_context(|| format!("no feature at frame {t}"))?;
+                vec![set.features[i].id]
+            }
+            _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
+        };
+        // A feature file made for another sequence is caught before anything is written:
+        // the first frame of the first chosen feature must match (every frame read later
+        // is checked too).
+        if self.features.is_some() {
+            let first = ids
+                .iter()
+                .filter_map(|&id| set.position_of(id).ok())
+                .map(|i| set.features[i].start())
+                .min();
+            if let Some(t) = first {
+                set.check_frame(t, &session.target().load(t)?.0)?;
+            }
+        }
+        Ok((set, ids))
+    }
+}
+
+/// The features `ids` of `set`.
+pub(crate) fn features_of(
+    set: &FeatureSet,
+    ids: &[FeatureId],
+) -> Result<Vec<stf_core::SpaceTimeFeature>> {
+    ids.iter()
+        .map(|&id| Ok(set.features[set.position_of(id)?].clone()))
+        .collect()
+}
+
+#[derive(Args)]
+pub struct CopyArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    choice: FeatureChoice,
+    /// Also keep exact per-vertex values (vector stamps) for every stamp; by default only
+    /// patches that fold over their base (a jet, a crown's wall) keep them.
+    #[arg(long, conflicts_with = "maps_only")]
+    vector: bool,
+    /// Keep maps only, even for patches that fold over their base.
+    #[arg(long)]
+    maps_only: bool,
+    /// Largest stamp resolution per axis.
+    #[arg(long, default_value_t = stf_core::clip::StampOptions::default().max_resolution)]
+    max_resolution: usize,
+    /// Output clip file.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn copy(a: CopyArgs) -> Result<()> {
+    use stf_core::clip::StampOptions;
+    let mut session = a.choice.session(&a.seq)?;
+    let mut inputs = session.inputs()?;
+    for p in a.choice.inputs() {
+        inputs.add(p);
+    }
+    stf_core::io::output::check_output_file(&a.output, a.force, &inputs)?;
+    let (set, ids) = a.choice.chosen(&mut session)?;
+    let features = features_of(&set, &ids)?;
+    let stamp = StampOptions {
+        max_resolution: a.max_resolution,
+        vector: a.vector,
+        auto_vector: !a.maps_only,
+    };
+    let span = features.iter().map(|f| f.end()).max().unwrap_or(0) + 1
+        - features.iter().map(|f| f.start()).min().unwrap_or(0);
+    let pb = progress(span, "copying");
+    let tick = || pb.inc(1);
+    let clip = session.clip(
+        &ClipRef::Features {
+            sequence: None,
+            features: ids,
+            stamp,
+        },
+        &stf_core::Run::on(kernels()?).with_progress(&tick),
+    );
+    pb.finish_and_clear();
+    let clip = clip?;
+    write_file(&a.output, &clip.to_bytes()?, a.force, &inputs)?;
+    outln!(
+        "copied feature{} {} (frames {}..={}) to {}",
+        if features.len() > 1 { "s" } else { "" },
+        features
+            .iter()
+            .map(|f| f.id.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        clip.start(),
+        clip.start() + clip.len() - 1,
+        a.output.display()
+    );
+    print_clip(&clip)?;
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct ClipInfoArgs {
+    clip: PathBuf,
+    /// Print JSON to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub(crate) fn part_json(frame: usize, p: &stf_core::clip::ClipPart) -> serde_json::Value {
+    use stf_core::clip::FrameRep;
+    match &p.rep {
+        FrameRep::Mesh(m) => json!({"frame": frame, "feature": p.feature, "kind": "mesh",
+            "vertices": m.vertex_count(), "triangles": m.triangle_count()}),
+        FrameRep::Stamp(s) => json!({"frame": frame, "feature": p.feature, "kind": "stamp",
+            "resolution": [s.nx, s.ny], "origin": s.origin.to_array(), "normal": s.normal.to_array(),
+            "extent": (s.extent_max - s.extent_min).to_array(), "amplitude": s.amplitude,
+            "coverage": s.coverage_fraction(), "vector": s.vector.is_some()}),
+    }
+}
+
+pub(crate) fn clip_json(clip: &stf_core::clip::FeatureClip) -> serde_json::Value {
+    json!({
+        "source": clip.source.0,
+        "source_characteristic_length": clip.source_characteristic_length,
+        "source_features": clip.features,
+        "start": clip.start(),
+        "anchor": clip.anchor().to_array(),
+        "parts": clip.parts().map(|(f, p)| part_json(f.source_frame, p)).collect::<Vec<_>>(),
+    })
+}
+
+pub(crate) fn print_clip(clip: &stf_core::clip::FeatureClip) -> Result<()> {
+    use stf_core::clip::FrameRep;
+    outln!("{:>6} {:>8}  {:<6} details", "frame", "feature", "kind");
+    for (f, p) in clip.parts() {
+        let id = clip
+            .features
+            .get(p.feature.index())
+            .copied()
+            .unwrap_or_default();
+        match &p.rep {
+            FrameRep::Mesh(m) => outln!(
+                "{:>6} {:>8}  {:<6} {} vertices, {} triangles",
+                f.source_frame,
+                id,
+                "mesh",
+                m.vertex_count(),
+                m.triangle_count()
+            ),
+            FrameRep::Stamp(s) => outln!(
+                "{:>6} {:>8}  {:<6} {}×{} texels over {:.3}×{:.3}, amplitude {:.4}, {:.0}% covered{}",
+                f.source_frame,
+                id,
+                "stamp",
+                s.nx,
+                s.ny,
+                s.extent_max.x - s.extent_min.x,
+                s.extent_max.y - s.extent_min.y,
+                s.amplitude,
+                100.0 * s.coverage_fraction(),
+                if s.vector.is_some() { ", vector" } else { "" }
+            ),
+        }
+    }
+    Ok(())
+}
+
+pub fn clip_info(a: ClipInfoArgs) -> Result<()> {
+    let clip = stf_core::clip::FeatureClip::read(&a.clip)?;
+    if a.json {
+        outln!("{}", serde_json::to_string_pretty(&clip_json(&clip))?);
+    } else {
+        outln!(
+            "clip of {} frames from {} (source frames {}..={})",
+            clip.len(),
+            clip.source.0,
+            clip.start(),
+            clip.start() + clip.len() - 1
+        );
+        print_clip(&clip)?;
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- cut
+
+#[derive(Args)]
+pub struct CutArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    choice: FeatureChoice,
+    #[command(flatten)]
+    out: FramesOut,
+}
+
+/// Where a command writes edited frames.
+#[derive(Args)]
+pub struct FramesOut {
+    /// Output directory for the edited frames (must not exist unless --force).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// ply, obj or glb.
+    #[arg(long, default_value = "ply")]
+    format: String,
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    limit: OutputLimit,
+}
+
+impl FramesOut {
+    /// The output of `session`'s edited frames, its format checked and its size estimated
+    /// against --max-output-gb before any work.
+    fn output(&self, session: &EditSession) -> Result<FramesOutput> {
+        let format = MeshFormat::parse(&self.format)
+            .with_context(|| format!("--format: '{}' is not ply, obj or glb", self.format))?;
+        self.limit
+            .check_project(session.project(), session.base(), format)?;
+        Ok(FramesOutput {
+            force: self.force,
+            ..FramesOutput::new(&self.output, format)
+        })
+    }
+}
+
+pub fn cut(a: CutArgs) -> Result<()> {
+    let mut session = a.choice.session(&a.seq)?;
+    let output = a.out.output(&session)?;
+    let extra = a.choice.inputs();
+    session.check_output(&output, &extra)?;
+    let (set, ids) = a.choice.chosen(&mut session)?;
+    let mut project = session.project().clone();
+    project.operations = vec![Operation::Cut {
+        features: ids.clone(),
+    }];
+    session.set_project(project)?;
+    let frames = write_edited(&mut session, output, &extra)?;
+    for f in features_of(&set, &ids)? {
+        outln!(
+            "cut feature {} (frames {}..={}, {} closed)",
+            f.id,
+            f.start(),
+            f.end(),
+            f.frames.iter().filter(|f| f.closed).count(),
+        );
+    }
+    outln!("wrote {frames} frames to {}", a.out.output.display());
+    Ok(())
+}
+
+// ---------------------------------------------------------------- paste
+
+#[derive(Args)]
+pub struct PasteArgs {
+    #[command(flatten)]
+    target: SequenceArgs,
+    /// The clip (.stf) to paste.
+    clip: PathBuf,
+    /// A point on or near the target: the clip's base (its first stamp) lands on the
+    /// surface there, its normal turned to the surface's; default: where it was copied.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    at: Option<String>,
+    /// With --at: keep the clip's own orientation and move its anchor (its first frame's
+    /// centre) to the point; stamps project along their own normal.
+    #[arg(long)]
+    no_align: bool,
+    /// add: displace the target under a stamp, keeping its own detail (§5.2); replace:
+    /// relax it to its membrane first, replacing its detail (pasting over a feature).
+    #[arg(long, value_parser = ["add", "replace"], default_value = "add")]
+    mode: String,
+    /// Target frame of the clip's first frame.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    frame: i64,
+    /// Rotation in the clip's frame, degrees about x, then y, then z (with --at, z is the
+    /// surface normal: AZ turns the clip about it).
+    #[arg(long, value_name = "AX,AY,AZ", allow_hyphen_values = true)]
+    rotate_deg: Option<String>,
+    /// Non-uniform scale about the anchor.
+    #[arg(long, value_name = "SX,SY,SZ", allow_hyphen_values = true)]
+    scale: Option<String>,
+    /// Playback speed factor: 2 shows each clip frame for two target frames (slower).
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f32,
+    /// Fade the displacement in over N target frames.
+    #[arg(long, default_value_t = 0)]
+    fade_in: u32,
+    /// Fade the displacement out over the last N target frames.
+    #[arg(long, default_value_t = 0)]
+    fade_out: u32,
+    /// Per-frame path offsets: JSON [{"frame": K, "offset": [X,Y,Z]}, ...] (clip frames,
+    /// linear in between).
+    #[arg(long, value_name = "FILE")]
+    trajectory: Option<PathBuf>,
+    /// Keyframes: JSON {"translation"|"rotate_deg"|"scale"|"fade": [{"time": K, "value": V,
+    /// "interpolation": "linear"|"smooth"|"step"}, ...]}.
+    #[arg(long, value_name = "FILE")]
+    keyframes: Option<PathBuf>,
+    /// Do not refine coarse targets under stamps.
+    #[arg(long)]
+    no_refine: bool,
+    #[command(flatten)]
+    out: FramesOut,
+}
+
+pub(crate) fn vec3_arg(flag: &str, s: &str) -> Result<glam::Vec3> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--{flag}: expected three numbers X,Y,Z"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(glam::Vec3::new(*x, *y, *z)),
+        _ => bail!("--{flag}: expected three finite numbers X,Y,Z"),
+    }
+}
+
+/// An optional X,Y,Z flag.
+pub(crate) fn opt_vec3(flag: &str, s: &Option<String>) -> Result<Option<glam::Vec3>> {
+    s.as_deref().map(|s| vec3_arg(flag, s)).transpose()
+}
+
+/// An optional JSON file flag; absent gives the default.
+pub(crate) fn opt_json<T: serde::de::DeserializeOwned + Default>(
+    path: &Option<PathBuf>,
+) -> Result<T> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
+    let text = stf_core::io::file::read_document(path)?;
+    serde_json::from_str(&text).map_err(|e| {
+        anyhow::Error::from(
+            stf_core::Error::malformed("JSON", e.to_string()).with_path(path.as_path()),
+        )
+    })
+}
+
+pub fn paste(a: PasteArgs) -> Result<()> {
+    use stf_core::edit::{ClipEdit, PasteOptions};
+    let edit = ClipEdit {
+        at: opt_vec3("at", &a.at)?,
+        align: !a.no_align,
+        rotate_deg: opt_vec3("rotate-deg", &a.rotate_deg)?.unwrap_or(glam::Vec3::ZERO),
+        scale: opt_vec3("scale", &a.scale)?.unwrap_or(glam::Vec3::ONE),
+        frame: a.frame,
+        time_scale: a.time_scale,
+        fade_in: a.fade_in,
+        fade_out: a.fade_out,
+        trajectory: opt_json(&a.trajectory)?,
+        keyframes: opt_json(&a.keyframes)?,
+        paste: PasteOptions {
+            refine: !a.no_refine,
+            mode: if a.mode == "replace" {
+                stf_core::edit::PasteMode::Replace
+            } else {
+                stf_core::edit::PasteMode::Add
+            },
+            ..Default::default()
+        },
+    };
+    edit.validate()?;
+    let timing = edit.timing();
+    let at = edit.at;
+    let mut project = Project::on_target(a.target.spec());
+    let clip_ref = ClipRef::File(a.clip.clone());
+    project.operations = vec![Operation::Paste {
+        clip: clip_ref.clone(),
+        edit: Box::new(edit),
+    }];
+    let mut session = EditSession::open(project, Path::new(""))?;
+    let output = a.out.output(&session)?;
+    let mut extra: Vec<&Path> = Vec::new();
+    extra.extend(a.trajectory.as_deref());
+    extra.extend(a.keyframes.as_deref());
+    let frames = write_edited(&mut session, output, &extra)?;
+    let clip = session
+        .cached_clip(&clip_ref)
+        .context("the pasted clip is not at hand")?;
+    let shown = (0..frames)
+        .filter(|&t| timing.clip_time_at(clip.len(), t as i64).is_some())
+        .count();
+    outln!(
+        "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
+        clip.len(),
+        shown,
+        frames,
+        at.unwrap_or(clip.anchor()).to_array(),
+        a.out.output.display()
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------- apply
+
+#[derive(Args)]
+pub struct ApplyArgs {
+    /// The edit project (JSON).
+    project: PathBuf,
+    /// Output format instead of the project's.
+    #[arg(long)]
+    format: Option<String>,
+    /// Output directory (must not exist unless --force).
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    limit: OutputLimit,
+}
+
+pub fn apply(a: ApplyArgs) -> Result<()> {
+    let project = Project::read(&a.project)?;
+    let format = match &a.format {
+        Some(f) => MeshFormat::parse(f)
+            .with_context(|| format!("--format: '{f}' is not ply, obj or glb"))?,
+        None => project.format(),
+    };
+    let base = a
+        .project
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let in_project = |e: stf_core::Error| anyhow::anyhow!("{}: {e}", a.project.display());
+    // Before any work: a small project must not be able to ask for terabytes.
+    a.limit
+        .check_project(&project, &base, format)
+        .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
+    let mut session = EditSession::open(project, &base).map_err(in_project)?;
+    let output = FramesOutput {
+        force: a.force,
+        ..FramesOutput::new(&a.output, format)
+    };
+    let extra = [a.project.as_path()];
+    session.check_output(&output, &extra)?;
+    let frames = write_edited(&mut session, output, &extra)
+        .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
+    outln!(
+        "applied {} operations to {frames} frames; wrote {}",
+        session.project().operations.len(),
+        a.output.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,295 @@
+//! `stf info` and `stf extract`: what a sequence holds and its features.
+
+use super::*;
+
+// ---------------------------------------------------------------- info
+
+#[derive(Args)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    /// Print JSON to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `stf info` reports of one frame.
+pub(crate) struct FrameInfo {
+    file: String,
+    vertices: usize,
+    faces: usize,
+    bbox: stf_core::mesh::Aabb,
+    components: usize,
+    closed_components: usize,
+    volume: f64,
+    repairs: stf_core::mesh::Repairs,
+}
+
+impl FrameInfo {
+    fn json(&self, t: usize) -> serde_json::Value {
+        json!({
+            "frame": t,
+            "file": self.file,
+            "vertices": self.vertices,
+            "faces": self.faces,
+            "bbox_min": self.bbox.min.to_array(),
+            "bbox_max": self.bbox.max.to_array(),
+            "components": self.components,
+            "closed_components": self.closed_components,
+            "closed": self.components == self.closed_components,
+            "volume": self.volume,
+            "dropped_faces": self.repairs.dropped_repeated_index_faces,
+            "welded_vertices": self.repairs.welded_vertices,
+        })
+    }
+}
+
+pub fn info(a: InfoArgs) -> Result<()> {
+    use rayon::prelude::*;
+    let (seq, opts) = a.seq.open()?;
+    let pb = progress(seq.len(), "reading");
+    let frames: Vec<FrameInfo> = (0..seq.len())
+        .into_par_iter()
+        .map(|t| {
+            let (m, repairs) = seq.load(t, &opts)?;
+            let geo = stf_core::detect::FrameGeometry::build(&m);
+            let comps = frame_features(&m, &geo, &Region::full(m.vertex_count()), t);
+            pb.inc(1);
+            Ok(FrameInfo {
+                file: seq.frames[t].display().to_string(),
+                vertices: m.vertex_count(),
+                faces: m.triangle_count(),
+                bbox: m.bounding_box(),
+                components: comps.len(),
+                closed_components: comps.iter().filter(|c| c.closed).count(),
+                volume: stf_core::mesh::measures::signed_volume(&m),
+                repairs,
+            })
+        })
+        .collect::<Result<_>>()?;
+    pb.finish_and_clear();
+    let bbox = frames
+        .iter()
+        .fold(stf_core::mesh::Aabb::EMPTY, |b, f| b.union(f.bbox));
+    // L(M), as extraction computes it: the diagonal of the whole sequence's box.
+    let l = bbox.diagonal();
+    if a.json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "frames": frames.len(),
+                "bbox_min": bbox.min.to_array(),
+                "bbox_max": bbox.max.to_array(),
+                "characteristic_length": l,
+                "per_frame": frames.iter().enumerate().map(|(t, f)| f.json(t)).collect::<Vec<_>>(),
+            }))?
+        );
+        return Ok(());
+    }
+    outln!(
+        "{} frames, bounding box {:?} .. {:?}, L(M) = {:.4}",
+        frames.len(),
+        bbox.min.to_array(),
+        bbox.max.to_array(),
+        l
+    );
+    outln!(
+        "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10}  file",
+        "frame",
+        "vertices",
+        "faces",
+        "comps",
+        "closed",
+        "volume"
+    );
+    for (t, f) in frames.iter().enumerate() {
+        outln!(
+            "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
+            t,
+            f.vertices,
+            f.faces,
+            f.components,
+            if f.components == f.closed_components {
+                "yes"
+            } else {
+                "no"
+            },
+            f.volume,
+            f.file
+        );
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- extract
+
+#[derive(Args)]
+pub struct ExtractArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    params: ExtractOptions,
+    /// Output feature file (.stfx).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Replace an existing output file.
+    #[arg(long)]
+    force: bool,
+    /// Print the features as JSON to stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Table only: hide features shorter than this many frames.
+    #[arg(long, default_value_t = 1)]
+    min_frames: usize,
+}
+
+pub fn extract(a: ExtractArgs) -> Result<()> {
+    let mut project = Project::on_target(a.seq.spec());
+    project.extract = a.params.to_params()?;
+    let mut session = EditSession::open(project, Path::new(""))?;
+    if let Some(o) = &a.output {
+        stf_core::io::output::check_output_file(o, a.force, &session.inputs()?)?;
+    }
+    let set = session_features(&mut session, &SequenceId::Target)?;
+    if let Some(o) = &a.output {
+        write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
+    }
+    if a.json {
+        outln!("{}", serde_json::to_string_pretty(&features_json(&set))?);
+    } else {
+        print_table(&set, a.min_frames)?;
+        if let Some(o) = &a.output {
+            outln!("wrote {}", o.display());
+        }
+    }
+    Ok(())
+}
+
+/// The features of `seq` in `session`: cached, or extracted now with a progress bar.
+pub(crate) fn session_features(
+    session: &mut EditSession,
+    seq: &SequenceId,
+) -> Result<Arc<FeatureSet>> {
+    if let Some(set) = session.cached_features(seq) {
+        return Ok(set);
+    }
+    let pb = progress(session.features_task(seq)?.frame_count(), "extracting");
+    let tick = || pb.inc(1);
+    let set = session.features(seq, &stf_core::Run::on(kernels()?).with_progress(&tick));
+    pb.finish_and_clear();
+    Ok(set?)
+}
+
+/// Runs the session's project and writes its edited frames, with progress: the one path
+/// of `stf cut`, `stf paste`, `stf apply`, `stf demo` and the editor's export.
+pub(crate) fn write_edited(
+    session: &mut EditSession,
+    output: FramesOutput,
+    extra_inputs: &[&Path],
+) -> Result<usize> {
+    let pb = progress(session.target().frame_count(), "preparing");
+    let tick = || pb.inc(1);
+    let run = stf_core::Run::on(kernels()?).with_progress(&tick);
+    let files = session.write_frames(output, extra_inputs, &run, &|stage| {
+        pb.set_position(0);
+        pb.set_message(stage.to_string());
+    });
+    pb.finish_and_clear();
+    Ok(files?.len())
+}
+
+pub(crate) static BACKEND: std::sync::OnceLock<stf_gpu::Backend> = std::sync::OnceLock::new();
+pub(crate) static KERNELS: std::sync::OnceLock<
+    Result<Box<dyn stf_core::Kernels>, stf_gpu::GpuError>,
+> = std::sync::OnceLock::new();
+
+/// The `--backend` choice; resolved against the machine on first use only, so commands that
+/// run no kernel never probe for a GPU.
+pub fn set_backend(b: stf_gpu::Backend) {
+    let _ = BACKEND.set(b);
+}
+
+/// The kernels of the chosen backend.
+pub fn kernels() -> Result<&'static dyn stf_core::Kernels> {
+    let k = KERNELS.get_or_init(|| stf_gpu::kernels(BACKEND.get().copied().unwrap_or_default()));
+    match k {
+        Ok(k) => Ok(k.as_ref()),
+        Err(e) => bail!("--backend: {e}"),
+    }
+}
+
+pub fn features_json(set: &FeatureSet) -> serde_json::Value {
+    json!({
+        "frames": set.frames.len(),
+        "characteristic_length": set.characteristic_length,
+        "gravity": set.gravity.map(|g| g.to_array()),
+        "bbox_min": set.bbox.min.to_array(),
+        "bbox_max": set.bbox.max.to_array(),
+        "params": {
+            "beta": set.params.detect.beta,
+            "lambda": set.params.detect.lambda,
+            "gamma": set.params.detect.gamma,
+            "mode": format!("{:?}", set.params.detect.mode),
+            "morphology": set.params.detect.morphology.iter().map(|m| m.to_string()).collect::<Vec<_>>(),
+            "tracker": format!("{:?}", set.params.aggregate.tracker).to_lowercase(),
+            "weights": [set.params.aggregate.weights.distance, set.params.aggregate.weights.area, set.params.aggregate.weights.volume],
+            "epsilon": set.params.aggregate.epsilon,
+            "assign": format!("{:?}", set.params.aggregate.assignment).to_lowercase(),
+            "predict": set.params.aggregate.predict,
+            "min_vertices": set.params.min_vertices,
+        },
+        "features": set.features.iter().map(|f| json!({
+            "id": f.id,
+            "start": f.start(),
+            "end": f.end(),
+            "frames": f.frames.iter().map(|ff| json!({
+                "frame": ff.frame,
+                "vertices": ff.vertices.len(),
+                "centroid": ff.centroid.to_array(),
+                "area": ff.area,
+                "volume": ff.volume,
+                "closed": ff.closed,
+            })).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+    })
+}
+
+pub fn print_table(set: &FeatureSet, min_frames: usize) -> Result<()> {
+    let shown: Vec<_> = set.long_features(min_frames).collect();
+    outln!(
+        "{} frames, L(M) = {:.4}, {} space-time features ({} spanning >= {} frames)",
+        set.frames.len(),
+        set.characteristic_length,
+        set.features.len(),
+        shown.len(),
+        min_frames
+    );
+    outln!(
+        "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
+        "id",
+        "start",
+        "end",
+        "frames",
+        "closed",
+        "mean |C|",
+        "first centroid",
+        "last centroid"
+    );
+    for f in shown {
+        let closed = f.frames.iter().filter(|x| x.closed).count();
+        let mean = f.frames.iter().map(|x| x.vertices.len()).sum::<usize>() / f.len().max(1);
+        let c = |x: glam::DVec3| format!("({:7.3},{:7.3},{:7.3})", x.x, x.y, x.z);
+        outln!(
+            "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
+            f.id,
+            f.start(),
+            f.end(),
+            f.len(),
+            closed,
+            mean,
+            c(f.frames[0].centroid),
+            c(f.frames[f.len() - 1].centroid)
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,310 @@
+//! Tests of insertion (§5.2): a stamp on a plane reproduces its profile, refinement keeps
+//! detail on coarse targets, vector stamps, mesh parts, timing and fades, far placements.
+use super::*;
+use crate::clip::stamp::StampOptions;
+use crate::synth::{grid_plane, icosphere};
+
+const NO_REFINE: PasteOptions = PasteOptions {
+    refine: false,
+    refine_factor: 2.0,
+    mode: PasteMode::Add,
+};
+
+fn bump_on(mut m: TriMesh, c: Vec3, amp: f32) -> TriMesh {
+    for p in &mut m.positions {
+        p.z += amp * (-(*p - c).truncate().length_squared() / 0.01).exp();
+    }
+    m
+}
+
+fn patch(m: &TriMesh, c: Vec3, r: f32) -> Vec<u32> {
+    (0..m.vertex_count() as u32)
+        .filter(|&v| (m.positions[v as usize] - c).truncate().length() < r)
+        .collect()
+}
+
+#[test]
+fn stamp_pasted_on_a_flat_plane_reproduces_the_height_profile() {
+    let src = bump_on(
+        grid_plane(41, 41, 2.0, 0.0, 0),
+        Vec3::new(1.0, 1.0, 0.0),
+        0.1,
+    );
+    let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(1.0, 1.0, 0.0), 0.45));
+    let stamp = Stamp::build(
+        &s_mesh,
+        3.0,
+        &StampOptions::default(),
+        &crate::kernels::CpuKernels,
+    )
+    .unwrap();
+    // Paste at another place on a flat, differently triangulated plane.
+    let target = grid_plane(45, 45, 2.0, 0.3, 3);
+    let place = Placement {
+        at: Vec3::new(0.8, 1.1, 0.0),
+        ..Placement::identity(stamp.origin)
+    };
+    let out = paste_frame(
+        &target,
+        &FrameRep::Stamp(Box::new(stamp)),
+        &place,
+        1.0,
+        &PasteOptions::default(),
+    )
+    .unwrap();
+    let mut se = 0.0;
+    let mut n = 0;
+    for p in &out.positions {
+        let e = 0.1 * (-(*p - Vec3::new(0.8, 1.1, 0.0)).truncate().length_squared() / 0.01).exp();
+        let r = (*p - Vec3::new(0.8, 1.1, 0.0)).truncate().length();
+        if r < 0.4 {
+            se += (p.z - e).powi(2);
+            n += 1;
+        }
+    }
+    let rms = (se / n as f32).sqrt();
+    assert!(rms < 0.005, "RMS height error {rms} (amplitude 0.1)");
+}
+
+/// Height of a z-up sheet at (x, y): barycentric interpolation in the triangle that
+/// contains the point seen from above (brute force; small meshes only).
+fn height_at(m: &TriMesh, x: f32, y: f32) -> Option<f32> {
+    let p = Vec2::new(x, y);
+    for t in &m.triangles {
+        let [a, b, c] = t.map(|v| m.positions[v as usize]);
+        let (a2, b2, c2) = (a.truncate(), b.truncate(), c.truncate());
+        let area = (b2 - a2).perp_dot(c2 - a2);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let wa = (b2 - p).perp_dot(c2 - p) / area;
+        let wb = (c2 - p).perp_dot(a2 - p) / area;
+        let wc = 1.0 - wa - wb;
+        if wa >= -1e-6 && wb >= -1e-6 && wc >= -1e-6 {
+            return Some(wa * a.z + wb * b.z + wc * c.z);
+        }
+    }
+    None
+}
+
+/// RMS of the pasted surface's height against the bump's, over a fine probe grid.
+fn profile_rms(m: &TriMesh, centre: Vec2, amp: f32) -> f32 {
+    let mut se = 0.0;
+    let mut n = 0;
+    for j in 0..40 {
+        for i in 0..40 {
+            let q = centre + Vec2::new(i as f32 - 19.5, j as f32 - 19.5) * 0.02;
+            if (q - centre).length() > 0.35 {
+                continue;
+            }
+            let want = amp * (-(q - centre).length_squared() / 0.01).exp();
+            if let Some(h) = height_at(m, q.x, q.y) {
+                se += (h - want).powi(2);
+                n += 1;
+            }
+        }
+    }
+    (se / n.max(1) as f32).sqrt()
+}
+
+/// Fidelity (issue 3): a stamp of a bump pasted on a plane of similar resolution and on
+/// one 4× coarser, with and without refinement; errors as a fraction of the height.
+#[test]
+fn refinement_keeps_detail_on_a_coarse_target() {
+    let c = Vec3::new(1.0, 1.0, 0.0);
+    let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
+    let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
+    let stamp = Stamp::build(
+        &s_mesh,
+        3.0,
+        &StampOptions::default(),
+        &crate::kernels::CpuKernels,
+    )
+    .unwrap();
+    let rep = FrameRep::Stamp(Box::new(stamp.clone()));
+    let at = Vec3::new(1.02, 0.97, 0.0);
+    let place = Placement {
+        at,
+        ..Placement::identity(stamp.origin)
+    };
+    let centre = at.truncate();
+    let run = |target: &TriMesh, refine: bool| {
+        let out = paste_frame(
+            target,
+            &rep,
+            &place,
+            1.0,
+            &PasteOptions {
+                refine,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        (
+            profile_rms(&out, centre, 0.1) / 0.1,
+            out.vertex_count() - target.vertex_count(),
+        )
+    };
+    let similar = grid_plane(45, 45, 2.0, 0.3, 3);
+    let coarse = grid_plane(11, 11, 2.0, 0.3, 3); // edges 0.2 against the source's 0.05
+    let (e_similar, _) = run(&similar, true);
+    let (e_off, _) = run(&coarse, false);
+    let (e_on, added) = run(&coarse, true);
+    eprintln!(
+            "relative RMS: similar {:.2} %, 4x coarser without refinement {:.2} %, with {:.2} % ({added} vertices added)",
+            100.0 * e_similar,
+            100.0 * e_off,
+            100.0 * e_on
+        );
+    assert!(e_similar < 0.03, "similar resolution: {e_similar}");
+    assert!(
+        e_on < 0.5 * e_off,
+        "refinement must help: {e_on} vs {e_off}"
+    );
+    assert!(e_on < 0.06, "coarse with refinement: {e_on}");
+}
+
+/// A vector stamp pastes from the exact per-vertex values: on the bump it is at least
+/// as faithful as the maps, and its sampling equals the source values at the vertices.
+#[test]
+fn vector_stamps_paste_from_exact_values() {
+    let c = Vec3::new(1.0, 1.0, 0.0);
+    let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
+    let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
+    let opts = StampOptions {
+        vector: true,
+        ..Default::default()
+    };
+    let stamp = Stamp::build(&s_mesh, 3.0, &opts, &crate::kernels::CpuKernels).unwrap();
+    let v = stamp.vector.as_ref().unwrap();
+    let loc = VectorLocator::new(v).unwrap();
+    for k in (0..v.base.len()).step_by(17) {
+        let (cov, d, _) = loc.sample(v.base[k].truncate());
+        assert_eq!(cov, 1.0);
+        assert!((d - v.displacement[k]).length() < 1e-5, "vertex {k}");
+    }
+    assert_eq!(loc.sample(Vec2::splat(50.0)).0, 0.0);
+    let at = Vec3::new(1.02, 0.97, 0.0);
+    let place = Placement {
+        at,
+        ..Placement::identity(stamp.origin)
+    };
+    let target = grid_plane(45, 45, 2.0, 0.3, 3);
+    let rms = |st: &Stamp| {
+        let out = paste_frame(
+            &target,
+            &FrameRep::Stamp(Box::new(st.clone())),
+            &place,
+            1.0,
+            &PasteOptions::default(),
+        )
+        .unwrap();
+        profile_rms(&out, at.truncate(), 0.1) / 0.1
+    };
+    let raster = Stamp {
+        vector: None,
+        ..stamp.clone()
+    };
+    let (e_vector, e_raster) = (rms(&stamp), rms(&raster));
+    eprintln!(
+        "relative RMS: vector {:.2} %, maps {:.2} %",
+        100.0 * e_vector,
+        100.0 * e_raster
+    );
+    assert!(e_vector < 0.03 && e_vector <= e_raster * 1.1);
+}
+
+#[test]
+fn mesh_paste_is_the_transformed_mesh_and_fades_out() {
+    let ball = icosphere(0.1, 1);
+    let target = grid_plane(5, 5, 1.0, 0.0, 0);
+    let place = Placement {
+        at: Vec3::new(0.5, 0.5, 1.0),
+        scale: Vec3::splat(2.0),
+        ..Placement::identity(Vec3::ZERO)
+    };
+    let out = paste_frame(
+        &target,
+        &FrameRep::Mesh(ball.clone()),
+        &place,
+        1.0,
+        &NO_REFINE,
+    )
+    .unwrap();
+    assert_eq!(
+        out.vertex_count(),
+        target.vertex_count() + ball.vertex_count()
+    );
+    let p = out.positions[target.vertex_count()];
+    assert!((p - (Vec3::new(0.5, 0.5, 1.0) + 2.0 * ball.positions[0])).length() < 1e-6);
+    let faded = paste_frame(&target, &FrameRep::Mesh(ball), &place, 0.2, &NO_REFINE).unwrap();
+    assert_eq!(faded, target);
+}
+
+#[test]
+fn timing_maps_frames_and_fades() {
+    let t = Timing {
+        t0: 10,
+        time_scale: 2.0,
+        fade_in: 3,
+        fade_out: 0,
+    };
+    // Clip frame k shows at target frame 10 + 2k; frames between are halfway.
+    assert_eq!(t.clip_time_at(4, 9), None);
+    assert_eq!(t.clip_time_at(4, 10).map(|x| x.0), Some(0.0));
+    assert_eq!(t.clip_time_at(4, 13).map(|x| x.0), Some(1.5));
+    assert_eq!(t.clip_time_at(4, 14).map(|x| x.0), Some(2.0));
+    assert_eq!(t.clip_time_at(4, 16).map(|x| x.0), Some(3.0));
+    assert_eq!(t.clip_time_at(4, 17), None);
+    assert_eq!(t.clip_time_at(4, 10).unwrap().1, 0.25);
+    assert_eq!(t.clip_time_at(4, 13).unwrap().1, 1.0);
+    let out = Timing {
+        fade_out: 1,
+        ..Timing::default()
+    };
+    assert_eq!(out.clip_time_at(3, 2).unwrap().1, 0.5);
+    assert_eq!(Timing::default().clip_time_at(3, 1), Some((1.0, 1.0)));
+    assert!(Timing {
+        time_scale: 0.0,
+        ..Timing::default()
+    }
+    .validate()
+    .is_err());
+}
+
+#[test]
+fn zero_weight_leaves_the_target_alone_and_far_away_is_an_error() {
+    let src = bump_on(
+        grid_plane(21, 21, 1.0, 0.0, 0),
+        Vec3::new(0.5, 0.5, 0.0),
+        0.05,
+    );
+    let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(0.5, 0.5, 0.0), 0.3));
+    let stamp = Stamp::build(
+        &s_mesh,
+        1.5,
+        &StampOptions::default(),
+        &crate::kernels::CpuKernels,
+    )
+    .unwrap();
+    let target = grid_plane(21, 21, 1.0, 0.0, 0);
+    let rep = FrameRep::Stamp(Box::new(stamp.clone()));
+    let out = paste_frame(
+        &target,
+        &rep,
+        &Placement::identity(stamp.origin),
+        0.0,
+        &NO_REFINE,
+    )
+    .unwrap();
+    for (a, b) in out.positions.iter().zip(&target.positions) {
+        assert!((*a - *b).length() < 1e-5);
+    }
+    let far = Placement {
+        at: Vec3::new(50.0, 0.0, 0.0),
+        ..Placement::identity(stamp.origin)
+    };
+    let e = paste_frame(&target, &rep, &far, 1.0, &PasteOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("no target surface"), "{e}");
+    assert!(e.to_string().contains("(50.0000, 0.0000, 0.0000)"), "{e}");
+}

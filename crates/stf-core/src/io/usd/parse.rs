@@ -1,0 +1,894 @@
+//! The reader: layer metadata and prims parsed from the tokens, the first defined mesh
+//! resolved at each sample time, triangulated (see the module above for what is read).
+
+use super::*;
+
+// ---------------------------------------------------------------------------------------
+// Parser
+
+/// One attribute's opinions: its default and its time samples (`None`: blocked).
+#[derive(Debug, Default)]
+struct Attr<T> {
+    default: Option<Option<T>>,
+    samples: Vec<(f64, Option<T>)>,
+    line: usize,
+}
+
+/// What one declaration of an attribute says.
+enum Opinion<T> {
+    Default(Option<T>),
+    Samples(Vec<(f64, Option<T>)>),
+}
+
+impl<T> Attr<T> {
+    fn add(&mut self, o: Opinion<T>, line: usize) {
+        match o {
+            Opinion::Default(v) => self.default = Some(v),
+            Opinion::Samples(s) => self.samples.extend(s),
+        }
+        self.line = line;
+    }
+
+    fn authored(&self) -> bool {
+        self.default.is_some() || !self.samples.is_empty()
+    }
+
+    /// Sorts the samples by time, the last of equal times winning.
+    fn finish(&mut self) {
+        self.samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut out: Vec<(f64, Option<T>)> = Vec::with_capacity(self.samples.len());
+        for s in self.samples.drain(..) {
+            match out.last_mut() {
+                Some(last) if last.0 == s.0 => *last = s,
+                _ => out.push(s),
+            }
+        }
+        self.samples = out;
+    }
+
+    /// Where the value at `t` comes from: a sample index, or `None` for the default.
+    fn source(&self, t: f64) -> Option<usize> {
+        if self.samples.is_empty() {
+            return None;
+        }
+        let k = self.samples.partition_point(|s| s.0 <= t);
+        Some(k.saturating_sub(1))
+    }
+
+    fn value(&self, src: Option<usize>) -> Option<&T> {
+        match src {
+            Some(k) => self.samples.get(k).and_then(|s| s.1.as_ref()),
+            None => self.default.as_ref().and_then(|d| d.as_ref()),
+        }
+    }
+}
+
+/// The attributes of the mesh prim being read.
+#[derive(Debug, Default)]
+struct MeshPrim {
+    path: String,
+    line: usize,
+    points: Attr<Vec<Vec3>>,
+    counts: Attr<Vec<i32>>,
+    indices: Attr<Vec<i32>>,
+    normals: Attr<Vec<Vec3>>,
+    normals_interp: Option<String>,
+    primvar_normals: Attr<Vec<Vec3>>,
+    primvar_normals_interp: Option<String>,
+    primvar_normals_indexed: bool,
+    velocities: Attr<Vec<Vec3>>,
+    left_handed: bool,
+    transformed: bool,
+    has_arcs: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Specifier {
+    Def,
+    Over,
+    Class,
+}
+
+#[derive(Debug, Default)]
+struct LayerMeta {
+    up_axis: Option<UpAxis>,
+    meters_per_unit: Option<f64>,
+    tcps: Option<f64>,
+    fps: Option<f64>,
+    start: Option<f64>,
+    end: Option<f64>,
+}
+
+/// Which mesh attribute a property is, and how its values are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    Points,
+    Counts,
+    Indices,
+    Normals,
+    PrimvarNormals,
+    Velocities,
+}
+
+struct Parser<'a> {
+    lx: Lexer<'a>,
+    mesh: Option<MeshPrim>,
+    /// Whether the prim whose body is being read is the mesh.
+    in_mesh: bool,
+}
+
+fn is_vec3_type(ty: &str) -> bool {
+    matches!(
+        ty,
+        "point3f"
+            | "point3d"
+            | "point3h"
+            | "normal3f"
+            | "normal3d"
+            | "normal3h"
+            | "vector3f"
+            | "vector3d"
+            | "vector3h"
+            | "float3"
+            | "double3"
+            | "half3"
+    )
+}
+
+fn parse_f64(tok: Tok, line: usize) -> Result<f64> {
+    let s = match tok {
+        Tok::Number(s) | Tok::Ident(s) => s,
+        other => {
+            return Err(err_at(
+                line,
+                format!("expected a number, found {}", other.describe()),
+            ))
+        }
+    };
+    s.parse::<f64>().map_err(|_| {
+        err_at(
+            line,
+            format!("'{}' is not a number", crate::error::one_line(s, 40)),
+        )
+    })
+}
+
+fn parse_f32(tok: Tok, line: usize) -> Result<f32> {
+    let s = match tok {
+        Tok::Number(s) | Tok::Ident(s) => s,
+        other => {
+            return Err(err_at(
+                line,
+                format!("expected a number, found {}", other.describe()),
+            ))
+        }
+    };
+    s.parse::<f32>().map_err(|_| {
+        err_at(
+            line,
+            format!("'{}' is not a number", crate::error::one_line(s, 40)),
+        )
+    })
+}
+
+fn parse_i32(tok: Tok, line: usize) -> Result<i32> {
+    let Tok::Number(s) = tok else {
+        return Err(err_at(
+            line,
+            format!("expected an integer, found {}", tok.describe()),
+        ));
+    };
+    let v: i64 = s.parse().map_err(|_| {
+        err_at(
+            line,
+            format!("'{}' is not an integer", crate::error::one_line(s, 40)),
+        )
+    })?;
+    i32::try_from(v).map_err(|_| err_at(line, format!("integer {v} is beyond 32 bits")))
+}
+
+impl<'a> Parser<'a> {
+    fn expect(&mut self, c: u8) -> Result<usize> {
+        let (t, line) = self.lx.next()?;
+        if t != Tok::Punct(c) {
+            return Err(err_at(
+                line,
+                format!("expected '{}', found {}", c as char, t.describe()),
+            ));
+        }
+        Ok(line)
+    }
+
+    /// Skips one value of any shape without recursion; returns how many tokens it held.
+    fn skip_value(&mut self) -> Result<usize> {
+        let mut stack: Vec<u8> = Vec::new();
+        let mut n = 0usize;
+        loop {
+            let (t, line) = self.lx.next()?;
+            n += 1;
+            match t {
+                Tok::Punct(c @ (b'(' | b'[' | b'{')) => {
+                    if stack.len() >= MAX_DEPTH {
+                        return Err(err_at(
+                            line,
+                            format!("values nested deeper than {MAX_DEPTH}"),
+                        ));
+                    }
+                    stack.push(match c {
+                        b'(' => b')',
+                        b'[' => b']',
+                        _ => b'}',
+                    });
+                }
+                Tok::Punct(c @ (b')' | b']' | b'}')) => {
+                    let open = stack.pop();
+                    if open != Some(c) {
+                        return Err(err_at(line, format!("unbalanced '{}'", c as char)));
+                    }
+                }
+                Tok::Eof => {
+                    return Err(err_at(
+                        line,
+                        "the file ends inside a value (unbalanced brackets)",
+                    ))
+                }
+                Tok::Punct(c) if stack.is_empty() => {
+                    return Err(err_at(
+                        line,
+                        format!("expected a value, found '{}'", c as char),
+                    ))
+                }
+                // A reference's asset path may be followed by its prim path.
+                Tok::Asset if stack.is_empty() && self.lx.peek()?.0 == Tok::Path => {
+                    self.lx.next()?;
+                }
+                _ => {}
+            }
+            if stack.is_empty() {
+                return Ok(n);
+            }
+        }
+    }
+
+    /// Reads a metadata block after its `(`, through its `)`; `keep` is called with each
+    /// top-level entry's key and first value token and returns whether it consumed the
+    /// value (otherwise the value is skipped).
+    fn metadata(
+        &mut self,
+        mut keep: impl FnMut(&str, Tok<'a>, usize) -> Result<bool>,
+    ) -> Result<()> {
+        loop {
+            let (t, line) = self.lx.next()?;
+            match t {
+                Tok::Punct(b')') => return Ok(()),
+                Tok::Punct(b';') | Tok::Str(_) => {}
+                Tok::Ident(mut key) => {
+                    if matches!(key, "prepend" | "append" | "add" | "delete" | "reorder") {
+                        match self.lx.next()? {
+                            (Tok::Ident(k), _) => key = k,
+                            (o, l) => {
+                                return Err(err_at(
+                                    l,
+                                    format!("expected a metadata name, found {}", o.describe()),
+                                ))
+                            }
+                        }
+                    }
+                    self.expect(b'=')?;
+                    let (v, vline) = self.lx.peek()?;
+                    let scalar = matches!(v, Tok::Number(_) | Tok::Str(_) | Tok::Ident(_));
+                    if scalar && keep(key, v, vline)? {
+                        self.lx.next()?;
+                    } else {
+                        self.skip_value()?;
+                    }
+                }
+                Tok::Eof => return Err(err_at(line, "the file ends inside a metadata block")),
+                o => {
+                    return Err(err_at(
+                        line,
+                        format!("expected metadata, found {}", o.describe()),
+                    ))
+                }
+            }
+        }
+    }
+
+    fn layer_metadata(&mut self, m: &mut LayerMeta) -> Result<()> {
+        self.expect(b'(')?;
+        self.metadata(|key, v, line| {
+            let num = || parse_f64(v, line);
+            match key {
+                "upAxis" => {
+                    m.up_axis = Some(match v {
+                        Tok::Str("Y") => UpAxis::Y,
+                        Tok::Str("Z") => UpAxis::Z,
+                        _ => return Err(err_at(line, "upAxis must be \"Y\" or \"Z\"")),
+                    })
+                }
+                "metersPerUnit" => m.meters_per_unit = Some(num()?),
+                "timeCodesPerSecond" => m.tcps = Some(num()?),
+                "framesPerSecond" => m.fps = Some(num()?),
+                "startTimeCode" => m.start = Some(num()?),
+                "endTimeCode" => m.end = Some(num()?),
+                _ => return Ok(false),
+            }
+            Ok(true)
+        })
+    }
+
+    /// Reads a prim after its specifier. Returns whether it holds the mesh.
+    fn prim(&mut self, spec: Specifier, depth: usize, visible: bool, parent: &str) -> Result<bool> {
+        let (mut t, mut line) = self.lx.next()?;
+        if depth > MAX_DEPTH {
+            return Err(err_at(
+                line,
+                format!("prims nested deeper than {MAX_DEPTH}"),
+            ));
+        }
+        let mut type_name = "";
+        if let Tok::Ident(ty) = t {
+            type_name = ty;
+            (t, line) = self.lx.next()?;
+        }
+        let Tok::Str(name) = t else {
+            return Err(err_at(
+                line,
+                format!("expected a prim name, found {}", t.describe()),
+            ));
+        };
+        let path = format!("{parent}/{}", unescape(name));
+        let mut active = true;
+        let mut arcs = false;
+        if self.lx.peek()?.0 == Tok::Punct(b'(') {
+            self.lx.next()?;
+            self.metadata(|key, v, _| {
+                match key {
+                    "active" => active = !matches!(v, Tok::Ident("false") | Tok::Number("0")),
+                    "references" | "payload" | "inherits" | "specializes" => arcs = true,
+                    _ => {}
+                }
+                Ok(false)
+            })?;
+        }
+        let visible = visible && active && spec == Specifier::Def;
+        let is_mesh = visible && type_name == "Mesh" && self.mesh.is_none();
+        if is_mesh {
+            self.mesh = Some(MeshPrim {
+                path: path.clone(),
+                line,
+                has_arcs: arcs,
+                ..Default::default()
+            });
+        }
+        self.expect(b'{')?;
+        let mut holds_mesh = is_mesh;
+        let mut transformed = false;
+        loop {
+            let (t, line) = self.lx.next()?;
+            match t {
+                Tok::Punct(b'}') => break,
+                Tok::Punct(b';') => {}
+                Tok::Eof => {
+                    return Err(err_at(line, "the file ends inside a prim (unbalanced '{')"))
+                }
+                Tok::Ident("def" | "over" | "class") => {
+                    let s = match t {
+                        Tok::Ident("def") => Specifier::Def,
+                        Tok::Ident("over") => Specifier::Over,
+                        _ => Specifier::Class,
+                    };
+                    self.in_mesh = false;
+                    holds_mesh |= self.prim(s, depth + 1, visible, &path)?;
+                }
+                Tok::Ident("variantSet") => {
+                    self.lx.next()?;
+                    self.expect(b'=')?;
+                    self.skip_value()?;
+                }
+                Tok::Ident(first) => {
+                    self.in_mesh = is_mesh;
+                    transformed |= self.property(first, line)?;
+                }
+                o => {
+                    return Err(err_at(
+                        line,
+                        format!("expected a property or a prim, found {}", o.describe()),
+                    ))
+                }
+            }
+        }
+        self.in_mesh = false;
+        if holds_mesh && transformed {
+            if let Some(m) = &mut self.mesh {
+                m.transformed = true;
+            }
+        }
+        Ok(holds_mesh)
+    }
+
+    /// Reads a property from its first word. Returns whether it is a non-empty
+    /// `xformOpOrder`.
+    fn property(&mut self, first: &'a str, line: usize) -> Result<bool> {
+        let mut word = first;
+        let next_word = |p: &mut Self| -> Result<&'a str> {
+            match p.lx.next()? {
+                (Tok::Ident(s), _) => Ok(s),
+                (o, l) => Err(err_at(
+                    l,
+                    format!("expected a property, found {}", o.describe()),
+                )),
+            }
+        };
+        if word == "reorder" {
+            next_word(self)?;
+            self.expect(b'=')?;
+            self.skip_value()?;
+            return Ok(false);
+        }
+        if matches!(word, "prepend" | "append" | "add" | "delete") {
+            word = next_word(self)?;
+        }
+        if word == "custom" {
+            word = next_word(self)?;
+        }
+        if matches!(word, "uniform" | "varying" | "config") {
+            word = next_word(self)?;
+        }
+        let ty = word;
+        let mut array = false;
+        if ty != "rel" && self.lx.peek()?.0 == Tok::Punct(b'[') {
+            self.lx.next()?;
+            self.expect(b']')?;
+            array = true;
+        }
+        let name = next_word(self)?;
+        let (base, samples) = match name.strip_suffix(".timeSamples") {
+            Some(b) => (b, true),
+            None => (name, false),
+        };
+        let plain = !name.contains('.') || samples;
+        let slot = match (self.in_mesh && plain && ty != "rel", base) {
+            (true, "points") => Some(Slot::Points),
+            (true, "faceVertexCounts") => Some(Slot::Counts),
+            (true, "faceVertexIndices") => Some(Slot::Indices),
+            (true, "normals") => Some(Slot::Normals),
+            (true, "primvars:normals") => Some(Slot::PrimvarNormals),
+            (true, "velocities") => Some(Slot::Velocities),
+            _ => None,
+        };
+        if let Some(slot) = slot {
+            let ok = match slot {
+                Slot::Counts | Slot::Indices => ty == "int",
+                _ => is_vec3_type(ty),
+            };
+            if !(ok && array) {
+                return Err(err_at(line, format!("attribute '{base}' has type '{ty}'")));
+            }
+        }
+        let mut transformed = false;
+        if self.lx.peek()?.0 == Tok::Punct(b'=') {
+            self.lx.next()?;
+            match slot {
+                Some(s) => self.mesh_attribute(s, samples, line)?,
+                None if self.in_mesh && plain && base == "orientation" && ty == "token" => {
+                    let (v, vline) = self.lx.next()?;
+                    let Tok::Str(o) = v else {
+                        return Err(err_at(vline, "orientation must be a string"));
+                    };
+                    if let Some(m) = &mut self.mesh {
+                        m.left_handed = o == "leftHanded";
+                    }
+                }
+                None => {
+                    if self.in_mesh && plain && base == "primvars:normals:indices" {
+                        if let Some(m) = &mut self.mesh {
+                            m.primvar_normals_indexed = true;
+                        }
+                    }
+                    let n = self.skip_value()?;
+                    transformed = base == "xformOpOrder" && n > 2;
+                }
+            }
+        }
+        if self.lx.peek()?.0 == Tok::Punct(b'(') {
+            self.lx.next()?;
+            let mut interp = None;
+            self.metadata(|key, v, _| {
+                if key == "interpolation" {
+                    if let Tok::Str(s) = v {
+                        interp = Some(unescape(s));
+                    }
+                }
+                Ok(false)
+            })?;
+            if let (Some(m), Some(i)) = (self.mesh.as_mut().filter(|_| self.in_mesh), interp) {
+                match slot {
+                    Some(Slot::Normals) => m.normals_interp = Some(i),
+                    Some(Slot::PrimvarNormals) => m.primvar_normals_interp = Some(i),
+                    _ => {}
+                }
+            }
+        }
+        Ok(transformed)
+    }
+
+    /// Reads the value after `=` of a mesh attribute into the mesh.
+    fn mesh_attribute(&mut self, s: Slot, samples: bool, line: usize) -> Result<()> {
+        let ints = |p: &mut Self| p.opinion(samples, Self::int_array);
+        let vecs = |p: &mut Self| p.opinion(samples, Self::vec3_array);
+        match s {
+            Slot::Counts => {
+                let o = ints(self)?;
+                self.with_mesh(|m| m.counts.add(o, line));
+            }
+            Slot::Indices => {
+                let o = ints(self)?;
+                self.with_mesh(|m| m.indices.add(o, line));
+            }
+            Slot::Points => {
+                let o = vecs(self)?;
+                self.with_mesh(|m| m.points.add(o, line));
+            }
+            Slot::Normals => {
+                let o = vecs(self)?;
+                self.with_mesh(|m| m.normals.add(o, line));
+            }
+            Slot::PrimvarNormals => {
+                let o = vecs(self)?;
+                self.with_mesh(|m| m.primvar_normals.add(o, line));
+            }
+            Slot::Velocities => {
+                let o = vecs(self)?;
+                self.with_mesh(|m| m.velocities.add(o, line));
+            }
+        }
+        Ok(())
+    }
+
+    fn with_mesh(&mut self, f: impl FnOnce(&mut MeshPrim)) {
+        if let Some(m) = &mut self.mesh {
+            f(m);
+        }
+    }
+
+    /// A default value (`samples` false) or a `.timeSamples` dictionary of values read by
+    /// `item`; `None` is a blocked value.
+    fn opinion<T>(
+        &mut self,
+        samples: bool,
+        item: fn(&mut Self) -> Result<T>,
+    ) -> Result<Opinion<T>> {
+        let value = |p: &mut Self| -> Result<Option<T>> {
+            if p.lx.peek()?.0 == Tok::Ident("None") {
+                p.lx.next()?;
+                return Ok(None);
+            }
+            item(p).map(Some)
+        };
+        if !samples {
+            return Ok(Opinion::Default(value(self)?));
+        }
+        self.expect(b'{')?;
+        let mut out = Vec::new();
+        loop {
+            let (t, tline) = self.lx.next()?;
+            if t == Tok::Punct(b'}') {
+                break;
+            }
+            let time = parse_f64(t, tline)?;
+            if !time.is_finite() {
+                return Err(err_at(tline, format!("time code {time}")));
+            }
+            self.expect(b':')?;
+            out.push((time, value(self)?));
+            match self.lx.next()? {
+                (Tok::Punct(b','), _) => {}
+                (Tok::Punct(b'}'), _) => break,
+                (o, l) => {
+                    return Err(err_at(
+                        l,
+                        format!("expected ',' or '}}', found {}", o.describe()),
+                    ))
+                }
+            }
+        }
+        Ok(Opinion::Samples(out))
+    }
+
+    fn int_array(&mut self) -> Result<Vec<i32>> {
+        self.expect(b'[')?;
+        let mut out = Vec::new();
+        loop {
+            let (t, line) = self.lx.next()?;
+            if t == Tok::Punct(b']') {
+                return Ok(out);
+            }
+            out.push(parse_i32(t, line)?);
+            match self.lx.next()? {
+                (Tok::Punct(b','), _) => {}
+                (Tok::Punct(b']'), _) => return Ok(out),
+                (o, l) => {
+                    return Err(err_at(
+                        l,
+                        format!("expected ',' or ']', found {}", o.describe()),
+                    ))
+                }
+            }
+        }
+    }
+
+    fn vec3_array(&mut self) -> Result<Vec<Vec3>> {
+        self.expect(b'[')?;
+        let mut out = Vec::new();
+        loop {
+            let (t, line) = self.lx.next()?;
+            match t {
+                Tok::Punct(b']') => return Ok(out),
+                Tok::Punct(b'(') => {}
+                o => {
+                    return Err(err_at(
+                        line,
+                        format!("expected '(', found {}", o.describe()),
+                    ))
+                }
+            }
+            let mut c = [0f32; 3];
+            for (k, x) in c.iter_mut().enumerate() {
+                let (t, line) = self.lx.next()?;
+                *x = parse_f32(t, line)?;
+                self.expect(if k < 2 { b',' } else { b')' })?;
+            }
+            out.push(Vec3::from_array(c));
+            match self.lx.next()? {
+                (Tok::Punct(b','), _) => {}
+                (Tok::Punct(b']'), _) => return Ok(out),
+                (o, l) => {
+                    return Err(err_at(
+                        l,
+                        format!("expected ',' or ']', found {}", o.describe()),
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// Parses a `.usda` layer: its stage metadata and the time samples of its first mesh.
+pub fn parse_usda(text: &str) -> Result<UsdMeshSequence> {
+    let budget = (text.len() as u64)
+        .saturating_mul(MAX_EXPANSION)
+        .saturating_add(256 << 20);
+    parse_bounded(text, budget)
+}
+
+pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    if !text.starts_with("#usda ") {
+        return Err(err_at(1, "missing the '#usda 1.0' header"));
+    }
+    let mut p = Parser {
+        lx: Lexer::new(text),
+        mesh: None,
+        in_mesh: false,
+    };
+    let mut meta = LayerMeta::default();
+    if p.lx.peek()?.0 == Tok::Punct(b'(') {
+        p.layer_metadata(&mut meta)?;
+    }
+    loop {
+        let spec = match p.lx.next()? {
+            (Tok::Eof, _) => break,
+            (Tok::Ident("def"), _) => Specifier::Def,
+            (Tok::Ident("over"), _) => Specifier::Over,
+            (Tok::Ident("class"), _) => Specifier::Class,
+            (o, line) => {
+                return Err(err_at(
+                    line,
+                    format!("expected a prim, found {}", o.describe()),
+                ))
+            }
+        };
+        p.prim(spec, 1, true, "")?;
+    }
+    let Some(mesh) = p.mesh else {
+        return Err(Error::malformed(
+            FMT,
+            "no defined, active Mesh prim (sublayers, references and payloads are not followed)",
+        ));
+    };
+    let positive = |v: Option<f64>, name: &str, fallback: f64| match v {
+        None => Ok(fallback),
+        Some(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Some(x) => Err(Error::malformed(FMT, format!("{name} {x} is not positive"))),
+    };
+    let fps = positive(meta.fps, "framesPerSecond", 24.0)?;
+    let start = meta.start.unwrap_or(0.0);
+    let stage = UsdStage {
+        up_axis: meta.up_axis.unwrap_or(UpAxis::Y),
+        meters_per_unit: positive(meta.meters_per_unit, "metersPerUnit", 0.01)?,
+        time_codes_per_second: positive(meta.tcps, "timeCodesPerSecond", fps)?,
+        start,
+        end: meta.end.unwrap_or(0.0),
+        prim_name: mesh.path.rsplit('/').next().unwrap_or("").to_string(),
+    };
+    let prim_path = mesh.path.clone();
+    let transformed = mesh.transformed;
+    let frames = build_frames(mesh, start, budget)?;
+    Ok(UsdMeshSequence {
+        stage,
+        prim_path,
+        transformed,
+        frames,
+    })
+}
+
+/// The value of `a` at each of `times`, moved out of `a` at its last use and cloned
+/// before (only held samples are cloned).
+fn resolve_all<T: Clone>(a: &mut Attr<T>, times: &[f64]) -> Vec<Option<T>> {
+    let n = a.samples.len();
+    let srcs: Vec<Option<usize>> = times.iter().map(|&t| a.source(t)).collect();
+    let slot = |s: Option<usize>| s.unwrap_or(n);
+    let mut uses = vec![0usize; n + 1];
+    for &s in &srcs {
+        if let Some(u) = uses.get_mut(slot(s)) {
+            *u += 1;
+        }
+    }
+    srcs.iter()
+        .map(|&s| {
+            let left = uses.get_mut(slot(s))?;
+            *left -= 1;
+            let cell = match s {
+                Some(k) => &mut a.samples.get_mut(k)?.1,
+                None => a.default.as_mut()?,
+            };
+            if *left == 0 {
+                cell.take()
+            } else {
+                cell.clone()
+            }
+        })
+        .collect()
+}
+
+/// Fan-triangulates the faces of one time, reversing left-handed windings.
+fn triangulate(
+    counts: &[i32],
+    indices: &[i32],
+    left_handed: bool,
+    at: (f64, usize, usize),
+) -> Result<Vec<[u32; 3]>> {
+    let (time, counts_line, indices_line) = at;
+    let total: i64 = counts.iter().map(|&c| c as i64).sum();
+    if let Some((f, c)) = counts.iter().enumerate().find(|(_, &c)| c < 3) {
+        return Err(err_at(
+            counts_line,
+            format!("face {f} has {c} vertices at time {time} (a face needs 3)"),
+        ));
+    }
+    if total != indices.len() as i64 {
+        return Err(err_at(
+            indices_line,
+            format!(
+                "faceVertexCounts add up to {total} but faceVertexIndices has {} at time {time}",
+                indices.len()
+            ),
+        ));
+    }
+    if let Some(i) = indices.iter().find(|&&i| i < 0) {
+        return Err(err_at(
+            indices_line,
+            format!("negative vertex index {i} at time {time}"),
+        ));
+    }
+    let mut out = Vec::with_capacity(indices.len().saturating_sub(2 * counts.len()));
+    let mut rest = indices;
+    for &c in counts {
+        // The counts add up to the indices, so every face is there.
+        let Some((face, tail)) = rest.split_at_checked(c as usize) else {
+            break;
+        };
+        rest = tail;
+        let v = |k: usize| face.get(k).map_or(0, |&i| i as u32);
+        for k in 1..face.len().saturating_sub(1) {
+            out.push(if left_handed {
+                [v(0), v(k + 1), v(k)]
+            } else {
+                [v(0), v(k), v(k + 1)]
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn build_frames(mut m: MeshPrim, start: f64, budget: u64) -> Result<Vec<UsdFrame>> {
+    let arcs = if m.has_arcs {
+        " (its references and payloads are not followed)"
+    } else {
+        ""
+    };
+    for (name, authored) in [
+        ("points", m.points.authored()),
+        ("faceVertexCounts", m.counts.authored()),
+        ("faceVertexIndices", m.indices.authored()),
+    ] {
+        if !authored {
+            return Err(err_at(
+                m.line,
+                format!("the mesh {} has no '{name}' attribute{arcs}", m.path),
+            ));
+        }
+    }
+    m.points.finish();
+    m.counts.finish();
+    m.indices.finish();
+    m.normals.finish();
+    m.primvar_normals.finish();
+    m.velocities.finish();
+    let mut times: Vec<f64> = (m.points.samples.iter().map(|x| x.0))
+        .chain(m.counts.samples.iter().map(|x| x.0))
+        .chain(m.indices.samples.iter().map(|x| x.0))
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    if times.is_empty() {
+        times.push(start);
+    }
+    // Normals: primvars:normals wins; only per-vertex, unindexed ones are read.
+    let per_vertex = |i: &Option<String>| i.as_deref().is_none_or(|i| i == "vertex");
+    let mut normals = if m.primvar_normals.authored() {
+        let ok = per_vertex(&m.primvar_normals_interp) && !m.primvar_normals_indexed;
+        ok.then_some(std::mem::take(&mut m.primvar_normals))
+    } else {
+        per_vertex(&m.normals_interp).then_some(std::mem::take(&mut m.normals))
+    };
+    // What the frames will take, held samples included, before any is built.
+    let mut bytes = 0u64;
+    for &t in &times {
+        let len = |v: Option<usize>| v.unwrap_or(0) as u64;
+        let np = len(m.points.value(m.points.source(t)).map(Vec::len));
+        let ni = len(m.indices.value(m.indices.source(t)).map(Vec::len));
+        bytes = bytes.saturating_add(36 * np + 12 * ni + 64);
+    }
+    if bytes > budget {
+        return Err(Error::malformed(
+            FMT,
+            format!("held samples would expand to {bytes} bytes, more than the limit of {budget}"),
+        ));
+    }
+    let points = resolve_all(&mut m.points, &times);
+    let counts = resolve_all(&mut m.counts, &times);
+    let indices = resolve_all(&mut m.indices, &times);
+    let normals = normals.as_mut().map(|n| resolve_all(n, &times));
+    let velocities = resolve_all(&mut m.velocities, &times);
+    let blocked = |name: &str, line: usize, t: f64| {
+        err_at(line, format!("'{name}' is blocked (None) at time {t}"))
+    };
+    let mut frames = Vec::with_capacity(times.len());
+    let all = times
+        .iter()
+        .zip(points)
+        .zip(counts)
+        .zip(indices)
+        .zip(velocities);
+    for (k, ((((&t, p), c), i), vel)) in all.enumerate() {
+        let positions = p.ok_or_else(|| blocked("points", m.points.line, t))?;
+        let c = c.ok_or_else(|| blocked("faceVertexCounts", m.counts.line, t))?;
+        let i = i.ok_or_else(|| blocked("faceVertexIndices", m.indices.line, t))?;
+        let triangles = triangulate(&c, &i, m.left_handed, (t, m.counts.line, m.indices.line))?;
+        let n = positions.len();
+        let normals = normals
+            .as_ref()
+            .and_then(|v| v.get(k).cloned().flatten())
+            .filter(|v| v.len() == n);
+        frames.push(UsdFrame {
+            time: t,
+            positions,
+            triangles,
+            normals,
+            velocities: vel.filter(|v| v.len() == n),
+        });
+    }
+    Ok(frames)
+}
