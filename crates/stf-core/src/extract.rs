@@ -184,6 +184,20 @@ pub fn analyze_frame(
 /// analysed in parallel (so `run.kernels` may be called from several threads at once);
 /// `run.progress` is called once per analysed frame, from worker threads; `run.cancel`
 /// stops the work between frames with [`crate::ErrorKind::Cancelled`].
+///
+/// ```
+/// use stf_core::synth::{demo_drop_sequence, DemoDrop};
+/// use stf_core::{extract, ExtractParams, Run};
+///
+/// // The built-in splash: a ball falls into a pool (10 frames, 2.5 cm cells).
+/// let frames = demo_drop_sequence(&DemoDrop { frames: 10, cell: 0.025, ..DemoDrop::default() });
+/// let set = extract(&frames, "demo", &ExtractParams::default(), &Run::default())?;
+/// // The falling ball is a closed feature from the first frame on.
+/// let ball = set.features.iter().find(|f| f.start() == 0 && f.frames[0].closed);
+/// assert!(ball.is_some());
+/// assert_eq!(set.frames.len(), 10);
+/// # Ok::<(), stf_core::Error>(())
+/// ```
 pub fn extract(
     source: &dyn FrameSource,
     source_name: &str,

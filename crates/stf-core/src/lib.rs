@@ -11,16 +11,16 @@
 //! | §4.1 Eq. 1 curvature, Eq. 2 diffusion | [`detect::curvature`] |
 //! | §4.1 Eq. 3 threshold, region R | [`detect`] |
 //! | App. B morphology (Eq. 8–15) | [`detect::morphology`] |
-//! | §4.1 painting | [`detect::paint`] |
+//! | §4.1 painting | [`mod@detect::paint`] |
 //! | §4.2 Eq. 4 segmentation | [`segment`] |
 //! | §4.3 Eq. 5 edge cost | [`aggregate::graph`] |
 //! | §4.3 Alg. 1 path cover (greedy, optimal) | [`aggregate::cover`] |
 //! | §6 selection (picking) | [`feature`] |
-//! | the whole of §4 over a sequence | [`extract`] |
+//! | the whole of §4 over a sequence | [`mod@extract`] |
 //! | the heavy kernels (CPU reference; GPU in stf-gpu) | [`kernels`] |
 //! | §5.1 feature representation (copy): meshes, stamps | [`clip`], [`clip::stamp`] |
 //! | §6 cut | [`edit::cut`] |
-//! | file container | [`format`] |
+//! | file container | [`mod@format`] |
 //! | input and output | [`io`] |
 //! | built-in demo data | [`synth`] |
 //!

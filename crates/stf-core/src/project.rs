@@ -494,6 +494,18 @@ pub struct SequenceFrames {
 }
 
 impl SequenceSpec {
+    /// A built-in animation.
+    pub fn generated(g: Procedural) -> Self {
+        Self {
+            path: None,
+            generate: Some(g),
+            frames: None,
+            weld: None,
+            repeat: None,
+            paint: Vec::new(),
+        }
+    }
+
     /// A sequence of files.
     pub fn files(path: impl Into<PathBuf>) -> Self {
         Self {

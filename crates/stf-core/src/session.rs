@@ -20,6 +20,40 @@
 //! quantity has a task value ([`FeaturesTask`], [`ClipTask`]) that holds only shared
 //! frames and plain data, runs anywhere, and whose result is stored back with
 //! [`EditSession::store_features`] or [`EditSession::store_clip`].
+//!
+//! # Example: what `stf apply` does
+//!
+//! ```
+//! use stf_core::io::MeshFormat;
+//! use stf_core::project::{ClipRef, Operation, Procedural, Project, SequenceSpec};
+//! use stf_core::session::{EditSession, FramesOutput, SequenceId};
+//! use stf_core::Run;
+//!
+//! // The built-in splash as the target: 10 frames.
+//! let target = SequenceSpec::generated(Procedural::Drop { frames: 10, cell: 0.025 });
+//! let mut session = EditSession::open(Project::on_target(target), std::path::Path::new("."))?;
+//! // Its features (extracted once, then cached under their parameters).
+//! let set = session.features(&SequenceId::Target, &Run::default())?;
+//! let ball = set.features.iter().find(|f| f.start() == 0 && f.frames[0].closed).unwrap();
+//! // Cut the ball and paste it back two frames later: a project of two operations.
+//! let mut project = session.project().clone();
+//! let clip = ClipRef::Features { sequence: None, features: vec![ball.id], stamp: Default::default() };
+//! project.operations = vec![
+//!     Operation::Cut { features: vec![ball.id] },
+//!     Operation::Paste { clip, edit: Box::new(stf_core::edit::ClipEdit { frame: 2, ..Default::default() }) },
+//! ];
+//! session.set_project(project)?;
+//! let out = std::env::temp_dir().join(format!("stf-session-doc-{}", std::process::id()));
+//! let written = session.write_frames(
+//!     FramesOutput::new(&out, MeshFormat::Ply),
+//!     &[],
+//!     &Run::default(),
+//!     &|_stage| {},
+//! )?;
+//! assert_eq!(written.len(), 10);
+//! # std::fs::remove_dir_all(&out).ok();
+//! # Ok::<(), stf_core::Error>(())
+//! ```
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

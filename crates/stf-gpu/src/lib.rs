@@ -8,7 +8,7 @@
 //!   ([`GpuContext::rasterize_stamp`]).
 //!
 //! Both implement [`stf_core::Kernels`] through [`GpuKernels`], so
-//! [`stf_core::extract`] (with `stf_core::Run::on`) and [`stf_core::clip::FeatureClip::from_features`] run
+//! [`stf_core::extract()`] (with `stf_core::Run::on`) and [`stf_core::clip::FeatureClip::from_features`] run
 //! on the device unchanged. [`kernels`] picks the implementation from a [`Backend`]:
 //! `Auto` takes the GPU when an adapter opens and otherwise the CPU reference, saying so
 //! once on stderr; `Gpu` is an error without an adapter.

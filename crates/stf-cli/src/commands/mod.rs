@@ -1,5 +1,5 @@
-//! The subcommands, by kind: [`inspect`] (info, extract), [`demo`] (the demo, built-in
-//! sequences, subdivision) and [`edit`] (copy, clip-info, cut, paste, apply: projects run
+//! The subcommands, by kind: [`mod@inspect`] (info, extract), [`mod@demo`] (the demo, built-in
+//! sequences, subdivision) and [`mod@edit`] (copy, clip-info, cut, paste, apply: projects run
 //! through one `stf_core::session::EditSession`).
 
 mod demo;

@@ -150,6 +150,29 @@ impl FeatureClip {
     /// their frame ranges (one feature is a group of one): each frame feature becomes a
     /// mesh when closed and a stamp otherwise (§5.1), the stamps rasterised by `kernels`.
     /// `frame_mesh(t)` yields source frame t; each is read once.
+    ///
+    /// ```
+    /// use stf_core::clip::{FeatureClip, FrameRep, StampOptions};
+    /// use stf_core::extract::FrameSource;
+    /// use stf_core::synth::{demo_drop_sequence, DemoDrop};
+    /// use stf_core::{extract, CpuKernels, ExtractParams, Run};
+    ///
+    /// let frames = demo_drop_sequence(&DemoDrop { frames: 10, cell: 0.025, ..DemoDrop::default() });
+    /// let set = extract(&frames, "demo", &ExtractParams::default(), &Run::default())?;
+    /// // The splash in the pool: open patches of the surface, so stamps.
+    /// let splash = set.features.iter().find(|f| f.frames.iter().all(|ff| !ff.closed)).unwrap();
+    /// let clip = FeatureClip::from_features(
+    ///     &[splash],
+    ///     "demo",
+    ///     set.characteristic_length,
+    ///     &StampOptions::default(),
+    ///     &CpuKernels,
+    ///     |t| frames.load(t).map(|(m, _)| m),
+    /// )?;
+    /// assert_eq!(clip.len(), splash.end() - splash.start() + 1);
+    /// assert!(clip.parts().all(|(_, p)| matches!(p.rep, FrameRep::Stamp(_))));
+    /// # Ok::<(), stf_core::Error>(())
+    /// ```
     pub fn from_features(
         features: &[&SpaceTimeFeature],
         source: &str,

@@ -307,6 +307,38 @@ impl ClipEdit {
 
 /// `target` with `clip` pasted as `edit` says at target frame `t` (a copy of `target` if
 /// the clip does not play then).
+///
+/// ```
+/// use glam::Vec3;
+/// use stf_core::clip::{FeatureClip, StampOptions};
+/// use stf_core::edit::{paste_clip_frame, ClipEdit};
+/// use stf_core::extract::FrameSource;
+/// use stf_core::synth::{demo_drop_sequence, DemoDrop};
+/// use stf_core::{extract, CpuKernels, ExtractParams, Run};
+///
+/// let frames = demo_drop_sequence(&DemoDrop { frames: 10, cell: 0.025, ..DemoDrop::default() });
+/// let set = extract(&frames, "demo", &ExtractParams::default(), &Run::default())?;
+/// let ball = set.features.iter().find(|f| f.start() == 0 && f.frames[0].closed).unwrap();
+/// let clip = FeatureClip::from_features(&[ball], "demo", set.characteristic_length,
+///     &StampOptions::default(), &CpuKernels, |t| frames.load(t).map(|(m, _)| m))?;
+/// // A second ball, 0.3 m to the side, two frames later, at half speed.
+/// let edit = ClipEdit {
+///     at: Some(clip.anchor() + Vec3::new(0.3, 0.0, 0.0)),
+///     frame: 2,
+///     time_scale: 2.0,
+///     ..ClipEdit::default()
+/// };
+/// let (target, _) = frames.load(2)?;
+/// let edited = paste_clip_frame(&target, &clip, &edit, 2)?;
+/// // The ball's mesh is added beside the original one.
+/// let near = |m: &stf_core::TriMesh| {
+///     let at = edit.at.unwrap();
+///     m.positions.iter().filter(|p| p.distance(at) < 0.15).count()
+/// };
+/// assert!(edited.vertex_count() > target.vertex_count());
+/// assert!(near(&edited) > near(&target));
+/// # Ok::<(), stf_core::Error>(())
+/// ```
 pub fn paste_clip_frame(
     target: &TriMesh,
     clip: &FeatureClip,
