@@ -1,19 +1,22 @@
 //! Extraction parameters shared by every command that extracts.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use clap::Args;
 use stf_core::aggregate::{AggregateParams, Assignment, CostWeights, Tracker};
 use stf_core::detect::{DetectParams, MorphOp, ThresholdMode};
-use stf_core::io::{FrameRange, ReadOptions, Sequence};
+use stf_core::extract::FrameSource;
+use stf_core::io::{FrameRange, UpAxis};
+use stf_core::project::SequenceSpec;
 use stf_core::ExtractParams;
 
 #[derive(Args, Debug, Clone)]
 pub struct SequenceArgs {
     /// A directory of numbered frames, a pattern such as frames/frame_%04d.ply, or one file.
     pub seq: PathBuf,
-    /// Frame indices to use: A..B (B excluded), A..=B, A.., or A.
+    /// Frame numbers to use, as the file names number them: A..B (B excluded), A..=B, A..,
+    /// or A.
     #[arg(long)]
     pub frames: Option<FrameRange>,
     /// Weld vertices closer than EPS (OBJ exporters split vertices at seams).
@@ -22,35 +25,46 @@ pub struct SequenceArgs {
     /// Repeat a one-file sequence (a static mesh) N frames.
     #[arg(long, value_name = "N")]
     pub repeat: Option<usize>,
+    /// The number of the first frame of a --repeat or generated sequence, or of files
+    /// without numbers (default 0).
+    #[arg(long, value_name = "N")]
+    pub start: Option<u64>,
+    /// The input files' up axis, y or z (default: each format's own: PLY and Mantaflow z,
+    /// OBJ and glTF y, USD its stage's). stf works z up.
+    #[arg(long, value_name = "AXIS")]
+    pub up: Option<UpAxis>,
 }
 
 impl SequenceArgs {
     /// The sequence as a project names it (relative to the working directory).
-    pub fn spec(&self) -> stf_core::project::SequenceSpec {
-        stf_core::project::SequenceSpec {
+    pub fn spec(&self) -> SequenceSpec {
+        SequenceSpec {
             path: Some(self.seq.clone()),
             generate: None,
             frames: self.frames.map(|r| r.to_string()),
             weld: self.weld,
             repeat: self.repeat,
             paint: Vec::new(),
+            up: self.up,
+            start: self.start,
         }
     }
 
-    pub fn open(&self) -> Result<(Sequence, ReadOptions)> {
-        let mut s = Sequence::open(&self.seq)?;
-        if let Some(r) = self.frames {
-            s = s.select(r)?;
+    /// Only a path, every option at its default.
+    pub fn of_path(seq: PathBuf) -> Self {
+        Self {
+            seq,
+            frames: None,
+            weld: None,
+            repeat: None,
+            start: None,
+            up: None,
         }
-        if let Some(n) = self.repeat {
-            s = s.repeated(n)?;
-        }
-        Ok((
-            s,
-            ReadOptions {
-                weld_eps: self.weld.unwrap_or(0.0),
-            },
-        ))
+    }
+
+    /// The frames as a project reads them (relative paths against the working directory).
+    pub fn open(&self) -> Result<Box<dyn FrameSource + Send + Sync>> {
+        Ok(self.spec().open(Path::new("."))?)
     }
 }
 

@@ -39,7 +39,8 @@ const WATER: Vec3 = Vec3::new(0.25, 0.5, 0.85);
 
 /// A sheet with one row per source and one column per frame, all seen by one camera that
 /// frames every shown mesh.
-pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) -> Result<Image> {
+/// `frames` are frame numbers of each row's sequence.
+pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[i64], view: &ViewArgs) -> Result<Image> {
     if !(16..=2048).contains(&view.tile) {
         bail!("--tile must be in 16..=2048 pixels");
     }
@@ -49,10 +50,8 @@ pub fn sheet_of(rows: &[&dyn FrameSource], frames: &[usize], view: &ViewArgs) ->
     let mut meshes = Vec::new();
     let mut bbox = Aabb::EMPTY;
     for src in rows {
-        for &t in frames {
-            if t >= src.frame_count() {
-                bail!("frame {t} is past the end ({} frames)", src.frame_count());
-            }
+        for &n in frames {
+            let t = stf_core::io::index_of_number(n, src.frame_number(0), src.frame_count())?;
             let (m, _) = src.load(t)?;
             bbox = bbox.union(m.bounding_box());
             meshes.push(m);
@@ -104,9 +103,14 @@ pub struct ContactSheetArgs {
     /// Sequences, one row each (directories, patterns or files).
     #[arg(required = true)]
     seqs: Vec<PathBuf>,
-    /// Frames to show, one column each.
-    #[arg(long, value_delimiter = ',', required = true)]
-    frames: Vec<usize>,
+    /// Frame numbers to show, one column each.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
+    frames: Vec<i64>,
     #[command(flatten)]
     view: ViewArgs,
     /// Output PNG.
@@ -117,30 +121,16 @@ pub struct ContactSheetArgs {
 }
 
 pub fn contact_sheet_cmd(a: ContactSheetArgs) -> Result<()> {
-    let opened: Vec<(stf_core::io::Sequence, stf_core::io::ReadOptions)> = a
-        .seqs
+    let mut sources = Vec::new();
+    let mut inputs: Vec<PathBuf> = Vec::new();
+    for p in &a.seqs {
+        let seq = SequenceArgs::of_path(p.clone());
+        sources.push(seq.open()?);
+        inputs.extend(seq.spec().input_files(Path::new("."))?);
+    }
+    let rows: Vec<&dyn FrameSource> = sources
         .iter()
-        .map(|p| {
-            SequenceArgs {
-                seq: p.clone(),
-                frames: None,
-                weld: None,
-                repeat: None,
-            }
-            .open()
-        })
-        .collect::<Result<_>>()?;
-    let sources: Vec<stf_core::extract::DiskSource> = opened
-        .iter()
-        .map(|(s, o)| stf_core::extract::DiskSource {
-            sequence: s,
-            options: *o,
-        })
-        .collect();
-    let rows: Vec<&dyn FrameSource> = sources.iter().map(|s| s as &dyn FrameSource).collect();
-    let inputs: Vec<PathBuf> = opened
-        .iter()
-        .flat_map(|(s, _)| s.frames.iter().cloned())
+        .map(|s| s.as_ref() as &dyn FrameSource)
         .collect();
     check_new(&a.output, a.force, &inputs)?;
     let sheet = sheet_of(&rows, &a.frames, &a.view)?;

@@ -2,59 +2,33 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn stf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stf"))
-        .args(args)
-        // Mesa's device-select layer prints an "error:" line about XDG_RUNTIME_DIR on
-        // headless machines; it is not stf's.
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .expect("run stf")
-}
+mod common;
+use common::{
+    assert_error_line, assert_ok, demo_sequence, procedural, s, stf, stf_json, tmp, tmp_dir,
+};
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stf-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Exit status 1 and exactly one line `error: ...` on stderr, never a panic (101). The
-/// backend's one notice (`stf-gpu: ... using the CPU`) may precede it.
-fn assert_error_line(o: &Output, needles: &[&str]) {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    let lines: Vec<&str> = err
-        .lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with("stf-gpu: "))
-        .collect();
-    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
-    assert!(lines[0].starts_with("error: "), "{err}");
-    for n in needles {
-        assert!(lines[0].contains(n), "'{n}' not in: {err}");
-    }
+/// `stf <cmd> <input> --pick <a point near the top of the demo's falling ball> --frame
+/// <frame> <flags>`.
+fn pick_ball(cmd: &str, input: &Path, frame: &str, flags: &[&str]) -> std::process::Output {
+    stf(&[
+        &[cmd, s(input), "--pick", "0,0,0.6", "--frame", frame],
+        flags,
+    ]
+    .concat())
 }
 
 #[test]
 fn demo_sequence_then_extract_json_and_feature_file() {
     let d = tmp("seq");
-    let o = stf(&["demo-sequence", s(&d), "--frames", "14", "--cell", "0.02"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&demo_sequence(&d, &["--frames", "14", "--cell", "0.02"]));
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 14);
     // A second run without --force is refused.
-    assert_error_line(
-        &stf(&["demo-sequence", s(&d), "--frames", "2"]),
-        &["already exists"],
-    );
+    assert_error_line(&demo_sequence(&d, &["--frames", "2"]), &["already exists"]);
 
     let out = d.with_extension("stfx");
     let o = stf(&["extract", s(&d), "--json", "-o", s(&out)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
     assert_eq!(v["frames"], 14);
     assert!(v["characteristic_length"].as_f64().unwrap() > 1.0);
@@ -98,10 +72,9 @@ fn demo_sequence_then_extract_json_and_feature_file() {
         "--morph",
         "open:1,close:1",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("4 frames"));
-    let o = stf(&["info", s(&d), "--json", "--frames", "0..2"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = stf_json(&["info", s(&d), "--json", "--frames", "0..2"]);
     assert_eq!(v["per_frame"][0]["components"], 2);
     assert_eq!(v["per_frame"][0]["closed"], true);
     let _ = std::fs::remove_dir_all(&d);
@@ -110,23 +83,17 @@ fn demo_sequence_then_extract_json_and_feature_file() {
 
 #[test]
 fn bad_inputs_give_one_error_line() {
-    let d = tmp("bad");
-    std::fs::create_dir_all(&d).unwrap();
+    let d = tmp_dir("bad");
     assert_error_line(&stf(&["extract", s(&d.join("absent"))]), &["absent"]);
     assert_error_line(&stf(&["extract", s(&d)]), &["no mesh frames"]);
 
     // Truncated binary PLY: names the file, the frame and the face.
     let seq = d.join("trunc");
     std::fs::create_dir_all(&seq).unwrap();
-    let o = stf(&[
-        "demo-sequence",
-        s(&seq.join("src")),
-        "--frames",
-        "2",
-        "--cell",
-        "0.04",
-    ]);
-    assert!(o.status.success());
+    assert_ok(&demo_sequence(
+        &seq.join("src"),
+        &["--frames", "2", "--cell", "0.04"],
+    ));
     let bytes = std::fs::read(seq.join("src/frame_0001.ply")).unwrap();
     std::fs::copy(seq.join("src/frame_0000.ply"), seq.join("frame_0000.ply")).unwrap();
     std::fs::write(seq.join("frame_0001.ply"), &bytes[..bytes.len() - 7]).unwrap();
@@ -175,7 +142,7 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     let d = tmp("demo");
     for _ in 0..2 {
         let o = stf(&["demo", s(&d), "--frames", "12"]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_ok(&o);
     }
     assert!(d.join("features.stfx").is_file());
     assert!(d.join("frames/frame_0011.ply").is_file());
@@ -184,7 +151,7 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     let again = d.with_extension("applied");
     let _ = std::fs::remove_dir_all(&again);
     let o = stf(&["apply", s(&d.join("project.json")), "-o", s(&again)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     for t in 0..12 {
         let name = format!("frame_{t:04}.ply");
         let (a, b) = (
@@ -195,8 +162,7 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
     }
     let _ = std::fs::remove_dir_all(&again);
     // A directory that an earlier demo did not make is refused.
-    let other = tmp("demo-other");
-    std::fs::create_dir_all(&other).unwrap();
+    let other = tmp_dir("demo-other");
     std::fs::write(other.join("notes.txt"), "mine").unwrap();
     assert_error_line(
         &stf(&["demo", s(&other), "--frames", "3"]),
@@ -209,30 +175,14 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
 #[test]
 fn copy_a_feature_into_a_clip_and_describe_it() {
     let d = tmp("copy");
-    assert!(
-        stf(&["demo-sequence", s(&d), "--frames", "10", "--cell", "0.025"])
-            .status
-            .success()
-    );
+    assert_ok(&demo_sequence(&d, &["--frames", "10", "--cell", "0.025"]));
     let feats = d.with_extension("feat.stfx");
-    assert!(stf(&["extract", s(&d), "-o", s(&feats)]).status.success());
+    assert_ok(&stf(&["extract", s(&d), "-o", s(&feats)]));
     let clip = d.with_extension("stf");
-    // Pick the falling ball at frame 2 by a point near its top.
-    let o = stf(&[
-        "copy",
-        s(&d),
-        "--features",
-        s(&feats),
-        "--pick",
-        "0,0,0.6",
-        "--frame",
-        "2",
-        "-o",
-        s(&clip),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = pick_ball("copy", &d, "2", &["--features", s(&feats), "-o", s(&clip)]);
+    assert_ok(&o);
     let o = stf(&["clip-info", s(&clip), "--json"]);
-    assert!(o.status.success());
+    assert_ok(&o);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["start"], 0);
     assert_eq!(v["parts"][0]["kind"], "mesh");
@@ -267,27 +217,12 @@ fn copy_a_feature_into_a_clip_and_describe_it() {
 #[test]
 fn cut_removes_the_ball_and_never_writes_over_inputs() {
     let d = tmp("cut");
-    assert!(
-        stf(&["demo-sequence", s(&d), "--frames", "6", "--cell", "0.025"])
-            .status
-            .success()
-    );
+    assert_ok(&demo_sequence(&d, &["--frames", "6", "--cell", "0.025"]));
     let out = d.with_extension("cut");
     let _ = std::fs::remove_dir_all(&out);
-    let o = stf(&[
-        "cut",
-        s(&d),
-        "--pick",
-        "0,0,0.6",
-        "--frame",
-        "0",
-        "-o",
-        s(&out),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let info = |dir: &Path| -> serde_json::Value {
-        serde_json::from_slice(&stf(&["info", s(dir), "--json"]).stdout).unwrap()
-    };
+    let o = pick_ball("cut", &d, "0", &["-o", s(&out)]);
+    assert_ok(&o);
+    let info = |dir: &Path| stf_json(&["info", s(dir), "--json"]);
     let (before, after) = (info(&d), info(&out));
     for t in 0..4 {
         // The ball is a separate closed component before impact; cutting removes it.
@@ -313,72 +248,28 @@ fn cut_removes_the_ball_and_never_writes_over_inputs() {
 
 #[test]
 fn procedural_targets_a_project_and_image_outputs() {
-    let d = tmp("apply");
-    std::fs::create_dir_all(&d).unwrap();
+    let d = tmp_dir("apply");
     let plane = d.join("plane");
-    let o = stf(&[
-        "demo-sequence",
-        s(&plane),
-        "--kind",
-        "plane",
-        "--resolution",
-        "20",
-        "--size",
-        "1",
-        "--frames",
-        "4",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let flags = ["--size", "1", "--frames", "4"];
+    assert_ok(&stf(&procedural(&plane, "plane", "20", &flags)));
     assert_eq!(std::fs::read_dir(&plane).unwrap().count(), 4);
     let ocean = d.join("ocean");
-    let o = stf(&[
-        "demo-sequence",
-        s(&ocean),
-        "--kind",
-        "ocean",
-        "--resolution",
-        "16",
-        "--frames",
-        "3",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&stf(&procedural(&ocean, "ocean", "16", &["--frames", "3"])));
+    let o2 = d.join("o2");
     assert_error_line(
-        &stf(&[
-            "demo-sequence",
-            s(&d.join("o2")),
-            "--kind",
-            "ocean",
-            "--resolution",
-            "100",
-        ]),
+        &stf(&procedural(&o2, "ocean", "100", &[])),
         &["power of two"],
     );
     // A clip of the demo's ball, with the stamps of its impact frames.
     let demo = d.join("demo");
-    assert!(stf(&[
-        "demo-sequence",
-        s(&demo),
-        "--frames",
-        "12",
-        "--cell",
-        "0.025"
-    ])
-    .status
-    .success());
+    assert_ok(&demo_sequence(
+        &demo,
+        &["--frames", "12", "--cell", "0.025"],
+    ));
     let clip = d.join("ball.stf");
-    let o = stf(&[
-        "copy",
-        s(&demo),
-        "--pick",
-        "0,0,0.6",
-        "--frame",
-        "1",
-        "-o",
-        s(&clip),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let info: serde_json::Value =
-        serde_json::from_slice(&stf(&["clip-info", s(&clip), "--json"]).stdout).unwrap();
+    let o = pick_ball("copy", &demo, "1", &["-o", s(&clip)]);
+    assert_ok(&o);
+    let info = stf_json(&["clip-info", s(&clip), "--json"]);
     let stamp_frame = info["parts"]
         .as_array()
         .unwrap()
@@ -398,7 +289,7 @@ fn procedural_targets_a_project_and_image_outputs() {
         "--preview",
         s(&png),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     assert_eq!(
         &std::fs::read(&exr).unwrap()[..4],
         &[0x76, 0x2f, 0x31, 0x01]
@@ -430,11 +321,10 @@ fn procedural_targets_a_project_and_image_outputs() {
     .unwrap();
     let (out1, out2) = (d.join("out1"), d.join("out2"));
     let o = stf(&["apply", s(&project), "-o", s(&out1)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     let o = stf(&["--threads", "1", "apply", s(&project), "-o", s(&out2)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let info: serde_json::Value =
-        serde_json::from_slice(&stf(&["info", s(&out1), "--json"]).stdout).unwrap();
+    assert_ok(&o);
+    let info = stf_json(&["info", s(&out1), "--json"]);
     assert_eq!(info["per_frame"][0]["components"], 1, "before the paste");
     assert_eq!(info["per_frame"][1]["components"], 2, "plane and ball");
     for t in 0..5 {
@@ -471,7 +361,7 @@ fn procedural_targets_a_project_and_image_outputs() {
         "-o",
         s(&sheet),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     assert_eq!(&std::fs::read(&sheet).unwrap()[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -497,8 +387,7 @@ fn extract_on_the_gpu_backend_gives_the_cpu_features_on_real_data() {
         eprintln!("skipping: no real data at {}", drop.display());
         return;
     }
-    let dir = tmp("backend");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tmp_dir("backend");
     let mut outputs = Vec::new();
     for backend in ["cpu", "gpu"] {
         let file = dir.join(format!("{backend}.stfx"));
@@ -511,7 +400,7 @@ fn extract_on_the_gpu_backend_gives_the_cpu_features_on_real_data() {
             "-o",
             s(&file),
         ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_ok(&o);
         outputs.push((o.stdout, std::fs::read(&file).unwrap()));
     }
     assert!(outputs[0].0.len() > 1000);

@@ -11,24 +11,15 @@ use std::time::{Duration, Instant};
 use stf_core::io::{write_mesh, MeshFormat};
 use stf_core::synth::icosphere;
 
-fn stf(args: &[&str]) -> Output {
-    stf_in(args, None)
-}
-
-fn stf_in(args: &[&str], dir: Option<&Path>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_stf"));
-    c.args(args).env("NODEVICE_SELECT", "1");
-    if let Some(d) = dir {
-        c.current_dir(d);
-    }
-    c.output().expect("run stf")
-}
+mod common;
+use common::{
+    assert_error_line, assert_ok, procedural, s, stderr, stf, stf_command, stf_json, tmp_dir,
+};
 
 /// Runs `stf` and kills it after `limit`: a hang is a failure, not a stuck test.
 fn stf_within(args: &[&str], limit: Duration) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_stf"))
+    let mut child = stf_command()
         .args(args)
-        .env("NODEVICE_SELECT", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -46,35 +37,20 @@ fn stf_within(args: &[&str], limit: Duration) -> Output {
     }
 }
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stf-hostile-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Exit status 1 and exactly one `error: ...` line naming every needle, never a panic.
-fn assert_error_line(o: &Output, needles: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    let lines: Vec<&str> = err
-        .lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with("stf-gpu: "))
-        .collect();
-    assert_eq!(lines.len(), 1, "expected one line, got: {err:?}");
-    assert!(lines[0].starts_with("error: "), "{err}");
-    assert!(!lines[0].chars().any(|c| c.is_control()), "{err:?}");
-    for n in needles {
-        assert!(lines[0].contains(n), "'{n}' not in: {err}");
-    }
+/// `stf apply` into `d/out` of a project (`d/p.json`) that runs `operations` on a
+/// generated plane; a hang past 30 s is a failure.
+fn apply_on_plane(d: &Path, resolution: u32, frames: u32, operations: &str) -> Output {
+    let project = d.join("p.json");
+    let json = format!(
+        r#"{{"version": 1, "target": {{"generate": {{"plane": {{"resolution": {resolution},
+            "size": 1, "origin": [0, 0, 0], "frames": {frames}}}}}}}, "operations": {operations}}}"#
+    );
+    std::fs::write(&project, json).unwrap();
+    let out = d.join("out");
+    stf_within(
+        &["apply", s(&project), "-o", s(&out)],
+        Duration::from_secs(30),
+    )
 }
 
 /// A numbered sequence of `n` spheres (radius 0.1, moving up) in `dir`.
@@ -87,6 +63,14 @@ fn spheres(dir: &Path, n: usize) {
         }
         write_mesh(&dir.join(format!("frame_{t:04}.ply")), &m, MeshFormat::Ply).unwrap();
     }
+}
+
+/// A scratch folder for `tag` holding `seq`, `n` frames of `spheres`.
+fn spheres_in(tag: &str, n: usize) -> (PathBuf, PathBuf) {
+    let d = tmp_dir(tag);
+    let seq = d.join("seq");
+    spheres(&seq, n);
+    (d, seq)
 }
 
 /// Frames of a small sphere (radius 0.1, a feature at the default γ) moving up beside a
@@ -117,6 +101,11 @@ fn gltf_with_uri(dir: &Path, uri: &str) -> PathBuf {
     p
 }
 
+/// `stf <cmd> <input> --feature 0 <flags>`: the one feature of `spheres`.
+fn on_feature_0(cmd: &str, input: &Path, flags: &[&str]) -> Output {
+    stf(&[&[cmd, s(input), "--feature", "0"], flags].concat())
+}
+
 fn triangle_bin() -> Vec<u8> {
     let mut bin = Vec::new();
     for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
@@ -131,7 +120,7 @@ fn triangle_bin() -> Vec<u8> {
 #[cfg(unix)]
 #[test]
 fn d1_to_d4_gltf_buffer_uris_are_confined_decoded_and_never_block() {
-    let d = tmp("uri");
+    let d = tmp_dir("uri");
     // 1. A link to a file outside the directory, and a linked directory.
     std::os::unix::fs::symlink("/etc/passwd", d.join("link.bin")).unwrap();
     let m = gltf_with_uri(&d, "link.bin");
@@ -162,33 +151,23 @@ fn d1_to_d4_gltf_buffer_uris_are_confined_decoded_and_never_block() {
     std::fs::write(inner.join("my mesh.bin"), triangle_bin()).unwrap();
     let m = gltf_with_uri(&inner, "my%20mesh.bin");
     let o = stf(&["info", s(&m)]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ok(&o);
     let _ = std::fs::remove_dir_all(&d);
 }
 
 #[cfg(unix)]
 #[test]
 fn d2_a_project_naming_dev_zero_as_its_clip_is_refused_at_once() {
-    let d = tmp("zeroclip");
-    let project = d.join("p.json");
-    std::fs::write(
-        &project,
-        r#"{"version": 1, "target": {"generate": {"plane": {"resolution": 8, "size": 1,
-            "origin": [0, 0, 0], "frames": 2}}},
-            "operations": [{"paste": {"clip": {"file": "/dev/zero"}}}]}"#,
-    )
-    .unwrap();
-    let o = stf_within(
-        &["apply", s(&project), "-o", s(&d.join("out"))],
-        Duration::from_secs(30),
-    );
+    let d = tmp_dir("zeroclip");
+    let paste = r#"[{"paste": {"clip": {"file": "/dev/zero"}}}]"#;
+    let o = apply_on_plane(&d, 8, 2, paste);
     assert_error_line(&o, &["/dev/zero", "not a regular file"]);
     let _ = std::fs::remove_dir_all(&d);
 }
 
 #[test]
 fn d8_huge_finite_coordinates_name_the_file_and_vertex() {
-    let d = tmp("huge");
+    let d = tmp_dir("huge");
     let p = d.join("big.obj");
     std::fs::write(&p, "v 0 0 0\nv 3e37 0 0\nv 0 1e38 0\nf 1 2 3\n").unwrap();
     for cmd in ["info", "extract"] {
@@ -200,7 +179,7 @@ fn d8_huge_finite_coordinates_name_the_file_and_vertex() {
 #[cfg(unix)]
 #[test]
 fn d9_a_bad_last_frame_is_reported_not_dropped() {
-    let d = tmp("lastframe");
+    let d = tmp_dir("lastframe");
     spheres(&d, 3);
     std::os::unix::fs::symlink(d.join("gone.ply"), d.join("frame_0003.ply")).unwrap();
     assert_error_line(&stf(&["info", s(&d)]), &["frame_0003.ply"]);
@@ -212,20 +191,9 @@ fn d9_a_bad_last_frame_is_reported_not_dropped() {
 
 #[test]
 fn d10_a_cut_that_empties_a_frame_is_refused_before_writing() {
-    let d = tmp("emptycut");
-    let seq = d.join("seq");
-    spheres(&seq, 3);
+    let (d, seq) = spheres_in("emptycut", 3);
     let out = d.join("out");
-    let o = stf(&[
-        "cut",
-        s(&seq),
-        "--feature",
-        "0",
-        "--min-vertices",
-        "1",
-        "-o",
-        s(&out),
-    ]);
+    let o = on_feature_0("cut", &seq, &["--min-vertices", "1", "-o", s(&out)]);
     assert_error_line(&o, &["removes every vertex", "frame 0"]);
     assert!(!out.exists(), "nothing may be written");
     let _ = std::fs::remove_dir_all(&d);
@@ -233,79 +201,48 @@ fn d10_a_cut_that_empties_a_frame_is_refused_before_writing() {
 
 #[test]
 fn d12_placements_that_overflow_are_refused_before_writing() {
-    let d = tmp("overflow");
-    let seq = d.join("seq");
-    spheres(&seq, 3);
+    let (d, seq) = spheres_in("overflow", 3);
     let clip = d.join("ball.stf");
-    let o = stf(&["copy", s(&seq), "--feature", "0", "-o", s(&clip)]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ok(&on_feature_0("copy", &seq, &["-o", s(&clip)]));
     let out = d.join("out");
-    let o = stf(&[
-        "paste",
-        s(&seq),
-        s(&clip),
-        "--at",
-        "3.4e38,0,0",
-        "--scale",
-        "1e37,1e37,1e37",
-        "-o",
-        s(&out),
-    ]);
-    assert_error_line(&o, &["at"]);
+    let paste = |at: &str, scale: &str| {
+        stf(&[
+            "paste",
+            s(&seq),
+            s(&clip),
+            "--at",
+            at,
+            "--scale",
+            scale,
+            "-o",
+            s(&out),
+        ])
+    };
+    assert_error_line(&paste("3.4e38,0,0", "1e37,1e37,1e37"), &["at"]);
     assert!(!out.exists());
     // Within the bound per flag, but the product overflows: refused at the writer.
-    let o = stf(&[
-        "paste",
-        s(&seq),
-        s(&clip),
-        "--at",
-        "9.99999e8,0,0",
-        "--scale",
-        "1e6,1e6,1e6",
-        "-o",
-        s(&out),
-    ]);
-    assert_error_line(&o, &["beyond"]);
+    assert_error_line(&paste("9.99999e8,0,0", "1e6,1e6,1e6"), &["beyond"]);
     let _ = std::fs::remove_dir_all(&d);
 }
 
 #[cfg(unix)]
 #[test]
 fn d13_copy_never_writes_over_an_input_even_with_force() {
-    let d = tmp("copyinput");
-    let seq = d.join("seq");
-    spheres(&seq, 3);
+    let (d, seq) = spheres_in("copyinput", 3);
     let frame = seq.join("frame_0001.ply");
     let before = std::fs::read(&frame).unwrap();
-    let o = stf(&[
-        "copy",
-        s(&seq),
-        "--feature",
-        "0",
-        "-o",
-        s(&frame),
-        "--force",
-    ]);
+    let o = on_feature_0("copy", &seq, &["-o", s(&frame), "--force"]);
     assert_error_line(&o, &["input"]);
     // Through a linked directory too.
     std::os::unix::fs::symlink(&seq, d.join("alias")).unwrap();
     let via = d.join("alias/frame_0001.ply");
-    let o = stf(&["copy", s(&seq), "--feature", "0", "-o", s(&via), "--force"]);
+    let o = on_feature_0("copy", &seq, &["-o", s(&via), "--force"]);
     assert_error_line(&o, &["input"]);
     // Nor over its own --features file.
     let feats = d.join("f.stfx");
-    assert!(stf(&["extract", s(&seq), "-o", s(&feats)]).status.success());
-    let o = stf(&[
-        "copy",
-        s(&seq),
-        "--feature",
-        "0",
-        "--features",
-        s(&feats),
-        "-o",
-        s(&feats),
-        "--force",
-    ]);
+    assert_ok(&stf(&["extract", s(&seq), "-o", s(&feats)]));
+    let flags = ["--features", s(&feats), "-o", s(&feats), "--force"];
+    let o = on_feature_0("copy", &seq, &flags);
     assert_error_line(&o, &["input"]);
     assert_eq!(std::fs::read(&frame).unwrap(), before);
     let _ = std::fs::remove_dir_all(&d);
@@ -314,91 +251,48 @@ fn d13_copy_never_writes_over_an_input_even_with_force() {
 #[test]
 fn d14_d15_feature_files_are_checked_against_their_values_and_sequence() {
     use stf_core::extract::FeatureSet;
-    let d = tmp("stfx");
-    let seq = d.join("seq");
-    spheres(&seq, 3);
+    let (d, seq) = spheres_in("stfx", 3);
     let feats = d.join("f.stfx");
-    assert!(stf(&["extract", s(&seq), "-o", s(&feats)]).status.success());
+    assert_ok(&stf(&["extract", s(&seq), "-o", s(&feats)]));
     let set = FeatureSet::read(&feats).unwrap();
+    // `stf <cmd> <input> --feature 0 --features <feats> -o <out in d>`.
+    let with_features = |cmd: &str, input: &Path, feats: &Path, out: &str| {
+        on_feature_0(cmd, input, &["--features", s(feats), "-o", s(&d.join(out))])
+    };
+    let refused = |bad: FeatureSet, needle: &str| {
+        let p = d.join("bad.stfx");
+        std::fs::write(&p, bad.to_bytes().unwrap()).unwrap();
+        let o = with_features("copy", &seq, &p, "c.stf");
+        assert_error_line(&o, &["bad.stfx", needle]);
+    };
     // 14. A valid container with a meaningless L(M) is refused by every reader.
     for l in [f64::NAN, f64::INFINITY, 0.0, -1.0] {
         let mut bad = set.clone();
         bad.characteristic_length = l;
-        let p = d.join("bad.stfx");
-        std::fs::write(&p, bad.to_bytes().unwrap()).unwrap();
-        let o = stf(&[
-            "copy",
-            s(&seq),
-            "--feature",
-            "0",
-            "--features",
-            s(&p),
-            "-o",
-            s(&d.join("c.stf")),
-        ]);
-        assert_error_line(&o, &["bad.stfx", "characteristic length"]);
+        refused(bad, "characteristic length");
     }
     let mut bad = set.clone();
     bad.features[0].frames[0].area = f64::NAN;
-    let p = d.join("bad.stfx");
-    std::fs::write(&p, bad.to_bytes().unwrap()).unwrap();
-    let o = stf(&[
-        "copy",
-        s(&seq),
-        "--feature",
-        "0",
-        "--features",
-        s(&p),
-        "-o",
-        s(&d.join("c.stf")),
-    ]);
-    assert_error_line(&o, &["bad.stfx", "finite"]);
+    refused(bad, "finite");
     // 15. Features of another sequence with as many frames: refused, naming the frame.
     let (a, b) = (d.join("a"), d.join("b"));
     sphere_and_pool(&a, 3, 3);
     sphere_and_pool(&b, 3, 2);
     let fa = d.join("a.stfx");
-    assert!(stf(&["extract", s(&a), "-o", s(&fa)]).status.success());
-    let o = stf(&[
-        "cut",
-        s(&b),
-        "--feature",
-        "0",
-        "--features",
-        s(&fa),
-        "-o",
-        s(&d.join("cut")),
-    ]);
+    assert_ok(&stf(&["extract", s(&a), "-o", s(&fa)]));
+    let o = with_features("cut", &b, &fa, "cut");
     assert_error_line(&o, &["another sequence", "frame 0"]);
-    let o = stf(&[
-        "copy",
-        s(&b),
-        "--feature",
-        "0",
-        "--features",
-        s(&fa),
-        "-o",
-        s(&d.join("c.stf")),
-    ]);
+    let o = with_features("copy", &b, &fa, "c.stf");
     assert_error_line(&o, &["another sequence"]);
     // Its own sequence is accepted.
-    let o = stf(&[
-        "cut",
-        s(&a),
-        "--feature",
-        "0",
-        "--features",
-        s(&fa),
-        "-o",
-        s(&d.join("cut")),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = with_features("cut", &a, &fa, "cut");
+    assert_ok(&o);
     let _ = std::fs::remove_dir_all(&d);
 }
 
 #[test]
 fn d16_input_bytes_cannot_reach_the_terminal() {
-    let d = tmp("escape");
+    let d = tmp_dir("escape");
     let p = d.join("evil.ply");
     let mut bytes = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n".to_vec();
     bytes.extend_from_slice(b"frobnicate \x1b[2J\x1b]0;owned\x07\r\x0b");
@@ -417,12 +311,9 @@ fn d16_input_bytes_cannot_reach_the_terminal() {
 fn d17_a_closed_pipe_ends_quietly() {
     // 400 frames: the JSON (about 140 kB) is larger than a pipe's buffer, so stf is
     // still writing when the reader goes away.
-    let d = tmp("pipe");
-    let seq = d.join("seq");
-    spheres(&seq, 400);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_stf"))
+    let (d, seq) = spheres_in("pipe", 400);
+    let mut child = stf_command()
         .args(["info", s(&seq), "--json"])
-        .env("NODEVICE_SELECT", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -448,37 +339,13 @@ fn d17_a_closed_pipe_ends_quietly() {
 
 #[test]
 fn d18_force_replaces_the_earlier_run_and_keeps_other_files() {
-    let d = tmp("stale");
-    let seq = d.join("seq");
-    spheres(&seq, 5);
+    let (d, _) = spheres_in("stale", 5);
     let out = d.join("out");
-    let long = stf(&[
-        "demo-sequence",
-        s(&out),
-        "--kind",
-        "plane",
-        "--frames",
-        "7",
-        "--resolution",
-        "4",
-    ]);
-    assert!(long.status.success(), "{}", stderr(&long));
+    assert_ok(&stf(&procedural(&out, "plane", "4", &["--frames", "7"])));
     std::fs::write(out.join("notes.txt"), "keep me").unwrap();
-    let o = stf(&[
-        "demo-sequence",
-        s(&out),
-        "--kind",
-        "plane",
-        "--frames",
-        "3",
-        "--resolution",
-        "4",
-        "--force",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let info: serde_json::Value =
-        serde_json::from_slice(&stf(&["info", s(&out.join("frame_%04d.ply")), "--json"]).stdout)
-            .unwrap();
+    let flags = ["--frames", "3", "--force"];
+    assert_ok(&stf(&procedural(&out, "plane", "4", &flags)));
+    let info = stf_json(&["info", s(&out.join("frame_%04d.ply")), "--json"]);
     assert_eq!(info["frames"], 3);
     assert_eq!(
         std::fs::read_to_string(out.join("notes.txt")).unwrap(),
@@ -489,33 +356,13 @@ fn d18_force_replaces_the_earlier_run_and_keeps_other_files() {
 
 #[test]
 fn d19_absurd_projects_are_refused_up_front() {
-    let d = tmp("absurd");
-    let project = d.join("p.json");
-    std::fs::write(
-        &project,
-        r#"{"version": 1, "target": {"generate": {"plane": {"resolution": 4096, "size": 1,
-            "origin": [0, 0, 0], "frames": 10000}}}, "operations": []}"#,
-    )
-    .unwrap();
-    let o = stf_within(
-        &["apply", s(&project), "-o", s(&d.join("out"))],
-        Duration::from_secs(30),
-    );
+    let d = tmp_dir("absurd");
+    let o = apply_on_plane(&d, 4096, 10000, "[]");
     assert_error_line(&o, &["p.json", "GB", "--max-output-gb"]);
-    assert!(!d.join("out").exists());
-    let o = stf_within(
-        &[
-            "demo-sequence",
-            s(&d.join("out")),
-            "--kind",
-            "plane",
-            "--resolution",
-            "4096",
-            "--frames",
-            "10000",
-        ],
-        Duration::from_secs(30),
-    );
+    let out = d.join("out");
+    assert!(!out.exists());
+    let args = procedural(&out, "plane", "4096", &["--frames", "10000"]);
+    let o = stf_within(&args, Duration::from_secs(30));
     assert_error_line(&o, &["GB"]);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -7,13 +7,17 @@ use std::path::PathBuf;
 /// The element of a mesh or file an error is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Element {
+    /// 0-based vertex index in the mesh.
     Vertex(usize),
+    /// 0-based triangle index in the mesh.
     Face(usize),
     /// 1-based line of a text file.
     Line(usize),
     /// Byte offset in a binary file.
     Byte(u64),
+    /// 0-based index of a space-time feature in a feature set or clip.
     Feature(usize),
+    /// 0-based index of a glTF accessor.
     Accessor(usize),
 }
 
@@ -33,64 +37,110 @@ impl fmt::Display for Element {
 /// What went wrong, independent of where.
 #[derive(Debug, thiserror::Error)]
 pub enum ErrorKind {
+    /// The operating system refused a read or write.
     #[error("cannot read or write: {0}")]
     Io(#[from] std::io::Error),
+    /// A file's contents do not follow its format.
     #[error("malformed {format}: {detail}")]
     Malformed {
+        /// The format's name, e.g. `"PLY"`, `"glTF"`.
         format: &'static str,
+        /// What is wrong, possibly quoting the input.
         detail: String,
     },
+    /// A file ends before its format says it should.
     #[error("truncated {format} file: {detail}")]
     Truncated {
+        /// The format's name, e.g. `"PLY"`, `"glTF"`.
         format: &'static str,
+        /// What was being read when the data ran out.
         detail: String,
     },
+    /// A face names a vertex that does not exist (ARCHITECTURE.md D2).
     #[error("face index {index} out of range (the mesh has {vertices} vertices)")]
-    IndexOutOfRange { index: i64, vertices: usize },
+    IndexOutOfRange {
+        /// The index as read, 0-based; may be negative.
+        index: i64,
+        /// The number of vertices the mesh has.
+        vertices: usize,
+    },
+    /// A coordinate is NaN or infinite (ARCHITECTURE.md D2).
     #[error("non-finite coordinate (NaN or infinity)")]
     NonFinite,
+    /// A mesh, file or clip without the content needed; the text says what is missing.
     #[error("empty mesh: {0}")]
     Empty(&'static str),
+    /// A numbered sequence skips a frame number.
     #[error("frame {number} is missing from the numbered sequence (expected {expected})")]
-    MissingFrame { number: u64, expected: String },
+    MissingFrame {
+        /// The frame number absent from the file names.
+        number: u64,
+        /// The file name that was expected for it.
+        expected: String,
+    },
+    /// A sequence specification matched no mesh file.
     #[error("no mesh frames found (looked for .ply, .obj, .gltf, .glb)")]
     NoFrames,
+    /// Valid input using a feature stf does not implement.
     #[error("unsupported: {0}")]
     Unsupported(String),
+    /// A parameter or argument outside its domain; the text names it.
     #[error("invalid parameter: {0}")]
     InvalidParameter(String),
+    /// An stf container (`.stf`, `.stfx`) or its contents fail validation.
     #[error("corrupt stf file: {0}")]
     Corrupt(String),
+    /// An output refused by the output policy (ARCHITECTURE.md D12).
     #[error("refusing to overwrite: {0}")]
     WouldOverwrite(String),
+    /// A [`Kernels`](crate::Kernels) backend (e.g. the GPU) failed.
     #[error("kernel failed: {0}")]
     Kernel(String),
+    /// The work was stopped through its cancel flag.
     #[error("cancelled")]
     Cancelled,
+    /// An input path is not a regular file (ARCHITECTURE.md D13); the text says what it is.
     #[error("not a regular file (it is {0})")]
     NotAFile(&'static str),
+    /// An input file exceeds its size limit (ARCHITECTURE.md D13).
     #[error("{what} of {size} bytes is larger than the limit of {limit} bytes")]
     TooLarge {
+        /// What was read, e.g. `"the mesh file"`.
         what: &'static str,
+        /// Its size in bytes.
         size: u64,
+        /// The limit for that kind, in bytes.
         limit: u64,
     },
+    /// A coordinate beyond [`COORDINATE_LIMIT`](crate::mesh::COORDINATE_LIMIT)
+    /// (ARCHITECTURE.md D2).
     #[error("coordinate {value:e} is beyond ±{limit:e}: areas and volumes would overflow")]
-    CoordinateRange { value: f32, limit: f32 },
+    CoordinateRange {
+        /// The coordinate as read.
+        value: f32,
+        /// The largest magnitude accepted.
+        limit: f32,
+    },
 }
 
 /// An error with its location: file, frame and element, each when known.
 #[derive(Debug)]
 pub struct Error {
+    /// The file the error is about; `None` when not tied to a file.
     pub path: Option<PathBuf>,
+    /// 0-based index of the frame in its sequence; `None` when not tied to a frame.
     pub frame: Option<usize>,
+    /// The vertex, face, line, byte, feature or accessor; `None` when unknown.
     pub element: Option<Element>,
+    /// What went wrong.
     pub kind: ErrorKind,
 }
 
+/// The crate's result type, with [`Error`] by default.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
+    /// An error of this kind with no location yet.
     pub fn new(kind: ErrorKind) -> Self {
         Self {
             path: None,
@@ -100,6 +150,7 @@ impl Error {
         }
     }
 
+    /// [`ErrorKind::Malformed`] for the named format.
     pub fn malformed(format: &'static str, detail: impl Into<String>) -> Self {
         Self::new(ErrorKind::Malformed {
             format,
@@ -107,6 +158,7 @@ impl Error {
         })
     }
 
+    /// [`ErrorKind::Truncated`] for the named format.
     pub fn truncated(format: &'static str, detail: impl Into<String>) -> Self {
         Self::new(ErrorKind::Truncated {
             format,
@@ -114,14 +166,17 @@ impl Error {
         })
     }
 
+    /// [`ErrorKind::InvalidParameter`].
     pub fn invalid_parameter(detail: impl Into<String>) -> Self {
         Self::new(ErrorKind::InvalidParameter(detail.into()))
     }
 
+    /// [`ErrorKind::Corrupt`].
     pub fn corrupt(detail: impl Into<String>) -> Self {
         Self::new(ErrorKind::Corrupt(detail.into()))
     }
 
+    /// [`ErrorKind::Io`] about `path`.
     pub fn io(path: impl Into<PathBuf>, e: std::io::Error) -> Self {
         Self::new(ErrorKind::Io(e)).with_path(path)
     }
@@ -134,6 +189,7 @@ impl Error {
         self
     }
 
+    /// Sets the frame (0-based sequence index), keeping one set closer to the cause.
     pub fn with_frame(mut self, frame: usize) -> Self {
         if self.frame.is_none() {
             self.frame = Some(frame);
@@ -141,6 +197,7 @@ impl Error {
         self
     }
 
+    /// Sets the element, keeping one set closer to the cause.
     pub fn with_element(mut self, element: Element) -> Self {
         if self.element.is_none() {
             self.element = Some(element);

@@ -23,7 +23,9 @@ use crate::segment::frame_features;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExtractParams {
+    /// Region detection per frame (§4.1).
     pub detect: DetectParams,
+    /// Aggregation of frame features into space-time features (§4.3).
     pub aggregate: AggregateParams,
     /// Frame features with fewer vertices are dropped before aggregation (noise).
     pub min_vertices: usize,
@@ -41,13 +43,32 @@ impl Default for ExtractParams {
 
 /// Anything that yields frame meshes by index.
 pub trait FrameSource: Sync {
+    /// The number of frames.
     fn frame_count(&self) -> usize;
+    /// Frame `t` (0-based) and the repairs made while reading it; an error past the end.
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)>;
+    /// The number of frame `t` in its sequence (`fluid.1001.ply` is 1001): what users and
+    /// projects name frames by. Frames are numbered without gaps; the default is `t`.
+    fn frame_number(&self, t: usize) -> i64 {
+        t as i64
+    }
+    /// How the frames' files are named, for outputs named after them (`None`: not files,
+    /// or unnumbered).
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        None
+    }
+    /// The file frame `t` is, byte for byte, when it can be copied instead of written
+    /// again (an unedited frame read without changes): its path and kind.
+    fn unchanged_file(&self, _t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
+        None
+    }
 }
 
 /// A sequence on disk with its read options.
 pub struct DiskSource<'a> {
+    /// The frame files.
     pub sequence: &'a Sequence,
+    /// How each frame is read.
     pub options: ReadOptions,
 }
 
@@ -57,6 +78,12 @@ impl FrameSource for DiskSource<'_> {
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.sequence.load(t, &self.options)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.sequence.number(t)
+    }
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.sequence.naming()
     }
 }
 
@@ -75,9 +102,14 @@ impl FrameSource for Vec<TriMesh> {
 /// What is kept of one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameSummary {
+    /// The frame mesh's vertex count (checked against the mesh by
+    /// [`FeatureSet::check_frame`]).
     pub vertices: usize,
+    /// The frame mesh's triangle count.
     pub triangles: usize,
+    /// Bounding box of the frame's vertices.
     pub bbox: Aabb,
+    /// What reading the frame repaired (ARCHITECTURE.md D2).
     pub repairs: Repairs,
     /// |R^t| after morphology.
     pub region_vertices: usize,
@@ -86,18 +118,24 @@ pub struct FrameSummary {
 /// The result of extraction, as stored in a `.stfx` file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FeatureSet {
+    /// The name of the source sequence, as given to [`extract`].
     pub source: Text,
+    /// The parameters the set was extracted with.
     pub params: ExtractParams,
+    /// One summary per frame of the sequence, indexed by frame.
     pub frames: Vec<FrameSummary>,
+    /// Bounding box of the whole sequence.
     pub bbox: Aabb,
-    /// L(M).
+    /// L(M), the diagonal of [`bbox`](Self::bbox), in length units.
     pub characteristic_length: f64,
+    /// The space-time features (§4.3), numbered as [`FeatureId`] describes.
     pub features: Vec<SpaceTimeFeature>,
     /// The gravity the motion tracker used, length units per frame² (given or estimated);
     /// `None` with the paper's tracker.
     pub gravity: Option<glam::DVec3>,
 }
 
+/// The container kind of a `.stfx` feature file (see [`crate::format`]).
 pub const FEATURES_KIND: [u8; 4] = *b"FEAT";
 /// Version 2 added the tracker and gravity; version 1 files decode as the paper's tracker.
 pub const FEATURES_VERSION: u32 = 2;
@@ -243,6 +281,7 @@ pub fn extract(
 }
 
 impl FeatureSet {
+    /// Encodes the set as a `.stfx` file (version [`FEATURES_VERSION`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         format::encode(FEATURES_KIND, FEATURES_VERSION, self)
     }
@@ -270,6 +309,9 @@ impl FeatureSet {
         Ok(s)
     }
 
+    /// Checks the parameters, gravity and L(M), and every feature: non-empty, consecutive
+    /// frames within the set's frames, vertex indices below the frame's vertex count,
+    /// finite measures. Errors name the feature by index.
     pub fn validate(&self) -> Result<()> {
         use crate::error::Element;
         self.params.detect.validate()?;

@@ -8,6 +8,7 @@ use crate::mesh::TriMesh;
 /// One connected component `C_k^t` of a frame's region: a vertex set of frame `frame`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameFeature {
+    /// t: 0-based index of the frame in its sequence.
     pub frame: usize,
     /// k: index of the component in its frame.
     pub component: usize,
@@ -19,6 +20,8 @@ pub struct FrameFeature {
     pub area: f64,
     /// Enclosed volume `V(S)`, when the component is a closed surface.
     pub volume: Option<f64>,
+    /// Whether the component is a closed surface (ARCHITECTURE.md D11), e.g. a droplet;
+    /// open components are patches of a larger surface.
     pub closed: bool,
 }
 
@@ -47,6 +50,7 @@ impl std::str::FromStr for FeatureId {
 /// A chain of frame features over consecutive frames: one path of the path cover.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpaceTimeFeature {
+    /// Its id in its feature set.
     pub id: FeatureId,
     /// One frame feature per frame, frames consecutive and ascending.
     pub frames: Vec<FrameFeature>,
@@ -63,10 +67,12 @@ impl SpaceTimeFeature {
         self.frames.last().map_or(0, |f| f.frame)
     }
 
+    /// The number of frames it spans, `t^e − t^s + 1`.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether it has no frame feature (never true of a feature from extraction).
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -84,8 +90,15 @@ impl SpaceTimeFeature {
 /// What a click designates: a point on (or near) the surface, or a camera ray.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PickQuery {
+    /// A point in the frame's coordinates.
     Point(Vec3),
-    Ray { origin: Vec3, direction: Vec3 },
+    /// A ray from the camera.
+    Ray {
+        /// Where the ray starts.
+        origin: Vec3,
+        /// Its direction; need not be normalised (zero picks nothing).
+        direction: Vec3,
+    },
 }
 
 /// Picks the feature under a click at frame `t` (the paper's selection).

@@ -21,7 +21,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// The first four bytes of every stf file.
 pub const MAGIC: [u8; 4] = [0x89, b'S', b'T', b'F'];
+/// The header's length in bytes; the body starts here.
 pub const HEADER_LEN: usize = 24;
 
 fn config() -> impl bincode::config::Config {
@@ -89,12 +91,15 @@ pub fn version_of(bytes: &[u8]) -> Option<u32> {
         .then(|| u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]))
 }
 
+/// `value` serialised (bincode) and wrapped in the container.
 pub fn encode<T: Serialize>(kind: [u8; 4], version: u32, value: &T) -> Result<Vec<u8>> {
     let body = bincode::serde::encode_to_vec(value, config())
         .map_err(|e| Error::corrupt(format!("cannot encode: {e}")))?;
     Ok(encode_container(kind, version, &body))
 }
 
+/// Checks the container (see the module docs) and decodes its body, which must be used
+/// up exactly; every failure is [`crate::ErrorKind::Corrupt`].
 pub fn decode<T: DeserializeOwned>(bytes: &[u8], kind: [u8; 4], version: u32) -> Result<T> {
     let body = decode_container(bytes, kind, version)?;
     let (value, used) = bincode::serde::decode_from_slice(body, config())

@@ -21,6 +21,8 @@ pub const STAMP_ATTRIBUTES: usize = 7;
 /// The texels of one stamp raster and their coverage, row-major (x fastest).
 pub type StampRaster = (Vec<[f32; STAMP_ATTRIBUTES]>, Vec<bool>);
 
+/// The heavy kernels: detection of §4.1 and the stamp raster of §5.1. Implementations
+/// may be called from several threads at once.
 pub trait Kernels: Send + Sync {
     /// Eq. 1, β steps of Eq. 2 and Eq. 3 for one frame. `params.morphology` is ignored.
     fn detect_region(
@@ -52,9 +54,13 @@ pub struct CpuKernels;
 /// [`crate::project::PreparedProject::prepare`]) takes one.
 #[derive(Clone, Copy)]
 pub struct Run<'a> {
+    /// Where the heavy kernels run.
     pub kernels: &'a dyn Kernels,
+    /// The user's brush strokes, applied after morphology (§4.1 painting).
     pub paint: &'a [crate::detect::PaintStroke],
+    /// Called once per unit of work (e.g. a frame), possibly from worker threads.
     pub progress: &'a (dyn Fn() + Sync),
+    /// When set to `true`, the work stops at its next check; `None`: never cancelled.
     pub cancel: Option<&'a std::sync::atomic::AtomicBool>,
 }
 
@@ -83,14 +89,17 @@ impl<'a> Run<'a> {
         }
     }
 
+    /// This run with the brush strokes `paint`.
     pub fn painted(self, paint: &'a [crate::detect::PaintStroke]) -> Self {
         Self { paint, ..self }
     }
 
+    /// This run with the progress callback `progress`.
     pub fn with_progress(self, progress: &'a (dyn Fn() + Sync)) -> Self {
         Self { progress, ..self }
     }
 
+    /// This run, cancelled once `cancel` is set.
     pub fn cancelled_by(self, cancel: &'a std::sync::atomic::AtomicBool) -> Self {
         Self {
             cancel: Some(cancel),

@@ -38,6 +38,7 @@ use crate::mesh::TriMesh;
 /// The cotangent Laplacian of one mesh: weights aligned with `adjacency.neighbors`.
 #[derive(Debug, Clone)]
 pub struct CotanLaplacian {
+    /// The one-ring of each vertex: the sparsity pattern of the operator.
     pub adjacency: VertexAdjacency,
     /// `w_ij`, unclamped, one per entry of `adjacency.neighbors`.
     pub weights: Vec<f32>,
@@ -59,6 +60,7 @@ pub struct TriangleGeometry {
 }
 
 impl TriangleGeometry {
+    /// The quantities of every triangle of `mesh`, in triangle order.
     pub fn build(mesh: &TriMesh) -> Self {
         let m = mesh.triangles.len();
         let mut g = TriangleGeometry {
@@ -145,6 +147,7 @@ impl TriangleGeometry {
 /// pass over each vertex's incident triangles.
 #[derive(Debug, Clone)]
 pub struct FrameGeometry {
+    /// The cotangent Laplacian, its diffusion weights and the one-ring adjacency.
     pub laplacian: CotanLaplacian,
     /// Area-weighted unit normals (zero where undefined).
     pub normals: Vec<Vec3>,
@@ -153,6 +156,7 @@ pub struct FrameGeometry {
 }
 
 impl FrameGeometry {
+    /// The geometry of `mesh` (of large meshes in parallel, by chunks of vertices).
     pub fn build(mesh: &TriMesh) -> Self {
         let n = mesh.positions.len();
         let vt = VertexTriangles::build(mesh);
@@ -266,6 +270,7 @@ impl FrameGeometry {
 }
 
 impl CotanLaplacian {
+    /// The Laplacian of `mesh` (the [`FrameGeometry`] built and its other parts dropped).
     pub fn from_mesh(mesh: &TriMesh) -> Self {
         FrameGeometry::build(mesh).laplacian
     }
@@ -324,6 +329,7 @@ impl CotanLaplacian {
 /// Row-stochastic averaging operator: `avg_i(f) = Σ_j ŵ_ij f_j`.
 #[derive(Debug, Clone)]
 pub struct DiffusionOperator<'a> {
+    /// The one-ring of each vertex.
     pub adjacency: &'a VertexAdjacency,
     /// `ŵ_ij`, aligned with `adjacency.neighbors`; every non-empty row sums to 1.
     pub weights: &'a [f32],

@@ -16,12 +16,16 @@ use crate::mesh::{measures, Aabb, TriMesh, VertexTriangles};
 /// An RGB8 image, row-major from the top.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Three bytes (R, G, B, gamma 2.2) per pixel, `3 × width × height` in all.
     pub rgb: Vec<u8>,
 }
 
 impl Image {
+    /// A `width × height` image of one colour.
     pub fn filled(width: usize, height: usize, colour: [u8; 3]) -> Self {
         Self {
             width,
@@ -30,6 +34,7 @@ impl Image {
         }
     }
 
+    /// The colour of column `x`, row `y` (from the top); panics outside the image.
     pub fn pixel(&self, x: usize, y: usize) -> [u8; 3] {
         let k = 3 * (y * self.width + x);
         [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
@@ -48,8 +53,11 @@ impl Image {
 /// A pinhole camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct View {
+    /// The camera's position.
     pub eye: Vec3,
+    /// The point it looks at, drawn at the image centre.
     pub target: Vec3,
+    /// The direction that appears upward in the image (need not be unit).
     pub up: Vec3,
     /// Vertical field of view, degrees.
     pub fov_deg: f32,
@@ -88,7 +96,9 @@ impl View {
 
 /// One mesh to draw and its base colour (linear RGB in [0, 1]).
 pub struct Layer<'a> {
+    /// The mesh, in world coordinates.
     pub mesh: &'a TriMesh,
+    /// Base colour, linear RGB in [0, 1].
     pub colour: Vec3,
 }
 

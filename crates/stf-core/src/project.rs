@@ -3,7 +3,7 @@
 //!
 //! ```json
 //! {
-//!   "version": 1,
+//!   "version": 2,
 //!   "target": { "generate": { "plane": { "resolution": 176, "size": 2.0,
 //!                "origin": [0.0, 0.0, 0.1], "frames": 80 } } },
 //!   "sources": { "drop": { "path": "../shared/data/drop" } },
@@ -24,6 +24,12 @@
 //! ([`crate::edit::cut::cut_features`]). Pastes then apply in order, each to the result of
 //! the previous one (so overlapping stamps compose). Every field but `target` and
 //! `operations` may be left out.
+//!
+//! Frames are named by their numbers (ARCHITECTURE.md D16): in version 2, a paste's
+//! `edit.frame`, a brush stroke's `frame` and a sequence's `frames` range are frame numbers
+//! of their sequence (`fluid.1001.ply` is frame 1001; generated and repeated sequences
+//! number from their `start`, default 0). Version 1 projects, whose frames were 0-based
+//! indices, are read as they were meant.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -41,7 +47,10 @@ use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
 use crate::kernels::Run;
 use crate::mesh::{Repairs, TriMesh};
 
-pub const PROJECT_VERSION: u32 = 1;
+pub const PROJECT_VERSION: u32 = 2;
+
+/// The oldest version read: version 1 named frames by 0-based index.
+pub const OLDEST_PROJECT_VERSION: u32 = 1;
 
 /// A built-in animation, so that a project needs no files for its target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -288,7 +297,8 @@ pub struct SequenceSpec {
     /// A built-in animation instead of files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub generate: Option<Procedural>,
-    /// Frame indices to use, as `stf --frames` takes them: `A..B`, `A..=B`, `A..`, `A`.
+    /// Frame numbers to use, as `stf --frames` takes them: `A..B`, `A..=B`, `A..`, `A`
+    /// (for a sequence numbered from 0, as stf's own are, the same as indices).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<String>,
     /// Weld vertices closer than this.
@@ -301,6 +311,14 @@ pub struct SequenceSpec {
     /// painting): for a source, what a user erased or added before copying from it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub paint: Vec<PaintStroke>,
+    /// The files' up axis; absent: the format's (PLY and the Mantaflow cache z, OBJ and
+    /// glTF y, USD its stage's `upAxis`). Frames are turned z up as they are read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub up: Option<crate::io::UpAxis>,
+    /// The number of the first frame of a generated or repeated sequence or of one
+    /// unnumbered file (default 0); numbered files keep their own numbers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<u64>,
 }
 
 /// Where a pasted clip comes from.
@@ -336,14 +354,22 @@ pub enum Operation {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputSettings {
-    /// `ply`, `obj` or `glb`.
+    /// `ply`, `obj`, `glb` or `usda`.
     pub format: String,
+    /// The files' up axis; absent: the format's own (z for PLY and USD, y for OBJ and glTF).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub up: Option<crate::io::UpAxis>,
+    /// Frames per second, for USD's `timeCodesPerSecond`; absent: 24.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f64>,
 }
 
 impl Default for OutputSettings {
     fn default() -> Self {
         Self {
             format: "ply".into(),
+            up: None,
+            fps: None,
         }
     }
 }
@@ -403,9 +429,10 @@ impl Project {
     }
 
     pub fn validate(&self) -> Result<()> {
-        if self.version != PROJECT_VERSION {
+        if !(OLDEST_PROJECT_VERSION..=PROJECT_VERSION).contains(&self.version) {
             return Err(Error::invalid_parameter(format!(
-                "project version {} is not supported (this build reads {PROJECT_VERSION})",
+                "project version {} is not supported (this build reads \
+                 {OLDEST_PROJECT_VERSION} to {PROJECT_VERSION})",
                 self.version
             )));
         }
@@ -428,9 +455,18 @@ impl Project {
         }
         if MeshFormat::parse(&self.output.format).is_none() {
             return Err(Error::invalid_parameter(format!(
-                "output format '{}' is not ply, obj or glb",
+                "output format '{}' is not ply, obj, glb or usda",
                 self.output.format
             )));
+        }
+        if self
+            .output
+            .fps
+            .is_some_and(|f| !(f.is_finite() && f > 0.0 && f <= 1e4))
+        {
+            return Err(Error::invalid_parameter(
+                "output fps must be a positive number of frames per second",
+            ));
         }
         let mut pasted = false;
         for (i, op) in self.operations.iter().enumerate() {
@@ -465,6 +501,11 @@ impl Project {
 
     pub fn format(&self) -> MeshFormat {
         MeshFormat::parse(&self.output.format).unwrap_or(MeshFormat::Ply)
+    }
+
+    /// Whether `frame` fields are frame numbers (version 2) rather than 0-based indices.
+    pub fn names_frames_by_number(&self) -> bool {
+        self.version >= 2
     }
 
     /// Every file the project reads: the target's and sources' frames and the clip files,
@@ -503,6 +544,8 @@ impl SequenceSpec {
             weld: None,
             repeat: None,
             paint: Vec::new(),
+            up: None,
+            start: None,
         }
     }
 
@@ -515,7 +558,18 @@ impl SequenceSpec {
             weld: None,
             repeat: None,
             paint: Vec::new(),
+            up: None,
+            start: None,
         }
+    }
+
+    /// Whether the path names a USD file (one file holding every frame).
+    pub fn is_usd(&self) -> bool {
+        self.generate.is_none()
+            && self.path.as_ref().is_some_and(|p| {
+                p.extension()
+                    .is_some_and(|e| e.eq_ignore_ascii_case("usda"))
+            })
     }
 
     /// What it is called in messages and feature files.
@@ -551,9 +605,25 @@ impl SequenceSpec {
     pub fn open(&self, base: &Path) -> Result<Box<dyn FrameSource + Send + Sync>> {
         self.validate()?;
         match &self.generate {
-            Some(g) => g.source(),
+            Some(g) => Ok(Box::new(Renumbered {
+                inner: g.source()?,
+                first: self.start.unwrap_or(0) as i64,
+            })),
+            None if self.is_usd() => Ok(Box::new(UsdFrames::open(self, base)?)),
             None => Ok(Box::new(SequenceFrames::open(self, base)?)),
         }
+    }
+
+    /// The path, resolved against `base`.
+    fn resolved(&self, base: &Path) -> Result<PathBuf> {
+        let Some(p) = &self.path else {
+            return Err(Error::invalid_parameter("the sequence has no path"));
+        };
+        Ok(if p.is_absolute() {
+            p.clone()
+        } else {
+            base.join(p)
+        })
     }
 
     /// The output size of this sequence's frames in `format`, from the generator's sizes or
@@ -567,6 +637,15 @@ impl SequenceSpec {
                 frames,
                 vertices_per_frame: Some(v),
                 output_bytes: (frames as u64).saturating_mul(format.estimated_size(v, t)),
+            });
+        }
+        if self.is_usd() {
+            // Frames are known once the file is parsed; its size bounds the output.
+            let size = crate::io::file::regular_file_size(&self.resolved(base)?)?;
+            return Ok(WorkEstimate {
+                frames: 1,
+                vertices_per_frame: None,
+                output_bytes: size,
             });
         }
         let opened = SequenceFrames::open(self, base)?;
@@ -587,6 +666,7 @@ impl SequenceSpec {
     pub fn input_files(&self, base: &Path) -> Result<Vec<PathBuf>> {
         Ok(match &self.generate {
             Some(_) => Vec::new(),
+            None if self.is_usd() => vec![self.resolved(base)?],
             None => SequenceFrames::open(self, base)?.sequence.frames,
         })
     }
@@ -595,20 +675,19 @@ impl SequenceSpec {
 impl SequenceFrames {
     /// Opens a spec of files, resolving a relative path against `base`.
     pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
-        let Some(spec_path) = &spec.path else {
-            return Err(Error::invalid_parameter("the sequence has no path"));
-        };
-        let path = if spec_path.is_absolute() {
-            spec_path.clone()
-        } else {
-            base.join(spec_path)
-        };
+        let path = spec.resolved(base)?;
         let mut sequence = Sequence::open(&path)?;
-        if let Some(r) = &spec.frames {
-            sequence = sequence.select(r.parse::<FrameRange>()?)?;
-        }
+        let unnumbered = sequence.numbers.first().is_some_and(Option::is_none);
         if let Some(n) = spec.repeat {
             sequence = sequence.repeated(n).map_err(|e| e.with_path(&path))?;
+        }
+        if spec.repeat.is_some() || unnumbered {
+            sequence = sequence.numbered_from(spec.start.unwrap_or(0));
+        }
+        if let Some(r) = &spec.frames {
+            sequence = sequence
+                .select_numbers(r.parse::<FrameRange>()?)
+                .map_err(|e| e.with_path(&path))?;
         }
         let weld = spec.weld.unwrap_or(0.0);
         if !(weld.is_finite() && weld >= 0.0) {
@@ -618,7 +697,10 @@ impl SequenceFrames {
         }
         Ok(Self {
             sequence,
-            options: ReadOptions { weld_eps: weld },
+            options: ReadOptions {
+                weld_eps: weld,
+                up: spec.up,
+            },
         })
     }
 }
@@ -629,6 +711,150 @@ impl FrameSource for SequenceFrames {
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.sequence.load(t, &self.options)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.sequence.number(t)
+    }
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.sequence.naming()
+    }
+    /// A frame read as it is (no welding; the format's own axes) is its file.
+    fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
+        let path = self.sequence.frames.get(t)?;
+        let kind = crate::io::MeshKind::of(path)?;
+        let as_is =
+            self.options.weld_eps <= 0.0 && self.options.up.is_none_or(|u| u == kind.default_up());
+        as_is.then(|| (path.clone(), kind))
+    }
+}
+
+/// A generated sequence numbered from `first`.
+struct Renumbered {
+    inner: Box<dyn FrameSource + Send + Sync>,
+    first: i64,
+}
+
+impl FrameSource for Renumbered {
+    fn frame_count(&self) -> usize {
+        self.inner.frame_count()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.inner.load(t)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.first + t as i64
+    }
+}
+
+/// The mesh of a USD file, one frame per time sample, turned z up and scaled to metres
+/// from the stage's `upAxis` and `metersPerUnit` (or the spec's `up`), numbered by the
+/// samples' time codes.
+pub struct UsdFrames {
+    frames: Vec<TriMesh>,
+    first: i64,
+    repairs: Vec<Repairs>,
+}
+
+impl UsdFrames {
+    /// Reads and parses the whole file (see [`crate::io::usd`] for what is read).
+    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
+        let path = spec.resolved(base)?;
+        if spec.repeat.is_some() {
+            return Err(
+                Error::invalid_parameter("repeat needs one mesh file, not a USD sequence")
+                    .with_path(&path),
+            );
+        }
+        let bytes =
+            crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            Error::malformed("USDA", format!("not UTF-8 text: {e}")).with_path(&path)
+        })?;
+        let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
+        if let Some(up) = spec.up {
+            seq.stage.up_axis = up;
+        }
+        seq.to_z_up_meters();
+        if seq.transformed {
+            log::warn!(
+                "{}: {} has transforms (xformOps), which are not applied",
+                path.display(),
+                seq.prim_path
+            );
+        }
+        let first = seq.frames.first().map_or(0, |f| f.time.round() as i64);
+        if seq
+            .frames
+            .iter()
+            .enumerate()
+            .any(|(k, f)| f.time != (first + k as i64) as f64)
+        {
+            log::warn!(
+                "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
+                path.display()
+            );
+        }
+        let weld = spec.weld.unwrap_or(0.0);
+        let mut frames = Vec::with_capacity(seq.frames.len());
+        let mut repairs = Vec::with_capacity(seq.frames.len());
+        for (k, f) in seq.frames.iter().enumerate() {
+            let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
+                .map_err(|e| e.with_path(&path).with_frame(k))?;
+            let m = if weld > 0.0 {
+                let (w, wr) = crate::mesh::weld::weld(&m, weld);
+                r.welded_vertices += wr.welded_vertices;
+                r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
+                w
+            } else {
+                m
+            };
+            frames.push(m);
+            repairs.push(r);
+        }
+        let mut s = Self {
+            frames,
+            first,
+            repairs,
+        };
+        if let Some(r) = &spec.frames {
+            let r: FrameRange = r.parse()?;
+            let len = s.frames.len();
+            let start = crate::io::sequence::index_of_number(r.start as i64, first, len)
+                .map_err(|e| e.with_path(&path))?;
+            let end = match r.end {
+                Some(e) => {
+                    crate::io::sequence::index_of_number(e as i64 - 1, first, len)
+                        .map_err(|e| e.with_path(&path))?
+                        + 1
+                }
+                None => len,
+            };
+            s.frames = s.frames[start..end].to_vec();
+            s.repairs = s.repairs[start..end].to_vec();
+            s.first += start as i64;
+        }
+        if s.frames.is_empty() {
+            return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(&path));
+        }
+        Ok(s)
+    }
+}
+
+impl FrameSource for UsdFrames {
+    fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        let m = self.frames.get(t).cloned().ok_or_else(|| {
+            Error::invalid_parameter(format!(
+                "frame {t} is past the end ({} frames)",
+                self.frames.len()
+            ))
+        })?;
+        Ok((m, self.repairs.get(t).copied().unwrap_or_default()))
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.first + t as i64
     }
 }
 
@@ -697,6 +923,45 @@ impl PreparedProject {
     }
 }
 
+impl PreparedProject {
+    /// The time pastes see at frame `t`: its number (version 2 projects) or its index.
+    fn paste_time(&self, t: usize) -> i64 {
+        if self.project.names_frames_by_number() {
+            self.target.frame_number(t)
+        } else {
+            t as i64
+        }
+    }
+
+    /// Whether some operation changes frame `t`: a cut feature is there, or a clip plays.
+    pub fn edits_frame(&self, t: usize) -> bool {
+        let cut = self
+            .target_features
+            .as_ref()
+            .is_some_and(|set| self.cuts.iter().any(|&i| set.features[i].at(t).is_some()));
+        let time = self.paste_time(t);
+        cut || self
+            .pastes
+            .iter()
+            .any(|(clip, edit)| edit.timing().clip_time_at(clip.len(), time).is_some())
+    }
+
+    /// How many target frames paste `k` plays in.
+    pub fn frames_shown(&self, k: usize) -> usize {
+        let Some((clip, edit)) = self.pastes.get(k) else {
+            return 0;
+        };
+        let timing = edit.timing();
+        (0..self.frame_count())
+            .filter(|&t| {
+                timing
+                    .clip_time_at(clip.len(), self.paste_time(t))
+                    .is_some()
+            })
+            .count()
+    }
+}
+
 impl FrameSource for PreparedProject {
     fn frame_count(&self) -> usize {
         self.target.frame_count()
@@ -717,10 +982,28 @@ impl FrameSource for PreparedProject {
                 mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(t))?;
             }
         }
+        let time = self.paste_time(t);
         for (clip, edit) in &self.pastes {
-            mesh = paste_clip_frame(&mesh, clip, edit, t as i64).map_err(|e| e.with_frame(t))?;
+            mesh = paste_clip_frame(&mesh, clip, edit, time).map_err(|e| e.with_frame(t))?;
         }
         Ok((mesh, repairs))
+    }
+
+    fn frame_number(&self, t: usize) -> i64 {
+        self.target.frame_number(t)
+    }
+
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.target.naming()
+    }
+
+    /// An unedited frame is the target's file, when that is unchanged.
+    fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
+        if self.edits_frame(t) {
+            None
+        } else {
+            self.target.unchanged_file(t)
+        }
     }
 }
 
@@ -775,7 +1058,7 @@ mod tests {
     fn bad_documents_are_refused_with_a_reason() {
         let cases = [
             (
-                r#"{"version": 2, "target": {"path": "t"}, "operations": []}"#,
+                r#"{"version": 3, "target": {"path": "t"}, "operations": []}"#,
                 "version",
             ),
             (

@@ -63,8 +63,8 @@ use crate::clip::FeatureClip;
 use crate::detect::{detect, Detection, FrameGeometry, PaintStroke};
 use crate::error::{Error, Result};
 use crate::extract::{extract, ExtractParams, FeatureSet, FrameSource};
-use crate::io::output::{check_output_dir, prepare_output_dir, write_frames, FrameNaming, Inputs};
-use crate::io::MeshFormat;
+pub use crate::io::output::FramesOutput;
+use crate::io::output::{check_output, prepare_output, write_frames, FrameNaming, Inputs};
 use crate::kernels::Run;
 use crate::project::{ClipRef, Operation, PreparedProject, Project, SequenceSpec};
 use crate::TriMesh;
@@ -78,23 +78,30 @@ pub const CACHE_ENTRIES: usize = 8;
 /// Which sequence of a project.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum SequenceId {
+    /// The sequence being edited.
     Target,
+    /// The source sequence of this name in [`Project::sources`].
     Source(String),
 }
 
 /// Everything a feature set depends on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeaturesKey {
+    /// Which sequence of the project.
     pub sequence: SequenceId,
     /// The sequence's specification (a changed path, range or weld changes its frames).
     pub spec: SequenceSpec,
+    /// The project's extraction parameters.
     pub params: ExtractParams,
+    /// The brush strokes on the sequence: for the target, the project's then the target
+    /// specification's; for a source, its specification's.
     pub paint: Vec<PaintStroke>,
 }
 
 /// Everything a clip depends on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClipKey {
+    /// The clip as the project names it.
     pub clip: ClipRef,
     /// For features copied from a sequence: that sequence's features.
     pub features: Option<FeaturesKey>,
@@ -143,6 +150,7 @@ impl<K: PartialEq, V> Cache<K, V> {
 
 /// Extracting the features of one sequence, ready to run on any thread.
 pub struct FeaturesTask {
+    /// What the result depends on: the key to store it under.
     pub key: FeaturesKey,
     source: SharedSource,
     name: String,
@@ -168,6 +176,7 @@ impl FeaturesTask {
 /// Copying one clip, ready to run on any thread: its features extracted first when they
 /// are not known yet.
 pub struct ClipTask {
+    /// What the result depends on: the key to store it under.
     pub key: ClipKey,
     kind: ClipWork,
 }
@@ -252,20 +261,27 @@ pub struct EditSession {
 /// Everything the detection of one target frame depends on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectionKey {
+    /// The target frame (0-based).
     pub t: usize,
+    /// The target's features key (its specification, parameters and brush strokes).
     pub features: FeaturesKey,
 }
 
 /// One unedited target frame and its geometry (normals, cotangent weights).
 pub struct TargetFrame {
+    /// The frame as read.
     pub mesh: TriMesh,
+    /// Its Laplacian, normals and closed stars, kept across parameter changes.
     pub geometry: FrameGeometry,
 }
 
 /// One target frame and its detection (§4.1) under the current parameters.
 pub struct FrameDetection {
+    /// The target frame (0-based).
     pub t: usize,
+    /// The frame and its geometry.
     pub frame: Arc<TargetFrame>,
+    /// Curvature, diffused curvature and the region `R^t` after morphology and painting.
     pub detection: Detection,
 }
 
@@ -311,10 +327,12 @@ impl EditSession {
         Ok(())
     }
 
+    /// The project being edited.
     pub fn project(&self) -> &Project {
         &self.project
     }
 
+    /// The directory the project's relative paths are relative to.
     pub fn base(&self) -> &Path {
         &self.base
     }
@@ -410,17 +428,29 @@ impl EditSession {
 
     /// What the features of `seq` depend on now.
     pub fn features_key(&self, seq: &SequenceId) -> Result<FeaturesKey> {
-        let (spec, _) = self.source(seq)?;
-        let paint = match seq {
+        let (spec, source) = self.source(seq)?;
+        let strokes: Vec<&PaintStroke> = match seq {
             SequenceId::Target => self
                 .project
                 .paint
                 .iter()
                 .chain(&self.project.target.paint)
-                .copied()
                 .collect(),
-            SequenceId::Source(_) => spec.paint.clone(),
+            SequenceId::Source(_) => spec.paint.iter().collect(),
         };
+        // Strokes name frames by number (version 2); detection counts frames from 0.
+        let first = if self.project.names_frames_by_number() {
+            source.frame_number(0)
+        } else {
+            0
+        };
+        let paint = strokes
+            .into_iter()
+            .filter_map(|s| {
+                let t = usize::try_from(s.frame as i64 - first).ok()?;
+                Some(PaintStroke { frame: t, ..*s })
+            })
+            .collect();
         Ok(FeaturesKey {
             sequence: seq.clone(),
             spec,
@@ -637,7 +667,7 @@ impl EditSession {
         extra_inputs: &[&Path],
     ) -> Result<ExportTask> {
         let inputs = self.inputs_with(extra_inputs)?;
-        check_output_dir(&output.dir, output.force, &inputs)?;
+        check_output(&output, &inputs)?;
         Ok(ExportTask {
             prepared,
             output,
@@ -647,7 +677,7 @@ impl EditSession {
 
     /// Refuses `output` now, before any work, when the output policy forbids it.
     pub fn check_output(&self, output: &FramesOutput, extra_inputs: &[&Path]) -> Result<()> {
-        check_output_dir(&output.dir, output.force, &self.inputs_with(extra_inputs)?)
+        check_output(output, &self.inputs_with(extra_inputs)?)
     }
 
     fn inputs_with(&self, extra_inputs: &[&Path]) -> Result<Inputs> {
@@ -676,28 +706,6 @@ impl EditSession {
     }
 }
 
-/// Where and how edited frames are written.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FramesOutput {
-    pub dir: PathBuf,
-    pub format: MeshFormat,
-    pub naming: FrameNaming,
-    /// Write into an existing directory (its earlier frames of this naming are replaced).
-    pub force: bool,
-}
-
-impl FramesOutput {
-    /// Frames `frame_0000.ply`, … in a new directory `dir`.
-    pub fn new(dir: impl Into<PathBuf>, format: MeshFormat) -> Self {
-        Self {
-            dir: dir.into(),
-            format,
-            naming: FrameNaming::default(),
-            force: false,
-        }
-    }
-}
-
 /// Writing a prepared project's frames, ready to run on any thread.
 pub struct ExportTask {
     prepared: PreparedProject,
@@ -711,6 +719,7 @@ impl ExportTask {
         self.prepared.frame_count()
     }
 
+    /// Where and how it writes.
     pub fn output(&self) -> &FramesOutput {
         &self.output
     }
@@ -718,18 +727,12 @@ impl ExportTask {
     /// Creates the directory and writes the frames, one progress tick each; a cancelled
     /// run stops between frames. Returns the files written.
     pub fn run(&self, run: &Run) -> Result<Vec<PathBuf>> {
-        prepare_output_dir(&self.output.dir, self.output.force, &self.inputs)?;
+        prepare_output(&self.output, &self.inputs)?;
         let cancellable = Cancellable {
             inner: &self.prepared,
             run,
         };
-        write_frames(
-            &cancellable,
-            &self.output.dir,
-            self.output.format,
-            &self.output.naming,
-            run.progress,
-        )
+        write_frames(&cancellable, &self.output, run.progress)
     }
 }
 
@@ -746,6 +749,15 @@ impl FrameSource for Cancellable<'_> {
     fn load(&self, t: usize) -> Result<(crate::TriMesh, crate::mesh::Repairs)> {
         self.run.check()?;
         self.inner.load(t)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.inner.frame_number(t)
+    }
+    fn naming(&self) -> Option<FrameNaming> {
+        self.inner.naming()
+    }
+    fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
+        self.inner.unchanged_file(t)
     }
 }
 

@@ -30,7 +30,10 @@ fn mesh_target(target: &str, ext: &str) {
     for f in files {
         let data = std::fs::read(&f).unwrap();
         for weld in [0.0, 1e-3] {
-            let opts = ReadOptions { weld_eps: weld };
+            let opts = ReadOptions {
+                weld_eps: weld,
+                up: None,
+            };
             if let Ok((mesh, _)) = parse_mesh(&data, Path::new(&format!("x.{ext}")), &opts) {
                 mesh.validate().unwrap();
                 let params = ExtractParams {

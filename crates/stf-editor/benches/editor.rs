@@ -12,12 +12,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use eframe::egui;
-use egui_kittest::Harness;
-use stf_editor::{Command, EditorApp, Options};
+use stf_editor::{Command, Options};
 
 #[path = "../../stf-core/benches/common/mod.rs"]
 mod common;
+#[path = "../tests/common/mod.rs"]
+mod editor_support;
 
 fn data() -> Option<PathBuf> {
     common::data_dir()
@@ -37,21 +37,11 @@ fn bench(c: &mut Criterion) {
             .as_ref()
             .map_or("the built-in demo".into(), |p| p.display().to_string())
     );
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .with_accessibility_check(false)
-        .wgpu()
-        .build_eframe(|cc| {
-            EditorApp::new(
-                cc,
-                Options {
-                    input,
-                    backend: stf_gpu::Backend::Cpu,
-                    frame: Some(30),
-                    ..Default::default()
-                },
-            )
-        });
+    let mut h = editor_support::build_harness(Options {
+        input,
+        frame: Some(30),
+        ..Default::default()
+    });
     let start = Instant::now();
     while !h.state().is_idle() && start.elapsed() < Duration::from_secs(300) {
         std::thread::sleep(Duration::from_millis(10));
@@ -78,23 +68,22 @@ fn bench(c: &mut Criterion) {
         k += 1;
         12.0 + (k % 4000) as f32 * 1e-4
     };
-    c.bench_function("gamma_change_to_updated_frame", |b| {
-        b.iter(|| {
-            let mut d = h.state().state.doc.project.extract.detect.clone();
-            d.gamma = next_gamma();
-            let _ = h.state_mut().state.apply(Command::SetDetection(d));
-            h.step();
-        })
-    });
-    c.bench_function("gamma_change_to_rendered_frame", |b| {
-        b.iter(|| {
-            let mut d = h.state().state.doc.project.extract.detect.clone();
-            d.gamma = next_gamma();
-            let _ = h.state_mut().state.apply(Command::SetDetection(d));
-            h.step();
-            let _ = h.render();
-        })
-    });
+    for (name, render) in [
+        ("gamma_change_to_updated_frame", false),
+        ("gamma_change_to_rendered_frame", true),
+    ] {
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let mut d = h.state().state.doc.project.extract.detect.clone();
+                d.gamma = next_gamma();
+                let _ = h.state_mut().state.apply(Command::SetDetection(d));
+                h.step();
+                if render {
+                    let _ = h.render();
+                }
+            })
+        });
+    }
     eprintln!(
         "detection of the current frame alone: {:.2} ms",
         h.state().state.last_detect_ms()

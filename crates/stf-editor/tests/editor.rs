@@ -6,7 +6,7 @@
 //! Skipped without a wgpu adapter unless `STF_REQUIRE_GPU=1`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use eframe::egui::{self, accesskit::Role, Key, Modifiers};
@@ -16,30 +16,26 @@ use stf_core::extract::FrameSource;
 use stf_core::project::{PreparedProject, Project};
 use stf_editor::{Command, EditorApp, Options};
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stf-editor-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::tmp;
 
 fn harness(options: Options) -> Option<Harness<'static, EditorApp>> {
     stf_gpu::test_context("stf-editor kittest")?;
-    Some(
-        Harness::builder()
-            .with_size(egui::vec2(1280.0, 800.0))
-            .with_accessibility_check(false)
-            .wgpu()
-            .build_eframe(|cc| {
-                EditorApp::new(
-                    cc,
-                    Options {
-                        backend: stf_gpu::Backend::Cpu,
-                        ..options
-                    },
-                )
-            }),
-    )
+    Some(common::build_harness(options))
+}
+
+/// Clicks the widget labelled `label` and lets the frame after it run.
+fn click(h: &mut Harness<'static, EditorApp>, label: &str) {
+    h.get_by_label(label).click();
+    h.run_steps(2);
+}
+
+/// Copies the selection, then pastes it in place, each run to the end.
+fn copy_and_paste_in_place(h: &mut Harness<'static, EditorApp>) {
+    click(h, "Copy");
+    settle(h);
+    click(h, "Paste in place");
+    settle(h);
 }
 
 /// Steps until the background work is done.
@@ -77,7 +73,7 @@ fn apply(project: &Path) -> Vec<Vec<u8>> {
     let prepared = PreparedProject::prepare(p, &base, &stf_core::Run::default(), &|_| {}).unwrap();
     let format = prepared.project.format();
     (0..prepared.frame_count())
-        .map(|t| format.encode(&prepared.load(t).unwrap().0))
+        .map(|t| format.encode(&prepared.load(t).unwrap().0).unwrap())
         .collect()
 }
 
@@ -138,12 +134,7 @@ fn demo_pick_copy_paste_undo_save_export() {
 
     // Pick the falling ball by clicking its centre in the view at frame 0.
     let features = h.state().state.features().cloned().unwrap();
-    let ball = features
-        .features
-        .iter()
-        .filter(|f| f.start() == 0)
-        .max_by(|a, b| a.frames[0].centroid.z.total_cmp(&b.frames[0].centroid.z))
-        .unwrap();
+    let ball = common::falling_ball(&features);
     let c = ball.frames[0].centroid.as_vec3();
     let rect = h.state().view.viewport_rect;
     let p = h.state().view.camera.project(rect, c).unwrap();
@@ -157,12 +148,7 @@ fn demo_pick_copy_paste_undo_save_export() {
     );
 
     // Copy it and paste it in place; the preview shows the pasted ball.
-    h.get_by_label("Copy").click();
-    h.run_steps(2);
-    settle(&mut h);
-    h.get_by_label("Paste in place").click();
-    h.run_steps(2);
-    settle(&mut h);
+    copy_and_paste_in_place(&mut h);
     assert_eq!(h.state().state.doc.project.operations.len(), 1);
     assert!(h.state().state.doc.is_dirty());
     h.snapshot_options(
@@ -227,13 +213,10 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     assert!(recovery.is_file(), "autosave wrote the recovery file");
 
     // Starting over on the demo asks first.
-    h.get_by_label("File").click();
-    h.run_steps(2);
-    h.get_by_label("New on the demo").click();
-    h.run_steps(2);
+    click(&mut h, "File");
+    click(&mut h, "New on the demo");
     assert_eq!(h.state().modal_title(), Some("Unsaved changes"));
-    h.get_by_label("Cancel").click();
-    h.run_steps(2);
+    click(&mut h, "Cancel");
     assert_eq!(
         h.state().state.doc.project.extract.detect.beta,
         25,
@@ -249,8 +232,7 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
     .unwrap();
     h.run_steps(2);
     assert_eq!(h.state().modal_title(), Some("Recover unsaved work?"));
-    h.get_by_label("Recover").click();
-    h.run_steps(2);
+    click(&mut h, "Recover");
     settle(&mut h);
     assert_eq!(h.state().state.doc.project.extract.detect.beta, 25);
     assert!(h.state().state.doc.is_dirty(), "recovered work is unsaved");
@@ -261,22 +243,11 @@ fn unsaved_work_is_asked_about_autosaved_and_recovered() {
 /// describes it, then checked against `stf apply` of the saved project.
 #[test]
 fn figure9_on_real_data_matches_stf_apply() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let data = match std::env::var_os("STF_DATA") {
-        Some(p) => root.join(p),
-        None => root.join("../shared/data"),
-    };
-    if !data.join("drop").is_dir() {
-        assert!(
-            std::env::var_os("STF_DATA").is_none(),
-            "STF_DATA has no drop scene"
-        );
-        eprintln!("skipping: no real data");
+    let Some((drop, dir)) = common::figure9_scene() else {
         return;
-    }
-    let dir = tmp("figure9");
+    };
     let Some(mut h) = harness(Options {
-        input: Some(data.join("drop")),
+        input: Some(drop),
         frame: Some(12),
         ..Default::default()
     }) else {
@@ -286,7 +257,7 @@ fn figure9_on_real_data_matches_stf_apply() {
     // The crown, the jet and seven droplets: the first clicked in the feature list, the
     // group set as Ctrl-clicks would (kittest does not carry held modifiers into
     // `InputState::modifiers`).
-    let group = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29].map(stf_core::FeatureId);
+    let group = common::figure9_group();
     h.get_by_label_contains("#1 frames").click();
     h.run_steps(2);
     assert_eq!(h.state().state.selection, vec![stf_core::FeatureId(1)]);
@@ -294,34 +265,20 @@ fn figure9_on_real_data_matches_stf_apply() {
     let mut chosen = h.state().state.selection.clone();
     chosen.sort_unstable();
     assert_eq!(chosen, group);
-    h.get_by_label("Copy").click();
-    h.run_steps(2);
+    click(&mut h, "Copy");
     settle(&mut h);
     let clip = dir.join("crown.stf");
     let _ = h.state_mut().state.apply(Command::ExportClip(clip.clone()));
     assert!(clip.is_file(), "{}", h.state().state.status);
 
-    // A static 2 m plane of 176² vertices at z = 0.15 for 80 frames.
-    h.state_mut().new_target(stf_core::project::SequenceSpec {
-        path: None,
-        generate: Some(stf_core::project::Procedural::Plane {
-            resolution: 176,
-            size: 2.0,
-            origin: glam::Vec3::new(0.0, 0.0, 0.15),
-            frames: 80,
-        }),
-        frames: None,
-        weld: None,
-        repeat: None,
-        paint: Vec::new(),
-    });
+    h.state_mut().new_target(common::figure9_plane());
     settle(&mut h);
     assert_eq!(h.state().state.frame_count(), 80);
     h.state_mut()
         .state
         .apply(Command::ImportClip(clip.clone()))
         .unwrap();
-    for (at, rot, frame) in [([0.6, 1.0, 0.15], 0.0, 0), ([1.4, 1.0, 0.15], 90.0, 10)] {
+    for (at, rot, frame) in common::FIGURE9_PASTES {
         h.state_mut().state.apply(Command::SetFrame(frame)).unwrap();
         h.state_mut()
             .state
@@ -335,19 +292,7 @@ fn figure9_on_real_data_matches_stf_apply() {
                 if let Some(stf_core::project::Operation::Paste { edit, .. }) =
                     p.operations.get_mut(k)
                 {
-                    edit.rotate_deg = glam::Vec3::new(0.0, 0.0, rot);
-                    edit.time_scale = 2.0;
-                    edit.fade_out = 12;
-                    edit.trajectory = vec![
-                        stf_core::edit::clip_edit::TrajectoryPoint {
-                            frame: 24,
-                            offset: glam::Vec3::ZERO,
-                        },
-                        stf_core::edit::clip_edit::TrajectoryPoint {
-                            frame: 34,
-                            offset: glam::Vec3::new(0.0, 0.0, 0.15),
-                        },
-                    ];
+                    common::figure9_edit(edit, rot);
                 }
             })
             .unwrap();
@@ -360,13 +305,11 @@ fn figure9_on_real_data_matches_stf_apply() {
     h.state_mut().save(&saved);
     let out = dir.join("frames");
     export_equals_apply(&mut h, &saved, &out, 80);
-    // The pastes raised the plane around both points at frame 24.
     let (m, _) = stf_core::io::Sequence::open(&out)
         .unwrap()
         .load(24, &Default::default())
         .unwrap();
-    let raised = m.positions.iter().filter(|p| p.z > 0.2).count();
-    assert!(raised > 40, "{raised} raised vertices");
+    common::assert_figure9_raised(&m);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -391,12 +334,7 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     settle(&mut h);
     h.get_by_label_contains("#1 frames").click();
     h.run_steps(2);
-    h.get_by_label("Copy").click();
-    h.run_steps(2);
-    settle(&mut h);
-    h.get_by_label("Paste in place").click();
-    h.run_steps(2);
-    settle(&mut h);
+    copy_and_paste_in_place(&mut h);
     let edit = |h: &Harness<'static, EditorApp>| match &h.state().state.doc.project.operations[0] {
         stf_core::project::Operation::Paste { edit, .. } => (**edit).clone(),
         _ => unreachable!("a paste"),

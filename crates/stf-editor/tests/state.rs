@@ -12,12 +12,8 @@ use stf_core::session::{EditSession, FramesOutput};
 use stf_editor::app::{demo_target, document_for};
 use stf_editor::{Command, Document, EditorError, EditorState, PasteIndex};
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stf-editor-state-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::tmp;
 
 fn open(doc: Document, start: Option<usize>) -> EditorState {
     let mut s = EditorState::new(
@@ -133,12 +129,7 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     assert!(s.features_are_current(), "the earlier features are kept");
 
     // Pick the falling ball, copy it, paste it moved, slowed and faded.
-    let ball = set
-        .features
-        .iter()
-        .filter(|f| f.start() == 0)
-        .max_by(|a, b| a.frames[0].centroid.z.total_cmp(&b.frames[0].centroid.z))
-        .unwrap();
+    let ball = common::falling_ball(&set);
     s.apply(Command::Pick {
         feature: ball.id,
         add: false,
@@ -228,69 +219,29 @@ fn commands_that_cannot_run_say_why_and_change_nothing() {
 /// pasted twice into a still plane, turned, slowed and faded; the export is `stf apply`'s.
 #[test]
 fn figure9_on_real_data_exports_what_stf_apply_writes() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let data = match std::env::var_os("STF_DATA") {
-        Some(p) => root.join(p),
-        None => root.join("../shared/data"),
-    };
-    if !data.join("drop").is_dir() {
-        assert!(
-            std::env::var_os("STF_DATA").is_none(),
-            "STF_DATA has no drop scene"
-        );
-        eprintln!("skipping: no real data");
+    let Some((drop, dir)) = common::figure9_scene() else {
         return;
-    }
-    let dir = tmp("figure9");
-    let mut s = open(document_for(Some(&data.join("drop"))).unwrap(), Some(12));
+    };
+    let mut s = open(document_for(Some(&drop)).unwrap(), Some(12));
     assert_eq!(s.t(), 12);
-    let group: Vec<_> = [1usize, 3, 11, 13, 16, 19, 20, 21, 24, 29]
-        .map(stf_core::FeatureId)
-        .to_vec();
-    s.apply(Command::Select(group)).unwrap();
+    s.apply(Command::Select(common::figure9_group().to_vec()))
+        .unwrap();
     s.apply(Command::Copy).unwrap();
     settle(&mut s);
     let clip_file = dir.join("crown.stf");
     s.apply(Command::ExportClip(clip_file.clone())).unwrap();
 
-    let plane = stf_core::project::SequenceSpec {
-        path: None,
-        generate: Some(stf_core::project::Procedural::Plane {
-            resolution: 176,
-            size: 2.0,
-            origin: glam::Vec3::new(0.0, 0.0, 0.15),
-            frames: 80,
-        }),
-        frames: None,
-        weld: None,
-        repeat: None,
-        paint: Vec::new(),
-    };
+    let plane = common::figure9_plane();
     s.load(Document::on_target(plane, PathBuf::from(".")), None);
     settle(&mut s);
     assert_eq!(s.frame_count(), 80);
     s.apply(Command::ImportClip(clip_file)).unwrap();
-    for (k, (at, turn, frame)) in [([0.6, 1.0, 0.15], 0.0, 0), ([1.4, 1.0, 0.15], 90.0, 10)]
-        .into_iter()
-        .enumerate()
-    {
+    for (k, (at, turn, frame)) in common::FIGURE9_PASTES.into_iter().enumerate() {
         s.apply(Command::SetFrame(frame)).unwrap();
         s.apply(Command::PasteAt(Some(glam::Vec3::from_array(at))))
             .unwrap();
         let mut e = s.paste(PasteIndex(k)).unwrap().1.clone();
-        e.rotate_deg = glam::Vec3::new(0.0, 0.0, turn);
-        e.time_scale = 2.0;
-        e.fade_out = 12;
-        e.trajectory = vec![
-            stf_core::edit::clip_edit::TrajectoryPoint {
-                frame: 24,
-                offset: glam::Vec3::ZERO,
-            },
-            stf_core::edit::clip_edit::TrajectoryPoint {
-                frame: 34,
-                offset: glam::Vec3::new(0.0, 0.0, 0.15),
-            },
-        ];
+        common::figure9_edit(&mut e, turn);
         s.apply(Command::EditPaste {
             paste: PasteIndex(k),
             edit: Box::new(e),
@@ -306,14 +257,12 @@ fn figure9_on_real_data_exports_what_stf_apply_writes() {
         .all(|op| matches!(op, Operation::Paste { .. })));
     settle(&mut s);
     export_equals_apply(&mut s, &dir, 80);
-    // The pastes raised the plane around both points at frame 24.
     let m = stf_core::io::read_mesh(
         &dir.join("exported").join("frame_0024.ply"),
         &Default::default(),
     )
     .unwrap()
     .0;
-    let raised = m.positions.iter().filter(|p| p.z > 0.2).count();
-    assert!(raised > 40, "{raised} raised vertices");
+    common::assert_figure9_raised(&m);
     let _ = std::fs::remove_dir_all(&dir);
 }

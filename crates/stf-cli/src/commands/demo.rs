@@ -74,7 +74,7 @@ pub(crate) fn write_sequence(
     format: MeshFormat,
 ) -> Result<()> {
     let pb = progress(source.frame_count(), "writing");
-    write_frames(source, dir, format, &FrameNaming::default(), &|| pb.inc(1))?;
+    write_frames(source, &FramesOutput::new(dir, format), &|| pb.inc(1))?;
     pb.finish_and_clear();
     Ok(())
 }
@@ -237,7 +237,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         .prepared_from_cache()
         .context("the edited project is not at hand")?;
     // Before (top row) and after (bottom row), every fourth frame from the paste on.
-    let shown: Vec<usize> = (4..p.frames).step_by(4).take(6).collect();
+    let shown: Vec<i64> = (4..p.frames as i64).step_by(4).take(6).collect();
     let sheet = crate::render::sheet_of(
         &[target.as_ref(), &edited],
         &shown,
@@ -309,7 +309,7 @@ pub fn subdivide(a: SubdivideArgs) -> Result<()> {
     let format = MeshFormat::parse(ext)
         .with_context(|| format!("{}: unknown output format", a.output.display()))?;
     m.validate()?;
-    write_file(&a.output, &format.encode(&m), a.force, &inputs)?;
+    write_file(&a.output, &format.encode(&m)?, a.force, &inputs)?;
     outln!(
         "wrote {} ({} vertices, {} faces)",
         a.output.display(),

@@ -18,6 +18,8 @@ pub(crate) struct FrameInfo {
     file: String,
     vertices: usize,
     faces: usize,
+    /// The frame's number in its sequence.
+    number: i64,
     bbox: stf_core::mesh::Aabb,
     components: usize,
     closed_components: usize,
@@ -26,9 +28,9 @@ pub(crate) struct FrameInfo {
 }
 
 impl FrameInfo {
-    fn json(&self, t: usize) -> serde_json::Value {
+    fn json(&self) -> serde_json::Value {
         json!({
-            "frame": t,
+            "frame": self.number,
             "file": self.file,
             "vertices": self.vertices,
             "faces": self.faces,
@@ -46,17 +48,23 @@ impl FrameInfo {
 
 pub fn info(a: InfoArgs) -> Result<()> {
     use rayon::prelude::*;
-    let (seq, opts) = a.seq.open()?;
-    let pb = progress(seq.len(), "reading");
-    let frames: Vec<FrameInfo> = (0..seq.len())
+    let seq = a.seq.open()?;
+    let files = a.seq.spec().input_files(Path::new("."))?;
+    let pb = progress(seq.frame_count(), "reading");
+    let frames: Vec<FrameInfo> = (0..seq.frame_count())
         .into_par_iter()
         .map(|t| {
-            let (m, repairs) = seq.load(t, &opts)?;
+            let (m, repairs) = seq.load(t)?;
             let geo = stf_core::detect::FrameGeometry::build(&m);
             let comps = frame_features(&m, &geo, &Region::full(m.vertex_count()), t);
             pb.inc(1);
             Ok(FrameInfo {
-                file: seq.frames[t].display().to_string(),
+                // One file per frame, or one for all (USD).
+                file: files
+                    .get(t)
+                    .or(files.first())
+                    .map_or(String::new(), |f| f.display().to_string()),
+                number: seq.frame_number(t),
                 vertices: m.vertex_count(),
                 faces: m.triangle_count(),
                 bbox: m.bounding_box(),
@@ -81,7 +89,7 @@ pub fn info(a: InfoArgs) -> Result<()> {
                 "bbox_min": bbox.min.to_array(),
                 "bbox_max": bbox.max.to_array(),
                 "characteristic_length": l,
-                "per_frame": frames.iter().enumerate().map(|(t, f)| f.json(t)).collect::<Vec<_>>(),
+                "per_frame": frames.iter().map(FrameInfo::json).collect::<Vec<_>>(),
             }))?
         );
         return Ok(());
@@ -102,10 +110,10 @@ pub fn info(a: InfoArgs) -> Result<()> {
         "closed",
         "volume"
     );
-    for (t, f) in frames.iter().enumerate() {
+    for f in &frames {
         outln!(
             "{:>6} {:>9} {:>9} {:>6} {:>6} {:>10.6}  {}",
-            t,
+            f.number,
             f.vertices,
             f.faces,
             f.components,

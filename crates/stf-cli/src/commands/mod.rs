@@ -20,7 +20,7 @@ use std::sync::Arc;
 use stf_core::detect::Region;
 
 use stf_core::extract::{FeatureSet, FrameSource};
-use stf_core::io::output::{write_frames, FrameNaming, Inputs};
+use stf_core::io::output::{write_frames, Inputs};
 use stf_core::io::{MeshFormat, ReadOptions};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 use stf_core::project::{ClipRef, Operation, Project, SequenceSpec};

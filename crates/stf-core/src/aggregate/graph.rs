@@ -13,8 +13,11 @@ use crate::feature::FrameFeature;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CostWeights {
+    /// ω_d, on the squared centroid distance over l.
     pub distance: f64,
+    /// ω_s, on the squared area difference over l².
     pub area: f64,
+    /// ω_v, on the squared volume difference over l³ (closed pairs only).
     pub volume: f64,
 }
 

@@ -21,12 +21,17 @@ use crate::feature::SpaceTimeFeature;
 /// Scores of a tracking against the truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingScores {
+    /// IDF1 in [0, 1] (1: every frame on its object's feature); 0 when nothing matches.
     pub idf1: f64,
+    /// ID switches, summed over objects.
     pub id_switches: usize,
+    /// Fragmentations, summed over objects (at most the switches).
     pub fragmentations: usize,
+    /// Mean completeness over objects, in [0, 1]; 0 when there is no object.
     pub completeness: f64,
     /// True objects with at least one labelled frame.
     pub objects: usize,
+    /// Space-time features scored, labelled or not.
     pub features: usize,
 }
 

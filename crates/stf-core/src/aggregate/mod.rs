@@ -53,9 +53,12 @@ pub enum Tracker {
     Paper,
 }
 
+/// Parameters of aggregation (§4.3). Fields marked "Paper tracker" apply only with
+/// [`Tracker::Paper`], "Motion tracker" only with [`Tracker::Motion`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AggregateParams {
+    /// Which tracker links frame features (ARCHITECTURE.md D5).
     pub tracker: Tracker,
     /// Motion tracker: the acceleration free-flying features share, in length units per
     /// frame² (z-up metres at 30 fps: (0, 0, −0.0109)); `None` estimates it.
@@ -94,6 +97,8 @@ impl AggregateParams {
 }
 
 impl AggregateParams {
+    /// Checks that the weights and ε are finite and in [0, 1e6], and gravity, when given,
+    /// finite and at most 1e9 per component.
     pub fn validate(&self) -> Result<()> {
         let w = &self.weights;
         if ![w.distance, w.area, w.volume, self.epsilon]
@@ -127,7 +132,9 @@ impl AggregateParams {
 /// A node of the frame-feature graph: frame and component index.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FrameFeatureId {
+    /// t: the frame (0-based).
     pub frame: usize,
+    /// k: the component's index in its frame ([`FrameFeature::component`]).
     pub component: usize,
 }
 
@@ -138,6 +145,8 @@ pub struct Aggregation {
     pub graph: DiGraph<FrameFeatureId, f64>,
     /// The chosen links `(t, i) → (t + 1, j)` with their costs.
     pub links: Vec<(FrameFeatureId, FrameFeatureId, f64)>,
+    /// The paths of the links: one space-time feature per frame feature without a
+    /// predecessor, numbered by first frame, then component.
     pub features: Vec<SpaceTimeFeature>,
     /// The gravity the motion tracker used (given or estimated); `None` for the paper's.
     pub gravity: Option<glam::DVec3>,

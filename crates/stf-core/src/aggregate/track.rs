@@ -106,9 +106,13 @@ fn shape(a: &Node, b: &Node) -> f64 {
 /// The motion tracker's result: links per frame pair `(i, j, cost)` and the gravity used.
 #[derive(Debug, Clone)]
 pub struct Tracking {
+    /// Per frame pair (t, t + 1): the chosen links `(i, j, cost)` from component i of
+    /// frame t to component j of frame t + 1.
     pub links: Vec<Vec<(usize, usize, f64)>>,
     /// Candidate edges per frame pair, for display.
     pub candidates: Vec<Vec<(usize, usize, f64)>>,
+    /// The gravity used, length units per frame²: given, estimated, or zero when fewer
+    /// than eight samples allowed no estimate.
     pub gravity: DVec3,
 }
 

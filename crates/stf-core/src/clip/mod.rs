@@ -47,9 +47,11 @@ pub struct ClipPart {
     /// Which of the clip's features this is; parts of the same feature in consecutive
     /// frames are the same thing over time.
     pub feature: ClipFeatureIndex,
+    /// Its representation in this frame: a mesh or a stamp (§5.1).
     pub rep: FrameRep,
 }
 
+/// One frame of a clip: the parts of its features copied from one source frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipFrame {
     /// The source frame this was copied from.
@@ -82,6 +84,7 @@ pub struct FeatureClip {
     pub frames: Vec<ClipFrame>,
 }
 
+/// The container kind of a `.stf` clip file (see [`crate::format`]).
 pub const CLIP_KIND: [u8; 4] = *b"CLIP";
 /// Version 2 holds several parts per frame; version 1 files (one part) still decode.
 pub const CLIP_VERSION: u32 = 2;
@@ -220,6 +223,7 @@ impl FeatureClip {
         })
     }
 
+    /// The source frame of the clip's first frame, `t^s`; 0 for an empty clip.
     pub fn start(&self) -> usize {
         self.frames.first().map_or(0, |f| f.source_frame)
     }
@@ -256,6 +260,7 @@ impl FeatureClip {
         })
     }
 
+    /// The number of clip frames, `t^e − t^s + 1`.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
@@ -265,6 +270,7 @@ impl FeatureClip {
         (0..self.features.len() as u32).map(ClipFeatureIndex)
     }
 
+    /// Whether the clip has no frame (never true of a clip that validates).
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -286,6 +292,7 @@ impl FeatureClip {
         })
     }
 
+    /// Encodes the clip as a `.stf` file (version [`CLIP_VERSION`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         format::encode(CLIP_KIND, CLIP_VERSION, self)
     }

@@ -11,13 +11,19 @@ use glam::Vec2;
 /// A regular grid of `nx × ny` texels over `[min, max]`, row-major (x fastest).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
+    /// The corner of texel (0, 0), at the least x and y.
     pub min: Vec2,
+    /// The opposite corner, of texel (nx − 1, ny − 1).
     pub max: Vec2,
+    /// Texels along x (columns).
     pub nx: usize,
+    /// Texels along y (rows).
     pub ny: usize,
 }
 
 impl Grid {
+    /// The extent of one texel along x and y; a grid with a zero or negative size
+    /// rasterises nothing.
     pub fn texel_size(&self) -> Vec2 {
         (self.max - self.min) / Vec2::new(self.nx as f32, self.ny as f32)
     }

@@ -24,6 +24,7 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
 
+/// How open patches are copied as stamps (ARCHITECTURE.md D6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StampOptions {
@@ -137,8 +138,11 @@ pub fn folded_fraction(s: &TriMesh, base: &TriMesh) -> f64 {
 pub struct VectorStamp {
     /// S' positions: (u, v, height).
     pub base: Vec<Vec3>,
+    /// τ_d: S − S' per vertex, in (u, v, n) components.
     pub displacement: Vec<Vec3>,
+    /// τ_n: normal of S' per vertex, smoothed as in the normal map, in (u, v, n).
     pub normal: Vec<Vec3>,
+    /// The patch's triangles (S and S' share them), indexing the vectors above.
     pub triangles: Vec<[u32; 3]>,
 }
 
@@ -147,13 +151,19 @@ pub struct VectorStamp {
 pub struct Stamp {
     /// World position of the frame's origin.
     pub origin: Vec3,
+    /// u: the world x axis projected on the stamp plane (y where x is almost normal), unit.
     pub tangent_u: Vec3,
+    /// v = n × u, unit.
     pub tangent_v: Vec3,
+    /// n: the area-weighted mean normal of S', unit.
     pub normal: Vec3,
     /// Planar extent of S' in (u, v).
     pub extent_min: Vec2,
+    /// Upper corner of that extent: the maps cover `[extent_min, extent_max]`.
     pub extent_max: Vec2,
+    /// Texels along u.
     pub nx: u32,
+    /// Texels along v.
     pub ny: u32,
     /// τ_d: S − S' per texel, in (u, v, n) components.
     pub displacement: Vec<[f32; 3]>,
@@ -161,12 +171,14 @@ pub struct Stamp {
     pub normal_map: Vec<[f32; 3]>,
     /// Height of S' above the stamp plane per texel.
     pub height: Vec<f32>,
+    /// Per texel, whether its centre lies on projected S'; other texels carry no data.
     pub coverage: Vec<bool>,
     /// Largest |S − S'| over the patch's vertices.
     pub amplitude: f32,
     /// Median edge length of S: the finest detail the stamp carries (paste refines coarser
     /// targets toward it).
     pub detail: f32,
+    /// The exact per-vertex values of a vector stamp (§8); `None`: maps only.
     pub vector: Option<VectorStamp>,
 }
 
@@ -468,6 +480,7 @@ impl Stamp {
         Ok(stamp)
     }
 
+    /// The texel grid of the maps, in stamp (u, v) coordinates.
     pub fn grid(&self) -> Grid {
         Grid {
             min: self.extent_min,
@@ -622,14 +635,24 @@ mod tests {
     use super::*;
     use crate::synth::grid_plane;
 
+    /// The height of the Gaussian bump of `bump(_, amp)` above `p`.
+    fn bump_height(p: Vec3, amp: f32) -> f32 {
+        let r2 = (p - Vec3::new(0.5, 0.5, 0.0)).truncate().length_squared();
+        amp * (-r2 / 0.02).exp()
+    }
+
     /// A Gaussian bump on a jittered square patch.
     fn bump(n: usize, amp: f32) -> TriMesh {
         let mut m = grid_plane(n, n, 1.0, 0.3, 9);
         for p in &mut m.positions {
-            let r2 = (*p - Vec3::new(0.5, 0.5, 0.0)).length_squared();
-            p.z = amp * (-r2 / 0.02).exp();
+            p.z = bump_height(*p, amp);
         }
         m
+    }
+
+    /// The stamp of `m` at σ = 1.5, built on the CPU.
+    fn stamp_of(m: &TriMesh, opts: &StampOptions) -> Stamp {
+        Stamp::build(m, 1.5, opts, &crate::kernels::CpuKernels).unwrap()
     }
 
     #[test]
@@ -653,13 +676,7 @@ mod tests {
     #[test]
     fn bump_stamp_holds_the_bump_height_profile() {
         let m = bump(31, 0.1);
-        let s = Stamp::build(
-            &m,
-            1.5,
-            &StampOptions::default(),
-            &crate::kernels::CpuKernels,
-        )
-        .unwrap();
+        let s = stamp_of(&m, &StampOptions::default());
         // The border is flat, so S' is the plane and the displacement is the bump itself.
         assert!((s.normal - Vec3::Z).length() < 1e-3);
         assert!(
@@ -670,20 +687,15 @@ mod tests {
         assert!(s.coverage_fraction() > 0.98);
         // Sample the displacement map at texel centres against the analytic bump.
         let g = s.grid();
-        let mut worst = 0f32;
-        for j in 0..g.ny {
-            for i in 0..g.nx {
-                let k = j * g.nx + i;
-                if !s.coverage[k] {
-                    continue;
-                }
-                let c = g.center(i, j);
+        let texels = (0..g.ny).flat_map(|j| (0..g.nx).map(move |i| (i, j)));
+        let worst = texels
+            .filter(|&(i, j)| s.coverage[j * g.nx + i])
+            .map(|(i, j)| {
+                let (k, c) = (j * g.nx + i, g.center(i, j));
                 let w = s.world_from_stamp(Vec3::new(c.x, c.y, s.height[k]));
-                let r2 = (w - Vec3::new(0.5, 0.5, 0.0)).truncate().length_squared();
-                let e = 0.1 * (-r2 / 0.02).exp();
-                worst = worst.max((s.displacement[k][2] - e).abs());
-            }
-        }
+                (s.displacement[k][2] - bump_height(w, 0.1)).abs()
+            })
+            .fold(0f32, f32::max);
         // Linear interpolation over triangles of side 1/30: well under 10 % of the height.
         assert!(worst < 0.01, "worst texel error {worst}");
         // Resolution: at least two texels per median edge.
@@ -693,13 +705,7 @@ mod tests {
     #[test]
     fn surface_mesh_lies_on_the_bump_and_covers_the_patch() {
         let m = bump(31, 0.1);
-        let s = Stamp::build(
-            &m,
-            1.5,
-            &StampOptions::default(),
-            &crate::kernels::CpuKernels,
-        )
-        .unwrap();
+        let s = stamp_of(&m, &StampOptions::default());
         let surface = s.surface_mesh();
         assert_eq!(surface.vertex_count(), s.nx as usize * s.ny as usize);
         // Every vertex of a covered cell is on the analytic bump (to the map's error).
@@ -707,8 +713,7 @@ mod tests {
             surface.triangles.iter().flatten().copied().collect();
         for &v in &used {
             let p = surface.positions[v as usize];
-            let r2 = (p - Vec3::new(0.5, 0.5, 0.0)).truncate().length_squared();
-            assert!((p.z - 0.1 * (-r2 / 0.02).exp()).abs() < 0.01, "{p}");
+            assert!((p.z - bump_height(p, 0.1)).abs() < 0.01, "{p}");
         }
         // Its area is the patch's, less the half-texel rim the cells cannot reach.
         let area = |m: &TriMesh| {
@@ -727,17 +732,12 @@ mod tests {
     #[test]
     fn vector_stamp_keeps_exact_vertex_values() {
         let m = bump(11, 0.05);
-        let s = Stamp::build(
-            &m,
-            1.5,
-            &StampOptions {
-                vector: true,
-                max_resolution: 16,
-                ..StampOptions::default()
-            },
-            &crate::kernels::CpuKernels,
-        )
-        .unwrap();
+        let opts = StampOptions {
+            vector: true,
+            max_resolution: 16,
+            ..StampOptions::default()
+        };
+        let s = stamp_of(&m, &opts);
         let v = s.vector.as_ref().unwrap();
         for (i, p) in m.positions.iter().enumerate() {
             let w = s.world_from_stamp(v.base[i] + v.displacement[i]);
@@ -748,13 +748,7 @@ mod tests {
     #[test]
     fn corrupted_stamps_are_rejected() {
         let m = bump(9, 0.05);
-        let s = Stamp::build(
-            &m,
-            1.5,
-            &StampOptions::default(),
-            &crate::kernels::CpuKernels,
-        )
-        .unwrap();
+        let s = stamp_of(&m, &StampOptions::default());
         let mut b = s.clone();
         b.height.pop();
         assert!(b.validate().is_err());

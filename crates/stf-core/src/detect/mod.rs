@@ -23,22 +23,27 @@ pub struct Region {
 }
 
 impl Region {
+    /// No vertex of a mesh with `vertex_count` vertices.
     pub fn empty(vertex_count: usize) -> Self {
         Self {
             mask: vec![false; vertex_count],
         }
     }
 
+    /// Every vertex of a mesh with `vertex_count` vertices.
     pub fn full(vertex_count: usize) -> Self {
         Self {
             mask: vec![true; vertex_count],
         }
     }
 
+    /// The vertices `v` with `mask[v]`; the mesh has `mask.len()` vertices.
     pub fn from_mask(mask: Vec<bool>) -> Self {
         Self { mask }
     }
 
+    /// The listed vertices of a mesh with `vertex_count` vertices; indices out of range
+    /// are ignored.
     pub fn from_vertices(vertex_count: usize, vertices: impl IntoIterator<Item = u32>) -> Self {
         let mut r = Self::empty(vertex_count);
         for v in vertices {
@@ -49,27 +54,32 @@ impl Region {
         r
     }
 
+    /// Whether vertex `v` is in the region; `false` when `v` is out of range.
     #[inline]
     pub fn contains(&self, v: usize) -> bool {
         self.mask.get(v).copied().unwrap_or(false)
     }
 
+    /// Adds vertex `v`; does nothing when `v` is out of range.
     pub fn insert(&mut self, v: usize) {
         if let Some(m) = self.mask.get_mut(v) {
             *m = true;
         }
     }
 
+    /// Removes vertex `v`; does nothing when `v` is out of range.
     pub fn remove(&mut self, v: usize) {
         if let Some(m) = self.mask.get_mut(v) {
             *m = false;
         }
     }
 
+    /// One flag per vertex of the mesh, `true` for the region's.
     pub fn mask(&self) -> &[bool] {
         &self.mask
     }
 
+    /// The number of vertices of the mesh (not of the region: see [`len`](Self::len)).
     pub fn vertex_count(&self) -> usize {
         self.mask.len()
     }
@@ -79,10 +89,12 @@ impl Region {
         self.mask.iter().filter(|&&b| b).count()
     }
 
+    /// Whether the region has no vertex.
     pub fn is_empty(&self) -> bool {
         !self.mask.iter().any(|&b| b)
     }
 
+    /// The region's vertex indices, ascending.
     pub fn vertices(&self) -> impl Iterator<Item = u32> + '_ {
         self.mask
             .iter()
@@ -91,11 +103,13 @@ impl Region {
             .map(|(i, _)| i as u32)
     }
 
+    /// `self ⊆ other`; `false` when the two are of meshes with different vertex counts.
     pub fn is_subset_of(&self, other: &Region) -> bool {
         self.mask.len() == other.mask.len()
             && self.mask.iter().zip(&other.mask).all(|(&a, &b)| !a || b)
     }
 
+    /// The mesh's other vertices, `N_X \ R`.
     pub fn complement(&self) -> Region {
         Region {
             mask: self.mask.iter().map(|&b| !b).collect(),
@@ -137,6 +151,7 @@ pub struct DetectParams {
     pub lambda: f32,
     /// γ: threshold on the diffused curvature.
     pub gamma: f32,
+    /// Whether Eq. 3 compares the signed curvature or its magnitude with γ.
     pub mode: ThresholdMode,
     /// Morphology applied in order after thresholding.
     pub morphology: Vec<MorphOp>,
@@ -155,6 +170,7 @@ impl Default for DetectParams {
 }
 
 impl DetectParams {
+    /// Checks λ ∈ [0, 1], β ≤ 100 000, morphology orders ≤ 10 000 and γ finite.
     pub fn validate(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.lambda) {
             return Err(Error::invalid_parameter(format!(
@@ -187,6 +203,8 @@ pub struct Detection {
     pub curvature: Vec<f32>,
     /// After β steps of Eq. 2.
     pub diffused: Vec<f32>,
+    /// The region `R^t`. From [`detect`]: after morphology and painting; from
+    /// [`Kernels::detect_region`](crate::Kernels::detect_region): Eq. 3 only.
     pub region: Region,
 }
 

@@ -17,9 +17,13 @@ use crate::mesh::VertexAdjacency;
 /// A morphology step with its order k.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MorphOp {
+    /// `ero^k` (Eq. 10, 12): see [`erode`].
     Erode(usize),
+    /// `dil^k` (Eq. 11, 13), made extensive: see [`dilate`].
     Dilate(usize),
+    /// `ope^k` (Eq. 14): see [`open`].
     Open(usize),
+    /// `clo^k` (Eq. 15): see [`close`].
     Close(usize),
 }
 
@@ -31,6 +35,7 @@ impl MorphOp {
         }
     }
 
+    /// The step applied to `r`, over the one-ring adjacency `adj` of its mesh.
     pub fn apply(&self, adj: &VertexAdjacency, r: &Region) -> Region {
         match *self {
             MorphOp::Erode(k) => erode(adj, r, k),

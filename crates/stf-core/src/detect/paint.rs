@@ -6,9 +6,12 @@ use serde::{Deserialize, Serialize};
 use super::Region;
 use crate::mesh::TriMesh;
 
+/// Whether a brush stroke adds vertices to the region or removes them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PaintMode {
+    /// The stroke's vertices join the region.
     Add,
+    /// The stroke's vertices leave the region.
     Remove,
 }
 
@@ -16,9 +19,13 @@ pub enum PaintMode {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PaintStroke {
+    /// The frame it applies to (0-based sequence index).
     pub frame: usize,
+    /// The ball's centre, in the frame's coordinates.
     pub center: Vec3,
+    /// The ball's radius in length units (inclusive: a vertex at exactly `radius` counts).
     pub radius: f32,
+    /// Add or remove.
     pub mode: PaintMode,
 }
 

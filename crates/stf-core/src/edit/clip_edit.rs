@@ -38,12 +38,16 @@ use crate::mesh::{TriMesh, COORDINATE_LIMIT};
 /// The largest scale factor of a paste (a millimetre droplet made a kilometre wide).
 pub const MAX_SCALE: f32 = 1e6;
 
+/// The curve between two keys.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Interpolation {
+    /// Constant speed from this key's value to the next's.
     #[default]
     Linear,
+    /// Smoothstep: zero velocity at both keys.
     Smooth,
+    /// This key's value until the next key.
     Step,
 }
 
@@ -53,14 +57,18 @@ pub enum Interpolation {
 pub struct Key<T> {
     /// Clip frame (0 is the clip's first frame; fractions allowed).
     pub time: f32,
+    /// The value at `time`.
     pub value: T,
+    /// The curve from this key to the next (ignored on the last key).
     #[serde(default)]
     pub interpolation: Interpolation,
 }
 
 /// Values that keys interpolate.
 pub trait Lerp: Copy {
+    /// The value a fraction `s` ∈ [0, 1] of the way from `self` to `other`.
     fn lerp_to(self, other: Self, s: f32) -> Self;
+    /// Whether every component is finite.
     fn finite(self) -> bool;
 }
 

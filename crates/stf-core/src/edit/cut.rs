@@ -154,17 +154,15 @@ mod tests {
 
     #[test]
     fn cutting_a_bump_flattens_it_and_keeps_the_border() {
+        let centre = Vec3::new(0.5, 0.5, 0.0);
         let mut m = grid_plane(21, 21, 1.0, 0.0, 0);
         for p in &mut m.positions {
-            p.z = 0.1 * (-(*p - Vec3::new(0.5, 0.5, 0.0)).length_squared() / 0.01).exp();
+            p.z = 0.1 * (-(*p - centre).length_squared() / 0.01).exp();
         }
-        let inside: Vec<u32> = (0..m.vertex_count() as u32)
-            .filter(|&v| {
-                (m.positions[v as usize] - Vec3::new(0.5, 0.5, 0.0))
-                    .truncate()
-                    .length()
-                    < 0.3
-            })
+        let inside: Vec<u32> = (0u32..)
+            .zip(&m.positions)
+            .filter(|(_, p)| (**p - centre).truncate().length() < 0.3)
+            .map(|(v, _)| v)
             .collect();
         let c = cut_frame(&m, &ff(inside.clone(), false)).unwrap();
         assert_eq!(c.triangles, m.triangles);

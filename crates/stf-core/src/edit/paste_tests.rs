@@ -23,21 +23,23 @@ fn patch(m: &TriMesh, c: Vec3, r: f32) -> Vec<u32> {
         .collect()
 }
 
+/// The stamp, built on the CPU at σ = `sigma`, of the patch of radius `r` about a bump of
+/// height `amp` in the middle of an `n` × `n` grid plane of side `size`.
+fn bump_stamp(n: usize, size: f32, amp: f32, r: f32, sigma: f64, opts: &StampOptions) -> Stamp {
+    let c = Vec3::new(0.5 * size, 0.5 * size, 0.0);
+    let src = bump_on(grid_plane(n, n, size, 0.0, 0), c, amp);
+    let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, r));
+    Stamp::build(&s_mesh, sigma, opts, &crate::kernels::CpuKernels).unwrap()
+}
+
+/// The stamp of a bump 0.1 high on a 2 m plane of 41² vertices that most tests paste.
+fn big_bump_stamp(opts: &StampOptions) -> Stamp {
+    bump_stamp(41, 2.0, 0.1, 0.45, 3.0, opts)
+}
+
 #[test]
 fn stamp_pasted_on_a_flat_plane_reproduces_the_height_profile() {
-    let src = bump_on(
-        grid_plane(41, 41, 2.0, 0.0, 0),
-        Vec3::new(1.0, 1.0, 0.0),
-        0.1,
-    );
-    let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(1.0, 1.0, 0.0), 0.45));
-    let stamp = Stamp::build(
-        &s_mesh,
-        3.0,
-        &StampOptions::default(),
-        &crate::kernels::CpuKernels,
-    )
-    .unwrap();
+    let stamp = big_bump_stamp(&StampOptions::default());
     // Paste at another place on a flat, differently triangulated plane.
     let target = grid_plane(45, 45, 2.0, 0.3, 3);
     let place = Placement {
@@ -111,16 +113,7 @@ fn profile_rms(m: &TriMesh, centre: Vec2, amp: f32) -> f32 {
 /// one 4× coarser, with and without refinement; errors as a fraction of the height.
 #[test]
 fn refinement_keeps_detail_on_a_coarse_target() {
-    let c = Vec3::new(1.0, 1.0, 0.0);
-    let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
-    let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
-    let stamp = Stamp::build(
-        &s_mesh,
-        3.0,
-        &StampOptions::default(),
-        &crate::kernels::CpuKernels,
-    )
-    .unwrap();
+    let stamp = big_bump_stamp(&StampOptions::default());
     let rep = FrameRep::Stamp(Box::new(stamp.clone()));
     let at = Vec3::new(1.02, 0.97, 0.0);
     let place = Placement {
@@ -168,14 +161,10 @@ fn refinement_keeps_detail_on_a_coarse_target() {
 /// as faithful as the maps, and its sampling equals the source values at the vertices.
 #[test]
 fn vector_stamps_paste_from_exact_values() {
-    let c = Vec3::new(1.0, 1.0, 0.0);
-    let src = bump_on(grid_plane(41, 41, 2.0, 0.0, 0), c, 0.1);
-    let (s_mesh, _) = sub_mesh(&src, &patch(&src, c, 0.45));
-    let opts = StampOptions {
+    let stamp = big_bump_stamp(&StampOptions {
         vector: true,
         ..Default::default()
-    };
-    let stamp = Stamp::build(&s_mesh, 3.0, &opts, &crate::kernels::CpuKernels).unwrap();
+    });
     let v = stamp.vector.as_ref().unwrap();
     let loc = VectorLocator::new(v).unwrap();
     for k in (0..v.base.len()).step_by(17) {
@@ -274,19 +263,7 @@ fn timing_maps_frames_and_fades() {
 
 #[test]
 fn zero_weight_leaves_the_target_alone_and_far_away_is_an_error() {
-    let src = bump_on(
-        grid_plane(21, 21, 1.0, 0.0, 0),
-        Vec3::new(0.5, 0.5, 0.0),
-        0.05,
-    );
-    let (s_mesh, _) = sub_mesh(&src, &patch(&src, Vec3::new(0.5, 0.5, 0.0), 0.3));
-    let stamp = Stamp::build(
-        &s_mesh,
-        1.5,
-        &StampOptions::default(),
-        &crate::kernels::CpuKernels,
-    )
-    .unwrap();
+    let stamp = bump_stamp(21, 1.0, 0.05, 0.3, 1.5, &StampOptions::default());
     let target = grid_plane(21, 21, 1.0, 0.0, 0);
     let rep = FrameRep::Stamp(Box::new(stamp.clone()));
     let out = paste_frame(

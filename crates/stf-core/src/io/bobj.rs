@@ -357,7 +357,17 @@ pub fn config_for(mesh_path: &Path) -> Option<PathBuf> {
 /// positions stay in cache coordinates.
 pub fn read_world(path: &Path) -> Result<(Vec<Vec3>, Vec<[i64; 3]>, bool)> {
     let bytes = super::file::read_bounded(path, super::file::MAX_MESH_BYTES, "the mesh file")?;
-    let mesh = parse(&bytes).map_err(|e| e.with_path(path))?;
+    parse_world_mapped(&bytes, path)
+}
+
+/// [`parse`] of the bytes of the file `path`, mapped to world space with its config when
+/// one is found ([`config_for`]): positions and triangles.
+pub fn parse_world(gz_bytes: &[u8], path: &Path) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
+    parse_world_mapped(gz_bytes, path).map(|(p, t, _)| (p, t))
+}
+
+fn parse_world_mapped(gz_bytes: &[u8], path: &Path) -> Result<(Vec<Vec3>, Vec<[i64; 3]>, bool)> {
+    let mesh = parse(gz_bytes).map_err(|e| e.with_path(path))?;
     let Some(cfg_path) = config_for(path) else {
         return Ok((mesh.positions, mesh.triangles, false));
     };

@@ -354,33 +354,65 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
     Ok((positions, faces))
 }
 
-/// A GLB file with one mesh of one triangle primitive (for tests and export).
-pub fn write_glb(mesh: &crate::mesh::TriMesh) -> Vec<u8> {
-    let mut bin = Vec::with_capacity(mesh.positions.len() * 12 + mesh.triangles.len() * 12);
+/// A GLB file with one mesh of one triangle primitive: `POSITION`, `NORMAL` when `normals`
+/// has one per vertex, and 32-bit indices. Coordinates are written as given (the caller
+/// converts to glTF's y-up).
+pub fn write_glb(mesh: &crate::mesh::TriMesh, normals: &[Vec3]) -> Vec<u8> {
+    let with_normals = !normals.is_empty() && normals.len() == mesh.positions.len();
+    let mut bin = Vec::with_capacity(mesh.positions.len() * 24 + mesh.triangles.len() * 12);
     for p in &mesh.positions {
         for c in p.to_array() {
             bin.extend_from_slice(&c.to_le_bytes());
         }
     }
     let pos_len = bin.len();
+    if with_normals {
+        for n in normals {
+            for c in n.to_array() {
+                bin.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+    }
+    let nrm_len = bin.len() - pos_len;
     for t in &mesh.triangles {
         for &i in t {
             bin.extend_from_slice(&i.to_le_bytes());
         }
     }
-    let idx_len = bin.len() - pos_len;
+    let idx_len = bin.len() - pos_len - nrm_len;
     let bb = mesh.bounding_box();
+    let v = mesh.positions.len();
+    let position = format!(
+        r#"{{"bufferView":0,"componentType":5126,"count":{v},"type":"VEC3","min":[{},{},{}],"max":[{},{},{}]}}"#,
+        bb.min.x, bb.min.y, bb.min.z, bb.max.x, bb.max.y, bb.max.z
+    );
+    let (attributes, views, accessors) = if with_normals {
+        (
+            r#"{"POSITION":0,"NORMAL":1},"indices":2"#.to_string(),
+            format!(
+                r#"{{"buffer":0,"byteOffset":0,"byteLength":{pos_len},"target":34962}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{nrm_len},"target":34962}},{{"buffer":0,"byteOffset":{},"byteLength":{idx_len},"target":34963}}"#,
+                pos_len + nrm_len
+            ),
+            format!(
+                r#"{position},{{"bufferView":1,"componentType":5126,"count":{v},"type":"VEC3"}},{{"bufferView":2,"componentType":5125,"count":{},"type":"SCALAR"}}"#,
+                mesh.triangles.len() * 3
+            ),
+        )
+    } else {
+        (
+            r#"{"POSITION":0},"indices":1"#.to_string(),
+            format!(
+                r#"{{"buffer":0,"byteOffset":0,"byteLength":{pos_len},"target":34962}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{idx_len},"target":34963}}"#
+            ),
+            format!(
+                r#"{position},{{"bufferView":1,"componentType":5125,"count":{},"type":"SCALAR"}}"#,
+                mesh.triangles.len() * 3
+            ),
+        )
+    };
     let json = format!(
-        r#"{{"asset":{{"version":"2.0","generator":"stf"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1,"mode":4}}]}}],"buffers":[{{"byteLength":{}}}],"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":{pos_len},"target":34962}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{idx_len},"target":34963}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":{},"type":"VEC3","min":[{},{},{}],"max":[{},{},{}]}},{{"bufferView":1,"componentType":5125,"count":{},"type":"SCALAR"}}]}}"#,
-        bin.len(),
-        mesh.positions.len(),
-        bb.min.x,
-        bb.min.y,
-        bb.min.z,
-        bb.max.x,
-        bb.max.y,
-        bb.max.z,
-        mesh.triangles.len() * 3
+        r#"{{"asset":{{"version":"2.0","generator":"stf"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],"meshes":[{{"primitives":[{{"attributes":{attributes},"mode":4}}]}}],"buffers":[{{"byteLength":{}}}],"bufferViews":[{views}],"accessors":[{accessors}]}}"#,
+        bin.len()
     );
     let mut json = json.into_bytes();
     while json.len() % 4 != 0 {
@@ -412,7 +444,7 @@ mod tests {
     #[test]
     fn glb_round_trip() {
         let m = icosphere(1.0, 2);
-        let (p, f) = parse(&write_glb(&m), None).unwrap();
+        let (p, f) = parse(&write_glb(&m, &[]), None).unwrap();
         let (r, _) = TriMesh::from_raw(p, f).unwrap();
         assert_eq!(r, m);
     }
@@ -519,7 +551,7 @@ mod tests {
         // expand to 14.6M vertices.
         let m = icosphere(1.0, 2);
         assert_eq!(m.vertex_count(), 162);
-        let glb = write_glb(&m);
+        let glb = write_glb(&m, &[]);
         let json_len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
         let json = std::str::from_utf8(&glb[20..20 + json_len]).unwrap();
         let prim = r#"{"attributes":{"POSITION":0},"indices":1,"mode":4}"#;
@@ -587,7 +619,7 @@ mod tests {
     #[test]
     fn hostile_glb_is_an_error() {
         let m = icosphere(1.0, 1);
-        let glb = write_glb(&m);
+        let glb = write_glb(&m, &[]);
         for len in [0, 11, 20, 100, glb.len() - 50] {
             assert!(parse(&glb[..len], None).is_err(), "prefix {len}");
         }

@@ -1,4 +1,5 @@
-//! Reading frames (PLY, OBJ, glTF/GLB), sequences of frames, and atomic writers.
+//! Reading frames (PLY, OBJ, glTF/GLB, Mantaflow `.bobj.gz`, USD), sequences of frames with
+//! their numbers, and atomic writers (PLY, OBJ, GLB, USD), each in its format's axes.
 
 pub mod bobj;
 pub mod file;
@@ -16,7 +17,8 @@ use std::path::Path;
 use crate::error::{Error, ErrorKind, Result};
 use crate::mesh::{weld::weld, Repairs, TriMesh};
 
-pub use sequence::{FrameRange, Sequence};
+pub use sequence::{index_of_number, FramePattern, FrameRange, Sequence};
+pub use usd::{to_z_up, UpAxis};
 pub use write::{write_atomic, write_mesh, MeshFormat};
 
 /// Options applied to every frame as it is read.
@@ -24,27 +26,92 @@ pub use write::{write_atomic, write_mesh, MeshFormat};
 pub struct ReadOptions {
     /// Merge vertices closer than this (0 or less: no welding).
     pub weld_eps: f32,
+    /// The files' up axis; `None`: each format's own ([`MeshKind::default_up`]).
+    pub up: Option<UpAxis>,
 }
 
-/// Parses a mesh from bytes, the format chosen by the file extension.
+/// The per-frame mesh files stf reads, told apart by their names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeshKind {
+    Ply,
+    Obj,
+    /// `.gltf` or `.glb`.
+    Gltf,
+    /// Mantaflow's `.bobj.gz` mesh cache, mapped to Blender's world space ([`bobj`]).
+    Bobj,
+}
+
+impl MeshKind {
+    /// The kind of the file `path` names, by its extension (case-insensitive).
+    pub fn of(path: &Path) -> Option<Self> {
+        let name = path.file_name()?.to_str()?.to_ascii_lowercase();
+        if name.ends_with(".bobj.gz") {
+            return Some(MeshKind::Bobj);
+        }
+        match name.rsplit_once('.')?.1 {
+            "ply" => Some(MeshKind::Ply),
+            "obj" => Some(MeshKind::Obj),
+            "gltf" | "glb" => Some(MeshKind::Gltf),
+            _ => None,
+        }
+    }
+
+    /// The extension as written after the frame number (`ply`, `bobj.gz`, ...).
+    pub fn extension_len(self, name: &str) -> usize {
+        match self {
+            MeshKind::Bobj => ".bobj.gz".len(),
+            _ => name.rsplit_once('.').map_or(0, |(_, e)| e.len() + 1),
+        }
+    }
+
+    /// The up axis of files of this kind unless told otherwise: z for PLY (what Blender
+    /// writes and reads) and for the Mantaflow cache (mapped to Blender's z-up world);
+    /// y for OBJ (Blender's OBJ exporter and importer default) and glTF (its
+    /// specification).
+    pub fn default_up(self) -> UpAxis {
+        match self {
+            MeshKind::Ply | MeshKind::Bobj => UpAxis::Z,
+            MeshKind::Obj | MeshKind::Gltf => UpAxis::Y,
+        }
+    }
+
+    /// The output format that writes this kind, when there is one.
+    pub fn format(self) -> Option<MeshFormat> {
+        match self {
+            MeshKind::Ply => Some(MeshFormat::Ply),
+            MeshKind::Obj => Some(MeshFormat::Obj),
+            MeshKind::Gltf => Some(MeshFormat::Glb),
+            MeshKind::Bobj => None,
+        }
+    }
+}
+
+/// Parses a mesh from bytes, the format chosen by the file name, turned z up from the
+/// file's up axis (`opts.up`, else the format's).
 pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        .unwrap_or_default();
     if bytes.is_empty() {
         return Err(Error::new(ErrorKind::Empty("the file is empty")).with_path(path));
     }
-    let raw = match ext.as_str() {
-        "ply" => ply::parse(bytes),
-        "obj" => obj::parse(bytes),
-        "gltf" | "glb" => gltf::parse(bytes, path.parent()),
-        other => Err(Error::new(ErrorKind::Unsupported(format!(
-            "file extension '{other}'"
-        )))),
+    let kind = MeshKind::of(path).ok_or_else(|| {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Error::new(ErrorKind::Unsupported(format!("file extension '{ext}'"))).with_path(path)
+    })?;
+    let raw = match kind {
+        MeshKind::Ply => ply::parse(bytes),
+        MeshKind::Obj => obj::parse(bytes),
+        MeshKind::Gltf => gltf::parse(bytes, path.parent()),
+        MeshKind::Bobj => bobj::parse_world(bytes, path),
     };
-    let (positions, faces) = raw.map_err(|e| e.with_path(path))?;
+    let (mut positions, faces) = raw.map_err(|e| e.with_path(path))?;
+    let up = opts.up.unwrap_or(kind.default_up());
+    if up != UpAxis::Z {
+        for p in &mut positions {
+            *p = to_z_up(*p, up);
+        }
+    }
     let (mesh, mut repairs) = TriMesh::from_raw(positions, faces).map_err(|e| e.with_path(path))?;
     if opts.weld_eps > 0.0 {
         let (w, r) = weld(&mesh, opts.weld_eps);
@@ -66,13 +133,7 @@ pub fn read_mesh(path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> 
     parse_mesh(&bytes, path, opts)
 }
 
-/// Whether a path has an extension stf reads.
+/// Whether a path names a per-frame mesh file stf reads.
 pub fn is_mesh_file(path: &Path) -> bool {
-    matches!(
-        path.extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase())
-            .as_deref(),
-        Some("ply" | "obj" | "gltf" | "glb")
-    )
+    MeshKind::of(path).is_some()
 }

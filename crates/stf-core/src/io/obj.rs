@@ -100,15 +100,28 @@ fn locate_bad_index(bytes: &[u8]) -> Error {
     Error::malformed(FMT, "face vertex index out of range")
 }
 
-pub fn write(mesh: &TriMesh) -> Vec<u8> {
+/// OBJ text: `v` lines, `vn` lines when `normals` has one per vertex (faces then name
+/// them, `f a//a b//b c//c`, and Blender shades smooth), and triangle faces.
+pub fn write(mesh: &TriMesh, normals: &[Vec3]) -> Vec<u8> {
     use std::fmt::Write;
-    let mut s = String::with_capacity(mesh.positions.len() * 30 + mesh.triangles.len() * 20);
+    let with_normals = !normals.is_empty() && normals.len() == mesh.positions.len();
+    let mut s = String::with_capacity(mesh.positions.len() * 60 + mesh.triangles.len() * 30);
     s.push_str("# written by stf\n");
     for p in &mesh.positions {
         let _ = writeln!(s, "v {} {} {}", p.x, p.y, p.z);
     }
+    if with_normals {
+        for n in normals {
+            let _ = writeln!(s, "vn {} {} {}", n.x, n.y, n.z);
+        }
+    }
     for t in &mesh.triangles {
-        let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+        let [a, b, c] = t.map(|i| i + 1);
+        let _ = if with_normals {
+            writeln!(s, "f {a}//{a} {b}//{b} {c}//{c}")
+        } else {
+            writeln!(s, "f {a} {b} {c}")
+        };
     }
     s.into_bytes()
 }
@@ -126,7 +139,7 @@ pub(crate) mod tests {
     #[test]
     fn round_trip() {
         let m = icosphere(2.0, 1);
-        let (p, f) = parse(&write(&m)).unwrap();
+        let (p, f) = parse(&write(&m, &[])).unwrap();
         let (r, _) = TriMesh::from_raw(p, f).unwrap();
         assert_eq!(r.vertex_count(), m.vertex_count());
         assert_eq!(face_corners(&r), face_corners(&m));
@@ -145,7 +158,7 @@ pub(crate) mod tests {
     #[test]
     fn groups_sharing_vertices_stay_one_closed_surface() {
         let m = icosphere(1.0, 2);
-        let text = String::from_utf8(write(&m)).unwrap();
+        let text = String::from_utf8(write(&m, &[])).unwrap();
         // The same faces split into two groups after the vertex list.
         let mut split = String::new();
         let half = m.triangle_count() / 2;

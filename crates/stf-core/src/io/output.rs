@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::extract::FrameSource;
-use crate::io::{is_mesh_file, write_mesh, MeshFormat};
+use crate::io::{is_mesh_file, MeshFormat};
 
 /// Canonical forms of the input paths (those that exist).
 #[derive(Debug, Default, Clone)]
@@ -132,11 +132,16 @@ pub fn prepare_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
 }
 
-/// How the frames of an output sequence are named: `{prefix}{t:0digits}.{ext}`.
+/// How the frames of an output sequence are named: `{prefix}{number:0digits}{suffix}.{ext}`,
+/// numbered with the frames' own numbers. The default is stf's `frame_0000.ply`; an output
+/// of a file sequence keeps the input's naming (`fluid.1001.ply` stays `fluid.1001.ply`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FrameNaming {
     pub prefix: String,
+    /// Zero-padded width of the number (at least; 0: no padding).
     pub digits: usize,
+    /// Text between the number and the extension (usually empty).
+    pub suffix: String,
 }
 
 impl Default for FrameNaming {
@@ -144,31 +149,56 @@ impl Default for FrameNaming {
         Self {
             prefix: "frame_".into(),
             digits: 4,
+            suffix: String::new(),
         }
     }
 }
 
 impl FrameNaming {
-    pub fn file_name(&self, number: u64, format: MeshFormat) -> String {
-        format!(
-            "{}{number:0width$}.{}",
-            self.prefix,
-            format.extension(),
-            width = self.digits
-        )
+    /// The naming a pattern such as `splash.####.ply` gives (its extension dropped: the
+    /// format adds its own).
+    pub fn of_pattern(p: &super::FramePattern) -> Self {
+        let suffix = match p.suffix.rsplit_once('.') {
+            Some((before, _)) => before.to_string(),
+            None => p.suffix.clone(),
+        };
+        Self {
+            prefix: p.prefix.clone(),
+            digits: p.digits,
+            suffix,
+        }
     }
 
-    /// Whether `name` is a frame of this naming, in any mesh format.
+    /// The file name of frame `number`; negative numbers cannot name files.
+    pub fn file_name(&self, number: i64, format: MeshFormat) -> Result<String> {
+        let n = u64::try_from(number).map_err(|_| {
+            Error::invalid_parameter(format!(
+                "frame number {number} is negative and cannot name an output file"
+            ))
+        })?;
+        Ok(format!(
+            "{}{n:0width$}{}.{}",
+            self.prefix,
+            self.suffix,
+            format.extension(),
+            width = self.digits
+        ))
+    }
+
+    /// Whether `name` is a frame of this naming, in any mesh format (what `--force`
+    /// replaces).
     fn matches(&self, name: &str) -> bool {
         let Some(rest) = name.strip_prefix(&self.prefix) else {
             return false;
         };
-        let Some((digits, _)) = rest.split_once('.') else {
+        let digits = rest.len() - rest.trim_start_matches(|c: char| c.is_ascii_digit()).len();
+        let Some(after) = rest[digits..].strip_prefix(&self.suffix) else {
             return false;
         };
-        !digits.is_empty()
-            && digits.bytes().all(|b| b.is_ascii_digit())
-            && is_mesh_file(Path::new(name))
+        digits > 0
+            && digits >= self.digits
+            && after.starts_with('.')
+            && (is_mesh_file(Path::new(name)) || after.eq_ignore_ascii_case(".usda"))
     }
 }
 
@@ -185,25 +215,108 @@ pub fn sync_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes every frame of `source` into `dir` (prepared with [`prepare_output_dir`]), in
-/// parallel, frame `t` as `naming.file_name(t)`. `progress` is called once per frame, from
-/// worker threads. Afterwards frames of the same naming that this run did not write are
-/// removed (they can only be there with `force`) and the directory is synced. Returns the
-/// files written, in frame order.
+/// Where and how edited frames are written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FramesOutput {
+    /// The directory of the frames; for a one-file format ([`MeshFormat::is_one_file`]),
+    /// the file.
+    pub dir: PathBuf,
+    pub format: MeshFormat,
+    /// How frames are named; `None`: as the source's files are, else `frame_0000`.
+    pub naming: Option<FrameNaming>,
+    /// Write into an existing directory (its earlier frames of this naming are replaced).
+    pub force: bool,
+    /// The up axis of the files; `None`: the format's ([`MeshFormat::default_up`]).
+    pub up: Option<super::UpAxis>,
+    /// Frames per second, for formats that keep time (USD's `timeCodesPerSecond`).
+    pub fps: f64,
+}
+
+impl FramesOutput {
+    /// Frames named after the source's, in a new directory `dir`, in `format`'s axes, at
+    /// 24 frames per second.
+    pub fn new(dir: impl Into<PathBuf>, format: MeshFormat) -> Self {
+        Self {
+            dir: dir.into(),
+            format,
+            naming: None,
+            force: false,
+            up: None,
+            fps: 24.0,
+        }
+    }
+
+    fn up(&self) -> super::UpAxis {
+        self.up.unwrap_or(self.format.default_up())
+    }
+}
+
+/// Checks `output` without writing: its directory ([`check_output_dir`]) or, for a
+/// one-file format, its file ([`check_output_file`]).
+pub fn check_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
+    if output.format.is_one_file() {
+        check_output_file(&output.dir, output.force, inputs)
+    } else {
+        check_output_dir(&output.dir, output.force, inputs)
+    }
+}
+
+/// [`check_output`], then creates the directory (for one file, its parent directory).
+pub fn prepare_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
+    check_output(output, inputs)?;
+    let dir = if output.format.is_one_file() {
+        match output.dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+            Some(p) => p,
+            None => return Ok(()),
+        }
+    } else {
+        &output.dir
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
+}
+
+/// Writes every frame of `source` as `output` says, in parallel: into its directory
+/// (prepared with [`prepare_output_dir`]) one file per frame named by the frame's number,
+/// or, for USD, one file of time samples. A frame the source says is an unchanged input
+/// file of the output's format and axes is copied byte for byte. `progress` is called once
+/// per frame, from worker threads. Afterwards frames of the same naming that this run did
+/// not write are removed (they can only be there with `force`) and the directory is
+/// synced. Returns the files written, in frame order.
 pub fn write_frames(
     source: &dyn FrameSource,
-    dir: &Path,
-    format: MeshFormat,
-    naming: &FrameNaming,
+    output: &FramesOutput,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<PathBuf>> {
     use rayon::prelude::*;
+    if output.format.is_one_file() {
+        return write_usd(source, output, progress);
+    }
+    let (dir, format) = (&output.dir, output.format);
+    let naming = output
+        .naming
+        .clone()
+        .or_else(|| source.naming())
+        .unwrap_or_default();
     let names: Vec<String> = (0..source.frame_count())
-        .map(|t| naming.file_name(t as u64, format))
-        .collect();
+        .map(|t| naming.file_name(source.frame_number(t), format))
+        .collect::<Result<_>>()?;
+    let up = output.up();
     names.par_iter().enumerate().try_for_each(|(t, name)| {
-        let (m, _) = source.load(t)?;
-        write_mesh(&dir.join(name), &m, format).map_err(|e| e.with_frame(t))?;
+        let path = dir.join(name);
+        let unchanged = source
+            .unchanged_file(t)
+            .filter(|(_, kind)| kind.format() == Some(format) && kind.default_up() == up);
+        match unchanged {
+            Some((from, _)) => {
+                let bytes =
+                    super::file::read_bounded(&from, super::file::MAX_MESH_BYTES, "the mesh file")?;
+                super::write_atomic(&path, &bytes).map_err(|e| e.with_frame(t))?;
+            }
+            None => {
+                let (m, _) = source.load(t)?;
+                write_mesh_up(&path, &m, format, up).map_err(|e| e.with_frame(t))?;
+            }
+        }
         progress();
         Ok::<(), Error>(())
     })?;
@@ -218,6 +331,87 @@ pub fn write_frames(
     }
     sync_dir(dir)?;
     Ok(names.into_iter().map(|n| dir.join(n)).collect())
+}
+
+/// Writes a mesh atomically in `format` with `up` as its up axis (see [`write_mesh`]).
+fn write_mesh_up(
+    path: &Path,
+    mesh: &crate::TriMesh,
+    format: MeshFormat,
+    up: super::UpAxis,
+) -> Result<()> {
+    check_writable(path, mesh)?;
+    super::write_atomic(
+        path,
+        &format.encode_up(mesh, up).map_err(|e| e.with_path(path))?,
+    )
+}
+
+/// A mesh stf could not read back is refused before anything is written.
+fn check_writable(path: &Path, mesh: &crate::TriMesh) -> Result<()> {
+    if mesh.triangles.is_empty() {
+        return Err(Error::new(crate::error::ErrorKind::Empty(
+            "the frame has no triangles left, and stf does not write frames it cannot read",
+        ))
+        .with_path(path));
+    }
+    mesh.validate().map_err(|e| e.with_path(path))
+}
+
+/// The whole sequence as one USD file: one time sample per frame at its frame number,
+/// with normals; `startTimeCode` and `endTimeCode` the first and last numbers.
+fn write_usd(
+    source: &dyn FrameSource,
+    output: &FramesOutput,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<PathBuf>> {
+    use rayon::prelude::*;
+    let path = &output.dir;
+    let n = source.frame_count();
+    if n == 0 {
+        return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(path));
+    }
+    let up = output.up();
+    let frames = (0..n)
+        .into_par_iter()
+        .map(|t| {
+            let (m, _) = source.load(t)?;
+            check_writable(path, &m).map_err(|e| e.with_frame(t))?;
+            let (m, normals) = super::write::oriented_with_normals(&m, up);
+            progress();
+            Ok(super::usd::UsdFrame::of_mesh(
+                &m,
+                normals,
+                None,
+                source.frame_number(t) as f64,
+            ))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let stage = super::usd::UsdStage::new(
+        up,
+        output.fps,
+        source.frame_number(0) as f64,
+        source.frame_number(n - 1) as f64,
+    );
+    let tmp = temp_name(path);
+    let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+    let result = super::usd::write_usda_to(&file, &frames, &stage)
+        .and_then(|()| file.sync_all().map_err(|e| Error::io(path, e)))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    Ok(vec![path.clone()])
+}
+
+/// The temporary name a file is written under before it is renamed into place.
+fn temp_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
 #[cfg(test)]
@@ -276,22 +470,15 @@ mod tests {
         let d = tmpdir("stale");
         let out = d.join("out");
         let frames: Vec<_> = (0..3).map(|k| icosphere(1.0 + k as f32, 0)).collect();
-        let naming = FrameNaming::default();
+        let output = FramesOutput::new(&out, MeshFormat::Ply);
         prepare_output_dir(&out, false, &Inputs::default()).unwrap();
-        write_frames(&frames, &out, MeshFormat::Ply, &naming, &|| {}).unwrap();
+        write_frames(&frames, &output, &|| {}).unwrap();
         std::fs::write(out.join("notes.txt"), b"mine").unwrap();
         std::fs::write(out.join("frame_0007.obj"), b"old").unwrap();
         std::fs::write(out.join("frame_x.ply"), b"not a frame name").unwrap();
         assert!(prepare_output_dir(&out, false, &Inputs::default()).is_err());
         prepare_output_dir(&out, true, &Inputs::default()).unwrap();
-        write_frames(
-            &frames[..2].to_vec(),
-            &out,
-            MeshFormat::Ply,
-            &naming,
-            &|| {},
-        )
-        .unwrap();
+        write_frames(&frames[..2].to_vec(), &output, &|| {}).unwrap();
         let mut left: Vec<String> = std::fs::read_dir(&out)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -548,18 +548,33 @@ fn read_vertices_le(
 
 /// Binary little-endian PLY: `float x, y, z` and `list uchar int vertex_indices`, the layout
 /// of the real data.
-pub fn write_binary(mesh: &crate::mesh::TriMesh) -> Vec<u8> {
+/// Binary little-endian PLY: `x y z` and, when `normals` has one per vertex, `nx ny nz`
+/// (Blender's importer then shades smooth), and triangles as `list uchar int`.
+pub fn write_binary(mesh: &crate::mesh::TriMesh, normals: &[glam::Vec3]) -> Vec<u8> {
+    let with_normals = !normals.is_empty() && normals.len() == mesh.positions.len();
     let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment written by stf\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        "ply\nformat binary_little_endian 1.0\ncomment written by stf\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
         mesh.positions.len(),
+        if with_normals {
+            "property float nx\nproperty float ny\nproperty float nz\n"
+        } else {
+            ""
+        },
         mesh.triangles.len()
     );
-    let mut out =
-        Vec::with_capacity(header.len() + mesh.positions.len() * 12 + mesh.triangles.len() * 13);
+    let per_vertex = if with_normals { 24 } else { 12 };
+    let mut out = Vec::with_capacity(
+        header.len() + mesh.positions.len() * per_vertex + mesh.triangles.len() * 13,
+    );
     out.extend_from_slice(header.as_bytes());
-    for p in &mesh.positions {
+    for (i, p) in mesh.positions.iter().enumerate() {
         for c in p.to_array() {
             out.extend_from_slice(&c.to_le_bytes());
+        }
+        if with_normals {
+            for c in normals[i].to_array() {
+                out.extend_from_slice(&c.to_le_bytes());
+            }
         }
     }
     for t in &mesh.triangles {
@@ -603,7 +618,7 @@ mod tests {
     #[test]
     fn binary_and_ascii_round_trip() {
         let m = icosphere(0.3, 2);
-        round_trip(&m, &write_binary(&m));
+        round_trip(&m, &write_binary(&m, &[]));
         round_trip(&m, &write_ascii(&m));
     }
 
@@ -637,7 +652,7 @@ mod tests {
     #[test]
     fn every_truncation_is_an_error_not_a_panic() {
         let m = icosphere(1.0, 0);
-        let bytes = write_binary(&m);
+        let bytes = write_binary(&m, &[]);
         for len in 0..bytes.len() {
             let r = parse(&bytes[..len]).and_then(|(p, f)| TriMesh::from_raw(p, f));
             assert!(r.is_err(), "prefix of {len} bytes was accepted");
@@ -653,7 +668,7 @@ mod tests {
     #[test]
     fn truncated_binary_names_the_face() {
         let m = icosphere(1.0, 1);
-        let b = write_binary(&m);
+        let b = write_binary(&m, &[]);
         let e = parse(&b[..b.len() - 20]).unwrap_err();
         assert!(
             matches!(e.kind, crate::error::ErrorKind::Truncated { .. }),
@@ -673,7 +688,7 @@ mod tests {
     #[test]
     fn the_header_ends_at_the_end_header_line_only() {
         let m = icosphere(0.3, 1);
-        let b = write_binary(&m);
+        let b = write_binary(&m, &[]);
         let mut tricky =
             b"ply\ncomment end_header is in this comment\nobj_info xend_header\n".to_vec();
         tricky.extend_from_slice(&b[4..]);

@@ -1,6 +1,12 @@
-//! Mesh sequences on disk: a directory of numbered frames, a printf pattern, or one file.
+//! Mesh sequences on disk: a directory of numbered frames, a pattern, or one file.
 //!
-//! Frames are ordered by the number in their names (`frame_2` before `frame_10`). A gap in
+//! Frames are ordered by the number in their names (`frame_2` before `frame_10`), and keep
+//! it: frame numbers (`fluid.1001.ply` is frame 1001) are what commands and projects name
+//! frames by, and what outputs are named after. Patterns name the number's place in the
+//! printf way (`%04d`, `%d`), Houdini's (`$F4`, `$F`) or with hashes (`####`, as Blender
+//! and Nuke do); a width of 4 matches exactly four digits, `%d` and `$F` any number of
+//! digits. A Mantaflow cache directory (with `mesh/` and `config/` inside) is read from its
+//! `mesh/` folder. A gap in
 //! the numbering is an error naming the missing file, since a silently skipped frame would
 //! break every time-based edit, and so is an entry named like a frame that is not a
 //! readable regular file (a dangling link, a directory, a FIFO), wherever it falls in the
@@ -78,6 +84,100 @@ impl std::str::FromStr for FrameRange {
     }
 }
 
+/// The index of frame `number` in frames `first..first + len`, or an error naming them.
+pub fn index_of_number(number: i64, first: i64, len: usize) -> Result<usize> {
+    let t = number - first;
+    if t < 0 || t >= len as i64 {
+        return Err(Error::invalid_parameter(format!(
+            "frame {number} is not in the sequence, whose frames are {first}..={}",
+            first + len as i64 - 1
+        )));
+    }
+    Ok(t as usize)
+}
+
+/// Where the frame number goes in a file name: `prefix`, the number in `digits` digits
+/// (zero-padded; 0: any number of digits, unpadded), `suffix` (the extension included).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FramePattern {
+    pub prefix: String,
+    pub digits: usize,
+    pub suffix: String,
+}
+
+impl FramePattern {
+    /// The pattern in a file name: `%04d`, `%d`, `$F4`, `$F` or a run of `#` (one place
+    /// per digit); `None` when the name has none, an error when it has two.
+    pub fn parse(name: &str) -> Option<Result<Self>> {
+        let bad = |why: &str| {
+            Error::invalid_parameter(format!(
+                "pattern '{name}': {why} (expected one %04d, %d, $F4, $F or #### in the file name)"
+            ))
+        };
+        let found = if let Some(p) = name.find('%') {
+            let rest = &name[p + 1..];
+            let Some(d) = rest.find('d') else {
+                return Some(Err(bad("% without d")));
+            };
+            let width = &rest[..d];
+            if !width.chars().all(|c| c.is_ascii_digit()) {
+                return Some(Err(bad("bad width")));
+            }
+            let digits = width.parse().unwrap_or(0);
+            (p, p + 2 + d, digits)
+        } else if let Some(p) = name.find("$F") {
+            let rest = &name[p + 2..];
+            let w = rest.len() - rest.trim_start_matches(|c: char| c.is_ascii_digit()).len();
+            let digits = rest[..w].parse().unwrap_or(0);
+            (p, p + 2 + w, digits)
+        } else if let Some(p) = name.find('#') {
+            let w = name[p..].len() - name[p..].trim_start_matches('#').len();
+            (p, p + w, w)
+        } else {
+            return None;
+        };
+        let (start, end, digits) = found;
+        let (prefix, suffix) = (&name[..start], &name[end..]);
+        if suffix.contains(['%', '#']) || suffix.contains("$F") {
+            return Some(Err(bad("two frame numbers")));
+        }
+        if digits > 18 {
+            return Some(Err(bad("too many digits")));
+        }
+        Some(Ok(Self {
+            prefix: prefix.to_string(),
+            digits,
+            suffix: suffix.to_string(),
+        }))
+    }
+
+    /// The frame number in `name`, if the name is of this pattern.
+    pub fn number_of(&self, name: &str) -> Option<u64> {
+        let mid = name
+            .strip_prefix(&self.prefix)?
+            .strip_suffix(&self.suffix)?;
+        let width_ok = if self.digits == 0 {
+            !mid.is_empty()
+        } else {
+            mid.len() == self.digits
+        };
+        if !width_ok || !mid.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        mid.parse().ok()
+    }
+
+    /// The name of frame `number`.
+    pub fn name(&self, number: u64) -> String {
+        format!(
+            "{}{number:0width$}{}",
+            self.prefix,
+            self.suffix,
+            width = self.digits
+        )
+    }
+}
+
 /// Splits a file name into (prefix, number, suffix) around its last run of digits.
 fn split_number(name: &str) -> Option<(&str, u64, &str)> {
     let stem_end = name.rfind('.').unwrap_or(name.len());
@@ -91,13 +191,20 @@ fn split_number(name: &str) -> Option<(&str, u64, &str)> {
 }
 
 impl Sequence {
-    /// Opens a directory, a `%d`/`%0Nd` pattern, or a single mesh file.
+    /// Opens a directory, a pattern ([`FramePattern`]), or a single mesh file.
     pub fn open(spec: &Path) -> Result<Self> {
-        let s = spec.to_string_lossy();
-        if s.contains('%') {
-            return Self::open_pattern(spec);
+        let name = spec
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if let Some(pattern) = FramePattern::parse(&name) {
+            return Self::open_pattern(spec, &pattern?);
         }
         let meta = std::fs::metadata(spec).map_err(|e| Error::io(spec, e))?;
+        // A Mantaflow cache: its meshes are in `mesh/`, next to the `config/` they need.
+        if meta.is_dir() && spec.join("mesh").is_dir() && spec.join("config").is_dir() {
+            return Self::open(&spec.join("mesh"));
+        }
         if meta.is_file() {
             return Ok(Sequence {
                 frames: vec![spec.to_path_buf()],
@@ -147,49 +254,24 @@ impl Sequence {
         Self::from_numbered(files.into_iter().map(|f| (f.1, f.3)).collect(), spec)
     }
 
-    fn open_pattern(pattern: &Path) -> Result<Self> {
-        let dir = pattern
+    fn open_pattern(spec: &Path, pattern: &FramePattern) -> Result<Self> {
+        let dir = spec
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let name = pattern
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let bad = || {
-            Error::invalid_parameter(format!(
-                "pattern '{}': expected one %d or %0Nd in the file name",
-                pattern.display()
-            ))
-        };
-        let p = name.find('%').ok_or_else(bad)?;
-        let rest = &name[p + 1..];
-        let d = rest.find('d').ok_or_else(bad)?;
-        let width = &rest[..d];
-        if !width.chars().all(|c| c.is_ascii_digit()) {
-            return Err(bad());
-        }
-        let (prefix, suffix) = (&name[..p], &rest[d + 1..]);
-        if suffix.contains('%') {
-            return Err(bad());
-        }
         let mut files = Vec::new();
         for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
             let entry = entry.map_err(|e| Error::io(dir, e))?;
             let n = entry.file_name().to_string_lossy().into_owned();
-            if let Some(mid) = n.strip_prefix(prefix).and_then(|m| m.strip_suffix(suffix)) {
-                if !mid.is_empty() && mid.chars().all(|c| c.is_ascii_digit()) {
-                    if let Ok(k) = mid.parse::<u64>() {
-                        files.push((Some(k), entry.path()));
-                    }
-                }
+            if let Some(k) = pattern.number_of(&n) {
+                files.push((Some(k), entry.path()));
             }
         }
         if files.is_empty() {
-            return Err(Error::new(ErrorKind::NoFrames).with_path(pattern));
+            return Err(Error::new(ErrorKind::NoFrames).with_path(spec));
         }
         files.sort();
-        Self::from_numbered(files, pattern)
+        Self::from_numbered(files, spec)
     }
 
     fn from_numbered(files: Vec<(Option<u64>, PathBuf)>, spec: &Path) -> Result<Self> {
@@ -239,6 +321,67 @@ impl Sequence {
 
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
+    }
+
+    /// The number of the first frame (0 for an unnumbered file).
+    pub fn first_number(&self) -> i64 {
+        self.numbers
+            .first()
+            .copied()
+            .flatten()
+            .map_or(0, |n| n as i64)
+    }
+
+    /// The number of frame `t` (frames are numbered without gaps).
+    pub fn number(&self, t: usize) -> i64 {
+        self.first_number() + t as i64
+    }
+
+    /// The index of frame `number`; an error naming the sequence's numbers when it has
+    /// no such frame.
+    pub fn index_of(&self, number: i64) -> Result<usize> {
+        index_of_number(number, self.first_number(), self.len())
+    }
+
+    /// How the files are named, to name outputs after them: the first file's name with
+    /// its number and extension taken out (`None` for an unnumbered file).
+    pub fn naming(&self) -> Option<super::output::FrameNaming> {
+        let path = self.frames.first()?;
+        self.numbers.first().copied().flatten()?;
+        let name = path.file_name()?.to_str()?;
+        let stem = &name[..name.len() - super::MeshKind::of(path)?.extension_len(name)];
+        let end = stem.rfind(|c: char| c.is_ascii_digit())? + 1;
+        let start = stem[..end]
+            .rfind(|c: char| !c.is_ascii_digit())
+            .map_or(0, |i| i + 1);
+        Some(super::output::FrameNaming {
+            prefix: stem[..start].to_string(),
+            digits: end - start,
+            suffix: stem[end..].to_string(),
+        })
+    }
+
+    /// The frames numbered from `start` (a static mesh repeated, an unnumbered file).
+    pub fn numbered_from(mut self, start: u64) -> Self {
+        self.numbers = (0..self.len() as u64).map(|k| Some(start + k)).collect();
+        self
+    }
+
+    /// The sub-sequence of the frames whose numbers are in `range`.
+    pub fn select_numbers(&self, range: FrameRange) -> Result<Self> {
+        let first = self.first_number();
+        let last = first + self.len() as i64 - 1;
+        let end = range.end.map_or(last + 1, |e| e as i64);
+        let start = range.start as i64;
+        if start < first || end > last + 1 || start >= end {
+            return Err(Error::invalid_parameter(format!(
+                "frames {start}..{end} are outside the sequence's frames {first}..={last}"
+            )));
+        }
+        self.select(FrameRange {
+            start: (start - first) as usize,
+            end: Some((end - first) as usize),
+        })
     }
 
     /// The sub-sequence of a frame range (indices into this sequence).

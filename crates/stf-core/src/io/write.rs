@@ -6,16 +6,23 @@
 use std::io::Write;
 use std::path::Path;
 
+use glam::Vec3;
+
+use super::UpAxis;
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 
 /// Output mesh formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum MeshFormat {
-    /// Binary little-endian PLY.
+    /// Binary little-endian PLY, z up (Blender's PLY importer keeps z up).
     Ply,
+    /// Wavefront OBJ, y up (what Blender's OBJ importer assumes by default).
     Obj,
+    /// Binary glTF, y up (the glTF specification's axes).
     Glb,
+    /// USD ASCII: one file holding every frame as time samples, z up (`upAxis = "Z"`).
+    Usda,
 }
 
 impl MeshFormat {
@@ -24,6 +31,7 @@ impl MeshFormat {
             MeshFormat::Ply => "ply",
             MeshFormat::Obj => "obj",
             MeshFormat::Glb => "glb",
+            MeshFormat::Usda => "usda",
         }
     }
 
@@ -32,26 +40,82 @@ impl MeshFormat {
             "ply" => Some(MeshFormat::Ply),
             "obj" => Some(MeshFormat::Obj),
             "glb" | "gltf" => Some(MeshFormat::Glb),
+            "usda" => Some(MeshFormat::Usda),
             _ => None,
         }
+    }
+
+    /// The up axis files of this format have unless told otherwise: y for OBJ and glTF,
+    /// z for PLY and USD as stf writes it (USD says so in its `upAxis`).
+    pub fn default_up(self) -> UpAxis {
+        match self {
+            MeshFormat::Obj | MeshFormat::Glb => UpAxis::Y,
+            MeshFormat::Ply | MeshFormat::Usda => UpAxis::Z,
+        }
+    }
+
+    /// Whether one file holds the whole sequence (USD) rather than one file per frame.
+    pub fn is_one_file(self) -> bool {
+        matches!(self, MeshFormat::Usda)
     }
 
     /// About how many bytes a mesh of `vertices` and `triangles` takes in this format.
     pub fn estimated_size(self, vertices: u64, triangles: u64) -> u64 {
         let (v, t) = match self {
-            MeshFormat::Ply => (12, 13),
-            MeshFormat::Obj => (30, 24),
-            MeshFormat::Glb => (12, 12),
+            MeshFormat::Ply => (24, 13),
+            MeshFormat::Obj => (60, 36),
+            MeshFormat::Glb => (24, 12),
+            MeshFormat::Usda => (60, 24),
         };
         (v * vertices).saturating_add(t * triangles) + 200
     }
 
-    pub fn encode(self, mesh: &TriMesh) -> Vec<u8> {
-        match self {
-            MeshFormat::Ply => super::ply::write_binary(mesh),
-            MeshFormat::Obj => super::obj::write(mesh),
-            MeshFormat::Glb => super::gltf::write_glb(mesh),
+    /// One frame in this format, up axis [`Self::default_up`], with per-vertex normals
+    /// (area-weighted).
+    pub fn encode(self, mesh: &TriMesh) -> Result<Vec<u8>> {
+        self.encode_up(mesh, self.default_up())
+    }
+
+    /// One frame in this format with `up` as its up axis (stf's own frames are z up).
+    pub fn encode_up(self, mesh: &TriMesh, up: UpAxis) -> Result<Vec<u8>> {
+        let (mesh, normals) = oriented_with_normals(mesh, up);
+        Ok(match self {
+            MeshFormat::Ply => super::ply::write_binary(&mesh, &normals),
+            MeshFormat::Obj => super::obj::write(&mesh, &normals),
+            MeshFormat::Glb => super::gltf::write_glb(&mesh, &normals),
+            MeshFormat::Usda => {
+                let frame = super::usd::UsdFrame::of_mesh(&mesh, normals, None, 0.0);
+                super::usd::write_usda(&[frame], &super::usd::UsdStage::new(up, 24.0, 0.0, 0.0))?
+                    .into_bytes()
+            }
+        })
+    }
+}
+
+/// `mesh` (z up) turned so that `up` is up, and its vertex normals turned with it.
+pub fn oriented_with_normals(mesh: &TriMesh, up: UpAxis) -> (TriMesh, Vec<Vec3>) {
+    let vt = crate::mesh::VertexTriangles::build(mesh);
+    let normals = crate::mesh::measures::vertex_normals(mesh, &vt);
+    match up {
+        UpAxis::Z => (mesh.clone(), normals),
+        UpAxis::Y => {
+            let turn = |v: Vec3| from_z_up(v, UpAxis::Y);
+            (
+                TriMesh {
+                    positions: mesh.positions.iter().map(|&p| turn(p)).collect(),
+                    triangles: mesh.triangles.clone(),
+                },
+                normals.into_iter().map(turn).collect(),
+            )
         }
+    }
+}
+
+/// A z-up vector in a frame whose up axis is `up` (the inverse of [`super::to_z_up`]).
+pub fn from_z_up(v: Vec3, up: UpAxis) -> Vec3 {
+    match up {
+        UpAxis::Z => v,
+        UpAxis::Y => Vec3::new(v.x, v.z, -v.y),
     }
 }
 
@@ -93,7 +157,7 @@ pub fn write_mesh(path: &Path, mesh: &TriMesh, format: MeshFormat) -> Result<()>
         .with_path(path));
     }
     mesh.validate().map_err(|e| e.with_path(path))?;
-    write_atomic(path, &format.encode(mesh))
+    write_atomic(path, &format.encode(mesh).map_err(|e| e.with_path(path))?)
 }
 
 #[cfg(test)]

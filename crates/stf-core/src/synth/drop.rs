@@ -16,9 +16,11 @@ use crate::mesh::TriMesh;
 /// Parameters of the demo animation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DemoDrop {
+    /// Number of frames [`demo_drop_sequence`] makes.
     pub frames: usize,
-    /// Grid cell of the polygonisation, metres.
+    /// Grid cell of the polygonisation, metres (clamped to 2 mm–0.5 m).
     pub cell: f32,
+    /// Frames per second: frame t shows time t / fps seconds after the start.
     pub fps: f32,
 }
 

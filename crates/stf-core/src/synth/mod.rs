@@ -22,6 +22,7 @@ pub use spray::{SprayKind, SprayScene};
 pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
+    /// The next value, uniform over all of `u64`.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

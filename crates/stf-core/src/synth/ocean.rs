@@ -14,12 +14,16 @@ use glam::{Vec2, Vec3};
 use super::{grid_plane, SplitMix64};
 use crate::mesh::TriMesh;
 
+/// Parameters of the FFT ocean (module docs), a target to paste onto. Parameters out of
+/// range (`n` not a power of two in 4..=1024, `size` not positive, `wind` about zero,
+/// `rms_height` negative, `fps` not positive, or any not finite) give a flat grid at z = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ocean {
     /// Grid points per side (a power of two).
     pub n: usize,
     /// Side of the square patch, metres; its corner is at `origin`.
     pub size: f32,
+    /// The patch's corner (least x and y) at the mean water level, metres.
     pub origin: Vec3,
     /// Wind velocity, m/s (sets the dominant wavelength `V²/g` and direction).
     pub wind: Vec2,
@@ -27,8 +31,11 @@ pub struct Ocean {
     pub rms_height: f32,
     /// Horizontal (choppy) displacement factor λ; 0 gives a pure height field.
     pub choppiness: f32,
+    /// Number of frames [`Ocean::sequence`] makes.
     pub frames: usize,
+    /// Frames per second: frame t shows time t / fps seconds (must be positive).
     pub fps: f32,
+    /// Seed of the SplitMix64 that draws the spectrum.
     pub seed: u64,
 }
 
@@ -233,6 +240,7 @@ impl Ocean {
         mesh
     }
 
+    /// Frames 0 to `frames − 1`.
     pub fn sequence(&self) -> Vec<TriMesh> {
         (0..self.frames).map(|t| self.frame(t)).collect()
     }

@@ -48,15 +48,24 @@ const GAP: f64 = 0.003;
 /// Which spray.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum SprayKind {
+    /// Up to 14 droplets (radius 4–40 mm) launched anywhere over the pool.
     Sparse,
+    /// Three bursts of up to 14 droplets (radius 4–20 mm) each, leaving a disc of radius
+    /// 3 cm over three frames.
     Bursts,
+    /// A droplet of radius 40 mm with up to 10 small ones (4–10 mm) passing 5–40 mm from
+    /// its surface.
     BigSmallPass,
+    /// Three jets at 3.5–4 m/s emitting droplets 4–7 cm apart.
     Jets,
+    /// Up to 40 droplets leaving and landing around four splash sites.
     SpawnLand,
+    /// Every other kind at once, each in a quarter of the pool, plus a few sparse droplets.
     Mixed,
 }
 
 impl SprayKind {
+    /// Every kind, in declaration order.
     pub const ALL: [SprayKind; 6] = [
         SprayKind::Sparse,
         SprayKind::Bursts,
@@ -66,6 +75,7 @@ impl SprayKind {
         SprayKind::Mixed,
     ];
 
+    /// A short human-readable name, e.g. `"fast jets"` (for reports; not parsed).
     pub fn name(self) -> &'static str {
         match self {
             SprayKind::Sparse => "sparse",
@@ -81,13 +91,17 @@ impl SprayKind {
 /// One droplet: its radius and its state at its first frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Droplet {
+    /// Its identity: its index in [`SprayScene::droplets`].
     pub id: usize,
+    /// Radius, metres.
     pub radius: f64,
     /// First frame it is in.
     pub birth: usize,
     /// Centre at time `t0` (seconds), and velocity then (m/s), in the z-up frame.
     pub t0: f64,
+    /// Centre at `t0`, metres.
     pub p0: DVec3,
+    /// Velocity at `t0`, m/s.
     pub v0: DVec3,
     /// First frame it is no longer in (it reached the pool or the sequence ended).
     pub end: usize,
@@ -101,6 +115,7 @@ impl Droplet {
         self.p0 + self.v0 * dt + 0.5 * SPRAY_GRAVITY * dt * dt
     }
 
+    /// Whether it is in frame `t`: `birth ≤ t < end`.
     pub fn alive(&self, t: usize) -> bool {
         (self.birth..self.end).contains(&t)
     }
@@ -109,10 +124,15 @@ impl Droplet {
 /// A generated spray: its frames and every droplet's identity.
 #[derive(Debug, Clone)]
 pub struct SprayScene {
+    /// Which spray.
     pub kind: SprayKind,
+    /// Number of frames.
     pub frames: usize,
+    /// The seed it was generated with.
     pub seed: u64,
+    /// Frame rate and orientation.
     pub options: SprayOptions,
+    /// Every droplet, indexed by id.
     pub droplets: Vec<Droplet>,
     pool: TriMesh,
 }

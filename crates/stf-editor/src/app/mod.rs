@@ -41,17 +41,10 @@ pub struct Options {
 
 /// The built-in demo animation (the `stf demo` splash, 48 frames).
 pub fn demo_target() -> SequenceSpec {
-    SequenceSpec {
-        path: None,
-        generate: Some(Procedural::Drop {
-            frames: 48,
-            cell: stf_core::synth::DemoDrop::default().cell,
-        }),
-        frames: None,
-        weld: None,
-        repeat: None,
-        paint: Vec::new(),
-    }
+    SequenceSpec::generated(Procedural::Drop {
+        frames: 48,
+        cell: stf_core::synth::DemoDrop::default().cell,
+    })
 }
 
 /// The document `input` names: a project, a sequence, or the demo.

@@ -71,19 +71,12 @@ impl EditorApp {
             ui.add(egui::DragValue::new(n).range(1..=10_000).prefix("frames "));
             if ui.button("New on a plane").clicked() {
                 let (resolution, size, z, frames) = self.view.paths.plane;
-                let spec = SequenceSpec {
-                    path: None,
-                    generate: Some(Procedural::Plane {
-                        resolution,
-                        size,
-                        origin: Vec3::new(0.0, 0.0, z),
-                        frames,
-                    }),
-                    frames: None,
-                    weld: None,
-                    repeat: None,
-                    paint: Vec::new(),
-                };
+                let spec = SequenceSpec::generated(Procedural::Plane {
+                    resolution,
+                    size,
+                    origin: Vec3::new(0.0, 0.0, z),
+                    frames,
+                });
                 self.guarded(Then::Target(spec));
                 ui.close();
             }

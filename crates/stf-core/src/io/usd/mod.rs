@@ -87,11 +87,25 @@ pub const MAX_DEPTH: usize = 64;
 /// a fixed 256 MiB).
 pub const MAX_EXPANSION: u64 = 16;
 
-/// The stage's up axis.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which axis points up in a file (a USD stage's `upAxis`; stf's own frames are z up).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum UpAxis {
     Y,
     Z,
+}
+
+impl std::str::FromStr for UpAxis {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "y" => Ok(UpAxis::Y),
+            "z" => Ok(UpAxis::Z),
+            _ => Err(Error::invalid_parameter(format!(
+                "up axis '{s}': expected y or z"
+            ))),
+        }
+    }
 }
 
 /// Stage metadata and the name of the mesh prim.
@@ -121,7 +135,38 @@ pub struct UsdFrame {
     pub velocities: Option<Vec<Vec3>>,
 }
 
+impl UsdStage {
+    /// What stf writes: metres, `up` as `upAxis`, `fps` time codes per second, frames
+    /// `start..=end`, the prim named `liquid`.
+    pub fn new(up: UpAxis, fps: f64, start: f64, end: f64) -> Self {
+        Self {
+            up_axis: up,
+            meters_per_unit: 1.0,
+            time_codes_per_second: fps,
+            start,
+            end,
+            prim_name: "liquid".into(),
+        }
+    }
+}
+
 impl UsdFrame {
+    /// A time sample of `mesh` at `time`, with its normals (and velocities).
+    pub fn of_mesh(
+        mesh: &crate::mesh::TriMesh,
+        normals: Vec<Vec3>,
+        velocities: Option<Vec<Vec3>>,
+        time: f64,
+    ) -> Self {
+        Self {
+            time,
+            positions: mesh.positions.clone(),
+            triangles: mesh.triangles.clone(),
+            normals: (normals.len() == mesh.positions.len()).then_some(normals),
+            velocities,
+        }
+    }
+
     /// The triangles as [`crate::mesh::TriMesh::from_raw`] takes them.
     pub fn raw_faces(&self) -> Vec<[i64; 3]> {
         self.triangles

@@ -135,7 +135,8 @@ fn is_vec3_type(ty: &str) -> bool {
     )
 }
 
-fn parse_f64(tok: Tok, line: usize) -> Result<f64> {
+/// A number token read straight as `T` (an `f32` is rounded once, not through `f64`).
+fn parse_float<T: std::str::FromStr>(tok: Tok, line: usize) -> Result<T> {
     let s = match tok {
         Tok::Number(s) | Tok::Ident(s) => s,
         other => {
@@ -145,25 +146,7 @@ fn parse_f64(tok: Tok, line: usize) -> Result<f64> {
             ))
         }
     };
-    s.parse::<f64>().map_err(|_| {
-        err_at(
-            line,
-            format!("'{}' is not a number", crate::error::one_line(s, 40)),
-        )
-    })
-}
-
-fn parse_f32(tok: Tok, line: usize) -> Result<f32> {
-    let s = match tok {
-        Tok::Number(s) | Tok::Ident(s) => s,
-        other => {
-            return Err(err_at(
-                line,
-                format!("expected a number, found {}", other.describe()),
-            ))
-        }
-    };
-    s.parse::<f32>().map_err(|_| {
+    s.parse::<T>().map_err(|_| {
         err_at(
             line,
             format!("'{}' is not a number", crate::error::one_line(s, 40)),
@@ -297,7 +280,7 @@ impl<'a> Parser<'a> {
     fn layer_metadata(&mut self, m: &mut LayerMeta) -> Result<()> {
         self.expect(b'(')?;
         self.metadata(|key, v, line| {
-            let num = || parse_f64(v, line);
+            let num = || parse_float::<f64>(v, line);
             match key {
                 "upAxis" => {
                     m.up_axis = Some(match v {
@@ -515,34 +498,29 @@ impl<'a> Parser<'a> {
 
     /// Reads the value after `=` of a mesh attribute into the mesh.
     fn mesh_attribute(&mut self, s: Slot, samples: bool, line: usize) -> Result<()> {
-        let ints = |p: &mut Self| p.opinion(samples, Self::int_array);
-        let vecs = |p: &mut Self| p.opinion(samples, Self::vec3_array);
+        let (ints, vecs) = (Self::int_array, Self::vec3_array);
         match s {
-            Slot::Counts => {
-                let o = ints(self)?;
-                self.with_mesh(|m| m.counts.add(o, line));
-            }
-            Slot::Indices => {
-                let o = ints(self)?;
-                self.with_mesh(|m| m.indices.add(o, line));
-            }
-            Slot::Points => {
-                let o = vecs(self)?;
-                self.with_mesh(|m| m.points.add(o, line));
-            }
-            Slot::Normals => {
-                let o = vecs(self)?;
-                self.with_mesh(|m| m.normals.add(o, line));
-            }
+            Slot::Counts => self.add_opinion(samples, line, ints, |m| &mut m.counts),
+            Slot::Indices => self.add_opinion(samples, line, ints, |m| &mut m.indices),
+            Slot::Points => self.add_opinion(samples, line, vecs, |m| &mut m.points),
+            Slot::Normals => self.add_opinion(samples, line, vecs, |m| &mut m.normals),
             Slot::PrimvarNormals => {
-                let o = vecs(self)?;
-                self.with_mesh(|m| m.primvar_normals.add(o, line));
+                self.add_opinion(samples, line, vecs, |m| &mut m.primvar_normals)
             }
-            Slot::Velocities => {
-                let o = vecs(self)?;
-                self.with_mesh(|m| m.velocities.add(o, line));
-            }
+            Slot::Velocities => self.add_opinion(samples, line, vecs, |m| &mut m.velocities),
         }
+    }
+
+    /// Reads one opinion with `item` into the mesh attribute that `attr` picks.
+    fn add_opinion<T>(
+        &mut self,
+        samples: bool,
+        line: usize,
+        item: fn(&mut Self) -> Result<T>,
+        attr: fn(&mut MeshPrim) -> &mut Attr<T>,
+    ) -> Result<()> {
+        let o = self.opinion(samples, item)?;
+        self.with_mesh(|m| attr(m).add(o, line));
         Ok(())
     }
 
@@ -576,27 +554,59 @@ impl<'a> Parser<'a> {
             if t == Tok::Punct(b'}') {
                 break;
             }
-            let time = parse_f64(t, tline)?;
+            let time: f64 = parse_float(t, tline)?;
             if !time.is_finite() {
                 return Err(err_at(tline, format!("time code {time}")));
             }
             self.expect(b':')?;
             out.push((time, value(self)?));
-            match self.lx.next()? {
-                (Tok::Punct(b','), _) => {}
-                (Tok::Punct(b'}'), _) => break,
-                (o, l) => {
-                    return Err(err_at(
-                        l,
-                        format!("expected ',' or '}}', found {}", o.describe()),
-                    ))
-                }
+            if self.list_closed(b'}')? {
+                break;
             }
         }
         Ok(Opinion::Samples(out))
     }
 
+    /// Reads what follows a list item: `,` (false) or the list's `close` (true).
+    fn list_closed(&mut self, close: u8) -> Result<bool> {
+        match self.lx.next()? {
+            (Tok::Punct(b','), _) => Ok(false),
+            (Tok::Punct(c), _) if c == close => Ok(true),
+            (o, l) => Err(err_at(
+                l,
+                format!(
+                    "expected ',' or '{}', found {}",
+                    close as char,
+                    o.describe()
+                ),
+            )),
+        }
+    }
+
     fn int_array(&mut self) -> Result<Vec<i32>> {
+        self.array(|_, t, line| parse_i32(t, line))
+    }
+
+    fn vec3_array(&mut self) -> Result<Vec<Vec3>> {
+        self.array(|p, t, line| {
+            if t != Tok::Punct(b'(') {
+                return Err(err_at(
+                    line,
+                    format!("expected '(', found {}", t.describe()),
+                ));
+            }
+            let mut c = [0f32; 3];
+            for (k, x) in c.iter_mut().enumerate() {
+                let (t, line) = p.lx.next()?;
+                *x = parse_float::<f32>(t, line)?;
+                p.expect(if k < 2 { b',' } else { b')' })?;
+            }
+            Ok(Vec3::from_array(c))
+        })
+    }
+
+    /// A `[...]` list whose items `item` reads from their first token on.
+    fn array<T>(&mut self, item: fn(&mut Self, Tok<'a>, usize) -> Result<T>) -> Result<Vec<T>> {
         self.expect(b'[')?;
         let mut out = Vec::new();
         loop {
@@ -604,51 +614,9 @@ impl<'a> Parser<'a> {
             if t == Tok::Punct(b']') {
                 return Ok(out);
             }
-            out.push(parse_i32(t, line)?);
-            match self.lx.next()? {
-                (Tok::Punct(b','), _) => {}
-                (Tok::Punct(b']'), _) => return Ok(out),
-                (o, l) => {
-                    return Err(err_at(
-                        l,
-                        format!("expected ',' or ']', found {}", o.describe()),
-                    ))
-                }
-            }
-        }
-    }
-
-    fn vec3_array(&mut self) -> Result<Vec<Vec3>> {
-        self.expect(b'[')?;
-        let mut out = Vec::new();
-        loop {
-            let (t, line) = self.lx.next()?;
-            match t {
-                Tok::Punct(b']') => return Ok(out),
-                Tok::Punct(b'(') => {}
-                o => {
-                    return Err(err_at(
-                        line,
-                        format!("expected '(', found {}", o.describe()),
-                    ))
-                }
-            }
-            let mut c = [0f32; 3];
-            for (k, x) in c.iter_mut().enumerate() {
-                let (t, line) = self.lx.next()?;
-                *x = parse_f32(t, line)?;
-                self.expect(if k < 2 { b',' } else { b')' })?;
-            }
-            out.push(Vec3::from_array(c));
-            match self.lx.next()? {
-                (Tok::Punct(b','), _) => {}
-                (Tok::Punct(b']'), _) => return Ok(out),
-                (o, l) => {
-                    return Err(err_at(
-                        l,
-                        format!("expected ',' or ']', found {}", o.describe()),
-                    ))
-                }
+            out.push(item(self, t, line)?);
+            if self.list_closed(b']')? {
+                return Ok(out);
             }
         }
     }
