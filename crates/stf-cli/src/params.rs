@@ -62,9 +62,9 @@ impl SequenceArgs {
         }
     }
 
-    /// The frames as a project reads them (relative paths against the working directory).
+    /// The frames as a project reads them (a relative path from the working directory).
     pub fn open(&self) -> Result<Box<dyn FrameSource + Send + Sync>> {
-        Ok(self.spec().open(Path::new("."))?)
+        Ok(self.spec().open(Path::new(""))?)
     }
 }
 

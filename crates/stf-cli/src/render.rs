@@ -126,7 +126,7 @@ pub fn contact_sheet_cmd(a: ContactSheetArgs) -> Result<()> {
     for p in &a.seqs {
         let seq = SequenceArgs::of_path(p.clone());
         sources.push(seq.open()?);
-        inputs.extend(seq.spec().input_files(Path::new("."))?);
+        inputs.extend(seq.spec().input_files(Path::new(""))?);
     }
     let rows: Vec<&dyn FrameSource> = sources
         .iter()

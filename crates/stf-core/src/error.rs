@@ -128,8 +128,10 @@ pub enum ErrorKind {
 pub struct Error {
     /// The file the error is about; `None` when not tied to a file.
     pub path: Option<PathBuf>,
-    /// 0-based index of the frame in its sequence; `None` when not tied to a frame.
-    pub frame: Option<usize>,
+    /// The frame: its number in its sequence (`fluid.1004.ply` is frame 1004), or its
+    /// 0-based index where only that is known (sequences without numbers count from 0);
+    /// `None` when not tied to a frame.
+    pub frame: Option<i64>,
     /// The vertex, face, line, byte, feature or accessor; `None` when unknown.
     pub element: Option<Element>,
     /// What went wrong.
@@ -189,8 +191,8 @@ impl Error {
         self
     }
 
-    /// Sets the frame (0-based sequence index), keeping one set closer to the cause.
-    pub fn with_frame(mut self, frame: usize) -> Self {
+    /// Sets the frame (see [`Error::frame`]), keeping one set closer to the cause.
+    pub fn with_frame(mut self, frame: i64) -> Self {
         if self.frame.is_none() {
             self.frame = Some(frame);
         }

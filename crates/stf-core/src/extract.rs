@@ -253,7 +253,8 @@ pub fn extract(
         .map(|t| {
             run.check()?;
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) = analyze_frame(&mesh, t, params, run).map_err(|e| e.with_frame(t))?;
+            let (mut s, f) = analyze_frame(&mesh, t, params, run)
+                .map_err(|e| e.with_frame(source.frame_number(t)))?;
             s.repairs = repairs;
             (run.progress)();
             Ok((s, f))
@@ -364,7 +365,8 @@ impl FeatureSet {
 
     /// Checks that `mesh` is frame `t` of the sequence this set was extracted from: the
     /// vertex and triangle counts stored per frame must match, so that a feature file made
-    /// for another sequence cannot cut or copy the wrong vertices.
+    /// for another sequence cannot cut or copy the wrong vertices. The caller names the
+    /// frame (by its number).
     pub fn check_frame(&self, t: usize, mesh: &TriMesh) -> Result<()> {
         let Some(f) = self.frames.get(t) else {
             return Err(Error::invalid_parameter(format!(
@@ -374,14 +376,13 @@ impl FeatureSet {
         };
         if (f.vertices, f.triangles) != (mesh.vertex_count(), mesh.triangle_count()) {
             return Err(Error::invalid_parameter(format!(
-                "the features were extracted from another sequence: its frame {t} had {} \
-                 vertices and {} triangles, this one has {} and {}",
+                "the features were extracted from another sequence: this frame had {} \
+                 vertices and {} triangles there, it has {} and {} here",
                 f.vertices,
                 f.triangles,
                 mesh.vertex_count(),
                 mesh.triangle_count()
-            ))
-            .with_frame(t));
+            )));
         }
         Ok(())
     }

@@ -36,7 +36,8 @@ pub struct FeatureId(pub usize);
 
 impl std::fmt::Display for FeatureId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}", self.0)
+        // As the number, so that widths and alignment apply.
+        std::fmt::Display::fmt(&self.0, f)
     }
 }
 

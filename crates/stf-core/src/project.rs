@@ -797,9 +797,9 @@ impl UsdFrames {
         let weld = spec.weld.unwrap_or(0.0);
         let mut frames = Vec::with_capacity(seq.frames.len());
         let mut repairs = Vec::with_capacity(seq.frames.len());
-        for (k, f) in seq.frames.iter().enumerate() {
+        for f in &seq.frames {
             let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
-                .map_err(|e| e.with_path(&path).with_frame(k))?;
+                .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
             let m = if weld > 0.0 {
                 let (w, wr) = crate::mesh::weld::weld(&m, weld);
                 r.welded_vertices += wr.welded_vertices;
@@ -970,6 +970,7 @@ impl FrameSource for PreparedProject {
     /// The edited frame `t`: the target's frame with the cuts, then the pastes, applied.
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         let (mut mesh, repairs) = self.target.load(t)?;
+        let number = self.target.frame_number(t);
         if let Some(set) = &self.target_features {
             let here: Vec<_> = self
                 .cuts
@@ -978,13 +979,14 @@ impl FrameSource for PreparedProject {
                 .collect();
             if !here.is_empty() {
                 // Features made for another sequence are refused, not cut at random.
-                set.check_frame(t, &mesh)?;
-                mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(t))?;
+                set.check_frame(t, &mesh)
+                    .map_err(|e| e.with_frame(number))?;
+                mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(number))?;
             }
         }
         let time = self.paste_time(t);
         for (clip, edit) in &self.pastes {
-            mesh = paste_clip_frame(&mesh, clip, edit, time).map_err(|e| e.with_frame(t))?;
+            mesh = paste_clip_frame(&mesh, clip, edit, time).map_err(|e| e.with_frame(number))?;
         }
         Ok((mesh, repairs))
     }

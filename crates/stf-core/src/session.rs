@@ -234,7 +234,8 @@ impl ClipTask {
                         run.check()?;
                         let (m, _) = source.load(t)?;
                         // Features read from a file made for another sequence are refused.
-                        set.check_frame(t, &m)?;
+                        set.check_frame(t, &m)
+                            .map_err(|e| e.with_frame(source.frame_number(t)))?;
                         (run.progress)();
                         Ok(m)
                     },

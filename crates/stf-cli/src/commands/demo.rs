@@ -188,11 +188,11 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     )?;
     write_file(
         &a.out_dir.join("features.json"),
-        serde_json::to_string_pretty(&features_json(&set))?.as_bytes(),
+        serde_json::to_string_pretty(&features_json(&set, 0))?.as_bytes(),
         true,
         &none,
     )?;
-    print_table(&set, 2)?;
+    print_table(&set, 0, 2)?;
 
     // Copy the falling ball, then paste it again: moved, slowed down 1.5× and faded out,
     // starting four frames later.

@@ -17,9 +17,9 @@ pub struct FeatureChoice {
     /// Or the feature whose selected vertex is nearest to this point at --frame.
     #[arg(long, value_name = "X,Y,Z", requires = "frame")]
     pick: Option<String>,
-    /// Frame of --pick.
-    #[arg(long)]
-    frame: Option<usize>,
+    /// Frame number of --pick, as the sequence numbers its frames.
+    #[arg(long, allow_negative_numbers = true)]
+    frame: Option<i64>,
     /// Reuse features written by `stf extract -o` for this sequence instead of extracting.
     #[arg(long, value_name = "FEATURES.stfx")]
     features: Option<PathBuf>,
@@ -74,10 +74,11 @@ impl FeatureChoice {
                 }
                 self.feature.clone()
             }
-            ([], Some(p), Some(t)) => {
+            ([], Some(p), Some(n)) => {
+                let t = target_index(session, n).context("--frame")?;
                 let p = vec3_arg("pick", p)?;
                 let (mesh, _) = session.target().load(t)?;
-                set.check_frame(t, &mesh)?;
+                set.check_frame(t, &mesh).map_err(|e| e.with_frame(n))?;
                 let i = stf_core::feature::pick(
                     &set.features,
                     &mesh,
@@ -85,7 +86,7 @@ impl FeatureChoice {
                     stf_core::feature::PickQuery::Point(p),
                     f32::INFINITY,
                 )
-                .with_context(|| format!("no feature at frame {t}"))?;
+                .with_context(|| format!("no feature at frame {n}"))?;
                 vec![set.features[i].id]
             }
             _ => bail!("give --feature ID, or --pick X,Y,Z with --frame T"),
@@ -100,7 +101,8 @@ impl FeatureChoice {
                 .map(|i| set.features[i].start())
                 .min();
             if let Some(t) = first {
-                set.check_frame(t, &session.target().load(t)?.0)?;
+                set.check_frame(t, &session.target().load(t)?.0)
+                    .map_err(|e| e.with_frame(target_number(session, t)))?;
             }
         }
         Ok((set, ids))
@@ -178,8 +180,8 @@ pub fn copy(a: CopyArgs) -> Result<()> {
             .map(|f| f.id.to_string())
             .collect::<Vec<_>>()
             .join(","),
-        clip.start(),
-        clip.start() + clip.len() - 1,
+        target_number(&session, clip.start()),
+        target_number(&session, clip.start() + clip.len() - 1),
         a.output.display()
     );
     print_clip(&clip)?;
@@ -285,36 +287,122 @@ pub struct CutArgs {
 /// Where a command writes edited frames.
 #[derive(Args)]
 pub struct FramesOut {
-    /// Output directory for the edited frames (must not exist unless --force).
+    /// Where the edited frames go: a directory (named as the input's files are, else
+    /// frame_0000...), a pattern such as out/splash.####.ply (also %04d or $F4), or one
+    /// .usda file for the whole sequence. Must not exist unless --force.
     #[arg(short, long)]
     output: PathBuf,
-    /// ply, obj or glb.
-    #[arg(long, default_value = "ply")]
-    format: String,
+    /// ply, obj, glb or usda; default: the pattern's or file's extension, else ply.
+    #[arg(long)]
+    format: Option<String>,
+    /// Frames per second written into USD (timeCodesPerSecond).
+    #[arg(long, default_value_t = 24.0)]
+    fps: f64,
+    /// Replace an earlier output: its frames of the same naming are removed, other files
+    /// are kept.
     #[arg(long)]
     force: bool,
     #[command(flatten)]
     limit: OutputLimit,
 }
 
+/// `--format`'s value as a format.
+pub(crate) fn format_arg(f: &str) -> Result<MeshFormat> {
+    MeshFormat::parse(f).with_context(|| format!("--format: '{f}' is not ply, obj, glb or usda"))
+}
+
+/// An output path as a place for frames: a directory, a file-name pattern (its directory
+/// and naming; its extension, when it names a format, the default format), or a `.usda`
+/// file. `format` overrides the default; `project` is the format otherwise.
+pub(crate) fn frames_output(
+    path: &Path,
+    format: Option<&str>,
+    fallback: MeshFormat,
+) -> Result<FramesOutput> {
+    use stf_core::io::output::FrameNaming;
+    use stf_core::io::FramePattern;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = Path::new(&name)
+        .extension()
+        .and_then(|e| e.to_str())
+        .and_then(MeshFormat::parse);
+    let explicit = format.map(format_arg).transpose()?;
+    if let Some(pattern) = FramePattern::parse(&name) {
+        let pattern = pattern?;
+        let format = explicit.or(ext).unwrap_or(fallback);
+        if format.is_one_file() {
+            bail!(
+                "-o {}: a pattern names one file per frame; write USD to one .usda file",
+                path.display()
+            );
+        }
+        let dir = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            Some(p) => p.to_path_buf(),
+            None => PathBuf::from("."),
+        };
+        return Ok(FramesOutput {
+            naming: Some(FrameNaming::of_pattern(&pattern)),
+            ..FramesOutput::new(dir, format)
+        });
+    }
+    let format = match (explicit, ext) {
+        (Some(f), _) => f,
+        (None, Some(MeshFormat::Usda)) => MeshFormat::Usda,
+        _ => fallback,
+    };
+    if format.is_one_file() && ext != Some(MeshFormat::Usda) {
+        bail!(
+            "-o {}: USD output is one file; name it NAME.usda",
+            path.display()
+        );
+    }
+    Ok(FramesOutput::new(path, format))
+}
+
 impl FramesOut {
-    /// The output of `session`'s edited frames, its format checked and its size estimated
-    /// against --max-output-gb before any work.
-    fn output(&self, session: &EditSession) -> Result<FramesOutput> {
-        let format = MeshFormat::parse(&self.format)
-            .with_context(|| format!("--format: '{}' is not ply, obj or glb", self.format))?;
+    /// The output of `session`'s edited frames with `up` as its axis (the input's --up),
+    /// its format checked and its size estimated against --max-output-gb before any work.
+    fn output(
+        &self,
+        session: &EditSession,
+        up: Option<stf_core::io::UpAxis>,
+    ) -> Result<FramesOutput> {
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
+            bail!("--fps must be in (0, 1000], got {}", self.fps);
+        }
+        let output = frames_output(&self.output, self.format.as_deref(), MeshFormat::Ply)?;
         self.limit
-            .check_project(session.project(), session.base(), format)?;
+            .check_project(session.project(), session.base(), output.format)?;
         Ok(FramesOutput {
             force: self.force,
-            ..FramesOutput::new(&self.output, format)
+            up,
+            fps: self.fps,
+            ..output
         })
     }
 }
 
+/// Frame number `n` of the session's target as an index, or an error naming its range.
+pub(crate) fn target_index(session: &EditSession, n: i64) -> Result<usize> {
+    let target = session.target();
+    Ok(stf_core::io::index_of_number(
+        n,
+        target.frame_number(0),
+        target.frame_count(),
+    )?)
+}
+
+/// Index `t` of the session's target as its frame number.
+pub(crate) fn target_number(session: &EditSession, t: usize) -> i64 {
+    session.target().frame_number(0) + t as i64
+}
+
 pub fn cut(a: CutArgs) -> Result<()> {
     let mut session = a.choice.session(&a.seq)?;
-    let output = a.out.output(&session)?;
+    let output = a.out.output(&session, a.seq.up)?;
     let extra = a.choice.inputs();
     session.check_output(&output, &extra)?;
     let (set, ids) = a.choice.chosen(&mut session)?;
@@ -328,8 +416,8 @@ pub fn cut(a: CutArgs) -> Result<()> {
         outln!(
             "cut feature {} (frames {}..={}, {} closed)",
             f.id,
-            f.start(),
-            f.end(),
+            target_number(&session, f.start()),
+            target_number(&session, f.end()),
             f.frames.iter().filter(|f| f.closed).count(),
         );
     }
@@ -357,9 +445,10 @@ pub struct PasteArgs {
     /// relax it to its membrane first, replacing its detail (pasting over a feature).
     #[arg(long, value_parser = ["add", "replace"], default_value = "add")]
     mode: String,
-    /// Target frame of the clip's first frame.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
-    frame: i64,
+    /// The target's frame number where the clip's first frame plays; default: the target's
+    /// first frame. It may lie before or after the target (the clip then plays in part).
+    #[arg(long, allow_negative_numbers = true)]
+    frame: Option<i64>,
     /// Rotation in the clip's frame, degrees about x, then y, then z (with --at, z is the
     /// surface normal: AZ turns the clip about it).
     #[arg(long, value_name = "AX,AY,AZ", allow_hyphen_values = true)]
@@ -430,7 +519,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
         align: !a.no_align,
         rotate_deg: opt_vec3("rotate-deg", &a.rotate_deg)?.unwrap_or(glam::Vec3::ZERO),
         scale: opt_vec3("scale", &a.scale)?.unwrap_or(glam::Vec3::ONE),
-        frame: a.frame,
+        frame: a.frame.unwrap_or(0),
         time_scale: a.time_scale,
         fade_in: a.fade_in,
         fade_out: a.fade_out,
@@ -446,27 +535,39 @@ pub fn paste(a: PasteArgs) -> Result<()> {
             ..Default::default()
         },
     };
+    let mut edit = edit;
     edit.validate()?;
-    let timing = edit.timing();
     let at = edit.at;
-    let mut project = Project::on_target(a.target.spec());
     let clip_ref = ClipRef::File(a.clip.clone());
+    let mut project = Project::on_target(a.target.spec());
+    let mut session = EditSession::open(project.clone(), Path::new(""))?;
+    let first = session.target().frame_number(0);
+    let last = first + session.target().frame_count() as i64 - 1;
+    edit.frame = a.frame.unwrap_or(first);
+    let timing = edit.timing();
     project.operations = vec![Operation::Paste {
         clip: clip_ref.clone(),
         edit: Box::new(edit),
     }];
-    let mut session = EditSession::open(project, Path::new(""))?;
-    let output = a.out.output(&session)?;
+    session.set_project(project)?;
+    let output = a.out.output(&session, a.target.up)?;
     let mut extra: Vec<&Path> = Vec::new();
     extra.extend(a.trajectory.as_deref());
     extra.extend(a.keyframes.as_deref());
-    let frames = write_edited(&mut session, output, &extra)?;
-    let clip = session
-        .cached_clip(&clip_ref)
-        .context("the pasted clip is not at hand")?;
-    let shown = (0..frames)
-        .filter(|&t| timing.clip_time_at(clip.len(), t as i64).is_some())
+    session.check_output(&output, &extra)?;
+    let clip = session.clip(&clip_ref, &stf_core::Run::on(kernels()?))?;
+    // Before any work: a paste that plays in no frame is a mistake, not an edit.
+    let shown = (first..=last)
+        .filter(|&n| timing.clip_time_at(clip.len(), n).is_some())
         .count();
+    if shown == 0 {
+        bail!(
+            "--frame {}: the {}-frame clip plays in none of the target's frames {first}..={last}",
+            timing.t0,
+            clip.len()
+        );
+    }
+    let frames = write_edited(&mut session, output, &extra)?;
     outln!(
         "pasted a {}-frame clip into {} of {} target frames at {:?}; wrote {}",
         clip.len(),
@@ -484,10 +585,17 @@ pub fn paste(a: PasteArgs) -> Result<()> {
 pub struct ApplyArgs {
     /// The edit project (JSON).
     project: PathBuf,
-    /// Output format instead of the project's.
+    /// Output format instead of the project's: ply, obj, glb or usda.
     #[arg(long)]
     format: Option<String>,
-    /// Output directory (must not exist unless --force).
+    /// The output's up axis instead of the project's, y or z.
+    #[arg(long, value_name = "AXIS")]
+    up: Option<stf_core::io::UpAxis>,
+    /// Frames per second written into USD instead of the project's.
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Where the edited frames go: a directory, a pattern such as out/splash.####.ply, or
+    /// one .usda file (must not exist unless --force).
     #[arg(short, long)]
     output: PathBuf,
     #[arg(long)]
@@ -498,11 +606,15 @@ pub struct ApplyArgs {
 
 pub fn apply(a: ApplyArgs) -> Result<()> {
     let project = Project::read(&a.project)?;
-    let format = match &a.format {
-        Some(f) => MeshFormat::parse(f)
-            .with_context(|| format!("--format: '{f}' is not ply, obj or glb"))?,
-        None => project.format(),
-    };
+    let mut output = frames_output(&a.output, a.format.as_deref(), project.format())?;
+    let format = output.format;
+    let fps = a.fps.or(project.output.fps).unwrap_or(24.0);
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        bail!("--fps must be in (0, 1000], got {fps}");
+    }
+    output.up = a.up.or(project.output.up);
+    output.fps = fps;
+    output.force = a.force;
     let base = a
         .project
         .parent()
@@ -514,10 +626,6 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         .check_project(&project, &base, format)
         .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
     let mut session = EditSession::open(project, &base).map_err(in_project)?;
-    let output = FramesOutput {
-        force: a.force,
-        ..FramesOutput::new(&a.output, format)
-    };
     let extra = [a.project.as_path()];
     session.check_output(&output, &extra)?;
     let frames = write_edited(&mut session, output, &extra)

@@ -49,7 +49,7 @@ impl FrameInfo {
 pub fn info(a: InfoArgs) -> Result<()> {
     use rayon::prelude::*;
     let seq = a.seq.open()?;
-    let files = a.seq.spec().input_files(Path::new("."))?;
+    let files = a.seq.spec().input_files(Path::new(""))?;
     let pb = progress(seq.frame_count(), "reading");
     let frames: Vec<FrameInfo> = (0..seq.frame_count())
         .into_par_iter()
@@ -162,10 +162,14 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
     if let Some(o) = &a.output {
         write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
     }
+    let first = session.target().frame_number(0);
     if a.json {
-        outln!("{}", serde_json::to_string_pretty(&features_json(&set))?);
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&features_json(&set, first))?
+        );
     } else {
-        print_table(&set, a.min_frames)?;
+        print_table(&set, first, a.min_frames)?;
         if let Some(o) = &a.output {
             outln!("wrote {}", o.display());
         }
@@ -203,7 +207,9 @@ pub(crate) fn write_edited(
         pb.set_message(stage.to_string());
     });
     pb.finish_and_clear();
-    Ok(files?.len())
+    files?;
+    // Frames, not files: USD holds them all in one.
+    Ok(session.target().frame_count())
 }
 
 pub(crate) static BACKEND: std::sync::OnceLock<stf_gpu::Backend> = std::sync::OnceLock::new();
@@ -226,7 +232,9 @@ pub fn kernels() -> Result<&'static dyn stf_core::Kernels> {
     }
 }
 
-pub fn features_json(set: &FeatureSet) -> serde_json::Value {
+/// The features as JSON, frames named by their numbers (`first` is the first frame's).
+pub fn features_json(set: &FeatureSet, first: i64) -> serde_json::Value {
+    let number = |t: usize| first + t as i64;
     json!({
         "frames": set.frames.len(),
         "characteristic_length": set.characteristic_length,
@@ -248,10 +256,10 @@ pub fn features_json(set: &FeatureSet) -> serde_json::Value {
         },
         "features": set.features.iter().map(|f| json!({
             "id": f.id,
-            "start": f.start(),
-            "end": f.end(),
+            "start": number(f.start()),
+            "end": number(f.end()),
             "frames": f.frames.iter().map(|ff| json!({
-                "frame": ff.frame,
+                "frame": number(ff.frame),
                 "vertices": ff.vertices.len(),
                 "centroid": ff.centroid.to_array(),
                 "area": ff.area,
@@ -262,7 +270,8 @@ pub fn features_json(set: &FeatureSet) -> serde_json::Value {
     })
 }
 
-pub fn print_table(set: &FeatureSet, min_frames: usize) -> Result<()> {
+/// The features as a table, frames named by their numbers (`first` is the first frame's).
+pub fn print_table(set: &FeatureSet, first: i64, min_frames: usize) -> Result<()> {
     let shown: Vec<_> = set.long_features(min_frames).collect();
     outln!(
         "{} frames, L(M) = {:.4}, {} space-time features ({} spanning >= {} frames)",
@@ -290,8 +299,8 @@ pub fn print_table(set: &FeatureSet, min_frames: usize) -> Result<()> {
         outln!(
             "{:>4} {:>5} {:>5} {:>6} {:>6} {:>8}  {:>26}  {:>26}",
             f.id,
-            f.start(),
-            f.end(),
+            first + f.start() as i64,
+            first + f.end() as i64,
             f.len(),
             closed,
             mean,

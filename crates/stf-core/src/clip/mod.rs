@@ -206,7 +206,7 @@ impl FeatureClip {
                     parts.push(ClipPart {
                         feature: ClipFeatureIndex(i),
                         rep: frame_rep(kernels, &mesh, ff, characteristic_length, options)
-                            .map_err(|e| e.with_frame(t))?,
+                            .map_err(|e| e.with_frame(t as i64))?,
                     });
                 }
             }
@@ -356,7 +356,7 @@ impl FeatureClip {
                         "clip frame {k}: part {j} names feature {} (the clip has {n}, each at most once per frame)",
                         p.feature.0
                     ))
-                    .with_frame(f.source_frame));
+                    .with_frame(f.source_frame as i64));
                 }
                 match &p.rep {
                     FrameRep::Mesh(m) => m.validate(),
@@ -364,7 +364,7 @@ impl FeatureClip {
                 }
                 .map_err(|e| {
                     Error::corrupt(format!("clip frame {k}, part {j}: {}", e.kind))
-                        .with_frame(f.source_frame)
+                        .with_frame(f.source_frame as i64)
                 })?;
             }
         }

@@ -34,7 +34,7 @@ pub fn check_cut_leaves_frames(set: &FeatureSet, indices: &[usize]) -> Result<()
                  write empty frames; cut fewer features or choose frames with --frames",
                 ids.join(",")
             ))
-            .with_frame(t));
+            .with_frame(t as i64));
         }
     }
     Ok(())

@@ -142,6 +142,10 @@ pub struct FrameNaming {
     pub digits: usize,
     /// Text between the number and the extension (usually empty).
     pub suffix: String,
+    /// Only files of the output's format are frames of this naming (an explicit pattern:
+    /// `splash.####.obj` beside `splash.####.glb` is another sequence); otherwise its frames
+    /// in any mesh format are (a directory that changed format is one sequence).
+    pub format_only: bool,
 }
 
 impl Default for FrameNaming {
@@ -150,6 +154,7 @@ impl Default for FrameNaming {
             prefix: "frame_".into(),
             digits: 4,
             suffix: String::new(),
+            format_only: false,
         }
     }
 }
@@ -166,6 +171,7 @@ impl FrameNaming {
             prefix: p.prefix.clone(),
             digits: p.digits,
             suffix,
+            format_only: true,
         }
     }
 
@@ -185,9 +191,9 @@ impl FrameNaming {
         ))
     }
 
-    /// Whether `name` is a frame of this naming, in any mesh format (what `--force`
+    /// Whether `name` is a frame of this naming in an output of `format` (what `--force`
     /// replaces).
-    fn matches(&self, name: &str) -> bool {
+    fn matches(&self, name: &str, format: MeshFormat) -> bool {
         let Some(rest) = name.strip_prefix(&self.prefix) else {
             return false;
         };
@@ -195,10 +201,15 @@ impl FrameNaming {
         let Some(after) = rest[digits..].strip_prefix(&self.suffix) else {
             return false;
         };
+        let ext = &after[after.len().min(1)..];
         digits > 0
             && digits >= self.digits
             && after.starts_with('.')
-            && (is_mesh_file(Path::new(name)) || after.eq_ignore_ascii_case(".usda"))
+            && if self.format_only {
+                ext.eq_ignore_ascii_case(format.extension())
+            } else {
+                is_mesh_file(Path::new(name)) || ext.eq_ignore_ascii_case("usda")
+            }
     }
 }
 
@@ -253,12 +264,46 @@ impl FramesOutput {
 
 /// Checks `output` without writing: its directory ([`check_output_dir`]) or, for a
 /// one-file format, its file ([`check_output_file`]).
+/// With an explicit naming (an output pattern such as `out/splash.####.ply`) the directory
+/// may exist and hold other files: only frames of that naming count, and they may not be
+/// inputs.
 pub fn check_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
     if output.format.is_one_file() {
-        check_output_file(&output.dir, output.force, inputs)
-    } else {
-        check_output_dir(&output.dir, output.force, inputs)
+        return check_output_file(&output.dir, output.force, inputs);
     }
+    let Some(naming) = &output.naming else {
+        return check_output_dir(&output.dir, output.force, inputs);
+    };
+    let dir = &output.dir;
+    if dir.symlink_metadata().is_err() {
+        return Ok(());
+    }
+    if !dir.is_dir() {
+        return Err(refuse(dir, "it exists and is not a directory".into()));
+    }
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !naming.matches(&name, output.format) {
+            continue;
+        }
+        let path = entry.path();
+        if resolved(&path).is_some_and(|r| inputs.contains(&r)) {
+            return Err(refuse(
+                &path,
+                "it is an input and a frame of the output's naming; choose another \
+                 pattern (--force does not allow this)"
+                    .into(),
+            ));
+        }
+        if !output.force {
+            return Err(refuse(
+                &path,
+                "frames of this naming exist; pass --force to replace them".into(),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// [`check_output`], then creates the directory (for one file, its parent directory).
@@ -276,7 +321,7 @@ pub fn prepare_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
 }
 
 /// Writes every frame of `source` as `output` says, in parallel: into its directory
-/// (prepared with [`prepare_output_dir`]) one file per frame named by the frame's number,
+/// (checked and prepared with [`prepare_output`], which keeps inputs out of its way) one file per frame named by the frame's number,
 /// or, for USD, one file of time samples. A frame the source says is an unchanged input
 /// file of the output's format and axes is copied byte for byte. `progress` is called once
 /// per frame, from worker threads. Afterwards frames of the same naming that this run did
@@ -310,11 +355,13 @@ pub fn write_frames(
             Some((from, _)) => {
                 let bytes =
                     super::file::read_bounded(&from, super::file::MAX_MESH_BYTES, "the mesh file")?;
-                super::write_atomic(&path, &bytes).map_err(|e| e.with_frame(t))?;
+                super::write_atomic(&path, &bytes)
+                    .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
             None => {
                 let (m, _) = source.load(t)?;
-                write_mesh_up(&path, &m, format, up).map_err(|e| e.with_frame(t))?;
+                write_mesh_up(&path, &m, format, up)
+                    .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
         }
         progress();
@@ -324,7 +371,7 @@ pub fn write_frames(
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
         let entry = entry.map_err(|e| Error::io(dir, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if naming.matches(&name) && !written.contains(name.as_str()) {
+        if naming.matches(&name, format) && !written.contains(name.as_str()) {
             let p = entry.path();
             std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
         }
@@ -376,7 +423,7 @@ fn write_usd(
         .into_par_iter()
         .map(|t| {
             let (m, _) = source.load(t)?;
-            check_writable(path, &m).map_err(|e| e.with_frame(t))?;
+            check_writable(path, &m).map_err(|e| e.with_frame(source.frame_number(t)))?;
             let (m, normals) = super::write::oriented_with_normals(&m, up);
             progress();
             Ok(super::usd::UsdFrame::of_mesh(
@@ -462,6 +509,33 @@ mod tests {
         std::fs::write(&other, b"y").unwrap();
         assert!(check_output_file(&other, false, &inputs).is_err());
         assert!(check_output_file(&other, true, &inputs).is_ok());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_pattern_writes_beside_other_files_but_never_over_inputs() {
+        let d = tmpdir("pattern");
+        let input = d.join("fluid.1001.ply");
+        std::fs::write(&input, b"x").unwrap();
+        std::fs::write(d.join("notes.txt"), b"x").unwrap();
+        let inputs = Inputs::new([&input]);
+        let pattern = |p: &str, force| FramesOutput {
+            naming: Some(FrameNaming::of_pattern(
+                &crate::io::FramePattern::parse(p).unwrap().unwrap(),
+            )),
+            force,
+            ..FramesOutput::new(&d, MeshFormat::Ply)
+        };
+        // Another naming in the input's own folder is fine; the input's naming is not.
+        assert!(check_output(&pattern("edit.####.ply", false), &inputs).is_ok());
+        for force in [false, true] {
+            let e = check_output(&pattern("fluid.####.ply", force), &inputs).unwrap_err();
+            assert!(e.to_string().contains("is an input"), "{e}");
+        }
+        // Frames of the naming from an earlier run: only with force.
+        std::fs::write(d.join("edit.0001.ply"), b"old").unwrap();
+        assert!(check_output(&pattern("edit.####.ply", false), &inputs).is_err());
+        assert!(check_output(&pattern("edit.####.ply", true), &inputs).is_ok());
         std::fs::remove_dir_all(&d).unwrap();
     }
 

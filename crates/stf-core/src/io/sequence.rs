@@ -358,6 +358,7 @@ impl Sequence {
             prefix: stem[..start].to_string(),
             digits: end - start,
             suffix: stem[end..].to_string(),
+            format_only: false,
         })
     }
 
@@ -420,7 +421,7 @@ impl Sequence {
         let path = self.frames.get(t).ok_or_else(|| {
             Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
         })?;
-        read_mesh(path, opts).map_err(|e| e.with_path(path).with_frame(t))
+        read_mesh(path, opts).map_err(|e| e.with_path(path).with_frame(self.number(t)))
     }
 }
 

@@ -117,7 +117,9 @@ pub fn load(
                 .into_par_iter()
                 .map(|t| {
                     run.check()?;
-                    let (m, _) = source.load(t).map_err(|e| e.with_frame(t))?;
+                    let (m, _) = source
+                        .load(t)
+                        .map_err(|e| e.with_frame(source.frame_number(t)))?;
                     (run.progress)();
                     Ok(m)
                 })

@@ -272,7 +272,7 @@ fn validate(frames: &[UsdFrame], meta: &UsdStage) -> Result<()> {
     }
     let mut last = f64::NEG_INFINITY;
     for (k, f) in frames.iter().enumerate() {
-        let at = |e: Error| e.with_frame(k);
+        let at = |e: Error| e.with_frame(k as i64);
         if !f.time.is_finite() || f.time <= last {
             return Err(at(Error::invalid_parameter(format!(
                 "time code {} is not finite or not after the previous frame's",
