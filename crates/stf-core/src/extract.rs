@@ -87,6 +87,60 @@ impl FrameSource for DiskSource<'_> {
     }
 }
 
+/// Frames read into memory that keep what their sequence knew: the frame numbers, the
+/// file naming, and which file each frame is unchanged (so that an export of unedited
+/// frames copies them as `stf apply` does).
+#[derive(Debug, Clone, Default)]
+pub struct FramesInMemory {
+    pub frames: Vec<TriMesh>,
+    /// The first frame's number; the others follow it.
+    pub first_number: i64,
+    pub naming: Option<crate::io::output::FrameNaming>,
+    /// Per frame, the file it is byte for byte ([`FrameSource::unchanged_file`]).
+    pub files: Vec<Option<(std::path::PathBuf, crate::io::MeshKind)>>,
+}
+
+impl FramesInMemory {
+    /// `frames`, numbered from 0 with no files (generated in memory).
+    pub fn generated(frames: Vec<TriMesh>) -> Self {
+        Self {
+            frames,
+            ..Default::default()
+        }
+    }
+
+    /// Frame `t` of `source` read with what `source` says of it, for frames `frames`
+    /// (loaded by the caller, in order).
+    pub fn of_source(source: &dyn FrameSource, frames: Vec<TriMesh>) -> Self {
+        Self {
+            first_number: source.frame_number(0),
+            naming: source.naming(),
+            files: (0..frames.len())
+                .map(|t| source.unchanged_file(t))
+                .collect(),
+            frames,
+        }
+    }
+}
+
+impl FrameSource for FramesInMemory {
+    fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.frames.load(t)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.first_number + t as i64
+    }
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.naming.clone()
+    }
+    fn unchanged_file(&self, t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
+        self.files.get(t).cloned().flatten()
+    }
+}
+
 impl FrameSource for Vec<TriMesh> {
     fn frame_count(&self) -> usize {
         self.len()

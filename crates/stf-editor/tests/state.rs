@@ -266,3 +266,65 @@ fn figure9_on_real_data_exports_what_stf_apply_writes() {
     common::assert_figure9_raised(&m);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
+    use stf_core::extract::{FrameSource, FramesInMemory};
+    use stf_core::io::output::{write_frames, FrameNaming};
+    let dir = tmp("numbered");
+    // The demo's frames as a farm names them: fluid.1001.ply ...
+    let demo = demo_target().open(Path::new("")).unwrap();
+    let frames = (0..demo.frame_count())
+        .map(|t| demo.load(t).unwrap().0)
+        .collect();
+    let input = dir.join("fluid");
+    std::fs::create_dir_all(&input).unwrap();
+    let numbered = FramesInMemory {
+        first_number: 1001,
+        ..FramesInMemory::generated(frames)
+    };
+    let naming = FrameNaming {
+        prefix: "fluid.".into(),
+        ..FrameNaming::default()
+    };
+    let out = FramesOutput {
+        naming: Some(naming),
+        ..FramesOutput::new(&input, stf_core::io::MeshFormat::Ply)
+    };
+    write_frames(&numbered, &out, &|| {}).unwrap();
+
+    let doc = Document::on_target(stf_core::project::SequenceSpec::files("fluid"), dir.clone());
+    let mut s = open(doc, None);
+    assert_eq!(s.project_frame(0), 1001);
+    let set = s.features().cloned().unwrap();
+    let ball = common::falling_ball(&set);
+    s.apply(Command::Pick {
+        feature: ball.id,
+        add: false,
+    })
+    .unwrap();
+    s.apply(Command::Copy).unwrap();
+    settle(&mut s);
+    // Pasted at the fourth frame: the project names it 1004.
+    s.apply(Command::SetFrame(3)).unwrap();
+    let clip = s.clip(s.current_clip.as_ref().unwrap()).unwrap();
+    s.apply(Command::PasteAt(Some(
+        clip.anchor() + glam::Vec3::new(0.25, 0.2, 0.0),
+    )))
+    .unwrap();
+    assert_eq!(s.paste(PasteIndex(0)).unwrap().1.frame, 1004);
+    settle(&mut s);
+    let shown = s.edited_frame().unwrap();
+    assert!(shown.mesh.vertex_count() > s.source_mesh(3).unwrap().vertex_count());
+    export_equals_apply(&mut s, &dir, 48);
+    // Before the paste, the exported frames are the input's files.
+    for n in 1001..=1003 {
+        let name = format!("fluid.{n}.ply");
+        assert_eq!(
+            std::fs::read(dir.join("exported").join(&name)).unwrap(),
+            std::fs::read(input.join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,11 +8,11 @@ use std::sync::mpsc::{channel, Receiver, TryRecvError};
 use std::sync::Arc;
 
 use stf_core::clip::FeatureClip;
-use stf_core::extract::FeatureSet;
+use stf_core::extract::{FeatureSet, FramesInMemory};
 use stf_core::kernels::Kernels;
 use stf_core::project::SequenceSpec;
 use stf_core::session::{ClipTask, ExportTask, FeaturesTask};
-use stf_core::{Run, TriMesh};
+use stf_core::Run;
 
 use super::error::{EditorError, EditorResult};
 
@@ -102,7 +102,7 @@ pub fn load(
     base: &std::path::Path,
     kernels: Arc<dyn Kernels>,
     repaint: Repaint,
-) -> EditorResult<Job<stf_core::Result<Vec<TriMesh>>>> {
+) -> EditorResult<Job<stf_core::Result<FramesInMemory>>> {
     use rayon::prelude::*;
     let source = spec.open(base)?;
     let total = source.frame_count();
@@ -129,7 +129,7 @@ pub fn load(
                     "{name}: no frames"
                 )));
             }
-            Ok(frames)
+            Ok(FramesInMemory::of_source(source.as_ref(), frames))
         },
     )
 }

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use stf_core::clip::FeatureClip;
-use stf_core::extract::{FeatureSet, FrameSource};
+use stf_core::extract::{FeatureSet, FrameSource, FramesInMemory};
 use stf_core::kernels::Kernels;
 use stf_core::mesh::Aabb;
 use stf_core::project::{ClipRef, Operation, PreparedProject};
@@ -38,7 +38,7 @@ pub fn kernels_for(backend: stf_gpu::Backend) -> Arc<dyn Kernels> {
 
 #[derive(Default)]
 struct Jobs {
-    load: Option<Job<stf_core::Result<Vec<TriMesh>>>>,
+    load: Option<Job<stf_core::Result<FramesInMemory>>>,
     extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
     copy: Option<Job<Copied>>,
     export: Option<(
@@ -82,7 +82,7 @@ type PreviewKey = (PasteIndex, usize, u64, u64);
 pub struct EditorState {
     pub doc: Document,
     /// The target's frames in memory, shared with the session and background jobs.
-    frames: Option<Arc<Vec<TriMesh>>>,
+    frames: Option<Arc<FramesInMemory>>,
     bbox: Aabb,
     session: Option<EditSession>,
     /// The document version the session's project is at.
@@ -189,7 +189,22 @@ impl EditorState {
     // --- queries ----------------------------------------------------------------------
 
     pub fn frame_count(&self) -> usize {
-        self.frames.as_ref().map_or(0, |f| f.len())
+        self.frames.as_ref().map_or(0, |f| f.frames.len())
+    }
+
+    /// Frame `t` (0-based) as the project names frames in pastes and strokes: its number
+    /// in the target sequence (version 2 projects) or `t` itself (version 1).
+    pub fn project_frame(&self, t: usize) -> i64 {
+        match &self.frames {
+            Some(f) if self.doc.project.names_frames_by_number() => f.frame_number(t),
+            _ => t as i64,
+        }
+    }
+
+    /// The frame (0-based, clamped to the target) the project calls `n`.
+    pub fn frame_of_project_frame(&self, n: i64) -> usize {
+        let t = (n - self.project_frame(0)).max(0);
+        (t as usize).min(self.frame_count().saturating_sub(1))
     }
 
     /// The frame shown.
@@ -199,7 +214,7 @@ impl EditorState {
 
     /// Unedited frame `t` of the target.
     pub fn source_mesh(&self, t: usize) -> Option<&TriMesh> {
-        self.frames.as_ref().and_then(|f| f.get(t))
+        self.frames.as_ref().and_then(|f| f.frames.get(t))
     }
 
     /// The box of every target frame.
@@ -400,15 +415,16 @@ impl EditorState {
         }
     }
 
-    fn loaded(&mut self, frames: Vec<TriMesh>) {
+    fn loaded(&mut self, frames: FramesInMemory) {
         self.bbox = frames
+            .frames
             .iter()
             .fold(Aabb::EMPTY, |b, m| b.union(m.bounding_box()));
         self.t = self
             .start_frame
             .take()
             .unwrap_or(0)
-            .min(frames.len().saturating_sub(1));
+            .min(frames.frames.len().saturating_sub(1));
         let frames = Arc::new(frames);
         let target: SharedSource = frames.clone();
         match EditSession::with_target(self.doc.project.clone(), target, &self.doc.base) {
@@ -421,7 +437,7 @@ impl EditorState {
         self.status = format!(
             "loaded {} ({} frames)",
             self.doc.project.target.name(),
-            frames.len()
+            frames.frames.len()
         );
         self.frames = Some(frames);
     }
@@ -607,11 +623,11 @@ impl EditorState {
         let (_, edit) = self.paste(k)?;
         let edit = edit.clone();
         let clip = self.clip_of(k)?;
-        let plays = edit.at_frame(&clip, self.t as i64).is_some();
+        let plays = edit.at_frame(&clip, self.project_frame(self.t)).is_some();
         let t = if plays {
             self.t
         } else {
-            (edit.frame.max(0) as usize).min(self.frame_count().saturating_sub(1))
+            self.frame_of_project_frame(edit.frame)
         };
         let key = (k, t, self.doc.version, self.generation);
         if let Some((pk, p)) = &self.preview {
@@ -620,7 +636,11 @@ impl EditorState {
             }
         }
         let mesh = self.source_mesh(t)?;
-        let at_t = if plays { t as i64 } else { edit.frame };
+        let at_t = if plays {
+            self.project_frame(t)
+        } else {
+            edit.frame
+        };
         let made = stf_core::edit::paste_preview(mesh, &clip, &edit, at_t)
             .ok()
             .flatten()
@@ -746,7 +766,7 @@ impl EditorState {
                 let clip = self.current_clip.clone().ok_or(EditorError::NoClip)?;
                 let edit = stf_core::edit::ClipEdit {
                     at,
-                    frame: self.t as i64,
+                    frame: self.project_frame(self.t),
                     ..Default::default()
                 };
                 self.edit("paste", |p| {

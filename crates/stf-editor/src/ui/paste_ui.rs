@@ -101,7 +101,7 @@ impl EditorApp {
         // Keys at the clip time of the current frame.
         let u = clip
             .as_ref()
-            .and_then(|c| e.at_frame(c, self.state.t() as i64))
+            .and_then(|c| e.at_frame(c, self.state.project_frame(self.state.t())))
             .map(|a| a.u);
         ui.horizontal(|ui| {
             ui.label("key at this frame:");

@@ -30,8 +30,12 @@ impl EditorApp {
                     .range(1.0..=120.0)
                     .suffix(" fps"),
             );
-            let mut t = self.state.t();
-            ui.add(egui::Slider::new(&mut t, 0..=n.saturating_sub(1)).text("frame"));
+            // The slider shows frame numbers, as the sequence's files name them.
+            let first = self.state.project_frame(0);
+            let mut f = self.state.project_frame(self.state.t());
+            let last = first + n.saturating_sub(1) as i64;
+            ui.add(egui::Slider::new(&mut f, first..=last).text("frame"));
+            let t = self.state.frame_of_project_frame(f);
             if t != self.state.t() {
                 self.send(Command::SetFrame(t));
             }
@@ -103,8 +107,11 @@ impl EditorApp {
                 continue;
             };
             let y = rect.min.y + 22.0 + 18.0 * k.0 as f32;
+            // Pastes name frames as the project does; the track counts from 0.
+            let first = self.state.project_frame(0);
             let bar = Rect::from_x_y_ranges(
-                x_of(*span.start() as f32 - 0.5)..=x_of(*span.end() as f32 + 0.5),
+                x_of((*span.start() - first) as f32 - 0.5)
+                    ..=x_of((*span.end() - first) as f32 + 0.5),
                 y..=y + 14.0,
             );
             let on = self.state.selected_paste() == Some(k);
@@ -137,7 +144,7 @@ impl EditorApp {
             }
             if handle.dragged() {
                 if let Some(p) = handle.interact_pointer_pos() {
-                    let end = t_of(p.x) as f32 + 0.5;
+                    let end = (t_of(p.x) + first) as f32 + 0.5;
                     let scale =
                         ((end - e.frame as f32) / clip.len().max(1) as f32).clamp(0.05, 20.0);
                     e.time_scale = (scale * 20.0).round() / 20.0;

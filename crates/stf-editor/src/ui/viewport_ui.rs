@@ -113,7 +113,8 @@ impl EditorApp {
             Tool::Paint if response.dragged() || response.clicked() => {
                 if let Some(c) = pointer.and_then(|p| hit(self, p)) {
                     self.send(Command::Paint(PaintStroke {
-                        frame: t,
+                        // Never negative: strokes are on frames of the target.
+                        frame: self.state.project_frame(t).max(0) as usize,
                         center: c,
                         radius: self.view.brush_radius,
                         mode: self.view.brush_mode,
