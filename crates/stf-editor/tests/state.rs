@@ -269,7 +269,7 @@ fn figure9_on_real_data_exports_what_stf_apply_writes() {
 
 #[test]
 fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
-    use stf_core::extract::{FrameSource, FramesInMemory};
+    use stf_core::extract::FramesInMemory;
     use stf_core::io::output::{write_frames, FrameNaming};
     let dir = tmp("numbered");
     // The demo's frames as a farm names them: fluid.1001.ply ...
