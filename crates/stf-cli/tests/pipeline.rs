@@ -192,28 +192,45 @@ fn outputs_carry_normals_and_their_formats_axes() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// What `scripts/usd-check.py` (usd-core) reads in `file`; `None` where Python or usd-core
-/// is absent (skip), unless `STF_REQUIRE_USD` is set (fail).
-fn usd_core_reads(file: &Path) -> Option<serde_json::Value> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/usd-check.py");
+/// The JSON that `scripts/<script>` prints for `args`; `None` (skip) where python3 or the
+/// Python package it needs (`package`; the script exits 3 without it) is absent, unless
+/// the variable `require` is set, and then that is a failure. Exit 1 is a report of
+/// mismatches, still JSON.
+fn python_check(
+    script: &str,
+    args: &[&str],
+    package: &str,
+    require: &str,
+) -> Option<serde_json::Value> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scripts")
+        .join(script);
     let out = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(file)
+        .arg(&path)
+        .args(args)
         .output();
-    let required = std::env::var_os("STF_REQUIRE_USD").is_some();
+    let required = std::env::var_os(require).is_some();
     match out {
-        Ok(o) if o.status.success() => Some(serde_json::from_slice(&o.stdout).unwrap()),
         Ok(o) if o.status.code() == Some(3) && !required => {
-            eprintln!("skipping: usd-core is not installed (pip install usd-core)");
+            eprintln!("skipping: {package} is not installed (pip install {package})");
             None
         }
         Err(e) if !required => {
             eprintln!("skipping: no python3 ({e})");
             None
         }
-        Ok(o) => panic!("usd-check failed: {}", String::from_utf8_lossy(&o.stderr)),
-        Err(e) => panic!("STF_REQUIRE_USD is set but python3 cannot run: {e}"),
+        Ok(o) if o.status.code().is_some_and(|c| c <= 1) => Some(
+            serde_json::from_slice(&o.stdout)
+                .unwrap_or_else(|_| panic!("{script}: {}", String::from_utf8_lossy(&o.stderr))),
+        ),
+        Ok(o) => panic!("{script} failed: {}", String::from_utf8_lossy(&o.stderr)),
+        Err(e) => panic!("{require} is set but python3 cannot run: {e}"),
     }
+}
+
+/// What `scripts/usd-check.py` (usd-core) reads in `file`.
+fn usd_core_reads(file: &Path) -> Option<serde_json::Value> {
+    python_check("usd-check.py", &[s(file)], "usd-core", "STF_REQUIRE_USD")
 }
 
 #[test]
@@ -279,37 +296,12 @@ fn usda_output_is_one_sample_per_frame_as_usd_core_reads_it() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// What `scripts/blender-check.py` (Blender's importers through PyPI `bpy`) finds in
-/// `output`; `None` where bpy is absent (skip), unless `STF_REQUIRE_BLENDER` is set.
+/// What `scripts/blender-check.py` (Blender's importers through PyPI `bpy`, Python 3.11)
+/// finds in `output`, frames equal to `input`'s counted as copies.
 fn blender_check(output: &Path, input: &Path) -> Option<serde_json::Value> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/blender-check.py");
-    let out = std::process::Command::new("python3")
-        .arg(&script)
-        .args(["--stf", env!("CARGO_BIN_EXE_stf"), "--input"])
-        .arg(input)
-        .arg(output)
-        .output();
-    let required = std::env::var_os("STF_REQUIRE_BLENDER").is_some();
-    match out {
-        Ok(o) if o.status.code() == Some(3) && !required => {
-            eprintln!("skipping: bpy is not installed (pip install bpy, Python 3.11)");
-            None
-        }
-        Err(e) if !required => {
-            eprintln!("skipping: no python3 ({e})");
-            None
-        }
-        Ok(o) if o.status.code().is_some_and(|c| c <= 1) => {
-            let v: serde_json::Value = serde_json::from_slice(&o.stdout)
-                .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&o.stderr)));
-            Some(v)
-        }
-        Ok(o) => panic!(
-            "blender-check failed: {}",
-            String::from_utf8_lossy(&o.stderr)
-        ),
-        Err(e) => panic!("STF_REQUIRE_BLENDER is set but python3 cannot run: {e}"),
-    }
+    let stf = env!("CARGO_BIN_EXE_stf");
+    let args = ["--stf", stf, "--input", s(input), s(output)];
+    python_check("blender-check.py", &args, "bpy", "STF_REQUIRE_BLENDER")
 }
 
 #[test]

@@ -503,6 +503,17 @@ impl Project {
         MeshFormat::parse(&self.output.format).unwrap_or(MeshFormat::Ply)
     }
 
+    /// The clips the pastes paste, in order.
+    pub fn pasted_clips(&self) -> Vec<ClipRef> {
+        self.operations
+            .iter()
+            .filter_map(|op| match op {
+                Operation::Paste { clip, .. } => Some(clip.clone()),
+                Operation::Cut { .. } => None,
+            })
+            .collect()
+    }
+
     /// Whether `frame` fields are frame numbers (version 2) rather than 0-based indices.
     pub fn names_frames_by_number(&self) -> bool {
         self.version >= 2
@@ -672,192 +683,6 @@ impl SequenceSpec {
     }
 }
 
-impl SequenceFrames {
-    /// Opens a spec of files, resolving a relative path against `base`.
-    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
-        let path = spec.resolved(base)?;
-        let mut sequence = Sequence::open(&path)?;
-        let unnumbered = sequence.numbers.first().is_some_and(Option::is_none);
-        if let Some(n) = spec.repeat {
-            sequence = sequence.repeated(n).map_err(|e| e.with_path(&path))?;
-        }
-        if spec.repeat.is_some() || unnumbered {
-            sequence = sequence.numbered_from(spec.start.unwrap_or(0));
-        }
-        if let Some(r) = &spec.frames {
-            sequence = sequence
-                .select_numbers(r.parse::<FrameRange>()?)
-                .map_err(|e| e.with_path(&path))?;
-        }
-        let weld = spec.weld.unwrap_or(0.0);
-        if !(weld.is_finite() && weld >= 0.0) {
-            return Err(Error::invalid_parameter(
-                "weld must be a non-negative number",
-            ));
-        }
-        Ok(Self {
-            sequence,
-            options: ReadOptions {
-                weld_eps: weld,
-                up: spec.up,
-            },
-        })
-    }
-}
-
-impl FrameSource for SequenceFrames {
-    fn frame_count(&self) -> usize {
-        self.sequence.len()
-    }
-    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        self.sequence.load(t, &self.options)
-    }
-    fn frame_number(&self, t: usize) -> i64 {
-        self.sequence.number(t)
-    }
-    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
-        self.sequence.naming()
-    }
-    /// A frame read as it is (no welding; the format's own axes) is its file.
-    fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
-        let path = self.sequence.frames.get(t)?;
-        let kind = crate::io::MeshKind::of(path)?;
-        let as_is =
-            self.options.weld_eps <= 0.0 && self.options.up.is_none_or(|u| u == kind.default_up());
-        as_is.then(|| (path.clone(), kind))
-    }
-}
-
-/// A generated sequence numbered from `first`.
-struct Renumbered {
-    inner: Box<dyn FrameSource + Send + Sync>,
-    first: i64,
-}
-
-impl FrameSource for Renumbered {
-    fn frame_count(&self) -> usize {
-        self.inner.frame_count()
-    }
-    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        self.inner.load(t)
-    }
-    fn frame_number(&self, t: usize) -> i64 {
-        self.first + t as i64
-    }
-}
-
-/// The mesh of a USD file, one frame per time sample, turned z up and scaled to metres
-/// from the stage's `upAxis` and `metersPerUnit` (or the spec's `up`), numbered by the
-/// samples' time codes.
-pub struct UsdFrames {
-    frames: Vec<TriMesh>,
-    first: i64,
-    repairs: Vec<Repairs>,
-}
-
-impl UsdFrames {
-    /// Reads and parses the whole file (see [`crate::io::usd`] for what is read).
-    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
-        let path = spec.resolved(base)?;
-        if spec.repeat.is_some() {
-            return Err(
-                Error::invalid_parameter("repeat needs one mesh file, not a USD sequence")
-                    .with_path(&path),
-            );
-        }
-        let bytes =
-            crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
-        let text = std::str::from_utf8(&bytes).map_err(|e| {
-            Error::malformed("USDA", format!("not UTF-8 text: {e}")).with_path(&path)
-        })?;
-        let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
-        if let Some(up) = spec.up {
-            seq.stage.up_axis = up;
-        }
-        seq.to_z_up_meters();
-        if seq.transformed {
-            log::warn!(
-                "{}: {} has transforms (xformOps), which are not applied",
-                path.display(),
-                seq.prim_path
-            );
-        }
-        let first = seq.frames.first().map_or(0, |f| f.time.round() as i64);
-        if seq
-            .frames
-            .iter()
-            .enumerate()
-            .any(|(k, f)| f.time != (first + k as i64) as f64)
-        {
-            log::warn!(
-                "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
-                path.display()
-            );
-        }
-        let weld = spec.weld.unwrap_or(0.0);
-        let mut frames = Vec::with_capacity(seq.frames.len());
-        let mut repairs = Vec::with_capacity(seq.frames.len());
-        for f in &seq.frames {
-            let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
-                .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
-            let m = if weld > 0.0 {
-                let (w, wr) = crate::mesh::weld::weld(&m, weld);
-                r.welded_vertices += wr.welded_vertices;
-                r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
-                w
-            } else {
-                m
-            };
-            frames.push(m);
-            repairs.push(r);
-        }
-        let mut s = Self {
-            frames,
-            first,
-            repairs,
-        };
-        if let Some(r) = &spec.frames {
-            let r: FrameRange = r.parse()?;
-            let len = s.frames.len();
-            let start = crate::io::sequence::index_of_number(r.start as i64, first, len)
-                .map_err(|e| e.with_path(&path))?;
-            let end = match r.end {
-                Some(e) => {
-                    crate::io::sequence::index_of_number(e as i64 - 1, first, len)
-                        .map_err(|e| e.with_path(&path))?
-                        + 1
-                }
-                None => len,
-            };
-            s.frames = s.frames[start..end].to_vec();
-            s.repairs = s.repairs[start..end].to_vec();
-            s.first += start as i64;
-        }
-        if s.frames.is_empty() {
-            return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(&path));
-        }
-        Ok(s)
-    }
-}
-
-impl FrameSource for UsdFrames {
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        let m = self.frames.get(t).cloned().ok_or_else(|| {
-            Error::invalid_parameter(format!(
-                "frame {t} is past the end ({} frames)",
-                self.frames.len()
-            ))
-        })?;
-        Ok((m, self.repairs.get(t).copied().unwrap_or_default()))
-    }
-    fn frame_number(&self, t: usize) -> i64 {
-        self.first + t as i64
-    }
-}
-
 /// A project ready to produce edited frames: its sequences opened, features extracted
 /// where operations need them, clips built ([`crate::session::EditSession::prepare`]).
 pub struct PreparedProject {
@@ -1009,112 +834,11 @@ impl FrameSource for PreparedProject {
     }
 }
 
+#[path = "project_frames.rs"]
+mod frames;
+use frames::Renumbered;
+pub use frames::UsdFrames;
+
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn minimal_and_full_documents_parse_and_round_trip() {
-        let p = Project::from_json(r#"{"version": 1, "target": {"path": "t"}, "operations": []}"#)
-            .unwrap();
-        assert_eq!(p.extract, ExtractParams::default());
-        let full = r#"{
-          "version": 1,
-          "target": { "path": "plane.ply", "repeat": 10 },
-          "sources": { "drop": { "path": "drop", "frames": "0..40" } },
-          "extract": { "detect": { "gamma": 8.0 } },
-          "operations": [
-            { "cut": { "features": [1] } },
-            { "paste": { "clip": { "features": { "sequence": "drop", "features": [8, 10] } },
-                         "edit": { "at": [0.5, 0.5, 0.0], "frame": 4, "time_scale": 2.0,
-                                   "keyframes": { "fade": [ { "time": 0, "value": 1 },
-                                                            { "time": 9, "value": 0, "interpolation": "smooth" } ] } } } },
-            { "paste": { "clip": { "file": "ball.stf" } } }
-          ],
-          "output": { "format": "glb" }
-        }"#;
-        let p = Project::from_json(full).unwrap();
-        assert_eq!(p.extract.detect.gamma, 8.0);
-        assert_eq!(p.format(), MeshFormat::Glb);
-        let again = Project::from_json(&p.to_json().unwrap()).unwrap();
-        assert_eq!(again, p);
-    }
-
-    #[test]
-    fn a_generated_target_needs_no_files() {
-        let p = Project::from_json(
-            r#"{"version": 1, "target": {"generate": {"plane": {"resolution": 5, "size": 1,
-                "origin": [0, 0, 0.1], "frames": 3}}}, "operations": []}"#,
-        )
-        .unwrap();
-        let prepared =
-            PreparedProject::prepare(p, Path::new("/nonexistent"), &Run::default(), &|_| {})
-                .unwrap();
-        assert_eq!(prepared.frame_count(), 3);
-        let (m, _) = prepared.load(2).unwrap();
-        assert_eq!(m.vertex_count(), 25);
-        assert!(m.positions.iter().all(|p| p.z == 0.1));
-    }
-
-    #[test]
-    fn bad_documents_are_refused_with_a_reason() {
-        let cases = [
-            (
-                r#"{"version": 3, "target": {"path": "t"}, "operations": []}"#,
-                "version",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [], "typo": 1}"#,
-                "typo",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [
-                   {"paste": {"clip": {"file": "a.stf"}}}, {"cut": {"features": [1]}}]}"#,
-                "before every paste",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [
-                   {"paste": {"clip": {"features": {"sequence": "nope", "features": [1]}}}}]}"#,
-                "no source named",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [
-                   {"paste": {"clip": {"file": "a.stf"}, "edit": {"time_scale": 0}}}]}"#,
-                "time scale",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [], "output": {"format": "stl"}}"#,
-                "stl",
-            ),
-            (r#"{"version": 1"#, "project JSON"),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
-                   "extract": {"detect": {"gama": 3}}}"#,
-                "gama",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
-                   "extract": {"min_vertice": 3}}"#,
-                "min_vertice",
-            ),
-            (
-                r#"{"version": 1, "target": {"path": "t"}, "operations": [],
-                   "extract": {"aggregate": {"weights": {"distance": 1, "area": 0, "volume": 0, "x": 1}}}}"#,
-                "`x`",
-            ),
-            (
-                r#"{"version": 1, "target": {}, "operations": []}"#,
-                "exactly one",
-            ),
-            (
-                r#"{"version": 1, "target": {"generate": {"ocean": {"resolution": 100, "size": 1,
-                   "origin": [0,0,0], "wind": [1,0], "rms_height": 0.01, "frames": 3}}}, "operations": []}"#,
-                "power of two",
-            ),
-        ];
-        for (doc, needle) in cases {
-            let e = Project::from_json(doc).unwrap_err().to_string();
-            assert!(e.contains(needle), "{doc}: {e}");
-        }
-    }
-}
+#[path = "project_tests.rs"]
+mod tests;

@@ -584,15 +584,7 @@ impl EditSession {
         } else {
             None
         };
-        let refs: Vec<ClipRef> = self
-            .project
-            .operations
-            .iter()
-            .filter_map(|op| match op {
-                Operation::Paste { clip, .. } => Some(clip.clone()),
-                Operation::Cut { .. } => None,
-            })
-            .collect();
+        let refs = self.project.pasted_clips();
         let mut clips = Vec::with_capacity(refs.len());
         for r in &refs {
             if self.cached_clip(r).is_none() {
@@ -623,15 +615,7 @@ impl EditSession {
         } else {
             None
         };
-        let refs: Vec<ClipRef> = self
-            .project
-            .operations
-            .iter()
-            .filter_map(|op| match op {
-                Operation::Paste { clip, .. } => Some(clip.clone()),
-                Operation::Cut { .. } => None,
-            })
-            .collect();
+        let refs = self.project.pasted_clips();
         let clips = refs
             .iter()
             .map(|r| self.cached_clip(r))

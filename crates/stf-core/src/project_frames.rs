@@ -1,0 +1,189 @@
+//! The frame sources a [`SequenceSpec`] opens: files, a USD file's time samples, and
+//! generated frames with their numbers (ARCHITECTURE.md D16).
+use super::*;
+
+impl SequenceFrames {
+    /// Opens a spec of files, resolving a relative path against `base`.
+    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
+        let path = spec.resolved(base)?;
+        let mut sequence = Sequence::open(&path)?;
+        let unnumbered = sequence.numbers.first().is_some_and(Option::is_none);
+        if let Some(n) = spec.repeat {
+            sequence = sequence.repeated(n).map_err(|e| e.with_path(&path))?;
+        }
+        if spec.repeat.is_some() || unnumbered {
+            sequence = sequence.numbered_from(spec.start.unwrap_or(0));
+        }
+        if let Some(r) = &spec.frames {
+            sequence = sequence
+                .select_numbers(r.parse::<FrameRange>()?)
+                .map_err(|e| e.with_path(&path))?;
+        }
+        let weld = spec.weld.unwrap_or(0.0);
+        if !(weld.is_finite() && weld >= 0.0) {
+            return Err(Error::invalid_parameter(
+                "weld must be a non-negative number",
+            ));
+        }
+        Ok(Self {
+            sequence,
+            options: ReadOptions {
+                weld_eps: weld,
+                up: spec.up,
+            },
+        })
+    }
+}
+
+impl FrameSource for SequenceFrames {
+    fn frame_count(&self) -> usize {
+        self.sequence.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.sequence.load(t, &self.options)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.sequence.number(t)
+    }
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.sequence.naming()
+    }
+    /// A frame read as it is (no welding; the format's own axes) is its file.
+    fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
+        let path = self.sequence.frames.get(t)?;
+        let kind = crate::io::MeshKind::of(path)?;
+        let as_is =
+            self.options.weld_eps <= 0.0 && self.options.up.is_none_or(|u| u == kind.default_up());
+        as_is.then(|| (path.clone(), kind))
+    }
+}
+
+/// A generated sequence numbered from `first`.
+pub(super) struct Renumbered {
+    pub(super) inner: Box<dyn FrameSource + Send + Sync>,
+    pub(super) first: i64,
+}
+
+impl FrameSource for Renumbered {
+    fn frame_count(&self) -> usize {
+        self.inner.frame_count()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        self.inner.load(t)
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.first + t as i64
+    }
+}
+
+/// The mesh of a USD file, one frame per time sample, turned z up and scaled to metres
+/// from the stage's `upAxis` and `metersPerUnit` (or the spec's `up`), numbered by the
+/// samples' time codes.
+pub struct UsdFrames {
+    frames: Vec<TriMesh>,
+    first: i64,
+    repairs: Vec<Repairs>,
+}
+
+impl UsdFrames {
+    /// Reads and parses the whole file (see [`crate::io::usd`] for what is read).
+    pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
+        let path = spec.resolved(base)?;
+        if spec.repeat.is_some() {
+            return Err(
+                Error::invalid_parameter("repeat needs one mesh file, not a USD sequence")
+                    .with_path(&path),
+            );
+        }
+        let bytes =
+            crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            Error::malformed("USDA", format!("not UTF-8 text: {e}")).with_path(&path)
+        })?;
+        let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
+        if let Some(up) = spec.up {
+            seq.stage.up_axis = up;
+        }
+        seq.to_z_up_meters();
+        if seq.transformed {
+            log::warn!(
+                "{}: {} has transforms (xformOps), which are not applied",
+                path.display(),
+                seq.prim_path
+            );
+        }
+        let first = seq.frames.first().map_or(0, |f| f.time.round() as i64);
+        if seq
+            .frames
+            .iter()
+            .enumerate()
+            .any(|(k, f)| f.time != (first + k as i64) as f64)
+        {
+            log::warn!(
+                "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
+                path.display()
+            );
+        }
+        let weld = spec.weld.unwrap_or(0.0);
+        let mut frames = Vec::with_capacity(seq.frames.len());
+        let mut repairs = Vec::with_capacity(seq.frames.len());
+        for f in &seq.frames {
+            let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
+                .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
+            let m = if weld > 0.0 {
+                let (w, wr) = crate::mesh::weld::weld(&m, weld);
+                r.welded_vertices += wr.welded_vertices;
+                r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
+                w
+            } else {
+                m
+            };
+            frames.push(m);
+            repairs.push(r);
+        }
+        let mut s = Self {
+            frames,
+            first,
+            repairs,
+        };
+        if let Some(r) = &spec.frames {
+            let r: FrameRange = r.parse()?;
+            let len = s.frames.len();
+            let start = crate::io::sequence::index_of_number(r.start as i64, first, len)
+                .map_err(|e| e.with_path(&path))?;
+            let end = match r.end {
+                Some(e) => {
+                    crate::io::sequence::index_of_number(e as i64 - 1, first, len)
+                        .map_err(|e| e.with_path(&path))?
+                        + 1
+                }
+                None => len,
+            };
+            s.frames = s.frames[start..end].to_vec();
+            s.repairs = s.repairs[start..end].to_vec();
+            s.first += start as i64;
+        }
+        if s.frames.is_empty() {
+            return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(&path));
+        }
+        Ok(s)
+    }
+}
+
+impl FrameSource for UsdFrames {
+    fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        let m = self.frames.get(t).cloned().ok_or_else(|| {
+            Error::invalid_parameter(format!(
+                "frame {t} is past the end ({} frames)",
+                self.frames.len()
+            ))
+        })?;
+        Ok((m, self.repairs.get(t).copied().unwrap_or_default()))
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.first + t as i64
+    }
+}
