@@ -7,7 +7,10 @@ use stf_core::io::{parse_mesh, ReadOptions};
 
 pub fn check(data: &[u8], name: &str) {
     for weld in [0.0, 1e-3] {
-        let opts = ReadOptions { weld_eps: weld };
+        let opts = ReadOptions {
+            weld_eps: weld,
+            up: None,
+        };
         if let Ok((mesh, _)) = parse_mesh(data, Path::new(name), &opts) {
             mesh.validate().expect("a parsed mesh is valid");
             if mesh.vertex_count() <= 20_000 {
