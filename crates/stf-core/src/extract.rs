@@ -16,6 +16,7 @@ use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
+use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features;
 
@@ -62,6 +63,11 @@ pub trait FrameSource: Sync {
     fn unchanged_file(&self, _t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
         None
     }
+    /// Frame `t` with its per-vertex attributes (a PLY's velocities; none by default).
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        let (m, r) = self.load(t)?;
+        Ok((m, r, VertexAttributes::default()))
+    }
 }
 
 /// A sequence on disk with its read options.
@@ -85,6 +91,9 @@ impl FrameSource for DiskSource<'_> {
     fn naming(&self) -> Option<crate::io::output::FrameNaming> {
         self.sequence.naming()
     }
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        self.sequence.load_attributed(t, &self.options)
+    }
 }
 
 /// Frames read into memory that keep what their sequence knew: the frame numbers, the
@@ -98,6 +107,8 @@ pub struct FramesInMemory {
     pub naming: Option<crate::io::output::FrameNaming>,
     /// Per frame, the file it is byte for byte ([`FrameSource::unchanged_file`]).
     pub files: Vec<Option<(std::path::PathBuf, crate::io::MeshKind)>>,
+    /// Per frame, its per-vertex attributes (empty where it has none).
+    pub attributes: Vec<VertexAttributes>,
 }
 
 impl FramesInMemory {
@@ -109,16 +120,19 @@ impl FramesInMemory {
         }
     }
 
-    /// Frame `t` of `source` read with what `source` says of it, for frames `frames`
-    /// (loaded by the caller, in order).
-    pub fn of_source(source: &dyn FrameSource, frames: Vec<TriMesh>) -> Self {
+    /// The frames of `source`, loaded by the caller in order (`frames`, with their
+    /// attributes), and what `source` says of them.
+    pub fn of_source(source: &dyn FrameSource, frames: Vec<(TriMesh, VertexAttributes)>) -> Self {
+        let files = (0..frames.len())
+            .map(|t| source.unchanged_file(t))
+            .collect();
+        let (frames, attributes) = frames.into_iter().unzip();
         Self {
             first_number: source.frame_number(0),
             naming: source.naming(),
-            files: (0..frames.len())
-                .map(|t| source.unchanged_file(t))
-                .collect(),
+            files,
             frames,
+            attributes,
         }
     }
 }
@@ -138,6 +152,10 @@ impl FrameSource for FramesInMemory {
     }
     fn unchanged_file(&self, t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
         self.files.get(t).cloned().flatten()
+    }
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        let (m, r) = self.load(t)?;
+        Ok((m, r, self.attributes.get(t).cloned().unwrap_or_default()))
     }
 }
 

@@ -39,12 +39,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::clip::{FeatureClip, StampOptions};
 use crate::detect::PaintStroke;
-use crate::edit::{cut::cut_features, paste_clip_frame, ClipEdit};
+use crate::edit::clip_edit::paste_clip_frame_with_parts;
+use crate::edit::{cut::cut_features, ClipEdit};
 use crate::error::{Error, Result};
 use crate::extract::{ExtractParams, FeatureSet, FrameSource};
 use crate::feature::FeatureId;
 use crate::io::{FrameRange, MeshFormat, ReadOptions, Sequence};
 use crate::kernels::Run;
+use crate::mesh::attributes::{PastedPart, VertexAttributes};
 use crate::mesh::{Repairs, TriMesh};
 
 pub const PROJECT_VERSION: u32 = 2;
@@ -794,26 +796,22 @@ impl FrameSource for PreparedProject {
 
     /// The edited frame `t`: the target's frame with the cuts, then the pastes, applied.
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        let (mut mesh, repairs) = self.target.load(t)?;
-        let number = self.target.frame_number(t);
-        if let Some(set) = &self.target_features {
-            let here: Vec<_> = self
-                .cuts
-                .iter()
-                .filter_map(|&i| set.features[i].at(t))
-                .collect();
-            if !here.is_empty() {
-                // Features made for another sequence are refused, not cut at random.
-                set.check_frame(t, &mesh)
-                    .map_err(|e| e.with_frame(number))?;
-                mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(number))?;
-            }
+        let (mesh, repairs) = self.target.load(t)?;
+        Ok((self.edited(t, mesh)?.0, repairs))
+    }
+
+    /// The edited frame with the target's per-vertex attributes carried to it
+    /// ([`crate::mesh::attributes::transfer`]), pasted mesh parts moving with their clip
+    /// (velocities per second at the output's frame rate).
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        let (input, repairs, attrs) = self.target.load_attributed(t)?;
+        if attrs.is_empty() || !self.edits_frame(t) {
+            return Ok((self.edited(t, input)?.0, repairs, attrs));
         }
-        let time = self.paste_time(t);
-        for (clip, edit) in &self.pastes {
-            mesh = paste_clip_frame(&mesh, clip, edit, time).map_err(|e| e.with_frame(number))?;
-        }
-        Ok((mesh, repairs))
+        let (mesh, parts) = self.edited(t, input.clone())?;
+        let fps = self.project.output.fps.unwrap_or(24.0) as f32;
+        let attrs = crate::mesh::attributes::transfer(&input, &attrs, &mesh, &parts, fps);
+        Ok((mesh, repairs, attrs))
     }
 
     fn frame_number(&self, t: usize) -> i64 {
@@ -831,6 +829,36 @@ impl FrameSource for PreparedProject {
         } else {
             self.target.unchanged_file(t)
         }
+    }
+}
+
+impl PreparedProject {
+    /// Target frame `t` (as `mesh`) with the cuts, then the pastes, applied; and the mesh
+    /// parts the pastes appended.
+    fn edited(&self, t: usize, mut mesh: TriMesh) -> Result<(TriMesh, Vec<PastedPart>)> {
+        let number = self.target.frame_number(t);
+        if let Some(set) = &self.target_features {
+            let here: Vec<_> = self
+                .cuts
+                .iter()
+                .filter_map(|&i| set.features[i].at(t))
+                .collect();
+            if !here.is_empty() {
+                // Features made for another sequence are refused, not cut at random.
+                set.check_frame(t, &mesh)
+                    .map_err(|e| e.with_frame(number))?;
+                mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(number))?;
+            }
+        }
+        let time = self.paste_time(t);
+        let mut parts = Vec::new();
+        for (clip, edit) in &self.pastes {
+            let (m, p) = paste_clip_frame_with_parts(&mesh, clip, edit, time)
+                .map_err(|e| e.with_frame(number))?;
+            mesh = m;
+            parts.extend(p);
+        }
+        Ok((mesh, parts))
     }
 }
 

@@ -42,6 +42,9 @@ impl FrameSource for SequenceFrames {
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.sequence.load(t, &self.options)
     }
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        self.sequence.load_attributed(t, &self.options)
+    }
     fn frame_number(&self, t: usize) -> i64 {
         self.sequence.number(t)
     }
@@ -71,6 +74,9 @@ impl FrameSource for Renumbered {
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.inner.load(t)
     }
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        self.inner.load_attributed(t)
+    }
     fn frame_number(&self, t: usize) -> i64 {
         self.first + t as i64
     }
@@ -83,6 +89,8 @@ pub struct UsdFrames {
     frames: Vec<TriMesh>,
     first: i64,
     repairs: Vec<Repairs>,
+    /// Per frame, the samples' velocities (z up, metres per second) when not welded.
+    velocities: Vec<Option<Vec<glam::Vec3>>>,
 }
 
 impl UsdFrames {
@@ -127,7 +135,13 @@ impl UsdFrames {
         let weld = spec.weld.unwrap_or(0.0);
         let mut frames = Vec::with_capacity(seq.frames.len());
         let mut repairs = Vec::with_capacity(seq.frames.len());
+        let mut velocities = Vec::with_capacity(seq.frames.len());
         for f in &seq.frames {
+            velocities.push(
+                f.velocities
+                    .clone()
+                    .filter(|v| weld <= 0.0 && v.len() == f.positions.len()),
+            );
             let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
                 .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
             let m = if weld > 0.0 {
@@ -145,6 +159,7 @@ impl UsdFrames {
             frames,
             first,
             repairs,
+            velocities,
         };
         if let Some(r) = &spec.frames {
             let r: FrameRange = r.parse()?;
@@ -161,6 +176,7 @@ impl UsdFrames {
             };
             s.frames = s.frames[start..end].to_vec();
             s.repairs = s.repairs[start..end].to_vec();
+            s.velocities = s.velocities[start..end].to_vec();
             s.first += start as i64;
         }
         if s.frames.is_empty() {
@@ -182,6 +198,22 @@ impl FrameSource for UsdFrames {
             ))
         })?;
         Ok((m, self.repairs.get(t).copied().unwrap_or_default()))
+    }
+    /// The sample's velocities as `velocity_x/y/z` columns.
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        let (m, r) = self.load(t)?;
+        let attrs = match self.velocities.get(t).cloned().flatten() {
+            Some(v) => VertexAttributes {
+                names: ["velocity_x", "velocity_y", "velocity_z"]
+                    .map(String::from)
+                    .to_vec(),
+                columns: (0..3)
+                    .map(|a| v.iter().map(|x| x.to_array()[a]).collect())
+                    .collect(),
+            },
+            None => VertexAttributes::default(),
+        };
+        Ok((m, r, attrs))
     }
     fn frame_number(&self, t: usize) -> i64 {
         self.first + t as i64

@@ -735,6 +735,17 @@ impl FrameSource for Cancellable<'_> {
         self.run.check()?;
         self.inner.load(t)
     }
+    fn load_attributed(
+        &self,
+        t: usize,
+    ) -> Result<(
+        crate::TriMesh,
+        crate::mesh::Repairs,
+        crate::mesh::attributes::VertexAttributes,
+    )> {
+        self.run.check()?;
+        self.inner.load_attributed(t)
+    }
     fn frame_number(&self, t: usize) -> i64 {
         self.inner.frame_number(t)
     }

@@ -67,6 +67,32 @@ fn glb_corpus() {
 }
 
 #[test]
+fn bobj_corpus() {
+    mesh_target("read_bobj", "bobj.gz");
+}
+
+#[test]
+fn usda_corpus() {
+    let files = inputs("read_usda");
+    assert!(!files.is_empty(), "read_usda: no seeds");
+    for f in files {
+        let Ok(text) = String::from_utf8(std::fs::read(&f).unwrap()) else {
+            continue;
+        };
+        if let Ok(mut seq) = stf_core::io::usd::parse_usda(&text) {
+            seq.to_z_up_meters();
+            for fr in &seq.frames {
+                if let Ok((mesh, _)) =
+                    stf_core::TriMesh::from_raw(fr.positions.clone(), fr.raw_faces())
+                {
+                    mesh.validate().unwrap();
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn project_corpus() {
     let files = inputs("read_project");
     assert!(!files.is_empty());

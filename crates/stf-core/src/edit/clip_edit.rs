@@ -33,6 +33,7 @@ use super::paste::{
 };
 use crate::clip::{FeatureClip, FrameRep};
 use crate::error::{Error, Result};
+use crate::mesh::attributes::PastedPart;
 use crate::mesh::{TriMesh, COORDINATE_LIMIT};
 
 /// The largest scale factor of a paste (a millimetre droplet made a kilometre wide).
@@ -363,18 +364,62 @@ pub fn paste_clip_frame_with_stats(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<(TriMesh, PasteStats)> {
+    pasted_frame(target, clip, edit, t).map(|(m, s, _)| (m, s))
+}
+
+/// [`paste_clip_frame`] and the mesh parts it appended with their motion
+/// ([`PastedPart`]: what gives pasted droplets their own velocity).
+pub fn paste_clip_frame_with_parts(
+    target: &TriMesh,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: i64,
+) -> Result<(TriMesh, Vec<PastedPart>)> {
+    pasted_frame(target, clip, edit, t).map(|(m, _, p)| (m, p))
+}
+
+fn pasted_frame(
+    target: &TriMesh,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: i64,
+) -> Result<(TriMesh, PasteStats, Vec<PastedPart>)> {
     let Some(frame) = FramePaste::new(target, clip, edit, t)? else {
-        return Ok((target.clone(), PasteStats::default()));
+        return Ok((target.clone(), PasteStats::default(), Vec::new()));
     };
     let (mut out, stats) = if frame.layers.is_empty() {
         (target.clone(), PasteStats::default())
     } else {
         paste_stamps_with_stats(target, &frame.layers, &edit.paste)?
     };
-    for m in frame.meshes {
+    let mut parts = Vec::new();
+    for (m, motion) in frame.meshes {
+        let start = out.positions.len();
         append_mesh(&mut out, m, &frame.mesh_placement, frame.weight);
+        if out.positions.len() > start {
+            parts.push(PastedPart {
+                vertices: start..out.positions.len(),
+                velocity: frame.mesh_placement.linear() * motion / edit.time_scale,
+            });
+        }
     }
-    Ok((out, stats))
+    Ok((out, stats, parts))
+}
+
+/// A mesh part's motion per clip frame at clip frame `k`: its centroid's between `k` and
+/// the next clip frame (or the previous one at the end), zero where the part is a mesh in
+/// only one of them.
+fn part_motion(clip: &FeatureClip, f: crate::clip::ClipFeatureIndex, k: usize) -> Vec3 {
+    let centroid = |k: usize| match clip.frames.get(k)?.part(f)? {
+        FrameRep::Mesh(m) if !m.positions.is_empty() => {
+            Some(m.positions.iter().sum::<Vec3>() / m.positions.len() as f32)
+        }
+        _ => None,
+    };
+    let step = |a: usize, b: usize| Some(centroid(b)? - centroid(a)?);
+    step(k, k + 1)
+        .or_else(|| k.checked_sub(1).and_then(|j| step(j, k)))
+        .unwrap_or(Vec3::ZERO)
 }
 
 /// What a paste does at target frame `t`, before it is done: where the clip lands (its
@@ -396,7 +441,8 @@ pub fn paste_preview(
 /// The parts of a clip placed for one target frame.
 struct FramePaste<'a> {
     layers: Vec<StampLayer<'a>>,
-    meshes: Vec<&'a TriMesh>,
+    /// Mesh parts with their motion per clip frame, in the clip's frame.
+    meshes: Vec<(&'a TriMesh, Vec3)>,
     mesh_placement: Placement,
     weight: f32,
 }
@@ -453,7 +499,7 @@ impl<'a> FramePaste<'a> {
                         blend: 1.0,
                         on_surface,
                     }),
-                    Some(FrameRep::Mesh(m)) => meshes.push(m),
+                    Some(FrameRep::Mesh(m)) => meshes.push((m, part_motion(clip, f, nearest))),
                     None => {}
                 },
             }

@@ -80,6 +80,8 @@ const MAX_CONFIG_FILE_BYTES: u64 = 64 << 10;
 /// The contents of one `.bobj.gz` file, in cache coordinates.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BobjMesh {
+    /// Vertex positions in Mantaflow's unit cube (see the module docs); map them with
+    /// [`DomainConfig::to_world`].
     pub positions: Vec<Vec3>,
     /// One per vertex, as Mantaflow wrote them (Blender recomputes its own).
     pub normals: Vec<Vec3>,
@@ -90,13 +92,18 @@ pub struct BobjMesh {
 /// The fields of Blender's domain config that place the cache in the world.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DomainConfig {
-    /// The domain's lower and upper corners in object space.
+    /// The domain's lower corner in object space.
     pub p0: Vec3,
+    /// The domain's upper corner in object space, above [`p0`](Self::p0) on every axis in a
+    /// config accepted by [`parse_config`].
     pub p1: Vec3,
     /// The resolution of the whole domain.
     pub base_res: [i32; 3],
-    /// The active (adaptive-domain) cell range.
+    /// The active (adaptive-domain) cell range: its first cell on each axis.
     pub res_min: [i32; 3],
+    /// The end of the active cell range on each axis, excluded (`res_max − res_min` cells
+    /// are active), above [`res_min`](Self::res_min) in a config accepted by
+    /// [`parse_config`].
     pub res_max: [i32; 3],
     /// The domain object's world matrix.
     pub obmat: Mat4,

@@ -29,6 +29,8 @@ pub fn encode_png(img: &Image) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// Writes an image to `path` as PNG ([`encode_png`]), atomically
+/// ([`super::write_atomic`]): a failed write leaves `path` as it was.
 pub fn write_png(path: &Path, img: &Image) -> Result<()> {
     super::write_atomic(path, &encode_png(img)?)
 }
@@ -90,6 +92,8 @@ pub fn encode_stamp_exr(s: &Stamp) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// Writes a stamp's maps to `path` as OpenEXR ([`encode_stamp_exr`], layout in the module
+/// docs), atomically ([`super::write_atomic`]).
 pub fn write_stamp_exr(path: &Path, s: &Stamp) -> Result<()> {
     super::write_atomic(path, &encode_stamp_exr(s)?)
 }
@@ -97,7 +101,9 @@ pub fn write_stamp_exr(path: &Path, s: &Stamp) -> Result<()> {
 /// The first layer of an EXR file as float planes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExrLayer {
+    /// Pixels per row (the layer's x resolution; a stamp's `nx`).
     pub width: usize,
+    /// Number of rows (the layer's y resolution; a stamp's `ny`).
     pub height: usize,
     /// (name, row-major values).
     pub channels: Vec<(String, Vec<f32>)>,

@@ -15,6 +15,7 @@ pub mod write;
 use std::path::Path;
 
 use crate::error::{Error, ErrorKind, Result};
+use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::{weld::weld, Repairs, TriMesh};
 
 pub use sequence::{index_of_number, FramePattern, FrameRange, Sequence};
@@ -89,6 +90,17 @@ impl MeshKind {
 /// Parses a mesh from bytes, the format chosen by the file name, turned z up from the
 /// file's up axis (`opts.up`, else the format's).
 pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
+    parse_mesh_attributed(bytes, path, opts).map(|(m, r, _)| (m, r))
+}
+
+/// [`parse_mesh`] and the per-vertex attributes the file holds (PLY float properties;
+/// velocities turned z up with the positions). Welding merges vertices, so a welded read
+/// has none (ARCHITECTURE.md D17).
+pub fn parse_mesh_attributed(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     if bytes.is_empty() {
         return Err(Error::new(ErrorKind::Empty("the file is empty")).with_path(path));
     }
@@ -99,8 +111,12 @@ pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriM
             .unwrap_or_default();
         Error::new(ErrorKind::Unsupported(format!("file extension '{ext}'"))).with_path(path)
     })?;
+    let mut attrs = VertexAttributes::default();
     let raw = match kind {
-        MeshKind::Ply => ply::parse(bytes),
+        MeshKind::Ply => ply::parse_attributed(bytes).map(|(p, f, a)| {
+            attrs = a;
+            (p, f)
+        }),
         MeshKind::Obj => obj::parse(bytes),
         MeshKind::Gltf => gltf::parse(bytes, path.parent()),
         MeshKind::Bobj => bobj::parse_world(bytes, path),
@@ -111,6 +127,7 @@ pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriM
         for p in &mut positions {
             *p = to_z_up(*p, up);
         }
+        attrs.map_velocities(|v| to_z_up(v, up));
     }
     let (mesh, mut repairs) = TriMesh::from_raw(positions, faces).map_err(|e| e.with_path(path))?;
     if opts.weld_eps > 0.0 {
@@ -122,15 +139,23 @@ pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriM
                 Error::new(ErrorKind::Empty("no triangles left after welding")).with_path(path),
             );
         }
-        return Ok((w, repairs));
+        return Ok((w, repairs, VertexAttributes::default()));
     }
-    Ok((mesh, repairs))
+    Ok((mesh, repairs, attrs))
 }
 
 /// Reads one mesh file.
 pub fn read_mesh(path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
+    read_mesh_attributed(path, opts).map(|(m, r, _)| (m, r))
+}
+
+/// Reads one mesh file with its per-vertex attributes ([`parse_mesh_attributed`]).
+pub fn read_mesh_attributed(
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
-    parse_mesh(&bytes, path, opts)
+    parse_mesh_attributed(&bytes, path, opts)
 }
 
 /// Whether a path names a per-frame mesh file stf reads.

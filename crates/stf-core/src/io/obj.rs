@@ -18,6 +18,15 @@ use crate::mesh::TriMesh;
 
 const FMT: &str = "OBJ";
 
+/// Parses OBJ text (read as UTF-8, invalid bytes replaced) into positions and triangles.
+///
+/// All objects and groups form one mesh; polygons are triangulated. Face indices are
+/// 0-based into the returned positions, which are renumbered by tobj in order of first use
+/// (unused vertices dropped); they are returned unchecked, for [`TriMesh::from_raw`] to
+/// validate. A face naming a vertex not defined before it is an
+/// [`ErrorKind::IndexOutOfRange`] at its 1-based [`Element::Line`] (or, when that line
+/// cannot be found, [`ErrorKind::Malformed`], as is any other error tobj reports).
+/// Positions are in the file's units and axes.
 pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
     let opts = tobj::LoadOptions {
         triangulate: true,

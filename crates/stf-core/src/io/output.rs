@@ -359,8 +359,8 @@ pub fn write_frames(
                     .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
             None => {
-                let (m, _) = source.load(t)?;
-                write_mesh_up(&path, &m, format, up)
+                let (m, _, attrs) = source.load_attributed(t)?;
+                write_mesh_up(&path, &m, &attrs, format, up)
                     .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
         }
@@ -384,13 +384,16 @@ pub fn write_frames(
 fn write_mesh_up(
     path: &Path,
     mesh: &crate::TriMesh,
+    attrs: &crate::mesh::attributes::VertexAttributes,
     format: MeshFormat,
     up: super::UpAxis,
 ) -> Result<()> {
     check_writable(path, mesh)?;
     super::write_atomic(
         path,
-        &format.encode_up(mesh, up).map_err(|e| e.with_path(path))?,
+        &format
+            .encode_attributed(mesh, attrs, up)
+            .map_err(|e| e.with_path(path))?,
     )
 }
 
@@ -422,14 +425,16 @@ fn write_usd(
     let frames = (0..n)
         .into_par_iter()
         .map(|t| {
-            let (m, _) = source.load(t)?;
+            let (m, _, mut attrs) = source.load_attributed(t)?;
             check_writable(path, &m).map_err(|e| e.with_frame(source.frame_number(t)))?;
             let (m, normals) = super::write::oriented_with_normals(&m, up);
+            attrs.map_velocities(|v| super::write::from_z_up(v, up));
+            let velocities = attrs.velocities().filter(|v| v.len() == m.positions.len());
             progress();
             Ok(super::usd::UsdFrame::of_mesh(
                 &m,
                 normals,
-                None,
+                velocities,
                 source.frame_number(t) as f64,
             ))
         })

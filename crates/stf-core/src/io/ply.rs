@@ -249,7 +249,21 @@ impl Body<'_> {
 
 /// Raw PLY contents: positions and triangles (indices unchecked).
 pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
+    parse_attributed(bytes).map(|(p, f, _)| (p, f))
+}
+
+/// [`parse`], and the vertex element's other scalar properties as float columns (a
+/// Blender PLY's `velocity_x/y/z`, any other per-vertex value); normals (`nx ny nz`) are
+/// left out, stf recomputes them.
+pub fn parse_attributed(
+    bytes: &[u8],
+) -> Result<(
+    Vec<Vec3>,
+    Vec<[i64; 3]>,
+    crate::mesh::attributes::VertexAttributes,
+)> {
     let h = parse_header(bytes)?;
+    let mut attrs = crate::mesh::attributes::VertexAttributes::default();
     let mut body = Body {
         bytes,
         pos: h.body_start,
@@ -308,6 +322,21 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
                 let (Some(ix), Some(iy), Some(iz)) = (idx("x"), idx("y"), idx("z")) else {
                     return Err(Error::malformed(FMT, "vertex element lacks x, y or z"));
                 };
+                let extra: Vec<usize> = el
+                    .props
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, p)| match p {
+                        Property::Scalar { name, .. }
+                            if !["x", "y", "z", "nx", "ny", "nz"].contains(&name.as_str()) =>
+                        {
+                            attrs.names.push(name.clone());
+                            Some(k)
+                        }
+                        _ => None,
+                    })
+                    .collect();
+                attrs.columns = vec![Vec::with_capacity(count); extra.len()];
                 positions.reserve_exact(count);
                 let fast = h.encoding == Encoding::BinaryLe
                     && el
@@ -315,7 +344,14 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
                         .iter()
                         .all(|p| matches!(p, Property::Scalar { .. }));
                 if fast {
-                    read_vertices_le(&mut body, el, [ix, iy, iz], count, &mut positions)?;
+                    read_vertices_le(
+                        &mut body,
+                        el,
+                        [ix, iy, iz],
+                        count,
+                        &mut positions,
+                        (&extra, &mut attrs.columns),
+                    )?;
                 } else {
                     let mut vals = vec![0f64; el.props.len()];
                     for v in 0..count {
@@ -327,6 +363,9 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
                             vals[iy] as f32,
                             vals[iz] as f32,
                         ));
+                        for (c, &k) in attrs.columns.iter_mut().zip(&extra) {
+                            c.push(vals[k] as f32);
+                        }
                     }
                 }
             }
@@ -416,7 +455,7 @@ pub fn parse(bytes: &[u8]) -> Result<(Vec<Vec3>, Vec<[i64; 3]>)> {
     if !saw_vertex {
         return Err(Error::malformed(FMT, "no vertex element"));
     }
-    Ok((positions, faces))
+    Ok((positions, faces, attrs))
 }
 
 fn read_scalar(body: &mut Body, ty: Scalar, at: Element) -> Result<f64> {
@@ -506,6 +545,7 @@ fn read_vertices_le(
     xyz: [usize; 3],
     count: usize,
     out: &mut Vec<Vec3>,
+    (extra, columns): (&[usize], &mut [Vec<f32>]),
 ) -> Result<()> {
     let mut offsets = Vec::with_capacity(el.props.len());
     let mut stride = 0;
@@ -541,6 +581,14 @@ fn read_vertices_le(
             }
         };
         out.push(Vec3::new(get(xyz[0]), get(xyz[1]), get(xyz[2])));
+        for (c, &k) in columns.iter_mut().zip(extra) {
+            let mut b = Body {
+                bytes: rec,
+                pos: offsets[k],
+                enc: Encoding::BinaryLe,
+            };
+            c.push(b.read(types[k]).ok().flatten().unwrap_or(0.0) as f32);
+        }
     }
     body.pos += need;
     Ok(())
@@ -550,10 +598,33 @@ fn read_vertices_le(
 /// of the real data.
 /// Binary little-endian PLY: `x y z` and, when `normals` has one per vertex, `nx ny nz`
 /// (Blender's importer then shades smooth), and triangles as `list uchar int`.
-pub fn write_binary(mesh: &crate::mesh::TriMesh, normals: &[glam::Vec3]) -> Vec<u8> {
+/// Columns of `attrs` with one value per vertex follow as `float` properties of their
+/// names (names that are not one PLY token, or that are a position or normal, are left
+/// out).
+pub fn write_binary(
+    mesh: &crate::mesh::TriMesh,
+    normals: &[glam::Vec3],
+    attrs: &crate::mesh::attributes::VertexAttributes,
+) -> Vec<u8> {
     let with_normals = !normals.is_empty() && normals.len() == mesh.positions.len();
+    let columns: Vec<(&str, &[f32])> = attrs
+        .names
+        .iter()
+        .zip(&attrs.columns)
+        .filter(|(n, c)| {
+            c.len() == mesh.positions.len()
+                && !n.is_empty()
+                && n.bytes().all(|b| b.is_ascii_graphic())
+                && !["x", "y", "z", "nx", "ny", "nz"].contains(&n.as_str())
+        })
+        .map(|(n, c)| (n.as_str(), c.as_slice()))
+        .collect();
+    let extra: String = columns
+        .iter()
+        .map(|(n, _)| format!("property float {n}\n"))
+        .collect();
     let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment written by stf\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        "ply\nformat binary_little_endian 1.0\ncomment written by stf\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}{extra}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
         mesh.positions.len(),
         if with_normals {
             "property float nx\nproperty float ny\nproperty float nz\n"
@@ -562,7 +633,7 @@ pub fn write_binary(mesh: &crate::mesh::TriMesh, normals: &[glam::Vec3]) -> Vec<
         },
         mesh.triangles.len()
     );
-    let per_vertex = if with_normals { 24 } else { 12 };
+    let per_vertex = if with_normals { 24 } else { 12 } + 4 * columns.len();
     let mut out = Vec::with_capacity(
         header.len() + mesh.positions.len() * per_vertex + mesh.triangles.len() * 13,
     );
@@ -575,6 +646,9 @@ pub fn write_binary(mesh: &crate::mesh::TriMesh, normals: &[glam::Vec3]) -> Vec<
             for c in normals[i].to_array() {
                 out.extend_from_slice(&c.to_le_bytes());
             }
+        }
+        for (_, c) in &columns {
+            out.extend_from_slice(&c[i].to_le_bytes());
         }
     }
     for t in &mesh.triangles {
@@ -618,7 +692,7 @@ mod tests {
     #[test]
     fn binary_and_ascii_round_trip() {
         let m = icosphere(0.3, 2);
-        round_trip(&m, &write_binary(&m, &[]));
+        round_trip(&m, &write_binary(&m, &[], &Default::default()));
         round_trip(&m, &write_ascii(&m));
     }
 
@@ -647,12 +721,63 @@ mod tests {
         assert_eq!(p.len(), 4);
         assert_eq!(p[2], Vec3::new(1.0, 1.0, 0.0));
         assert_eq!(f, vec![[0, 1, 2], [0, 2, 3]]);
+        // The extra vertex property is an attribute column.
+        let (_, _, a) = parse_attributed(&b).unwrap();
+        assert_eq!(a.names, ["red"]);
+        assert_eq!(a.columns, [vec![255.0; 4]]);
+    }
+
+    #[test]
+    fn vertex_attributes_round_trip_bit_for_bit_in_both_paths() {
+        use crate::mesh::attributes::VertexAttributes;
+        let m = icosphere(1.0, 1);
+        let n = m.positions.len();
+        let attrs = VertexAttributes {
+            names: ["velocity_x", "velocity_y", "velocity_z", "age"]
+                .map(String::from)
+                .to_vec(),
+            columns: vec![
+                m.positions.iter().map(|p| p.x * 0.1).collect(),
+                m.positions.iter().map(|p| p.y / 3.0).collect(),
+                vec![-9.81; n],
+                (0..n).map(|i| i as f32 + 0.5).collect(),
+            ],
+        };
+        let normals = vec![Vec3::Z; n];
+        // Binary LE, all scalars: the fast path.
+        let bytes = write_binary(&m, &normals, &attrs);
+        let (p, _, back) = parse_attributed(&bytes).unwrap();
+        assert_eq!(p, m.positions);
+        assert_eq!(
+            back, attrs,
+            "normals are not attributes; the rest comes back exactly"
+        );
+        // The same file in ASCII: the general path.
+        let text = String::from_utf8(write_ascii(&m)).unwrap();
+        let header_end = text.find("end_header\n").unwrap();
+        let mut ascii = text[..header_end].replace(
+            "property float z\n",
+            "property float z\nproperty float velocity_x\nproperty float velocity_y\nproperty float velocity_z\nproperty float age\n",
+        );
+        ascii.push_str("end_header\n");
+        let body: Vec<&str> = text[header_end + 11..].lines().collect();
+        for (i, line) in body.iter().enumerate() {
+            ascii.push_str(line);
+            if i < n {
+                for c in &attrs.columns {
+                    ascii.push_str(&format!(" {:?}", c[i]));
+                }
+            }
+            ascii.push('\n');
+        }
+        let (_, _, back) = parse_attributed(ascii.as_bytes()).unwrap();
+        assert_eq!(back, attrs);
     }
 
     #[test]
     fn every_truncation_is_an_error_not_a_panic() {
         let m = icosphere(1.0, 0);
-        let bytes = write_binary(&m, &[]);
+        let bytes = write_binary(&m, &[], &Default::default());
         for len in 0..bytes.len() {
             let r = parse(&bytes[..len]).and_then(|(p, f)| TriMesh::from_raw(p, f));
             assert!(r.is_err(), "prefix of {len} bytes was accepted");
@@ -668,7 +793,7 @@ mod tests {
     #[test]
     fn truncated_binary_names_the_face() {
         let m = icosphere(1.0, 1);
-        let b = write_binary(&m, &[]);
+        let b = write_binary(&m, &[], &Default::default());
         let e = parse(&b[..b.len() - 20]).unwrap_err();
         assert!(
             matches!(e.kind, crate::error::ErrorKind::Truncated { .. }),
@@ -688,7 +813,7 @@ mod tests {
     #[test]
     fn the_header_ends_at_the_end_header_line_only() {
         let m = icosphere(0.3, 1);
-        let b = write_binary(&m, &[]);
+        let b = write_binary(&m, &[], &Default::default());
         let mut tricky =
             b"ply\ncomment end_header is in this comment\nobj_info xend_header\n".to_vec();
         tricky.extend_from_slice(&b[4..]);

@@ -31,6 +31,8 @@ pub struct Sequence {
 /// A range of frame indices: `A..B` (B excluded), `A..=B`, `A..`, `..B` or `A`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FrameRange {
+    /// First frame, included (0 when the text leaves it out, `..B`): a 0-based index for
+    /// [`Sequence::select`], a frame number for [`Sequence::select_numbers`].
     pub start: usize,
     /// Exclusive end; `None` runs to the last frame.
     pub end: Option<usize>,
@@ -100,8 +102,12 @@ pub fn index_of_number(number: i64, first: i64, len: usize) -> Result<usize> {
 /// (zero-padded; 0: any number of digits, unpadded), `suffix` (the extension included).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FramePattern {
+    /// The file name's text before the number (no directory).
     pub prefix: String,
+    /// The number's width: exactly this many digits, zero-padded; 0 for any number of
+    /// digits, unpadded. At most 18.
     pub digits: usize,
+    /// The file name's text after the number, the extension included.
     pub suffix: String,
 }
 
@@ -315,10 +321,12 @@ impl Sequence {
         Ok(Sequence { frames, numbers })
     }
 
+    /// Number of frames.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether the sequence has no frames.
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -402,7 +410,6 @@ impl Sequence {
         })
     }
 
-    /// Reads frame `t`; errors name the file and the frame.
     /// A one-file sequence (a static mesh) shown for `n` frames.
     pub fn repeated(&self, n: usize) -> Result<Self> {
         if self.len() != 1 || n == 0 || n > 100_000 {
@@ -417,11 +424,30 @@ impl Sequence {
         })
     }
 
+    /// Reads frame `t` (a 0-based index, not a frame number) with `opts`, turned z up, and
+    /// returns it with what reading repaired (see [`read_mesh`]).
+    ///
+    /// Errors name the file and the frame's number; a `t` past the last frame is an
+    /// invalid-parameter error.
     pub fn load(&self, t: usize, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
         let path = self.frames.get(t).ok_or_else(|| {
             Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
         })?;
         read_mesh(path, opts).map_err(|e| e.with_path(path).with_frame(self.number(t)))
+    }
+
+    /// [`Sequence::load`] with the frame's per-vertex attributes
+    /// ([`super::read_mesh_attributed`]).
+    pub fn load_attributed(
+        &self,
+        t: usize,
+        opts: &ReadOptions,
+    ) -> Result<(TriMesh, Repairs, crate::mesh::attributes::VertexAttributes)> {
+        let path = self.frames.get(t).ok_or_else(|| {
+            Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
+        })?;
+        super::read_mesh_attributed(path, opts)
+            .map_err(|e| e.with_path(path).with_frame(self.number(t)))
     }
 }
 

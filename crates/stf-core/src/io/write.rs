@@ -10,6 +10,7 @@ use glam::Vec3;
 
 use super::UpAxis;
 use crate::error::{Error, Result};
+use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::TriMesh;
 
 /// Output mesh formats.
@@ -78,13 +79,29 @@ impl MeshFormat {
 
     /// One frame in this format with `up` as its up axis (stf's own frames are z up).
     pub fn encode_up(self, mesh: &TriMesh, up: UpAxis) -> Result<Vec<u8>> {
+        self.encode_attributed(mesh, &VertexAttributes::default(), up)
+    }
+
+    /// [`Self::encode_up`] with per-vertex attributes: PLY writes every column (velocities
+    /// turned with the axes), USD the velocities; OBJ and glTF have no place for them.
+    pub fn encode_attributed(
+        self,
+        mesh: &TriMesh,
+        attrs: &VertexAttributes,
+        up: UpAxis,
+    ) -> Result<Vec<u8>> {
         let (mesh, normals) = oriented_with_normals(mesh, up);
+        let mut attrs = attrs.clone();
+        attrs.map_velocities(|v| from_z_up(v, up));
         Ok(match self {
-            MeshFormat::Ply => super::ply::write_binary(&mesh, &normals),
+            MeshFormat::Ply => super::ply::write_binary(&mesh, &normals, &attrs),
             MeshFormat::Obj => super::obj::write(&mesh, &normals),
             MeshFormat::Glb => super::gltf::write_glb(&mesh, &normals),
             MeshFormat::Usda => {
-                let frame = super::usd::UsdFrame::of_mesh(&mesh, normals, None, 0.0);
+                let velocities = attrs
+                    .velocities()
+                    .filter(|v| v.len() == mesh.positions.len());
+                let frame = super::usd::UsdFrame::of_mesh(&mesh, normals, velocities, 0.0);
                 super::usd::write_usda(&[frame], &super::usd::UsdStage::new(up, 24.0, 0.0, 0.0))?
                     .into_bytes()
             }

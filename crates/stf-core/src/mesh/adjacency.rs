@@ -42,11 +42,19 @@ pub(crate) fn map_chunks<R: Send>(n: usize, f: impl Fn(usize) -> R + Sync + Send
 /// Vertex → incident triangles.
 #[derive(Debug, Clone, Default)]
 pub struct VertexTriangles {
+    /// Row starts: the triangles of vertex `v` are `triangles[offsets[v]..offsets[v + 1]]`;
+    /// `n + 1` entries for `n` vertices, starting at 0 (empty for a default value).
     pub offsets: Vec<u32>,
+    /// Concatenated rows of triangle indices, ascending within each row; a vertex used by
+    /// no triangle has an empty row.
     pub triangles: Vec<u32>,
 }
 
 impl VertexTriangles {
+    /// Builds the incidence of `mesh` (one pass over the triangles).
+    ///
+    /// Panics if a triangle names a vertex out of range, which a [`TriMesh`] built by
+    /// [`TriMesh::from_raw`] does not.
     pub fn build(mesh: &TriMesh) -> Self {
         let n = mesh.positions.len();
         let mut counts = vec![0u32; n + 1];
@@ -71,6 +79,7 @@ impl VertexTriangles {
         Self { offsets, triangles }
     }
 
+    /// The triangles incident to vertex `v`, ascending. Panics if `v` is out of range.
     #[inline]
     pub fn of(&self, v: usize) -> &[u32] {
         &self.triangles[self.offsets[v] as usize..self.offsets[v + 1] as usize]
@@ -80,11 +89,18 @@ impl VertexTriangles {
 /// Vertex → neighbouring vertices (the paper's `neib`, Eq. 9), sorted per row.
 #[derive(Debug, Clone, Default)]
 pub struct VertexAdjacency {
+    /// Row starts: the neighbours of vertex `v` are `neighbors[offsets[v]..offsets[v + 1]]`;
+    /// `n + 1` entries for `n` vertices, starting at 0 (empty for a default value).
     pub offsets: Vec<u32>,
+    /// Concatenated rows of neighbour indices: the other vertices of the triangles incident
+    /// to `v`, each once, ascending, never `v` itself; empty for an isolated vertex.
     pub neighbors: Vec<u32>,
 }
 
 impl VertexAdjacency {
+    /// Builds the adjacency of `mesh` from its incidence `vt` (which must have been built
+    /// from the same mesh), in parallel chunks for large meshes; the result does not depend
+    /// on the thread count.
     pub fn build(mesh: &TriMesh, vt: &VertexTriangles) -> Self {
         let n = mesh.positions.len();
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = map_chunks(n, |c| {
@@ -122,19 +138,25 @@ impl VertexAdjacency {
         Self { offsets, neighbors }
     }
 
+    /// Builds the adjacency of `mesh`, computing its [`VertexTriangles`] on the way.
     pub fn from_mesh(mesh: &TriMesh) -> Self {
         Self::build(mesh, &VertexTriangles::build(mesh))
     }
 
+    /// Number of vertices (rows); 0 for a default value.
     pub fn vertex_count(&self) -> usize {
         self.offsets.len().saturating_sub(1)
     }
 
+    /// The neighbours of vertex `v`, ascending. Panics if `v` is out of range.
     #[inline]
     pub fn of(&self, v: usize) -> &[u32] {
         &self.neighbors[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
 
+    /// The positions of vertex `v`'s row in [`neighbors`](Self::neighbors), for arrays
+    /// with one value per directed edge (such as per-edge weights). Panics if `v` is out of
+    /// range.
     #[inline]
     pub fn range(&self, v: usize) -> std::ops::Range<usize> {
         self.offsets[v] as usize..self.offsets[v + 1] as usize

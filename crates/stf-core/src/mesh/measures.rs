@@ -15,10 +15,14 @@ pub fn triangle_cross(p: [Vec3; 3]) -> Vec3 {
     (p[1] - p[0]).cross(p[2] - p[0])
 }
 
+/// Area of the triangle with corners `p` (half the length of [`triangle_cross`]); 0 for a
+/// degenerate triangle.
 pub fn triangle_area(p: [Vec3; 3]) -> f32 {
     0.5 * triangle_cross(p).length()
 }
 
+/// Total area of the surface: the sum of [`triangle_area`] over all triangles, in f64 and
+/// triangle order (squared length units of the input; 0 for a mesh without triangles).
 pub fn surface_area(mesh: &TriMesh) -> f64 {
     (0..mesh.triangles.len())
         .map(|t| triangle_area(mesh.corners(t)) as f64)

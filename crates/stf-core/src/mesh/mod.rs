@@ -8,6 +8,7 @@
 //! them zero weight or treats them as documented in its own module.
 
 pub mod adjacency;
+pub mod attributes;
 pub mod measures;
 pub mod refine;
 pub mod subdivide;

@@ -8,6 +8,14 @@ use std::collections::HashMap;
 
 use super::TriMesh;
 
+/// One step of midpoint (1→4) subdivision of `mesh`.
+///
+/// The original vertices keep their indices; the midpoint of each distinct edge (shared
+/// edges get one midpoint, keyed by the unordered vertex pair) is appended after them in
+/// order of first use. Triangle `t` becomes triangles `4t..4t + 4` (three corner children
+/// then the central one), all with the winding of their parent. Unreferenced vertices are
+/// kept. The result has 4× the triangles, and its area and signed volume are those of the
+/// input up to rounding.
 pub fn subdivide_midpoint(mesh: &TriMesh) -> TriMesh {
     let mut positions = mesh.positions.clone();
     let mut midpoint: HashMap<(u32, u32), u32> =

@@ -11,6 +11,20 @@ use glam::Vec3;
 
 use super::{Repairs, TriMesh};
 
+/// Merges the vertices of `mesh` that lie within `eps` of each other (length units of the
+/// input) and drops the faces that collapse.
+///
+/// Vertices are visited in index order; each is merged into an already kept vertex at
+/// distance ≤ `eps` (the first found in the 27 grid cells around it), otherwise kept, so
+/// kept vertices keep their relative order. Distances are measured to kept vertices only,
+/// so a chain of points each within `eps` of the next is not merged transitively. Faces
+/// keep their order and winding; those that then use a vertex twice are dropped.
+/// Unreferenced vertices are kept.
+///
+/// The returned [`Repairs`] counts only [`Repairs::welded_vertices`] and
+/// [`Repairs::dropped_repeated_index_faces`]. The mesh is returned unchanged (with zero
+/// repairs) when `eps` is NaN or ≤ 0, or when a coordinate exceeds 2⁵² × `eps`, where the
+/// hash grid can no longer separate points.
 pub fn weld(mesh: &TriMesh, eps: f32) -> (TriMesh, Repairs) {
     let mut repairs = Repairs::default();
     if eps.is_nan() || eps <= 0.0 {

@@ -117,11 +117,11 @@ pub fn load(
                 .into_par_iter()
                 .map(|t| {
                     run.check()?;
-                    let (m, _) = source
-                        .load(t)
+                    let (m, _, attrs) = source
+                        .load_attributed(t)
                         .map_err(|e| e.with_frame(source.frame_number(t)))?;
                     (run.progress)();
-                    Ok(m)
+                    Ok((m, attrs))
                 })
                 .collect::<stf_core::Result<Vec<_>>>()?;
             if frames.is_empty() {

@@ -1,0 +1,303 @@
+//! Per-vertex float attributes of a frame (a PLY's `velocity_x/y/z`, any other float
+//! property), carried through edits by vertex identity (ARCHITECTURE.md D17).
+//!
+//! Edits change positions and connectivity but keep no vertex map, so attributes follow
+//! positions: an output vertex at exactly an input vertex's position (bit for bit: the
+//! edit did not touch it) takes that vertex's values unchanged; any other vertex (moved by
+//! a stamp, relaxed by a cut, made by refinement) takes its nearest input vertex's.
+//! Vertices of pasted mesh parts get their own velocity ([`PastedPart`]).
+
+use std::collections::HashMap;
+use std::ops::Range;
+
+use glam::Vec3;
+
+use super::{Aabb, TriMesh};
+
+/// Named per-vertex float columns, each with one value per vertex.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VertexAttributes {
+    /// Column names, as the file names them (`velocity_x`, `temperature`, ...).
+    pub names: Vec<String>,
+    /// One column per name, one value per vertex.
+    pub columns: Vec<Vec<f32>>,
+}
+
+/// The velocity columns' names stf recognises, in x, y, z order: Blender's and Houdini's
+/// PLY spellings.
+const VELOCITY_NAMES: [[&str; 3]; 3] = [
+    ["velocity_x", "velocity_y", "velocity_z"],
+    ["vx", "vy", "vz"],
+    ["v_x", "v_y", "v_z"],
+];
+
+impl VertexAttributes {
+    /// No columns.
+    pub fn is_empty(&self) -> bool {
+        self.columns.is_empty()
+    }
+
+    /// The column named `name`.
+    pub fn column(&self, name: &str) -> Option<&[f32]> {
+        let k = self.names.iter().position(|n| n == name)?;
+        Some(&self.columns[k])
+    }
+
+    /// The indices of the x, y and z velocity columns (`velocity_x/y/z`, `vx/vy/vz` or
+    /// `v_x/v_y/v_z`), when all three are there.
+    pub fn velocity_columns(&self) -> Option<[usize; 3]> {
+        VELOCITY_NAMES.iter().find_map(|names| {
+            let at = |n: &str| self.names.iter().position(|m| m == n);
+            Some([at(names[0])?, at(names[1])?, at(names[2])?])
+        })
+    }
+
+    /// Per-vertex velocities, when the velocity columns are there.
+    pub fn velocities(&self) -> Option<Vec<Vec3>> {
+        let [x, y, z] = self.velocity_columns()?;
+        let (x, y, z) = (&self.columns[x], &self.columns[y], &self.columns[z]);
+        Some(
+            (0..x.len().min(y.len()).min(z.len()))
+                .map(|i| Vec3::new(x[i], y[i], z[i]))
+                .collect(),
+        )
+    }
+
+    /// Turns the velocity columns with `f` (a change of axes).
+    pub fn map_velocities(&mut self, f: impl Fn(Vec3) -> Vec3) {
+        let Some([x, y, z]) = self.velocity_columns() else {
+            return;
+        };
+        let n = self.columns[x].len();
+        for i in 0..n {
+            let v = f(Vec3::new(
+                self.columns[x][i],
+                self.columns[y][i],
+                self.columns[z][i],
+            ));
+            self.columns[x][i] = v.x;
+            self.columns[y][i] = v.y;
+            self.columns[z][i] = v.z;
+        }
+    }
+
+    /// Whether every column has `n` values.
+    pub fn fits(&self, n: usize) -> bool {
+        self.names.len() == self.columns.len() && self.columns.iter().all(|c| c.len() == n)
+    }
+}
+
+/// Vertices a paste appended (a mesh part of a clip) and their motion per target frame,
+/// in the target's length units: the part's centroid motion between its clip frames,
+/// placed and slowed as the paste is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PastedPart {
+    /// The part's vertices in the pasted frame.
+    pub vertices: Range<usize>,
+    /// Displacement per target frame.
+    pub velocity: Vec3,
+}
+
+/// The attributes of `output`'s vertices, from `input`'s (see the module doc); pasted
+/// parts' velocity columns are `velocity × fps` (per second, as Blender's and USD's
+/// velocities are), their other columns their nearest input vertex's. Empty when `attrs`
+/// is empty or does not fit `input`.
+pub fn transfer(
+    input: &TriMesh,
+    attrs: &VertexAttributes,
+    output: &TriMesh,
+    parts: &[PastedPart],
+    fps: f32,
+) -> VertexAttributes {
+    if attrs.is_empty() || !attrs.fits(input.positions.len()) || input.positions.is_empty() {
+        return VertexAttributes::default();
+    }
+    let exact: HashMap<[u32; 3], usize> = input
+        .positions
+        .iter()
+        .enumerate()
+        .rev() // the first of equal positions wins
+        .map(|(i, p)| (p.to_array().map(f32::to_bits), i))
+        .collect();
+    let grid = PointGrid::new(&input.positions);
+    let source: Vec<usize> = output
+        .positions
+        .iter()
+        .map(|p| match exact.get(&p.to_array().map(f32::to_bits)) {
+            Some(&i) => i,
+            None => grid.nearest(&input.positions, *p),
+        })
+        .collect();
+    let mut out = VertexAttributes {
+        names: attrs.names.clone(),
+        columns: attrs
+            .columns
+            .iter()
+            .map(|c| source.iter().map(|&i| c[i]).collect())
+            .collect(),
+    };
+    if let Some(cols) = out.velocity_columns() {
+        for part in parts {
+            let v = part.velocity * fps;
+            for i in part.vertices.clone().filter(|&i| i < source.len()) {
+                for (c, x) in cols.iter().zip(v.to_array()) {
+                    out.columns[*c][i] = x;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A uniform grid over points for nearest-point queries.
+struct PointGrid {
+    min: Vec3,
+    cell: f32,
+    dims: [i64; 3],
+    cells: HashMap<[i64; 3], Vec<u32>>,
+}
+
+impl PointGrid {
+    fn new(points: &[Vec3]) -> Self {
+        let bbox = Aabb::from_points(points);
+        let size = (bbox.max - bbox.min).max(Vec3::splat(1e-12));
+        // About two points per cell of a surface's worth of cells.
+        let cell = (size.x.max(size.y).max(size.z) / (points.len() as f32).sqrt().max(1.0))
+            .max(size.max_element() * 1e-6)
+            .max(f32::MIN_POSITIVE);
+        let dims = (size / cell).ceil().to_array().map(|d| d as i64 + 1);
+        let mut cells: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let mut grid = Self {
+            min: bbox.min,
+            cell,
+            dims,
+            cells: HashMap::new(),
+        };
+        for (i, &p) in points.iter().enumerate() {
+            cells.entry(grid.key(p)).or_default().push(i as u32);
+        }
+        grid.cells = cells;
+        grid
+    }
+
+    fn key(&self, p: Vec3) -> [i64; 3] {
+        let k = ((p - self.min) / self.cell).floor().to_array();
+        [0, 1, 2].map(|a| (k[a] as i64).clamp(0, self.dims[a] - 1))
+    }
+
+    /// The index of the point nearest `p` (the lowest index among equally near ones).
+    fn nearest(&self, points: &[Vec3], p: Vec3) -> usize {
+        let c = self.key(p);
+        let mut best = (f32::INFINITY, usize::MAX);
+        let max_ring = self.dims.iter().copied().max().unwrap_or(1);
+        for r in 0..=max_ring {
+            for x in c[0] - r..=c[0] + r {
+                for y in c[1] - r..=c[1] + r {
+                    for z in c[2] - r..=c[2] + r {
+                        let on_shell = [x - c[0], y - c[1], z - c[2]].iter().any(|d| d.abs() == r);
+                        if !on_shell {
+                            continue;
+                        }
+                        for &i in self.cells.get(&[x, y, z]).map_or(&[][..], |v| v) {
+                            let d = points[i as usize].distance_squared(p);
+                            if d < best.0 || (d == best.0 && (i as usize) < best.1) {
+                                best = (d, i as usize);
+                            }
+                        }
+                    }
+                }
+            }
+            // Every point outside ring r is at least r cells away.
+            if best.1 != usize::MAX && best.0.sqrt() <= r as f32 * self.cell {
+                break;
+            }
+        }
+        best.1.min(points.len() - 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::icosphere;
+
+    fn with_velocity(m: &TriMesh) -> VertexAttributes {
+        VertexAttributes {
+            names: ["velocity_x", "velocity_y", "velocity_z", "temperature"]
+                .map(String::from)
+                .to_vec(),
+            columns: vec![
+                m.positions.iter().map(|p| p.x * 2.0).collect(),
+                m.positions.iter().map(|p| -p.y).collect(),
+                m.positions.iter().map(|p| p.z + 1.0).collect(),
+                (0..m.positions.len()).map(|i| i as f32).collect(),
+            ],
+        }
+    }
+
+    #[test]
+    fn untouched_vertices_keep_their_values_bit_for_bit_and_moved_ones_the_nearest() {
+        let input = icosphere(1.0, 2);
+        let attrs = with_velocity(&input);
+        // Reordered, one vertex moved a little, one appended far away.
+        let mut output = TriMesh {
+            positions: input.positions.iter().rev().copied().collect(),
+            triangles: Vec::new(),
+        };
+        output.positions[0] += Vec3::splat(1e-4);
+        output.positions.push(Vec3::new(0.0, 0.0, 5.0));
+        let n = output.positions.len();
+        let parts = [PastedPart {
+            vertices: n - 1..n,
+            velocity: Vec3::new(0.0, 0.0, -0.5),
+        }];
+        let out = transfer(&input, &attrs, &output, &parts, 24.0);
+        assert!(out.fits(n));
+        let last = input.positions.len() - 1;
+        for k in 1..input.positions.len() {
+            let i = last - k;
+            for c in 0..4 {
+                assert_eq!(out.columns[c][k].to_bits(), attrs.columns[c][i].to_bits());
+            }
+        }
+        // The moved vertex: its own input vertex is still the nearest.
+        assert_eq!(out.columns[3][0], last as f32);
+        // The pasted part: its own velocity per second; other columns from the nearest.
+        let v = out.velocities().unwrap()[n - 1];
+        assert_eq!(v, Vec3::new(0.0, 0.0, -12.0));
+        let top = (0..input.positions.len())
+            .max_by(|&a, &b| input.positions[a].z.total_cmp(&input.positions[b].z))
+            .unwrap();
+        assert_eq!(out.columns[3][n - 1], top as f32);
+    }
+
+    #[test]
+    fn the_grid_finds_what_brute_force_finds() {
+        let input = icosphere(0.7, 3);
+        let grid = PointGrid::new(&input.positions);
+        for k in 0..200 {
+            let t = k as f32 * 0.37;
+            let q = Vec3::new(t.sin() * 1.3, (t * 1.7).cos() * 0.9, (t * 0.3).sin() * 2.0);
+            let brute = (0..input.positions.len())
+                .min_by(|&a, &b| {
+                    input.positions[a]
+                        .distance_squared(q)
+                        .total_cmp(&input.positions[b].distance_squared(q))
+                        .then(a.cmp(&b))
+                })
+                .unwrap();
+            assert_eq!(grid.nearest(&input.positions, q), brute, "query {q}");
+        }
+    }
+
+    #[test]
+    fn velocity_names_and_mismatched_columns() {
+        let m = icosphere(1.0, 0);
+        let mut a = with_velocity(&m);
+        assert_eq!(a.velocity_columns(), Some([0, 1, 2]));
+        a.names[0] = "vx".into();
+        assert_eq!(a.velocity_columns(), None);
+        a.columns[0].pop();
+        assert!(transfer(&m, &a, &m, &[], 24.0).is_empty());
+    }
+}
