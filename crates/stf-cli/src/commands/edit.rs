@@ -295,7 +295,7 @@ pub struct FramesOut {
     /// ply, obj, glb or usda; default: the pattern's or file's extension, else ply.
     #[arg(long)]
     format: Option<String>,
-    /// Frames per second written into USD (timeCodesPerSecond).
+    /// Frames per second: USD's timeCodesPerSecond, and the rate of velocities.
     #[arg(long, default_value_t = 24.0)]
     fps: f64,
     /// Replace an earlier output: its frames of the same naming are removed, other files
@@ -407,6 +407,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
     session.check_output(&output, &extra)?;
     let (set, ids) = a.choice.chosen(&mut session)?;
     let mut project = session.project().clone();
+    project.output.fps = Some(a.out.fps);
     project.operations = vec![Operation::Cut {
         features: ids.clone(),
     }];
@@ -545,6 +546,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let last = first + session.target().frame_count() as i64 - 1;
     edit.frame = a.frame.unwrap_or(first);
     let timing = edit.timing();
+    project.output.fps = Some(a.out.fps);
     project.operations = vec![Operation::Paste {
         clip: clip_ref.clone(),
         edit: Box::new(edit),
@@ -591,7 +593,8 @@ pub struct ApplyArgs {
     /// The output's up axis instead of the project's, y or z.
     #[arg(long, value_name = "AXIS")]
     up: Option<stf_core::io::UpAxis>,
-    /// Frames per second written into USD instead of the project's.
+    /// Frames per second (USD's timeCodesPerSecond, the rate of velocities) instead of
+    /// the project's.
     #[arg(long)]
     fps: Option<f64>,
     /// Where the edited frames go: a directory, a pattern such as out/splash.####.ply, or
@@ -605,7 +608,11 @@ pub struct ApplyArgs {
 }
 
 pub fn apply(a: ApplyArgs) -> Result<()> {
-    let project = Project::read(&a.project)?;
+    let mut project = Project::read(&a.project)?;
+    if a.fps.is_some() {
+        // Also the rate of pasted parts' velocities.
+        project.output.fps = a.fps;
+    }
     let mut output = frames_output(&a.output, a.format.as_deref(), project.format())?;
     let format = output.format;
     let fps = a.fps.or(project.output.fps).unwrap_or(24.0);
