@@ -481,3 +481,55 @@ stage.GetRootLayer().Save()
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn velocities_are_made_for_frames_without_them() {
+    use stf_core::io::{read_mesh_attributed, ReadOptions};
+    let d = numbered_from_1001("make-velocities");
+    let out = tmp("make-velocities-out");
+    let clip = d.with_extension("stf");
+    assert_ok(&stf(&[
+        "copy",
+        s(&d),
+        "--pick",
+        BALL,
+        "--frame",
+        "1001",
+        "-o",
+        s(&clip),
+    ]));
+    let head = [
+        "paste",
+        s(&d),
+        s(&clip),
+        "--at",
+        "0.2,0.1,0.2",
+        "--frame",
+        "1004",
+    ];
+    let o = stf(&[&head[..], &["-o", s(&out), "--velocities", "--fps", "30"]].concat());
+    assert_ok(&o);
+    // Every frame written (none copied), each with a velocity per vertex.
+    for n in 1001..=1010 {
+        let name = format!("fluid.{n}.ply");
+        assert_ne!(
+            std::fs::read(d.join(&name)).unwrap(),
+            std::fs::read(out.join(&name)).unwrap()
+        );
+        let (m, _, a) = read_mesh_attributed(&out.join(&name), &ReadOptions::default()).unwrap();
+        assert_eq!(a.velocities().unwrap().len(), m.positions.len(), "{name}");
+    }
+    // The pasted ball, falling, moves down; the pool under it hardly moves at all.
+    let (m, _, a) =
+        read_mesh_attributed(&out.join("fluid.1005.ply"), &ReadOptions::default()).unwrap();
+    let v = a.velocities().unwrap();
+    let ball: Vec<_> = (0..m.positions.len())
+        .filter(|&i| m.positions[i].z > 0.3)
+        .collect();
+    assert!(ball.len() > 100);
+    let mean = ball.iter().map(|&i| v[i]).sum::<glam::Vec3>() / ball.len() as f32;
+    assert!(mean.z < -0.5, "the pasted ball moves at {mean} per second");
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&clip);
+}

@@ -101,9 +101,12 @@ impl FrameSource for DiskSource<'_> {
 /// frames copies them as `stf apply` does).
 #[derive(Debug, Clone, Default)]
 pub struct FramesInMemory {
+    /// The frames, by 0-based index.
     pub frames: Vec<TriMesh>,
     /// The first frame's number; the others follow it.
     pub first_number: i64,
+    /// How the source's files were named, for outputs that keep it (`None`: generated or
+    /// unknown).
     pub naming: Option<crate::io::output::FrameNaming>,
     /// Per frame, the file it is byte for byte ([`FrameSource::unchanged_file`]).
     pub files: Vec<Option<(std::path::PathBuf, crate::io::MeshKind)>>,

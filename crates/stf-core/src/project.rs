@@ -49,6 +49,8 @@ use crate::kernels::Run;
 use crate::mesh::attributes::{PastedPart, VertexAttributes};
 use crate::mesh::{Repairs, TriMesh};
 
+/// The version this build writes: version 2 names frames by their numbers (ARCHITECTURE.md
+/// D16).
 pub const PROJECT_VERSION: u32 = 2;
 
 /// The oldest version read: version 1 named frames by 0-based index.
@@ -60,26 +62,45 @@ pub const OLDEST_PROJECT_VERSION: u32 = 1;
 pub enum Procedural {
     /// A static flat square sheet of `resolution²` vertices, corner at `origin`.
     Plane {
+        /// Vertices per side (2..=4096).
         resolution: usize,
+        /// Side of the square, metres (positive).
         size: f32,
+        /// The corner of least x and y; the sheet lies in the plane z = `origin.z`.
         origin: glam::Vec3,
+        /// Number of frames (1..=10000), all the same sheet.
         frames: usize,
     },
     /// A Tessendorf FFT ocean ([`crate::synth::Ocean`]).
     Ocean {
+        /// Grid points per side: a power of two in 4..=1024.
         resolution: usize,
+        /// Side of the square periodic patch, metres (positive).
         size: f32,
+        /// The patch's corner (least x and y) at the mean water level, metres.
         origin: glam::Vec3,
+        /// Wind velocity in the xy plane, m/s (not about zero): the dominant wavelength and
+        /// direction.
         wind: glam::Vec2,
+        /// RMS height of the surface at the first frame, metres (≥ 0).
         rms_height: f32,
+        /// Horizontal (choppy) displacement factor λ; 0 (default) gives a pure height field.
         #[serde(default)]
         choppiness: f32,
+        /// Number of frames (1..=10000), at 30 frames per second of ocean time.
         frames: usize,
+        /// Seed of the random spectrum (default 0): the same seed gives the same ocean.
         #[serde(default)]
         seed: u64,
     },
     /// The demo splash ([`crate::synth::DemoDrop`]).
-    Drop { frames: usize, cell: f32 },
+    Drop {
+        /// Number of frames (1..=10000).
+        frames: usize,
+        /// Grid cell of the polygonisation, metres, in [0.002, 0.1]: the vertex count grows
+        /// as 1 / cell².
+        cell: f32,
+    },
 }
 
 impl Procedural {
@@ -221,9 +242,13 @@ impl Procedural {
 /// How much a run would write, estimated before any frame is made or read.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WorkEstimate {
+    /// Frames the run writes (1 for a USD input, whose frames are not counted before it is
+    /// parsed).
     pub frames: usize,
     /// Vertices per frame, when known without reading (generated targets).
     pub vertices_per_frame: Option<u64>,
+    /// Bytes of output for all frames: from the generator's sizes, else the frames times the
+    /// first input file's size (a USD input: the file's size).
     pub output_bytes: u64,
 }
 
@@ -231,6 +256,7 @@ pub struct WorkEstimate {
 /// --max-output-gb`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WorkLimits {
+    /// The largest estimated output accepted, in bytes (default 100 GB).
     pub max_output_bytes: u64,
 }
 
@@ -269,6 +295,8 @@ pub struct Generated {
 }
 
 impl Generated {
+    /// `frames` frames, frame index `t` (0-based) made by `make(t)` each time it is loaded;
+    /// loading an index past the last is an error.
     pub fn new(frames: usize, make: impl Fn(usize) -> TriMesh + Send + Sync + 'static) -> Self {
         Self {
             frames,
@@ -332,27 +360,40 @@ pub enum ClipRef {
     /// Features of the target (`sequence` absent) or of a named source, copied as one
     /// clip (a group: a crown with its droplets).
     Features {
+        /// The name of a source in [`Project::sources`]; absent: the target.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         sequence: Option<String>,
+        /// Ids of the features to copy, as extracted from that (unedited) sequence with the
+        /// project's `extract` parameters.
         features: Vec<FeatureId>,
+        /// How the features' open patches are copied as stamps.
         #[serde(default)]
         stamp: StampOptions,
     },
 }
 
+/// One step of a project's `operations`: every cut comes before every paste.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Operation {
     /// Removes features (ids of the unedited target's features).
-    Cut { features: Vec<FeatureId> },
+    Cut {
+        /// Ids of the target's features, as extracted from the unedited target with the
+        /// project's `extract` parameters; a frame's cuts are applied together.
+        features: Vec<FeatureId>,
+    },
     /// Pastes a clip with its edits.
     Paste {
+        /// Where the clip comes from.
         clip: ClipRef,
+        /// Where, when and how it is pasted (default: where it was copied from, its first
+        /// frame at target frame 0, at normal speed).
         #[serde(default)]
         edit: Box<ClipEdit>,
     },
 }
 
+/// How the edited frames are written (a project's `output`; every field may be left out).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputSettings {
@@ -376,16 +417,26 @@ impl Default for OutputSettings {
     }
 }
 
+/// An edit project (module docs): the target, the sources clips are copied from, the
+/// detection parameters, the operations and the output settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Project {
+    /// The format version: 2 names frames by number, 1 by 0-based index
+    /// ([`OLDEST_PROJECT_VERSION`]..=[`PROJECT_VERSION`]).
     pub version: u32,
+    /// The sequence that is edited: cuts name its features, pastes land on it, and the
+    /// output has its frames.
     pub target: SequenceSpec,
+    /// Named sequences that clips are copied from ([`ClipRef::Features`]).
     #[serde(default)]
     pub sources: BTreeMap<String, SequenceSpec>,
+    /// Feature detection and extraction parameters, for the target and every source.
     #[serde(default)]
     pub extract: ExtractParams,
+    /// The cuts, then the pastes, applied in this order to every target frame.
     pub operations: Vec<Operation>,
+    /// How the edited frames are written.
     #[serde(default)]
     pub output: OutputSettings,
     /// Brush strokes on the target's regions (§4.1 painting), applied after detection.
@@ -419,6 +470,7 @@ impl Project {
         Ok(p)
     }
 
+    /// The project as pretty-printed JSON, as [`Project::from_json`] reads it.
     pub fn to_json(&self) -> Result<String> {
         serde_json::to_string_pretty(self)
             .map_err(|e| Error::invalid_parameter(format!("cannot encode the project: {e}")))
@@ -430,6 +482,9 @@ impl Project {
         Self::from_json(&text).map_err(|e| e.with_path(path))
     }
 
+    /// Checks the version, the sequences, the detection parameters, the paint strokes
+    /// (finite, radius ≥ 0), the output format and fps, and the operations: cuts before
+    /// every paste, valid edits, and sources that exist.
     pub fn validate(&self) -> Result<()> {
         if !(OLDEST_PROJECT_VERSION..=PROJECT_VERSION).contains(&self.version) {
             return Err(Error::invalid_parameter(format!(
@@ -501,6 +556,8 @@ impl Project {
         Ok(())
     }
 
+    /// The output format (PLY where `output.format` names none, which
+    /// [`Project::validate`] refuses).
     pub fn format(&self) -> MeshFormat {
         MeshFormat::parse(&self.output.format).unwrap_or(MeshFormat::Ply)
     }
@@ -543,7 +600,9 @@ impl Project {
 
 /// A sequence on disk that owns its file list.
 pub struct SequenceFrames {
+    /// The frame files and their numbers, after `repeat`, `start` and `frames` are applied.
     pub sequence: Sequence,
+    /// How each frame is read (welding, up axis).
     pub options: ReadOptions,
 }
 
@@ -594,6 +653,8 @@ impl SequenceSpec {
         }
     }
 
+    /// Checks that exactly one of `path` and `generate` is given, the generator's sizes,
+    /// and the paint strokes (finite, radius ≥ 0). Files are not opened.
     pub fn validate(&self) -> Result<()> {
         if let Some(s) = self
             .paint
@@ -688,7 +749,9 @@ impl SequenceSpec {
 /// A project ready to produce edited frames: its sequences opened, features extracted
 /// where operations need them, clips built ([`crate::session::EditSession::prepare`]).
 pub struct PreparedProject {
+    /// The project, validated.
     pub project: Project,
+    /// The target's frames, unedited.
     pub target: crate::session::SharedSource,
     /// Features of the unedited target, when an operation names them.
     pub target_features: Option<Arc<FeatureSet>>,

@@ -302,6 +302,10 @@ pub struct FramesOut {
     /// are kept.
     #[arg(long)]
     force: bool,
+    /// Give frames without velocities ones from the surface's motion between neighbouring
+    /// frames (PLY and USD write them; every frame is then written, none copied).
+    #[arg(long)]
+    velocities: bool,
     #[command(flatten)]
     limit: OutputLimit,
 }
@@ -380,6 +384,7 @@ impl FramesOut {
             force: self.force,
             up,
             fps: self.fps,
+            velocities: self.velocities,
             ..output
         })
     }
@@ -603,6 +608,10 @@ pub struct ApplyArgs {
     output: PathBuf,
     #[arg(long)]
     force: bool,
+    /// Give frames without velocities ones from the surface's motion between neighbouring
+    /// frames.
+    #[arg(long)]
+    velocities: bool,
     #[command(flatten)]
     limit: OutputLimit,
 }
@@ -622,6 +631,7 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
     output.up = a.up.or(project.output.up);
     output.fps = fps;
     output.force = a.force;
+    output.velocities = a.velocities;
     let base = a
         .project
         .parent()

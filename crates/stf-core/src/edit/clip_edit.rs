@@ -150,6 +150,8 @@ pub struct Keyframes {
 pub struct TrajectoryPoint {
     /// Clip frame.
     pub frame: u32,
+    /// Added to the paste point at that clip frame, in the target's axes and units (not
+    /// rotated or scaled); a stamp moves only within its plane.
     pub offset: Vec3,
 }
 
@@ -176,10 +178,13 @@ pub struct ClipEdit {
     pub time_scale: f32,
     /// Linear fade of the displacement over the first and last N target frames.
     pub fade_in: u32,
+    /// Linear fade of the displacement over the last N target frames.
     pub fade_out: u32,
     /// Offsets of the path at clip frames, linear in between, held outside.
     pub trajectory: Vec<TrajectoryPoint>,
+    /// Keyed translation, rotation, scale and fade along the clip's time.
     pub keyframes: Keyframes,
+    /// How the stamps are inserted into the target.
     pub paste: PasteOptions,
 }
 
@@ -216,6 +221,8 @@ pub fn rotation_from_deg(d: Vec3) -> Quat {
 pub struct EditAt {
     /// Clip time (fractional clip frame).
     pub u: f32,
+    /// Displacement weight in [0, 1]: the fade ramps times the keyed fade (a mesh part shows
+    /// only at ½ or more).
     pub weight: f32,
     /// Placement without the animated offsets.
     pub placement: Placement,
@@ -224,6 +231,8 @@ pub struct EditAt {
 }
 
 impl ClipEdit {
+    /// When the clip plays: its first frame at target frame `frame`, slowed by
+    /// `time_scale`, with its fades.
     pub fn timing(&self) -> Timing {
         Timing {
             t0: self.frame,
@@ -233,6 +242,9 @@ impl ClipEdit {
         }
     }
 
+    /// Checks the time scale (in [0.01, 100]), that `at`, the rotation, scale and keys are
+    /// finite, scales non-zero and at most [`MAX_SCALE`], offsets within
+    /// [`COORDINATE_LIMIT`], and key times increasing.
     pub fn validate(&self) -> Result<()> {
         self.timing().validate()?;
         let finite = self.at.is_none_or(|a| a.is_finite())

@@ -75,6 +75,7 @@ impl Footprint {
             .filter_map(|(v, c)| c.map(|c| (v, c)))
     }
 
+    /// Whether no vertex is in the region (the stamp lands on nothing).
     pub fn is_empty(&self) -> bool {
         self.coords.iter().all(Option::is_none)
     }

@@ -41,12 +41,18 @@ use crate::mesh::{TriMesh, VertexAdjacency};
 pub struct Placement {
     /// The clip point that `at` receives.
     pub anchor: Vec3,
+    /// The target point the anchor goes to.
     pub at: Vec3,
+    /// The rotation R about the anchor, applied after the scale.
     pub rotation: Quat,
+    /// Per-axis scale in the clip's axes, applied before the rotation (non-zero; a
+    /// negative product mirrors, and appended meshes are rewound).
     pub scale: Vec3,
 }
 
 impl Placement {
+    /// The placement that leaves a clip where it was copied from: `at = anchor`, no
+    /// rotation, unit scale.
     pub fn identity(anchor: Vec3) -> Self {
         Self {
             anchor,
@@ -56,10 +62,12 @@ impl Placement {
         }
     }
 
+    /// The linear part of the placement, `L = R · diag(scale)`.
     pub fn linear(&self) -> Mat3 {
         Mat3::from_quat(self.rotation) * Mat3::from_diagonal(self.scale)
     }
 
+    /// A clip point in the target: `T(x) = at + L (x − anchor)`.
     pub fn target_from_clip(&self, x: Vec3) -> Vec3 {
         self.at + self.linear() * (x - self.anchor)
     }
@@ -69,6 +77,7 @@ impl Placement {
         (self.linear().inverse().transpose() * n).normalize_or_zero()
     }
 
+    /// Checks that every field is finite and no scale component is within 1e-6 of zero.
     pub fn validate(&self) -> Result<()> {
         let ok = self.anchor.is_finite()
             && self.at.is_finite()
@@ -93,9 +102,14 @@ impl Placement {
 /// `fade_out` target frames of the clip's span.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
+    /// The target frame where the clip's first frame shows (in the frames the caller
+    /// passes as `t`).
     pub t0: i64,
+    /// Target frames per clip frame: 2 plays the clip at half speed; in [0.01, 100].
     pub time_scale: f32,
+    /// Target frames over which the weight ramps up at the start of the span (0: none).
     pub fade_in: u32,
+    /// Target frames over which the weight ramps down at the end of the span (0: none).
     pub fade_out: u32,
 }
 
@@ -111,6 +125,7 @@ impl Default for Timing {
 }
 
 impl Timing {
+    /// Checks that the time scale is finite and in [0.01, 100].
     pub fn validate(&self) -> Result<()> {
         if !(self.time_scale.is_finite() && self.time_scale >= 0.01 && self.time_scale <= 100.0) {
             return Err(Error::invalid_parameter(format!(
@@ -213,7 +228,9 @@ pub struct PasteOptions {
     /// Refine the target under a stamp before inserting it, splitting its edges longer
     /// than `refine_factor` × the stamp's detail (the source's median edge, as placed).
     pub refine: bool,
+    /// The edge length, in stamp details, above which the target is refined (default 2).
     pub refine_factor: f32,
+    /// Whether a stamp adds to the target's detail or replaces it (default: add).
     pub mode: PasteMode,
 }
 
@@ -233,10 +250,16 @@ impl Default for PasteOptions {
 /// placed origin instead of by projection on its plane ([`super::footprint`]).
 #[derive(Debug, Clone, Copy)]
 pub struct StampLayer<'a> {
+    /// The stamp, in clip space.
     pub stamp: &'a Stamp,
+    /// Where it is placed in the target.
     pub placement: Placement,
+    /// Scales the stamp's displacement (fades; 1: the full stamp).
     pub weight: f32,
+    /// Its share of a blend of neighbouring clip frames' stamps (1 when alone).
     pub blend: f32,
+    /// Find the footprint over the target surface rather than by projection on the
+    /// stamp's plane.
     pub on_surface: bool,
 }
 

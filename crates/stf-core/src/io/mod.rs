@@ -34,7 +34,9 @@ pub struct ReadOptions {
 /// The per-frame mesh files stf reads, told apart by their names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MeshKind {
+    /// `.ply` (ASCII or binary), z up.
     Ply,
+    /// Wavefront `.obj`, y up.
     Obj,
     /// `.gltf` or `.glb`.
     Gltf,

@@ -28,6 +28,7 @@ pub struct Inputs {
 }
 
 impl Inputs {
+    /// The inputs `paths`, resolved; paths that do not exist are left out.
     pub fn new<P: AsRef<Path>>(paths: impl IntoIterator<Item = P>) -> Self {
         Self {
             canonical: paths
@@ -37,6 +38,7 @@ impl Inputs {
         }
     }
 
+    /// Adds one input, resolved; nothing if it does not exist.
     pub fn add(&mut self, path: &Path) {
         if let Ok(c) = path.canonicalize() {
             self.canonical.insert(c);
@@ -137,6 +139,7 @@ pub fn prepare_output_dir(dir: &Path, force: bool, inputs: &Inputs) -> Result<()
 /// of a file sequence keeps the input's naming (`fluid.1001.ply` stays `fluid.1001.ply`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FrameNaming {
+    /// Text before the number (`frame_` by default, `fluid.` for `fluid.1001.ply`).
     pub prefix: String,
     /// Zero-padded width of the number (at least; 0: no padding).
     pub digits: usize,
@@ -232,6 +235,7 @@ pub struct FramesOutput {
     /// The directory of the frames; for a one-file format ([`MeshFormat::is_one_file`]),
     /// the file.
     pub dir: PathBuf,
+    /// The format of the files (and the extension of the frames).
     pub format: MeshFormat,
     /// How frames are named; `None`: as the source's files are, else `frame_0000`.
     pub naming: Option<FrameNaming>,
@@ -241,6 +245,9 @@ pub struct FramesOutput {
     pub up: Option<super::UpAxis>,
     /// Frames per second, for formats that keep time (USD's `timeCodesPerSecond`).
     pub fps: f64,
+    /// Give frames without velocities ones from their neighbours in time
+    /// ([`crate::mesh::attributes::surface_velocities`]); frames are then never copied.
+    pub velocities: bool,
 }
 
 impl FramesOutput {
@@ -254,6 +261,7 @@ impl FramesOutput {
             force: false,
             up: None,
             fps: 24.0,
+            velocities: false,
         }
     }
 
@@ -348,8 +356,9 @@ pub fn write_frames(
     let up = output.up();
     names.par_iter().enumerate().try_for_each(|(t, name)| {
         let path = dir.join(name);
-        let unchanged = source
-            .unchanged_file(t)
+        let unchanged = (!output.velocities)
+            .then(|| source.unchanged_file(t))
+            .flatten()
             .filter(|(_, kind)| kind.format() == Some(format) && kind.default_up() == up);
         match unchanged {
             Some((from, _)) => {
@@ -359,7 +368,7 @@ pub fn write_frames(
                     .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
             None => {
-                let (m, _, attrs) = source.load_attributed(t)?;
+                let (m, attrs) = frame_with_velocities(source, t, output)?;
                 write_mesh_up(&path, &m, &attrs, format, up)
                     .map_err(|e| e.with_frame(source.frame_number(t)))?;
             }
@@ -397,6 +406,46 @@ fn write_mesh_up(
     )
 }
 
+/// Frame `t` of `source` with its attributes; with `output.velocities` and none in the
+/// frame, velocities from frames `t - 1` and `t + 1` (reach: a tenth of the frame's box
+/// diagonal per frame).
+fn frame_with_velocities(
+    source: &dyn FrameSource,
+    t: usize,
+    output: &FramesOutput,
+) -> Result<(crate::TriMesh, crate::mesh::attributes::VertexAttributes)> {
+    let (m, _, mut attrs) = source.load_attributed(t)?;
+    if !output.velocities || attrs.velocity_columns().is_some() {
+        return Ok((m, attrs));
+    }
+    let neighbour = |k: Option<usize>| -> Result<Option<crate::TriMesh>> {
+        match k.filter(|&k| k < source.frame_count()) {
+            Some(k) => Ok(Some(source.load(k)?.0)),
+            None => Ok(None),
+        }
+    };
+    let prev = neighbour(t.checked_sub(1))?;
+    let next = neighbour(Some(t + 1))?;
+    let reach = 0.1 * m.bounding_box().diagonal();
+    let v = crate::mesh::attributes::surface_velocities(
+        prev.as_ref(),
+        &m,
+        next.as_ref(),
+        output.fps as f32,
+        reach,
+    );
+    for (a, name) in ["velocity_x", "velocity_y", "velocity_z"]
+        .iter()
+        .enumerate()
+    {
+        attrs.names.push(name.to_string());
+        attrs
+            .columns
+            .push(v.iter().map(|x| x.to_array()[a]).collect());
+    }
+    Ok((m, attrs))
+}
+
 /// A mesh stf could not read back is refused before anything is written.
 fn check_writable(path: &Path, mesh: &crate::TriMesh) -> Result<()> {
     if mesh.triangles.is_empty() {
@@ -425,7 +474,7 @@ fn write_usd(
     let frames = (0..n)
         .into_par_iter()
         .map(|t| {
-            let (m, _, mut attrs) = source.load_attributed(t)?;
+            let (m, mut attrs) = frame_with_velocities(source, t, output)?;
             check_writable(path, &m).map_err(|e| e.with_frame(source.frame_number(t)))?;
             let (m, normals) = super::write::oriented_with_normals(&m, up);
             attrs.map_velocities(|v| super::write::from_z_up(v, up));

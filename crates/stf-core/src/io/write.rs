@@ -27,6 +27,7 @@ pub enum MeshFormat {
 }
 
 impl MeshFormat {
+    /// The file extension, without the dot: `ply`, `obj`, `glb` or `usda`.
     pub fn extension(self) -> &'static str {
         match self {
             MeshFormat::Ply => "ply",
@@ -36,6 +37,9 @@ impl MeshFormat {
         }
     }
 
+    /// The format a name (an extension or a project's `output.format`) names:
+    /// `ply`, `obj`, `glb` or `gltf` (both binary glTF), `usda`, in any case; `None` for
+    /// anything else.
     pub fn parse(s: &str) -> Option<Self> {
         match s.to_ascii_lowercase().as_str() {
             "ply" => Some(MeshFormat::Ply),

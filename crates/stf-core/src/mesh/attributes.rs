@@ -149,6 +149,116 @@ pub fn transfer(
     out
 }
 
+/// Velocities for a frame that has none, from its neighbours in time: each vertex's
+/// motion to the closest point of the next frame's surface and from the previous one's,
+/// averaged where both are there, per second at `fps`. Without vertex correspondence this
+/// is the surface's motion along its normal, what motion blur of a liquid surface shows
+/// (sliding along itself is invisible); a vertex with no surface within `reach` in a
+/// neighbour gets that side's contribution left out (zero when neither is near).
+pub fn surface_velocities(
+    prev: Option<&TriMesh>,
+    this: &TriMesh,
+    next: Option<&TriMesh>,
+    fps: f32,
+    reach: f32,
+) -> Vec<Vec3> {
+    let prev = prev.map(|m| TriangleGrid::new(m, reach));
+    let next = next.map(|m| TriangleGrid::new(m, reach));
+    this.positions
+        .iter()
+        .map(|&p| {
+            let ahead = next.as_ref().and_then(|g| g.closest(p)).map(|q| q - p);
+            let behind = prev.as_ref().and_then(|g| g.closest(p)).map(|q| p - q);
+            let step = match (behind, ahead) {
+                (Some(a), Some(b)) => 0.5 * (a + b),
+                (Some(a), None) | (None, Some(a)) => a,
+                (None, None) => Vec3::ZERO,
+            };
+            step * fps
+        })
+        .collect()
+}
+
+/// Triangles binned by their boxes in a uniform grid, for closest-point queries within a
+/// reach.
+struct TriangleGrid<'a> {
+    mesh: &'a TriMesh,
+    min: Vec3,
+    cell: f32,
+    reach: f32,
+    cells: HashMap<[i64; 3], Vec<u32>>,
+}
+
+impl<'a> TriangleGrid<'a> {
+    fn new(mesh: &'a TriMesh, reach: f32) -> Self {
+        let bbox = mesh.bounding_box();
+        let n = mesh.triangles.len().max(1) as f32;
+        let size = (bbox.max - bbox.min).max_element().max(1e-12);
+        // About one triangle per cell over a surface, and never more cells than reach asks.
+        let cell = (size / n.sqrt()).max(reach / 4.0).max(size * 1e-6);
+        let mut grid = Self {
+            mesh,
+            min: bbox.min,
+            cell,
+            reach,
+            cells: HashMap::new(),
+        };
+        for t in 0..mesh.triangles.len() {
+            let c = mesh.corners(t);
+            let lo = grid.key(c[0].min(c[1]).min(c[2]));
+            let hi = grid.key(c[0].max(c[1]).max(c[2]));
+            for x in lo[0]..=hi[0] {
+                for y in lo[1]..=hi[1] {
+                    for z in lo[2]..=hi[2] {
+                        grid.cells.entry([x, y, z]).or_default().push(t as u32);
+                    }
+                }
+            }
+        }
+        grid
+    }
+
+    fn key(&self, p: Vec3) -> [i64; 3] {
+        ((p - self.min) / self.cell)
+            .floor()
+            .to_array()
+            .map(|k| k as i64)
+    }
+
+    /// The closest point of the surface to `p`, if one is within the reach.
+    fn closest(&self, p: Vec3) -> Option<Vec3> {
+        let c = self.key(p);
+        let mut best: Option<(f32, Vec3)> = None;
+        let rings = (self.reach / self.cell).ceil() as i64 + 1;
+        for r in 0..=rings {
+            for x in c[0] - r..=c[0] + r {
+                for y in c[1] - r..=c[1] + r {
+                    for z in c[2] - r..=c[2] + r {
+                        if [x - c[0], y - c[1], z - c[2]].iter().all(|d| d.abs() != r) {
+                            continue;
+                        }
+                        for &t in self.cells.get(&[x, y, z]).map_or(&[][..], |v| v) {
+                            let q = super::measures::closest_point_on_triangle(
+                                p,
+                                self.mesh.corners(t as usize),
+                            );
+                            let d = q.distance_squared(p);
+                            if best.is_none_or(|(b, _)| d < b) {
+                                best = Some((d, q));
+                            }
+                        }
+                    }
+                }
+            }
+            // A triangle not met yet lies more than r cells away.
+            if best.is_some_and(|(d, _)| d.sqrt() <= r as f32 * self.cell) {
+                break;
+            }
+        }
+        best.filter(|(d, _)| d.sqrt() <= self.reach).map(|(_, q)| q)
+    }
+}
+
 /// A uniform grid over points for nearest-point queries.
 struct PointGrid {
     min: Vec3,
@@ -287,6 +397,40 @@ mod tests {
                 })
                 .unwrap();
             assert_eq!(grid.nearest(&input.positions, q), brute, "query {q}");
+        }
+    }
+
+    #[test]
+    fn a_growing_sphere_moves_outward_at_its_rate() {
+        // Radius 1.0, 1.1, 1.2 at 10 frames per second: 1 unit per second outward.
+        let m = |r: f32| icosphere(r, 3);
+        let (a, b, c) = (m(1.0), m(1.1), m(1.2));
+        let v = surface_velocities(Some(&a), &b, Some(&c), 10.0, 0.5);
+        for (p, v) in b.positions.iter().zip(&v) {
+            let radial = v.dot(p.normalize());
+            // Facets sit inside the sphere by up to ~1 %: the rate within 5 %.
+            assert!((radial - 1.0).abs() < 0.05, "{p}: {v}");
+            assert!((*v - radial * p.normalize()).length() < 0.05, "{p}: {v}");
+        }
+        // One side only, and nothing within reach.
+        let fwd = surface_velocities(None, &b, Some(&c), 10.0, 0.5);
+        assert!(fwd.iter().all(|v| (v.length() - 1.0).abs() < 0.1));
+        let far = surface_velocities(None, &a, Some(&m(3.0)), 10.0, 0.5);
+        assert!(far.iter().all(|v| *v == Vec3::ZERO));
+    }
+
+    #[test]
+    fn the_triangle_grid_finds_what_brute_force_finds() {
+        let m = icosphere(0.8, 2);
+        let grid = TriangleGrid::new(&m, 0.6);
+        for k in 0..200 {
+            let t = k as f32 * 0.41;
+            let q = Vec3::new(t.sin(), (t * 1.3).cos(), (t * 0.7).sin()) * (0.5 + 0.01 * k as f32);
+            let (_, brute, d) = crate::edit::footprint::closest_point(&m, q).unwrap();
+            match grid.closest(q) {
+                Some(p) => assert!((p.distance(q) - d).abs() < 1e-6, "{q}: {p} vs {brute}"),
+                None => assert!(d > 0.6, "{q}: {d} is within reach"),
+            }
         }
     }
 

@@ -24,7 +24,10 @@ pub use adjacency::{VertexAdjacency, VertexTriangles};
 /// An indexed triangle mesh.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TriMesh {
+    /// Vertex positions: z up, in the input's length unit (ARCHITECTURE.md D16).
     pub positions: Vec<Vec3>,
+    /// Indices into `positions` of each triangle's corners; counter-clockwise seen from
+    /// outside is outward (a closed surface so wound has positive volume).
     pub triangles: Vec<[u32; 3]>,
 }
 
@@ -40,20 +43,25 @@ pub struct Repairs {
 /// Axis-aligned bounding box.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Aabb {
+    /// The least x, y and z (+∞ when empty).
     pub min: Vec3,
+    /// The greatest x, y and z (−∞ when empty).
     pub max: Vec3,
 }
 
 impl Aabb {
+    /// The box of no points: `min` +∞ and `max` −∞, so that including a point gives it.
     pub const EMPTY: Aabb = Aabb {
         min: Vec3::splat(f32::INFINITY),
         max: Vec3::splat(f32::NEG_INFINITY),
     };
 
+    /// The box of `points` ([`Aabb::EMPTY`] for none).
     pub fn from_points(points: &[Vec3]) -> Self {
         points.iter().fold(Self::EMPTY, |b, &p| b.including(p))
     }
 
+    /// The box grown to contain `p`.
     pub fn including(self, p: Vec3) -> Self {
         Self {
             min: self.min.min(p),
@@ -61,6 +69,7 @@ impl Aabb {
         }
     }
 
+    /// The smallest box containing both.
     pub fn union(self, o: Aabb) -> Self {
         Self {
             min: self.min.min(o.min),
@@ -68,6 +77,7 @@ impl Aabb {
         }
     }
 
+    /// Whether the box contains no point.
     pub fn is_empty(&self) -> bool {
         self.min.x > self.max.x
     }
@@ -176,14 +186,17 @@ impl TriMesh {
         Ok(())
     }
 
+    /// The number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
     }
 
+    /// The number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }
 
+    /// The box of the vertex positions (of every vertex, used or not).
     pub fn bounding_box(&self) -> Aabb {
         Aabb::from_points(&self.positions)
     }

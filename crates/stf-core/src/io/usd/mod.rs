@@ -91,7 +91,10 @@ pub const MAX_EXPANSION: u64 = 16;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum UpAxis {
+    /// y up (OBJ's and glTF's axes, USD's fallback); turned z up by `(x, y, z)` →
+    /// `(x, −z, y)` ([`to_z_up`]).
     Y,
+    /// z up: stf's own axes.
     Z,
 }
 
@@ -111,12 +114,15 @@ impl std::str::FromStr for UpAxis {
 /// Stage metadata and the name of the mesh prim.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UsdStage {
+    /// The stage's `upAxis`.
     pub up_axis: UpAxis,
+    /// The stage's `metersPerUnit`: the length of one unit of the positions, metres.
     pub meters_per_unit: f64,
     /// Also written as `framesPerSecond`.
     pub time_codes_per_second: f64,
     /// `startTimeCode` and `endTimeCode`.
     pub start: f64,
+    /// `endTimeCode` (the last frame's time code when written).
     pub end: f64,
     /// The mesh prim's name (written as the root prim and `defaultPrim`).
     pub prim_name: String,
@@ -127,7 +133,10 @@ pub struct UsdStage {
 pub struct UsdFrame {
     /// The time code.
     pub time: f64,
+    /// Vertex positions, in the stage's axes and units (z-up metres once converted by
+    /// [`UsdMeshSequence::to_z_up_meters`]).
     pub positions: Vec<Vec3>,
+    /// Vertex indices of each triangle, counter-clockwise (polygons fan-triangulated).
     pub triangles: Vec<[u32; 3]>,
     /// Per-vertex normals.
     pub normals: Option<Vec<Vec3>>,
