@@ -26,6 +26,8 @@
 //!
 //! Library code never panics on input: errors are [`Error`]s naming the file, frame and
 //! element.
+// Every public item says what it is (checked by clippy -D warnings in CI).
+#![warn(missing_docs)]
 
 pub mod aggregate;
 pub mod clip;
