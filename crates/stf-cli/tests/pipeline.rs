@@ -25,6 +25,37 @@ fn numbered_from_1001(tag: &str) -> PathBuf {
 /// `--pick` of a point near the top of the demo's falling ball.
 const BALL: &str = "0,0,0.6";
 
+/// `stf paste <seq> <clip> --at 0.2,0.1,0.2 -o <out> <flags>`: the ball beside itself.
+fn paste_beside(seq: &Path, clip: &Path, out: &Path, flags: &[&str]) -> std::process::Output {
+    let head = [
+        "paste",
+        s(seq),
+        s(clip),
+        "--at",
+        "0.2,0.1,0.2",
+        "-o",
+        s(out),
+    ];
+    stf(&[&head[..], flags].concat())
+}
+
+/// The demo's falling ball of `seq` copied at frame 1001 into `<seq>.stf`.
+fn ball_clip(seq: &Path) -> PathBuf {
+    let clip = seq.with_extension("stf");
+    let o = stf(&[
+        "copy",
+        s(seq),
+        "--pick",
+        BALL,
+        "--frame",
+        "1001",
+        "-o",
+        s(&clip),
+    ]);
+    assert_ok(&o);
+    clip
+}
+
 #[test]
 fn frame_numbers_survive_copy_and_paste_and_untouched_frames_are_the_input_bytes() {
     let d = numbered_from_1001("numbers");
@@ -41,44 +72,27 @@ fn frame_numbers_survive_copy_and_paste_and_untouched_frames_are_the_input_bytes
 
     // --frame is a frame number: 3 is not one of this sequence's.
     let clip = d.with_extension("stf");
-    let o = stf(&[
-        "copy",
-        s(&d),
-        "--pick",
-        BALL,
-        "--frame",
-        "3",
-        "-o",
-        s(&clip),
-    ]);
-    assert_error_line(&o, &["frame 3", "1001"]);
-    let o = stf(&[
-        "copy",
-        s(&d),
-        "--pick",
-        BALL,
-        "--frame",
-        "1002",
-        "-o",
-        s(&clip),
-    ]);
+    let copy_at = |frame: &str| {
+        stf(&[
+            "copy",
+            s(&d),
+            "--pick",
+            BALL,
+            "--frame",
+            frame,
+            "-o",
+            s(&clip),
+            "--force",
+        ])
+    };
+    assert_error_line(&copy_at("3"), &["frame 3", "1001"]);
+    let o = copy_at("1002");
     assert_ok(&o);
     assert!(String::from_utf8_lossy(&o.stdout).contains("frames 1001..="));
 
     // Pasted from frame 1004 on: 1001-1003 are the input files, byte for byte.
     let out = d.with_extension("out");
-    let paste = |out: &Path, flags: &[&str]| {
-        let head = [
-            "paste",
-            s(&d),
-            s(&clip),
-            "--at",
-            "0.2,0.1,0.2",
-            "-o",
-            s(out),
-        ];
-        stf(&[&head[..], flags].concat())
-    };
+    let paste = |out: &Path, flags: &[&str]| paste_beside(&d, &clip, out, flags);
     assert_ok(&paste(&out, &["--frame", "1004"]));
     let names: Vec<String> = (1001..=1010).map(|n| format!("fluid.{n}.ply")).collect();
     let mut written: Vec<String> = std::fs::read_dir(&out)
@@ -100,20 +114,7 @@ fn frame_numbers_survive_copy_and_paste_and_untouched_frames_are_the_input_bytes
     // --force over a longer earlier run leaves only this run's frames, and other files.
     std::fs::write(out.join("notes.txt"), "keep").unwrap();
     let flags = ["--frame", "1004", "--frames", "1001..=1005", "--force"];
-    let o = stf(&[
-        &[
-            "paste",
-            s(&d),
-            s(&clip),
-            "--at",
-            "0.2,0.1,0.2",
-            "-o",
-            s(&out),
-        ][..],
-        &flags[..],
-    ]
-    .concat());
-    assert_ok(&o);
+    assert_ok(&paste(&out, &flags));
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 6);
     assert_eq!(
         std::fs::read_to_string(out.join("notes.txt")).unwrap(),
@@ -308,17 +309,7 @@ fn blender_check(output: &Path, input: &Path) -> Option<serde_json::Value> {
 fn every_output_format_opens_upright_and_smooth_in_blender() {
     let d = numbered_from_1001("blender");
     let out = tmp("blender-out");
-    let clip = d.with_extension("stf");
-    assert_ok(&stf(&[
-        "copy",
-        s(&d),
-        "--pick",
-        BALL,
-        "--frame",
-        "1001",
-        "-o",
-        s(&clip),
-    ]));
+    let clip = ball_clip(&d);
     for (name, copies) in [
         ("ply", 3),
         ("splash.####.obj", 0),
@@ -326,12 +317,7 @@ fn every_output_format_opens_upright_and_smooth_in_blender() {
         ("fluid.usda", 0),
     ] {
         let target = out.join(name);
-        let at = ["--at", "0.2,0.1,0.2", "--frame", "1004"];
-        assert_ok(&stf(&[
-            &["paste", s(&d), s(&clip), "-o", s(&target)][..],
-            &at[..],
-        ]
-        .concat()));
+        assert_ok(&paste_beside(&d, &clip, &target, &["--frame", "1004"]));
         let Some(v) = blender_check(&target, &d) else {
             break;
         };
@@ -487,27 +473,9 @@ fn velocities_are_made_for_frames_without_them() {
     use stf_core::io::{read_mesh_attributed, ReadOptions};
     let d = numbered_from_1001("make-velocities");
     let out = tmp("make-velocities-out");
-    let clip = d.with_extension("stf");
-    assert_ok(&stf(&[
-        "copy",
-        s(&d),
-        "--pick",
-        BALL,
-        "--frame",
-        "1001",
-        "-o",
-        s(&clip),
-    ]));
-    let head = [
-        "paste",
-        s(&d),
-        s(&clip),
-        "--at",
-        "0.2,0.1,0.2",
-        "--frame",
-        "1004",
-    ];
-    let o = stf(&[&head[..], &["-o", s(&out), "--velocities", "--fps", "30"]].concat());
+    let clip = ball_clip(&d);
+    let flags = ["--frame", "1004", "--velocities", "--fps", "30"];
+    let o = paste_beside(&d, &clip, &out, &flags);
     assert_ok(&o);
     // Every frame written (none copied), each with a velocity per vertex.
     for n in 1001..=1010 {
