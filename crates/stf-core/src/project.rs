@@ -639,8 +639,11 @@ impl SequenceSpec {
     pub fn is_usd(&self) -> bool {
         self.generate.is_none()
             && self.path.as_ref().is_some_and(|p| {
-                p.extension()
-                    .is_some_and(|e| e.eq_ignore_ascii_case("usda"))
+                p.extension().is_some_and(|e| {
+                    ["usda", "usdc", "usd"]
+                        .iter()
+                        .any(|x| e.eq_ignore_ascii_case(x))
+                })
             })
     }
 

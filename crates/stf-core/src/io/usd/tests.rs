@@ -515,3 +515,19 @@ fn axis_and_unit_helpers() {
         assert!((*a - *b * 0.01).length() < 1e-6, "{a} {b}");
     }
 }
+
+fn fixture_bytes(name: &str) -> Vec<u8> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/usd")
+        .join(name);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn binary_usd_is_refused_with_the_way_to_convert_it() {
+    // A y-up centimetre stage written by usd-core as .usdc.
+    let e = usd_text(&fixture_bytes("houdini_style_cm.usdc")).unwrap_err();
+    assert!(e.to_string().contains("usdcat"), "{e}");
+    assert!(usd_text(fixture("houdini_style.usda").as_bytes()).is_ok());
+    assert!(usd_text(&[0xff, 0xfe]).is_err());
+}
