@@ -106,7 +106,7 @@ impl UsdFrames {
         let bytes =
             crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
         let text = crate::io::usd::usd_text(&bytes).map_err(|e| e.with_path(&path))?;
-        let mut seq = crate::io::usd::parse_usda(&text).map_err(|e| e.with_path(&path))?;
+        let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
         if let Some(up) = spec.up {
             seq.stage.up_axis = up;
         }
