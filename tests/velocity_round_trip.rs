@@ -206,3 +206,95 @@ fn ball_anchor(set: &stf::core::FeatureSet, ball: stf::core::FeatureId) -> Vec3 
     let f = &set.features[set.position_of(ball).unwrap()];
     f.frames[0].centroid.as_vec3()
 }
+
+#[test]
+fn a_pasted_stamp_adds_the_motion_of_its_displacement() {
+    let dir = tmp("stamp");
+    let demo = SequenceSpec::generated(Procedural::Drop {
+        frames: 16,
+        cell: 0.025,
+    })
+    .open(Path::new(""))
+    .unwrap();
+    let frames: Vec<(TriMesh, VertexAttributes)> = (0..16)
+        .map(|t| {
+            let m = demo.load(t).unwrap().0;
+            let a = flow(&m);
+            (m, a)
+        })
+        .collect();
+    let input = dir.join("fluid");
+    std::fs::create_dir_all(&input).unwrap();
+    let numbered = FramesInMemory::of_source(demo.as_ref(), frames);
+    write_frames(
+        &numbered,
+        &FramesOutput::new(&input, MeshFormat::Ply),
+        &|| {},
+    )
+    .unwrap();
+
+    // An open feature after the impact (a rim, copied as stamps), pasted one frame later
+    // over the pool beside it.
+    let mut project = Project::on_target(SequenceSpec::files("fluid"));
+    let mut session = EditSession::open(project.clone(), &dir).unwrap();
+    let set = session
+        .features(&SequenceId::Target, &stf::core::Run::default())
+        .unwrap();
+    let rim = set
+        .features
+        .iter()
+        .filter(|f| f.start() >= 5 && f.frames.iter().all(|x| !x.closed) && f.len() >= 4)
+        .max_by_key(|f| f.frames.iter().map(|x| x.vertices.len()).sum::<usize>())
+        .expect("an open feature after the impact");
+    project.operations = vec![Operation::Paste {
+        clip: ClipRef::Features {
+            sequence: None,
+            features: vec![rim.id],
+            stamp: Default::default(),
+        },
+        edit: Box::new(stf::core::edit::ClipEdit {
+            frame: rim.start() as i64 + 1,
+            ..Default::default()
+        }),
+    }];
+    session.set_project(project).unwrap();
+    let edited = dir.join("edited");
+    session
+        .write_frames(
+            FramesOutput::new(&edited, MeshFormat::Ply),
+            &[],
+            &stf::core::Run::default(),
+            &|_| {},
+        )
+        .unwrap();
+    let read = |p: &Path| read_mesh_attributed(p, &ReadOptions::default()).unwrap();
+    let mut moved = 0;
+    let mut fastest = 0f32;
+    for t in rim.start() + 1..16 {
+        let name = format!("frame_{t:04}.ply");
+        let (src, _, a) = read(&input.join(&name));
+        let (got, _, b) = read(&edited.join(&name));
+        let (va, vb) = (a.velocities().unwrap(), b.velocities().unwrap());
+        // A stamp keeps the target's vertices in place, in order, moved by at most its
+        // amplitude; refinement appends.
+        assert!(got.positions.len() >= src.positions.len());
+        for i in 0..src.positions.len() {
+            let d = got.positions[i].distance(src.positions[i]);
+            assert!(d < 0.3, "{name} vertex {i} moved {d}");
+            if d == 0.0 {
+                assert_eq!(vb[i], va[i], "{name} vertex {i}: untouched");
+            } else {
+                moved += 1;
+                fastest = fastest.max((vb[i] - va[i]).length());
+            }
+        }
+    }
+    assert!(moved > 100, "{moved} displaced vertices");
+    // The rim grows and falls back: its displacement moves at a liquid's speeds.
+    assert!(
+        fastest > 0.05 && fastest < 20.0,
+        "fastest displacement motion {fastest}"
+    );
+    eprintln!("{moved} displaced vertex-frames; fastest displacement motion {fastest} per second");
+    let _ = std::fs::remove_dir_all(&dir);
+}

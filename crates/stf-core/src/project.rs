@@ -863,7 +863,7 @@ impl FrameSource for PreparedProject {
     /// The edited frame `t`: the target's frame with the cuts, then the pastes, applied.
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         let (mesh, repairs) = self.target.load(t)?;
-        Ok((self.edited(t, mesh)?.0, repairs))
+        Ok((self.edited(t, mesh, 0)?.0, repairs))
     }
 
     /// The edited frame with the target's per-vertex attributes carried to it
@@ -872,11 +872,19 @@ impl FrameSource for PreparedProject {
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         let (input, repairs, attrs) = self.target.load_attributed(t)?;
         if attrs.is_empty() || !self.edits_frame(t) {
-            return Ok((self.edited(t, input)?.0, repairs, attrs));
+            return Ok((self.edited(t, input, 0)?.0, repairs, attrs));
         }
-        let (mesh, parts) = self.edited(t, input.clone())?;
+        let (mesh, parts, kept) = self.edited(t, input.clone(), 0)?;
         let fps = self.project.output.fps.unwrap_or(24.0) as f32;
-        let attrs = crate::mesh::attributes::transfer(&input, &attrs, &mesh, &parts, fps);
+        let mut attrs = crate::mesh::attributes::transfer(&input, &attrs, &mesh, &parts, fps);
+        if attrs.velocity_columns().is_some() && !self.pastes.is_empty() {
+            // Stamps move the target's vertices over time: the same frame pasted one
+            // frame later gives the time derivative of their displacement.
+            let (later, _, _) = self.edited(t, input.clone(), 1)?;
+            crate::mesh::attributes::add_displacement_motion(
+                &mut attrs, &input, &mesh, &later, kept, &parts, fps,
+            );
+        }
         Ok((mesh, repairs, attrs))
     }
 
@@ -899,9 +907,15 @@ impl FrameSource for PreparedProject {
 }
 
 impl PreparedProject {
-    /// Target frame `t` (as `mesh`) with the cuts, then the pastes, applied; and the mesh
-    /// parts the pastes appended.
-    fn edited(&self, t: usize, mut mesh: TriMesh) -> Result<(TriMesh, Vec<PastedPart>)> {
+    /// Target frame `t` (as `mesh`) with the cuts, then the pastes as they are `ahead`
+    /// frames later, applied; the mesh parts the pastes appended; and how many vertices
+    /// the cut frame has (pastes keep those in place and append theirs).
+    fn edited(
+        &self,
+        t: usize,
+        mut mesh: TriMesh,
+        ahead: i64,
+    ) -> Result<(TriMesh, Vec<PastedPart>, usize)> {
         let number = self.target.frame_number(t);
         if let Some(set) = &self.target_features {
             let here: Vec<_> = self
@@ -916,7 +930,8 @@ impl PreparedProject {
                 mesh = cut_features(&mesh, &here).map_err(|e| e.with_frame(number))?;
             }
         }
-        let time = self.paste_time(t);
+        let kept = mesh.positions.len();
+        let time = self.paste_time(t) + ahead;
         let mut parts = Vec::new();
         for (clip, edit) in &self.pastes {
             let (m, p) = paste_clip_frame_with_parts(&mesh, clip, edit, time)
@@ -924,7 +939,7 @@ impl PreparedProject {
             mesh = m;
             parts.extend(p);
         }
-        Ok((mesh, parts))
+        Ok((mesh, parts, kept))
     }
 }
 

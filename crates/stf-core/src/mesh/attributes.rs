@@ -149,6 +149,54 @@ pub fn transfer(
     out
 }
 
+/// Adds to the velocities of `now`'s vertices that an edit moved the motion of their
+/// displacement: `later` is the same target frame pasted one frame later, whose first
+/// `kept` vertices (the target's, after cuts) are the same vertices as `now`'s; a vertex
+/// refinement added takes the motion of its nearest such vertex. Vertices at an input
+/// position (untouched) and of pasted parts (which have their own) are left alone.
+pub fn add_displacement_motion(
+    attrs: &mut VertexAttributes,
+    input: &TriMesh,
+    now: &TriMesh,
+    later: &TriMesh,
+    kept: usize,
+    parts: &[PastedPart],
+    fps: f32,
+) {
+    let Some(cols) = attrs.velocity_columns() else {
+        return;
+    };
+    let kept = kept.min(now.positions.len()).min(later.positions.len());
+    if kept == 0 || !attrs.fits(now.positions.len()) {
+        return;
+    }
+    let at_input: std::collections::HashSet<[u32; 3]> = input
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    let step: Vec<Vec3> = (0..kept)
+        .map(|i| later.positions[i] - now.positions[i])
+        .collect();
+    let grid = PointGrid::new(&now.positions[..kept]);
+    for (k, p) in now.positions.iter().enumerate() {
+        if at_input.contains(&p.to_array().map(f32::to_bits))
+            || parts.iter().any(|part| part.vertices.contains(&k))
+        {
+            continue;
+        }
+        let i = if k < kept {
+            k
+        } else {
+            grid.nearest(&now.positions[..kept], *p)
+        };
+        let d = step[i] * fps;
+        for (c, x) in cols.iter().zip(d.to_array()) {
+            attrs.columns[*c][k] += x;
+        }
+    }
+}
+
 /// Velocities for a frame that has none, from its neighbours in time: each vertex's
 /// motion to the closest point of the next frame's surface and from the previous one's,
 /// averaged where both are there, per second at `fps`. Without vertex correspondence this
@@ -432,6 +480,38 @@ mod tests {
                 None => assert!(d > 0.6, "{q}: {d} is within reach"),
             }
         }
+    }
+
+    #[test]
+    fn displacement_motion_is_added_where_the_edit_moved_vertices_only() {
+        // A strip of 4 vertices: the input, then vertex 1 raised by 0.1 now and 0.3 a
+        // frame later, and a refined vertex 4 next to vertex 1.
+        let input = TriMesh {
+            positions: (0..4).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect(),
+            triangles: Vec::new(),
+        };
+        let mut now = input.clone();
+        now.positions[1].z = 0.1;
+        now.positions.push(Vec3::new(1.2, 0.0, 0.05));
+        let mut later = input.clone();
+        later.positions[1].z = 0.3;
+        let mut attrs = VertexAttributes {
+            names: ["vx", "vy", "vz"].map(String::from).to_vec(),
+            columns: vec![vec![1.0; 5], vec![0.0; 5], vec![0.0; 5]],
+        };
+        add_displacement_motion(&mut attrs, &input, &now, &later, 4, &[], 10.0);
+        let v = attrs.velocities().unwrap();
+        assert_eq!(v[0], Vec3::new(1.0, 0.0, 0.0), "untouched");
+        assert!(
+            (v[1] - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-5,
+            "{}",
+            v[1]
+        );
+        assert!(
+            (v[4] - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-5,
+            "refined: {}",
+            v[4]
+        );
     }
 
     #[test]
