@@ -47,6 +47,7 @@ impl SequenceArgs {
             paint: Vec::new(),
             up: self.up,
             start: self.start,
+            frames_by_index: false,
         }
     }
 

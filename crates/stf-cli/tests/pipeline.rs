@@ -501,3 +501,56 @@ fn velocities_are_made_for_frames_without_them() {
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_file(&clip);
 }
+
+#[test]
+fn frames_left_out_by_frames_are_still_inputs_and_version_1_ranges_are_indices() {
+    // Houdini-style unpadded numbers: frame_1.ply .. frame_10.ply.
+    let d = tmp("unpadded");
+    assert_ok(&demo_sequence(&d, &["--frames", "10", "--cell", "0.025"]));
+    for t in 0..10 {
+        std::fs::rename(
+            d.join(format!("frame_{t:04}.ply")),
+            d.join(format!("frame_{}.ply", t + 1)),
+        )
+        .unwrap();
+    }
+    let before = std::fs::read(d.join("frame_10.ply")).unwrap();
+    // Frames 1-9 into the same folder as frame_01 ..: frame_10 is an input that the
+    // pattern matches, even though --frames leaves it out.
+    let o = stf(&[
+        "cut",
+        s(&d),
+        "--frames",
+        "1..=9",
+        "--feature",
+        "0",
+        "-o",
+        s(&d.join("frame_##.ply")),
+        "--force",
+    ]);
+    assert_error_line(&o, &["frame_10.ply", "input"]);
+    assert_eq!(std::fs::read(d.join("frame_10.ply")).unwrap(), before);
+
+    // A version 1 project's `frames` are indices: 2..5 is frames 3, 4 and 5.
+    let project = d.with_extension("json");
+    std::fs::write(
+        &project,
+        format!(
+            r#"{{"version": 1, "target": {{"path": {:?}, "frames": "2..5"}}, "operations": []}}"#,
+            s(&d)
+        ),
+    )
+    .unwrap();
+    let out = tmp("unpadded-out");
+    let _ = std::fs::remove_dir_all(&out);
+    assert_ok(&stf(&["apply", s(&project), "-o", s(&out)]));
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["frame_3.ply", "frame_4.ply", "frame_5.ply"]);
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&project);
+}

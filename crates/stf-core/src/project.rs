@@ -349,6 +349,10 @@ pub struct SequenceSpec {
     /// unnumbered file (default 0); numbered files keep their own numbers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<u64>,
+    /// `frames` counts 0-based indices (a version 1 project's ranges), not frame
+    /// numbers; set when such a project is read, never written.
+    #[serde(skip)]
+    pub frames_by_index: bool,
 }
 
 /// Where a pasted clip comes from.
@@ -467,6 +471,14 @@ impl Project {
             })
         })?;
         p.validate()?;
+        let mut p = p;
+        if !p.names_frames_by_number() {
+            // Version 1 ranges were indices, taken before `repeat`.
+            p.target.frames_by_index = true;
+            for s in p.sources.values_mut() {
+                s.frames_by_index = true;
+            }
+        }
         Ok(p)
     }
 
@@ -618,6 +630,7 @@ impl SequenceSpec {
             paint: Vec::new(),
             up: None,
             start: None,
+            frames_by_index: false,
         }
     }
 
@@ -632,6 +645,7 @@ impl SequenceSpec {
             paint: Vec::new(),
             up: None,
             start: None,
+            frames_by_index: false,
         }
     }
 
@@ -740,7 +754,20 @@ impl SequenceSpec {
     }
 
     /// The files it reads (none when generated).
+    ///
+    /// Every file of the sequence, not only the frames `frames` selects: outputs must keep
+    /// off the frames left out too (an output pattern may match their names).
     pub fn input_files(&self, base: &Path) -> Result<Vec<PathBuf>> {
+        Ok(match &self.generate {
+            Some(_) => Vec::new(),
+            None if self.is_usd() => vec![self.resolved(base)?],
+            None => Sequence::open(&self.resolved(base)?)?.frames,
+        })
+    }
+
+    /// The file of each frame it reads, in frame order (one file for USD; none when
+    /// generated).
+    pub fn frame_files(&self, base: &Path) -> Result<Vec<PathBuf>> {
         Ok(match &self.generate {
             Some(_) => Vec::new(),
             None if self.is_usd() => vec![self.resolved(base)?],

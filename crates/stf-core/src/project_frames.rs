@@ -8,13 +8,18 @@ impl SequenceFrames {
         let path = spec.resolved(base)?;
         let mut sequence = Sequence::open(&path)?;
         let unnumbered = sequence.numbers.first().is_some_and(Option::is_none);
+        if let (Some(r), true) = (&spec.frames, spec.frames_by_index) {
+            sequence = sequence
+                .select(r.parse::<FrameRange>()?)
+                .map_err(|e| e.with_path(&path))?;
+        }
         if let Some(n) = spec.repeat {
             sequence = sequence.repeated(n).map_err(|e| e.with_path(&path))?;
         }
         if spec.repeat.is_some() || unnumbered {
             sequence = sequence.numbered_from(spec.start.unwrap_or(0));
         }
-        if let Some(r) = &spec.frames {
+        if let (Some(r), false) = (&spec.frames, spec.frames_by_index) {
             sequence = sequence
                 .select_numbers(r.parse::<FrameRange>()?)
                 .map_err(|e| e.with_path(&path))?;

@@ -49,7 +49,7 @@ impl FrameInfo {
 pub fn info(a: InfoArgs) -> Result<()> {
     use rayon::prelude::*;
     let seq = a.seq.open()?;
-    let files = a.seq.spec().input_files(Path::new(""))?;
+    let files = a.seq.spec().frame_files(Path::new(""))?;
     let pb = progress(seq.frame_count(), "reading");
     let frames: Vec<FrameInfo> = (0..seq.frame_count())
         .into_par_iter()

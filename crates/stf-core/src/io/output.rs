@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::extract::FrameSource;
-use crate::io::{is_mesh_file, MeshFormat};
+use crate::io::MeshFormat;
 
 /// Canonical forms of the input paths (those that exist).
 #[derive(Debug, Default, Clone)]
@@ -211,7 +211,10 @@ impl FrameNaming {
             && if self.format_only {
                 ext.eq_ignore_ascii_case(format.extension())
             } else {
-                is_mesh_file(Path::new(name)) || ext.eq_ignore_ascii_case("usda")
+                // Exactly a mesh extension: `frame_0001.orig.ply` is not a frame.
+                ["ply", "obj", "glb", "gltf", "usda"]
+                    .iter()
+                    .any(|e| ext.eq_ignore_ascii_case(e))
             }
     }
 }
@@ -359,7 +362,13 @@ pub fn write_frames(
         let unchanged = (!output.velocities)
             .then(|| source.unchanged_file(t))
             .flatten()
-            .filter(|(_, kind)| kind.format() == Some(format) && kind.default_up() == up);
+            .filter(|(from, kind)| {
+                // The same format by its own name: a .gltf is not a .glb.
+                let ext = from.extension().and_then(|e| e.to_str()).unwrap_or("");
+                kind.format() == Some(format)
+                    && ext.eq_ignore_ascii_case(format.extension())
+                    && kind.default_up() == up
+            });
         match unchanged {
             Some((from, _)) => {
                 let bytes =

@@ -322,6 +322,8 @@ pub fn parse_attributed(
                 let (Some(ix), Some(iy), Some(iz)) = (idx("x"), idx("y"), idx("z")) else {
                     return Err(Error::malformed(FMT, "vertex element lacks x, y or z"));
                 };
+                // Only the last vertex element's properties (a file may repeat it).
+                attrs.names.clear();
                 let extra: Vec<usize> = el
                     .props
                     .iter()
@@ -725,6 +727,15 @@ mod tests {
         let (_, _, a) = parse_attributed(&b).unwrap();
         assert_eq!(a.names, ["red"]);
         assert_eq!(a.columns, [vec![255.0; 4]]);
+    }
+
+    #[test]
+    fn a_repeated_vertex_element_keeps_names_and_columns_aligned() {
+        let text = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty float a\nproperty float b\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 1 2\n0 0 0 1 1 1\n1 0 0 2 2 2\n0 1 0 3 3 3\n3 1 2 3\n";
+        if let Ok((_, _, a)) = parse_attributed(text.as_bytes()) {
+            assert_eq!(a.names.len(), a.columns.len());
+            let _ = a.velocities();
+        }
     }
 
     #[test]

@@ -40,12 +40,15 @@ impl VertexAttributes {
     /// The column named `name`.
     pub fn column(&self, name: &str) -> Option<&[f32]> {
         let k = self.names.iter().position(|n| n == name)?;
-        Some(&self.columns[k])
+        self.columns.get(k).map(Vec::as_slice)
     }
 
     /// The indices of the x, y and z velocity columns (`velocity_x/y/z`, `vx/vy/vz` or
     /// `v_x/v_y/v_z`), when all three are there.
     pub fn velocity_columns(&self) -> Option<[usize; 3]> {
+        if self.names.len() != self.columns.len() {
+            return None;
+        }
         VELOCITY_NAMES.iter().find_map(|names| {
             let at = |n: &str| self.names.iter().position(|m| m == n);
             Some([at(names[0])?, at(names[1])?, at(names[2])?])
@@ -120,14 +123,29 @@ pub fn transfer(
         .map(|(i, p)| (p.to_array().map(f32::to_bits), i))
         .collect();
     let grid = PointGrid::new(&input.positions);
-    let source: Vec<usize> = output
-        .positions
-        .iter()
-        .map(|p| match exact.get(&p.to_array().map(f32::to_bits)) {
-            Some(&i) => i,
-            None => grid.nearest(&input.positions, *p),
-        })
-        .collect();
+    let mut source: Vec<usize> = vec![0; output.positions.len()];
+    let mut done = vec![false; output.positions.len()];
+    // A pasted part may be far from every input vertex: one search, from its centroid.
+    for part in parts {
+        let range = part.vertices.start.min(source.len())..part.vertices.end.min(source.len());
+        if range.is_empty() {
+            continue;
+        }
+        let c = output.positions[range.clone()].iter().sum::<Vec3>() / range.len() as f32;
+        let i = grid.nearest(&input.positions, c);
+        for k in range {
+            source[k] = i;
+            done[k] = true;
+        }
+    }
+    for (k, p) in output.positions.iter().enumerate() {
+        if !done[k] {
+            source[k] = match exact.get(&p.to_array().map(f32::to_bits)) {
+                Some(&i) => i,
+                None => grid.nearest(&input.positions, *p),
+            };
+        }
+    }
     let mut out = VertexAttributes {
         names: attrs.names.clone(),
         columns: attrs
@@ -348,10 +366,11 @@ impl PointGrid {
         let c = self.key(p);
         let mut best = (f32::INFINITY, usize::MAX);
         let max_ring = self.dims.iter().copied().max().unwrap_or(1);
+        let span = |a: usize, r: i64| (c[a] - r).max(0)..=(c[a] + r).min(self.dims[a] - 1);
         for r in 0..=max_ring {
-            for x in c[0] - r..=c[0] + r {
-                for y in c[1] - r..=c[1] + r {
-                    for z in c[2] - r..=c[2] + r {
+            for x in span(0, r) {
+                for y in span(1, r) {
+                    for z in span(2, r) {
                         let on_shell = [x - c[0], y - c[1], z - c[2]].iter().any(|d| d.abs() == r);
                         if !on_shell {
                             continue;

@@ -886,7 +886,18 @@ impl EditorState {
         let prepared = session.prepared_from_cache().ok_or(EditorError::NotReady(
             "wait for the extraction and the copies to finish",
         ))?;
-        let output = FramesOutput::new(dir, self.doc.project.format());
+        let format = self.doc.project.format();
+        // USD is one file: the chosen folder gets `edited.usda`.
+        let path = if format.is_one_file() {
+            dir.join("edited.usda")
+        } else {
+            dir.to_path_buf()
+        };
+        let output = FramesOutput {
+            up: self.doc.project.output.up,
+            fps: self.doc.project.output.fps.unwrap_or(24.0),
+            ..FramesOutput::new(path, format)
+        };
         let task = session.export_task(prepared, output, &[])?;
         let job = jobs::export(task, self.kernels.clone(), self.repaint.clone())?;
         self.jobs.export = Some((dir.to_path_buf(), job));
