@@ -673,6 +673,11 @@ impl SequenceSpec {
     /// Checks that exactly one of `path` and `generate` is given, the generator's sizes,
     /// and the paint strokes (finite, radius ≥ 0). Files are not opened.
     pub fn validate(&self) -> Result<()> {
+        if self.start.is_some_and(|s| s > 1 << 40) {
+            return Err(Error::invalid_parameter(
+                "start: a first frame number above 2^40 is not a frame number",
+            ));
+        }
         if let Some(s) = self
             .paint
             .iter()
@@ -906,10 +911,17 @@ impl FrameSource for PreparedProject {
         let mut attrs = crate::mesh::attributes::transfer(&input, &attrs, &mesh, &parts, fps);
         if attrs.velocity_columns().is_some() && !self.pastes.is_empty() {
             // Stamps move the target's vertices over time: the same frame pasted one
-            // frame later gives the time derivative of their displacement.
-            let (later, _, _) = self.edited(t, input.clone(), 1)?;
+            // frame later gives the time derivative of their displacement; at a paste's
+            // last frame, one frame earlier (a forward step would see it vanish).
+            let time = self.paste_time(t);
+            let plays_next = self
+                .pastes
+                .iter()
+                .any(|(c, e)| e.timing().clip_time_at(c.len(), time + 1).is_some());
+            let (other, _, _) = self.edited(t, input.clone(), if plays_next { 1 } else { -1 })?;
+            let rate = if plays_next { fps } else { -fps };
             crate::mesh::attributes::add_displacement_motion(
-                &mut attrs, &input, &mesh, &later, kept, &parts, fps,
+                &mut attrs, &input, &mesh, &other, kept, &parts, rate,
             );
         }
         Ok((mesh, repairs, attrs))

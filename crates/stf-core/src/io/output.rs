@@ -194,6 +194,16 @@ impl FrameNaming {
         ))
     }
 
+    /// This naming in lower case (to compare names as a case-insensitive file system
+    /// does).
+    fn lowercase(&self) -> Self {
+        Self {
+            prefix: self.prefix.to_lowercase(),
+            suffix: self.suffix.to_lowercase(),
+            ..self.clone()
+        }
+    }
+
     /// Whether `name` is a frame of this naming in an output of `format` (what `--force`
     /// replaces).
     fn matches(&self, name: &str, format: MeshFormat) -> bool {
@@ -295,7 +305,14 @@ pub fn check_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
         let entry = entry.map_err(|e| Error::io(dir, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if !naming.matches(&name, output.format) {
+        // An input is protected however its name's case differs: on a case-insensitive
+        // file system `Fluid.1001.ply` is `fluid.1001.ply`.
+        let exact = naming.matches(&name, output.format);
+        if !exact
+            && !naming
+                .lowercase()
+                .matches(&name.to_lowercase(), output.format)
+        {
             continue;
         }
         let path = entry.path();
@@ -307,12 +324,19 @@ pub fn check_output(output: &FramesOutput, inputs: &Inputs) -> Result<()> {
                     .into(),
             ));
         }
-        if !output.force {
+        if exact && !output.force {
             return Err(refuse(
                 &path,
                 "frames of this naming exist; pass --force to replace them".into(),
             ));
         }
+    }
+    if naming.suffix.starts_with(|c: char| c.is_ascii_digit()) {
+        return Err(Error::invalid_parameter(format!(
+            "output pattern '{}#{}': digits right after the frame number make its frames' \
+             names ambiguous",
+            naming.prefix, naming.suffix
+        )));
     }
     Ok(())
 }
@@ -595,6 +619,11 @@ mod tests {
             let e = check_output(&pattern("fluid.####.ply", force), &inputs).unwrap_err();
             assert!(e.to_string().contains("is an input"), "{e}");
         }
+        // An input whose name differs only in case (one file on macOS and Windows).
+        let e = check_output(&pattern("FLUID.####.ply", true), &inputs).unwrap_err();
+        assert!(e.to_string().contains("is an input"), "{e}");
+        // Digits right after the number would make names ambiguous.
+        assert!(check_output(&pattern("edit.####2.ply", false), &inputs).is_err());
         // Frames of the naming from an earlier run: only with force.
         std::fs::write(d.join("edit.0001.ply"), b"old").unwrap();
         assert!(check_output(&pattern("edit.####.ply", false), &inputs).is_err());

@@ -88,7 +88,7 @@ impl std::str::FromStr for FrameRange {
 
 /// The index of frame `number` in frames `first..first + len`, or an error naming them.
 pub fn index_of_number(number: i64, first: i64, len: usize) -> Result<usize> {
-    let t = number - first;
+    let t = number.checked_sub(first).unwrap_or(-1);
     if t < 0 || t >= len as i64 {
         return Err(Error::invalid_parameter(format!(
             "frame {number} is not in the sequence, whose frames are {first}..={}",
@@ -372,7 +372,10 @@ impl Sequence {
 
     /// The frames numbered from `start` (a static mesh repeated, an unnumbered file).
     pub fn numbered_from(mut self, start: u64) -> Self {
-        self.numbers = (0..self.len() as u64).map(|k| Some(start + k)).collect();
+        // Saturating: a start near u64::MAX is refused when numbers become i64.
+        self.numbers = (0..self.len() as u64)
+            .map(|k| Some(start.saturating_add(k)))
+            .collect();
         self
     }
 

@@ -168,7 +168,8 @@ pub fn transfer(
 }
 
 /// Adds to the velocities of `now`'s vertices that an edit moved the motion of their
-/// displacement: `later` is the same target frame pasted one frame later, whose first
+/// displacement: `later` is the same target frame pasted one frame later (or, with a
+/// negative `fps`, one frame earlier: a backward difference), whose first
 /// `kept` vertices (the target's, after cuts) are the same vertices as `now`'s; a vertex
 /// refinement added takes the motion of its nearest such vertex. Vertices at an input
 /// position (untouched) and of pasted parts (which have their own) are left alone.

@@ -203,7 +203,7 @@ impl EditorState {
 
     /// The frame (0-based, clamped to the target) the project calls `n`.
     pub fn frame_of_project_frame(&self, n: i64) -> usize {
-        let t = (n - self.project_frame(0)).max(0);
+        let t = n.saturating_sub(self.project_frame(0)).max(0);
         (t as usize).min(self.frame_count().saturating_sub(1))
     }
 
