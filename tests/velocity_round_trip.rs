@@ -38,17 +38,16 @@ fn tmp(tag: &str) -> std::path::PathBuf {
     d
 }
 
-#[test]
-fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
-    let dir = tmp("round-trip");
-    // The demo splash as fluid.1001.ply ... fluid.1010.ply with velocities.
+/// The demo splash of `frames` frames with [`flow`] written as PLY into `dir/fluid`: as
+/// `fluid.NNNN.ply` numbered from `first`, or as the demo's own `frame_0000.ply ...`.
+fn demo_with_flow(dir: &Path, frames: usize, first: Option<i64>) -> std::path::PathBuf {
     let demo = SequenceSpec::generated(Procedural::Drop {
-        frames: 10,
+        frames,
         cell: 0.025,
     })
     .open(Path::new(""))
     .unwrap();
-    let frames: Vec<(TriMesh, VertexAttributes)> = (0..10)
+    let meshes: Vec<(TriMesh, VertexAttributes)> = (0..frames)
         .map(|t| {
             let m = demo.load(t).unwrap().0;
             let a = flow(&m);
@@ -57,18 +56,24 @@ fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
         .collect();
     let input = dir.join("fluid");
     std::fs::create_dir_all(&input).unwrap();
-    let numbered = FramesInMemory {
-        first_number: 1001,
-        ..FramesInMemory::of_source(demo.as_ref(), frames)
-    };
-    let out = FramesOutput {
-        naming: Some(FrameNaming {
+    let mut numbered = FramesInMemory::of_source(demo.as_ref(), meshes);
+    let mut out = FramesOutput::new(&input, MeshFormat::Ply);
+    if let Some(first) = first {
+        numbered.first_number = first;
+        out.naming = Some(FrameNaming {
             prefix: "fluid.".into(),
             ..FrameNaming::default()
-        }),
-        ..FramesOutput::new(&input, MeshFormat::Ply)
-    };
+        });
+    }
     write_frames(&numbered, &out, &|| {}).unwrap();
+    input
+}
+
+#[test]
+fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
+    let dir = tmp("round-trip");
+    // The demo splash as fluid.1001.ply ... fluid.1010.ply with velocities.
+    let input = demo_with_flow(&dir, 10, Some(1001));
     let read = |p: &Path| read_mesh_attributed(p, &ReadOptions::default()).unwrap();
     let (m, _, a) = read(&input.join("fluid.1001.ply"));
     assert_eq!(a, flow(&m), "PLY keeps every column bit for bit");
@@ -210,28 +215,7 @@ fn ball_anchor(set: &stf::core::FeatureSet, ball: stf::core::FeatureId) -> Vec3 
 #[test]
 fn a_pasted_stamp_adds_the_motion_of_its_displacement() {
     let dir = tmp("stamp");
-    let demo = SequenceSpec::generated(Procedural::Drop {
-        frames: 16,
-        cell: 0.025,
-    })
-    .open(Path::new(""))
-    .unwrap();
-    let frames: Vec<(TriMesh, VertexAttributes)> = (0..16)
-        .map(|t| {
-            let m = demo.load(t).unwrap().0;
-            let a = flow(&m);
-            (m, a)
-        })
-        .collect();
-    let input = dir.join("fluid");
-    std::fs::create_dir_all(&input).unwrap();
-    let numbered = FramesInMemory::of_source(demo.as_ref(), frames);
-    write_frames(
-        &numbered,
-        &FramesOutput::new(&input, MeshFormat::Ply),
-        &|| {},
-    )
-    .unwrap();
+    let input = demo_with_flow(&dir, 16, None);
 
     // An open feature after the impact (a rim, copied as stamps), pasted one frame later
     // over the pool beside it.
