@@ -116,14 +116,7 @@ fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
     }
     session.set_project(project).unwrap();
     let edited = dir.join("edited");
-    session
-        .write_frames(
-            FramesOutput::new(&edited, MeshFormat::Ply),
-            &[],
-            &stf::core::Run::default(),
-            &|_| {},
-        )
-        .unwrap();
+    export(&mut session, &edited, MeshFormat::Ply);
 
     let mut untouched = 0;
     let mut pasted = Vec::new();
@@ -182,14 +175,7 @@ fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
 
     // USD output carries the same velocities, one per point, per sample.
     let usda = dir.join("edited.usda");
-    session
-        .write_frames(
-            FramesOutput::new(&usda, MeshFormat::Usda),
-            &[],
-            &stf::core::Run::default(),
-            &|_| {},
-        )
-        .unwrap();
+    export(&mut session, &usda, MeshFormat::Usda);
     let seq = stf::core::io::usd::parse_usda(&std::fs::read_to_string(&usda).unwrap()).unwrap();
     assert_eq!(seq.frames.len(), 10);
     for f in &seq.frames {
@@ -204,6 +190,18 @@ fn velocities_survive_cut_and_paste_and_pasted_parts_carry_their_own() {
         assert_eq!(a.velocities(), b.velocities(), "frame {}", 1001 + t);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Writes `session`'s edited frames to `path` in `format`, as `stf apply` does.
+fn export(session: &mut EditSession, path: &Path, format: MeshFormat) {
+    session
+        .write_frames(
+            FramesOutput::new(path, format),
+            &[],
+            &stf::core::Run::default(),
+            &|_| {},
+        )
+        .unwrap();
 }
 
 /// Where the clip of `ball` is anchored (its first frame's centroid).
@@ -243,14 +241,7 @@ fn a_pasted_stamp_adds_the_motion_of_its_displacement() {
     }];
     session.set_project(project).unwrap();
     let edited = dir.join("edited");
-    session
-        .write_frames(
-            FramesOutput::new(&edited, MeshFormat::Ply),
-            &[],
-            &stf::core::Run::default(),
-            &|_| {},
-        )
-        .unwrap();
+    export(&mut session, &edited, MeshFormat::Ply);
     let read = |p: &Path| read_mesh_attributed(p, &ReadOptions::default()).unwrap();
     let mut moved = 0;
     let mut fastest = 0f32;

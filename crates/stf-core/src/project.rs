@@ -318,7 +318,7 @@ impl FrameSource for Generated {
 }
 
 /// A mesh sequence: on disk (`path`) or generated (`generate`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SequenceSpec {
     /// A directory of numbered frames, a `%04d` pattern, or one mesh file.
@@ -622,15 +622,8 @@ impl SequenceSpec {
     /// A built-in animation.
     pub fn generated(g: Procedural) -> Self {
         Self {
-            path: None,
             generate: Some(g),
-            frames: None,
-            weld: None,
-            repeat: None,
-            paint: Vec::new(),
-            up: None,
-            start: None,
-            frames_by_index: false,
+            ..Self::default()
         }
     }
 
@@ -638,14 +631,7 @@ impl SequenceSpec {
     pub fn files(path: impl Into<PathBuf>) -> Self {
         Self {
             path: Some(path.into()),
-            generate: None,
-            frames: None,
-            weld: None,
-            repeat: None,
-            paint: Vec::new(),
-            up: None,
-            start: None,
-            frames_by_index: false,
+            ..Self::default()
         }
     }
 

@@ -310,6 +310,14 @@ pub struct FramesOut {
     limit: OutputLimit,
 }
 
+/// `--fps`, checked: in (0, 1000].
+fn fps_arg(fps: f64) -> Result<f64> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        bail!("--fps must be in (0, 1000], got {fps}");
+    }
+    Ok(fps)
+}
+
 /// `--format`'s value as a format.
 pub(crate) fn format_arg(f: &str) -> Result<MeshFormat> {
     MeshFormat::parse(f).with_context(|| format!("--format: '{f}' is not ply, obj, glb or usda"))
@@ -374,9 +382,7 @@ impl FramesOut {
         session: &EditSession,
         up: Option<stf_core::io::UpAxis>,
     ) -> Result<FramesOutput> {
-        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
-            bail!("--fps must be in (0, 1000], got {}", self.fps);
-        }
+        fps_arg(self.fps)?;
         let output = frames_output(&self.output, self.format.as_deref(), MeshFormat::Ply)?;
         self.limit
             .check_project(session.project(), session.base(), output.format)?;
@@ -624,10 +630,7 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
     }
     let mut output = frames_output(&a.output, a.format.as_deref(), project.format())?;
     let format = output.format;
-    let fps = a.fps.or(project.output.fps).unwrap_or(24.0);
-    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
-        bail!("--fps must be in (0, 1000], got {fps}");
-    }
+    let fps = fps_arg(a.fps.or(project.output.fps).unwrap_or(24.0))?;
     output.up = a.up.or(project.output.up);
     output.fps = fps;
     output.force = a.force;
