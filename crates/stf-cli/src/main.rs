@@ -58,6 +58,8 @@ enum Command {
     Info(commands::InfoArgs),
     /// Detection, segmentation and aggregation: writes the space-time features.
     Extract(commands::ExtractArgs),
+    /// Aggregates the chunks of `stf extract --partial` into one feature file.
+    Merge(commands::MergeArgs),
     /// Writes a built-in animation (the demo splash, a plane, an ocean) as numbered files.
     DemoSequence(commands::DemoSequenceArgs),
     /// Midpoint-subdivides a mesh (each level multiplies the faces by 4).
@@ -95,6 +97,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo(a),
         Command::Info(a) => commands::info(a),
         Command::Extract(a) => commands::extract(a),
+        Command::Merge(a) => commands::merge(a),
         Command::DemoSequence(a) => commands::demo_sequence(a),
         Command::Subdivide(a) => commands::subdivide(a),
         Command::Copy(a) => commands::copy(a),

@@ -1,11 +1,12 @@
 //! The `stf` binary end to end: outputs, JSON shape, refusals and error lines.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
 use common::{
-    assert_error_line, assert_ok, demo_sequence, procedural, s, stf, stf_json, tmp, tmp_dir,
+    assert_error_line, assert_ok, demo_sequence, procedural, real_scene, s, stf, stf_json, tmp,
+    tmp_dir,
 };
 
 /// `stf <cmd> <input> --pick <a point near the top of the demo's falling ball> --frame
@@ -373,20 +374,9 @@ fn extract_on_the_gpu_backend_gives_the_cpu_features_on_real_data() {
     if stf_gpu::test_context("extract_on_the_gpu_backend_gives_the_cpu_features").is_none() {
         return;
     }
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let data = match std::env::var_os("STF_DATA") {
-        Some(p) => root.join(p),
-        None => root.join("../shared/data"),
-    };
-    let drop = data.join("drop");
-    if !drop.is_dir() {
-        assert!(
-            std::env::var_os("STF_DATA").is_none(),
-            "STF_DATA has no drop scene"
-        );
-        eprintln!("skipping: no real data at {}", drop.display());
+    let Some(drop) = real_scene("drop") else {
         return;
-    }
+    };
     let dir = tmp_dir("backend");
     let mut outputs = Vec::new();
     for backend in ["cpu", "gpu"] {

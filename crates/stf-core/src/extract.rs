@@ -63,6 +63,12 @@ pub trait FrameSource: Sync {
     fn unchanged_file(&self, _t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
         None
     }
+    /// A digest of what the frames are read from (their files' names and sizes, and the
+    /// read options), so that chunks of a farm job ([`crate::partial`]) from different
+    /// sequences are told apart; `None` where the frames are not files.
+    fn fingerprint(&self) -> Option<u64> {
+        None
+    }
     /// Frame `t` with its per-vertex attributes (a PLY's velocities; none by default).
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         let (m, r) = self.load(t)?;
@@ -323,7 +329,21 @@ pub fn extract(
     if n == 0 {
         return Err(Error::new(crate::error::ErrorKind::NoFrames));
     }
-    let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = (0..n)
+    let (frames, per_frame) = analyze_frames(source, 0..n, params, run)?;
+    assemble(source_name, params, frames, per_frame)
+}
+
+/// Detection and segmentation of frames `range` of `source` in parallel: their summaries
+/// (with the repairs of reading) and frame features, in frame order. Frames are numbered
+/// by their index in the whole sequence, so that a chunk of a farm job
+/// ([`crate::partial`]) gives the same frame features as the whole run.
+pub(crate) fn analyze_frames(
+    source: &dyn FrameSource,
+    range: std::ops::Range<usize>,
+    params: &ExtractParams,
+    run: &Run,
+) -> Result<(Vec<FrameSummary>, Vec<Vec<FrameFeature>>)> {
+    let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = range
         .into_par_iter()
         .map(|t| {
             run.check()?;
@@ -335,13 +355,24 @@ pub fn extract(
             Ok((s, f))
         })
         .collect();
-    let mut frames = Vec::with_capacity(n);
-    let mut per_frame = Vec::with_capacity(n);
+    let mut frames = Vec::with_capacity(results.len());
+    let mut per_frame = Vec::with_capacity(results.len());
     for r in results {
         let (s, f) = r?;
         frames.push(s);
         per_frame.push(f);
     }
+    Ok((frames, per_frame))
+}
+
+/// The feature set of a whole sequence from its frames' summaries and frame features
+/// (frame 0 first): L(M) from the union of the frames' boxes, then aggregation (§4.3).
+pub(crate) fn assemble(
+    source_name: &str,
+    params: &ExtractParams,
+    frames: Vec<FrameSummary>,
+    per_frame: Vec<Vec<FrameFeature>>,
+) -> Result<FeatureSet> {
     let bbox = frames.iter().fold(Aabb::EMPTY, |b, f| b.union(f.bbox));
     let l = bbox.diagonal() as f64;
     let agg = aggregate(per_frame, l.max(f64::MIN_POSITIVE), &params.aggregate)?;

@@ -42,6 +42,7 @@ pub mod kernels;
 pub mod laplacian;
 pub mod mesh;
 pub mod notice;
+pub mod partial;
 pub mod preview;
 pub mod project;
 pub mod segment;

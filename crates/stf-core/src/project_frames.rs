@@ -56,6 +56,24 @@ impl FrameSource for SequenceFrames {
     fn naming(&self) -> Option<crate::io::output::FrameNaming> {
         self.sequence.naming()
     }
+    /// The files' names, numbers and sizes (not their paths, so that farm nodes mounting
+    /// the cache elsewhere agree), and the weld and up axis they are read with: FNV-1a.
+    fn fingerprint(&self) -> Option<u64> {
+        let mut h = Fnv1a::default();
+        for (t, path) in self.sequence.frames.iter().enumerate() {
+            let name = path
+                .file_name()
+                .map(|n| n.as_encoded_bytes())
+                .unwrap_or(&[]);
+            h.write(name);
+            h.write(&self.sequence.number(t).to_le_bytes());
+            let len = std::fs::metadata(path).map_or(u64::MAX, |m| m.len());
+            h.write(&len.to_le_bytes());
+        }
+        h.write(&self.options.weld_eps.to_le_bytes());
+        h.write(format!("{:?}", self.options.up).as_bytes());
+        Some(h.0)
+    }
     /// A frame read as it is (no welding; the format's own axes) is its file.
     fn unchanged_file(&self, t: usize) -> Option<(PathBuf, crate::io::MeshKind)> {
         let path = self.sequence.frames.get(t)?;
@@ -63,6 +81,23 @@ impl FrameSource for SequenceFrames {
         let as_is =
             self.options.weld_eps <= 0.0 && self.options.up.is_none_or(|u| u == kind.default_up());
         as_is.then(|| (path.clone(), kind))
+    }
+}
+
+/// The 64-bit FNV-1a hash (stable across builds and machines, unlike `std`'s hasher).
+struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
     }
 }
 

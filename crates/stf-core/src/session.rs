@@ -167,6 +167,23 @@ impl FeaturesTask {
         )
     }
 
+    /// Frames `range` (indices) of the extraction, as one chunk of a farm job
+    /// ([`crate::partial`]).
+    pub fn run_partial(
+        &self,
+        range: std::ops::Range<usize>,
+        run: &Run,
+    ) -> Result<crate::partial::PartialExtraction> {
+        crate::partial::extract_partial(
+            self.source.as_ref(),
+            &self.name,
+            range,
+            &self.key.params,
+            &self.key.paint,
+            run,
+        )
+    }
+
     /// The frames it reads.
     pub fn frame_count(&self) -> usize {
         self.source.frame_count()

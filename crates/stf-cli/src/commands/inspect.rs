@@ -1,6 +1,8 @@
 //! `stf info` and `stf extract`: what a sequence holds and its features.
 
 use super::*;
+use stf_core::io::sequence::FrameRange;
+use stf_core::partial::PartialExtraction;
 
 // ---------------------------------------------------------------- info
 
@@ -149,9 +151,16 @@ pub struct ExtractArgs {
     /// Table only: hide features shorter than this many frames.
     #[arg(long, default_value_t = 1)]
     min_frames: usize,
+    /// A farm chunk: analyse only the --frames of the whole sequence and write their
+    /// results to -o (.stfp), for `stf merge`.
+    #[arg(long, requires = "output")]
+    partial: bool,
 }
 
 pub fn extract(a: ExtractArgs) -> Result<()> {
+    if a.partial {
+        return extract_partial(a);
+    }
     let mut project = Project::on_target(a.seq.spec());
     project.extract = a.params.to_params()?;
     let mut session = EditSession::open(project, Path::new(""))?;
@@ -163,6 +172,101 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
         write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
     }
     let first = session.target().frame_number(0);
+    if a.json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&features_json(&set, first))?
+        );
+    } else {
+        print_table(&set, first, a.min_frames)?;
+        if let Some(o) = &a.output {
+            outln!("wrote {}", o.display());
+        }
+    }
+    Ok(())
+}
+
+/// `stf extract --partial`: frames --frames of the whole sequence, as one farm chunk.
+fn extract_partial(a: ExtractArgs) -> Result<()> {
+    let Some(output) = &a.output else {
+        bail!("--partial needs -o PART.stfp");
+    };
+    let mut spec = a.seq.spec();
+    spec.frames = None;
+    let mut project = Project::on_target(spec);
+    project.extract = a.params.to_params()?;
+    let session = EditSession::open(project, Path::new(""))?;
+    let inputs = session.inputs()?;
+    stf_core::io::output::check_output_file(output, a.force, &inputs)?;
+    let target = session.target();
+    let (first, n) = (target.frame_number(0), target.frame_count());
+    let range = match a.seq.frames {
+        Some(r) => chunk_indices(r, first, n)?,
+        None => 0..n,
+    };
+    let task = session.features_task(&SequenceId::Target)?;
+    let pb = progress(range.len(), "extracting");
+    let tick = || pb.inc(1);
+    let part = task.run_partial(range, &stf_core::Run::on(kernels()?).with_progress(&tick));
+    pb.finish_and_clear();
+    let part = part?;
+    write_file(output, &part.to_bytes()?, a.force, &inputs)?;
+    let (lo, hi) = part.numbers();
+    let found: usize = part.features.iter().map(Vec::len).sum();
+    outln!(
+        "frames {lo}..={hi} of {}: {found} frame features; wrote {}",
+        part.sequence.frames,
+        output.display()
+    );
+    Ok(())
+}
+
+/// The indices of frame numbers `r` in a sequence of `n` frames numbered from `first`.
+fn chunk_indices(r: FrameRange, first: i64, n: usize) -> Result<std::ops::Range<usize>> {
+    let last = first + n as i64 - 1;
+    let lo = r.start as i64;
+    let hi = r.end.map_or(last, |e| e as i64 - 1).min(last);
+    if lo < first || lo > hi {
+        bail!("--frames {r}: not frames of the sequence's {first}..={last}");
+    }
+    Ok((lo - first) as usize..(hi - first + 1) as usize)
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// The chunks (.stfp) of `stf extract --partial`, in any order.
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Output feature file (.stfx).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Replace an existing output file.
+    #[arg(long)]
+    force: bool,
+    /// Print the features as JSON to stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Table only: hide features shorter than this many frames.
+    #[arg(long, default_value_t = 1)]
+    min_frames: usize,
+}
+
+/// `stf merge`: the chunks' frames aggregated, as `stf extract` of the whole sequence.
+pub fn merge(a: MergeArgs) -> Result<()> {
+    let inputs = Inputs::new(&a.parts);
+    if let Some(o) = &a.output {
+        stf_core::io::output::check_output_file(o, a.force, &inputs)?;
+    }
+    let parts = a
+        .parts
+        .iter()
+        .map(|p| Ok((p.display().to_string(), PartialExtraction::read(p)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let set = stf_core::partial::merge(&parts)?;
+    if let Some(o) = &a.output {
+        write_file(o, &set.to_bytes()?, a.force, &inputs)?;
+    }
+    let first = parts[0].1.sequence.first_number;
     if a.json {
         outln!(
             "{}",

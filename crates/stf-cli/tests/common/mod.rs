@@ -46,6 +46,26 @@ pub fn stf_json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&stf(args).stdout).unwrap()
 }
 
+/// The real simulation `name` of `shared/data` (or `$STF_DATA`, relative to the workspace),
+/// or `None` with a message when it is absent; with `STF_DATA` set it must be there.
+pub fn real_scene(name: &str) -> Option<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let data = match std::env::var_os("STF_DATA") {
+        Some(p) => root.join(p),
+        None => root.join("../shared/data"),
+    };
+    let scene = data.join(name);
+    if scene.is_dir() {
+        return Some(scene);
+    }
+    assert!(
+        std::env::var_os("STF_DATA").is_none(),
+        "STF_DATA has no {name} scene"
+    );
+    eprintln!("skipping: no real data at {}", scene.display());
+    None
+}
+
 /// A path for one test, named after the test binary and `tag`; nothing is there yet.
 pub fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!(
