@@ -37,6 +37,7 @@ pub mod error;
 pub mod extract;
 pub mod feature;
 pub mod format;
+pub mod frame_cache;
 pub mod io;
 pub mod kernels;
 pub mod laplacian;

@@ -1,0 +1,363 @@
+//! A byte-budgeted cache of a sequence's frames with prefetch around a playhead
+//! (ARCHITECTURE.md D19): what lets the editor open a thousand-frame cache of
+//! million-vertex frames in a fixed amount of memory.
+//!
+//! One background thread reads frames in order of priority: the playhead's frame first,
+//! then alternately ahead (in the play direction) and behind, twice as many ahead, as far
+//! as the budget reaches. When a frame does not fit, the resident frame farthest from the
+//! playhead is evicted, never the playhead's own. Frames are never read twice at once.
+//!
+//! Boundary rules: the budget counts the frames' meshes and attributes
+//! ([`CachedFrame::heap_bytes`]); one frame bigger than the budget is still held while it
+//! is the playhead's. As a [`FrameSource`] the cache reads through: a resident frame is
+//! cloned, any other is read from the source without being kept, so that extraction or
+//! export of the whole sequence does not evict what is around the playhead.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, Weak};
+
+use crate::error::{Error, Result};
+use crate::extract::FrameSource;
+use crate::mesh::attributes::VertexAttributes;
+use crate::mesh::{Aabb, Repairs, TriMesh};
+
+/// One frame as read: its mesh, its attributes and what reading repaired.
+#[derive(Debug, Clone)]
+pub struct CachedFrame {
+    /// The mesh.
+    pub mesh: TriMesh,
+    /// Its per-vertex attributes.
+    pub attributes: VertexAttributes,
+    /// What reading it repaired.
+    pub repairs: Repairs,
+}
+
+impl CachedFrame {
+    /// The bytes its mesh and attributes hold on the heap (what the budget counts).
+    pub fn heap_bytes(&self) -> usize {
+        let mesh = self.mesh.positions.capacity() * std::mem::size_of::<glam::Vec3>()
+            + self.mesh.triangles.capacity() * std::mem::size_of::<[u32; 3]>();
+        let columns: usize = self
+            .attributes
+            .columns
+            .iter()
+            .map(|c| c.capacity() * std::mem::size_of::<f32>())
+            .sum();
+        mesh + columns
+    }
+}
+
+/// What the cache holds, for the UI.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CacheStats {
+    /// Frames resident.
+    pub frames: usize,
+    /// Their bytes ([`CachedFrame::heap_bytes`]).
+    pub bytes: usize,
+    /// The budget.
+    pub budget: usize,
+    /// Frames read so far (each read counts, re-reads of evicted frames too).
+    pub reads: usize,
+}
+
+struct State {
+    resident: BTreeMap<usize, Arc<CachedFrame>>,
+    bytes: usize,
+    playhead: usize,
+    /// +1 playing forward, -1 backward.
+    direction: i64,
+    /// Per frame, its box once read.
+    boxes: Vec<Option<Aabb>>,
+    /// Frames that could not be read, with the error.
+    failed: BTreeMap<usize, String>,
+    /// A frame read but not kept (the budget was full of nearer frames), for the
+    /// playhead it was read for: not read again until the playhead moves.
+    refused: Option<(usize, usize)>,
+    reads: usize,
+    /// The mean size of the frames read, to tell whether the next one fits.
+    mean_bytes: usize,
+    stop: bool,
+}
+
+impl State {
+    /// The order in which frames are wanted around the playhead (0 for the playhead's,
+    /// smaller is wanted more): two frames ahead for each one behind.
+    fn rank(&self, t: usize) -> usize {
+        let d = (t as i64 - self.playhead as i64) * self.direction;
+        match d {
+            0 => 0,
+            a if a > 0 => {
+                let a = a as usize;
+                3 * (a.div_ceil(2) - 1) + if a % 2 == 1 { 1 } else { 2 }
+            }
+            b => 3 * (b.unsigned_abs() as usize - 1) + 3,
+        }
+    }
+
+    /// The most wanted frame that is neither resident, nor failed, nor refused for this
+    /// playhead, if it may fit: the budget has room for a frame of the mean size, or a
+    /// less wanted frame can make room.
+    fn next_to_read(&self, budget: usize) -> Option<usize> {
+        let n = self.boxes.len();
+        let t = (0..n)
+            .filter(|t| !self.resident.contains_key(t) && !self.failed.contains_key(t))
+            .filter(|&t| self.refused != Some((self.playhead, t)))
+            .min_by_key(|&t| self.rank(t))?;
+        let room = self.bytes + self.mean_bytes <= budget;
+        let worse = self.resident.keys().any(|&k| self.rank(k) > self.rank(t));
+        (room || worse || t == self.playhead).then_some(t)
+    }
+
+    /// Keeps `f` as frame `t`, evicting the least wanted frames until it fits; a frame
+    /// less wanted than everything resident is not kept when it does not fit.
+    fn insert(&mut self, budget: usize, t: usize, f: Arc<CachedFrame>) {
+        let size = f.heap_bytes();
+        if let Some(b) = self.boxes.get_mut(t) {
+            *b = Some(f.mesh.bounding_box());
+        }
+        self.reads += 1;
+        self.mean_bytes = (self.mean_bytes * (self.reads - 1) + size) / self.reads;
+        if let Some(old) = self.resident.remove(&t) {
+            self.bytes -= old.heap_bytes();
+        }
+        let rank = self.rank(t);
+        while self.bytes + size > budget {
+            let worst = self
+                .resident
+                .keys()
+                .copied()
+                .max_by_key(|&k| self.rank(k))
+                .filter(|&k| self.rank(k) > rank);
+            let Some(worst) = worst else { break };
+            if let Some(old) = self.resident.remove(&worst) {
+                self.bytes -= old.heap_bytes();
+            }
+        }
+        if self.bytes + size > budget && t != self.playhead {
+            self.refused = Some((self.playhead, t));
+            return;
+        }
+        self.bytes += size;
+        self.resident.insert(t, f);
+    }
+}
+
+type Notify = Arc<dyn Fn() + Send + Sync>;
+
+struct Shared {
+    source: Arc<dyn FrameSource + Send + Sync>,
+    budget: usize,
+    state: Mutex<State>,
+    wake: Condvar,
+    notify: Mutex<Option<Notify>>,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A poisoned lock means a reader panicked; the state itself is still consistent.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A sequence's frames under a byte budget, read ahead of a playhead by a background
+/// thread (see the module documentation).
+pub struct FrameCache {
+    shared: Arc<Shared>,
+}
+
+impl std::fmt::Debug for FrameCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FrameCache")
+            .field("stats", &self.stats())
+            .finish()
+    }
+}
+
+impl FrameCache {
+    /// A cache of `source`'s frames holding at most `budget_bytes` (see the module
+    /// documentation), with its reader thread started at frame `playhead`. `notify` is
+    /// called from the reader thread after each frame it reads (a repaint).
+    pub fn new(
+        source: Arc<dyn FrameSource + Send + Sync>,
+        budget_bytes: usize,
+        playhead: usize,
+        notify: Option<Notify>,
+    ) -> Result<Self> {
+        let n = source.frame_count();
+        let shared = Arc::new(Shared {
+            source,
+            budget: budget_bytes,
+            state: Mutex::new(State {
+                resident: BTreeMap::new(),
+                bytes: 0,
+                playhead: playhead.min(n.saturating_sub(1)),
+                direction: 1,
+                boxes: vec![None; n],
+                failed: BTreeMap::new(),
+                refused: None,
+                reads: 0,
+                mean_bytes: 0,
+                stop: false,
+            }),
+            wake: Condvar::new(),
+            notify: Mutex::new(notify),
+        });
+        let weak = Arc::downgrade(&shared);
+        std::thread::Builder::new()
+            .name("stf frame cache".into())
+            .spawn(move || reader(weak))
+            .map_err(|e| Error::new(crate::error::ErrorKind::Io(e)))?;
+        Ok(Self { shared })
+    }
+
+    /// Moves the playhead to `t`, playing in `direction` (+1 forward, -1 backward, 0 as
+    /// before): the reader turns to the frames around it.
+    pub fn set_playhead(&self, t: usize, direction: i64) {
+        let mut s = self.shared.lock();
+        let t = t.min(s.boxes.len().saturating_sub(1));
+        let direction = if direction == 0 {
+            s.direction
+        } else {
+            direction.signum()
+        };
+        if s.playhead != t || s.direction != direction {
+            s.playhead = t;
+            s.direction = direction;
+            self.shared.wake.notify_all();
+        }
+    }
+
+    /// Frame `t` if it is resident (never waits).
+    pub fn get(&self, t: usize) -> Option<Arc<CachedFrame>> {
+        self.shared.lock().resident.get(&t).cloned()
+    }
+
+    /// Frame `t`: resident, or read now on this thread (and kept if it fits).
+    pub fn get_or_read(&self, t: usize) -> Result<Arc<CachedFrame>> {
+        if let Some(f) = self.get(t) {
+            return Ok(f);
+        }
+        let f = Arc::new(read(self.shared.source.as_ref(), t)?);
+        self.shared.lock().insert(self.shared.budget, t, f.clone());
+        Ok(f)
+    }
+
+    /// Why frame `t` could not be read, if it could not.
+    pub fn failure(&self, t: usize) -> Option<String> {
+        self.shared.lock().failed.get(&t).cloned()
+    }
+
+    /// The union of the boxes of the frames read so far.
+    pub fn bbox_seen(&self) -> Aabb {
+        self.shared
+            .lock()
+            .boxes
+            .iter()
+            .flatten()
+            .fold(Aabb::EMPTY, |b, x| b.union(*x))
+    }
+
+    /// What it holds now.
+    pub fn stats(&self) -> CacheStats {
+        let s = self.shared.lock();
+        CacheStats {
+            frames: s.resident.len(),
+            bytes: s.bytes,
+            budget: self.shared.budget,
+            reads: s.reads,
+        }
+    }
+
+    /// Replaces the callback called after each frame read.
+    pub fn set_notify(&self, notify: Option<Notify>) {
+        *self.shared.notify.lock().unwrap_or_else(|e| e.into_inner()) = notify;
+    }
+}
+
+impl Drop for FrameCache {
+    fn drop(&mut self) {
+        self.shared.lock().stop = true;
+        self.shared.wake.notify_all();
+    }
+}
+
+fn read(source: &(dyn FrameSource + Send + Sync), t: usize) -> Result<CachedFrame> {
+    let (mesh, repairs, attributes) = source
+        .load_attributed(t)
+        .map_err(|e| e.with_frame(source.frame_number(t)))?;
+    Ok(CachedFrame {
+        mesh,
+        attributes,
+        repairs,
+    })
+}
+
+/// The reader thread: reads the next frame [`State::next_to_read`] names, until the cache
+/// is dropped. It holds the shared state only while it works, so a dropped cache ends it.
+fn reader(shared: Weak<Shared>) {
+    loop {
+        let Some(sh) = shared.upgrade() else { return };
+        let next = {
+            let mut s = sh.lock();
+            loop {
+                if s.stop {
+                    return;
+                }
+                if let Some(t) = s.next_to_read(sh.budget) {
+                    break t;
+                }
+                // Wait for a new playhead; wake now and then to notice a drop.
+                let (g, _) = sh
+                    .wake
+                    .wait_timeout(s, std::time::Duration::from_millis(200))
+                    .unwrap_or_else(|e| e.into_inner());
+                s = g;
+            }
+        };
+        let result = read(sh.source.as_ref(), next);
+        {
+            let mut s = sh.lock();
+            match result {
+                Ok(f) => s.insert(sh.budget, next, Arc::new(f)),
+                Err(e) => {
+                    s.failed.insert(next, e.to_string());
+                }
+            }
+        }
+        let notify = sh.notify.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        if let Some(cb) = notify {
+            cb();
+        }
+    }
+}
+
+/// Reads through (see the module documentation).
+impl FrameSource for FrameCache {
+    fn frame_count(&self) -> usize {
+        self.shared.source.frame_count()
+    }
+    fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+        match self.get(t) {
+            Some(f) => Ok((f.mesh.clone(), f.repairs.clone())),
+            None => self.shared.source.load(t),
+        }
+    }
+    fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+        match self.get(t) {
+            Some(f) => Ok((f.mesh.clone(), f.repairs.clone(), f.attributes.clone())),
+            None => self.shared.source.load_attributed(t),
+        }
+    }
+    fn frame_number(&self, t: usize) -> i64 {
+        self.shared.source.frame_number(t)
+    }
+    fn naming(&self) -> Option<crate::io::output::FrameNaming> {
+        self.shared.source.naming()
+    }
+    fn unchanged_file(&self, t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
+        self.shared.source.unchanged_file(t)
+    }
+    fn fingerprint(&self) -> Option<u64> {
+        self.shared.source.fingerprint()
+    }
+}
