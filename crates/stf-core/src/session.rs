@@ -74,6 +74,9 @@ pub type SharedSource = Arc<dyn FrameSource + Send + Sync>;
 
 /// How many entries each cache keeps.
 pub const CACHE_ENTRIES: usize = 8;
+/// Target frames with their geometry (and their detections) kept: few, since a frame of a
+/// million vertices holds hundreds of megabytes of geometry.
+pub const FRAME_ENTRIES: usize = 2;
 
 /// Which sequence of a project.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -111,17 +114,23 @@ pub struct ClipKey {
 #[derive(Debug)]
 struct Cache<K, V> {
     entries: Vec<(K, Arc<V>)>,
+    capacity: usize,
 }
 
 impl<K: PartialEq, V> Default for Cache<K, V> {
     fn default() -> Self {
-        Self {
-            entries: Vec::new(),
-        }
+        Self::holding(CACHE_ENTRIES)
     }
 }
 
 impl<K: PartialEq, V> Cache<K, V> {
+    fn holding(capacity: usize) -> Self {
+        Self {
+            entries: Vec::new(),
+            capacity,
+        }
+    }
+
     /// The value under `k`, leaving the order of use alone.
     fn peek(&self, k: &K) -> Option<Arc<V>> {
         self.entries
@@ -141,7 +150,7 @@ impl<K: PartialEq, V> Cache<K, V> {
 
     fn put(&mut self, k: K, v: Arc<V>) {
         self.entries.retain(|(x, _)| x != &k);
-        if self.entries.len() >= CACHE_ENTRIES {
+        if self.entries.len() >= self.capacity {
             self.entries.remove(0);
         }
         self.entries.push((k, v));
@@ -187,6 +196,43 @@ impl FeaturesTask {
     /// The frames it reads.
     pub fn frame_count(&self) -> usize {
         self.source.frame_count()
+    }
+}
+
+/// Detecting one target frame, ready to run on any thread.
+pub struct DetectionTask {
+    /// What the result depends on.
+    pub key: DetectionKey,
+    frame: Option<Arc<TargetFrame>>,
+    target: SharedSource,
+}
+
+impl DetectionTask {
+    /// The detection, with `run`'s kernels (its brush strokes are the key's); the frame
+    /// is read and its geometry built first when they are not kept.
+    pub fn run(&self, run: &Run) -> Result<Arc<FrameDetection>> {
+        let t = self.key.t;
+        let frame = match &self.frame {
+            Some(f) => f.clone(),
+            None => {
+                run.check()?;
+                let (mesh, _) = self.target.load(t)?;
+                let geometry = FrameGeometry::build(&mesh);
+                Arc::new(TargetFrame { mesh, geometry })
+            }
+        };
+        let detection = detect(
+            &frame.mesh,
+            &frame.geometry,
+            t,
+            &self.key.features.params.detect,
+            &run.painted(&self.key.features.paint),
+        )?;
+        Ok(Arc::new(FrameDetection {
+            t,
+            frame,
+            detection,
+        }))
     }
 }
 
@@ -321,8 +367,8 @@ impl EditSession {
             sources: BTreeMap::new(),
             features: Cache::default(),
             clips: Cache::default(),
-            geometry: Cache::default(),
-            detections: Cache::default(),
+            geometry: Cache::holding(FRAME_ENTRIES),
+            detections: Cache::holding(FRAME_ENTRIES),
         };
         s.open_sources()?;
         Ok(s)
@@ -391,46 +437,49 @@ impl EditSession {
     }
 
     fn forget_target_frames(&mut self) {
-        self.geometry = Cache::default();
-        self.detections = Cache::default();
+        self.geometry = Cache::holding(FRAME_ENTRIES);
+        self.detections = Cache::holding(FRAME_ENTRIES);
     }
 
     /// The detection of target frame `t` under the current parameters and brush strokes:
     /// cached, or computed now with `run`'s kernels (the frame's geometry is kept, so a
     /// parameter change only detects again).
     pub fn detection(&mut self, t: usize, run: &Run) -> Result<Arc<FrameDetection>> {
-        let key = DetectionKey {
-            t,
-            features: self.features_key(&SequenceId::Target)?,
-        };
-        if let Some(d) = self.detections.get(&key) {
+        if let Some(d) = self.cached_detection(t) {
             return Ok(d);
         }
-        let frame = match self.geometry.get(&t) {
-            Some(f) => f,
-            None => {
-                run.check()?;
-                let (mesh, _) = self.target.load(t)?;
-                let geometry = FrameGeometry::build(&mesh);
-                let f = Arc::new(TargetFrame { mesh, geometry });
-                self.geometry.put(t, f.clone());
-                f
-            }
-        };
-        let detection = detect(
-            &frame.mesh,
-            &frame.geometry,
-            t,
-            &key.features.params.detect,
-            &run.painted(&key.features.paint),
-        )?;
-        let d = Arc::new(FrameDetection {
-            t,
-            frame,
-            detection,
-        });
-        self.detections.put(key, d.clone());
+        let task = self.detection_task(t)?;
+        let d = task.run(run)?;
+        self.store_detection(task, d.clone());
         Ok(d)
+    }
+
+    /// The detection of frame `t` under the current parameters, if it is known.
+    pub fn cached_detection(&mut self, t: usize) -> Option<Arc<FrameDetection>> {
+        let key = DetectionKey {
+            t,
+            features: self.features_key(&SequenceId::Target).ok()?,
+        };
+        self.detections.get(&key)
+    }
+
+    /// The detection of frame `t`, to run anywhere (with the frame's geometry when it is
+    /// kept).
+    pub fn detection_task(&self, t: usize) -> Result<DetectionTask> {
+        Ok(DetectionTask {
+            key: DetectionKey {
+                t,
+                features: self.features_key(&SequenceId::Target)?,
+            },
+            frame: self.geometry.peek(&t),
+            target: self.target.clone(),
+        })
+    }
+
+    /// Stores what a [`DetectionTask`] found, and the frame's geometry.
+    pub fn store_detection(&mut self, task: DetectionTask, d: Arc<FrameDetection>) {
+        self.geometry.put(d.t, d.frame.clone());
+        self.detections.put(task.key, d);
     }
 
     fn source(&self, seq: &SequenceId) -> Result<(SequenceSpec, SharedSource)> {

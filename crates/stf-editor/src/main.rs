@@ -1,7 +1,7 @@
 //! `stf-editor`: the interactive editor.
 //!
 //! ```text
-//! stf-editor [SEQ_OR_PROJECT] [--backend auto|cpu|gpu] [--frame T]
+//! stf-editor [SEQ_OR_PROJECT] [--backend auto|cpu|gpu] [--frame T] [--cache-mb MB]
 //! stf-editor --screenshot OUT.png [SEQ_OR_PROJECT] [--frame T] [--size WxH]
 //! ```
 
@@ -34,6 +34,10 @@ struct Args {
     /// Window size for --screenshot, WIDTHxHEIGHT in points.
     #[arg(long, default_value = "1400x860")]
     size: String,
+    /// The frame cache's budget in megabytes (default: a quarter of the available memory,
+    /// 256 MB to 8 GB). Frames around the playhead are read ahead in the background.
+    #[arg(long, value_name = "MB")]
+    cache_mb: Option<usize>,
     /// No autosave and no recovery offer.
     #[arg(long)]
     no_recovery: bool,
@@ -63,6 +67,7 @@ fn main() -> Result<()> {
             recovery_path()
         },
         frame: args.frame,
+        cache_bytes: args.cache_mb.map(|mb| mb.max(1).saturating_mul(1 << 20)),
     };
     match &args.screenshot {
         Some(out) => screenshot(options, out, &args.size),

@@ -117,12 +117,20 @@ fn demo_pick_copy_paste_undo_save_export() {
     let features = h.state().state.features().cloned().unwrap();
     assert!(features.features.len() >= 3);
 
-    // The γ slider: a higher threshold selects fewer vertices, at once on this frame.
+    // The γ slider: a higher threshold selects fewer vertices on this frame, detected in
+    // the background before the whole sequence is extracted again.
     let before = h.state().state.region_len().unwrap();
     h.get_by_role_and_label(Role::Slider, "γ")
         .set_value_accesskit(30.0);
     h.run_steps(2);
     assert_eq!(h.state().state.doc.project.extract.detect.gamma, 30.0);
+    let start = std::time::Instant::now();
+    while !h.state().state.detection_is_current() {
+        assert!(start.elapsed().as_secs() < 60, "the detection never came");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        h.step();
+    }
+    assert!(!h.state().state.features_are_current());
     let after = h.state().state.region_len().unwrap();
     assert!(after < before, "region {before} -> {after}");
     settle(&mut h);

@@ -111,13 +111,19 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     assert!(set.features.len() >= 3);
     assert!(s.features_are_current());
 
-    // A higher γ selects fewer vertices of the current frame at once (before the whole
-    // sequence is extracted again); back to the old γ, the old region and features.
+    // A higher γ selects fewer vertices of the current frame, detected in the background
+    // while the parameters have not settled (no extraction of the whole sequence yet);
+    // back to the old γ, the old region and features at once (they are cached).
     let before = s.region_len().unwrap();
     let mut d = s.doc.project.extract.detect.clone();
     d.gamma = 30.0;
     s.apply(Command::SetDetection(d.clone())).unwrap();
-    s.update(true);
+    let start = Instant::now();
+    while !s.detection_is_current() {
+        assert!(start.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(2));
+        s.update(true);
+    }
     assert!(s.region_len().unwrap() < before);
     assert!(
         !s.features_are_current(),
@@ -158,8 +164,9 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     assert!(s.has_edits());
     // At frame 5 the pasted ball is there: more vertices than the source frame.
     s.apply(Command::SetFrame(5)).unwrap();
+    settle(&mut s);
     let shown = s.edited_frame().unwrap();
-    assert!(shown.mesh.vertex_count() > s.source_mesh(5).unwrap().vertex_count());
+    assert!(shown.mesh.vertex_count() > s.source_frame(5).unwrap().mesh.vertex_count());
 
     // Undo and redo the paste.
     s.apply(Command::Undo).unwrap();
@@ -315,7 +322,7 @@ fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
     assert_eq!(s.paste(PasteIndex(0)).unwrap().1.frame, 1004);
     settle(&mut s);
     let shown = s.edited_frame().unwrap();
-    assert!(shown.mesh.vertex_count() > s.source_mesh(3).unwrap().vertex_count());
+    assert!(shown.mesh.vertex_count() > s.source_frame(3).unwrap().mesh.vertex_count());
     export_equals_apply(&mut s, &dir, 48);
     // Before the paste, the exported frames are the input's files.
     for n in 1001..=1003 {

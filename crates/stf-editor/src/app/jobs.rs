@@ -8,13 +8,16 @@ use std::sync::mpsc::{channel, Receiver, TryRecvError};
 use std::sync::Arc;
 
 use stf_core::clip::FeatureClip;
-use stf_core::extract::{FeatureSet, FramesInMemory};
+use stf_core::extract::{FeatureSet, FrameSource};
 use stf_core::kernels::Kernels;
-use stf_core::project::SequenceSpec;
-use stf_core::session::{ClipTask, ExportTask, FeaturesTask};
+use stf_core::project::{PreparedProject, SequenceSpec};
+use stf_core::session::{
+    ClipTask, DetectionTask, ExportTask, FeaturesTask, FrameDetection, SharedSource,
+};
 use stf_core::Run;
 
 use super::error::{EditorError, EditorResult};
+use super::state::EditedFrame;
 
 /// Asks the window for another frame (a job's progress or result is ready).
 pub type Repaint = Arc<dyn Fn() + Send + Sync>;
@@ -96,40 +99,64 @@ impl<T> Job<T> {
     }
 }
 
-/// Reads every frame of `spec` (relative paths against `base`) into memory, in parallel.
+/// Opens the frames of `spec` (relative paths against `base`): lists the files (a USD
+/// file is parsed whole); the frames themselves are read by the editor's frame cache.
 pub fn load(
     spec: &SequenceSpec,
     base: &std::path::Path,
     kernels: Arc<dyn Kernels>,
     repaint: Repaint,
-) -> EditorResult<Job<stf_core::Result<FramesInMemory>>> {
-    use rayon::prelude::*;
-    let source = spec.open(base)?;
-    let total = source.frame_count();
+) -> EditorResult<Job<stf_core::Result<SharedSource>>> {
+    let (spec, base) = (spec.clone(), base.to_path_buf());
     let name = spec.name();
+    Job::spawn(format!("opening {name}"), 0, kernels, repaint, move |_| {
+        let source: SharedSource = Arc::from(spec.open(&base)?);
+        if source.frame_count() == 0 {
+            return Err(stf_core::Error::invalid_parameter(format!(
+                "{name}: no frames"
+            )));
+        }
+        Ok(source)
+    })
+}
+
+/// The detection of one target frame, on the editor's interactive threads (so that it
+/// never queues behind a background extraction).
+pub fn detect(
+    task: DetectionTask,
+    pool: Option<Arc<rayon::ThreadPool>>,
+    kernels: Arc<dyn Kernels>,
+    repaint: Repaint,
+) -> EditorResult<Job<(DetectionTask, stf_core::Result<Arc<FrameDetection>>)>> {
+    Job::spawn("detecting".into(), 0, kernels, repaint, move |run| {
+        let r = match &pool {
+            Some(p) => p.install(|| task.run(run)),
+            None => task.run(run),
+        };
+        (task, r)
+    })
+}
+
+/// Edited frame `t` of `prepared` with its normals, for the view.
+pub fn edited(
+    prepared: Arc<PreparedProject>,
+    t: usize,
+    kernels: Arc<dyn Kernels>,
+    repaint: Repaint,
+) -> EditorResult<Job<stf_core::Result<EditedFrame>>> {
     Job::spawn(
-        format!("loading {name}"),
-        total,
+        format!("editing frame {t}"),
+        0,
         kernels,
         repaint,
-        move |run| {
-            let frames = (0..total)
-                .into_par_iter()
-                .map(|t| {
-                    run.check()?;
-                    let (m, _, attrs) = source
-                        .load_attributed(t)
-                        .map_err(|e| e.with_frame(source.frame_number(t)))?;
-                    (run.progress)();
-                    Ok((m, attrs))
-                })
-                .collect::<stf_core::Result<Vec<_>>>()?;
-            if frames.is_empty() {
-                return Err(stf_core::Error::invalid_parameter(format!(
-                    "{name}: no frames"
-                )));
-            }
-            Ok(FramesInMemory::of_source(source.as_ref(), frames))
+        move |_| {
+            let (m, _) = prepared.load(t)?;
+            let vt = stf_core::mesh::VertexTriangles::build(&m);
+            let normals = stf_core::mesh::measures::vertex_normals(&m, &vt);
+            Ok(EditedFrame {
+                mesh: Arc::new(m),
+                normals,
+            })
         },
     )
 }

@@ -21,7 +21,9 @@ pub use command::{Command, PasteIndex};
 pub use document::Document;
 pub use error::{EditorError, EditorResult};
 pub use jobs::Repaint;
-pub use state::{kernels_for, EditedFrame, EditorState, JobView, PastePreview};
+pub use state::{
+    default_cache_bytes, kernels_for, EditedFrame, EditorState, JobView, PastePreview,
+};
 
 use crate::scene::{self, ColorMode};
 use crate::ui::gizmo_ui::Handle;
@@ -37,6 +39,8 @@ pub struct Options {
     pub recovery: Option<PathBuf>,
     /// The frame shown first.
     pub frame: Option<usize>,
+    /// The frame cache's budget in bytes (`None`: [`default_cache_bytes`]).
+    pub cache_bytes: Option<usize>,
 }
 
 /// The built-in demo animation (the `stf demo` splash, 48 frames).
@@ -129,10 +133,22 @@ struct SceneKey {
     edited: bool,
 }
 
+/// How far the camera has been framed on the sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Framed {
+    No,
+    /// On the first frame read (the frames stream in).
+    FirstFrame,
+    /// On the whole sequence's box.
+    Sequence,
+}
+
 /// What the window shows beyond the document: camera, tools, playback, text fields.
 pub struct View {
     pub camera: Camera,
-    framed: bool,
+    framed: Framed,
+    /// The camera as framing left it (a different camera was moved by the user).
+    framed_camera: Option<Camera>,
     pub color_mode: ColorMode,
     pub show_edits: bool,
     pub tool: Tool,
@@ -161,7 +177,8 @@ impl Default for View {
     fn default() -> Self {
         Self {
             camera: Camera::default(),
-            framed: false,
+            framed: Framed::No,
+            framed_camera: None,
             color_mode: ColorMode::Curvature,
             show_edits: true,
             tool: Tool::Select,
@@ -241,6 +258,9 @@ impl EditorApp {
             repaint,
         );
         state.status = status;
+        if let Some(b) = options.cache_bytes {
+            state.set_cache_budget(b);
+        }
         state.load(doc, options.frame);
         let mut app = Self {
             state,
@@ -339,7 +359,7 @@ impl EditorApp {
     /// Shows `doc`, reading its target.
     pub(crate) fn start(&mut self, doc: Document) {
         self.state.load(doc, None);
-        self.view.framed = false;
+        self.view.framed = Framed::No;
         self.view.scene_key = None;
     }
 
@@ -503,9 +523,10 @@ impl EditorApp {
             let c = vec![[0.55, 0.68, 0.85]; f.mesh.vertex_count()];
             scene::scene_data(self.view.scene_version + 1, &f.mesh, &f.normals, &c, bbox)
         } else {
-            let Some(mesh) = self.state.source_mesh(t) else {
+            let Some(frame) = self.state.source_frame(t) else {
                 return;
             };
+            let mesh = &frame.mesh;
             let det = self.state.detection();
             let colors = scene::source_colors(
                 mesh,
@@ -578,11 +599,27 @@ impl eframe::App for EditorApp {
         let dragging = ctx.input(|i| i.pointer.any_down());
         self.state.update(dragging);
         self.update_scene();
+        // Framed on the first frame read, and once more on the whole sequence's box when
+        // its extraction brings it, unless the camera was moved in between.
         let bbox = self.state.bbox();
-        if !self.view.framed && bbox.min.is_finite() {
+        let whole = self.state.features().is_some();
+        let untouched = self.view.framed_camera == Some(self.view.camera);
+        let reframe = match self.view.framed {
+            Framed::No => true,
+            Framed::FirstFrame => whole && untouched,
+            Framed::Sequence => false,
+        };
+        if reframe && bbox.min.is_finite() {
             self.view.camera.frame_box(bbox.min, bbox.max);
             self.view.brush_radius = 0.02 * bbox.diagonal().max(1e-3);
-            self.view.framed = true;
+            self.view.framed = if whole {
+                Framed::Sequence
+            } else {
+                Framed::FirstFrame
+            };
+            self.view.framed_camera = Some(self.view.camera);
+        } else if matches!(self.view.framed, Framed::FirstFrame) && whole {
+            self.view.framed = Framed::Sequence;
         }
 
         egui::Panel::top("menu").show(ui, |ui| self.menu_ui(ui));

@@ -1,5 +1,5 @@
 //! The editor without its window: the document, the edit session over the target's frames
-//! in memory, background jobs, the selection, and the commands that change them. Nothing
+//! (streamed through a [`FrameCache`] under a byte budget), background jobs, the selection, and the commands that change them. Nothing
 //! here draws, so all of it runs (and is tested) on the CPU.
 
 use std::path::Path;
@@ -8,14 +8,16 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use stf_core::clip::FeatureClip;
-use stf_core::extract::{FeatureSet, FrameSource, FramesInMemory};
+use stf_core::extract::{FeatureSet, FrameSource};
+use stf_core::frame_cache::{CacheStats, CachedFrame, FrameCache};
 use stf_core::kernels::Kernels;
 use stf_core::mesh::Aabb;
 use stf_core::project::{ClipRef, Operation, PreparedProject};
 use stf_core::session::{
-    ClipKey, EditSession, FeaturesKey, FrameDetection, FramesOutput, SequenceId, SharedSource,
+    ClipKey, DetectionTask, EditSession, FeaturesKey, FrameDetection, FramesOutput, SequenceId,
+    SharedSource,
 };
-use stf_core::{ErrorKind, FeatureId, Run, TriMesh};
+use stf_core::{ErrorKind, FeatureId, TriMesh};
 
 use super::command::{Command, PasteIndex};
 use super::document::Document;
@@ -36,9 +38,32 @@ pub fn kernels_for(backend: stf_gpu::Backend) -> Arc<dyn Kernels> {
     }
 }
 
+/// The frame cache's budget when none is given: a quarter of the memory available now,
+/// between 256 MB and 8 GB (1 GB where the machine does not say).
+pub fn default_cache_bytes() -> usize {
+    let available_kb = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines()
+            .find(|l| l.starts_with("MemAvailable:"))
+            .and_then(|l| l.split_whitespace().nth(1)?.parse::<usize>().ok())
+    });
+    match available_kb {
+        Some(kb) => (kb * 1024 / 4).clamp(256 << 20, 8 << 30),
+        None => 1 << 30,
+    }
+}
+
+/// A detection being made: for (frame, document version).
+type DetectJob = (
+    (usize, u64),
+    Instant,
+    Job<(DetectionTask, stf_core::Result<Arc<FrameDetection>>)>,
+);
+
 #[derive(Default)]
 struct Jobs {
-    load: Option<Job<stf_core::Result<FramesInMemory>>>,
+    load: Option<Job<stf_core::Result<SharedSource>>>,
+    detect: Option<DetectJob>,
+    edited: Option<((usize, u64, u64), Job<stf_core::Result<EditedFrame>>)>,
     extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
     copy: Option<Job<Copied>>,
     export: Option<(
@@ -81,8 +106,12 @@ type PreviewKey = (PasteIndex, usize, u64, u64);
 /// The state of the editor apart from its window.
 pub struct EditorState {
     pub doc: Document,
-    /// The target's frames in memory, shared with the session and background jobs.
-    frames: Option<Arc<FramesInMemory>>,
+    /// The target's frames, streamed under the budget and shared with the session and
+    /// background jobs.
+    frames: Option<Arc<FrameCache>>,
+    cache_budget: usize,
+    /// The frame the playhead was at before, for the direction of play.
+    last_t: usize,
     bbox: Aabb,
     session: Option<EditSession>,
     /// The document version the session's project is at.
@@ -91,7 +120,7 @@ pub struct EditorState {
     /// Threads for the work a change waits for (the current frame's detection), apart
     /// from rayon's global pool where background extraction runs, so it never queues
     /// behind it.
-    interactive: Option<rayon::ThreadPool>,
+    interactive: Option<Arc<rayon::ThreadPool>>,
     /// The latest features of the target, kept on screen while newer ones are extracted.
     features: Option<(FeaturesKey, Arc<FeatureSet>)>,
     failed_features: Option<FeaturesKey>,
@@ -106,8 +135,9 @@ pub struct EditorState {
     selected_paste: Option<PasteIndex>,
     /// Bumped whenever features or a clip arrive, so previews are remade.
     generation: u64,
-    prepared: Option<((u64, u64), PreparedProject)>,
+    prepared: Option<((u64, u64), Arc<PreparedProject>)>,
     edited: Option<((usize, u64, u64), Arc<EditedFrame>)>,
+    failed_edit: Option<(usize, u64, u64)>,
     preview: Option<(PreviewKey, Option<PastePreview>)>,
     jobs: Jobs,
     t: usize,
@@ -127,6 +157,8 @@ impl EditorState {
         Self {
             doc,
             frames: None,
+            cache_budget: default_cache_bytes(),
+            last_t: 0,
             bbox: Aabb::EMPTY,
             session: None,
             synced: None,
@@ -134,7 +166,8 @@ impl EditorState {
             interactive: rayon::ThreadPoolBuilder::new()
                 .thread_name(|i| format!("stf-editor interactive {i}"))
                 .build()
-                .ok(),
+                .ok()
+                .map(Arc::new),
             features: None,
             failed_features: None,
             failed_clips: Vec::new(),
@@ -147,6 +180,7 @@ impl EditorState {
             generation: 0,
             prepared: None,
             edited: None,
+            failed_edit: None,
             preview: None,
             jobs: Jobs::default(),
             t: 0,
@@ -166,12 +200,14 @@ impl EditorState {
             Some(c @ ClipRef::File(_)) => Some(c),
             _ => None,
         };
-        let (kernels, repaint, status) = (
+        let (kernels, repaint, status, budget) = (
             self.kernels.clone(),
             self.repaint.clone(),
             std::mem::take(&mut self.status),
+            self.cache_budget,
         );
         *self = Self::new(doc, kernels, repaint);
+        self.cache_budget = budget;
         self.current_clip = clip;
         self.status = status;
         self.start_frame = start;
@@ -189,7 +225,17 @@ impl EditorState {
     // --- queries ----------------------------------------------------------------------
 
     pub fn frame_count(&self) -> usize {
-        self.frames.as_ref().map_or(0, |f| f.frames.len())
+        self.frames.as_ref().map_or(0, |f| f.frame_count())
+    }
+
+    /// Sets the frame cache's budget in bytes (for the next [`Self::load`]).
+    pub fn set_cache_budget(&mut self, bytes: usize) {
+        self.cache_budget = bytes;
+    }
+
+    /// What the frame cache holds now (`None` before the target is opened).
+    pub fn cache_stats(&self) -> Option<CacheStats> {
+        self.frames.as_ref().map(|f| f.stats())
     }
 
     /// Frame `t` (0-based) as the project names frames in pastes and strokes: its number
@@ -212,9 +258,10 @@ impl EditorState {
         self.t
     }
 
-    /// Unedited frame `t` of the target.
-    pub fn source_mesh(&self, t: usize) -> Option<&TriMesh> {
-        self.frames.as_ref().and_then(|f| f.frames.get(t))
+    /// Unedited frame `t` of the target, if the cache holds it (never waits: the cache
+    /// reads the frames around the playhead in the background).
+    pub fn source_frame(&self, t: usize) -> Option<Arc<CachedFrame>> {
+        self.frames.as_ref()?.get(t)
     }
 
     /// The box of every target frame.
@@ -235,12 +282,19 @@ impl EditorState {
         }
     }
 
-    /// The current frame's detection under the current parameters.
+    /// The current frame's latest detection: under the current parameters once
+    /// [`Self::detection_is_current`], else under the previous ones while it is redone in
+    /// the background.
     pub fn detection(&self) -> Option<&FrameDetection> {
         self.current.as_deref().filter(|c| c.t == self.t)
     }
 
-    /// |R| of the current frame under the current parameters.
+    /// Whether [`Self::detection`] is of the current frame and parameters.
+    pub fn detection_is_current(&self) -> bool {
+        self.current_for == Some((self.t, self.doc.version)) && self.detection().is_some()
+    }
+
+    /// |R| of the current frame's latest detection ([`Self::detection`]).
     pub fn region_len(&self) -> Option<usize> {
         self.detection().map(|c| c.detection.region.len())
     }
@@ -321,6 +375,29 @@ impl EditorState {
         self.jobs.load.is_some()
     }
 
+    /// Whether the shown frame is read (or could not be), detected, and, with edits,
+    /// edited.
+    fn frame_is_ready(&self) -> bool {
+        let Some(frames) = &self.frames else {
+            return false;
+        };
+        if frames.failure(self.t).is_some() {
+            return true;
+        }
+        let edited_ready = match &self.prepared {
+            Some((k, _)) if !self.doc.project.operations.is_empty() => {
+                let key = (self.t, k.0, k.1);
+                self.failed_edit == Some(key)
+                    || self.edited.as_ref().is_some_and(|(e, _)| *e == key)
+            }
+            _ => true,
+        };
+        frames.get(self.t).is_some()
+            && self.current_for == Some((self.t, self.doc.version))
+            && self.jobs.detect.is_none()
+            && edited_ready
+    }
+
     pub fn is_exporting(&self) -> bool {
         self.jobs.export.is_some()
     }
@@ -332,7 +409,8 @@ impl EditorState {
             return self.jobs.load.is_none();
         };
         let key = session.features_key(&SequenceId::Target).ok();
-        self.jobs.load.is_none()
+        self.frame_is_ready()
+            && self.jobs.load.is_none()
             && self.jobs.extract.is_none()
             && self.jobs.copy.is_none()
             && self.jobs.export.is_none()
@@ -349,10 +427,31 @@ impl EditorState {
     /// detects the current frame.
     pub fn update(&mut self, input_busy: bool) {
         self.poll_jobs();
+        self.follow_playhead();
         self.sync_session();
         self.start_work(input_busy);
         self.update_current();
         self.update_prepared();
+        self.update_edited();
+    }
+
+    /// Turns the frame cache's reader to the shown frame, in the direction of play, and
+    /// widens the box to the frames read (the whole sequence's once it is extracted).
+    fn follow_playhead(&mut self) {
+        let Some(frames) = &self.frames else {
+            return;
+        };
+        let direction = (self.t as i64 - self.last_t as i64).signum();
+        frames.set_playhead(self.t, direction);
+        self.last_t = self.t;
+        let mut bbox = frames.bbox_seen();
+        if let Some(f) = self.features() {
+            bbox = bbox.union(f.bbox);
+        }
+        self.bbox = bbox;
+        if let Some(e) = frames.failure(self.t) {
+            self.status = e;
+        }
     }
 
     /// Whether it waits for the parameters to settle (the window should come back).
@@ -364,7 +463,7 @@ impl EditorState {
         if let Some(r) = self.jobs.load.as_ref().and_then(Job::poll) {
             self.jobs.load = None;
             match r.and_then(|r| r.map_err(EditorError::from)) {
-                Ok(frames) => self.loaded(frames),
+                Ok(source) => self.loaded(source),
                 Err(e) => self.alert = Some(e),
             }
         }
@@ -415,17 +514,25 @@ impl EditorState {
         }
     }
 
-    fn loaded(&mut self, frames: FramesInMemory) {
-        self.bbox = frames
-            .frames
-            .iter()
-            .fold(Aabb::EMPTY, |b, m| b.union(m.bounding_box()));
+    fn loaded(&mut self, source: SharedSource) {
         self.t = self
             .start_frame
             .take()
             .unwrap_or(0)
-            .min(frames.frames.len().saturating_sub(1));
-        let frames = Arc::new(frames);
+            .min(source.frame_count().saturating_sub(1));
+        self.last_t = self.t;
+        let frames = match FrameCache::new(
+            source,
+            self.cache_budget,
+            self.t,
+            Some(self.repaint.clone()),
+        ) {
+            Ok(f) => Arc::new(f),
+            Err(e) => {
+                self.alert = Some(e.into());
+                return;
+            }
+        };
         let target: SharedSource = frames.clone();
         match EditSession::with_target(self.doc.project.clone(), target, &self.doc.base) {
             Ok(s) => {
@@ -435,9 +542,9 @@ impl EditorState {
             Err(e) => self.alert = Some(e.into()),
         }
         self.status = format!(
-            "loaded {} ({} frames)",
+            "opened {} ({} frames)",
             self.doc.project.target.name(),
-            frames.frames.len()
+            frames.frame_count()
         );
         self.frames = Some(frames);
     }
@@ -552,26 +659,74 @@ impl EditorState {
         if self.current_for == Some(want) {
             return;
         }
-        let (Some(session), kernels) = (&mut self.session, &self.kernels) else {
+        if let Some((made_for, started, job)) = &self.jobs.detect {
+            let Some(r) = job.poll() else {
+                if *made_for != want {
+                    job.cancel();
+                }
+                return;
+            };
+            let (made_for, ms) = (*made_for, started.elapsed().as_secs_f64() * 1e3);
+            self.jobs.detect = None;
+            match r {
+                Ok((task, Ok(d))) => {
+                    if let Some(s) = &mut self.session {
+                        s.store_detection(task, d.clone());
+                    }
+                    if made_for == want {
+                        self.current = Some(d);
+                        self.current_for = Some(want);
+                        self.last_detect_ms = ms;
+                        return;
+                    }
+                }
+                Ok((_, Err(e))) if matches!(e.kind, ErrorKind::Cancelled) => {}
+                Ok((_, Err(e))) if made_for == want => {
+                    self.status = format!("detection: {e}");
+                    self.current_for = Some(want);
+                    return;
+                }
+                Ok(_) => {}
+                Err(e) => self.status = e.to_string(),
+            }
+        }
+        let Some(session) = &mut self.session else {
             return;
         };
         if self.synced != Some(self.doc.version) {
             return;
         }
-        let start = Instant::now();
-        let t = self.t;
-        let mut work = || session.detection(t, &Run::on(kernels.as_ref()));
-        let result = match &self.interactive {
-            Some(pool) => pool.install(work),
-            None => work(),
-        };
-        self.current_for = Some(want);
-        match result {
-            Ok(d) => {
-                self.current = Some(d);
-                self.last_detect_ms = start.elapsed().as_secs_f64() * 1e3;
+        if let Some(d) = session.cached_detection(self.t) {
+            self.current = Some(d);
+            self.current_for = Some(want);
+            return;
+        }
+        // The frame cache reads it first (a frame that cannot be read has no detection).
+        match &self.frames {
+            Some(f) if f.failure(self.t).is_some() => {
+                self.current_for = Some(want);
+                return;
             }
-            Err(e) => self.status = format!("detection: {e}"),
+            Some(f) if f.get(self.t).is_some() => {}
+            _ => return,
+        }
+        let started = session
+            .detection_task(self.t)
+            .map_err(EditorError::from)
+            .and_then(|task| {
+                jobs::detect(
+                    task,
+                    self.interactive.clone(),
+                    self.kernels.clone(),
+                    self.repaint.clone(),
+                )
+            });
+        match started {
+            Ok(job) => self.jobs.detect = Some((want, Instant::now(), job)),
+            Err(e) => {
+                self.status = format!("detection: {e}");
+                self.current_for = Some(want);
+            }
         }
     }
 
@@ -585,35 +740,65 @@ impl EditorState {
             Some(s) if self.synced == Some(self.doc.version) => s.prepared_from_cache(),
             _ => None,
         };
-        self.prepared = made.map(|p| (key, p));
+        self.prepared = made.map(|p| (key, Arc::new(p)));
     }
 
-    /// The edited frame shown now, when the edits are ready (cached per frame, document
-    /// version and clips).
-    pub fn edited_frame(&mut self) -> Option<Arc<EditedFrame>> {
-        let (pkey, prepared) = self.prepared.as_ref()?;
+    /// The edited frame shown now, made in the background once the frame is read.
+    fn update_edited(&mut self) {
+        let Some((pkey, prepared)) = &self.prepared else {
+            return;
+        };
+        if self.doc.project.operations.is_empty() {
+            return;
+        }
         let key = (self.t, pkey.0, pkey.1);
-        if let Some((k, f)) = &self.edited {
-            if *k == key {
-                return Some(f.clone());
+        if self.edited.as_ref().is_some_and(|(k, _)| *k == key) || self.failed_edit == Some(key) {
+            return;
+        }
+        if let Some((made_for, job)) = &self.jobs.edited {
+            let Some(r) = job.poll() else {
+                if *made_for != key {
+                    job.cancel();
+                }
+                return;
+            };
+            let made_for = *made_for;
+            self.jobs.edited = None;
+            match r {
+                Ok(Ok(f)) => self.edited = Some((made_for, Arc::new(f))),
+                Ok(Err(e)) => {
+                    self.status = format!("preview frame {}: {e}", made_for.0);
+                    self.failed_edit = Some(made_for);
+                }
+                Err(e) => self.status = e.to_string(),
+            }
+            if made_for == key {
+                return;
             }
         }
-        match prepared.load(self.t) {
-            Ok((m, _)) => {
-                let vt = stf_core::mesh::VertexTriangles::build(&m);
-                let normals = stf_core::mesh::measures::vertex_normals(&m, &vt);
-                let f = Arc::new(EditedFrame {
-                    mesh: Arc::new(m),
-                    normals,
-                });
-                self.edited = Some((key, f.clone()));
-                Some(f)
-            }
-            Err(e) => {
-                self.status = format!("preview frame {}: {e}", self.t);
-                None
-            }
+        if self.frames.as_ref().is_none_or(|f| f.get(self.t).is_none()) {
+            return;
         }
+        match jobs::edited(
+            prepared.clone(),
+            self.t,
+            self.kernels.clone(),
+            self.repaint.clone(),
+        ) {
+            Ok(job) => self.jobs.edited = Some((key, job)),
+            Err(e) => self.status = e.to_string(),
+        }
+    }
+
+    /// The edited frame shown now, when it is made (in the background: until then the
+    /// view keeps what it showed).
+    pub fn edited_frame(&self) -> Option<Arc<EditedFrame>> {
+        let (pkey, _) = self.prepared.as_ref()?;
+        let key = (self.t, pkey.0, pkey.1);
+        self.edited
+            .as_ref()
+            .filter(|(k, _)| *k == key)
+            .map(|(_, f)| f.clone())
     }
 
     /// Where paste `k` lands at the current frame (or at its first frame when it does
@@ -635,7 +820,8 @@ impl EditorState {
                 return p.clone();
             }
         }
-        let mesh = self.source_mesh(t)?;
+        let frame = self.source_frame(t)?;
+        let mesh = &frame.mesh;
         let at_t = if plays {
             self.project_frame(t)
         } else {

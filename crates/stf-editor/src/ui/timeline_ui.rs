@@ -47,6 +47,21 @@ impl EditorApp {
                         .desired_width(200.0),
                 );
             }
+            if let Some(c) = self.state.cache_stats() {
+                let mb = |b: usize| b as f64 / (1u64 << 20) as f64;
+                let reading = if self.state.source_frame(self.state.t()).is_none() {
+                    " · reading this frame"
+                } else {
+                    ""
+                };
+                ui.label(format!(
+                    "cache {:.0}/{:.0} MB · {} frames{reading}",
+                    mb(c.bytes),
+                    mb(c.budget),
+                    c.frames
+                ))
+                .on_hover_text("stf-editor --cache-mb N sets the budget");
+            }
             if let Some(job) = export {
                 ui.add(
                     egui::ProgressBar::new(job.fraction)
@@ -83,6 +98,14 @@ impl EditorApp {
                 ],
                 Stroke::new(1.0, Color32::GRAY),
             );
+        }
+        // The frames the cache holds: a thin bar along the bottom of the frame row.
+        for t in (0..n).filter(|&t| self.state.source_frame(t).is_some()) {
+            let r = Rect::from_x_y_ranges(
+                x_of(t as f32 - 0.5)..=x_of(t as f32 + 0.5),
+                rect.min.y + 17.0..=rect.min.y + 19.0,
+            );
+            painter.rect_filled(r, 0.0, Color32::from_rgb(70, 110, 160));
         }
         if let Some(set) = self.state.features() {
             for f in set

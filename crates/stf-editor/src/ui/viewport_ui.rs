@@ -77,21 +77,22 @@ impl EditorApp {
         let pointer = response.interact_pointer_pos();
         let t = self.state.t();
         let hit = |app: &Self, p: Pos2| -> Option<Vec3> {
-            let mesh = app.state.source_mesh(t)?;
+            let frame = app.state.source_frame(t)?;
+            let mesh = &frame.mesh;
             let (o, d) = app.view.camera.ray(rect, p);
             stf_core::feature::ray_hit(mesh, o, d).map(|s| o + d * s)
         };
         match self.view.tool {
             Tool::Select if response.clicked() && !overlay_used => {
-                if let (Some(p), Some(set), Some(mesh)) = (
+                if let (Some(p), Some(set), Some(frame)) = (
                     pointer,
                     self.state.features().cloned(),
-                    self.state.source_mesh(t),
+                    self.state.source_frame(t),
                 ) {
                     let (o, d) = self.view.camera.ray(rect, p);
                     let picked = stf_core::feature::pick(
                         &set.features,
-                        mesh,
+                        &frame.mesh,
                         t,
                         stf_core::feature::PickQuery::Ray {
                             origin: o,

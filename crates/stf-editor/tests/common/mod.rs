@@ -58,6 +58,9 @@ pub fn build_harness(options: Options) -> Harness<'static, EditorApp> {
                 cc,
                 Options {
                     backend: stf_gpu::Backend::Cpu,
+                    // A fixed budget: the timeline shows it, and snapshots must not
+                    // depend on the machine's memory.
+                    cache_bytes: options.cache_bytes.or(Some(512 << 20)),
                     ..options
                 },
             )
