@@ -234,6 +234,11 @@ impl FrameGeometry {
             }
             out
         });
+        // The per-triangle quantities are done with: freed before the rows are gathered,
+        // so that they and the gathered copy are never held at once (a third of the peak
+        // at a million vertices).
+        drop(tg);
+        drop(vt);
         let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0u32);

@@ -74,8 +74,9 @@ pub type SharedSource = Arc<dyn FrameSource + Send + Sync>;
 
 /// How many entries each cache keeps.
 pub const CACHE_ENTRIES: usize = 8;
-/// Target frames with their geometry (and their detections) kept: few, since a frame of a
-/// million vertices holds hundreds of megabytes of geometry.
+/// Detections kept, all of one target frame (a parameter change and its undo); with
+/// them that frame's geometry, the only one kept, since at a million vertices a frame and
+/// its geometry hold about 175 MB.
 pub const FRAME_ENTRIES: usize = 2;
 
 /// Which sequence of a project.
@@ -367,7 +368,7 @@ impl EditSession {
             sources: BTreeMap::new(),
             features: Cache::default(),
             clips: Cache::default(),
-            geometry: Cache::holding(FRAME_ENTRIES),
+            geometry: Cache::holding(1),
             detections: Cache::holding(FRAME_ENTRIES),
         };
         s.open_sources()?;
@@ -437,7 +438,7 @@ impl EditSession {
     }
 
     fn forget_target_frames(&mut self) {
-        self.geometry = Cache::holding(FRAME_ENTRIES);
+        self.geometry = Cache::holding(1);
         self.detections = Cache::holding(FRAME_ENTRIES);
     }
 
@@ -478,6 +479,7 @@ impl EditSession {
 
     /// Stores what a [`DetectionTask`] found, and the frame's geometry.
     pub fn store_detection(&mut self, task: DetectionTask, d: Arc<FrameDetection>) {
+        self.detections.entries.retain(|(k, _)| k.t == d.t);
         self.geometry.put(d.t, d.frame.clone());
         self.detections.put(task.key, d);
     }

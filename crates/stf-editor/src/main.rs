@@ -56,6 +56,7 @@ fn recovery_path() -> Option<PathBuf> {
 }
 
 fn main() -> Result<()> {
+    stf_editor::tune_allocator();
     stf_core::notice::show_on_stderr();
     let args = Args::parse();
     let options = Options {

@@ -161,18 +161,29 @@ pub fn edited(
     )
 }
 
-/// The features of a sequence.
+/// The features of a sequence, on half the cores (at least one thread): the other half
+/// stays with the view, the current frame's detection and the frame cache's reader, and
+/// the frames in flight (a few hundred MB each at a million vertices) stay few.
 pub fn extract(
     task: FeaturesTask,
     kernels: Arc<dyn Kernels>,
     repaint: Repaint,
 ) -> EditorResult<Job<stf_core::Result<FeatureSet>>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| (n.get() / 2).max(1));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("stf-editor extraction {i}"))
+        .build()
+        .ok();
     Job::spawn(
         "extracting features".into(),
         task.frame_count(),
         kernels,
         repaint,
-        move |run| task.run(run),
+        move |run| match &pool {
+            Some(p) => p.install(|| task.run(run)),
+            None => task.run(run),
+        },
     )
 }
 
