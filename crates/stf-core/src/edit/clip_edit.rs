@@ -28,9 +28,7 @@
 use glam::{EulerRot, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::paste::{
-    append_mesh, paste_stamps_with_stats, PasteOptions, PasteStats, Placement, StampLayer, Timing,
-};
+use super::paste::{append_mesh, PasteOptions, PasteStats, Placement, StampLayer, Timing};
 use crate::clip::{FeatureClip, FrameRep};
 use crate::error::{Error, Result};
 use crate::mesh::attributes::PastedPart;
@@ -396,13 +394,15 @@ fn pasted_frame(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<(TriMesh, PasteStats, Vec<PastedPart>)> {
-    let Some(frame) = FramePaste::new(target, clip, edit, t)? else {
+    // The target's adjacency, built once for the placement and the stamps' footprints.
+    let adj = std::cell::OnceCell::new();
+    let Some(frame) = FramePaste::new(target, &adj, clip, edit, t)? else {
         return Ok((target.clone(), PasteStats::default(), Vec::new()));
     };
     let (mut out, stats) = if frame.layers.is_empty() {
         (target.clone(), PasteStats::default())
     } else {
-        paste_stamps_with_stats(target, &frame.layers, &edit.paste)?
+        super::paste::paste_stamps_sharing(target, &adj, &frame.layers, &edit.paste)?
     };
     let mut parts = Vec::new();
     for (m, motion) in frame.meshes {
@@ -443,7 +443,7 @@ pub fn paste_preview(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<Option<(Placement, Vec<u32>)>> {
-    let Some(frame) = FramePaste::new(target, clip, edit, t)? else {
+    let Some(frame) = FramePaste::new(target, &std::cell::OnceCell::new(), clip, edit, t)? else {
         return Ok(None);
     };
     let footprint = super::paste::footprint_vertices(target, &frame.layers)?;
@@ -462,6 +462,7 @@ struct FramePaste<'a> {
 impl<'a> FramePaste<'a> {
     fn new(
         target: &TriMesh,
+        adj: &std::cell::OnceCell<crate::mesh::VertexAdjacency>,
         clip: &'a FeatureClip,
         edit: &ClipEdit,
         t: i64,
@@ -477,7 +478,7 @@ impl<'a> FramePaste<'a> {
         let nearest = if alpha < 0.5 { k0 } else { k1 };
         let on_surface = edit.align && edit.at.is_some() && clip.base().is_some();
         let placement = match (on_surface, clip.base()) {
-            (true, Some(base)) => placed_on_surface(target, base, &e.placement)?,
+            (true, Some(base)) => placed_on_surface_with(target, adj, base, &e.placement)?,
             _ => e.placement,
         };
         let moved = |offset: Vec3| Placement {
@@ -536,6 +537,16 @@ pub fn placed_on_surface(
     base: &crate::clip::Stamp,
     p: &Placement,
 ) -> Result<Placement> {
+    placed_on_surface_with(target, &std::cell::OnceCell::new(), base, p)
+}
+
+/// [`placed_on_surface`] with the target's adjacency built at most once in `adj`.
+fn placed_on_surface_with(
+    target: &TriMesh,
+    adj: &std::cell::OnceCell<crate::mesh::VertexAdjacency>,
+    base: &crate::clip::Stamp,
+    p: &Placement,
+) -> Result<Placement> {
     let user = Placement {
         anchor: base.origin,
         at: p.at,
@@ -555,8 +566,8 @@ pub fn placed_on_surface(
             p.at.x, p.at.y, p.at.z
         )));
     }
-    let adj = crate::mesh::VertexAdjacency::from_mesh(target);
-    let n_target = super::footprint::surface_normal(target, &adj, tri, point, 0.25 * size);
+    let adj = adj.get_or_init(|| crate::mesh::VertexAdjacency::from_mesh(target));
+    let n_target = super::footprint::surface_normal(target, adj, tri, point, 0.25 * size);
     // The point under `at` along that normal, not the closest one: on a rippled surface the
     // closest point slides sideways with the ripple's slope.
     let point =

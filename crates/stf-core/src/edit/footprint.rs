@@ -29,7 +29,7 @@ use std::collections::BinaryHeap;
 use glam::{Mat2, Quat, Vec2, Vec3};
 
 use super::paste::Placed;
-use crate::mesh::{measures, TriMesh, VertexAdjacency, VertexTriangles};
+use crate::mesh::{measures, TriMesh, VertexAdjacency};
 
 /// Per vertex of a target mesh: where the stamp is there.
 #[derive(Debug, Clone)]
@@ -151,36 +151,62 @@ fn grow(
 
 /// Area-weighted vertex normals smoothed `steps` times over the region (each step averages
 /// a vertex with its neighbours in the region), dense over the mesh.
+///
+/// Only the region is touched: its raw normals are summed over the triangles at it in
+/// ascending order (the sums of [`measures::vertex_normals`], bit for bit), and the steps
+/// run over a compact copy of the region's inner adjacency, neighbours in `adj`'s order.
 fn smoothed_normals(
     mesh: &TriMesh,
     adj: &VertexAdjacency,
     region: &[(u32, f32)],
     steps: usize,
 ) -> Vec<Vec3> {
-    let vt = VertexTriangles::build(mesh);
-    let raw = measures::vertex_normals(mesh, &vt);
-    let mut inside = vec![false; mesh.vertex_count()];
-    for &(v, _) in region {
-        inside[v as usize] = true;
+    const OUTSIDE: u32 = u32::MAX;
+    let mut local = vec![OUTSIDE; mesh.vertex_count()];
+    for (i, &(v, _)) in region.iter().enumerate() {
+        local[v as usize] = i as u32;
     }
-    let mut n = vec![Vec3::ZERO; mesh.vertex_count()];
+    let mut sum = vec![Vec3::ZERO; region.len()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if tri.iter().all(|&v| local[v as usize] == OUTSIDE) {
+            continue;
+        }
+        let c = measures::triangle_cross(mesh.corners(t));
+        for &v in tri {
+            if let Some(s) = sum.get_mut(local[v as usize] as usize) {
+                *s += c;
+            }
+        }
+    }
+    let mut n: Vec<Vec3> = sum.iter().map(|s| s.normalize_or_zero()).collect();
+    let mut offsets = Vec::with_capacity(region.len() + 1);
+    let mut inner = Vec::new();
+    offsets.push(0u32);
     for &(v, _) in region {
-        n[v as usize] = raw[v as usize];
+        inner.extend(
+            adj.of(v as usize)
+                .iter()
+                .map(|&w| local[w as usize])
+                .filter(|&l| l != OUTSIDE),
+        );
+        offsets.push(inner.len() as u32);
     }
     let mut next = n.clone();
     for _ in 0..steps {
-        for &(v, _) in region {
-            let mut s = n[v as usize];
-            for &w in adj.of(v as usize) {
-                if inside[w as usize] {
-                    s += n[w as usize];
-                }
+        for (i, o) in next.iter_mut().enumerate() {
+            let mut s = n[i];
+            for &j in &inner[offsets[i] as usize..offsets[i + 1] as usize] {
+                s += n[j as usize];
             }
-            next[v as usize] = s.normalize_or_zero();
+            *o = s.normalize_or_zero();
         }
         std::mem::swap(&mut n, &mut next);
     }
-    n
+    let mut out = vec![Vec3::ZERO; mesh.vertex_count()];
+    for (&(v, _), ni) in region.iter().zip(n) {
+        out[v as usize] = ni;
+    }
+    out
 }
 
 /// Smoothing steps for a radius: diffusion spreads about √steps edges.

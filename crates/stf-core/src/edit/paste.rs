@@ -608,6 +608,17 @@ pub fn paste_stamps_with_stats(
     layers: &[StampLayer],
     options: &PasteOptions,
 ) -> Result<(TriMesh, PasteStats)> {
+    paste_stamps_sharing(target, &std::cell::OnceCell::new(), layers, options)
+}
+
+/// [`paste_stamps_with_stats`] with the target's adjacency built at most once in `adj`
+/// (shared with the placement of the same frame).
+pub(crate) fn paste_stamps_sharing(
+    target: &TriMesh,
+    adj: &std::cell::OnceCell<VertexAdjacency>,
+    layers: &[StampLayer],
+    options: &PasteOptions,
+) -> Result<(TriMesh, PasteStats)> {
     let mut stats = PasteStats::default();
     target.validate()?;
     for l in layers {
@@ -645,7 +656,7 @@ pub fn paste_stamps_with_stats(
             ))
         })
     };
-    let adj = VertexAdjacency::from_mesh(&mesh);
+    let adj = adj.get_or_init(|| VertexAdjacency::from_mesh(target));
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
     let mut footprints: Vec<Footprint> = placed
@@ -670,24 +681,40 @@ pub fn paste_stamps_with_stats(
                 (2 * fp.vertices().count() + source + 256).min(200_000)
             })
             .collect();
-        let mut left = budgets.iter().copied().max().unwrap_or(0);
-        let mut order: Vec<usize> = (0..placed.len()).collect();
-        order.sort_by(|&a, &b| layers[b].blend.total_cmp(&layers[a].blend).then(a.cmp(&b)));
-        for k in order {
-            let p = &placed[k];
-            let h = options.refine_factor * p.detail();
-            let margin = h / p.axis_u().length().min(p.axis_v().length()).max(1e-12);
+        let budget = budgets.iter().copied().max().unwrap_or(0);
+        let margins: Vec<f32> = placed
+            .iter()
+            .map(|p| {
+                let h = options.refine_factor * p.detail();
+                h / p.axis_u().length().min(p.axis_v().length()).max(1e-12)
+            })
+            .collect();
+        if placed.len() == 1 {
+            let p = &placed[0];
             let mut guide = RefineByDisplacement {
                 p,
-                layer: k,
+                layer: 0,
                 footprints: &mut footprints,
-                margin,
+                margin: margins[0],
                 moved: Vec::new(),
             };
-            let added =
-                crate::mesh::refine::refine_guided(&mut mesh, h, left.min(budgets[k]), &mut guide);
-            stats.refined += added;
-            left = left.saturating_sub(added);
+            let h = options.refine_factor * p.detail();
+            stats.refined += crate::mesh::refine::refine_guided(&mut mesh, h, budget, &mut guide);
+        } else {
+            // The layers of a blend cover nearly the same vertices: one refinement of the
+            // union of their footprints, an edge split when any layer stretches it past
+            // that layer's own limit (lengths in units of the limit).
+            let mut guide = RefineByBlend {
+                placed: &placed,
+                footprints: &mut footprints,
+                margins: &margins,
+                limits: placed
+                    .iter()
+                    .map(|p| options.refine_factor * p.detail())
+                    .collect(),
+                moved: vec![Vec::new(); placed.len()],
+            };
+            stats.refined += crate::mesh::refine::refine_guided(&mut mesh, 1.0, budget, &mut guide);
         }
     }
     let mut in_pi = vec![false; mesh.vertex_count()];
@@ -859,6 +886,83 @@ impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
 
     fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
         self.displaced(mesh, a).distance(self.displaced(mesh, b))
+    }
+
+    fn split(&mut self, new: u32, a: u32, b: u32) {
+        for fp in self.footprints.iter_mut() {
+            fp.split(new, a, b);
+        }
+    }
+}
+
+/// Refinement of the union of several layers' footprints (the stamps of a blend): a
+/// triangle is refined when some layer would refine it, an edge's length is the largest
+/// of its displaced lengths under each layer, each in units of that layer's limit.
+struct RefineByBlend<'a, 'b> {
+    placed: &'a [Placed<'b>],
+    footprints: &'a mut [Footprint],
+    margins: &'a [f32],
+    limits: Vec<f32>,
+    /// Per layer, the displaced positions computed so far.
+    moved: Vec<Vec<Option<Vec3>>>,
+}
+
+impl RefineByBlend<'_, '_> {
+    fn displaced(&mut self, mesh: &TriMesh, k: usize, v: u32) -> Vec3 {
+        let v = v as usize;
+        let moved = &mut self.moved[k];
+        if moved.len() <= v {
+            moved.resize(v + 1, None);
+        }
+        if let Some(m) = moved[v] {
+            return m;
+        }
+        let (p, fp) = (&self.placed[k], &self.footprints[k]);
+        let q = mesh.positions[v];
+        let m = match fp.coords.get(v).copied().flatten() {
+            Some(c) => {
+                let (cov, d, _) = p.sample(c);
+                if cov > 0.0 {
+                    q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
+                } else {
+                    q
+                }
+            }
+            None => q,
+        };
+        moved[v] = Some(m);
+        m
+    }
+}
+
+impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
+    fn select(&mut self, _mesh: &TriMesh, t: [u32; 3]) -> bool {
+        (0..self.placed.len()).any(|k| {
+            let fp = &self.footprints[k];
+            let c: Vec<Vec2> = t
+                .iter()
+                .filter_map(|&v| fp.coords.get(v as usize).copied().flatten())
+                .collect();
+            c.len() == 3
+                && c.iter()
+                    .any(|&c| self.placed[k].inside_extent_by(c, self.margins[k]))
+        })
+    }
+
+    fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
+        (0..self.placed.len())
+            .map(|k| {
+                // A layer without a positive limit does not refine (as refine_guided).
+                let h = self.limits[k];
+                if !(h.is_finite() && h > 0.0) {
+                    return 0.0;
+                }
+                let d = self
+                    .displaced(mesh, k, a)
+                    .distance(self.displaced(mesh, k, b));
+                d / h
+            })
+            .fold(0.0, f32::max)
     }
 
     fn split(&mut self, new: u32, a: u32, b: u32) {

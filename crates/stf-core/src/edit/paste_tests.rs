@@ -285,3 +285,39 @@ fn zero_weight_leaves_the_target_alone_and_far_away_is_an_error() {
     assert!(e.to_string().contains("no target surface"), "{e}");
     assert!(e.to_string().contains("(50.0000, 0.0000, 0.0000)"), "{e}");
 }
+
+/// A blend refines the union of its layers' footprints once: a stamp blended half and half
+/// with itself gives the single stamp's mesh (same refinement, same displacement), and a
+/// blend of two stamps side by side refines under both.
+#[test]
+fn a_blend_refines_the_union_of_its_footprints_once() {
+    let stamp = big_bump_stamp(&StampOptions::default());
+    let coarse = grid_plane(11, 11, 2.0, 0.3, 3);
+    let layer = |x: f32, blend: f32| StampLayer {
+        stamp: &stamp,
+        placement: Placement {
+            at: Vec3::new(x, 1.0, 0.0),
+            ..Placement::identity(stamp.origin)
+        },
+        weight: 1.0,
+        blend,
+        on_surface: false,
+    };
+    let opts = PasteOptions::default();
+    let (one, s1) = paste_stamps_with_stats(&coarse, &[layer(1.0, 1.0)], &opts).unwrap();
+    let (two, s2) =
+        paste_stamps_with_stats(&coarse, &[layer(1.0, 0.5), layer(1.0, 0.5)], &opts).unwrap();
+    assert!(s1.refined > 0);
+    assert_eq!(
+        (s2.refined, two.triangles.clone()),
+        (s1.refined, one.triangles.clone())
+    );
+    for (a, b) in one.positions.iter().zip(&two.positions) {
+        assert!(a.distance(*b) < 1e-5, "{a} vs {b}");
+    }
+    // Apart (one refinement budget, the larger of the two alone): both are refined.
+    let (apart, _) =
+        paste_stamps_with_stats(&coarse, &[layer(0.6, 0.5), layer(1.4, 0.5)], &opts).unwrap();
+    let new = &apart.positions[coarse.vertex_count()..];
+    assert!(new.iter().any(|p| p.x < 0.9) && new.iter().any(|p| p.x > 1.1));
+}
