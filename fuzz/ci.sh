@@ -9,7 +9,7 @@ set -eu
 cd "$(dirname "$0")"
 secs="${1:-15}"
 [ $# -gt 0 ] && shift
-targets="${*:-read_ply read_obj read_gltf read_glb read_bobj read_usda read_project decode_clip decode_features}"
+targets="${*:-read_ply read_obj read_gltf read_glb read_bobj read_usda read_project decode_clip decode_features decode_partial}"
 triple="$(rustc -vV | sed -n 's/^host: //p')"
 RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \

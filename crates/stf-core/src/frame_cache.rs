@@ -338,13 +338,13 @@ impl FrameSource for FrameCache {
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         match self.get(t) {
-            Some(f) => Ok((f.mesh.clone(), f.repairs.clone())),
+            Some(f) => Ok((f.mesh.clone(), f.repairs)),
             None => self.shared.source.load(t),
         }
     }
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         match self.get(t) {
-            Some(f) => Ok((f.mesh.clone(), f.repairs.clone(), f.attributes.clone())),
+            Some(f) => Ok((f.mesh.clone(), f.repairs, f.attributes.clone())),
             None => self.shared.source.load_attributed(t),
         }
     }

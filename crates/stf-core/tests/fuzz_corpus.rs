@@ -124,4 +124,18 @@ fn clip_and_feature_corpus() {
         let _ = FeatureSet::from_bytes(&data);
         let _ = FeatureSet::from_bytes(&encode_container(*b"FEAT", 1, &data));
     }
+    let chunks = inputs("decode_partial");
+    assert!(!chunks.is_empty(), "decode_partial: no seeds");
+    for f in chunks {
+        use stf_core::partial::{merge, PartialExtraction, PARTIAL_KIND, PARTIAL_VERSION};
+        let data = std::fs::read(&f).unwrap();
+        for bytes in [
+            data.clone(),
+            encode_container(PARTIAL_KIND, PARTIAL_VERSION, &data),
+        ] {
+            if let Ok(p) = PartialExtraction::from_bytes(&bytes) {
+                let _ = merge(&[("seed".to_string(), p)]);
+            }
+        }
+    }
 }

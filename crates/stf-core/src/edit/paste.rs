@@ -662,7 +662,7 @@ pub(crate) fn paste_stamps_sharing(
     let mut footprints: Vec<Footprint> = placed
         .iter()
         .zip(&layers)
-        .map(|(p, l)| footprint(&mesh, &adj, p, l.on_surface))
+        .map(|(p, l)| footprint(&mesh, adj, p, l.on_surface))
         .collect::<Result<_>>()?;
     if options.refine {
         // Layers of one frame (or the two clip frames blended in time) share one budget,

@@ -59,11 +59,14 @@ type DetectJob = (
     Job<(DetectionTask, stf_core::Result<Arc<FrameDetection>>)>,
 );
 
+/// What an edited frame was made for: (frame, document version, clips' generation).
+type EditedKey = (usize, u64, u64);
+
 #[derive(Default)]
 struct Jobs {
     load: Option<Job<stf_core::Result<SharedSource>>>,
     detect: Option<DetectJob>,
-    edited: Option<((usize, u64, u64), Job<stf_core::Result<EditedFrame>>)>,
+    edited: Option<(EditedKey, Job<stf_core::Result<EditedFrame>>)>,
     extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
     copy: Option<Job<Copied>>,
     export: Option<(
@@ -136,8 +139,8 @@ pub struct EditorState {
     /// Bumped whenever features or a clip arrive, so previews are remade.
     generation: u64,
     prepared: Option<((u64, u64), Arc<PreparedProject>)>,
-    edited: Option<((usize, u64, u64), Arc<EditedFrame>)>,
-    failed_edit: Option<(usize, u64, u64)>,
+    edited: Option<(EditedKey, Arc<EditedFrame>)>,
+    failed_edit: Option<EditedKey>,
     preview: Option<(PreviewKey, Option<PastePreview>)>,
     jobs: Jobs,
     t: usize,
