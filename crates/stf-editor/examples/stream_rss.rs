@@ -72,35 +72,29 @@ fn main() {
     let n = s.frame_count();
     // Scrub: jumps across the sequence (a fixed pattern), each timed until the frame is
     // shown (read by the cache), while the extraction runs behind.
+    // Shows frame t: milliseconds until the cache has it.
+    let mut show = |s: &mut EditorState, t: usize| {
+        s.apply(Command::SetFrame(t)).unwrap();
+        let t0 = Instant::now();
+        while s.source_frame(t).is_none() {
+            update(s);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        t0.elapsed().as_secs_f64() * 1e3
+    };
     let mut latencies = Vec::new();
     let mut t = 0usize;
     for k in 0..12 {
         t = (t + 7 + 5 * k) % n;
-        s.apply(Command::SetFrame(t)).unwrap();
-        let t0 = Instant::now();
-        while s.source_frame(t).is_none() {
-            update(&mut s);
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        latencies.push(t0.elapsed().as_secs_f64() * 1e3);
+        latencies.push(show(&mut s, t));
     }
     // Then play forward one frame at a time, as the reader reads ahead.
     let mut played = Vec::new();
     for _ in 0..n.min(12) {
         t = (t + 1) % n;
-        s.apply(Command::SetFrame(t)).unwrap();
-        let t0 = Instant::now();
-        while s.source_frame(t).is_none() {
-            update(&mut s);
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        played.push(t0.elapsed().as_secs_f64() * 1e3);
+        played.push(show(&mut s, t));
         // A frame shown for 1/24 s.
-        let shown = Instant::now();
-        while shown.elapsed() < Duration::from_millis(42) {
-            update(&mut s);
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        std::thread::sleep(Duration::from_millis(42));
     }
     while !s.is_idle() {
         update(&mut s);

@@ -172,14 +172,25 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
         write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
     }
     let first = session.target().frame_number(0);
-    if a.json {
+    report(&set, first, a.json, a.min_frames, a.output.as_deref())
+}
+
+/// The features as JSON (`json`) or as the table with the file written.
+fn report(
+    set: &FeatureSet,
+    first: i64,
+    json: bool,
+    min_frames: usize,
+    written: Option<&Path>,
+) -> Result<()> {
+    if json {
         outln!(
             "{}",
-            serde_json::to_string_pretty(&features_json(&set, first))?
+            serde_json::to_string_pretty(&features_json(set, first))?
         );
     } else {
-        print_table(&set, first, a.min_frames)?;
-        if let Some(o) = &a.output {
+        print_table(set, first, min_frames)?;
+        if let Some(o) = written {
             outln!("wrote {}", o.display());
         }
     }
@@ -267,18 +278,7 @@ pub fn merge(a: MergeArgs) -> Result<()> {
         write_file(o, &set.to_bytes()?, a.force, &inputs)?;
     }
     let first = parts[0].1.sequence.first_number;
-    if a.json {
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&features_json(&set, first))?
-        );
-    } else {
-        print_table(&set, first, a.min_frames)?;
-        if let Some(o) = &a.output {
-            outln!("wrote {}", o.display());
-        }
-    }
-    Ok(())
+    report(&set, first, a.json, a.min_frames, a.output.as_deref())
 }
 
 /// The features of `seq` in `session`: cached, or extracted now with a progress bar.
