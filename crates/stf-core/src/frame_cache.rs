@@ -71,7 +71,7 @@ struct State {
     /// Frames that could not be read, with the error.
     failed: BTreeMap<usize, String>,
     /// A frame read but not kept (the budget was full of nearer frames), for the
-    /// playhead it was read for: not read again until the playhead moves.
+    /// playhead it was read for: nothing more is read until the playhead moves.
     refused: Option<(usize, usize)>,
     reads: usize,
     /// The mean size of the frames read, to tell whether the next one fits.
@@ -94,14 +94,17 @@ impl State {
         }
     }
 
-    /// The most wanted frame that is neither resident, nor failed, nor refused for this
-    /// playhead, if it may fit: the budget has room for a frame of the mean size, or a
+    /// The most wanted frame that is neither resident nor failed, if it may fit: the budget has room for a frame of the mean size, or a
     /// less wanted frame can make room.
     fn next_to_read(&self, budget: usize) -> Option<usize> {
+        // A frame read and not kept means the budget is full of nearer frames: nothing
+        // more is read until the playhead moves.
+        if self.refused.is_some_and(|(p, _)| p == self.playhead) {
+            return None;
+        }
         let n = self.boxes.len();
         let t = (0..n)
             .filter(|t| !self.resident.contains_key(t) && !self.failed.contains_key(t))
-            .filter(|&t| self.refused != Some((self.playhead, t)))
             .min_by_key(|&t| self.rank(t))?;
         let room = self.bytes + self.mean_bytes <= budget;
         let worse = self.resident.keys().any(|&k| self.rank(k) > self.rank(t));
