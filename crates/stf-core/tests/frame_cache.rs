@@ -4,7 +4,6 @@
 //! playhead in the play direction.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -15,29 +14,8 @@ use stf_core::mesh::Repairs;
 use stf_core::synth::icosphere;
 use stf_core::TriMesh;
 
-/// The system allocator, counting the bytes live now and at most.
-struct Counting;
-
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = LIVE.fetch_add(layout.size(), Ordering::SeqCst) + layout.size();
-            PEAK.fetch_max(now, Ordering::SeqCst);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(p, layout) };
-        LIVE.fetch_sub(layout.size(), Ordering::SeqCst);
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 /// 200 frames, each a sphere of 10,242 vertices (about 360 kB), cloned on every read (so
 /// a read allocates the frame and nothing else) and counted: the frames alive at once are
@@ -84,8 +62,7 @@ fn scrubbing_two_hundred_frames_stays_within_the_budget() {
         m.positions.len() * 12 + m.triangles.len() * 12
     };
     let budget = 8 * frame_bytes + frame_bytes / 2;
-    let baseline = LIVE.load(Ordering::SeqCst);
-    PEAK.store(baseline, Ordering::SeqCst);
+    let baseline = counting_alloc::start();
     let cache = FrameCache::new(source.clone(), budget, 0, None).unwrap();
 
     // Play forward through the whole sequence, then scrub back and jump about.
@@ -124,7 +101,7 @@ fn scrubbing_two_hundred_frames_stays_within_the_budget() {
     assert_eq!(cache.stats().frames, before.frames);
     assert!(cache.get(120).is_none());
 
-    let peak = PEAK.load(Ordering::SeqCst) - baseline;
+    let peak = counting_alloc::peak_since(baseline);
     let reads = source.reads.load(Ordering::SeqCst);
     drop(cache);
     // Budget + the frame being read + the frame a caller holds, and 256 kB of the

@@ -4,9 +4,7 @@
 //! the 150 more frames would add about 14 MB.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: failures may panic
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -17,29 +15,8 @@ use stf_editor::{Command, Document, EditorState};
 mod common;
 use common::tmp;
 
-/// The system allocator, counting the bytes live now and at most.
-struct Counting;
-
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = LIVE.fetch_add(layout.size(), Ordering::SeqCst) + layout.size();
-            PEAK.fetch_max(now, Ordering::SeqCst);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(p, layout) };
-        LIVE.fetch_sub(layout.size(), Ordering::SeqCst);
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: Counting = Counting;
+#[path = "../../stf-core/tests/support/counting_alloc.rs"]
+mod counting_alloc;
 
 /// `n` PLY frames of a sphere of 2,562 vertices (92 kB in memory) drifting along x.
 fn spheres(dir: &Path, n: usize) -> PathBuf {
@@ -77,8 +54,7 @@ fn settle(s: &mut EditorState, budget: usize) {
 /// Opens `seq` under `budget`, waits for the extraction, then plays it through every
 /// third frame and scrubs back: the peak of live heap bytes over all of it.
 fn peak_while_scrubbing(seq: &Path, n: usize, budget: usize) -> usize {
-    let baseline = LIVE.load(Ordering::SeqCst);
-    PEAK.store(baseline, Ordering::SeqCst);
+    let baseline = counting_alloc::start();
     {
         let spec = SequenceSpec {
             path: Some(seq.to_path_buf()),
@@ -102,7 +78,7 @@ fn peak_while_scrubbing(seq: &Path, n: usize, budget: usize) -> usize {
             assert!(s.detection_is_current());
         }
     }
-    PEAK.load(Ordering::SeqCst) - baseline
+    counting_alloc::peak_since(baseline)
 }
 
 #[test]

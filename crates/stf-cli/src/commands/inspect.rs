@@ -133,12 +133,9 @@ pub fn info(a: InfoArgs) -> Result<()> {
 
 // ---------------------------------------------------------------- extract
 
+/// Where the features of `extract` and `merge` go.
 #[derive(Args)]
-pub struct ExtractArgs {
-    #[command(flatten)]
-    seq: SequenceArgs,
-    #[command(flatten)]
-    params: ExtractOptions,
+pub struct FeaturesOutput {
     /// Output feature file (.stfx).
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -151,6 +148,16 @@ pub struct ExtractArgs {
     /// Table only: hide features shorter than this many frames.
     #[arg(long, default_value_t = 1)]
     min_frames: usize,
+}
+
+#[derive(Args)]
+pub struct ExtractArgs {
+    #[command(flatten)]
+    seq: SequenceArgs,
+    #[command(flatten)]
+    params: ExtractOptions,
+    #[command(flatten)]
+    out: FeaturesOutput,
     /// A farm chunk: analyse only the --frames of the whole sequence and write their
     /// results to -o (.stfp), for `stf merge`.
     #[arg(long, requires = "output")]
@@ -164,15 +171,21 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
     let mut project = Project::on_target(a.seq.spec());
     project.extract = a.params.to_params()?;
     let mut session = EditSession::open(project, Path::new(""))?;
-    if let Some(o) = &a.output {
-        stf_core::io::output::check_output_file(o, a.force, &session.inputs()?)?;
+    if let Some(o) = &a.out.output {
+        stf_core::io::output::check_output_file(o, a.out.force, &session.inputs()?)?;
     }
     let set = session_features(&mut session, &SequenceId::Target)?;
-    if let Some(o) = &a.output {
-        write_file(o, &set.to_bytes()?, a.force, &session.inputs()?)?;
+    if let Some(o) = &a.out.output {
+        write_file(o, &set.to_bytes()?, a.out.force, &session.inputs()?)?;
     }
     let first = session.target().frame_number(0);
-    report(&set, first, a.json, a.min_frames, a.output.as_deref())
+    report(
+        &set,
+        first,
+        a.out.json,
+        a.out.min_frames,
+        a.out.output.as_deref(),
+    )
 }
 
 /// The features as JSON (`json`) or as the table with the file written.
@@ -199,7 +212,7 @@ fn report(
 
 /// `stf extract --partial`: frames --frames of the whole sequence, as one farm chunk.
 fn extract_partial(a: ExtractArgs) -> Result<()> {
-    let Some(output) = &a.output else {
+    let Some(output) = &a.out.output else {
         bail!("--partial needs -o PART.stfp");
     };
     let mut spec = a.seq.spec();
@@ -208,7 +221,7 @@ fn extract_partial(a: ExtractArgs) -> Result<()> {
     project.extract = a.params.to_params()?;
     let session = EditSession::open(project, Path::new(""))?;
     let inputs = session.inputs()?;
-    stf_core::io::output::check_output_file(output, a.force, &inputs)?;
+    stf_core::io::output::check_output_file(output, a.out.force, &inputs)?;
     let target = session.target();
     let (first, n) = (target.frame_number(0), target.frame_count());
     let range = match a.seq.frames {
@@ -221,7 +234,7 @@ fn extract_partial(a: ExtractArgs) -> Result<()> {
     let part = task.run_partial(range, &stf_core::Run::on(kernels()?).with_progress(&tick));
     pb.finish_and_clear();
     let part = part?;
-    write_file(output, &part.to_bytes()?, a.force, &inputs)?;
+    write_file(output, &part.to_bytes()?, a.out.force, &inputs)?;
     let (lo, hi) = part.numbers();
     let found: usize = part.features.iter().map(Vec::len).sum();
     outln!(
@@ -248,25 +261,15 @@ pub struct MergeArgs {
     /// The chunks (.stfp) of `stf extract --partial`, in any order.
     #[arg(required = true)]
     parts: Vec<PathBuf>,
-    /// Output feature file (.stfx).
-    #[arg(short, long)]
-    output: Option<PathBuf>,
-    /// Replace an existing output file.
-    #[arg(long)]
-    force: bool,
-    /// Print the features as JSON to stdout instead of a table.
-    #[arg(long)]
-    json: bool,
-    /// Table only: hide features shorter than this many frames.
-    #[arg(long, default_value_t = 1)]
-    min_frames: usize,
+    #[command(flatten)]
+    out: FeaturesOutput,
 }
 
 /// `stf merge`: the chunks' frames aggregated, as `stf extract` of the whole sequence.
 pub fn merge(a: MergeArgs) -> Result<()> {
     let inputs = Inputs::new(&a.parts);
-    if let Some(o) = &a.output {
-        stf_core::io::output::check_output_file(o, a.force, &inputs)?;
+    if let Some(o) = &a.out.output {
+        stf_core::io::output::check_output_file(o, a.out.force, &inputs)?;
     }
     let parts = a
         .parts
@@ -274,11 +277,17 @@ pub fn merge(a: MergeArgs) -> Result<()> {
         .map(|p| Ok((p.display().to_string(), PartialExtraction::read(p)?)))
         .collect::<Result<Vec<_>>>()?;
     let set = stf_core::partial::merge(&parts)?;
-    if let Some(o) = &a.output {
-        write_file(o, &set.to_bytes()?, a.force, &inputs)?;
+    if let Some(o) = &a.out.output {
+        write_file(o, &set.to_bytes()?, a.out.force, &inputs)?;
     }
     let first = parts[0].1.sequence.first_number;
-    report(&set, first, a.json, a.min_frames, a.output.as_deref())
+    report(
+        &set,
+        first,
+        a.out.json,
+        a.out.min_frames,
+        a.out.output.as_deref(),
+    )
 }
 
 /// The features of `seq` in `session`: cached, or extracted now with a progress bar.
