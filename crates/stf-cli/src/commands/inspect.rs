@@ -175,39 +175,30 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
         stf_core::io::output::check_output_file(o, a.out.force, &session.inputs()?)?;
     }
     let set = session_features(&mut session, &SequenceId::Target)?;
-    if let Some(o) = &a.out.output {
-        write_file(o, &set.to_bytes()?, a.out.force, &session.inputs()?)?;
-    }
     let first = session.target().frame_number(0);
-    report(
-        &set,
-        first,
-        a.out.json,
-        a.out.min_frames,
-        a.out.output.as_deref(),
-    )
+    a.out.write_and_report(&set, first, &session.inputs()?)
 }
 
-/// The features as JSON (`json`) or as the table with the file written.
-fn report(
-    set: &FeatureSet,
-    first: i64,
-    json: bool,
-    min_frames: usize,
-    written: Option<&Path>,
-) -> Result<()> {
-    if json {
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&features_json(set, first))?
-        );
-    } else {
-        print_table(set, first, min_frames)?;
-        if let Some(o) = written {
-            outln!("wrote {}", o.display());
+impl FeaturesOutput {
+    /// Writes `set` to the output file, if any (never over one of `inputs`), then prints
+    /// it as JSON or as the table (frames numbered from `first`).
+    fn write_and_report(&self, set: &FeatureSet, first: i64, inputs: &Inputs) -> Result<()> {
+        if let Some(o) = &self.output {
+            write_file(o, &set.to_bytes()?, self.force, inputs)?;
         }
+        if self.json {
+            outln!(
+                "{}",
+                serde_json::to_string_pretty(&features_json(set, first))?
+            );
+        } else {
+            print_table(set, first, self.min_frames)?;
+            if let Some(o) = &self.output {
+                outln!("wrote {}", o.display());
+            }
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// `stf extract --partial`: frames --frames of the whole sequence, as one farm chunk.
@@ -277,17 +268,8 @@ pub fn merge(a: MergeArgs) -> Result<()> {
         .map(|p| Ok((p.display().to_string(), PartialExtraction::read(p)?)))
         .collect::<Result<Vec<_>>>()?;
     let set = stf_core::partial::merge(&parts)?;
-    if let Some(o) = &a.out.output {
-        write_file(o, &set.to_bytes()?, a.out.force, &inputs)?;
-    }
     let first = parts[0].1.sequence.first_number;
-    report(
-        &set,
-        first,
-        a.out.json,
-        a.out.min_frames,
-        a.out.output.as_deref(),
-    )
+    a.out.write_and_report(&set, first, &inputs)
 }
 
 /// The features of `seq` in `session`: cached, or extracted now with a progress bar.
