@@ -4,8 +4,11 @@
 //! peak resident set (README "Editor streaming").
 //!
 //! ```text
-//! cargo run --release -p stf-editor --example stream_rss -- SEQ [--cache-mb MB] [--repeat N]
+//! cargo run --release -p stf-editor --example stream_rss -- SEQ [--cache-mb MB] [--repeat N] [--no-wait]
 //! ```
+//!
+//! `--no-wait` ends after the scrubbing instead of waiting for the whole extraction (for
+//! sequences of a thousand large frames).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a measurement: failures may panic
 
 use std::path::PathBuf;
@@ -31,11 +34,12 @@ fn main() {
     stf_editor::tune_allocator();
     let mut args = std::env::args().skip(1);
     let mut seq = None;
-    let (mut cache_mb, mut repeat) = (400usize, None);
+    let (mut cache_mb, mut repeat, mut wait) = (400usize, None, true);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--cache-mb" => cache_mb = args.next().and_then(|v| v.parse().ok()).unwrap(),
             "--repeat" => repeat = args.next().and_then(|v| v.parse().ok()),
+            "--no-wait" => wait = false,
             _ => seq = Some(PathBuf::from(a)),
         }
     }
@@ -96,7 +100,7 @@ fn main() {
         // A frame shown for 1/24 s.
         std::thread::sleep(Duration::from_millis(42));
     }
-    while !s.is_idle() {
+    while wait && !s.is_idle() {
         update(&mut s);
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -110,7 +114,7 @@ fn main() {
     println!(
         "{n} frames, cache {cache_mb} MB: first frame {:.2} s, first detection {:.2} s; \
          scrub jumps median {:.0} ms, max {:.0} ms; play-through median {:.0} ms, max {:.0} ms; \
-         longest update {:.1} ms; extraction done at {:.1} s; cache {} frames {:.0} MB, {} reads; \
+         longest update {:.1} ms; {} at {:.1} s; cache {} frames {:.0} MB, {} reads; \
          peak RSS {:.0} MB",
         first_frame.as_secs_f64(),
         first_detection.as_secs_f64(),
@@ -119,6 +123,11 @@ fn main() {
         median(&mut played.clone()),
         max(&played),
         longest_update.as_secs_f64() * 1e3,
+        if wait {
+            "extraction done"
+        } else {
+            "stopped (extraction still running)"
+        },
         all.as_secs_f64(),
         stats.frames,
         stats.bytes as f64 / (1u64 << 20) as f64,
