@@ -323,14 +323,22 @@ pub fn extract(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<FeatureSet> {
-    params.detect.validate()?;
-    params.aggregate.validate()?;
-    let n = source.frame_count();
-    if n == 0 {
-        return Err(Error::new(crate::error::ErrorKind::NoFrames));
-    }
+    let n = checked_frame_count(source, params)?;
     let (frames, per_frame) = analyze_frames(source, 0..n, params, run)?;
     assemble(source_name, params, frames, per_frame)
+}
+
+/// The parameters checked, and the number of frames of `source` (none is an error).
+pub(crate) fn checked_frame_count(
+    source: &dyn FrameSource,
+    params: &ExtractParams,
+) -> Result<usize> {
+    params.detect.validate()?;
+    params.aggregate.validate()?;
+    match source.frame_count() {
+        0 => Err(Error::new(crate::error::ErrorKind::NoFrames)),
+        n => Ok(n),
+    }
 }
 
 /// Detection and segmentation of frames `range` of `source` in parallel: their summaries

@@ -152,7 +152,7 @@ struct Shared {
     budget: usize,
     state: Mutex<State>,
     wake: Condvar,
-    notify: Mutex<Option<Notify>>,
+    notify: Option<Notify>,
 }
 
 impl Shared {
@@ -203,7 +203,7 @@ impl FrameCache {
                 stop: false,
             }),
             wake: Condvar::new(),
-            notify: Mutex::new(notify),
+            notify,
         });
         let weak = Arc::downgrade(&shared);
         std::thread::Builder::new()
@@ -235,16 +235,6 @@ impl FrameCache {
         self.shared.lock().resident.get(&t).cloned()
     }
 
-    /// Frame `t`: resident, or read now on this thread (and kept if it fits).
-    pub fn get_or_read(&self, t: usize) -> Result<Arc<CachedFrame>> {
-        if let Some(f) = self.get(t) {
-            return Ok(f);
-        }
-        let f = Arc::new(read(self.shared.source.as_ref(), t)?);
-        self.shared.lock().insert(self.shared.budget, t, f.clone());
-        Ok(f)
-    }
-
     /// Why frame `t` could not be read, if it could not.
     pub fn failure(&self, t: usize) -> Option<String> {
         self.shared.lock().failed.get(&t).cloned()
@@ -269,11 +259,6 @@ impl FrameCache {
             budget: self.shared.budget,
             reads: s.reads,
         }
-    }
-
-    /// Replaces the callback called after each frame read.
-    pub fn set_notify(&self, notify: Option<Notify>) {
-        *self.shared.notify.lock().unwrap_or_else(|e| e.into_inner()) = notify;
     }
 }
 
@@ -327,8 +312,7 @@ fn reader(shared: Weak<Shared>) {
                 }
             }
         }
-        let notify = sh.notify.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        if let Some(cb) = notify {
+        if let Some(cb) = &sh.notify {
             cb();
         }
     }

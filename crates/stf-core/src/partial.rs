@@ -91,12 +91,7 @@ pub fn extract_partial(
     paint: &[PaintStroke],
     run: &Run,
 ) -> Result<PartialExtraction> {
-    params.detect.validate()?;
-    params.aggregate.validate()?;
-    let n = source.frame_count();
-    if n == 0 {
-        return Err(Error::new(crate::error::ErrorKind::NoFrames));
-    }
+    let n = crate::extract::checked_frame_count(source, params)?;
     if range.is_empty() || range.end > n {
         return Err(Error::invalid_parameter(format!(
             "the chunk {range:?} is not a non-empty range of the {n} frames"
