@@ -404,12 +404,7 @@ impl FeatureSet {
     /// Reads a `.stfx` file (a regular file of at most
     /// [`crate::io::file::MAX_CLIP_BYTES`]); errors name it.
     pub fn read(path: &std::path::Path) -> Result<Self> {
-        let bytes = crate::io::file::read_bounded(
-            path,
-            crate::io::file::MAX_CLIP_BYTES,
-            "the feature file",
-        )?;
-        Self::from_bytes(&bytes).map_err(|e| e.with_path(path))
+        crate::io::file::read_decoded(path, "the feature file", Self::from_bytes)
     }
 
     /// Decodes and checks a `.stfx` file: frames in range and consecutive, vertex indices

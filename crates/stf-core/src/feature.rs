@@ -146,26 +146,11 @@ pub fn ray_hit(mesh: &TriMesh, origin: Vec3, direction: Vec3) -> Option<f32> {
     }
     let mut best: Option<f32> = None;
     for t in 0..mesh.triangles.len() {
-        let [a, b, c] = mesh.corners(t);
-        let e1 = b - a;
-        let e2 = c - a;
-        let h = d.cross(e2);
-        let det = e1.dot(h);
-        if det.abs() < 1e-12 {
+        let Some(dist) =
+            crate::mesh::measures::line_triangle(origin, d, mesh.corners(t), 1e-12, 0.0)
+        else {
             continue;
-        }
-        let inv = 1.0 / det;
-        let s = origin - a;
-        let u = inv * s.dot(h);
-        if !(0.0..=1.0).contains(&u) {
-            continue;
-        }
-        let q = s.cross(e1);
-        let v = inv * d.dot(q);
-        if v < 0.0 || u + v > 1.0 {
-            continue;
-        }
-        let dist = inv * e2.dot(q);
+        };
         if dist > 0.0 && best.is_none_or(|b| dist < b) {
             best = Some(dist);
         }

@@ -9,14 +9,16 @@
 //!
 //! [`CpuKernels`] is the reference every other implementation is measured against.
 
-use crate::clip::raster::{rasterize, Grid};
+use crate::clip::raster::{rasterize, Grid, ProjectedMesh};
 use crate::detect::{curvature, threshold, DetectParams, Detection, FrameGeometry};
 use crate::error::Result;
 use crate::mesh::TriMesh;
-use glam::Vec2;
 
 /// Attributes per stamp texel: displacement (3), normal of S' (3), height of S' (1).
 pub const STAMP_ATTRIBUTES: usize = 7;
+
+/// S' projected in a stamp's frame, with its [`STAMP_ATTRIBUTES`] per vertex.
+pub type StampProjection<'a> = ProjectedMesh<'a, STAMP_ATTRIBUTES>;
 
 /// The texels of one stamp raster and their coverage, row-major (x fastest).
 pub type StampRaster = (Vec<[f32; STAMP_ATTRIBUTES]>, Vec<bool>);
@@ -33,14 +35,7 @@ pub trait Kernels: Send + Sync {
     ) -> Result<Detection>;
 
     /// The stamp raster over `grid`, with the semantics of [`rasterize`].
-    fn rasterize_stamp(
-        &self,
-        grid: &Grid,
-        points: &[Vec2],
-        depth: &[f32],
-        attributes: &[[f32; STAMP_ATTRIBUTES]],
-        triangles: &[[u32; 3]],
-    ) -> Result<StampRaster>;
+    fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster>;
 }
 
 /// The CPU reference implementation.
@@ -137,14 +132,7 @@ impl Kernels for CpuKernels {
         })
     }
 
-    fn rasterize_stamp(
-        &self,
-        grid: &Grid,
-        points: &[Vec2],
-        depth: &[f32],
-        attributes: &[[f32; STAMP_ATTRIBUTES]],
-        triangles: &[[u32; 3]],
-    ) -> Result<StampRaster> {
-        Ok(rasterize(grid, points, depth, attributes, triangles))
+    fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster> {
+        Ok(rasterize(grid, mesh))
     }
 }

@@ -46,6 +46,9 @@ pub mod notice;
 pub mod partial;
 pub mod preview;
 pub mod project;
+#[cfg(test)]
+#[path = "../tests/support/scratch.rs"]
+mod scratch;
 pub mod segment;
 pub mod session;
 pub mod synth;

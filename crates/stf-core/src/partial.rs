@@ -124,9 +124,7 @@ impl PartialExtraction {
     /// Reads a `.stfp` file (a regular file of at most
     /// [`crate::io::file::MAX_CLIP_BYTES`]); errors name it.
     pub fn read(path: &std::path::Path) -> Result<Self> {
-        let bytes =
-            crate::io::file::read_bounded(path, crate::io::file::MAX_CLIP_BYTES, "the chunk file")?;
-        Self::from_bytes(&bytes).map_err(|e| e.with_path(path))
+        crate::io::file::read_decoded(path, "the chunk file", Self::from_bytes)
     }
 
     /// Decodes and checks a chunk: parameters, frames within the sequence, one feature
@@ -393,23 +391,17 @@ mod tests {
         assert!(PartialExtraction::from_bytes(&bad.to_bytes().unwrap()).is_err());
         let bytes = parts[0].1.to_bytes().unwrap();
         assert!(PartialExtraction::from_bytes(&bytes[..bytes.len() - 3]).is_err());
-        assert!(extract_partial(
-            &frames,
-            "demo",
-            3..3,
-            &ExtractParams::default(),
-            &[],
-            &Run::default()
-        )
-        .is_err());
-        assert!(extract_partial(
-            &frames,
-            "demo",
-            3..10,
-            &ExtractParams::default(),
-            &[],
-            &Run::default()
-        )
-        .is_err());
+        // An empty range, and one past the sequence's end.
+        for range in [3..3, 3..10] {
+            let r = extract_partial(
+                &frames,
+                "demo",
+                range.clone(),
+                &ExtractParams::default(),
+                &[],
+                &Run::default(),
+            );
+            assert!(r.is_err(), "{range:?}");
+        }
     }
 }

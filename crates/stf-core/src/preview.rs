@@ -10,7 +10,7 @@
 
 use glam::{Mat3, Vec2, Vec3};
 
-use crate::clip::raster::{rasterize, Grid};
+use crate::clip::raster::{rasterize, Grid, ProjectedMesh};
 use crate::mesh::{measures, Aabb, TriMesh, VertexTriangles};
 
 /// An RGB8 image, row-major from the top.
@@ -154,7 +154,13 @@ pub fn render(layers: &[Layer], view: &View, width: usize, height: usize) -> Ima
         nx: width,
         ny: height,
     };
-    let (texels, covered) = rasterize(&grid, &points, &depth, &attrs, &triangles);
+    let mesh = ProjectedMesh {
+        points: &points,
+        depth: &depth,
+        attributes: &attrs,
+        triangles: &triangles,
+    };
+    let (texels, covered) = rasterize(&grid, &mesh);
     let key = Vec3::new(-0.4, 0.6, 1.0).normalize();
     let fill = Vec3::new(0.7, -0.2, 0.5).normalize();
     let mut img = Image::filled(width, height, [0, 0, 0]);

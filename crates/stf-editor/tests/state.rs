@@ -13,7 +13,7 @@ use stf_editor::app::{demo_target, document_for};
 use stf_editor::{Command, Document, EditorError, EditorState, PasteIndex};
 
 mod common;
-use common::tmp;
+use common::{settle_state, tmp};
 
 fn open(doc: Document, start: Option<usize>) -> EditorState {
     let mut s = EditorState::new(
@@ -28,19 +28,7 @@ fn open(doc: Document, start: Option<usize>) -> EditorState {
 
 /// Runs the frame loop until the background work is done.
 fn settle(s: &mut EditorState) {
-    let start = Instant::now();
-    loop {
-        s.update(false);
-        if s.is_idle() {
-            return;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(600),
-            "the editor did not settle: {}",
-            s.status
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    settle_state(s, Duration::from_secs(600), |_| {});
 }
 
 /// What `stf apply` writes for the project saved at `saved`, file name → bytes.

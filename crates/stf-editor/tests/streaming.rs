@@ -6,14 +6,14 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use stf_core::io::MeshFormat;
 use stf_core::project::SequenceSpec;
 use stf_editor::{Command, Document, EditorState};
 
 mod common;
-use common::tmp;
+use common::{settle_state, tmp};
 
 #[path = "../../stf-core/tests/support/counting_alloc.rs"]
 mod counting_alloc;
@@ -34,21 +34,10 @@ fn spheres(dir: &Path, n: usize) -> PathBuf {
 }
 
 fn settle(s: &mut EditorState, budget: usize) {
-    let start = Instant::now();
-    loop {
-        s.update(false);
+    settle_state(s, Duration::from_secs(300), |s| {
         let c = s.cache_stats().unwrap_or_default();
         assert!(c.bytes <= budget, "{c:?}");
-        if s.is_idle() {
-            return;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(300),
-            "the editor did not settle: {}",
-            s.status
-        );
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    });
 }
 
 /// Opens `seq` under `budget`, waits for the extraction, then plays it through every

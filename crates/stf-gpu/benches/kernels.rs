@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use stf_core::detect::{DetectParams, FrameGeometry};
 use stf_core::io::{ReadOptions, Sequence};
-use stf_core::kernels::{CpuKernels, Kernels};
+use stf_core::kernels::{CpuKernels, Kernels, StampProjection};
 use stf_core::mesh::subdivide::subdivide_midpoint;
 use stf_core::TriMesh;
 use stf_gpu::{GpuContext, GpuKernels};
@@ -118,12 +118,16 @@ fn bench(c: &mut Criterion) {
         ny: 512,
     };
     let mut g = c.benchmark_group("stamp_raster_512");
+    let projected = StampProjection {
+        points: &pts,
+        depth: &depth,
+        attributes: &attrs,
+        triangles: &small.triangles,
+    };
     g.bench_function("cpu", |b| {
-        b.iter(|| CpuKernels.rasterize_stamp(&grid, &pts, &depth, &attrs, &small.triangles))
+        b.iter(|| CpuKernels.rasterize_stamp(&grid, &projected))
     });
-    g.bench_function("gpu", |b| {
-        b.iter(|| gpu.rasterize_stamp(&grid, &pts, &depth, &attrs, &small.triangles))
-    });
+    g.bench_function("gpu", |b| b.iter(|| gpu.rasterize_stamp(&grid, &projected)));
     g.finish();
 
     // Per-step cost of Eq. 2 on the device, upload and readback cancelling out.

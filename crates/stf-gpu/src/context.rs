@@ -211,6 +211,26 @@ impl GpuContext {
         lock(&self.detect_slots[start % n])
     }
 
+    /// Records the commands of `record` in one encoder and submits them, inside a
+    /// validation error scope: an error the device reports becomes [`GpuError::Device`]
+    /// naming `what`.
+    pub(crate) fn submit_checked(
+        &self,
+        what: &'static str,
+        record: impl FnOnce(&mut wgpu::CommandEncoder),
+    ) -> Result<wgpu::SubmissionIndex, GpuError> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(what) });
+        record(&mut enc);
+        let submission = self.queue.submit([enc.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!("{what}: {e}")));
+        }
+        Ok(submission)
+    }
+
     /// Waits for `submission` and for `slice`'s mapping, then hands the mapped bytes to
     /// `read`.
     pub(crate) fn read_back<T>(

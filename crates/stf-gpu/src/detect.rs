@@ -252,49 +252,41 @@ impl GpuContext {
         q.write_buffer(&b.normals, 0, bytemuck::cast_slice(&geometry.normals));
         q.write_buffer(&b.areas, 0, bytemuck::cast_slice(&areas));
 
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("detect"),
-            });
-        let max = limits.max_compute_workgroups_per_dimension;
-        let (gx, gy) = workgroups(n, max);
-        let f32s = 4 * n as u64;
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("curvature"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.curvature);
-            pass.set_bind_group(0, &b.curvature_group, &[]);
-            pass.dispatch_workgroups(gx, gy, 1);
-        }
-        enc.copy_buffer_to_buffer(&b.fields[0], 0, &b.readback, 0, f32s);
-        let result = params.beta % 2;
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("diffuse and threshold"),
-                timestamp_writes: None,
-            });
-            // wgpu orders the dispatches of a pass: each step reads the previous one.
-            pass.set_pipeline(&self.diffuse);
-            for step in 0..params.beta {
-                pass.set_bind_group(0, &b.diffuse_groups[step % 2], &[]);
+        let submission = self.submit_checked("detection", |enc| {
+            let max = limits.max_compute_workgroups_per_dimension;
+            let (gx, gy) = workgroups(n, max);
+            let f32s = 4 * n as u64;
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("curvature"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.curvature);
+                pass.set_bind_group(0, &b.curvature_group, &[]);
                 pass.dispatch_workgroups(gx, gy, 1);
             }
-            pass.set_pipeline(&self.threshold);
-            pass.set_bind_group(0, &b.threshold_groups[result], &[]);
-            let (tx, ty) = workgroups(mask_words(n), max);
-            pass.dispatch_workgroups(tx, ty, 1);
-        }
-        enc.copy_buffer_to_buffer(&b.fields[result], 0, &b.readback, f32s, f32s);
-        let words = 4 * mask_words(n) as u64;
-        enc.copy_buffer_to_buffer(&b.mask, 0, &b.readback, 2 * f32s, words);
-        let submission = q.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Device(format!("detection: {e}")));
-        }
+            enc.copy_buffer_to_buffer(&b.fields[0], 0, &b.readback, 0, f32s);
+            let result = params.beta % 2;
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("diffuse and threshold"),
+                    timestamp_writes: None,
+                });
+                // wgpu orders the dispatches of a pass: each step reads the previous one.
+                pass.set_pipeline(&self.diffuse);
+                for step in 0..params.beta {
+                    pass.set_bind_group(0, &b.diffuse_groups[step % 2], &[]);
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+                pass.set_pipeline(&self.threshold);
+                pass.set_bind_group(0, &b.threshold_groups[result], &[]);
+                let (tx, ty) = workgroups(mask_words(n), max);
+                pass.dispatch_workgroups(tx, ty, 1);
+            }
+            enc.copy_buffer_to_buffer(&b.fields[result], 0, &b.readback, f32s, f32s);
+            let words = 4 * mask_words(n) as u64;
+            enc.copy_buffer_to_buffer(&b.mask, 0, &b.readback, 2 * f32s, words);
+        })?;
         Ok(PendingDetection {
             ctx: self,
             slot: Some(slot),

@@ -23,10 +23,9 @@
 
 use std::sync::{Arc, Once};
 
-use glam::Vec2;
 use stf_core::clip::raster::Grid;
 use stf_core::detect::{DetectParams, Detection, FrameGeometry};
-use stf_core::kernels::{CpuKernels, Kernels, StampRaster, STAMP_ATTRIBUTES};
+use stf_core::kernels::{CpuKernels, Kernels, StampProjection, StampRaster};
 use stf_core::{ErrorKind, TriMesh};
 
 pub mod context;
@@ -107,14 +106,9 @@ impl Kernels for GpuKernels {
     fn rasterize_stamp(
         &self,
         grid: &Grid,
-        points: &[Vec2],
-        depth: &[f32],
-        attributes: &[[f32; STAMP_ATTRIBUTES]],
-        triangles: &[[u32; 3]],
+        mesh: &StampProjection<'_>,
     ) -> stf_core::Result<StampRaster> {
-        Ok(self
-            .context
-            .rasterize_stamp(grid, points, depth, attributes, triangles)?)
+        Ok(self.context.rasterize_stamp(grid, mesh)?)
     }
 }
 

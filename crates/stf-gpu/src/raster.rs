@@ -12,7 +12,7 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec2;
 use stf_core::clip::raster::{self, Grid};
-use stf_core::kernels::{StampRaster, STAMP_ATTRIBUTES};
+use stf_core::kernels::{StampProjection, StampRaster, STAMP_ATTRIBUTES};
 
 use crate::context::{lock, GpuContext};
 use crate::GpuError;
@@ -218,11 +218,14 @@ impl GpuContext {
     pub fn rasterize_stamp(
         &self,
         grid: &Grid,
-        points: &[Vec2],
-        depth: &[f32],
-        attributes: &[[f32; STAMP_ATTRIBUTES]],
-        triangles: &[[u32; 3]],
+        mesh: &StampProjection<'_>,
     ) -> Result<StampRaster, GpuError> {
+        let StampProjection {
+            points,
+            depth,
+            attributes,
+            triangles,
+        } = *mesh;
         let texels = grid.nx * grid.ny;
         let ts = grid.texel_size();
         if points.len() != depth.len() || points.len() != attributes.len() {
@@ -295,82 +298,74 @@ impl GpuContext {
         q.write_buffer(&b.vertex, 0, bytemuck::cast_slice(&vertices));
         q.write_buffer(&b.index, 0, bytemuck::cast_slice(&indices));
 
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("stamp"),
-            });
-        let views = [
-            b.targets[0].create_view(&Default::default()),
-            b.targets[1].create_view(&Default::default()),
-        ];
-        let depth_view = b.depth.create_view(&Default::default());
-        {
-            let attachment = |view| {
-                Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })
-            };
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("stamp"),
-                color_attachments: &[attachment(&views[0]), attachment(&views[1])],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            // The grid occupies the top-left w × h texels of targets that may be larger.
-            pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
-            pass.set_scissor_rect(0, 0, w, h);
-            pass.set_pipeline(&self.stamp);
-            pass.set_bind_group(0, &b.group, &[]);
-            pass.set_vertex_buffer(0, b.vertex.slice(..));
-            pass.set_index_buffer(b.index.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
-        }
         let row = padded_row(w, self.stamp_format);
         let plane = row as u64 * h as u64;
-        for (k, t) in b.targets.iter().enumerate() {
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: t,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &b.readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: k as u64 * plane,
-                        bytes_per_row: Some(row),
-                        rows_per_image: Some(h),
+        let submission = self.submit_checked("stamp raster", |enc| {
+            let views = [
+                b.targets[0].create_view(&Default::default()),
+                b.targets[1].create_view(&Default::default()),
+            ];
+            let depth_view = b.depth.create_view(&Default::default());
+            {
+                let attachment = |view| {
+                    Some(wgpu::RenderPassColorAttachment {
+                        view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })
+                };
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("stamp"),
+                    color_attachments: &[attachment(&views[0]), attachment(&views[1])],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &depth_view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(0.0),
+                            store: wgpu::StoreOp::Discard,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                // The grid occupies the top-left w × h texels of targets that may be larger.
+                pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
+                pass.set_scissor_rect(0, 0, w, h);
+                pass.set_pipeline(&self.stamp);
+                pass.set_bind_group(0, &b.group, &[]);
+                pass.set_vertex_buffer(0, b.vertex.slice(..));
+                pass.set_index_buffer(b.index.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
+            }
+            for (k, t) in b.targets.iter().enumerate() {
+                enc.copy_texture_to_buffer(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: t,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d::ZERO,
+                        aspect: wgpu::TextureAspect::All,
                     },
-                },
-                wgpu::Extent3d {
-                    width: w,
-                    height: h,
-                    depth_or_array_layers: 1,
-                },
-            );
-        }
-        let submission = q.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Device(format!("stamp raster: {e}")));
-        }
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &b.readback,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: k as u64 * plane,
+                            bytes_per_row: Some(row),
+                            rows_per_image: Some(h),
+                        },
+                    },
+                    wgpu::Extent3d {
+                        width: w,
+                        height: h,
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
+        })?;
         let half = self.stamp_format == wgpu::TextureFormat::Rgba16Float;
         self.read_back(&b.readback, 2 * plane, submission, |bytes| {
             let texel = |k: usize, i: usize, j: usize| -> [f32; 4] {

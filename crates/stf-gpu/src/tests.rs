@@ -2,8 +2,9 @@
 //! device skip with a message unless `STF_REQUIRE_GPU=1`.
 
 use super::*;
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use stf_core::detect::ThresholdMode;
+use stf_core::kernels::STAMP_ATTRIBUTES;
 use stf_core::synth::{grid_plane, icosphere};
 
 #[test]
@@ -238,22 +239,11 @@ fn cpu_fallback_selects_what_the_gpu_selects() {
         gamma: 2.0,
         ..DetectParams::default()
     };
-    let cpu = stf_core::detect::detect(
-        &m,
-        &g,
-        0,
-        &params,
-        &stf_core::Run::on(&*kernels(Backend::Cpu).unwrap()),
-    )
-    .unwrap();
-    let gpu = stf_core::detect::detect(
-        &m,
-        &g,
-        0,
-        &params,
-        &stf_core::Run::on(&*kernels(Backend::Gpu).unwrap()),
-    )
-    .unwrap();
+    let on = |backend| {
+        let kernels = kernels(backend).unwrap();
+        stf_core::detect::detect(&m, &g, 0, &params, &stf_core::Run::on(&*kernels)).unwrap()
+    };
+    let (cpu, gpu) = (on(Backend::Cpu), on(Backend::Gpu));
     assert!(
         cpu.region.len() > 50,
         "the test selects something: {}",
@@ -273,12 +263,14 @@ pub(crate) fn check_raster(
     attributes: &[[f32; STAMP_ATTRIBUTES]],
     triangles: &[[u32; 3]],
 ) -> (usize, f32) {
-    let (cv, cc) = CpuKernels
-        .rasterize_stamp(grid, points, depth, attributes, triangles)
-        .unwrap();
-    let (gv, gc) = ctx
-        .rasterize_stamp(grid, points, depth, attributes, triangles)
-        .unwrap();
+    let mesh = StampProjection {
+        points,
+        depth,
+        attributes,
+        triangles,
+    };
+    let (cv, cc) = CpuKernels.rasterize_stamp(grid, &mesh).unwrap();
+    let (gv, gc) = ctx.rasterize_stamp(grid, &mesh).unwrap();
     assert_eq!(gv.len(), cv.len());
     // 2e-4 of the attribute's range (float noise of two pipelines), or four roundings to
     // the target format where that is coarser (16-bit on GL; ARCHITECTURE.md D14).
@@ -368,17 +360,27 @@ fn gpu_raster_matches_the_cpu_on_linear_and_folded_patches() {
     let (v, c) = ctx
         .rasterize_stamp(
             &grid,
-            &[pts[0], pts[1], pts[2], pts[0], pts[1], pts[2]],
-            &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
-            &[[1.0; 7], [1.0; 7], [1.0; 7], [5.0; 7], [5.0; 7], [5.0; 7]],
-            &[[0, 1, 2], [3, 4, 5]],
+            &StampProjection {
+                points: &[pts[0], pts[1], pts[2], pts[0], pts[1], pts[2]],
+                depth: &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+                attributes: &[[1.0; 7], [1.0; 7], [1.0; 7], [5.0; 7], [5.0; 7], [5.0; 7]],
+                triangles: &[[0, 1, 2], [3, 4, 5]],
+            },
         )
         .unwrap();
     assert!(c.iter().all(|&x| x));
     assert!(v.iter().all(|a| a[0] == 5.0), "the top layer wins");
     // Nothing drawable: an empty raster, not an error.
     let (_, c) = ctx
-        .rasterize_stamp(&grid, &pts, &[0.0; 3], &[[0.0; 7]; 3], &[[0, 1, 1]])
+        .rasterize_stamp(
+            &grid,
+            &StampProjection {
+                points: &pts,
+                depth: &[0.0; 3],
+                attributes: &[[0.0; 7]; 3],
+                triangles: &[[0, 1, 1]],
+            },
+        )
         .unwrap();
     assert!(c.iter().all(|&x| !x));
 }

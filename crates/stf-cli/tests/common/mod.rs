@@ -1,6 +1,6 @@
 //! Running the `stf` binary from the tests, and checking what it says.
 // Each test binary uses a part of this.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+#![allow(dead_code, unused_imports, clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -66,23 +66,12 @@ pub fn real_scene(name: &str) -> Option<PathBuf> {
     None
 }
 
-/// A path for one test, named after the test binary and `tag`; nothing is there yet.
-pub fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "stf-cli-{}-{tag}-{}",
-        env!("CARGO_CRATE_NAME"),
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
+#[path = "../../../stf-core/tests/support/scratch.rs"]
+mod scratch;
 /// An empty scratch folder at `tmp(tag)`.
-pub fn tmp_dir(tag: &str) -> PathBuf {
-    let d = tmp(tag);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+pub use scratch::scratch_dir as tmp_dir;
+/// A path for one test, named after the test binary and `tag`; nothing is there yet.
+pub use scratch::scratch_path as tmp;
 
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()

@@ -44,51 +44,20 @@ pub fn assign_optimal(
     let n_tail = n_tail.max(edges.iter().map(|e| e.0 + 1).max().unwrap_or(0));
     let mut chosen = Vec::new();
     for ks in &connected_parts(n_tail, edges) {
-        let mut tails: Vec<usize> = ks.iter().map(|&k| edges[k].0).collect();
-        let mut heads: Vec<usize> = ks.iter().map(|&k| edges[k].1).collect();
-        tails.sort_unstable();
-        tails.dedup();
-        heads.sort_unstable();
-        heads.dedup();
-        if ks.len() == 1 {
-            chosen.push(edges[ks[0]]);
+        let part: Vec<(usize, usize, f64)> = ks.iter().map(|&k| edges[k]).collect();
+        if part.len() == 1 {
+            chosen.push(part[0]);
             continue;
         }
         // Allowed edges cost ω − B, missing ones 0; B exceeds any total cost, so one more
         // link always beats any saving in cost.
-        let big = 1.0 + ks.iter().map(|&k| edges[k].2.abs()).sum::<f64>();
-        if !big.is_finite() || ks.iter().any(|&k| !edges[k].2.is_finite()) {
+        let big = 1.0 + part.iter().map(|e| e.2.abs()).sum::<f64>();
+        if !big.is_finite() || part.iter().any(|e| !e.2.is_finite()) {
             // Costs out of the range where the shift is exact: fall back to the greedy rule.
-            chosen.extend(assign_greedy(
-                &ks.iter().map(|&k| edges[k]).collect::<Vec<_>>(),
-            ));
+            chosen.extend(assign_greedy(&part));
             continue;
         }
-        let (rows, cols, transposed) = if tails.len() <= heads.len() {
-            (&tails, &heads, false)
-        } else {
-            (&heads, &tails, true)
-        };
-        let mut cost = vec![0f64; rows.len() * cols.len()];
-        let mut exists = vec![None; rows.len() * cols.len()];
-        for &k in ks {
-            let (i, j, w) = edges[k];
-            let ti = tails.binary_search(&i).unwrap_or(0);
-            let hj = heads.binary_search(&j).unwrap_or(0);
-            let (r, c) = if transposed { (hj, ti) } else { (ti, hj) };
-            let cell = r * cols.len() + c;
-            // Keep the cheapest of parallel edges.
-            if exists[cell].is_none_or(|e: usize| w < edges[e].2) {
-                cost[cell] = w - big;
-                exists[cell] = Some(k);
-            }
-        }
-        let assignment = hungarian(rows.len(), cols.len(), &cost);
-        for (r, c) in assignment.into_iter().enumerate() {
-            if let Some(k) = exists[r * cols.len() + c] {
-                chosen.push(edges[k]);
-            }
-        }
+        chosen.extend(assign_part(&part, big));
     }
     chosen.sort_by_key(|e| (e.0, e.1));
     chosen
@@ -116,48 +85,59 @@ pub fn assign_min_cost(
     let mut chosen = Vec::new();
     for ks in connected_parts(n_tail, &worth) {
         let part: Vec<(usize, usize, f64)> = ks.iter().map(|&k| worth[k]).collect();
-        let mut tails: Vec<usize> = part.iter().map(|e| e.0).collect();
-        let mut heads: Vec<usize> = part.iter().map(|e| e.1).collect();
-        tails.sort_unstable();
-        tails.dedup();
-        heads.sort_unstable();
-        heads.dedup();
         if part.len() == 1 {
             chosen.push(part[0]);
             continue;
         }
+        let (tails, heads) = ends(&part);
         if tails.len() + heads.len() > super::track::MAX_EXACT {
             chosen.extend(assign_greedy(&part));
             continue;
         }
-        let (rows, cols, transposed) = if tails.len() <= heads.len() {
-            (&tails, &heads, false)
-        } else {
-            (&heads, &tails, true)
-        };
-        let mut cost = vec![0f64; rows.len() * cols.len()];
-        let mut exists: Vec<Option<usize>> = vec![None; rows.len() * cols.len()];
-        for (k, &(i, j, w)) in part.iter().enumerate() {
-            let ti = tails.binary_search(&i).unwrap_or(0);
-            let hj = heads.binary_search(&j).unwrap_or(0);
-            let (r, c) = if transposed { (hj, ti) } else { (ti, hj) };
-            let cell = r * cols.len() + c;
-            if exists[cell].is_none_or(|e| w < part[e].2) {
-                cost[cell] = w - 2.0 * unmatched;
-                exists[cell] = Some(k);
-            }
-        }
-        for (r, c) in hungarian(rows.len(), cols.len(), &cost)
-            .into_iter()
-            .enumerate()
-        {
-            if let Some(k) = exists[r * cols.len() + c] {
-                chosen.push(part[k]);
-            }
-        }
+        chosen.extend(assign_part(&part, 2.0 * unmatched));
     }
     chosen.sort_by_key(|e| (e.0, e.1));
     chosen
+}
+
+/// The distinct tails and heads of `edges`, each sorted.
+fn ends(edges: &[(usize, usize, f64)]) -> (Vec<usize>, Vec<usize>) {
+    let mut tails: Vec<usize> = edges.iter().map(|e| e.0).collect();
+    let mut heads: Vec<usize> = edges.iter().map(|e| e.1).collect();
+    tails.sort_unstable();
+    tails.dedup();
+    heads.sort_unstable();
+    heads.dedup();
+    (tails, heads)
+}
+
+/// The assignment of one connected part of least total cost, each edge costing its weight
+/// less `shift` and a missing edge 0 (Hungarian on the smaller side as rows; of parallel
+/// edges the cheapest, the first among equals), in the order of the rows.
+fn assign_part(part: &[(usize, usize, f64)], shift: f64) -> Vec<(usize, usize, f64)> {
+    let (tails, heads) = ends(part);
+    let (rows, cols, transposed) = if tails.len() <= heads.len() {
+        (&tails, &heads, false)
+    } else {
+        (&heads, &tails, true)
+    };
+    let mut cost = vec![0f64; rows.len() * cols.len()];
+    let mut exists: Vec<Option<usize>> = vec![None; rows.len() * cols.len()];
+    for (k, &(i, j, w)) in part.iter().enumerate() {
+        let ti = tails.binary_search(&i).unwrap_or(0);
+        let hj = heads.binary_search(&j).unwrap_or(0);
+        let (r, c) = if transposed { (hj, ti) } else { (ti, hj) };
+        let cell = r * cols.len() + c;
+        if exists[cell].is_none_or(|e| w < part[e].2) {
+            cost[cell] = w - shift;
+            exists[cell] = Some(k);
+        }
+    }
+    hungarian(rows.len(), cols.len(), &cost)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(r, c)| exists[r * cols.len() + c].map(|k| part[k]))
+        .collect()
 }
 
 /// The edges of each connected part of a bipartite graph (tails 0..n_tail, heads after),

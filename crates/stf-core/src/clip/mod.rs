@@ -300,9 +300,7 @@ impl FeatureClip {
     /// Reads a `.stf` file (a regular file of at most
     /// [`crate::io::file::MAX_CLIP_BYTES`]); errors name it.
     pub fn read(path: &std::path::Path) -> Result<Self> {
-        let bytes =
-            crate::io::file::read_bounded(path, crate::io::file::MAX_CLIP_BYTES, "the clip file")?;
-        Self::from_bytes(&bytes).map_err(|e| e.with_path(path))
+        crate::io::file::read_decoded(path, "the clip file", Self::from_bytes)
     }
 
     /// Decodes and checks a `.stf` clip (version 2, or version 1 converted).

@@ -47,15 +47,31 @@ pub fn drawable(points: &[Vec2], t: &[u32; 3]) -> bool {
     area.abs() > f32::EPSILON * (pb - pa).length_squared().max((pc - pa).length_squared())
 }
 
-/// Rasterises `triangles` over `points` (2D) with `depth` and `K` attributes per vertex.
-/// Returns the attributes per texel and the coverage mask.
+/// Triangles projected into a plane with `K` attributes per vertex: what a rasteriser
+/// draws (for a stamp, S' in the stamp frame, §5.1).
+#[derive(Debug, Clone, Copy)]
+pub struct ProjectedMesh<'a, const K: usize> {
+    /// The vertices in the plane.
+    pub points: &'a [Vec2],
+    /// Height of each vertex above the plane; the greatest wins where the projection folds.
+    pub depth: &'a [f32],
+    /// The values interpolated at texel centres, one row per vertex.
+    pub attributes: &'a [[f32; K]],
+    /// Corner indices into `points`.
+    pub triangles: &'a [[u32; 3]],
+}
+
+/// Rasterises `mesh` over `grid`. Returns the attributes per texel and the coverage mask.
 pub fn rasterize<const K: usize>(
     grid: &Grid,
-    points: &[Vec2],
-    depth: &[f32],
-    attributes: &[[f32; K]],
-    triangles: &[[u32; 3]],
+    mesh: &ProjectedMesh<'_, K>,
 ) -> (Vec<[f32; K]>, Vec<bool>) {
+    let ProjectedMesh {
+        points,
+        depth,
+        attributes,
+        triangles,
+    } = *mesh;
     let n = grid.nx * grid.ny;
     let mut out = vec![[0f32; K]; n];
     let mut covered = vec![false; n];
@@ -121,7 +137,13 @@ mod tests {
             nx: 8,
             ny: 8,
         };
-        let (out, cov) = rasterize(&grid, &pts, &[0.0; 4], &attrs, &[[0, 1, 2], [0, 2, 3]]);
+        let mesh = ProjectedMesh {
+            points: &pts,
+            depth: &[0.0; 4],
+            attributes: &attrs,
+            triangles: &[[0, 1, 2], [0, 2, 3]],
+        };
+        let (out, cov) = rasterize(&grid, &mesh);
         assert!(cov.iter().all(|&c| c), "no cracks on the shared diagonal");
         for j in 0..8 {
             for i in 0..8 {
@@ -141,11 +163,10 @@ mod tests {
             ny: 2,
         };
         let attrs_low = [[1.0f32]; 3];
-        let (out, _) = rasterize(
-            &grid,
-            &[pts[0], pts[1], pts[2], pts[0], pts[1], pts[2]],
-            &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
-            &[
+        let mesh = ProjectedMesh {
+            points: &[pts[0], pts[1], pts[2], pts[0], pts[1], pts[2]],
+            depth: &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+            attributes: &[
                 attrs_low[0],
                 attrs_low[1],
                 attrs_low[2],
@@ -153,8 +174,9 @@ mod tests {
                 [5.0],
                 [5.0],
             ],
-            &[[0, 1, 2], [3, 4, 5]],
-        );
+            triangles: &[[0, 1, 2], [3, 4, 5]],
+        };
+        let (out, _) = rasterize(&grid, &mesh);
         assert!(out.iter().all(|a| a[0] == 5.0));
     }
 }

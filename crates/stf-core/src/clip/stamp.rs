@@ -19,7 +19,7 @@
 use glam::{DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::raster::Grid;
+use super::raster::{Grid, ProjectedMesh};
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
@@ -450,8 +450,15 @@ impl Stamp {
             })
             .collect();
         let depth: Vec<f32> = local.iter().map(|p| p.z).collect();
-        let (texels, coverage) =
-            kernels.rasterize_stamp(&grid, &pts, &depth, &attrs, &base.triangles)?;
+        let (texels, coverage) = kernels.rasterize_stamp(
+            &grid,
+            &ProjectedMesh {
+                points: &pts,
+                depth: &depth,
+                attributes: &attrs,
+                triangles: &base.triangles,
+            },
+        )?;
         let stamp = Stamp {
             origin,
             tangent_u,

@@ -210,6 +210,33 @@ fn smoothed_normals(
 }
 
 /// Smoothing steps for a radius: diffusion spreads about √steps edges.
+/// The region within geodesic distance `reach` of `point` (on triangle `tri`), its normals
+/// smoothed over `rho`, and their blend at `point` by its barycentric coordinates (not
+/// normalised).
+fn smoothed_at(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    tri: usize,
+    point: Vec3,
+    reach: f32,
+    rho: f32,
+) -> (Vec<(u32, f32)>, Vec<Vec3>, Vec3) {
+    let corners = mesh.triangles[tri];
+    let seeds: Vec<(u32, f32)> = corners
+        .iter()
+        .map(|&v| (v, mesh.positions[v as usize].distance(point)))
+        .collect();
+    let region = grow(adj, &mesh.positions, &seeds, reach);
+    let edge = median_edge(adj, &mesh.positions, &region);
+    let normals = smoothed_normals(mesh, adj, &region, steps_for(rho, edge));
+    let w = measures::barycentric(point, mesh.corners(tri));
+    let mut n = Vec3::ZERO;
+    for k in 0..3 {
+        n += w[k] * normals[corners[k] as usize];
+    }
+    (region, normals, n)
+}
+
 fn steps_for(radius: f32, edge: f32) -> usize {
     if edge <= 0.0 || !radius.is_finite() {
         return 0;
@@ -293,22 +320,8 @@ pub(super) fn on_surface(
         return None;
     }
     let mut fp = Footprint::empty(mesh.vertex_count());
-    let corners = mesh.triangles[tri];
-    let seeds: Vec<(u32, f32)> = corners
-        .iter()
-        .map(|&v| (v, mesh.positions[v as usize].distance(seed)))
-        .collect();
     let rho = p.smoothing_radius();
-    let radius = p.radius();
-    let region = grow(adj, &mesh.positions, &seeds, radius + rho);
-    let edge = median_edge(adj, &mesh.positions, &region);
-    let normals = smoothed_normals(mesh, adj, &region, steps_for(rho, edge));
-    // The seed normal: the corners' smoothed normals at the seed's barycentric position.
-    let w = measures::barycentric(seed, mesh.corners(tri));
-    let mut n_seed = Vec3::ZERO;
-    for k in 0..3 {
-        n_seed += w[k] * normals[corners[k] as usize];
-    }
+    let (region, normals, n_seed) = smoothed_at(mesh, adj, tri, seed, p.radius() + rho, rho);
     let n_seed = n_seed.normalize_or(p.normal());
     // Seed tangent basis, and the map from it to stamp coordinates.
     let e1 = (p.axis_u() - p.axis_u().dot(n_seed) * n_seed)
@@ -377,19 +390,7 @@ pub fn surface_normal(
     point: Vec3,
     radius: f32,
 ) -> Vec3 {
-    let corners = mesh.triangles[tri];
-    let seeds: Vec<(u32, f32)> = corners
-        .iter()
-        .map(|&v| (v, mesh.positions[v as usize].distance(point)))
-        .collect();
-    let region = grow(adj, &mesh.positions, &seeds, 2.0 * radius.max(1e-12));
-    let edge = median_edge(adj, &mesh.positions, &region);
-    let normals = smoothed_normals(mesh, adj, &region, steps_for(radius, edge));
-    let w = measures::barycentric(point, mesh.corners(tri));
-    let mut n = Vec3::ZERO;
-    for k in 0..3 {
-        n += w[k] * normals[corners[k] as usize];
-    }
+    let (_, _, n) = smoothed_at(mesh, adj, tri, point, 2.0 * radius.max(1e-12), radius);
     let face = measures::triangle_cross(mesh.corners(tri)).normalize_or_zero();
     n.normalize_or(face)
 }
@@ -403,25 +404,9 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
     }
     let mut best: Option<f32> = None;
     for t in 0..mesh.triangle_count() {
-        let [a, b, c] = mesh.corners(t);
-        let (e1, e2) = (b - a, c - a);
-        let h = d.cross(e2);
-        let det = e1.dot(h);
-        if det.abs() < 1e-20 {
+        let Some(along) = measures::line_triangle(from, d, mesh.corners(t), 1e-20, 1e-6) else {
             continue;
-        }
-        let f = 1.0 / det;
-        let s = from - a;
-        let u = f * s.dot(h);
-        if !(-1e-6..=1.0 + 1e-6).contains(&u) {
-            continue;
-        }
-        let q = s.cross(e1);
-        let v = f * d.dot(q);
-        if v < -1e-6 || u + v > 1.0 + 1e-6 {
-            continue;
-        }
-        let along = f * e2.dot(q);
+        };
         if along.abs() <= reach && best.is_none_or(|b| along.abs() < b.abs()) {
             best = Some(along);
         }

@@ -75,6 +75,17 @@ pub fn read_bounded(path: &Path, limit: u64, what: &'static str) -> Result<Vec<u
     Ok(bytes)
 }
 
+/// Reads one of stf's binary files (a clip, a feature set, a chunk) of at most
+/// [`MAX_CLIP_BYTES`] and decodes it with `decode`; errors name the file.
+pub fn read_decoded<T>(
+    path: &Path,
+    what: &'static str,
+    decode: impl FnOnce(&[u8]) -> Result<T>,
+) -> Result<T> {
+    let bytes = read_bounded(path, MAX_CLIP_BYTES, what)?;
+    decode(&bytes).map_err(|e| e.with_path(path))
+}
+
 /// Reads a UTF-8 text document (a project, a trajectory) of at most
 /// [`MAX_DOCUMENT_BYTES`].
 pub fn read_document(path: &Path) -> Result<String> {

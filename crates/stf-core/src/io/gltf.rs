@@ -414,7 +414,12 @@ pub fn write_glb(mesh: &crate::mesh::TriMesh, normals: &[Vec3]) -> Vec<u8> {
         r#"{{"asset":{{"version":"2.0","generator":"stf"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],"meshes":[{{"primitives":[{{"attributes":{attributes},"mode":4}}]}}],"buffers":[{{"byteLength":{}}}],"bufferViews":[{views}],"accessors":[{accessors}]}}"#,
         bin.len()
     );
-    let mut json = json.into_bytes();
+    glb_container(json.into_bytes(), bin)
+}
+
+/// The GLB container of a JSON document and its binary chunk, each padded to 4 bytes
+/// (spaces and zeros, as the specification asks).
+fn glb_container(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
     while json.len() % 4 != 0 {
         json.push(b' ');
     }
@@ -558,20 +563,7 @@ mod tests {
         let many = vec![prim; 90_000].join(",");
         let json = json.replace(prim, &many);
         let bin = &glb[20 + json_len + 8..];
-        let mut doc = json.into_bytes();
-        while !doc.len().is_multiple_of(4) {
-            doc.push(b' ');
-        }
-        let total = 12 + 8 + doc.len() + 8 + bin.len();
-        let mut out = b"glTF".to_vec();
-        out.extend_from_slice(&2u32.to_le_bytes());
-        out.extend_from_slice(&(total as u32).to_le_bytes());
-        out.extend_from_slice(&(doc.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"JSON");
-        out.extend_from_slice(&doc);
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(bin);
+        let out = glb_container(json.into_bytes(), bin.to_vec());
         assert!(out.len() > 4_000_000);
         let e = parse(&out, None).unwrap_err();
         assert!(e.to_string().contains("14580000 vertices"), "{e}");

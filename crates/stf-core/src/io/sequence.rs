@@ -461,10 +461,7 @@ mod tests {
     use crate::synth::icosphere;
 
     fn tmpdir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("stf-seq-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+        crate::scratch::scratch_dir(&format!("seq-{tag}"))
     }
 
     #[test]

@@ -120,6 +120,32 @@ pub fn closest_point_on_triangle(p: Vec3, t: [Vec3; 3]) -> Vec3 {
     a + ab * v + ac * w
 }
 
+/// Where the line `origin + s·d` (`d` of unit length) crosses triangle `t`
+/// (Möller–Trumbore): the signed distance `s`, or `None` where the line is parallel to
+/// within `min_det` or passes outside the triangle by more than `slack` in barycentric
+/// coordinates.
+pub fn line_triangle(origin: Vec3, d: Vec3, t: [Vec3; 3], min_det: f32, slack: f32) -> Option<f32> {
+    let [a, b, c] = t;
+    let (e1, e2) = (b - a, c - a);
+    let h = d.cross(e2);
+    let det = e1.dot(h);
+    if det.abs() < min_det {
+        return None;
+    }
+    let f = 1.0 / det;
+    let s = origin - a;
+    let u = f * s.dot(h);
+    if !(-slack..=1.0 + slack).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = f * d.dot(q);
+    if v < -slack || u + v > 1.0 + slack {
+        return None;
+    }
+    Some(f * e2.dot(q))
+}
+
 /// Barycentric weights of `p` (projected on the triangle's plane) in triangle `t`; the
 /// first corner's when the triangle is degenerate.
 pub fn barycentric(p: Vec3, t: [Vec3; 3]) -> [f32; 3] {

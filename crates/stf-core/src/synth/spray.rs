@@ -198,6 +198,13 @@ fn direction(azimuth: f64, elevation: f64) -> DVec3 {
     )
 }
 
+/// A velocity of random azimuth, elevation in `elevation` (radians) and speed in `speed`.
+fn random_velocity(rng: &mut SplitMix64, elevation: (f64, f64), speed: (f64, f64)) -> DVec3 {
+    let azimuth = uniform(rng, 0.0, std::f64::consts::TAU);
+    let e = uniform(rng, elevation.0, elevation.1);
+    direction(azimuth, e) * uniform(rng, speed.0, speed.1)
+}
+
 fn sparse(b: &mut Builder, rng: &mut SplitMix64, region: (DVec3, f64), count: usize) {
     let (lo, size) = region;
     let mut kept = 0;
@@ -212,10 +219,7 @@ fn sparse(b: &mut Builder, rng: &mut SplitMix64, region: (DVec3, f64), count: us
                 uniform(rng, 0.1, size - 0.1),
                 r + 0.01,
             );
-        let v = direction(
-            uniform(rng, 0.0, std::f64::consts::TAU),
-            uniform(rng, 0.8, 1.4),
-        ) * uniform(rng, 1.0, 4.0);
+        let v = random_velocity(rng, (0.8, 1.4), (1.0, 4.0));
         let t0 = uniform(rng, 0.0, 0.6 * b.frames as f64 / b.fps);
         kept += b.propose(r, t0, p, v) as usize;
     }
@@ -240,10 +244,7 @@ fn bursts(b: &mut Builder, rng: &mut SplitMix64, region: (DVec3, f64), count: us
             let a = uniform(rng, 0.0, std::f64::consts::TAU);
             let q = uniform(rng, 0.0, 0.03);
             let p = centre + DVec3::new(q * a.cos(), q * a.sin(), r + 0.02);
-            let v = direction(
-                uniform(rng, 0.0, std::f64::consts::TAU),
-                uniform(rng, 0.7, 1.5),
-            ) * uniform(rng, 0.5, 4.0);
+            let v = random_velocity(rng, (0.7, 1.5), (0.5, 4.0));
             // Droplets leave the disc over three frames.
             let t0 = t_burst + uniform(rng, 0.0, 3.0) / b.fps;
             kept += b.propose(r, t0, p, v) as usize;
@@ -338,10 +339,7 @@ fn spawn_land(b: &mut Builder, rng: &mut SplitMix64, region: (DVec3, f64), count
         let a = uniform(rng, 0.0, std::f64::consts::TAU);
         let q = uniform(rng, 0.0, 0.1);
         let p = site + DVec3::new(q * a.cos(), q * a.sin(), r + GAP + 0.002);
-        let v = direction(
-            uniform(rng, 0.0, std::f64::consts::TAU),
-            uniform(rng, 0.9, 1.4),
-        ) * uniform(rng, 0.5, 2.0);
+        let v = random_velocity(rng, (0.9, 1.4), (0.5, 2.0));
         let t0 = uniform(rng, 0.0, 0.85 * b.frames as f64 / b.fps);
         kept += b.propose(r, t0, p, v) as usize;
     }

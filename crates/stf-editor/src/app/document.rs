@@ -95,22 +95,24 @@ impl Document {
     }
 
     pub fn undo(&mut self) -> bool {
-        let Some((label, p)) = self.undo.pop() else {
-            return false;
-        };
-        let now = std::mem::replace(&mut self.project, p);
-        self.redo.push((label, now));
-        self.last_edit = None;
-        self.version += 1;
-        true
+        self.step(true)
     }
 
     pub fn redo(&mut self) -> bool {
-        let Some((label, p)) = self.redo.pop() else {
+        self.step(false)
+    }
+
+    /// Moves the top project of one history onto the other, the current one with it.
+    fn step(&mut self, back: bool) -> bool {
+        let (from, to) = if back {
+            (&mut self.undo, &mut self.redo)
+        } else {
+            (&mut self.redo, &mut self.undo)
+        };
+        let Some((label, p)) = from.pop() else {
             return false;
         };
-        let now = std::mem::replace(&mut self.project, p);
-        self.undo.push((label, now));
+        to.push((label, std::mem::replace(&mut self.project, p)));
         self.last_edit = None;
         self.version += 1;
         true

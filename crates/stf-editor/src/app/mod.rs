@@ -441,33 +441,31 @@ impl EditorApp {
         let Some(path) = answer else {
             return;
         };
-        let text = path.display().to_string();
+        *self.path_text(purpose) = path.display().to_string();
+        self.act_on(purpose, path);
+    }
+
+    /// The typed path field that `purpose`'s dialog fills in.
+    pub(crate) fn path_text(&mut self, purpose: Dialog) -> &mut String {
         let paths = &mut self.view.paths;
         match purpose {
-            Dialog::Open => {
-                paths.open = text;
-                self.guarded(Then::Open(path));
-            }
-            Dialog::Save => {
-                paths.save = text;
-                self.save(&path);
-            }
-            Dialog::ExportFrames => {
-                paths.export = text;
-                self.send(Command::ExportFrames(path));
-            }
-            Dialog::ExportClip => {
-                paths.clip = text;
-                self.send(Command::ExportClip(path));
-            }
-            Dialog::ImportClip => {
-                paths.clip = text;
-                self.send(Command::ImportClip(path));
-            }
-            Dialog::Library => {
-                paths.library = text;
-                self.refresh_library();
-            }
+            Dialog::Open => &mut paths.open,
+            Dialog::Save => &mut paths.save,
+            Dialog::ExportFrames => &mut paths.export,
+            Dialog::ExportClip | Dialog::ImportClip => &mut paths.clip,
+            Dialog::Library => &mut paths.library,
+        }
+    }
+
+    /// Does what a path is chosen for, typed or from the dialog.
+    pub(crate) fn act_on(&mut self, purpose: Dialog, path: PathBuf) {
+        match purpose {
+            Dialog::Open => self.guarded(Then::Open(path)),
+            Dialog::Save => self.save(&path),
+            Dialog::ExportFrames => self.send(Command::ExportFrames(path)),
+            Dialog::ExportClip => self.send(Command::ExportClip(path)),
+            Dialog::ImportClip => self.send(Command::ImportClip(path)),
+            Dialog::Library => self.refresh_library(),
         }
     }
 

@@ -81,54 +81,32 @@ impl EditorApp {
                 ui.close();
             }
         });
-        ui.horizontal(|ui| {
-            if path_field(
-                ui,
-                &mut self.view.paths.open,
-                "sequence or project.json",
-                220.0,
-            ) {
-                self.open_dialog(Dialog::Open);
-                ui.close();
-            }
-            if ui.button("Open").clicked() {
-                let p = PathBuf::from(&self.view.paths.open);
-                self.guarded(Then::Open(p));
-                ui.close();
-            }
-        });
+        ui.horizontal(|ui| self.path_row(ui, Dialog::Open));
         ui.separator();
-        ui.horizontal(|ui| {
-            if path_field(ui, &mut self.view.paths.save, "project.json", 220.0) {
-                self.open_dialog(Dialog::Save);
-                ui.close();
-            }
-            if ui.button("Save project").clicked() {
-                let p = PathBuf::from(&self.view.paths.save);
-                self.save(&p);
-                ui.close();
-            }
-        });
-        ui.horizontal(|ui| {
-            if path_field(
-                ui,
-                &mut self.view.paths.export,
-                "new or empty folder",
-                220.0,
-            ) {
-                self.open_dialog(Dialog::ExportFrames);
-                ui.close();
-            }
-            if ui.button("Export frames").clicked() {
-                self.send(Command::ExportFrames(PathBuf::from(
-                    &self.view.paths.export,
-                )));
-                ui.close();
-            }
-        });
+        ui.horizontal(|ui| self.path_row(ui, Dialog::Save));
+        ui.horizontal(|ui| self.path_row(ui, Dialog::ExportFrames));
         ui.separator();
         if ui.button("Quit").clicked() {
             self.guarded(Then::Close);
+            ui.close();
+        }
+    }
+
+    /// A typed path with its dialog button, and the button that acts on it: open, save
+    /// the project, or export the frames.
+    fn path_row(&mut self, ui: &mut egui::Ui, dialog: Dialog) {
+        let (hint, button) = match dialog {
+            Dialog::Open => ("sequence or project.json", "Open"),
+            Dialog::Save => ("project.json", "Save project"),
+            _ => ("new or empty folder", "Export frames"),
+        };
+        if path_field(ui, self.path_text(dialog), hint, 220.0) {
+            self.open_dialog(dialog);
+            ui.close();
+        }
+        if ui.button(button).clicked() {
+            let path = PathBuf::from(self.path_text(dialog).as_str());
+            self.act_on(dialog, path);
             ui.close();
         }
     }

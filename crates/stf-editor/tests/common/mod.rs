@@ -9,19 +9,12 @@ use eframe::egui;
 use egui_kittest::Harness;
 use stf_core::edit::clip_edit::{ClipEdit, TrajectoryPoint};
 use stf_core::project::{Procedural, SequenceSpec};
-use stf_editor::{EditorApp, Options};
+use stf_editor::{EditorApp, EditorState, Options};
 
+#[path = "../../../stf-core/tests/support/scratch.rs"]
+mod scratch;
 /// An empty scratch folder for one test, named after the test binary and `tag`.
-pub fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "stf-editor-{}-{tag}-{}",
-        env!("CARGO_CRATE_NAME"),
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+pub use scratch::scratch_dir as tmp;
 
 /// The real `drop` scene under `STF_DATA` or `../shared/data`; `None` (skip) where it is
 /// absent, but a `STF_DATA` without it is a failure.
@@ -117,4 +110,26 @@ pub fn figure9_edit(edit: &mut ClipEdit, turn: f32) {
 pub fn assert_figure9_raised(m: &stf_core::TriMesh) {
     let raised = m.positions.iter().filter(|p| p.z > 0.2).count();
     assert!(raised > 40, "{raised} raised vertices");
+}
+
+/// Updates `s` until it is idle, with `check` after every update; fails after `limit`.
+pub fn settle_state(
+    s: &mut EditorState,
+    limit: std::time::Duration,
+    mut check: impl FnMut(&EditorState),
+) {
+    let start = std::time::Instant::now();
+    loop {
+        s.update(false);
+        check(s);
+        if s.is_idle() {
+            return;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "the editor did not settle: {}",
+            s.status
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
 }
