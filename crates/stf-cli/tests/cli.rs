@@ -5,8 +5,8 @@ use std::path::Path;
 
 mod common;
 use common::{
-    assert_error_line, assert_ok, demo_sequence, procedural, real_scene, s, stf, stf_json, tmp,
-    tmp_dir,
+    assert_error_line, assert_ok, clean, demo_at, demo_sequence, procedural, real_scene, s, stf,
+    stf_json, tmp, tmp_dir,
 };
 
 /// `stf <cmd> <input> --pick <a point near the top of the demo's falling ball> --frame
@@ -21,8 +21,7 @@ fn pick_ball(cmd: &str, input: &Path, frame: &str, flags: &[&str]) -> std::proce
 
 #[test]
 fn demo_sequence_then_extract_json_and_feature_file() {
-    let d = tmp("seq");
-    assert_ok(&demo_sequence(&d, &["--frames", "14", "--cell", "0.02"]));
+    let d = demo_at("seq", "14", "0.02");
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 14);
     // A second run without --force is refused.
     assert_error_line(&demo_sequence(&d, &["--frames", "2"]), &["already exists"]);
@@ -78,8 +77,7 @@ fn demo_sequence_then_extract_json_and_feature_file() {
     let v = stf_json(&["info", s(&d), "--json", "--frames", "0..2"]);
     assert_eq!(v["per_frame"][0]["components"], 2);
     assert_eq!(v["per_frame"][0]["closed"], true);
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_file(&out);
+    clean(&[&d, &out]);
 }
 
 #[test]
@@ -169,14 +167,12 @@ fn demo_runs_and_can_be_rerun_in_its_own_directory() {
         &stf(&["demo", s(&other), "--frames", "3"]),
         &["already exists"],
     );
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&other);
+    clean(&[&d, &other]);
 }
 
 #[test]
 fn copy_a_feature_into_a_clip_and_describe_it() {
-    let d = tmp("copy");
-    assert_ok(&demo_sequence(&d, &["--frames", "10", "--cell", "0.025"]));
+    let d = demo_at("copy", "10", "0.025");
     let feats = d.with_extension("feat.stfx");
     assert_ok(&stf(&["extract", s(&d), "-o", s(&feats)]));
     let clip = d.with_extension("stf");
@@ -217,8 +213,7 @@ fn copy_a_feature_into_a_clip_and_describe_it() {
 
 #[test]
 fn cut_removes_the_ball_and_never_writes_over_inputs() {
-    let d = tmp("cut");
-    assert_ok(&demo_sequence(&d, &["--frames", "6", "--cell", "0.025"]));
+    let d = demo_at("cut", "6", "0.025");
     let out = d.with_extension("cut");
     let _ = std::fs::remove_dir_all(&out);
     let o = pick_ball("cut", &d, "0", &["-o", s(&out)]);
@@ -243,8 +238,7 @@ fn cut_removes_the_ball_and_never_writes_over_inputs() {
         &stf(&["cut", s(&d), "--feature", "1", "-o", s(&d), "--force"]),
         &["input"],
     );
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
+    clean(&[&d, &out]);
 }
 
 #[test]

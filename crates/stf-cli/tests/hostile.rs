@@ -13,7 +13,8 @@ use stf_core::synth::icosphere;
 
 mod common;
 use common::{
-    assert_error_line, assert_ok, procedural, s, stderr, stf, stf_command, stf_json, tmp_dir,
+    assert_error_line, assert_ok, on_feature_0, procedural, s, stderr, stf, stf_command, stf_json,
+    tmp_dir,
 };
 
 /// Runs `stf` and kills it after `limit`: a hang is a failure, not a stuck test.
@@ -102,10 +103,6 @@ fn gltf_with_uri(dir: &Path, uri: &str) -> PathBuf {
 }
 
 /// `stf <cmd> <input> --feature 0 <flags>`: the one feature of `spheres`.
-fn on_feature_0(cmd: &str, input: &Path, flags: &[&str]) -> Output {
-    stf(&[&[cmd, s(input), "--feature", "0"], flags].concat())
-}
-
 fn triangle_bin() -> Vec<u8> {
     let mut bin = Vec::new();
     for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {

@@ -6,12 +6,11 @@
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{assert_error_line, assert_ok, demo_sequence, s, stf, stf_json, tmp};
+use common::{assert_error_line, assert_ok, clean, demo_at, on_feature_0, s, stf, stf_json, tmp};
 
 /// The demo's 10 frames renamed as a farm writes them: fluid.1001.ply .. fluid.1010.ply.
 fn numbered_from_1001(tag: &str) -> PathBuf {
-    let d = tmp(tag);
-    assert_ok(&demo_sequence(&d, &["--frames", "10", "--cell", "0.025"]));
+    let d = demo_at(tag, "10", "0.025");
     for t in 0..10 {
         std::fs::rename(
             d.join(format!("frame_{t:04}.ply")),
@@ -139,15 +138,7 @@ fn outputs_carry_normals_and_their_formats_axes() {
         ("glb", "NORMAL"),
     ] {
         let pattern = out.join(format!("splash.####.{ext}"));
-        assert_ok(&stf(&[
-            "cut",
-            s(&d),
-            "--feature",
-            "0",
-            "-o",
-            s(&pattern),
-            "--force",
-        ]));
+        assert_ok(&on_feature_0("cut", &d, &["-o", s(&pattern), "--force"]));
         let first = out.join(format!("splash.1001.{ext}"));
         let bytes = std::fs::read(&first).unwrap();
         assert!(
@@ -177,20 +168,10 @@ fn outputs_carry_normals_and_their_formats_axes() {
     }
     // A USD file must be named .usda, and a pattern cannot be one file.
     assert_error_line(
-        &stf(&[
-            "cut",
-            s(&d),
-            "--feature",
-            "0",
-            "-o",
-            s(&out.join("x")),
-            "--format",
-            "usda",
-        ]),
+        &on_feature_0("cut", &d, &["-o", s(&out.join("x")), "--format", "usda"]),
         &[".usda"],
     );
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
+    clean(&[&d, &out]);
 }
 
 /// The JSON that `scripts/<script>` prints for `args`; `None` (skip) where python3 or the
@@ -240,17 +221,8 @@ fn usda_output_is_one_sample_per_frame_as_usd_core_reads_it() {
     let out = tmp("usd-out");
     let usda = out.join("fluid.usda");
     let ply = out.join("ply");
-    assert_ok(&stf(&[
-        "cut",
-        s(&d),
-        "--feature",
-        "0",
-        "-o",
-        s(&usda),
-        "--fps",
-        "30",
-    ]));
-    assert_ok(&stf(&["cut", s(&d), "--feature", "0", "-o", s(&ply)]));
+    assert_ok(&on_feature_0("cut", &d, &["-o", s(&usda), "--fps", "30"]));
+    assert_ok(&on_feature_0("cut", &d, &["-o", s(&ply)]));
     let plys = stf_json(&["info", s(&ply), "--json"]);
     // stf reads its own USD back as the same frames.
     let back = stf_json(&["info", s(&usda), "--json"]);
@@ -293,8 +265,7 @@ fn usda_output_is_one_sample_per_frame_as_usd_core_reads_it() {
             assert!((hi - frame["bbox_max"][i].as_f64().unwrap()).abs() < 1e-5);
         }
     }
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
+    clean(&[&d, &out]);
 }
 
 /// What `scripts/blender-check.py` (Blender's importers through PyPI `bpy`, Python 3.11)
@@ -325,9 +296,7 @@ fn every_output_format_opens_upright_and_smooth_in_blender() {
         assert_eq!(v["frames"], 10, "{name}");
         assert_eq!(v["copied"], copies, "{name}");
     }
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_file(&clip);
+    clean(&[&d, &out, &clip]);
 }
 
 /// The bytes of a Mantaflow `.bobj.gz` holding `vertices` (a count that may lie) and the
@@ -497,16 +466,13 @@ fn velocities_are_made_for_frames_without_them() {
     assert!(ball.len() > 100);
     let mean = ball.iter().map(|&i| v[i]).sum::<glam::Vec3>() / ball.len() as f32;
     assert!(mean.z < -0.5, "the pasted ball moves at {mean} per second");
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_file(&clip);
+    clean(&[&d, &out, &clip]);
 }
 
 #[test]
 fn frames_left_out_by_frames_are_still_inputs_and_version_1_ranges_are_indices() {
     // Houdini-style unpadded numbers: frame_1.ply .. frame_10.ply.
-    let d = tmp("unpadded");
-    assert_ok(&demo_sequence(&d, &["--frames", "10", "--cell", "0.025"]));
+    let d = demo_at("unpadded", "10", "0.025");
     for t in 0..10 {
         std::fs::rename(
             d.join(format!("frame_{t:04}.ply")),
@@ -550,7 +516,5 @@ fn frames_left_out_by_frames_are_still_inputs_and_version_1_ranges_are_indices()
         .collect();
     names.sort();
     assert_eq!(names, ["frame_3.ply", "frame_4.ply", "frame_5.ply"]);
-    let _ = std::fs::remove_dir_all(&d);
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_file(&project);
+    clean(&[&d, &out, &project]);
 }

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use eframe::egui;
 use eframe::egui_wgpu::{self, wgpu};
 use glam::{Mat4, Vec2, Vec3, Vec4};
+use stf_gpu::pipeline::{attachment, render_pipeline, uniform_binding, PipelineSpec};
 
 /// Orbit camera about `target`, z up.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -264,46 +265,25 @@ impl ViewportResources {
             immediate_size: 0,
         });
         let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
-        let scene = |topology: wgpu::PrimitiveTopology| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("scene"),
-                layout: Some(&scene_layout),
-                vertex: wgpu::VertexState {
+        let scene = |topology| {
+            render_pipeline(
+                device,
+                &PipelineSpec {
+                    label: "scene",
                     module: &module,
-                    entry_point: Some("vs_scene"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<SceneVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
-                },
-                primitive: wgpu::PrimitiveState {
+                    layout: Some(&scene_layout),
+                    vertex_entry: "vs_scene",
+                    vertex_buffer: Some((std::mem::size_of::<SceneVertex>(), &attributes)),
+                    fragment_entry: "fs_scene",
                     topology,
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_scene"),
-                    compilation_options: Default::default(),
+                    depth: Some((DEPTH, wgpu::CompareFunction::LessEqual)),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: COLOR,
                         blend: Some(wgpu::BlendState::ALPHA_BLENDING),
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+                },
+            )
         };
         let triangles = scene(wgpu::PrimitiveTopology::TriangleList);
         let lines = scene(wgpu::PrimitiveTopology::LineList);
@@ -333,45 +313,30 @@ impl ViewportResources {
             bind_group_layouts: &[Some(&blit_layout)],
             immediate_size: 0,
         });
-        let blit = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("blit"),
-            layout: Some(&blit_pipeline_layout),
-            vertex: wgpu::VertexState {
+        let blit = render_pipeline(
+            device,
+            &PipelineSpec {
+                label: "blit",
                 module: &module,
-                entry_point: Some("vs_blit"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_blit"),
-                compilation_options: Default::default(),
+                layout: Some(&blit_pipeline_layout),
+                vertex_entry: "vs_blit",
+                vertex_buffer: None,
+                fragment_entry: "fs_blit",
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                depth: None,
                 targets: &[Some(wgpu::ColorTargetState {
                     format: egui_format,
                     blend: None,
                     write_mask: wgpu::ColorWrites::ALL,
                 })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let camera = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("camera"),
-            size: std::mem::size_of::<CameraUniform>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let camera_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("camera"),
-            layout: &camera_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: camera.as_entire_binding(),
-            }],
-        });
+            },
+        );
+        let (camera, camera_group) = uniform_binding(
+            device,
+            "camera",
+            std::mem::size_of::<CameraUniform>(),
+            &camera_layout,
+        );
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("blit"),
             mag_filter: wgpu::FilterMode::Nearest,
@@ -399,21 +364,7 @@ impl ViewportResources {
         let size = [size[0].max(1), size[1].max(1)];
         if self.target.as_ref().is_none_or(|t| t.size != size) {
             let texture = |format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
-                device
-                    .create_texture(&wgpu::TextureDescriptor {
-                        label: Some("viewport"),
-                        size: wgpu::Extent3d {
-                            width: size[0],
-                            height: size[1],
-                            depth_or_array_layers: 1,
-                        },
-                        mip_level_count: 1,
-                        sample_count: 1,
-                        dimension: wgpu::TextureDimension::D2,
-                        format,
-                        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | usage,
-                        view_formats: &[],
-                    })
+                attachment(device, "viewport", (size[0], size[1]), format, usage)
                     .create_view(&Default::default())
             };
             let color = texture(COLOR, wgpu::TextureUsages::TEXTURE_BINDING);

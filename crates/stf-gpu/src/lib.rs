@@ -30,6 +30,7 @@ use stf_core::{ErrorKind, TriMesh};
 
 pub mod context;
 pub mod detect;
+pub mod pipeline;
 pub mod raster;
 
 pub use context::GpuContext;

@@ -15,6 +15,7 @@ use stf_core::clip::raster::{self, Grid};
 use stf_core::kernels::{StampProjection, StampRaster, STAMP_ATTRIBUTES};
 
 use crate::context::{lock, GpuContext};
+use crate::pipeline::{attachment, render_pipeline, uniform_binding, PipelineSpec};
 use crate::GpuError;
 
 #[repr(C)]
@@ -50,41 +51,20 @@ pub(crate) fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wg
         blend: None,
         write_mask: wgpu::ColorWrites::ALL,
     });
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("stamp"),
-        layout: None,
-        vertex: wgpu::VertexState {
+    render_pipeline(
+        device,
+        &PipelineSpec {
+            label: "stamp",
             module: &module,
-            entry_point: Some("vs_main"),
-            compilation_options: Default::default(),
-            buffers: &[Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<Vertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &attributes,
-            })],
-        },
-        primitive: wgpu::PrimitiveState {
+            layout: None,
+            vertex_entry: "vs_main",
+            vertex_buffer: Some((std::mem::size_of::<Vertex>(), &attributes)),
+            fragment_entry: "fs_main",
             topology: wgpu::PrimitiveTopology::TriangleList,
-            cull_mode: None,
-            ..Default::default()
-        },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Greater),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
-        multisample: Default::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some("fs_main"),
-            compilation_options: Default::default(),
+            depth: Some((DEPTH_FORMAT, wgpu::CompareFunction::Greater)),
             targets: &[target.clone(), target],
-        }),
-        multiview_mask: None,
-        cache: None,
-    })
+        },
+    )
 }
 
 /// Targets and buffers grown to the largest stamp seen.
@@ -121,20 +101,12 @@ fn padded_row(width: u32, format: wgpu::TextureFormat) -> u32 {
 impl RasterBuffers {
     fn new(ctx: &GpuContext, width: u32, height: u32, vertices: usize, indices: usize) -> Self {
         let d = &ctx.device;
-        let frame = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("stamp frame"),
-            size: std::mem::size_of::<Frame>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("stamp frame"),
-            layout: &ctx.stamp.get_bind_group_layout(0),
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: frame.as_entire_binding(),
-            }],
-        });
+        let (frame, group) = uniform_binding(
+            d,
+            "stamp frame",
+            std::mem::size_of::<Frame>(),
+            &ctx.stamp.get_bind_group_layout(0),
+        );
         let buffer = |label: &str, bytes: usize, usage: wgpu::BufferUsages| {
             d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -149,22 +121,8 @@ impl RasterBuffers {
             wgpu::BufferUsages::VERTEX,
         );
         let index = buffer("stamp indices", indices * 4, wgpu::BufferUsages::INDEX);
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
         let texture = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
-            d.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | usage,
-                view_formats: &[],
-            })
+            attachment(d, label, (width, height), format, usage)
         };
         let targets = [
             texture(
@@ -220,12 +178,7 @@ impl GpuContext {
         grid: &Grid,
         mesh: &StampProjection<'_>,
     ) -> Result<StampRaster, GpuError> {
-        let StampProjection {
-            points,
-            depth,
-            attributes,
-            triangles,
-        } = *mesh;
+        let (points, depth, attributes) = (mesh.points, mesh.depth, mesh.attributes);
         let texels = grid.nx * grid.ny;
         let ts = grid.texel_size();
         if points.len() != depth.len() || points.len() != attributes.len() {
@@ -236,7 +189,7 @@ impl GpuContext {
                 attributes.len()
             )));
         }
-        let indices = drawable(points, triangles);
+        let indices = drawable(points, mesh.triangles);
         if texels == 0 || indices.is_empty() || !(ts.x > 0.0 && ts.y > 0.0) {
             return Ok((vec![[0.0; STAMP_ATTRIBUTES]; texels], vec![false; texels]));
         }

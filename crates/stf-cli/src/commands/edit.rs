@@ -292,12 +292,14 @@ pub struct FramesOut {
     /// .usda file for the whole sequence. Must not exist unless --force.
     #[arg(short, long)]
     output: PathBuf,
-    /// ply, obj, glb or usda; default: the pattern's or file's extension, else ply.
+    /// ply, obj, glb or usda; default: the pattern's or file's extension, else ply (for
+    /// apply, the project's).
     #[arg(long)]
     format: Option<String>,
-    /// Frames per second: USD's timeCodesPerSecond, and the rate of velocities.
-    #[arg(long, default_value_t = 24.0)]
-    fps: f64,
+    /// Frames per second: USD's timeCodesPerSecond, and the rate of velocities (default
+    /// 24; for apply, the project's).
+    #[arg(long)]
+    fps: Option<f64>,
     /// Replace an earlier output: its frames of the same naming are removed, other files
     /// are kept.
     #[arg(long)]
@@ -382,14 +384,14 @@ impl FramesOut {
         session: &EditSession,
         up: Option<stf_core::io::UpAxis>,
     ) -> Result<FramesOutput> {
-        fps_arg(self.fps)?;
+        let fps = fps_arg(self.fps.unwrap_or(24.0))?;
         let output = frames_output(&self.output, self.format.as_deref(), MeshFormat::Ply)?;
         self.limit
             .check_project(session.project(), session.base(), output.format)?;
         Ok(FramesOutput {
             force: self.force,
             up,
-            fps: self.fps,
+            fps,
             velocities: self.velocities,
             ..output
         })
@@ -418,7 +420,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
     session.check_output(&output, &extra)?;
     let (set, ids) = a.choice.chosen(&mut session)?;
     let mut project = session.project().clone();
-    project.output.fps = Some(a.out.fps);
+    project.output.fps = Some(a.out.fps.unwrap_or(24.0));
     project.operations = vec![Operation::Cut {
         features: ids.clone(),
     }];
@@ -557,7 +559,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let last = first + session.target().frame_count() as i64 - 1;
     edit.frame = a.frame.unwrap_or(first);
     let timing = edit.timing();
-    project.output.fps = Some(a.out.fps);
+    project.output.fps = Some(a.out.fps.unwrap_or(24.0));
     project.operations = vec![Operation::Paste {
         clip: clip_ref.clone(),
         edit: Box::new(edit),
@@ -598,43 +600,27 @@ pub fn paste(a: PasteArgs) -> Result<()> {
 pub struct ApplyArgs {
     /// The edit project (JSON).
     project: PathBuf,
-    /// Output format instead of the project's: ply, obj, glb or usda.
-    #[arg(long)]
-    format: Option<String>,
     /// The output's up axis instead of the project's, y or z.
     #[arg(long, value_name = "AXIS")]
     up: Option<stf_core::io::UpAxis>,
-    /// Frames per second (USD's timeCodesPerSecond, the rate of velocities) instead of
-    /// the project's.
-    #[arg(long)]
-    fps: Option<f64>,
-    /// Where the edited frames go: a directory, a pattern such as out/splash.####.ply, or
-    /// one .usda file (must not exist unless --force).
-    #[arg(short, long)]
-    output: PathBuf,
-    #[arg(long)]
-    force: bool,
-    /// Give frames without velocities ones from the surface's motion between neighbouring
-    /// frames.
-    #[arg(long)]
-    velocities: bool,
     #[command(flatten)]
-    limit: OutputLimit,
+    out: FramesOut,
 }
 
 pub fn apply(a: ApplyArgs) -> Result<()> {
     let mut project = Project::read(&a.project)?;
-    if a.fps.is_some() {
+    let out = &a.out;
+    if out.fps.is_some() {
         // Also the rate of pasted parts' velocities.
-        project.output.fps = a.fps;
+        project.output.fps = out.fps;
     }
-    let mut output = frames_output(&a.output, a.format.as_deref(), project.format())?;
+    let mut output = frames_output(&out.output, out.format.as_deref(), project.format())?;
     let format = output.format;
-    let fps = fps_arg(a.fps.or(project.output.fps).unwrap_or(24.0))?;
+    let fps = fps_arg(out.fps.or(project.output.fps).unwrap_or(24.0))?;
     output.up = a.up.or(project.output.up);
     output.fps = fps;
-    output.force = a.force;
-    output.velocities = a.velocities;
+    output.force = out.force;
+    output.velocities = out.velocities;
     let base = a
         .project
         .parent()
@@ -642,7 +628,7 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
         .unwrap_or_default();
     let in_project = |e: stf_core::Error| anyhow::anyhow!("{}: {e}", a.project.display());
     // Before any work: a small project must not be able to ask for terabytes.
-    a.limit
+    out.limit
         .check_project(&project, &base, format)
         .map_err(|e| anyhow::anyhow!("{}: {e:#}", a.project.display()))?;
     let mut session = EditSession::open(project, &base).map_err(in_project)?;
@@ -653,7 +639,7 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
     outln!(
         "applied {} operations to {frames} frames; wrote {}",
         session.project().operations.len(),
-        a.output.display()
+        out.output.display()
     );
     Ok(())
 }

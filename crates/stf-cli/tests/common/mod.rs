@@ -23,6 +23,24 @@ pub fn demo_sequence(out: &Path, flags: &[&str]) -> Output {
     stf(&[&["demo-sequence", s(out)], flags].concat())
 }
 
+/// The demo splash of `frames` frames on a grid of `cell`, written at `tmp(tag)`.
+pub fn demo_at(tag: &str, frames: &str, cell: &str) -> PathBuf {
+    let d = tmp(tag);
+    assert_ok(&demo_sequence(&d, &["--frames", frames, "--cell", cell]));
+    d
+}
+
+/// Removes what a test wrote (files or folders); what is already gone is fine.
+pub fn clean(paths: &[&Path]) {
+    for p in paths {
+        if p.is_dir() {
+            let _ = std::fs::remove_dir_all(p);
+        } else {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
 /// The arguments of `stf demo-sequence <out> --kind <kind> --resolution <r> <flags>`.
 pub fn procedural<'a>(
     out: &'a Path,
@@ -72,6 +90,11 @@ mod scratch;
 pub use scratch::scratch_dir as tmp_dir;
 /// A path for one test, named after the test binary and `tag`; nothing is there yet.
 pub use scratch::scratch_path as tmp;
+
+/// `stf CMD INPUT --feature 0 FLAGS...`.
+pub fn on_feature_0(cmd: &str, input: &Path, flags: &[&str]) -> Output {
+    stf(&[&[cmd, s(input), "--feature", "0"], flags].concat())
+}
 
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()

@@ -34,16 +34,10 @@ pub fn assign_greedy(edges: &[(usize, usize, f64)]) -> Vec<(usize, usize, f64)> 
     chosen
 }
 
-/// Maximum-cardinality, then minimum-cost matching of `n_tail` tails to `n_head` heads.
-pub fn assign_optimal(
-    n_tail: usize,
-    n_head: usize,
-    edges: &[(usize, usize, f64)],
-) -> Vec<(usize, usize, f64)> {
-    let _ = n_head;
-    let n_tail = n_tail.max(edges.iter().map(|e| e.0 + 1).max().unwrap_or(0));
+/// Maximum-cardinality, then minimum-cost matching of the tails to the heads of `edges`.
+pub fn assign_optimal(edges: &[(usize, usize, f64)]) -> Vec<(usize, usize, f64)> {
     let mut chosen = Vec::new();
-    for ks in &connected_parts(n_tail, edges) {
+    for ks in &connected_parts(edges) {
         let part: Vec<(usize, usize, f64)> = ks.iter().map(|&k| edges[k]).collect();
         if part.len() == 1 {
             chosen.push(part[0]);
@@ -69,21 +63,14 @@ pub fn assign_optimal(
 /// among those, the total is least (a maximum-weight matching of weights 2·`unmatched` −
 /// cost, Hungarian on each connected part of at most `track::MAX_EXACT` nodes, greedy by
 /// ascending cost on larger ones).
-pub fn assign_min_cost(
-    n_tail: usize,
-    n_head: usize,
-    edges: &[(usize, usize, f64)],
-    unmatched: f64,
-) -> Vec<(usize, usize, f64)> {
+pub fn assign_min_cost(edges: &[(usize, usize, f64)], unmatched: f64) -> Vec<(usize, usize, f64)> {
     let worth: Vec<(usize, usize, f64)> = edges
         .iter()
         .copied()
         .filter(|e| e.2.is_finite() && e.2 < 2.0 * unmatched)
         .collect();
-    let _ = n_head;
-    let n_tail = n_tail.max(worth.iter().map(|e| e.0 + 1).max().unwrap_or(0));
     let mut chosen = Vec::new();
-    for ks in connected_parts(n_tail, &worth) {
+    for ks in connected_parts(&worth) {
         let part: Vec<(usize, usize, f64)> = ks.iter().map(|&k| worth[k]).collect();
         if part.len() == 1 {
             chosen.push(part[0]);
@@ -140,9 +127,10 @@ fn assign_part(part: &[(usize, usize, f64)], shift: f64) -> Vec<(usize, usize, f
         .collect()
 }
 
-/// The edges of each connected part of a bipartite graph (tails 0..n_tail, heads after),
-/// as indices into `edges`, parts in order of their smallest tail.
-fn connected_parts(n_tail: usize, edges: &[(usize, usize, f64)]) -> Vec<Vec<usize>> {
+/// The edges of each connected part of a bipartite graph (tails first, heads after), as
+/// indices into `edges`, parts in order of their smallest tail.
+fn connected_parts(edges: &[(usize, usize, f64)]) -> Vec<Vec<usize>> {
+    let n_tail = edges.iter().map(|e| e.0 + 1).max().unwrap_or(0);
     let n_head = edges.iter().map(|e| e.1 + 1).max().unwrap_or(0);
     let mut parent: Vec<usize> = (0..n_tail + n_head).collect();
     fn find(p: &mut [usize], mut x: usize) -> usize {
@@ -292,7 +280,7 @@ mod tests {
         // a→x 1, a→y 2, b→x 2, b→y 100.
         let e = [(0, 0, 1.0), (0, 1, 2.0), (1, 0, 2.0), (1, 1, 100.0)];
         let g = assign_greedy(&e);
-        let o = assign_optimal(2, 2, &e);
+        let o = assign_optimal(&e);
         assert_eq!(total(&g), 101.0);
         assert_eq!(total(&o), 4.0);
         assert_eq!(g.len(), 2);
@@ -307,17 +295,17 @@ mod tests {
             (1, 0, 1e308),
             (1, 1, f64::MAX),
         ];
-        let o = assign_optimal(2, 2, &e);
+        let o = assign_optimal(&e);
         assert!(is_matching(&o) && o.len() == 2);
         // Edges naming more tails or heads than declared are still handled.
-        assert_eq!(assign_optimal(0, 0, &[(3, 2, 0.1)]).len(), 1);
+        assert_eq!(assign_optimal(&[(3, 2, 0.1)]).len(), 1);
     }
 
     #[test]
     fn optimal_prefers_more_links_over_lower_cost() {
         // a→x 0.1 alone, or a→y 0.29 + b→x 0.29.
         let e = [(0, 0, 0.1), (0, 1, 0.29), (1, 0, 0.29)];
-        let o = assign_optimal(2, 2, &e);
+        let o = assign_optimal(&e);
         assert_eq!(o.len(), 2);
         assert_eq!(assign_greedy(&e).len(), 1);
     }
@@ -337,7 +325,7 @@ mod tests {
                 .collect();
             edges.sort_by_key(|e| (e.0, e.1));
             edges.dedup_by_key(|e| (e.0, e.1));
-            let o = assign_optimal(n_tail, n_head, &edges);
+            let o = assign_optimal(&edges);
             let g = assign_greedy(&edges);
             prop_assert!(is_matching(&o));
             prop_assert!(is_matching(&g));

@@ -288,9 +288,7 @@ fn paper_links(
         );
         let chosen = match params.assignment {
             Assignment::Greedy => cover::assign_greedy(&edges),
-            Assignment::Optimal => {
-                cover::assign_optimal(frames[t].len(), frames[t + 1].len(), &edges)
-            }
+            Assignment::Optimal => cover::assign_optimal(&edges),
         };
         for &(i, j, _) in &chosen {
             prev[t + 1][j] = Some(i);

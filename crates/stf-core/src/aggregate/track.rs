@@ -316,7 +316,7 @@ fn link_pass(nodes: &[Vec<Node>], g: DVec3, floor: f64) -> Tracking {
             edges.extend(scored.into_iter().map(|(j, c)| (i, j, c)));
         }
         edges.sort_by_key(|e| (e.0, e.1));
-        let chosen = super::cover::assign_min_cost(tails.len(), heads.len(), &edges, UNMATCHED);
+        let chosen = super::cover::assign_min_cost(&edges, UNMATCHED);
         for &(i, j, _) in &chosen {
             prev[t + 1][j] = Some(i);
         }
@@ -550,7 +550,7 @@ mod tests {
         // Tail 0 is exactly predicted at head 0; tail 1's prediction falls between heads 0 and
         // 1. Squared costs would link 0→1 and 1→0 (0.6² + 0.6² < 0² + 1²); distances do not.
         let edges = vec![(0, 0, 0.0), (0, 1, 0.6), (1, 0, 0.6), (1, 1, 1.0)];
-        let chosen = crate::aggregate::cover::assign_min_cost(2, 2, &edges, UNMATCHED);
+        let chosen = crate::aggregate::cover::assign_min_cost(&edges, UNMATCHED);
         assert_eq!(chosen, vec![(0, 0, 0.0), (1, 1, 1.0)]);
     }
 

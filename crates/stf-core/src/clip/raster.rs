@@ -66,12 +66,7 @@ pub fn rasterize<const K: usize>(
     grid: &Grid,
     mesh: &ProjectedMesh<'_, K>,
 ) -> (Vec<[f32; K]>, Vec<bool>) {
-    let ProjectedMesh {
-        points,
-        depth,
-        attributes,
-        triangles,
-    } = *mesh;
+    let (points, depth, attributes) = (mesh.points, mesh.depth, mesh.attributes);
     let n = grid.nx * grid.ny;
     let mut out = vec![[0f32; K]; n];
     let mut covered = vec![false; n];
@@ -80,7 +75,7 @@ pub fn rasterize<const K: usize>(
     if !(ts.x > 0.0 && ts.y > 0.0) {
         return (out, covered);
     }
-    for t in triangles {
+    for t in mesh.triangles {
         if !drawable(points, t) {
             continue;
         }

@@ -551,15 +551,12 @@ fn temp_name(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scratch::scratch_dir;
     use crate::synth::icosphere;
-
-    fn tmpdir(tag: &str) -> PathBuf {
-        crate::scratch::scratch_dir(&format!("out-{tag}"))
-    }
 
     #[test]
     fn an_input_is_never_an_output_even_with_force() {
-        let d = tmpdir("inputs");
+        let d = scratch_dir("out-inputs");
         let seq = d.join("seq");
         std::fs::create_dir_all(&seq).unwrap();
         let frame = seq.join("frame_0001.ply");
@@ -598,7 +595,7 @@ mod tests {
 
     #[test]
     fn a_pattern_writes_beside_other_files_but_never_over_inputs() {
-        let d = tmpdir("pattern");
+        let d = scratch_dir("out-pattern");
         let input = d.join("fluid.1001.ply");
         std::fs::write(&input, b"x").unwrap();
         std::fs::write(d.join("notes.txt"), b"x").unwrap();
@@ -630,7 +627,7 @@ mod tests {
 
     #[test]
     fn force_replaces_the_earlier_sequence_and_nothing_else() {
-        let d = tmpdir("stale");
+        let d = scratch_dir("out-stale");
         let out = d.join("out");
         let frames: Vec<_> = (0..3).map(|k| icosphere(1.0 + k as f32, 0)).collect();
         let output = FramesOutput::new(&out, MeshFormat::Ply);

@@ -458,15 +458,12 @@ impl Sequence {
 mod tests {
     use super::*;
     use crate::io::write::{write_mesh, MeshFormat};
+    use crate::scratch::scratch_dir;
     use crate::synth::icosphere;
-
-    fn tmpdir(tag: &str) -> PathBuf {
-        crate::scratch::scratch_dir(&format!("seq-{tag}"))
-    }
 
     #[test]
     fn natural_order_and_patterns() {
-        let d = tmpdir("order");
+        let d = scratch_dir("seq-order");
         let m = icosphere(1.0, 0);
         for i in [8, 9, 10, 11] {
             write_mesh(&d.join(format!("f{i}.ply")), &m, MeshFormat::Ply).unwrap();
@@ -484,7 +481,7 @@ mod tests {
 
     #[test]
     fn missing_frame_is_named() {
-        let d = tmpdir("gap");
+        let d = scratch_dir("seq-gap");
         let m = icosphere(1.0, 0);
         for i in [0, 1, 3] {
             write_mesh(&d.join(format!("frame_{i:04}.ply")), &m, MeshFormat::Ply).unwrap();
@@ -502,7 +499,7 @@ mod tests {
 
     #[test]
     fn bad_frame_error_names_file_and_frame() {
-        let d = tmpdir("bad");
+        let d = scratch_dir("seq-bad");
         let m = icosphere(1.0, 0);
         write_mesh(&d.join("a_0.ply"), &m, MeshFormat::Ply).unwrap();
         std::fs::write(d.join("a_1.ply"), b"").unwrap();
@@ -531,7 +528,7 @@ mod tests {
         ];
         for (what, make) in makers {
             for bad in [1, 3] {
-                let d = tmpdir(&format!("badentry-{}-{bad}", what.replace(' ', "-")));
+                let d = scratch_dir(&format!("seq-badentry-{}-{bad}", what.replace(' ', "-")));
                 for i in 0..4 {
                     let p = d.join(format!("frame_{i:04}.ply"));
                     if i == bad {

@@ -15,27 +15,18 @@ impl EditorApp {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| self.file_menu(ui));
             ui.menu_button("Edit", |ui| {
-                let doc = &self.state.doc;
-                let u = doc
-                    .undo_label()
-                    .map_or("Undo".into(), |l| format!("Undo {l}"));
-                if ui
-                    .add_enabled(doc.can_undo(), egui::Button::new(u))
-                    .clicked()
-                {
-                    self.send(Command::Undo);
-                    ui.close();
-                }
-                let doc = &self.state.doc;
-                let r = doc
-                    .redo_label()
-                    .map_or("Redo".into(), |l| format!("Redo {l}"));
-                if ui
-                    .add_enabled(doc.can_redo(), egui::Button::new(r))
-                    .clicked()
-                {
-                    self.send(Command::Redo);
-                    ui.close();
+                for back in [true, false] {
+                    let doc = &self.state.doc;
+                    let (word, label, enabled) = if back {
+                        ("Undo", doc.undo_label(), doc.can_undo())
+                    } else {
+                        ("Redo", doc.redo_label(), doc.can_redo())
+                    };
+                    let text = label.map_or(word.into(), |l| format!("{word} {l}"));
+                    if ui.add_enabled(enabled, egui::Button::new(text)).clicked() {
+                        self.send(if back { Command::Undo } else { Command::Redo });
+                        ui.close();
+                    }
                 }
             });
             ui.separator();
