@@ -420,10 +420,10 @@ pub fn write_glb(mesh: &crate::mesh::TriMesh, normals: &[Vec3]) -> Vec<u8> {
 /// The GLB container of a JSON document and its binary chunk, each padded to 4 bytes
 /// (spaces and zeros, as the specification asks).
 fn glb_container(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();
