@@ -28,6 +28,7 @@
 //! stamps therefore compose (the later one relaxes and displaces the earlier result).
 
 use glam::{Mat3, Quat, Vec2, Vec3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::footprint::{self, Footprint};
@@ -659,11 +660,14 @@ pub(crate) fn paste_stamps_sharing(
     let adj = adj.get_or_init(|| VertexAdjacency::from_mesh(target));
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
-    let mut footprints: Vec<Footprint> = placed
-        .iter()
-        .zip(&layers)
+    // The layers of a blend find their footprints at once (each is independent of the
+    // others); the first error in layer order is the one reported.
+    let found: Vec<Result<Footprint>> = placed
+        .par_iter()
+        .zip(layers.par_iter())
         .map(|(p, l)| footprint(&mesh, adj, p, l.on_surface))
-        .collect::<Result<_>>()?;
+        .collect();
+    let mut footprints: Vec<Footprint> = found.into_iter().collect::<Result<_>>()?;
     if options.refine {
         // Layers of one frame (or the two clip frames blended in time) share one budget,
         // the largest any of them would have alone, spent by the heaviest layer first: the
@@ -876,12 +880,9 @@ impl RefineByDisplacement<'_, '_> {
 
 impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
     fn select(&mut self, _mesh: &TriMesh, t: [u32; 3]) -> bool {
-        let fp = &self.footprints[self.layer];
-        let c: Vec<Vec2> = t
-            .iter()
-            .filter_map(|&v| fp.coords.get(v as usize).copied().flatten())
-            .collect();
-        c.len() == 3 && c.iter().any(|&c| self.p.inside_extent_by(c, self.margin))
+        self.footprints[self.layer]
+            .corners(t)
+            .is_some_and(|c| c.iter().any(|&c| self.p.inside_extent_by(c, self.margin)))
     }
 
     fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
@@ -938,14 +939,10 @@ impl RefineByBlend<'_, '_> {
 impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
     fn select(&mut self, _mesh: &TriMesh, t: [u32; 3]) -> bool {
         (0..self.placed.len()).any(|k| {
-            let fp = &self.footprints[k];
-            let c: Vec<Vec2> = t
-                .iter()
-                .filter_map(|&v| fp.coords.get(v as usize).copied().flatten())
-                .collect();
-            c.len() == 3
-                && c.iter()
+            self.footprints[k].corners(t).is_some_and(|c| {
+                c.iter()
                     .any(|&c| self.placed[k].inside_extent_by(c, self.margins[k]))
+            })
         })
     }
 

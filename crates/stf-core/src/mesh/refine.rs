@@ -13,9 +13,12 @@
 //! displaced afterwards, so no smoothing is done here). Triangles outside the predicate
 //! are split only where they share a split edge.
 
+use std::borrow::Cow;
+use std::collections::HashMap;
+
 use glam::Vec3;
 
-use super::TriMesh;
+use super::{TriMesh, VertexTriangles};
 
 /// Splits edges longer than `max_edge` in the triangles where `select(corners)` holds, and
 /// returns the number of vertices added (at most `max_new_vertices`).
@@ -75,7 +78,7 @@ pub fn refine_long_edges_by(
 
 /// Bisects the edges longer than `max_edge` (as `guide` measures them) of the triangles
 /// `guide` selects, and returns the number of vertices added (at most
-/// `max_new_vertices`).
+/// `max_new_vertices`). A mesh with a vertex index out of range is left as it is.
 pub fn refine_guided(
     mesh: &mut TriMesh,
     max_edge: f32,
@@ -83,6 +86,10 @@ pub fn refine_guided(
     guide: &mut impl RefineGuide,
 ) -> usize {
     if !(max_edge.is_finite() && max_edge > 0.0) {
+        return 0;
+    }
+    let n = mesh.positions.len();
+    if mesh.triangles.iter().flatten().any(|&v| v as usize >= n) {
         return 0;
     }
     let limit2 = max_edge * max_edge;
@@ -94,17 +101,10 @@ pub fn refine_guided(
     if active.is_empty() {
         return 0;
     }
-    // Triangles at each vertex, kept up to date as edges split.
-    let mut vt: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
-    for (f, t) in mesh.triangles.iter().enumerate() {
-        for &v in t {
-            if let Some(l) = vt.get_mut(v as usize) {
-                if !l.contains(&(f as u32)) {
-                    l.push(f as u32);
-                }
-            }
-        }
-    }
+    let mut vt = Incidence {
+        base: VertexTriangles::build(mesh),
+        changed: HashMap::new(),
+    };
     loop {
         // Candidate edges of the active triangles, keyed by their sorted end points.
         let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
@@ -136,18 +136,20 @@ pub fn refine_guided(
                 break;
             }
             // Every triangle on the edge (neighbours outside the active set too).
-            let faces: Vec<u32> = vt[a as usize]
-                .iter()
-                .copied()
-                .filter(|f| vt[b as usize].contains(f))
-                .collect();
+            let faces: Vec<u32> = {
+                let on_b = vt.row(b);
+                vt.row(a)
+                    .iter()
+                    .copied()
+                    .filter(|f| on_b.contains(f))
+                    .collect()
+            };
             if faces.is_empty() || faces.iter().any(|&f| touched[f as usize]) {
                 continue; // a neighbour changed this pass; the edge comes back next pass
             }
             let m = mesh.positions.len() as u32;
             mesh.positions
                 .push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
-            vt.push(Vec::new());
             guide.split(m, a, b);
             added += 1;
             split_any = true;
@@ -167,14 +169,13 @@ pub fn refine_guided(
                 touched.push(true);
                 let g = (mesh.triangles.len() - 1) as u32;
                 // f keeps p and s and gains m; g takes q from f and shares s and m.
-                for x in vt[q as usize].iter_mut() {
+                for x in vt.row_mut(q).iter_mut() {
                     if *x == f {
                         *x = g;
                     }
                 }
-                vt[s as usize].push(g);
-                vt[m as usize].push(f);
-                vt[m as usize].push(g);
+                vt.row_mut(s).push(g);
+                vt.row_mut(m).extend([f, g]);
                 let keep = is_active[f as usize] || guide.select(mesh, [p, m, s]);
                 if keep && !is_active[f as usize] {
                     is_active[f as usize] = true;
@@ -190,6 +191,53 @@ pub fn refine_guided(
         if !split_any {
             return added;
         }
+    }
+}
+
+/// The triangles at each vertex as refinement changes them: the incidence of the mesh as
+/// given, and a copy of each row once it changes (a few hundred, where a paste refines,
+/// instead of one list per vertex of the whole target). Rows are ascending and hold each
+/// triangle once, even one that names a vertex twice.
+struct Incidence {
+    base: VertexTriangles,
+    changed: HashMap<u32, Vec<u32>>,
+}
+
+impl Incidence {
+    fn row(&self, v: u32) -> Cow<'_, [u32]> {
+        if let Some(r) = self.changed.get(&v) {
+            return Cow::Borrowed(r);
+        }
+        let r = self.base_row(v);
+        if r.windows(2).any(|w| w[0] == w[1]) {
+            let mut r = r.to_vec();
+            r.dedup();
+            Cow::Owned(r)
+        } else {
+            Cow::Borrowed(r)
+        }
+    }
+
+    fn row_mut(&mut self, v: u32) -> &mut Vec<u32> {
+        let base = &self.base;
+        self.changed.entry(v).or_insert_with(|| {
+            let mut r = base_row(base, v).to_vec();
+            r.dedup();
+            r
+        })
+    }
+
+    fn base_row(&self, v: u32) -> &[u32] {
+        base_row(&self.base, v)
+    }
+}
+
+/// The row of `v` in `base`; empty for a vertex added since.
+fn base_row(base: &VertexTriangles, v: u32) -> &[u32] {
+    if (v as usize) + 1 < base.offsets.len() {
+        base.of(v as usize)
+    } else {
+        &[]
     }
 }
 
@@ -261,5 +309,28 @@ mod tests {
         assert_eq!(m, before);
         assert_eq!(refine_long_edges(&mut m, 1e-4, 7, |_| true), 7);
         assert_eq!(m.vertex_count(), before.vertex_count() + 7);
+    }
+
+    #[test]
+    fn a_triangle_naming_a_vertex_twice_is_split_like_the_others() {
+        // A plane of 18 triangles and one that names vertex 0 twice, on the edge (0, 1).
+        let mut m = grid_plane(3, 3, 1.0, 0.0, 0);
+        m.triangles.push([0, 0, 1]);
+        let area_before = area(&m);
+        let added = refine_long_edges(&mut m, 0.2, usize::MAX, |_| true);
+        assert!(added > 0);
+        assert!((area(&m) - area_before).abs() < 1e-5);
+        for t in &m.triangles {
+            let c = t.map(|v| m.positions[v as usize]);
+            for e in 0..3 {
+                assert!(c[e].distance(c[(e + 1) % 3]) <= 0.2 + 1e-6);
+            }
+        }
+        // A vertex index out of range: nothing is refined, nothing panics.
+        let mut bad = grid_plane(3, 3, 1.0, 0.0, 0);
+        bad.triangles.push([0, 1, 99]);
+        let before = bad.clone();
+        assert_eq!(refine_long_edges(&mut bad, 0.2, usize::MAX, |_| true), 0);
+        assert_eq!(bad, before);
     }
 }
