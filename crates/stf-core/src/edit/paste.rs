@@ -319,16 +319,25 @@ struct VectorLocator<'a> {
     nodes: Vec<BoxNode>,
 }
 
-/// A node of the hierarchy: its box, and either its two children or its triangles.
+/// A node of the hierarchy: its box, the most any height interpolated in it can be, and
+/// either its two children or its triangles.
 struct BoxNode {
     lo: Vec2,
     hi: Vec2,
+    top: f32,
     /// Children (left, right) when `count` is 0, else `order[first..first + count]`.
     first: u32,
     count: u32,
 }
 
 const LEAF: usize = 8;
+
+/// How far outside a base triangle (in barycentric weight) a point still samples it.
+const SLACK_W: f32 = 1e-3;
+
+/// The traversal stack: the hierarchy halves every range down to `LEAF` triangles, so it
+/// is at most 30 deep for `u32` triangle counts, and the stack holds at most depth + 1.
+const STACK: usize = 64;
 
 impl<'a> VectorLocator<'a> {
     fn new(v: &'a crate::clip::stamp::VectorStamp) -> Option<Self> {
@@ -343,24 +352,45 @@ impl<'a> VectorLocator<'a> {
                 (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]))
             })
             .collect();
+        // A height interpolated in a triangle with weights of at least −SLACK_W each is
+        // at most its highest corner plus 2·SLACK_W of its height range; a little more
+        // covers the rounding. NaN corners give an infinite bound (never pruned).
+        let tops: Vec<f32> = v
+            .triangles
+            .iter()
+            .map(|t| {
+                let z = t.map(|i| v.base[i as usize].z);
+                let (lo, hi) = (z[0].min(z[1]).min(z[2]), z[0].max(z[1]).max(z[2]));
+                let top = hi + 2.0 * SLACK_W * (hi - lo) + 1e-5 * (hi.abs() + lo.abs());
+                if top.is_nan() {
+                    f32::INFINITY
+                } else {
+                    top
+                }
+            })
+            .collect();
         let mut order: Vec<u32> = (0..v.triangles.len() as u32).collect();
         let mut nodes = Vec::new();
         // Iterative build: (node index, range start, range end).
         nodes.push(BoxNode {
             lo: Vec2::ZERO,
             hi: Vec2::ZERO,
+            top: f32::INFINITY,
             first: 0,
             count: 0,
         });
         let mut stack = vec![(0usize, 0usize, order.len())];
         while let Some((node, a, b)) = stack.pop() {
             let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+            let mut top = f32::NEG_INFINITY;
             for &k in &order[a..b] {
                 lo = lo.min(boxes[k as usize].0);
                 hi = hi.max(boxes[k as usize].1);
+                top = top.max(tops[k as usize]);
             }
             nodes[node].lo = lo;
             nodes[node].hi = hi;
+            nodes[node].top = top;
             if b - a <= LEAF {
                 nodes[node].first = a as u32;
                 nodes[node].count = (b - a) as u32;
@@ -374,18 +404,15 @@ impl<'a> VectorLocator<'a> {
             };
             order[a..b].select_nth_unstable_by(mid - a, |x, y| centre(x).total_cmp(&centre(y)));
             let left = nodes.len();
-            nodes.push(BoxNode {
-                lo,
-                hi,
-                first: 0,
-                count: 0,
-            });
-            nodes.push(BoxNode {
-                lo,
-                hi,
-                first: 0,
-                count: 0,
-            });
+            for _ in 0..2 {
+                nodes.push(BoxNode {
+                    lo,
+                    hi,
+                    top,
+                    first: 0,
+                    count: 0,
+                });
+            }
             nodes[node].first = left as u32;
             stack.push((left, a, mid));
             stack.push((left + 1, mid, b));
@@ -401,20 +428,26 @@ impl<'a> VectorLocator<'a> {
         // inside the triangles there only up to rounding, so a small tolerance; where S'
         // folds over itself several triangles contain the point, and the top one (largest
         // height above the plane) is taken, as the raster's depth test does.
+        // Depth first in a fixed order; a node whose `top` does not exceed the best height
+        // so far holds no triangle that could replace it, so skipping it changes nothing.
         let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
-        let mut stack = vec![0usize];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n];
+        let mut stack = [0u32; STACK];
+        let mut depth = 1;
+        while depth > 0 {
+            depth -= 1;
+            let node = &self.nodes[stack[depth] as usize];
             if p.x < node.lo.x - SLACK
                 || p.y < node.lo.y - SLACK
                 || p.x > node.hi.x + SLACK
                 || p.y > node.hi.y + SLACK
+                || best.is_some_and(|(h, _, _)| node.top <= h)
             {
                 continue;
             }
             if node.count == 0 {
-                stack.push(node.first as usize);
-                stack.push(node.first as usize + 1);
+                stack[depth] = node.first;
+                stack[depth + 1] = node.first + 1;
+                depth += 2;
                 continue;
             }
             for &k in &self.order[node.first as usize..(node.first + node.count) as usize] {
@@ -427,7 +460,7 @@ impl<'a> VectorLocator<'a> {
                 let wa = (b - p).perp_dot(c - p) / area;
                 let wb = (c - p).perp_dot(a - p) / area;
                 let w = [wa, wb, 1.0 - wa - wb];
-                if w[0].min(w[1]).min(w[2]) < -1e-3 {
+                if w[0].min(w[1]).min(w[2]) < -SLACK_W {
                     continue;
                 }
                 let height = w[0] * self.v.base[t[0]].z

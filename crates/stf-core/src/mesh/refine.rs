@@ -38,7 +38,10 @@ pub fn refine_long_edges(
 pub trait RefineGuide {
     /// Whether triangle `t` (vertex indices into `mesh`) is refined.
     fn select(&mut self, mesh: &TriMesh, t: [u32; 3]) -> bool;
-    /// The length of edge (a, b) that is compared with the limit.
+    /// The length of edge (a, b) that is compared with the limit: a function of the two
+    /// vertices alone (and of the same value for (b, a)), which does not change while the
+    /// refinement runs; an edge that was short enough is not measured again until a split
+    /// replaces its triangle.
     fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
         mesh.positions[a as usize].distance(mesh.positions[b as usize])
     }
@@ -105,11 +108,27 @@ pub fn refine_guided(
         base: VertexTriangles::build(mesh),
         changed: HashMap::new(),
     };
+    // Active triangles found with no edge too long, unchanged since: their edges (and the
+    // guide's lengths of them, a function of the end points) are the same next pass, so
+    // they are not measured again until a split changes them.
+    let mut settled = vec![false; mesh.triangles.len()];
+    // Whether a triangle is active, and the last pass that split it (each is split at most
+    // once per pass), kept across passes.
+    let mut is_active = vec![false; mesh.triangles.len()];
+    for &f in &active {
+        is_active[f] = true;
+    }
+    let mut touched = vec![0u32; mesh.triangles.len()];
+    let mut pass = 0u32;
     loop {
         // Candidate edges of the active triangles, keyed by their sorted end points.
         let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
         for &f in &active {
+            if settled[f] {
+                continue;
+            }
             let t = mesh.triangles[f];
+            let before = candidates.len();
             for e in 0..3 {
                 let (a, b) = (t[e], t[(e + 1) % 3]);
                 let l = guide.length(mesh, a, b);
@@ -118,18 +137,16 @@ pub fn refine_guided(
                     candidates.push((l2, (a.min(b), a.max(b))));
                 }
             }
+            settled[f] = candidates.len() == before;
         }
         if candidates.is_empty() || added >= max_new_vertices {
             return added;
         }
         // Longest first; ties by vertex ids, so the result does not depend on the order.
-        candidates.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        // (Equal keys are equal entries, so an unstable sort gives the same order.)
+        candidates.sort_unstable_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
         candidates.dedup_by(|x, y| x.1 == y.1);
-        let mut touched = vec![false; mesh.triangles.len()];
-        let mut is_active = vec![false; mesh.triangles.len()];
-        for &f in &active {
-            is_active[f] = true;
-        }
+        pass += 1;
         let mut split_any = false;
         for &(_, (a, b)) in &candidates {
             if added >= max_new_vertices {
@@ -144,7 +161,7 @@ pub fn refine_guided(
                     .filter(|f| on_b.contains(f))
                     .collect()
             };
-            if faces.is_empty() || faces.iter().any(|&f| touched[f as usize]) {
+            if faces.is_empty() || faces.iter().any(|&f| touched[f as usize] == pass) {
                 continue; // a neighbour changed this pass; the edge comes back next pass
             }
             let m = mesh.positions.len() as u32;
@@ -163,10 +180,12 @@ pub fn refine_guided(
                     })
                     .unwrap_or(0);
                 let (p, q, s) = (t[r], t[(r + 1) % 3], t[(r + 2) % 3]);
-                touched[f as usize] = true;
+                touched[f as usize] = pass;
                 mesh.triangles[f as usize] = [p, m, s];
                 mesh.triangles.push([m, q, s]);
-                touched.push(true);
+                touched.push(pass);
+                settled[f as usize] = false;
+                settled.push(false);
                 let g = (mesh.triangles.len() - 1) as u32;
                 // f keeps p and s and gains m; g takes q from f and shares s and m.
                 for x in vt.row_mut(q).iter_mut() {
