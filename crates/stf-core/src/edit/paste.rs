@@ -701,6 +701,9 @@ pub(crate) fn paste_stamps_sharing(
         .map(|(p, l)| footprint(&mesh, adj, p, l.on_surface))
         .collect();
     let mut footprints: Vec<Footprint> = found.into_iter().collect::<Result<_>>()?;
+    let mut samples = Samples {
+        of: vec![Vec::new(); placed.len()],
+    };
     if options.refine {
         // Layers of one frame (or the two clip frames blended in time) share one budget,
         // the largest any of them would have alone, spent by the heaviest layer first: the
@@ -734,6 +737,7 @@ pub(crate) fn paste_stamps_sharing(
                 footprints: &mut footprints,
                 margin: margins[0],
                 moved: Vec::new(),
+                samples: &mut samples,
             };
             let h = options.refine_factor * p.detail();
             stats.refined += crate::mesh::refine::refine_guided(&mut mesh, h, budget, &mut guide);
@@ -750,14 +754,15 @@ pub(crate) fn paste_stamps_sharing(
                     .map(|p| options.refine_factor * p.detail())
                     .collect(),
                 moved: vec![Vec::new(); placed.len()],
+                samples: &mut samples,
             };
             stats.refined += crate::mesh::refine::refine_guided(&mut mesh, 1.0, budget, &mut guide);
         }
     }
     let mut in_pi = vec![false; mesh.vertex_count()];
-    for (p, fp) in placed.iter().zip(&footprints) {
+    for (k, (p, fp)) in placed.iter().zip(&footprints).enumerate() {
         for (v, c) in fp.vertices() {
-            if p.inside_extent(c) && p.sample(c).0 > 0.0 {
+            if p.inside_extent(c) && samples.get(k, p, v, c).0 > 0.0 {
                 in_pi[v] = true;
             }
         }
@@ -796,14 +801,14 @@ pub(crate) fn paste_stamps_sharing(
             continue;
         }
         let (mut total, mut disp) = (0.0f32, Vec3::ZERO);
-        for ((p, layer), fp) in placed.iter().zip(&layers).zip(&footprints) {
+        for (k, ((p, layer), fp)) in placed.iter().zip(&layers).zip(&footprints).enumerate() {
             let Some(c) = fp.coords.get(v).copied().flatten() else {
                 continue;
             };
             if !p.inside_extent(c) {
                 continue;
             }
-            let (cov, d, n0) = p.sample(c);
+            let (cov, d, n0) = samples.get(k, p, v, c);
             if cov <= 0.0 {
                 continue;
             }
@@ -871,6 +876,23 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
         .collect())
 }
 
+/// Each layer's stamp sampled at its footprint's vertices, each once: refinement, the
+/// choice of Π and the displacement all read the same values.
+struct Samples {
+    of: Vec<Vec<Option<(f32, Vec3, Vec3)>>>,
+}
+
+impl Samples {
+    /// Layer `k`'s sample at vertex `v`, at stamp-plane point `c` (the vertex's own).
+    fn get(&mut self, k: usize, p: &Placed, v: usize, c: Vec2) -> (f32, Vec3, Vec3) {
+        let row = &mut self.of[k];
+        if row.len() <= v {
+            row.resize(v + 1, None);
+        }
+        *row[v].get_or_insert_with(|| p.sample(c))
+    }
+}
+
 /// Refinement guided by a footprint: triangles in it near the stamp's extent, edge lengths
 /// after the stamp's displacement (so edges split where the stamp stretches the surface, a
 /// jet's column, not only where the target is coarse), new vertices added to the footprint.
@@ -882,6 +904,7 @@ struct RefineByDisplacement<'a, 'b> {
     /// How far outside the extent triangles are still refined, in stamp coordinates.
     margin: f32,
     moved: Vec<Option<Vec3>>,
+    samples: &'a mut Samples,
 }
 
 impl RefineByDisplacement<'_, '_> {
@@ -897,7 +920,7 @@ impl RefineByDisplacement<'_, '_> {
         let fp = &self.footprints[self.layer];
         let m = match fp.coords.get(v).copied().flatten() {
             Some(c) => {
-                let (cov, d, _) = self.p.sample(c);
+                let (cov, d, _) = self.samples.get(self.layer, self.p, v, c);
                 if cov > 0.0 {
                     q + cov.min(1.0) * (fp.transport[v] * (self.p.l * (self.p.frame * d)))
                 } else {
@@ -939,6 +962,7 @@ struct RefineByBlend<'a, 'b> {
     limits: Vec<f32>,
     /// Per layer, the displaced positions computed so far.
     moved: Vec<Vec<Option<Vec3>>>,
+    samples: &'a mut Samples,
 }
 
 impl RefineByBlend<'_, '_> {
@@ -955,7 +979,7 @@ impl RefineByBlend<'_, '_> {
         let q = mesh.positions[v];
         let m = match fp.coords.get(v).copied().flatten() {
             Some(c) => {
-                let (cov, d, _) = p.sample(c);
+                let (cov, d, _) = self.samples.get(k, p, v, c);
                 if cov > 0.0 {
                     q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
                 } else {
