@@ -111,6 +111,15 @@ pub fn closest_point(mesh: &TriMesh, q: Vec3) -> Option<(usize, Vec3, f32)> {
     let mut best: Option<(usize, Vec3, f32)> = None;
     for t in 0..mesh.triangle_count() {
         let c = mesh.corners(t);
+        // A triangle whose box is farther than the best so far cannot be nearer (with a
+        // margin far above the rounding of either distance), so the answer is the same.
+        if let Some(b) = best {
+            let (lo, hi) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
+            let gap = (lo - q).max(q - hi).max(Vec3::ZERO);
+            if gap.length_squared() * (1.0 - 1e-5) > b.2 {
+                continue;
+            }
+        }
         let p = measures::closest_point_on_triangle(q, c);
         let d = p.distance_squared(q);
         if best.is_none_or(|b| d < b.2) {
@@ -430,4 +439,41 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
         }
     }
     best.map(|s| from + s * d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::icosphere;
+
+    #[test]
+    fn the_closest_point_is_the_brute_force_one() {
+        // Every triangle tested, no box skipped: the oracle.
+        let oracle = |mesh: &TriMesh, q: Vec3| {
+            let mut best: Option<(usize, Vec3, f32)> = None;
+            for t in 0..mesh.triangle_count() {
+                let p = measures::closest_point_on_triangle(q, mesh.corners(t));
+                let d = p.distance_squared(q);
+                if best.is_none_or(|b| d < b.2) {
+                    best = Some((t, p, d));
+                }
+            }
+            best.map(|(t, p, d)| (t, p, d.sqrt()))
+        };
+        let mut mesh = icosphere(1.0, 3);
+        for p in &mut mesh.positions {
+            *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
+        }
+        // Points inside, outside, on the surface and at a vertex.
+        let mut queries = vec![Vec3::ZERO, mesh.positions[7], Vec3::splat(3.0)];
+        for k in 0..200 {
+            let a = k as f32 * 0.731;
+            let r = 0.2 + 0.01 * k as f32;
+            queries.push(Vec3::new(r * a.cos(), r * a.sin(), r * (1.7 * a).sin()));
+        }
+        for q in queries {
+            assert_eq!(closest_point(&mesh, q), oracle(&mesh, q), "at {q}");
+        }
+        assert_eq!(closest_point(&TriMesh::default(), Vec3::ZERO), None);
+    }
 }
