@@ -169,18 +169,23 @@ pub fn extract(
     kernels: Arc<dyn Kernels>,
     repaint: Repaint,
 ) -> EditorResult<Job<stf_core::Result<FeatureSet>>> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| (n.get() / 2).max(1));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("stf-editor extraction {i}"))
-        .build()
-        .ok();
+    // One pool for the process, built with the first extraction: a parameter change starts
+    // a new extraction, and building threads for each cost milliseconds every time.
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    let pool = POOL.get_or_init(|| {
+        let threads = std::thread::available_parallelism().map_or(1, |n| (n.get() / 2).max(1));
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("stf-editor extraction {i}"))
+            .build()
+            .ok()
+    });
     Job::spawn(
         "extracting features".into(),
         task.frame_count(),
         kernels,
         repaint,
-        move |run| match &pool {
+        move |run| match pool {
             Some(p) => p.install(|| task.run(run)),
             None => task.run(run),
         },
