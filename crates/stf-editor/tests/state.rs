@@ -323,3 +323,44 @@ fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_frame_that_cannot_be_read_is_said_once_and_other_news_stays() {
+    let dir = tmp("unreadable");
+    let seq = dir.join("seq");
+    std::fs::create_dir_all(&seq).unwrap();
+    let sphere = stf_core::synth::icosphere(0.5, 2);
+    for t in 0..4 {
+        let path = seq.join(format!("frame_{t:04}.ply"));
+        stf_core::io::write_mesh(&path, &sphere, stf_core::io::MeshFormat::Ply).unwrap();
+    }
+    // Frame 2 cut short: its header promises more than the file holds.
+    let bad = seq.join("frame_0002.ply");
+    let bytes = std::fs::read(&bad).unwrap();
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+    let doc = Document::on_target(stf_core::project::SequenceSpec::files("seq"), dir.clone());
+    let mut s = open(doc, None);
+    s.apply(Command::SetFrame(2)).unwrap();
+    let start = Instant::now();
+    while s.frame_failure(2).is_none() || !s.is_idle() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "frame 2 never failed: {}",
+            s.status
+        );
+        s.update(false);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The update after the failure is known says it, naming the file.
+    s.update(false);
+    assert!(s.status.contains("frame_0002.ply"), "{}", s.status);
+    // Other news while the playhead stays there is not overwritten by the same failure.
+    s.status = "other news".into();
+    let said = s.status.clone();
+    for _ in 0..20 {
+        s.update(false);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(s.status, said);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -117,6 +117,9 @@ pub struct EditorState {
     cache_budget: usize,
     /// The frame the playhead was at before, for the direction of play.
     last_t: usize,
+    /// The frame whose read failure the status line shows, said once (not every update,
+    /// which would also hide whatever else the status says meanwhile).
+    failure_shown: Option<usize>,
     bbox: Aabb,
     session: Option<EditSession>,
     /// The document version the session's project is at.
@@ -164,6 +167,7 @@ impl EditorState {
             frames: None,
             cache_budget: default_cache_bytes(),
             last_t: 0,
+            failure_shown: None,
             bbox: Aabb::EMPTY,
             session: None,
             synced: None,
@@ -270,6 +274,11 @@ impl EditorState {
     }
 
     /// The box of every target frame.
+    /// Why frame `t` of the target could not be read, if it could not.
+    pub fn frame_failure(&self, t: usize) -> Option<String> {
+        self.frames.as_ref().and_then(|f| f.failure(t))
+    }
+
     pub fn bbox(&self) -> Aabb {
         self.bbox
     }
@@ -454,8 +463,13 @@ impl EditorState {
             bbox = bbox.union(f.bbox);
         }
         self.bbox = bbox;
-        if let Some(e) = frames.failure(self.t) {
-            self.status = e;
+        match frames.failure(self.t) {
+            Some(e) if self.failure_shown != Some(self.t) => {
+                self.status = e;
+                self.failure_shown = Some(self.t);
+            }
+            Some(_) => {}
+            None => self.failure_shown = None,
         }
     }
 
