@@ -893,7 +893,11 @@ impl FrameSource for PreparedProject {
             return Ok((self.edited(t, input, 0)?.0, repairs, attrs));
         }
         let (mesh, parts, kept) = self.edited(t, input.clone(), 0)?;
-        let fps = self.project.output.fps.unwrap_or(24.0) as f32;
+        let fps = self
+            .project
+            .output
+            .fps
+            .unwrap_or(crate::io::output::DEFAULT_FPS) as f32;
         let mut attrs = crate::mesh::attributes::transfer(&input, &attrs, &mesh, &parts, fps);
         if attrs.velocity_columns().is_some() && !self.pastes.is_empty() {
             // Stamps move the target's vertices over time: the same frame pasted one

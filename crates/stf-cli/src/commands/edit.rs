@@ -2,6 +2,7 @@
 //! or many) and runs it through an edit session, the code the editor runs.
 
 use super::*;
+use stf_core::io::output::DEFAULT_FPS;
 
 // ---------------------------------------------------------------- copy
 
@@ -384,7 +385,7 @@ impl FramesOut {
         session: &EditSession,
         up: Option<stf_core::io::UpAxis>,
     ) -> Result<FramesOutput> {
-        let fps = fps_arg(self.fps.unwrap_or(24.0))?;
+        let fps = fps_arg(self.fps.unwrap_or(DEFAULT_FPS))?;
         let output = frames_output(&self.output, self.format.as_deref(), MeshFormat::Ply)?;
         self.limit
             .check_project(session.project(), session.base(), output.format)?;
@@ -420,7 +421,7 @@ pub fn cut(a: CutArgs) -> Result<()> {
     session.check_output(&output, &extra)?;
     let (set, ids) = a.choice.chosen(&mut session)?;
     let mut project = session.project().clone();
-    project.output.fps = Some(a.out.fps.unwrap_or(24.0));
+    project.output.fps = Some(a.out.fps.unwrap_or(DEFAULT_FPS));
     project.operations = vec![Operation::Cut {
         features: ids.clone(),
     }];
@@ -559,7 +560,7 @@ pub fn paste(a: PasteArgs) -> Result<()> {
     let last = first + session.target().frame_count() as i64 - 1;
     edit.frame = a.frame.unwrap_or(first);
     let timing = edit.timing();
-    project.output.fps = Some(a.out.fps.unwrap_or(24.0));
+    project.output.fps = Some(a.out.fps.unwrap_or(DEFAULT_FPS));
     project.operations = vec![Operation::Paste {
         clip: clip_ref.clone(),
         edit: Box::new(edit),
@@ -616,7 +617,7 @@ pub fn apply(a: ApplyArgs) -> Result<()> {
     }
     let mut output = frames_output(&out.output, out.format.as_deref(), project.format())?;
     let format = output.format;
-    let fps = fps_arg(out.fps.or(project.output.fps).unwrap_or(24.0))?;
+    let fps = fps_arg(out.fps.or(project.output.fps).unwrap_or(DEFAULT_FPS))?;
     output.up = a.up.or(project.output.up);
     output.fps = fps;
     output.force = out.force;

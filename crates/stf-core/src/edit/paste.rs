@@ -909,28 +909,16 @@ struct RefineByDisplacement<'a, 'b> {
 
 impl RefineByDisplacement<'_, '_> {
     fn displaced(&mut self, mesh: &TriMesh, v: u32) -> Vec3 {
-        let v = v as usize;
-        if self.moved.len() <= v {
-            self.moved.resize(v + 1, None);
-        }
-        if let Some(m) = self.moved[v] {
-            return m;
-        }
-        let q = mesh.positions[v];
-        let fp = &self.footprints[self.layer];
-        let m = match fp.coords.get(v).copied().flatten() {
-            Some(c) => {
-                let (cov, d, _) = self.samples.get(self.layer, self.p, v, c);
-                if cov > 0.0 {
-                    q + cov.min(1.0) * (fp.transport[v] * (self.p.l * (self.p.frame * d)))
-                } else {
-                    q
-                }
-            }
-            None => q,
-        };
-        self.moved[v] = Some(m);
-        m
+        let k = self.layer;
+        displaced(
+            mesh,
+            self.p,
+            &self.footprints[k],
+            k,
+            v as usize,
+            &mut self.moved,
+            self.samples,
+        )
     }
 }
 
@@ -967,30 +955,42 @@ struct RefineByBlend<'a, 'b> {
 
 impl RefineByBlend<'_, '_> {
     fn displaced(&mut self, mesh: &TriMesh, k: usize, v: u32) -> Vec3 {
-        let v = v as usize;
-        let moved = &mut self.moved[k];
-        if moved.len() <= v {
-            moved.resize(v + 1, None);
-        }
-        if let Some(m) = moved[v] {
-            return m;
-        }
         let (p, fp) = (&self.placed[k], &self.footprints[k]);
-        let q = mesh.positions[v];
-        let m = match fp.coords.get(v).copied().flatten() {
-            Some(c) => {
-                let (cov, d, _) = self.samples.get(k, p, v, c);
-                if cov > 0.0 {
-                    q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
-                } else {
-                    q
-                }
-            }
-            None => q,
-        };
-        moved[v] = Some(m);
-        m
+        displaced(mesh, p, fp, k, v as usize, &mut self.moved[k], self.samples)
     }
+}
+
+/// Vertex `v` moved by layer `k`'s stamp as refinement measures edges (the displacement
+/// at its coverage, not yet turned to the target's normal), kept in `moved`.
+fn displaced(
+    mesh: &TriMesh,
+    p: &Placed,
+    fp: &Footprint,
+    k: usize,
+    v: usize,
+    moved: &mut Vec<Option<Vec3>>,
+    samples: &mut Samples,
+) -> Vec3 {
+    if moved.len() <= v {
+        moved.resize(v + 1, None);
+    }
+    if let Some(m) = moved[v] {
+        return m;
+    }
+    let q = mesh.positions[v];
+    let m = match fp.coords.get(v).copied().flatten() {
+        Some(c) => {
+            let (cov, d, _) = samples.get(k, p, v, c);
+            if cov > 0.0 {
+                q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
+            } else {
+                q
+            }
+        }
+        None => q,
+    };
+    moved[v] = Some(m);
+    m
 }
 
 impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {

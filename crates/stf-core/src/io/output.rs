@@ -242,6 +242,10 @@ pub fn sync_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The frame rate of an output that names none (USD's timeCodesPerSecond, and the rate
+/// of velocities).
+pub const DEFAULT_FPS: f64 = 24.0;
+
 /// Where and how edited frames are written.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FramesOutput {
@@ -273,7 +277,7 @@ impl FramesOutput {
             naming: None,
             force: false,
             up: None,
-            fps: 24.0,
+            fps: DEFAULT_FPS,
             velocities: false,
         }
     }

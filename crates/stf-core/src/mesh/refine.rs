@@ -227,7 +227,7 @@ impl Incidence {
         if let Some(r) = self.changed.get(&v) {
             return Cow::Borrowed(r);
         }
-        let r = self.base_row(v);
+        let r = base_row(&self.base, v);
         if r.windows(2).any(|w| w[0] == w[1]) {
             let mut r = r.to_vec();
             r.dedup();
@@ -244,10 +244,6 @@ impl Incidence {
             r.dedup();
             r
         })
-    }
-
-    fn base_row(&self, v: u32) -> &[u32] {
-        base_row(&self.base, v)
     }
 }
 
@@ -331,7 +327,7 @@ mod tests {
     }
 
     #[test]
-    fn a_triangle_naming_a_vertex_twice_is_split_like_the_others() {
+    fn a_triangle_naming_a_vertex_twice_is_refined_and_a_bad_index_is_left_alone() {
         // A plane of 18 triangles and one that names vertex 0 twice, on the edge (0, 1).
         let mut m = grid_plane(3, 3, 1.0, 0.0, 0);
         m.triangles.push([0, 0, 1]);

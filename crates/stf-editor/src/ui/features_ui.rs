@@ -57,7 +57,7 @@ impl EditorApp {
                 self.open_dialog(Dialog::ImportClip);
             }
             if ui.button("Export clip").clicked() {
-                self.send(Command::ExportClip(PathBuf::from(&self.view.paths.clip)));
+                self.act_on(Dialog::ExportClip, PathBuf::from(&self.view.paths.clip));
             }
             if ui
                 .small_button("as…")
@@ -67,7 +67,7 @@ impl EditorApp {
                 self.open_dialog(Dialog::ExportClip);
             }
             if ui.button("Import clip").clicked() {
-                self.send(Command::ImportClip(PathBuf::from(&self.view.paths.clip)));
+                self.act_on(Dialog::ImportClip, PathBuf::from(&self.view.paths.clip));
             }
         });
         ui.collapsing("Clip library", |ui| {

@@ -72,10 +72,17 @@ impl EditorApp {
                 ui.close();
             }
         });
-        ui.horizontal(|ui| self.path_row(ui, Dialog::Open));
+        ui.horizontal(|ui| self.path_row(ui, Dialog::Open, "sequence or project.json", "Open"));
         ui.separator();
-        ui.horizontal(|ui| self.path_row(ui, Dialog::Save));
-        ui.horizontal(|ui| self.path_row(ui, Dialog::ExportFrames));
+        ui.horizontal(|ui| self.path_row(ui, Dialog::Save, "project.json", "Save project"));
+        ui.horizontal(|ui| {
+            self.path_row(
+                ui,
+                Dialog::ExportFrames,
+                "new or empty folder",
+                "Export frames",
+            )
+        });
         ui.separator();
         if ui.button("Quit").clicked() {
             self.guarded(Then::Close);
@@ -85,12 +92,7 @@ impl EditorApp {
 
     /// A typed path with its dialog button, and the button that acts on it: open, save
     /// the project, or export the frames.
-    fn path_row(&mut self, ui: &mut egui::Ui, dialog: Dialog) {
-        let (hint, button) = match dialog {
-            Dialog::Open => ("sequence or project.json", "Open"),
-            Dialog::Save => ("project.json", "Save project"),
-            _ => ("new or empty folder", "Export frames"),
-        };
+    fn path_row(&mut self, ui: &mut egui::Ui, dialog: Dialog, hint: &str, button: &str) {
         if path_field(ui, self.path_text(dialog), hint, 220.0) {
             self.open_dialog(dialog);
             ui.close();
