@@ -97,15 +97,19 @@ impl State {
     /// The most wanted frame that is neither resident nor failed, if it may fit: the budget has room for a frame of the mean size, or a
     /// less wanted frame can make room.
     fn next_to_read(&self, budget: usize) -> Option<usize> {
-        // A frame read and not kept means the budget is full of nearer frames: nothing
-        // more is read until the playhead moves.
-        if self.refused.is_some_and(|(p, _)| p == self.playhead) {
-            return None;
-        }
         let n = self.boxes.len();
         let t = (0..n)
             .filter(|t| !self.resident.contains_key(t) && !self.failed.contains_key(t))
             .min_by_key(|&t| self.rank(t))?;
+        // A frame read and not kept means the budget is full of frames nearer than it:
+        // no frame wanted as little or less is read until the playhead moves. A more
+        // wanted one still is (the playhead may have moved onto it while the refused
+        // frame was being read, so that it was refused for this playhead).
+        if let Some((_, x)) = self.refused.filter(|&(p, _)| p == self.playhead) {
+            if self.rank(t) >= self.rank(x) {
+                return None;
+            }
+        }
         let room = self.bytes + self.mean_bytes <= budget;
         let worse = self.resident.keys().any(|&k| self.rank(k) > self.rank(t));
         (room || worse || t == self.playhead).then_some(t)
@@ -346,5 +350,61 @@ impl FrameSource for FrameCache {
     }
     fn fingerprint(&self) -> Option<u64> {
         self.shared.source.fingerprint()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(n: usize, playhead: usize) -> State {
+        State {
+            resident: BTreeMap::new(),
+            bytes: 0,
+            playhead,
+            direction: 1,
+            boxes: vec![None; n],
+            failed: BTreeMap::new(),
+            refused: None,
+            reads: 0,
+            mean_bytes: 10,
+            stop: false,
+        }
+    }
+
+    #[test]
+    fn a_frame_refused_for_this_playhead_stops_only_the_frames_wanted_as_little() {
+        // The budget is full; frame 50 was read for the playhead at 40, but the playhead
+        // moved to 3 meanwhile, so 50 was refused for playhead 3.
+        let mut s = state(100, 3);
+        for k in 4..=9 {
+            s.resident.insert(
+                k,
+                Arc::new(CachedFrame {
+                    mesh: TriMesh::default(),
+                    attributes: VertexAttributes::default(),
+                    repairs: Repairs::default(),
+                }),
+            );
+        }
+        s.bytes = 60;
+        s.refused = Some((3, 50));
+        // The playhead's own frame is missing: it is read.
+        assert_eq!(s.next_to_read(60), Some(3));
+        // Then frame 2, one behind: wanted more than 50 and more than frames 6–9, which
+        // it can evict.
+        s.resident.insert(3, s.resident[&4].clone());
+        s.bytes = 70;
+        assert!(s.rank(2) < s.rank(50) && s.rank(2) < s.rank(9));
+        assert_eq!(s.next_to_read(70), Some(2));
+        // Everything wanted more than 50 resident: nothing more is read.
+        let mut full = state(100, 3);
+        full.refused = Some((3, 4));
+        full.resident.insert(3, s.resident[&4].clone());
+        full.bytes = 10;
+        assert_eq!(full.next_to_read(10), None, "4 and beyond were refused");
+        // A new playhead lifts the refusal.
+        full.playhead = 60;
+        assert_eq!(full.next_to_read(10), Some(60));
     }
 }

@@ -10,7 +10,7 @@
 //! [`CpuKernels`] is the reference every other implementation is measured against.
 
 use crate::clip::raster::{rasterize, Grid, ProjectedMesh};
-use crate::detect::{curvature, threshold, DetectParams, Detection, FrameGeometry};
+use crate::detect::{curvature, threshold, DetectParams, Detection, FrameGeometry, Region};
 use crate::error::Result;
 use crate::mesh::TriMesh;
 
@@ -33,6 +33,18 @@ pub trait Kernels: Send + Sync {
         geometry: &FrameGeometry,
         params: &DetectParams,
     ) -> Result<Detection>;
+
+    /// Eq. 1–3 like [`Kernels::detect_region`], for callers that need only the region (the
+    /// extraction): a device implementation then reads back one bit per vertex instead of
+    /// the two fields. The default keeps the region of [`Kernels::detect_region`].
+    fn select_region(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+    ) -> Result<Region> {
+        Ok(self.detect_region(mesh, geometry, params)?.region)
+    }
 
     /// The stamp raster over `grid`, with the semantics of [`rasterize`].
     fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster>;

@@ -30,9 +30,7 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::mesh::adjacency::{
-    for_chunks_mut, map_chunks, VertexAdjacency, VertexTriangles, CHUNK, PAR_MIN,
-};
+use crate::mesh::adjacency::{for_chunks_mut, VertexAdjacency, VertexTriangles, CHUNK, PAR_MIN};
 use crate::mesh::TriMesh;
 
 /// The cotangent Laplacian of one mesh: weights aligned with `adjacency.neighbors`.
@@ -62,65 +60,74 @@ pub struct TriangleGeometry {
 impl TriangleGeometry {
     /// The quantities of every triangle of `mesh`, in triangle order.
     pub fn build(mesh: &TriMesh) -> Self {
-        let m = mesh.triangles.len();
+        Self::gather(mesh, mesh.triangles.len(), |k| k)
+    }
+
+    /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`.
+    pub fn of_triangles(mesh: &TriMesh, ids: &[u32]) -> Self {
+        Self::gather(mesh, ids.len(), |k| ids[k] as usize)
+    }
+
+    fn gather(mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) -> Self {
         let mut g = TriangleGeometry {
             cot: vec![[0.0; 3]; m],
             area: vec![[0.0; 3]; m],
             cross: vec![Vec3::ZERO; m],
         };
-        let per_triangle =
-            |((cot_out, area_out), cross_out): ((&mut [f64; 3], &mut [f64; 3]), &mut Vec3),
-             t: &[u32; 3]| {
-                let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
-                let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
-                let cross = e[0].cross(-e[2]);
-                *cross_out = cross.as_vec3();
-                // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
-                let dbl = cross.length();
-                let l2 = [
-                    e[0].length_squared(),
-                    e[1].length_squared(),
-                    e[2].length_squared(),
-                ];
-                let scale = l2[0].max(l2[1]).max(l2[2]);
-                if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
-                    return;
-                }
-                let c = [
-                    -e[0].dot(e[2]) / dbl, // corner 0: between p1−p0 and p2−p0
-                    -e[1].dot(e[0]) / dbl, // corner 1: between p2−p1 and p0−p1
-                    -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
-                ];
-                let tri_area = 0.5 * dbl;
-                // Edge opposite corner k has squared length l2[(k + 1) % 3].
-                let opp = |k: usize| l2[(k + 1) % 3];
-                for i in 0..3 {
-                    let (a, b) = ((i + 1) % 3, (i + 2) % 3);
-                    area_out[i] = if c[i] < 0.0 {
-                        tri_area / 2.0
-                    } else if c[a] < 0.0 || c[b] < 0.0 {
-                        tri_area / 4.0
-                    } else {
-                        // Edge i–a is opposite b, edge i–b opposite a.
-                        (opp(b) * c[b] + opp(a) * c[a]) / 8.0
-                    };
-                }
-                *cot_out = c;
-            };
+        /// One triangle's outputs, as the zipped iterators hand them out.
+        type Outputs<'a> = (usize, ((&'a mut [f64; 3], &'a mut [f64; 3]), &'a mut Vec3));
+        let per_triangle = |(k, ((cot_out, area_out), cross_out)): Outputs<'_>| {
+            let t = &mesh.triangles[id(k)];
+            let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
+            let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+            let cross = e[0].cross(-e[2]);
+            *cross_out = cross.as_vec3();
+            // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
+            let dbl = cross.length();
+            let l2 = [
+                e[0].length_squared(),
+                e[1].length_squared(),
+                e[2].length_squared(),
+            ];
+            let scale = l2[0].max(l2[1]).max(l2[2]);
+            if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
+                return;
+            }
+            let c = [
+                -e[0].dot(e[2]) / dbl, // corner 0: between p1−p0 and p2−p0
+                -e[1].dot(e[0]) / dbl, // corner 1: between p2−p1 and p0−p1
+                -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
+            ];
+            let tri_area = 0.5 * dbl;
+            // Edge opposite corner k has squared length l2[(k + 1) % 3].
+            let opp = |k: usize| l2[(k + 1) % 3];
+            for i in 0..3 {
+                let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+                area_out[i] = if c[i] < 0.0 {
+                    tri_area / 2.0
+                } else if c[a] < 0.0 || c[b] < 0.0 {
+                    tri_area / 4.0
+                } else {
+                    // Edge i–a is opposite b, edge i–b opposite a.
+                    (opp(b) * c[b] + opp(a) * c[a]) / 8.0
+                };
+            }
+            *cot_out = c;
+        };
         if m <= PAR_MIN {
             g.cot
                 .iter_mut()
                 .zip(g.area.iter_mut())
                 .zip(g.cross.iter_mut())
-                .zip(&mesh.triangles)
-                .for_each(|(o, t)| per_triangle(o, t));
+                .enumerate()
+                .for_each(per_triangle);
         } else {
             g.cot
                 .par_iter_mut()
                 .zip(g.area.par_iter_mut())
                 .zip(g.cross.par_iter_mut())
-                .zip(mesh.triangles.par_iter())
-                .for_each(|(o, t)| per_triangle(o, t));
+                .enumerate()
+                .for_each(per_triangle);
         }
         g
     }
@@ -155,112 +162,88 @@ pub struct FrameGeometry {
     pub closed_star: Vec<bool>,
 }
 
+/// Vertices whose rows are gathered together in [`FrameGeometry::build`]: the quantities of
+/// the triangles of one block at a time are held (about 8 MB), not those of the whole mesh
+/// (160 MB at a million vertices, ARCHITECTURE.md D20).
+const BLOCK: usize = 1 << 16;
+
+/// The rows of one chunk of vertices.
+struct Rows {
+    lens: Vec<u32>,
+    nbrs: Vec<u32>,
+    weights: Vec<f32>,
+    diffusion: Vec<f32>,
+    areas: Vec<f32>,
+    normals: Vec<Vec3>,
+    closed: Vec<bool>,
+}
+
 impl FrameGeometry {
     /// The geometry of `mesh` (of large meshes in parallel, by chunks of vertices).
     pub fn build(mesh: &TriMesh) -> Self {
+        Self::build_by_blocks(mesh, BLOCK)
+    }
+
+    /// [`FrameGeometry::build`] with the triangle quantities of `block` vertices at a time;
+    /// the result does not depend on `block`.
+    fn build_by_blocks(mesh: &TriMesh, block: usize) -> Self {
         let n = mesh.positions.len();
         let vt = VertexTriangles::build(mesh);
-        let tg = TriangleGeometry::build(mesh);
-        struct Chunk {
-            lens: Vec<u32>,
-            nbrs: Vec<u32>,
-            weights: Vec<f32>,
-            diffusion: Vec<f32>,
-            areas: Vec<f32>,
-            normals: Vec<Vec3>,
-            closed: Vec<bool>,
-        }
-        let chunks: Vec<Chunk> = map_chunks(n, |c| {
-            let lo = c * CHUNK;
-            let hi = (lo + CHUNK).min(n);
-            let m = hi - lo;
-            let mut out = Chunk {
-                lens: Vec::with_capacity(m),
-                nbrs: Vec::with_capacity(m * 7),
-                weights: Vec::with_capacity(m * 7),
-                diffusion: Vec::with_capacity(m * 7),
-                areas: Vec::with_capacity(m),
-                normals: Vec::with_capacity(m),
-                closed: Vec::with_capacity(m),
-            };
-            let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
-            for v in lo..hi {
-                row.clear();
-                let mut area = 0.0f64;
-                let mut normal = Vec3::ZERO;
-                for &t in vt.of(v) {
-                    let t = t as usize;
-                    let tri = mesh.triangles[t];
-                    let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
-                    let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
-                    let cots = tg.cot[t];
-                    // The edge v–b is opposite corner a, the edge v–a opposite corner b.
-                    row.push((tri[ib], 0.5 * cots[ia]));
-                    row.push((tri[ia], 0.5 * cots[ib]));
-                    area += tg.area[t][i];
-                    normal += tg.cross[t];
-                }
-                row.sort_unstable_by_key(|e| e.0);
-                let mut closed = !row.is_empty();
-                let mut len = 0u32;
-                let mut positive = 0f64;
-                let mut k = 0;
-                while k < row.len() {
-                    let (j, mut w) = row[k];
-                    let mut count = 1;
-                    while k + count < row.len() && row[k + count].0 == j {
-                        w += row[k + count].1;
-                        count += 1;
-                    }
-                    closed &= count == 2;
-                    out.nbrs.push(j);
-                    out.weights.push(w as f32);
-                    positive += w.max(0.0);
-                    len += 1;
-                    k += count;
-                }
-                let row_w = &out.weights[out.weights.len() - len as usize..];
-                if positive > 0.0 && positive.is_finite() {
-                    out.diffusion
-                        .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
-                } else {
-                    let u = 1.0 / len.max(1) as f32;
-                    out.diffusion.extend(row_w.iter().map(|_| u));
-                }
-                out.lens.push(len);
-                out.areas.push(area as f32);
-                out.normals.push(normal.normalize_or_zero());
-                out.closed.push(closed);
-            }
-            out
-        });
-        // The per-triangle quantities are done with: freed before the rows are gathered,
-        // so that they and the gathered copy are never held at once (a third of the peak
-        // at a million vertices).
-        drop(tg);
-        drop(vt);
-        let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
+        let parallel = n > PAR_MIN;
+        // Every incident triangle gives at most two entries, so `2 |vt|` bounds the
+        // entries; the reserve is address space, touched only as rows are written.
+        let bound = 2 * vt.triangles.len();
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0u32);
-        let mut neighbors = Vec::with_capacity(nnz);
-        let mut weights = Vec::with_capacity(nnz);
-        let mut diffusion_weights = Vec::with_capacity(nnz);
+        let mut neighbors = Vec::with_capacity(bound);
+        let mut weights = Vec::with_capacity(bound);
+        let mut diffusion_weights = Vec::with_capacity(bound);
         let mut areas = Vec::with_capacity(n);
         let mut normals = Vec::with_capacity(n);
         let mut closed_star = Vec::with_capacity(n);
         let mut acc = 0u32;
-        for c in chunks {
-            for l in c.lens {
-                acc += l;
-                offsets.push(acc);
+        let mut append = |chunks: Vec<Rows>| {
+            for c in chunks {
+                for l in c.lens {
+                    acc += l;
+                    offsets.push(acc);
+                }
+                neighbors.extend_from_slice(&c.nbrs);
+                weights.extend_from_slice(&c.weights);
+                diffusion_weights.extend_from_slice(&c.diffusion);
+                areas.extend_from_slice(&c.areas);
+                normals.extend_from_slice(&c.normals);
+                closed_star.extend_from_slice(&c.closed);
             }
-            neighbors.extend_from_slice(&c.nbrs);
-            weights.extend_from_slice(&c.weights);
-            diffusion_weights.extend_from_slice(&c.diffusion);
-            areas.extend_from_slice(&c.areas);
-            normals.extend_from_slice(&c.normals);
-            closed_star.extend_from_slice(&c.closed);
+        };
+        if n <= block {
+            let tg = TriangleGeometry::build(mesh);
+            append(block_rows(mesh, &vt, &tg, |t| t as usize, 0..n, parallel));
+        } else {
+            // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's
+            // list, so the map needs no clearing between blocks.
+            let mut local = vec![0u32; mesh.triangles.len()];
+            let mut ids: Vec<u32> = Vec::new();
+            let block = block.div_ceil(CHUNK).max(1) * CHUNK;
+            for lo in (0..n).step_by(block) {
+                let hi = (lo + block).min(n);
+                ids.clear();
+                for &t in &vt.triangles[vt.offsets[lo] as usize..vt.offsets[hi] as usize] {
+                    let k = local[t as usize] as usize;
+                    if ids.get(k) != Some(&t) {
+                        local[t as usize] = ids.len() as u32;
+                        ids.push(t);
+                    }
+                }
+                let tg = TriangleGeometry::of_triangles(mesh, &ids);
+                let local = &local;
+                let slot = |t: u32| local[t as usize] as usize;
+                append(block_rows(mesh, &vt, &tg, slot, lo..hi, parallel));
+            }
         }
+        neighbors.shrink_to_fit();
+        weights.shrink_to_fit();
+        diffusion_weights.shrink_to_fit();
         Self {
             laplacian: CotanLaplacian {
                 adjacency: VertexAdjacency { offsets, neighbors },
@@ -272,6 +255,99 @@ impl FrameGeometry {
             closed_star,
         }
     }
+}
+
+/// The rows of the vertices `block`, by chunks, their triangles' quantities at
+/// `tg[slot(t)]`.
+fn block_rows(
+    mesh: &TriMesh,
+    vt: &VertexTriangles,
+    tg: &TriangleGeometry,
+    slot: impl Fn(u32) -> usize + Sync,
+    block: std::ops::Range<usize>,
+    parallel: bool,
+) -> Vec<Rows> {
+    let k = block.len().div_ceil(CHUNK);
+    let one = |c: usize| {
+        let lo = block.start + c * CHUNK;
+        gather_rows(mesh, vt, tg, &slot, lo, (lo + CHUNK).min(block.end))
+    };
+    if parallel {
+        (0..k).into_par_iter().map(one).collect()
+    } else {
+        (0..k).map(one).collect()
+    }
+}
+
+/// The rows of vertices `lo..hi`, their triangles' quantities at `tg[slot(t)]`.
+fn gather_rows(
+    mesh: &TriMesh,
+    vt: &VertexTriangles,
+    tg: &TriangleGeometry,
+    slot: &impl Fn(u32) -> usize,
+    lo: usize,
+    hi: usize,
+) -> Rows {
+    let m = hi - lo;
+    let mut out = Rows {
+        lens: Vec::with_capacity(m),
+        nbrs: Vec::with_capacity(m * 7),
+        weights: Vec::with_capacity(m * 7),
+        diffusion: Vec::with_capacity(m * 7),
+        areas: Vec::with_capacity(m),
+        normals: Vec::with_capacity(m),
+        closed: Vec::with_capacity(m),
+    };
+    let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
+    for v in lo..hi {
+        row.clear();
+        let mut area = 0.0f64;
+        let mut normal = Vec3::ZERO;
+        for &t in vt.of(v) {
+            let tri = mesh.triangles[t as usize];
+            let s = slot(t);
+            let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
+            let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
+            let cots = tg.cot[s];
+            // The edge v–b is opposite corner a, the edge v–a opposite corner b.
+            row.push((tri[ib], 0.5 * cots[ia]));
+            row.push((tri[ia], 0.5 * cots[ib]));
+            area += tg.area[s][i];
+            normal += tg.cross[s];
+        }
+        row.sort_unstable_by_key(|e| e.0);
+        let mut closed = !row.is_empty();
+        let mut len = 0u32;
+        let mut positive = 0f64;
+        let mut k = 0;
+        while k < row.len() {
+            let (j, mut w) = row[k];
+            let mut count = 1;
+            while k + count < row.len() && row[k + count].0 == j {
+                w += row[k + count].1;
+                count += 1;
+            }
+            closed &= count == 2;
+            out.nbrs.push(j);
+            out.weights.push(w as f32);
+            positive += w.max(0.0);
+            len += 1;
+            k += count;
+        }
+        let row_w = &out.weights[out.weights.len() - len as usize..];
+        if positive > 0.0 && positive.is_finite() {
+            out.diffusion
+                .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
+        } else {
+            let u = 1.0 / len.max(1) as f32;
+            out.diffusion.extend(row_w.iter().map(|_| u));
+        }
+        out.lens.push(len);
+        out.areas.push(area as f32);
+        out.normals.push(normal.normalize_or_zero());
+        out.closed.push(closed);
+    }
+    out
 }
 
 impl CotanLaplacian {
@@ -481,5 +557,67 @@ mod tests {
         assert!(lap.areas.iter().all(|a| a.is_finite() && *a >= 0.0));
         let lp = lap.apply_positions(&m.positions);
         assert!(lp.iter().all(|p| p.is_finite()));
+    }
+
+    /// Bitwise equality of two frame geometries.
+    fn same_bits(a: &FrameGeometry, b: &FrameGeometry) -> bool {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (la, lb) = (&a.laplacian, &b.laplacian);
+        la.adjacency.offsets == lb.adjacency.offsets
+            && la.adjacency.neighbors == lb.adjacency.neighbors
+            && bits(&la.weights) == bits(&lb.weights)
+            && bits(&la.diffusion_weights) == bits(&lb.diffusion_weights)
+            && bits(&la.areas) == bits(&lb.areas)
+            && a.normals
+                .iter()
+                .map(|n| n.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+                == b.normals
+                    .iter()
+                    .map(|n| n.to_array().map(f32::to_bits))
+                    .collect::<Vec<_>>()
+            && a.closed_star == b.closed_star
+    }
+
+    #[test]
+    fn blocks_of_vertices_give_the_bits_of_one_pass() {
+        // A wavy grid with its vertices shuffled (so triangles straddle blocks), a sphere,
+        // and the degenerate additions of the test above: a repeated point, a sliver, a
+        // third face on an edge and an isolated vertex.
+        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
+        for p in grid.positions.iter_mut() {
+            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+        }
+        let n = grid.positions.len();
+        let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+        let mut new_of = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            new_of[old] = new as u32;
+        }
+        let mut shuffled = grid.clone();
+        shuffled.positions = order.iter().map(|&o| grid.positions[o]).collect();
+        for t in shuffled.triangles.iter_mut() {
+            *t = t.map(|v| new_of[v as usize]);
+        }
+        let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
+        odd.positions[8] = odd.positions[9];
+        let k = odd.positions.len() as u32;
+        odd.positions.push(odd.positions[3]);
+        odd.positions.push(glam::Vec3::splat(5.0));
+        odd.triangles.push([3, 4, k]);
+        odd.triangles.push([0, 1, k]);
+        for mesh in [grid, shuffled, icosphere(1.0, 5), odd] {
+            let whole = FrameGeometry::build_by_blocks(&mesh, usize::MAX);
+            // Blocks are whole chunks: every mesh here spans two blocks or more.
+            for block in [CHUNK, 2 * CHUNK] {
+                assert!(mesh.vertex_count() > block);
+                let by = FrameGeometry::build_by_blocks(&mesh, block);
+                assert!(
+                    same_bits(&whole, &by),
+                    "{} vertices, block {block}",
+                    mesh.vertex_count()
+                );
+            }
+        }
     }
 }

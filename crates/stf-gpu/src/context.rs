@@ -25,6 +25,8 @@ pub struct GpuContext {
     pub(crate) detect_slots: Vec<Mutex<DetectSlot>>,
     pub(crate) raster_slot: Mutex<RasterSlot>,
     next_slot: std::sync::atomic::AtomicUsize,
+    /// Bytes mapped back from the device since the context opened (all readbacks).
+    read_back_bytes: std::sync::atomic::AtomicU64,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -173,6 +175,7 @@ impl GpuContext {
                 .collect(),
             raster_slot: Mutex::new(RasterSlot::default()),
             next_slot: Default::default(),
+            read_back_bytes: Default::default(),
         })
     }
 
@@ -233,6 +236,13 @@ impl GpuContext {
 
     /// Waits for `submission` and for `slice`'s mapping, then hands the mapped bytes to
     /// `read`.
+    /// Bytes read back from the device since the context opened: what a detection or a
+    /// stamp raster costs on the bus back, for benchmarks and the mask-only test.
+    pub fn bytes_read_back(&self) -> u64 {
+        self.read_back_bytes
+            .load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     pub(crate) fn read_back<T>(
         &self,
         buffer: &wgpu::Buffer,
@@ -263,6 +273,8 @@ impl GpuContext {
             read(&view)
         };
         buffer.unmap();
+        self.read_back_bytes
+            .fetch_add(size, std::sync::atomic::Ordering::Relaxed);
         Ok(out)
     }
 }

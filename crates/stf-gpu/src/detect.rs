@@ -17,6 +17,15 @@ struct Params {
     mode: u32,
 }
 
+/// What a detection reads back from the device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Readback {
+    /// Eq. 1's and Eq. 2's fields and the mask: 8 bytes and 1 bit per vertex.
+    Fields,
+    /// The mask alone, 1 bit per vertex: all the extraction needs.
+    Mask,
+}
+
 /// The buffers of one slot, sized for `vertices` and `entries` (adjacency entries).
 pub(crate) struct DetectBuffers {
     vertices: usize,
@@ -32,7 +41,8 @@ pub(crate) struct DetectBuffers {
     /// The two ping-pong buffers of Eq. 2; Eq. 1 writes the first.
     fields: [wgpu::Buffer; 2],
     mask: wgpu::Buffer,
-    /// raw curvature | diffused curvature | mask words.
+    /// raw curvature | diffused curvature | mask words ([`Readback::Fields`]), or the mask
+    /// words alone at the start ([`Readback::Mask`]).
     readback: wgpu::Buffer,
     curvature_group: wgpu::BindGroup,
     /// `diffuse_groups[k]` reads `fields[k]` and writes the other.
@@ -151,17 +161,20 @@ pub struct PendingDetection<'a> {
     ctx: &'a GpuContext,
     slot: Option<std::sync::MutexGuard<'a, DetectSlot>>,
     vertices: usize,
+    readback: Readback,
     submission: Option<wgpu::SubmissionIndex>,
 }
 
 impl GpuContext {
     /// Uploads one frame and queues Eq. 1–3 on the device; returns at once. The caller's
-    /// thread blocks only when every slot is busy, until one is free.
+    /// thread blocks only when every slot is busy, until one is free. `readback` says what
+    /// comes back: with [`Readback::Mask`] the result's two fields are empty.
     pub fn submit_detection(
         &self,
         mesh: &TriMesh,
         geometry: &FrameGeometry,
         params: &DetectParams,
+        readback: Readback,
     ) -> Result<PendingDetection<'_>, GpuError> {
         params
             .validate()
@@ -184,6 +197,7 @@ impl GpuContext {
                 ctx: self,
                 slot: None,
                 vertices: 0,
+                readback,
                 submission: None,
             });
         }
@@ -265,7 +279,9 @@ impl GpuContext {
                 pass.set_bind_group(0, &b.curvature_group, &[]);
                 pass.dispatch_workgroups(gx, gy, 1);
             }
-            enc.copy_buffer_to_buffer(&b.fields[0], 0, &b.readback, 0, f32s);
+            if readback == Readback::Fields {
+                enc.copy_buffer_to_buffer(&b.fields[0], 0, &b.readback, 0, f32s);
+            }
             let result = params.beta % 2;
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -283,14 +299,20 @@ impl GpuContext {
                 let (tx, ty) = workgroups(mask_words(n), max);
                 pass.dispatch_workgroups(tx, ty, 1);
             }
-            enc.copy_buffer_to_buffer(&b.fields[result], 0, &b.readback, f32s, f32s);
             let words = 4 * mask_words(n) as u64;
-            enc.copy_buffer_to_buffer(&b.mask, 0, &b.readback, 2 * f32s, words);
+            match readback {
+                Readback::Fields => {
+                    enc.copy_buffer_to_buffer(&b.fields[result], 0, &b.readback, f32s, f32s);
+                    enc.copy_buffer_to_buffer(&b.mask, 0, &b.readback, 2 * f32s, words);
+                }
+                Readback::Mask => enc.copy_buffer_to_buffer(&b.mask, 0, &b.readback, 0, words),
+            }
         })?;
         Ok(PendingDetection {
             ctx: self,
             slot: Some(slot),
             vertices: n,
+            readback,
             submission: Some(submission),
         })
     }
@@ -302,7 +324,21 @@ impl GpuContext {
         geometry: &FrameGeometry,
         params: &DetectParams,
     ) -> Result<Detection, GpuError> {
-        self.submit_detection(mesh, geometry, params)?.wait()
+        self.submit_detection(mesh, geometry, params, Readback::Fields)?
+            .wait()
+    }
+
+    /// The region of Eq. 3 alone: one bit per vertex comes back, not the two fields.
+    pub fn select_region(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+    ) -> Result<Region, GpuError> {
+        Ok(self
+            .submit_detection(mesh, geometry, params, Readback::Mask)?
+            .wait()?
+            .region)
     }
 
     /// Eq. 1–3 for a batch of frames on one thread: frame k + 1 is uploaded and queued
@@ -321,7 +357,7 @@ impl GpuContext {
                     out.push(p.wait()?);
                 }
             }
-            in_flight.push_back(self.submit_detection(mesh, geometry, params)?);
+            in_flight.push_back(self.submit_detection(mesh, geometry, params, Readback::Fields)?);
         }
         for p in in_flight {
             out.push(p.wait()?);
@@ -344,14 +380,25 @@ impl PendingDetection<'_> {
         let Some(b) = slot.buffers.as_ref() else {
             return Err(GpuError::Device("slot without buffers".into()));
         };
-        let size = 4 * (2 * n + mask_words(n)) as u64;
+        let words = mask_words(n);
+        let (size, mask_at) = match self.readback {
+            Readback::Fields => (4 * (2 * n + words) as u64, 2 * n),
+            Readback::Mask => (4 * words as u64, 0),
+        };
+        let fields = self.readback == Readback::Fields;
         let (curvature, diffused, mask) =
             self.ctx.read_back(&b.readback, size, submission, |bytes| {
                 let words: &[u32] = bytemuck::cast_slice(bytes);
-                let raw: Vec<f32> = bytemuck::cast_slice(&words[..n]).to_vec();
-                let diffused: Vec<f32> = bytemuck::cast_slice(&words[n..2 * n]).to_vec();
+                let (raw, diffused) = if fields {
+                    (
+                        bytemuck::cast_slice(&words[..n]).to_vec(),
+                        bytemuck::cast_slice(&words[n..2 * n]).to_vec(),
+                    )
+                } else {
+                    (Vec::new(), Vec::new())
+                };
                 let mask: Vec<bool> = (0..n)
-                    .map(|i| words[2 * n + i / 32] >> (i % 32) & 1 == 1)
+                    .map(|i| words[mask_at + i / 32] >> (i % 32) & 1 == 1)
                     .collect();
                 (raw, diffused, mask)
             })?;

@@ -3,7 +3,8 @@
 //! Two kernels (ARCHITECTURE.md D14), written in WGSL under `shaders/` and run through wgpu:
 //! - Eq. 1–3 of §4.1 as compute shaders: signed curvature from the cotangent weights,
 //!   β diffusion steps ping-ponging two storage buffers over the CSR adjacency, and the
-//!   threshold into a one-bit-per-vertex mask ([`GpuContext::detect_region`]);
+//!   threshold into a one-bit-per-vertex mask ([`GpuContext::detect_region`]; the
+//!   extraction reads back that mask alone, [`GpuContext::select_region`]);
 //! - the stamp raster of §5.1 as a render pipeline into float targets
 //!   ([`GpuContext::rasterize_stamp`]).
 //!
@@ -34,7 +35,7 @@ pub mod pipeline;
 pub mod raster;
 
 pub use context::GpuContext;
-pub use detect::PendingDetection;
+pub use detect::{PendingDetection, Readback};
 
 /// Which implementation runs the heavy kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -102,6 +103,15 @@ impl Kernels for GpuKernels {
         params: &DetectParams,
     ) -> stf_core::Result<Detection> {
         Ok(self.context.detect_region(mesh, geometry, params)?)
+    }
+
+    fn select_region(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+    ) -> stf_core::Result<stf_core::detect::Region> {
+        Ok(self.context.select_region(mesh, geometry, params)?)
     }
 
     fn rasterize_stamp(

@@ -152,6 +152,60 @@ fn gpu_detection_matches_the_cpu_on_generated_meshes() {
 }
 
 #[test]
+fn gpu_mask_only_detection_reads_back_one_bit_per_vertex_and_selects_the_same() {
+    let test = "gpu_mask_only_detection_reads_back_one_bit_per_vertex_and_selects_the_same";
+    if test_context(test).is_none() {
+        return;
+    }
+    // A context of its own: the shared one's byte count moves with the other tests.
+    let ctx = GpuContext::new().unwrap();
+    let run_kernels = GpuKernels {
+        context: Arc::new(GpuContext::new().unwrap()),
+    };
+    for mesh in [wavy(61), wavy(40)] {
+        let n = mesh.vertex_count();
+        let g = FrameGeometry::build(&mesh);
+        let mut params = DetectParams {
+            beta: 10,
+            mode: ThresholdMode::Magnitude,
+            morphology: vec![],
+            ..DetectParams::default()
+        };
+        // γ at the median |curvature|: about half the vertices selected.
+        let mut k: Vec<f32> = CpuKernels
+            .detect_region(&mesh, &g, &params)
+            .unwrap()
+            .diffused;
+        k.iter_mut().for_each(|x| *x = x.abs());
+        k.sort_by(f32::total_cmp);
+        params.gamma = k[n / 2];
+        let before = ctx.bytes_read_back();
+        let full = ctx.detect_region(&mesh, &g, &params).unwrap();
+        let between = ctx.bytes_read_back();
+        let region = ctx.select_region(&mesh, &g, &params).unwrap();
+        let after = ctx.bytes_read_back();
+        let words = n.div_ceil(32) as u64;
+        assert_eq!(
+            between - before,
+            4 * (2 * n as u64 + words),
+            "{n} vertices, fields"
+        );
+        assert_eq!(after - between, 4 * words, "{n} vertices, mask only");
+        assert_eq!(region.mask(), full.region.mask());
+        assert!(
+            !region.is_empty() && region.len() < n,
+            "a selection that can differ"
+        );
+        // Through the kernels trait, as the extraction calls it.
+        let k_before = run_kernels.context.bytes_read_back();
+        let run = stf_core::Run::on(&run_kernels);
+        let through = stf_core::detect::detect_region(&mesh, &g, 0, &params, &run).unwrap();
+        assert_eq!(run_kernels.context.bytes_read_back() - k_before, 4 * words);
+        assert_eq!(through.mask(), full.region.mask());
+    }
+}
+
+#[test]
 fn gpu_detection_survives_degenerate_input() {
     let Some(ctx) = test_context("gpu_detection_survives_degenerate_input") else {
         return;

@@ -222,13 +222,40 @@ pub fn detect(
 ) -> Result<Detection> {
     params.validate()?;
     let mut det = run.kernels.detect_region(mesh, geometry, params)?;
+    det.region = corrected(det.region, mesh, geometry, t, params, run);
+    Ok(det)
+}
+
+/// The region of [`detect`] without the fields: what the extraction needs, so that device
+/// kernels read back one bit per vertex ([`Kernels::select_region`](crate::Kernels::select_region)).
+pub fn detect_region(
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    t: usize,
+    params: &DetectParams,
+    run: &crate::kernels::Run,
+) -> Result<Region> {
+    params.validate()?;
+    let region = run.kernels.select_region(mesh, geometry, params)?;
+    Ok(corrected(region, mesh, geometry, t, params, run))
+}
+
+/// Morphology, then the brush strokes of frame `t`.
+fn corrected(
+    mut region: Region,
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    t: usize,
+    params: &DetectParams,
+    run: &crate::kernels::Run,
+) -> Region {
     for op in &params.morphology {
-        det.region = op.apply(&geometry.laplacian.adjacency, &det.region);
+        region = op.apply(&geometry.laplacian.adjacency, &region);
     }
     for s in run.paint.iter().filter(|s| s.frame == t) {
-        paint::paint(mesh, &mut det.region, s.center, s.radius, s.mode);
+        paint::paint(mesh, &mut region, s.center, s.radius, s.mode);
     }
-    Ok(det)
+    region
 }
 
 #[cfg(test)]

@@ -568,6 +568,18 @@ fn read_vertices_le(
     }
     let data = &body.bytes[body.pos..body.pos + need];
     let all_f32 = xyz.iter().all(|&k| types[k] == Scalar::F32);
+    if all_f32 && columns.is_empty() {
+        // The common layout (float x, y, z and perhaps other properties nobody asked
+        // for): three fixed offsets, no per-property dispatch.
+        let [ox, oy, oz] = xyz.map(|k| offsets[k]);
+        let f = |r: &[u8], o: usize| f32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
+        out.extend(
+            data.chunks_exact(stride)
+                .map(|r| Vec3::new(f(r, ox), f(r, oy), f(r, oz))),
+        );
+        body.pos += need;
+        return Ok(());
+    }
     for rec in data.chunks_exact(stride) {
         let get = |k: usize| -> f32 {
             let o = offsets[k];
