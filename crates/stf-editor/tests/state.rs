@@ -156,6 +156,35 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     let shown = s.edited_frame().unwrap();
     assert!(shown.mesh.vertex_count() > s.source_frame(5).unwrap().mesh.vertex_count());
 
+    // The gizmo's preview is made off the UI thread: not there on the first call, then
+    // what the library computes; on another frame the last one stays until the new one.
+    let k = PasteIndex(0);
+    assert_eq!(s.paste_preview(k), None);
+    assert!(s.preview_pending());
+    settle(&mut s);
+    let p5 = s.paste_preview(k).expect("the preview of frame 5");
+    let edit = s.paste(k).unwrap().1.clone();
+    let (placement, _) = stf_core::edit::paste_preview(
+        &s.source_frame(5).unwrap().mesh,
+        &clip,
+        &edit,
+        s.project_frame(5),
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!((p5.t, p5.at), (5, placement.at));
+    s.apply(Command::SetFrame(6)).unwrap();
+    settle(&mut s);
+    assert_eq!(
+        s.paste_preview(k).map(|p| p.t),
+        Some(5),
+        "the last one, until made"
+    );
+    settle(&mut s);
+    assert_eq!(s.paste_preview(k).map(|p| p.t), Some(6));
+    s.apply(Command::SetFrame(5)).unwrap();
+    settle(&mut s);
+
     // Undo and redo the paste.
     s.apply(Command::Undo).unwrap();
     s.apply(Command::Undo).unwrap();

@@ -7,8 +7,11 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{channel, Receiver, TryRecvError};
 use std::sync::Arc;
 
+use glam::Vec3;
 use stf_core::clip::FeatureClip;
+use stf_core::edit::ClipEdit;
 use stf_core::extract::{FeatureSet, FrameSource};
+use stf_core::frame_cache::CachedFrame;
 use stf_core::kernels::Kernels;
 use stf_core::project::{PreparedProject, SequenceSpec};
 use stf_core::session::{
@@ -17,7 +20,7 @@ use stf_core::session::{
 use stf_core::Run;
 
 use super::error::{EditorError, EditorResult};
-use super::state::EditedFrame;
+use super::state::{EditedFrame, PastePreview};
 
 /// Asks the window for another frame (a job's progress or result is ready).
 pub type Repaint = Arc<dyn Fn() + Send + Sync>;
@@ -156,6 +159,45 @@ pub fn edited(
             Ok(EditedFrame {
                 mesh: Arc::new(m),
                 normals,
+            })
+        },
+    )
+}
+
+/// Where paste `edit` of `clip` lands on `frame` (target frame `t`, project frame `at_t`):
+/// [`EditorState::paste_preview`](super::state::EditorState::paste_preview) made off the
+/// UI thread. `None` when the clip does not play then or cannot be placed.
+pub fn paste_preview(
+    frame: Arc<CachedFrame>,
+    clip: Arc<FeatureClip>,
+    edit: ClipEdit,
+    t: usize,
+    at_t: i64,
+    kernels: Arc<dyn Kernels>,
+    repaint: Repaint,
+) -> EditorResult<Job<Option<PastePreview>>> {
+    Job::spawn(
+        format!("placing a paste on frame {t}"),
+        0,
+        kernels,
+        repaint,
+        move |_| {
+            let mesh = &frame.mesh;
+            let (placement, footprint) = stf_core::edit::paste_preview(mesh, &clip, &edit, at_t)
+                .ok()
+                .flatten()?;
+            let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
+            let turn = placement.rotation * user.inverse();
+            Some(PastePreview {
+                t,
+                at: placement.at,
+                turn,
+                normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
+                footprint: footprint
+                    .iter()
+                    .step_by((footprint.len() / 3000).max(1))
+                    .filter_map(|&v| mesh.positions.get(v as usize).copied())
+                    .collect(),
             })
         },
     )

@@ -69,6 +69,7 @@ struct Jobs {
     load: Option<Job<stf_core::Result<SharedSource>>>,
     detect: Option<DetectJob>,
     edited: Option<(EditedKey, Job<stf_core::Result<EditedFrame>>)>,
+    preview: Option<(PreviewKey, Job<Option<PastePreview>>)>,
     extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
     copy: Option<Job<Copied>>,
     export: Option<(
@@ -428,6 +429,7 @@ impl EditorState {
             && self.jobs.extract.is_none()
             && self.jobs.copy.is_none()
             && self.jobs.export.is_none()
+            && self.jobs.preview.is_none()
             && (self.features_are_current()
                 || self.failed_features.is_some() && self.failed_features == key)
             && self.wanted_clips().is_empty()
@@ -479,6 +481,7 @@ impl EditorState {
     }
 
     fn poll_jobs(&mut self) {
+        self.take_preview();
         if let Some(r) = self.jobs.load.as_ref().and_then(Job::poll) {
             self.jobs.load = None;
             match r.and_then(|r| r.map_err(EditorError::from)) {
@@ -822,7 +825,9 @@ impl EditorState {
 
     /// Where paste `k` lands at the current frame (or at its first frame when it does
     /// not play now): its point on the surface, the normal it is turned to, and the
-    /// target vertices its stamps move. Cached per paste, frame and edit.
+    /// target vertices its stamps move. Made in the background (a footprint over a frame
+    /// of a million vertices takes longer than a UI pass) and cached per paste, frame and
+    /// edit; until it is made, the last preview of the same paste, if any.
     pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
         let (_, edit) = self.paste(k)?;
         let edit = edit.clone();
@@ -834,37 +839,56 @@ impl EditorState {
             self.frame_of_project_frame(edit.frame)
         };
         let key = (k, t, self.doc.version, self.generation);
-        if let Some((pk, p)) = &self.preview {
-            if *pk == key {
-                return p.clone();
-            }
+        self.take_preview();
+        let last = match &self.preview {
+            Some((pk, p)) if *pk == key => return p.clone(),
+            Some((pk, p)) if pk.0 == k => p.clone(),
+            _ => None,
+        };
+        // One preview job at a time: one for another frame finishes first, so playing
+        // never piles up threads; the latest wanted frame starts after it.
+        if self.jobs.preview.is_some() {
+            return last;
         }
         let frame = self.source_frame(t)?;
-        let mesh = &frame.mesh;
         let at_t = if plays {
             self.project_frame(t)
         } else {
             edit.frame
         };
-        let made = stf_core::edit::paste_preview(mesh, &clip, &edit, at_t)
-            .ok()
-            .flatten()
-            .map(|(placement, footprint)| {
-                let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
-                let turn = placement.rotation * user.inverse();
-                PastePreview {
-                    t,
-                    at: placement.at,
-                    turn,
-                    normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
-                    footprint: footprint
-                        .iter()
-                        .step_by((footprint.len() / 3000).max(1))
-                        .filter_map(|&v| mesh.positions.get(v as usize).copied())
-                        .collect(),
-                }
-            });
-        self.preview = Some((key, made.clone()));
-        made
+        match jobs::paste_preview(
+            frame,
+            clip,
+            edit,
+            t,
+            at_t,
+            self.kernels.clone(),
+            self.repaint.clone(),
+        ) {
+            Ok(job) => self.jobs.preview = Some((key, job)),
+            Err(e) => self.status = e.to_string(),
+        }
+        last
+    }
+
+    /// Stores the paste preview job's result once it is done.
+    fn take_preview(&mut self) {
+        let Some((made_for, job)) = &self.jobs.preview else {
+            return;
+        };
+        let Some(r) = job.poll() else {
+            return;
+        };
+        let made_for = *made_for;
+        self.jobs.preview = None;
+        match r {
+            Ok(p) => self.preview = Some((made_for, p)),
+            Err(e) => self.status = e.to_string(),
+        }
+    }
+
+    /// Whether a paste preview is being made.
+    pub fn preview_pending(&self) -> bool {
+        self.jobs.preview.is_some()
     }
 }
