@@ -184,66 +184,135 @@ impl FrameGeometry {
         Self::build_by_blocks(mesh, BLOCK)
     }
 
-    /// [`FrameGeometry::build`] with the triangle quantities of `block` vertices at a time;
-    /// the result does not depend on `block`.
+    /// [`FrameGeometry::build`] with the triangle quantities of about `block` vertices at a
+    /// time; the result does not depend on `block`.
     fn build_by_blocks(mesh: &TriMesh, block: usize) -> Self {
         let n = mesh.positions.len();
         let vt = VertexTriangles::build(mesh);
         let parallel = n > PAR_MIN;
-        // Every incident triangle gives at most two entries, so `2 |vt|` bounds the
-        // entries; the reserve is address space, touched only as rows are written.
-        let bound = 2 * vt.triangles.len();
-        let mut offsets = Vec::with_capacity(n + 1);
-        offsets.push(0u32);
-        let mut neighbors = Vec::with_capacity(bound);
-        let mut weights = Vec::with_capacity(bound);
-        let mut diffusion_weights = Vec::with_capacity(bound);
-        let mut areas = Vec::with_capacity(n);
-        let mut normals = Vec::with_capacity(n);
-        let mut closed_star = Vec::with_capacity(n);
-        let mut acc = 0u32;
-        let mut append = |chunks: Vec<Rows>| {
-            for c in chunks {
-                for l in c.lens {
-                    acc += l;
-                    offsets.push(acc);
-                }
-                neighbors.extend_from_slice(&c.nbrs);
-                weights.extend_from_slice(&c.weights);
-                diffusion_weights.extend_from_slice(&c.diffusion);
-                areas.extend_from_slice(&c.areas);
-                normals.extend_from_slice(&c.normals);
-                closed_star.extend_from_slice(&c.closed);
-            }
-        };
         if n <= block {
             let tg = TriangleGeometry::build(mesh);
-            append(block_rows(mesh, &vt, &tg, |t| t as usize, 0..n, parallel));
-        } else {
-            // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's
-            // list, so the map needs no clearing between blocks.
-            let mut local = vec![0u32; mesh.triangles.len()];
-            let mut ids: Vec<u32> = Vec::new();
-            let block = block.div_ceil(CHUNK).max(1) * CHUNK;
-            for lo in (0..n).step_by(block) {
-                let hi = (lo + block).min(n);
-                ids.clear();
-                for &t in &vt.triangles[vt.offsets[lo] as usize..vt.offsets[hi] as usize] {
+            let chunks = block_rows(mesh, &vt, &tg, |t| t as usize, n, |k| k, parallel);
+            drop(tg);
+            return Self::appended(n, chunks);
+        }
+        // Row lengths first, so that rows made in any order go straight to their place.
+        let mut offsets = vec![0u32; n + 1];
+        for_chunks_mut(&mut offsets[1..], |c, chunk| {
+            let mut ids = Vec::with_capacity(32);
+            for (k, o) in chunk.iter_mut().enumerate() {
+                *o = row_len(mesh, &vt, c * CHUNK + k, &mut ids);
+            }
+        });
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        let nnz = offsets[n] as usize;
+        let mut neighbors = vec![0u32; nnz];
+        let mut weights = vec![0f32; nnz];
+        let mut diffusion_weights = vec![0f32; nnz];
+        let mut areas = vec![0f32; n];
+        let mut normals = vec![Vec3::ZERO; n];
+        let mut closed_star = vec![false; n];
+        // Blocks of vertices by their first triangle, not by their own index: a subdivided
+        // mesh numbers its new vertices after the old ones, so that every triangle would
+        // have its corners in three blocks of consecutive indices and be computed three
+        // times.
+        let tblock = 2 * block.max(1);
+        let key = |v: usize| vt.of(v).first().map_or(0, |&t| t as usize / tblock);
+        let blocks = mesh.triangles.len() / tblock + 1;
+        let mut starts = vec![0usize; blocks + 1];
+        for v in 0..n {
+            starts[key(v) + 1] += 1;
+        }
+        for b in 0..blocks {
+            starts[b + 1] += starts[b];
+        }
+        let mut order = vec![0u32; n];
+        let mut next = starts.clone();
+        for v in 0..n {
+            let b = key(v);
+            order[next[b]] = v as u32;
+            next[b] += 1;
+        }
+        drop(next);
+        // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
+        // so the map needs no clearing between blocks.
+        let mut local = vec![0u32; mesh.triangles.len()];
+        let mut ids: Vec<u32> = Vec::new();
+        for b in 0..blocks {
+            let vs = &order[starts[b]..starts[b + 1]];
+            if vs.is_empty() {
+                continue;
+            }
+            ids.clear();
+            for &v in vs {
+                for &t in vt.of(v as usize) {
                     let k = local[t as usize] as usize;
                     if ids.get(k) != Some(&t) {
                         local[t as usize] = ids.len() as u32;
                         ids.push(t);
                     }
                 }
-                let tg = TriangleGeometry::of_triangles(mesh, &ids);
-                let local = &local;
-                let slot = |t: u32| local[t as usize] as usize;
-                append(block_rows(mesh, &vt, &tg, slot, lo..hi, parallel));
+            }
+            let tg = TriangleGeometry::of_triangles(mesh, &ids);
+            let local = &local;
+            let slot = |t: u32| local[t as usize] as usize;
+            let vertex = |k: usize| vs[k] as usize;
+            let chunks = block_rows(mesh, &vt, &tg, slot, vs.len(), vertex, parallel);
+            let mut at = vs.iter();
+            for c in chunks {
+                let mut e = 0;
+                for (i, (&l, &v)) in c.lens.iter().zip(at.by_ref()).enumerate() {
+                    let (v, l) = (v as usize, l as usize);
+                    let o = offsets[v] as usize;
+                    debug_assert_eq!(offsets[v + 1] as usize - o, l);
+                    neighbors[o..o + l].copy_from_slice(&c.nbrs[e..e + l]);
+                    weights[o..o + l].copy_from_slice(&c.weights[e..e + l]);
+                    diffusion_weights[o..o + l].copy_from_slice(&c.diffusion[e..e + l]);
+                    areas[v] = c.areas[i];
+                    normals[v] = c.normals[i];
+                    closed_star[v] = c.closed[i];
+                    e += l;
+                }
             }
         }
-        neighbors.shrink_to_fit();
-        weights.shrink_to_fit();
-        diffusion_weights.shrink_to_fit();
+        Self {
+            laplacian: CotanLaplacian {
+                adjacency: VertexAdjacency { offsets, neighbors },
+                weights,
+                areas,
+                diffusion_weights,
+            },
+            normals,
+            closed_star,
+        }
+    }
+
+    /// The geometry from the rows of every vertex in order.
+    fn appended(n: usize, chunks: Vec<Rows>) -> Self {
+        let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0u32);
+        let mut neighbors = Vec::with_capacity(nnz);
+        let mut weights = Vec::with_capacity(nnz);
+        let mut diffusion_weights = Vec::with_capacity(nnz);
+        let mut areas = Vec::with_capacity(n);
+        let mut normals = Vec::with_capacity(n);
+        let mut closed_star = Vec::with_capacity(n);
+        let mut acc = 0u32;
+        for c in chunks {
+            for l in c.lens {
+                acc += l;
+                offsets.push(acc);
+            }
+            neighbors.extend_from_slice(&c.nbrs);
+            weights.extend_from_slice(&c.weights);
+            diffusion_weights.extend_from_slice(&c.diffusion);
+            areas.extend_from_slice(&c.areas);
+            normals.extend_from_slice(&c.normals);
+            closed_star.extend_from_slice(&c.closed);
+        }
         Self {
             laplacian: CotanLaplacian {
                 adjacency: VertexAdjacency { offsets, neighbors },
@@ -257,20 +326,43 @@ impl FrameGeometry {
     }
 }
 
-/// The rows of the vertices `block`, by chunks, their triangles' quantities at
-/// `tg[slot(t)]`.
+/// The number of distinct neighbours of `v`: the length of its row.
+fn row_len(mesh: &TriMesh, vt: &VertexTriangles, v: usize, ids: &mut Vec<u32>) -> u32 {
+    ids.clear();
+    for &t in vt.of(v) {
+        let tri = mesh.triangles[t as usize];
+        let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
+        ids.push(tri[(i + 1) % 3]);
+        ids.push(tri[(i + 2) % 3]);
+    }
+    ids.sort_unstable();
+    let mut len = 0;
+    let mut last = None;
+    for &j in ids.iter() {
+        if last != Some(j) {
+            len += 1;
+            last = Some(j);
+        }
+    }
+    len
+}
+
+/// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
+/// quantities at `tg[slot(t)]`.
 fn block_rows(
     mesh: &TriMesh,
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
     slot: impl Fn(u32) -> usize + Sync,
-    block: std::ops::Range<usize>,
+    count: usize,
+    vertex: impl Fn(usize) -> usize + Sync,
     parallel: bool,
 ) -> Vec<Rows> {
-    let k = block.len().div_ceil(CHUNK);
+    let k = count.div_ceil(CHUNK);
     let one = |c: usize| {
-        let lo = block.start + c * CHUNK;
-        gather_rows(mesh, vt, tg, &slot, lo, (lo + CHUNK).min(block.end))
+        let lo = c * CHUNK;
+        let vs = (lo..(lo + CHUNK).min(count)).map(&vertex);
+        gather_rows(mesh, vt, tg, &slot, vs)
     };
     if parallel {
         (0..k).into_par_iter().map(one).collect()
@@ -279,16 +371,15 @@ fn block_rows(
     }
 }
 
-/// The rows of vertices `lo..hi`, their triangles' quantities at `tg[slot(t)]`.
+/// The rows of the vertices `vs`, their triangles' quantities at `tg[slot(t)]`.
 fn gather_rows(
     mesh: &TriMesh,
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
     slot: &impl Fn(u32) -> usize,
-    lo: usize,
-    hi: usize,
+    vs: impl ExactSizeIterator<Item = usize>,
 ) -> Rows {
-    let m = hi - lo;
+    let m = vs.len();
     let mut out = Rows {
         lens: Vec::with_capacity(m),
         nbrs: Vec::with_capacity(m * 7),
@@ -299,7 +390,7 @@ fn gather_rows(
         closed: Vec::with_capacity(m),
     };
     let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
-    for v in lo..hi {
+    for v in vs {
         row.clear();
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
