@@ -277,9 +277,28 @@ impl FrameGeometry {
                 }
             }
         }
+        Self::from_columns(
+            VertexAdjacency { offsets, neighbors },
+            weights,
+            diffusion_weights,
+            areas,
+            normals,
+            closed_star,
+        )
+    }
+
+    /// The geometry from its columns.
+    fn from_columns(
+        adjacency: VertexAdjacency,
+        weights: Vec<f32>,
+        diffusion_weights: Vec<f32>,
+        areas: Vec<f32>,
+        normals: Vec<Vec3>,
+        closed_star: Vec<bool>,
+    ) -> Self {
         Self {
             laplacian: CotanLaplacian {
-                adjacency: VertexAdjacency { offsets, neighbors },
+                adjacency,
                 weights,
                 areas,
                 diffusion_weights,
@@ -313,16 +332,14 @@ impl FrameGeometry {
             normals.extend_from_slice(&c.normals);
             closed_star.extend_from_slice(&c.closed);
         }
-        Self {
-            laplacian: CotanLaplacian {
-                adjacency: VertexAdjacency { offsets, neighbors },
-                weights,
-                areas,
-                diffusion_weights,
-            },
+        Self::from_columns(
+            VertexAdjacency { offsets, neighbors },
+            weights,
+            diffusion_weights,
+            areas,
             normals,
             closed_star,
-        }
+        )
     }
 }
 

@@ -182,6 +182,27 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     );
     settle(&mut s);
     assert_eq!(s.paste_preview(k).map(|p| p.t), Some(6));
+    // Edited on the same frame (a gizmo drag), it is placed at once: each drag step
+    // starts from the new placement.
+    let mut moved = s.paste(k).unwrap().1.clone();
+    moved.at = moved.at.map(|a| a + glam::Vec3::new(0.05, 0.0, 0.0));
+    s.apply(Command::EditPaste {
+        paste: k,
+        edit: Box::new(moved.clone()),
+        label: "move paste",
+    })
+    .unwrap();
+    let now = s.paste_preview(k).expect("placed at once");
+    let (placement, _) = stf_core::edit::paste_preview(
+        &s.source_frame(6).unwrap().mesh,
+        &clip,
+        &moved,
+        s.project_frame(6),
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!((now.t, now.at), (6, placement.at));
+    s.apply(Command::Undo).unwrap();
     s.apply(Command::SetFrame(5)).unwrap();
     settle(&mut s);
 

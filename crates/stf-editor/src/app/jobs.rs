@@ -181,26 +181,35 @@ pub fn paste_preview(
         0,
         kernels,
         repaint,
-        move |_| {
-            let mesh = &frame.mesh;
-            let (placement, footprint) = stf_core::edit::paste_preview(mesh, &clip, &edit, at_t)
-                .ok()
-                .flatten()?;
-            let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
-            let turn = placement.rotation * user.inverse();
-            Some(PastePreview {
-                t,
-                at: placement.at,
-                turn,
-                normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
-                footprint: footprint
-                    .iter()
-                    .step_by((footprint.len() / 3000).max(1))
-                    .filter_map(|&v| mesh.positions.get(v as usize).copied())
-                    .collect(),
-            })
-        },
+        move |_| place_paste(&frame, &clip, &edit, t, at_t),
     )
+}
+
+/// Where paste `edit` of `clip` lands on `frame`, now (see [`paste_preview`]).
+pub fn place_paste(
+    frame: &CachedFrame,
+    clip: &FeatureClip,
+    edit: &ClipEdit,
+    t: usize,
+    at_t: i64,
+) -> Option<PastePreview> {
+    let mesh = &frame.mesh;
+    let (placement, footprint) = stf_core::edit::paste_preview(mesh, clip, edit, at_t)
+        .ok()
+        .flatten()?;
+    let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
+    let turn = placement.rotation * user.inverse();
+    Some(PastePreview {
+        t,
+        at: placement.at,
+        turn,
+        normal: turn * clip.base().map_or(Vec3::Z, |b| b.normal),
+        footprint: footprint
+            .iter()
+            .step_by((footprint.len() / 3000).max(1))
+            .filter_map(|&v| mesh.positions.get(v as usize).copied())
+            .collect(),
+    })
 }
 
 /// The features of a sequence, on half the cores (at least one thread): the other half

@@ -825,9 +825,11 @@ impl EditorState {
 
     /// Where paste `k` lands at the current frame (or at its first frame when it does
     /// not play now): its point on the surface, the normal it is turned to, and the
-    /// target vertices its stamps move. Made in the background (a footprint over a frame
-    /// of a million vertices takes longer than a UI pass) and cached per paste, frame and
-    /// edit; until it is made, the last preview of the same paste, if any.
+    /// target vertices its stamps move. Cached per paste, frame and edit. On another
+    /// frame (playing, scrubbing) it is made in the background, a footprint over a frame
+    /// of a million vertices taking longer than a UI pass, and until then the last
+    /// preview of the same paste is returned. The same paste edited on the same frame
+    /// (a gizmo drag, whose every step starts from the new placement) is placed at once.
     pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
         let (_, edit) = self.paste(k)?;
         let edit = edit.clone();
@@ -840,8 +842,19 @@ impl EditorState {
         };
         let key = (k, t, self.doc.version, self.generation);
         self.take_preview();
+        let at_t = if plays {
+            self.project_frame(t)
+        } else {
+            edit.frame
+        };
         let last = match &self.preview {
             Some((pk, p)) if *pk == key => return p.clone(),
+            Some((pk, _)) if pk.0 == k && pk.1 == t => {
+                let frame = self.source_frame(t)?;
+                let made = jobs::place_paste(&frame, &clip, &edit, t, at_t);
+                self.preview = Some((key, made.clone()));
+                return made;
+            }
             Some((pk, p)) if pk.0 == k => p.clone(),
             _ => None,
         };
@@ -851,11 +864,6 @@ impl EditorState {
             return last;
         }
         let frame = self.source_frame(t)?;
-        let at_t = if plays {
-            self.project_frame(t)
-        } else {
-            edit.frame
-        };
         match jobs::paste_preview(
             frame,
             clip,
