@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{detect_region, DetectParams, FrameGeometry};
+use crate::detect::{select_region, DetectParams, FrameGeometry};
 use crate::error::{Error, Result};
 use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
@@ -283,7 +283,7 @@ pub fn analyze_frame(
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let geometry = FrameGeometry::build(mesh);
-    let region = detect_region(mesh, &geometry, t, &params.detect, run)?;
+    let region = select_region(mesh, &geometry, t, &params.detect, run)?;
     let mut feats = frame_features(mesh, &geometry, &region, t);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {

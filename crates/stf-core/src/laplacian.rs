@@ -194,174 +194,186 @@ impl FrameGeometry {
             let tg = TriangleGeometry::build(mesh);
             let chunks = block_rows(mesh, &vt, &tg, |t| t as usize, n, |k| k, parallel);
             drop(tg);
-            return Self::appended(n, chunks);
+            return Columns::appended(n, chunks).into_geometry();
         }
-        // Row lengths first, so that rows made in any order go straight to their place.
-        let mut offsets = vec![0u32; n + 1];
-        for_chunks_mut(&mut offsets[1..], |c, chunk| {
-            let mut ids = Vec::with_capacity(32);
-            for (k, o) in chunk.iter_mut().enumerate() {
-                *o = row_len(mesh, &vt, c * CHUNK + k, &mut ids);
-            }
-        });
-        for v in 0..n {
-            offsets[v + 1] += offsets[v];
-        }
-        let nnz = offsets[n] as usize;
-        let mut neighbors = vec![0u32; nnz];
-        let mut weights = vec![0f32; nnz];
-        let mut diffusion_weights = vec![0f32; nnz];
-        let mut areas = vec![0f32; n];
-        let mut normals = vec![Vec3::ZERO; n];
-        let mut closed_star = vec![false; n];
-        // Blocks of vertices by their first triangle, not by their own index: a subdivided
-        // mesh numbers its new vertices after the old ones, so that every triangle would
-        // have its corners in three blocks of consecutive indices and be computed three
-        // times.
-        let tblock = 2 * block.max(1);
-        let key = |v: usize| vt.of(v).first().map_or(0, |&t| t as usize / tblock);
-        let blocks = mesh.triangles.len() / tblock + 1;
-        let mut starts = vec![0usize; blocks + 1];
-        for v in 0..n {
-            starts[key(v) + 1] += 1;
-        }
-        for b in 0..blocks {
-            starts[b + 1] += starts[b];
-        }
-        let mut order = vec![0u32; n];
-        let mut next = starts.clone();
-        for v in 0..n {
-            let b = key(v);
-            order[next[b]] = v as u32;
-            next[b] += 1;
-        }
-        drop(next);
+        let mut out = Columns::sized(row_offsets(mesh, &vt));
+        let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
         let mut local = vec![0u32; mesh.triangles.len()];
         let mut ids: Vec<u32> = Vec::new();
-        for b in 0..blocks {
-            let vs = &order[starts[b]..starts[b + 1]];
-            if vs.is_empty() {
-                continue;
-            }
+        for w in starts.windows(2) {
+            let vs = &order[w[0]..w[1]];
             ids.clear();
-            for &v in vs {
-                for &t in vt.of(v as usize) {
-                    let k = local[t as usize] as usize;
-                    if ids.get(k) != Some(&t) {
-                        local[t as usize] = ids.len() as u32;
-                        ids.push(t);
-                    }
+            for &t in vs.iter().flat_map(|&v| vt.of(v as usize)) {
+                if ids.get(local[t as usize] as usize) != Some(&t) {
+                    local[t as usize] = ids.len() as u32;
+                    ids.push(t);
                 }
             }
             let tg = TriangleGeometry::of_triangles(mesh, &ids);
-            let local = &local;
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
-            let chunks = block_rows(mesh, &vt, &tg, slot, vs.len(), vertex, parallel);
-            let mut at = vs.iter();
-            for c in chunks {
-                let mut e = 0;
-                for (i, (&l, &v)) in c.lens.iter().zip(at.by_ref()).enumerate() {
-                    let (v, l) = (v as usize, l as usize);
-                    let o = offsets[v] as usize;
-                    debug_assert_eq!(offsets[v + 1] as usize - o, l);
-                    neighbors[o..o + l].copy_from_slice(&c.nbrs[e..e + l]);
-                    weights[o..o + l].copy_from_slice(&c.weights[e..e + l]);
-                    diffusion_weights[o..o + l].copy_from_slice(&c.diffusion[e..e + l]);
-                    areas[v] = c.areas[i];
-                    normals[v] = c.normals[i];
-                    closed_star[v] = c.closed[i];
-                    e += l;
-                }
-            }
+            out.place(
+                vs,
+                block_rows(mesh, &vt, &tg, slot, vs.len(), vertex, parallel),
+            );
         }
-        Self::from_columns(
-            VertexAdjacency { offsets, neighbors },
-            weights,
-            diffusion_weights,
-            areas,
-            normals,
-            closed_star,
-        )
+        out.into_geometry()
     }
+}
 
-    /// The geometry from its columns.
-    fn from_columns(
-        adjacency: VertexAdjacency,
-        weights: Vec<f32>,
-        diffusion_weights: Vec<f32>,
-        areas: Vec<f32>,
-        normals: Vec<Vec3>,
-        closed_star: Vec<bool>,
-    ) -> Self {
-        Self {
-            laplacian: CotanLaplacian {
-                adjacency,
-                weights,
-                areas,
-                diffusion_weights,
-            },
-            normals,
-            closed_star,
-        }
-    }
+/// The columns of a [`FrameGeometry`] being assembled.
+struct Columns {
+    offsets: Vec<u32>,
+    neighbors: Vec<u32>,
+    weights: Vec<f32>,
+    diffusion_weights: Vec<f32>,
+    areas: Vec<f32>,
+    normals: Vec<Vec3>,
+    closed_star: Vec<bool>,
+}
 
-    /// The geometry from the rows of every vertex in order.
+impl Columns {
+    /// The rows of every vertex, in vertex order.
     fn appended(n: usize, chunks: Vec<Rows>) -> Self {
         let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
-        let mut offsets = Vec::with_capacity(n + 1);
-        offsets.push(0u32);
-        let mut neighbors = Vec::with_capacity(nnz);
-        let mut weights = Vec::with_capacity(nnz);
-        let mut diffusion_weights = Vec::with_capacity(nnz);
-        let mut areas = Vec::with_capacity(n);
-        let mut normals = Vec::with_capacity(n);
-        let mut closed_star = Vec::with_capacity(n);
+        let mut out = Columns {
+            offsets: Vec::with_capacity(n + 1),
+            neighbors: Vec::with_capacity(nnz),
+            weights: Vec::with_capacity(nnz),
+            diffusion_weights: Vec::with_capacity(nnz),
+            areas: Vec::with_capacity(n),
+            normals: Vec::with_capacity(n),
+            closed_star: Vec::with_capacity(n),
+        };
+        out.offsets.push(0);
         let mut acc = 0u32;
         for c in chunks {
             for l in c.lens {
                 acc += l;
-                offsets.push(acc);
+                out.offsets.push(acc);
             }
-            neighbors.extend_from_slice(&c.nbrs);
-            weights.extend_from_slice(&c.weights);
-            diffusion_weights.extend_from_slice(&c.diffusion);
-            areas.extend_from_slice(&c.areas);
-            normals.extend_from_slice(&c.normals);
-            closed_star.extend_from_slice(&c.closed);
+            out.neighbors.extend_from_slice(&c.nbrs);
+            out.weights.extend_from_slice(&c.weights);
+            out.diffusion_weights.extend_from_slice(&c.diffusion);
+            out.areas.extend_from_slice(&c.areas);
+            out.normals.extend_from_slice(&c.normals);
+            out.closed_star.extend_from_slice(&c.closed);
         }
-        Self::from_columns(
-            VertexAdjacency { offsets, neighbors },
-            weights,
-            diffusion_weights,
-            areas,
-            normals,
-            closed_star,
-        )
+        out
+    }
+
+    /// Zeroed columns for the rows at `offsets`, to be [`Columns::place`]d in any order.
+    fn sized(offsets: Vec<u32>) -> Self {
+        let n = offsets.len().saturating_sub(1);
+        let nnz = offsets.last().map_or(0, |&e| e as usize);
+        Columns {
+            offsets,
+            neighbors: vec![0; nnz],
+            weights: vec![0.0; nnz],
+            diffusion_weights: vec![0.0; nnz],
+            areas: vec![0.0; n],
+            normals: vec![Vec3::ZERO; n],
+            closed_star: vec![false; n],
+        }
+    }
+
+    /// Writes the rows `chunks` of the vertices `vs` (in that order) to their places.
+    fn place(&mut self, vs: &[u32], chunks: Vec<Rows>) {
+        let mut vs = vs.iter();
+        for c in chunks {
+            let mut e = 0;
+            for (i, (&l, &v)) in c.lens.iter().zip(vs.by_ref()).enumerate() {
+                let (v, l) = (v as usize, l as usize);
+                let o = self.offsets[v] as usize;
+                debug_assert_eq!(self.offsets[v + 1] as usize - o, l);
+                self.neighbors[o..o + l].copy_from_slice(&c.nbrs[e..e + l]);
+                self.weights[o..o + l].copy_from_slice(&c.weights[e..e + l]);
+                self.diffusion_weights[o..o + l].copy_from_slice(&c.diffusion[e..e + l]);
+                self.areas[v] = c.areas[i];
+                self.normals[v] = c.normals[i];
+                self.closed_star[v] = c.closed[i];
+                e += l;
+            }
+        }
+    }
+
+    fn into_geometry(self) -> FrameGeometry {
+        FrameGeometry {
+            laplacian: CotanLaplacian {
+                adjacency: VertexAdjacency {
+                    offsets: self.offsets,
+                    neighbors: self.neighbors,
+                },
+                weights: self.weights,
+                areas: self.areas,
+                diffusion_weights: self.diffusion_weights,
+            },
+            normals: self.normals,
+            closed_star: self.closed_star,
+        }
     }
 }
 
-/// The number of distinct neighbours of `v`: the length of its row.
-fn row_len(mesh: &TriMesh, vt: &VertexTriangles, v: usize, ids: &mut Vec<u32>) -> u32 {
-    ids.clear();
-    for &t in vt.of(v) {
-        let tri = mesh.triangles[t as usize];
-        let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
-        ids.push(tri[(i + 1) % 3]);
-        ids.push(tri[(i + 2) % 3]);
-    }
-    ids.sort_unstable();
-    let mut len = 0;
-    let mut last = None;
-    for &j in ids.iter() {
-        if last != Some(j) {
-            len += 1;
-            last = Some(j);
+/// The row starts of every vertex (distinct neighbours counted first, so that rows made
+/// in any order go straight to their place); `n + 1` entries.
+fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<u32> {
+    let n = mesh.positions.len();
+    let mut offsets = vec![0u32; n + 1];
+    for_chunks_mut(&mut offsets[1..], |c, chunk| {
+        let mut ids = Vec::with_capacity(32);
+        for (k, o) in chunk.iter_mut().enumerate() {
+            let v = c * CHUNK + k;
+            ids.clear();
+            for &t in vt.of(v) {
+                let tri = mesh.triangles[t as usize];
+                let i = corner_of(tri, v);
+                ids.extend([tri[(i + 1) % 3], tri[(i + 2) % 3]]);
+            }
+            ids.sort_unstable();
+            ids.dedup();
+            *o = ids.len() as u32;
         }
+    });
+    for v in 0..n {
+        offsets[v + 1] += offsets[v];
     }
-    len
+    offsets
+}
+
+/// The vertices grouped by their first triangle's block of `tblock` triangles (ascending
+/// within a group), and the groups' starts. By first triangle, not by index: a subdivided
+/// mesh numbers its new vertices after the old ones, so that with blocks of consecutive
+/// indices a triangle's corners fall in several blocks and it is computed in each.
+fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usize>) {
+    let n = vt.offsets.len().saturating_sub(1);
+    let key = |v: usize| vt.of(v).first().map_or(0, |&t| t as usize / tblock);
+    let groups = (0..n).map(key).max().map_or(0, |k| k + 1);
+    let mut starts = vec![0usize; groups + 1];
+    for v in 0..n {
+        starts[key(v) + 1] += 1;
+    }
+    for g in 0..groups {
+        starts[g + 1] += starts[g];
+    }
+    let mut next = starts.clone();
+    let mut order = vec![0u32; n];
+    for v in 0..n {
+        let g = key(v);
+        order[next[g]] = v as u32;
+        next[g] += 1;
+    }
+    (order, starts)
+}
+
+/// Which corner of `tri` is vertex `v` (0 when none is: a mesh that passed validation
+/// has none such).
+// Forced inline: left to the compiler, the row loops cost 1M more instructions on a
+// 20k-vertex frame (callgrind).
+#[inline(always)]
+fn corner_of(tri: [u32; 3], v: usize) -> usize {
+    tri.iter().position(|&x| x as usize == v).unwrap_or(0)
 }
 
 /// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
@@ -414,7 +426,7 @@ fn gather_rows(
         for &t in vt.of(v) {
             let tri = mesh.triangles[t as usize];
             let s = slot(t);
-            let i = tri.iter().position(|&x| x as usize == v).unwrap_or(0);
+            let i = corner_of(tri, v);
             let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
             let cots = tg.cot[s];
             // The edge v–b is opposite corner a, the edge v–a opposite corner b.

@@ -162,17 +162,15 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     assert_eq!(s.paste_preview(k), None);
     assert!(s.preview_pending());
     settle(&mut s);
+    // Where the library places `edit` on frame `t`.
+    let placed = |s: &EditorState, edit: &stf_core::edit::ClipEdit, t: usize| {
+        let mesh = &s.source_frame(t).unwrap().mesh;
+        let p = stf_core::edit::paste_preview(mesh, &clip, edit, s.project_frame(t));
+        p.unwrap().unwrap().0.at
+    };
     let p5 = s.paste_preview(k).expect("the preview of frame 5");
     let edit = s.paste(k).unwrap().1.clone();
-    let (placement, _) = stf_core::edit::paste_preview(
-        &s.source_frame(5).unwrap().mesh,
-        &clip,
-        &edit,
-        s.project_frame(5),
-    )
-    .unwrap()
-    .unwrap();
-    assert_eq!((p5.t, p5.at), (5, placement.at));
+    assert_eq!((p5.t, p5.at), (5, placed(&s, &edit, 5)));
     s.apply(Command::SetFrame(6)).unwrap();
     settle(&mut s);
     assert_eq!(
@@ -193,15 +191,12 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     })
     .unwrap();
     let now = s.paste_preview(k).expect("placed at once");
-    let (placement, _) = stf_core::edit::paste_preview(
-        &s.source_frame(6).unwrap().mesh,
-        &clip,
-        &moved,
-        s.project_frame(6),
-    )
-    .unwrap()
-    .unwrap();
-    assert_eq!((now.t, now.at), (6, placement.at));
+    assert_eq!((now.t, now.at), (6, placed(&s, &moved, 6)));
+    assert_ne!(
+        placed(&s, &moved, 6),
+        placed(&s, &edit, 6),
+        "the move moved it"
+    );
     s.apply(Command::Undo).unwrap();
     s.apply(Command::SetFrame(5)).unwrap();
     settle(&mut s);

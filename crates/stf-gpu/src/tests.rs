@@ -158,10 +158,10 @@ fn gpu_mask_only_detection_reads_back_one_bit_per_vertex_and_selects_the_same() 
         return;
     }
     // A context of its own: the shared one's byte count moves with the other tests.
-    let ctx = GpuContext::new().unwrap();
-    let run_kernels = GpuKernels {
+    let kernels = GpuKernels {
         context: Arc::new(GpuContext::new().unwrap()),
     };
+    let ctx = &kernels.context;
     for mesh in [wavy(61), wavy(40)] {
         let n = mesh.vertex_count();
         let g = FrameGeometry::build(&mesh);
@@ -197,10 +197,9 @@ fn gpu_mask_only_detection_reads_back_one_bit_per_vertex_and_selects_the_same() 
             "a selection that can differ"
         );
         // Through the kernels trait, as the extraction calls it.
-        let k_before = run_kernels.context.bytes_read_back();
-        let run = stf_core::Run::on(&run_kernels);
-        let through = stf_core::detect::detect_region(&mesh, &g, 0, &params, &run).unwrap();
-        assert_eq!(run_kernels.context.bytes_read_back() - k_before, 4 * words);
+        let run = stf_core::Run::on(&kernels);
+        let through = stf_core::detect::select_region(&mesh, &g, 0, &params, &run).unwrap();
+        assert_eq!(ctx.bytes_read_back() - after, 4 * words);
         assert_eq!(through.mask(), full.region.mask());
     }
 }

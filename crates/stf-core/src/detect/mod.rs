@@ -228,7 +228,7 @@ pub fn detect(
 
 /// The region of [`detect`] without the fields: what the extraction needs, so that device
 /// kernels read back one bit per vertex ([`Kernels::select_region`](crate::Kernels::select_region)).
-pub fn detect_region(
+pub fn select_region(
     mesh: &TriMesh,
     geometry: &FrameGeometry,
     t: usize,

@@ -567,42 +567,27 @@ fn read_vertices_le(
         );
     }
     let data = &body.bytes[body.pos..body.pos + need];
-    let all_f32 = xyz.iter().all(|&k| types[k] == Scalar::F32);
-    if all_f32 && columns.is_empty() {
-        // The common layout (float x, y, z and perhaps other properties nobody asked
-        // for): three fixed offsets, no per-property dispatch.
+    let records = || data.chunks_exact(stride);
+    let scalar = |rec: &[u8], k: usize| -> f32 {
+        let mut b = Body {
+            bytes: rec,
+            pos: offsets[k],
+            enc: Encoding::BinaryLe,
+        };
+        b.read(types[k]).ok().flatten().unwrap_or(0.0) as f32
+    };
+    if xyz.iter().all(|&k| types[k] == Scalar::F32) {
+        // The common layout: three fixed offsets, no per-property dispatch.
         let [ox, oy, oz] = xyz.map(|k| offsets[k]);
         let f = |r: &[u8], o: usize| f32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
+        out.extend(records().map(|r| Vec3::new(f(r, ox), f(r, oy), f(r, oz))));
+    } else {
         out.extend(
-            data.chunks_exact(stride)
-                .map(|r| Vec3::new(f(r, ox), f(r, oy), f(r, oz))),
+            records().map(|r| Vec3::new(scalar(r, xyz[0]), scalar(r, xyz[1]), scalar(r, xyz[2]))),
         );
-        body.pos += need;
-        return Ok(());
     }
-    for rec in data.chunks_exact(stride) {
-        let get = |k: usize| -> f32 {
-            let o = offsets[k];
-            if all_f32 {
-                f32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]])
-            } else {
-                let mut b = Body {
-                    bytes: rec,
-                    pos: o,
-                    enc: Encoding::BinaryLe,
-                };
-                b.read(types[k]).ok().flatten().unwrap_or(0.0) as f32
-            }
-        };
-        out.push(Vec3::new(get(xyz[0]), get(xyz[1]), get(xyz[2])));
-        for (c, &k) in columns.iter_mut().zip(extra) {
-            let mut b = Body {
-                bytes: rec,
-                pos: offsets[k],
-                enc: Encoding::BinaryLe,
-            };
-            c.push(b.read(types[k]).ok().flatten().unwrap_or(0.0) as f32);
-        }
+    for (c, &k) in columns.iter_mut().zip(extra) {
+        c.extend(records().map(|r| scalar(r, k)));
     }
     body.pos += need;
     Ok(())

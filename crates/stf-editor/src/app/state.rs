@@ -834,19 +834,13 @@ impl EditorState {
         let (_, edit) = self.paste(k)?;
         let edit = edit.clone();
         let clip = self.clip_of(k)?;
-        let plays = edit.at_frame(&clip, self.project_frame(self.t)).is_some();
-        let t = if plays {
-            self.t
+        let now = self.project_frame(self.t);
+        let (t, at_t) = if edit.at_frame(&clip, now).is_some() {
+            (self.t, now)
         } else {
-            self.frame_of_project_frame(edit.frame)
+            (self.frame_of_project_frame(edit.frame), edit.frame)
         };
         let key = (k, t, self.doc.version, self.generation);
-        self.take_preview();
-        let at_t = if plays {
-            self.project_frame(t)
-        } else {
-            edit.frame
-        };
         let last = match &self.preview {
             Some((pk, p)) if *pk == key => return p.clone(),
             Some((pk, _)) if pk.0 == k && pk.1 == t => {
@@ -889,7 +883,13 @@ impl EditorState {
         };
         let made_for = *made_for;
         self.jobs.preview = None;
+        // A drag may have placed the same paste on the same frame for a later edit
+        // meanwhile: the job's older placement does not replace it.
+        let superseded = self.preview.as_ref().is_some_and(|(pk, _)| {
+            (pk.0, pk.1) == (made_for.0, made_for.1) && (pk.2, pk.3) > (made_for.2, made_for.3)
+        });
         match r {
+            Ok(_) if superseded => {}
             Ok(p) => self.preview = Some((made_for, p)),
             Err(e) => self.status = e.to_string(),
         }
