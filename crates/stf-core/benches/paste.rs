@@ -75,6 +75,13 @@ fn benches(c: &mut Criterion) {
         ("paste_frame_jet_blended", 45),
         ("paste_frame_droplets", 60),
     ] {
+        // The output's fingerprint: a change meant to keep the output bit for bit keeps it.
+        let out = paste_clip_frame(&frames[t], &clip, &edit, t as i64).expect("paste");
+        eprintln!(
+            "{name}: {} vertices, fingerprint {:016x}",
+            out.vertex_count(),
+            fingerprint(&out)
+        );
         g.bench_function(name, |b| {
             b.iter(|| paste_clip_frame(&frames[t], &clip, &edit, t as i64).expect("paste"))
         });
@@ -87,6 +94,20 @@ fn benches(c: &mut Criterion) {
         })
     });
     g.finish();
+}
+
+/// FNV-1a over the positions' bits and the triangles.
+fn fingerprint(m: &stf_core::mesh::TriMesh) -> u64 {
+    let words = m
+        .positions
+        .iter()
+        .flat_map(|p| p.to_array().map(f32::to_bits))
+        .chain(m.triangles.iter().flatten().copied());
+    words.fold(0xcbf2_9ce4_8422_2325, |h, w| {
+        w.to_le_bytes()
+            .iter()
+            .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    })
 }
 
 criterion_group!(paste, benches);

@@ -336,6 +336,15 @@ fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
     out.iter().map(|p| p.as_vec3()).collect()
 }
 
+/// Whether no value is infinite or NaN. Without an early exit the test runs over whole
+/// vectors (a stamp's maps are checked at every paste).
+fn all_finite(values: &[f32]) -> bool {
+    const EXPONENT: u32 = 0x7f80_0000;
+    values.iter().fold(0u32, |bad, x| {
+        bad | u32::from(x.to_bits() & EXPONENT == EXPONENT)
+    }) == 0
+}
+
 /// Vertices on an edge with other than two faces (the patch border, or non-manifold).
 pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
     let mut edges: Vec<(u32, u32)> = mesh
@@ -603,12 +612,9 @@ impl Stamp {
         if !(self.extent_max.cmpgt(self.extent_min).all()) {
             return Err(bad("empty extent"));
         }
-        let finite = self
-            .displacement
-            .iter()
-            .chain(&self.normal_map)
-            .all(|a| a.iter().all(|x| x.is_finite()))
-            && self.height.iter().all(|x| x.is_finite())
+        let finite = all_finite(self.displacement.as_flattened())
+            && all_finite(self.normal_map.as_flattened())
+            && all_finite(&self.height)
             && self.amplitude.is_finite()
             && self.detail.is_finite()
             && self.detail > 0.0;
@@ -765,5 +771,22 @@ mod tests {
         let mut b = s.clone();
         b.displacement[0][1] = f32::NAN;
         assert!(b.validate().is_err());
+        // Every map, every value: the last texel's, infinite of either sign.
+        let last = s.height.len() - 1;
+        for (k, bad) in [f32::INFINITY, f32::NEG_INFINITY, -f32::NAN]
+            .into_iter()
+            .enumerate()
+        {
+            let mut b = s.clone();
+            b.height[last] = bad;
+            assert!(b.validate().is_err());
+            let mut b = s.clone();
+            b.normal_map[last][k] = bad;
+            assert!(b.validate().is_err());
+            let mut b = s.clone();
+            b.displacement[last][2 - k] = bad;
+            assert!(b.validate().is_err());
+        }
+        assert!(s.validate().is_ok());
     }
 }

@@ -51,6 +51,14 @@ impl Footprint {
         }
     }
 
+    /// Makes room for vertices up to `n` without moving the arrays again.
+    pub fn reserve_to(&mut self, n: usize) {
+        let extra = n.saturating_sub(self.coords.len());
+        self.coords.reserve(extra);
+        self.transport.reserve(extra);
+        self.normal.reserve(extra);
+    }
+
     /// Records vertex `new`, made at the midpoint of edge (a, b), by interpolation.
     pub fn split(&mut self, new: u32, a: u32, b: u32) {
         let (a, b, new) = (a as usize, b as usize, new as usize);
@@ -221,24 +229,35 @@ fn smoothed_normals(
 }
 
 /// `steps` smoothing steps over the rows `inner[offsets[i]..offsets[i + 1]]`: each value
-/// becomes the normalised sum of itself and its row, in row order.
+/// becomes the normalised sum of itself and its row, in row order. A large region's rows
+/// are split between threads; each value is computed alike whatever the split.
 fn smooth_rows(n: &mut Vec<Vec3A>, offsets: &[u32], inner: &[u32], steps: usize) {
+    use rayon::prelude::*;
+    const ROWS: usize = 1024;
     let mut next = n.clone();
     for _ in 0..steps {
-        for (i, o) in next.iter_mut().enumerate() {
-            let mut s = n[i];
-            for &j in &inner[offsets[i] as usize..offsets[i + 1] as usize] {
-                s += n[j as usize];
+        let prev: &[Vec3A] = n;
+        let step = |(c, out): (usize, &mut [Vec3A])| {
+            for (k, o) in out.iter_mut().enumerate() {
+                let i = c * ROWS + k;
+                let mut s = prev[i];
+                for &j in &inner[offsets[i] as usize..offsets[i + 1] as usize] {
+                    s += prev[j as usize];
+                }
+                *o = s.normalize_or_zero();
             }
-            *o = s.normalize_or_zero();
+        };
+        if next.len() > 2 * ROWS {
+            next.par_chunks_mut(ROWS).enumerate().for_each(step);
+        } else {
+            next.chunks_mut(ROWS).enumerate().for_each(step);
         }
         std::mem::swap(n, &mut next);
     }
 }
 
-/// The region within geodesic distance `reach` of `point` (on triangle `tri`), its normals
-/// smoothed over `rho`, and their blend at `point` by its barycentric coordinates (not
-/// normalised).
+/// The normals within geodesic distance `reach` of `point` (on triangle `tri`), smoothed
+/// over `rho`, blended at `point` by its barycentric coordinates (not normalised).
 fn smoothed_at(
     mesh: &TriMesh,
     adj: &VertexAdjacency,
@@ -246,21 +265,23 @@ fn smoothed_at(
     point: Vec3,
     reach: f32,
     rho: f32,
-) -> (Vec<(u32, f32)>, Vec<Vec3>, Vec3) {
-    let corners = mesh.triangles[tri];
-    let seeds: Vec<(u32, f32)> = corners
-        .iter()
-        .map(|&v| (v, mesh.positions[v as usize].distance(point)))
-        .collect();
-    let region = grow(adj, &mesh.positions, &seeds, reach);
+) -> Vec3 {
+    let region = grow(adj, &mesh.positions, &seeds_at(mesh, tri, point), reach);
     let edge = median_edge(adj, &mesh.positions, &region);
     let normals = smoothed_normals(mesh, adj, &region, steps_for(rho, edge));
+    blend_at(mesh, tri, point, &normals)
+}
+
+/// The per-vertex `values` of triangle `tri`'s corners blended at `point` by its
+/// barycentric coordinates.
+fn blend_at(mesh: &TriMesh, tri: usize, point: Vec3, values: &[Vec3]) -> Vec3 {
+    let corners = mesh.triangles[tri];
     let w = measures::barycentric(point, mesh.corners(tri));
     let mut n = Vec3::ZERO;
     for k in 0..3 {
-        n += w[k] * normals[corners[k] as usize];
+        n += w[k] * values[corners[k] as usize];
     }
-    (region, normals, n)
+    n
 }
 
 /// Smoothing steps for a radius: diffusion spreads about √steps edges.
@@ -332,24 +353,122 @@ pub(super) fn projected(mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed) -> Fo
     fp
 }
 
-/// The footprint over the surface, from the target point nearest the placed origin, by a
-/// discrete exponential map. `None` when no target point lies within `reach` of the placed
-/// origin.
+/// A layer's footprint over the surface before its normals are smoothed: the seed (the
+/// target point nearest the placed origin) and the region within the stamp's radius plus
+/// the smoothing radius of it, in Dijkstra order.
+struct SurfaceRegion {
+    tri: usize,
+    seed: Vec3,
+    region: Vec<(u32, f32)>,
+    steps: usize,
+}
+
+/// The footprints over the surface of placed stamps, each from the target point nearest
+/// its placed origin, by a discrete exponential map; `None` for a stamp with no target
+/// point within `reach` of its placed origin.
+///
+/// Stamps whose normals are smoothed by the same number of steps (the two clip frames of a
+/// blend, nearly always) share one smoothing over the union of their regions
+/// (ARCHITECTURE.md D7): each region then sees the other's vertices near its border, and
+/// the smoothing is done once instead of once per stamp. A lone stamp's region is its own.
 pub(super) fn on_surface(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    placed: &[(&Placed, f32)],
+) -> Vec<Option<Footprint>> {
+    use rayon::prelude::*;
+    let regions: Vec<Option<SurfaceRegion>> = placed
+        .par_iter()
+        .map(|&(p, reach)| surface_region(mesh, adj, p, reach))
+        .collect();
+    // One smoothed field per distinct step count, over the union of its regions.
+    let mut steps: Vec<usize> = regions.iter().flatten().map(|r| r.steps).collect();
+    steps.sort_unstable();
+    steps.dedup();
+    let fields: Vec<Vec<Vec3>> = steps
+        .iter()
+        .map(|&k| {
+            let union = union_of(
+                mesh.vertex_count(),
+                regions.iter().flatten().filter(|r| r.steps == k),
+            );
+            smoothed_normals(mesh, adj, &union, k)
+        })
+        .collect();
+    placed
+        .par_iter()
+        .zip(&regions)
+        .map(|(&(p, _), r)| {
+            let r = r.as_ref()?;
+            let k = steps.binary_search(&r.steps).ok()?;
+            exponential_map(mesh, adj, p, r, &fields[k])
+        })
+        .collect()
+}
+
+/// The seed and region of `p`'s footprint over the surface, `None` when no target point
+/// lies within `reach` of the placed origin.
+fn surface_region(
     mesh: &TriMesh,
     adj: &VertexAdjacency,
     p: &Placed,
     reach: f32,
-) -> Option<Footprint> {
-    let origin = p.placed_origin();
-    let (tri, seed, d) = closest_point(mesh, origin)?;
+) -> Option<SurfaceRegion> {
+    let (tri, seed, d) = closest_point(mesh, p.placed_origin())?;
     if d > reach {
         return None;
     }
-    let mut fp = Footprint::empty(mesh.vertex_count());
     let rho = p.smoothing_radius();
-    let (region, normals, n_seed) = smoothed_at(mesh, adj, tri, seed, p.radius() + rho, rho);
-    let n_seed = n_seed.normalize_or(p.normal());
+    let region = grow(
+        adj,
+        &mesh.positions,
+        &seeds_at(mesh, tri, seed),
+        p.radius() + rho,
+    );
+    let edge = median_edge(adj, &mesh.positions, &region);
+    Some(SurfaceRegion {
+        tri,
+        seed,
+        steps: steps_for(rho, edge),
+        region,
+    })
+}
+
+/// The corners of triangle `tri`, each at its distance from `point`: the seeds of a
+/// region grown from a point on the triangle.
+fn seeds_at(mesh: &TriMesh, tri: usize, point: Vec3) -> Vec<(u32, f32)> {
+    mesh.triangles[tri]
+        .iter()
+        .map(|&v| (v, mesh.positions[v as usize].distance(point)))
+        .collect()
+}
+
+/// The vertices of several regions, each once, in the order first met.
+fn union_of<'a>(n: usize, regions: impl Iterator<Item = &'a SurfaceRegion>) -> Vec<(u32, f32)> {
+    let mut seen = vec![false; n];
+    let mut union = Vec::new();
+    for r in regions {
+        for &(v, d) in &r.region {
+            if !std::mem::replace(&mut seen[v as usize], true) {
+                union.push((v, d));
+            }
+        }
+    }
+    union
+}
+
+/// The footprint of `p` over region `r`: coordinates by the discrete exponential map,
+/// vertex by vertex in Dijkstra order, with frames carried by the smoothed `normals`.
+fn exponential_map(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    p: &Placed,
+    r: &SurfaceRegion,
+    normals: &[Vec3],
+) -> Option<Footprint> {
+    let (region, seed) = (&r.region, r.seed);
+    let n_seed = blend_at(mesh, r.tri, seed, normals).normalize_or(p.normal());
+    let mut fp = Footprint::empty(mesh.vertex_count());
     // Seed tangent basis, and the map from it to stamp coordinates.
     let e1 = (p.axis_u() - p.axis_u().dot(n_seed) * n_seed)
         .normalize_or(n_seed.any_orthonormal_vector());
@@ -375,7 +494,7 @@ pub(super) fn on_surface(
         let q = Quat::from_rotation_arc(n_seed, n);
         (q, q * e1, q * e2)
     };
-    for &(v, _) in &region {
+    for &(v, _) in region {
         let vi = v as usize;
         let pv = mesh.positions[vi];
         let mut sum = Vec2::ZERO;
@@ -417,7 +536,7 @@ pub fn surface_normal(
     point: Vec3,
     radius: f32,
 ) -> Vec3 {
-    let (_, _, n) = smoothed_at(mesh, adj, tri, point, 2.0 * radius.max(1e-12), radius);
+    let n = smoothed_at(mesh, adj, tri, point, 2.0 * radius.max(1e-12), radius);
     let face = measures::triangle_cross(mesh.corners(tri)).normalize_or_zero();
     n.normalize_or(face)
 }
@@ -430,8 +549,21 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
         return None;
     }
     let mut best: Option<f32> = None;
+    // A crossing within `reach` lies in the segment's box: a triangle whose box, grown far
+    // beyond the slack and the rounding of a crossing, misses it is not tested. (Only a
+    // triangle nearly parallel to the line, whose crossing is rounding noise, could have
+    // passed the test from farther away.)
+    let (a, b) = (from - reach * d, from + reach * d);
+    let round = 1e-4 * (from.abs().max_element() + reach);
+    let (seg_lo, seg_hi) = (a.min(b) - Vec3::splat(round), a.max(b) + Vec3::splat(round));
     for t in 0..mesh.triangle_count() {
-        let Some(along) = measures::line_triangle(from, d, mesh.corners(t), 1e-20, 1e-6) else {
+        let c = mesh.corners(t);
+        let (lo, hi) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
+        let grow = Vec3::splat(1e-2 * (hi - lo).max_element());
+        if (lo - grow).cmpgt(seg_hi).any() || (hi + grow).cmplt(seg_lo).any() {
+            continue;
+        }
+        let Some(along) = measures::line_triangle(from, d, c, 1e-20, 1e-6) else {
             continue;
         };
         if along.abs() <= reach && best.is_none_or(|b| along.abs() < b.abs()) {
@@ -475,5 +607,48 @@ mod tests {
             assert_eq!(closest_point(&mesh, q), oracle(&mesh, q), "at {q}");
         }
         assert_eq!(closest_point(&TriMesh::default(), Vec3::ZERO), None);
+    }
+
+    #[test]
+    fn the_crossing_along_a_line_is_the_brute_force_one() {
+        let oracle = |mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32| {
+            let d = dir.normalize_or_zero();
+            let mut best: Option<f32> = None;
+            for t in 0..mesh.triangle_count() {
+                let Some(s) = measures::line_triangle(from, d, mesh.corners(t), 1e-20, 1e-6) else {
+                    continue;
+                };
+                if s.abs() <= reach && best.is_none_or(|b| s.abs() < b.abs()) {
+                    best = Some(s);
+                }
+            }
+            best.map(|s| from + s * d)
+        };
+        let mut mesh = icosphere(1.0, 3);
+        for p in &mut mesh.positions {
+            *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
+        }
+        let mut hits = 0;
+        for k in 0..300 {
+            let a = k as f32 * 0.731;
+            let r = 0.2 + 0.006 * k as f32;
+            let from = Vec3::new(r * a.cos(), r * a.sin(), r * (1.7 * a).sin());
+            let dir = Vec3::new((2.3 * a).sin(), (1.1 * a).cos(), 0.4);
+            // Short reaches (the paste's: a little more than twice the distance) and long.
+            for reach in [0.01, 0.1, 0.5, 3.0] {
+                let got = along_line(&mesh, from, dir, reach);
+                assert_eq!(
+                    got,
+                    oracle(&mesh, from, dir, reach),
+                    "from {from} reach {reach}"
+                );
+                hits += usize::from(got.is_some());
+            }
+        }
+        assert!(
+            hits > 200,
+            "{hits} crossings: the lines should meet the surface"
+        );
+        assert_eq!(along_line(&mesh, Vec3::ZERO, Vec3::ZERO, 1.0), None);
     }
 }

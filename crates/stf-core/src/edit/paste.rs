@@ -669,38 +669,10 @@ pub(crate) fn paste_stamps_sharing(
         return Ok((target.clone(), stats));
     }
     let mut mesh = target.clone();
-    let footprint = |mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed, on_surface: bool| {
-        // A later clip frame's stamp sits on its own S' (a crater below the pool's level):
-        // its origin may lie a little off the surface.
-        let reach = 3.0 * p.radius();
-        let fp = if on_surface {
-            footprint::on_surface(mesh, adj, p, reach)
-        } else {
-            Some(footprint::projected(mesh, adj, p)).filter(|f| !f.is_empty())
-        };
-        fp.ok_or_else(|| {
-            let o = p.placed_origin();
-            Error::invalid_parameter(format!(
-                "paste at ({:.4}, {:.4}, {:.4}): no target surface within {:.4} of the placed \
-                 stamp (the stamp would change nothing)",
-                o.x,
-                o.y,
-                o.z,
-                if on_surface { reach } else { p.radius() }
-            ))
-        })
-    };
     let adj = adj.get_or_init(|| VertexAdjacency::from_mesh(target));
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
-    // The layers of a blend find their footprints at once (each is independent of the
-    // others); the first error in layer order is the one reported.
-    let found: Vec<Result<Footprint>> = placed
-        .par_iter()
-        .zip(layers.par_iter())
-        .map(|(p, l)| footprint(&mesh, adj, p, l.on_surface))
-        .collect();
-    let mut footprints: Vec<Footprint> = found.into_iter().collect::<Result<_>>()?;
+    let mut footprints = footprints_of(&mesh, adj, &placed, &layers)?;
     let mut samples = Samples {
         of: vec![Vec::new(); placed.len()],
     };
@@ -722,6 +694,15 @@ pub(crate) fn paste_stamps_sharing(
             })
             .collect();
         let budget = budgets.iter().copied().max().unwrap_or(0);
+        // Refinement adds at most `budget` vertices: room for them at once, so the
+        // per-vertex arrays are not copied as they grow.
+        let room = mesh.vertex_count() + budget;
+        for fp in &mut footprints {
+            fp.reserve_to(room);
+        }
+        for row in &mut samples.of {
+            row.reserve(room);
+        }
         let margins: Vec<f32> = placed
             .iter()
             .map(|p| {
@@ -736,7 +717,7 @@ pub(crate) fn paste_stamps_sharing(
                 layer: 0,
                 footprints: &mut footprints,
                 margin: margins[0],
-                moved: Vec::new(),
+                moved: Vec::with_capacity(room),
                 samples: &mut samples,
             };
             let h = options.refine_factor * p.detail();
@@ -753,7 +734,9 @@ pub(crate) fn paste_stamps_sharing(
                     .iter()
                     .map(|p| options.refine_factor * p.detail())
                     .collect(),
-                moved: vec![Vec::new(); placed.len()],
+                moved: (0..placed.len())
+                    .map(|_| Vec::with_capacity(room))
+                    .collect(),
                 samples: &mut samples,
             };
             stats.refined += crate::mesh::refine::refine_guided(&mut mesh, 1.0, budget, &mut guide);
@@ -855,17 +838,21 @@ pub(crate) fn paste_stamps_sharing(
 /// The target vertices that `layers` would move (Π, without refinement): a preview of a
 /// paste's footprint. An error, as for a paste, when a layer finds no surface.
 pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec<u32>> {
-    let adj = VertexAdjacency::from_mesh(target);
-    let mut in_pi = vec![false; target.vertex_count()];
-    for l in layers.iter().filter(|l| l.weight > 0.0) {
+    target.validate()?;
+    let layers: Vec<&StampLayer> = layers.iter().filter(|l| l.weight > 0.0).collect();
+    for l in &layers {
+        l.placement.validate()?;
         l.stamp.validate()?;
-        let p = Placed::new(l.stamp, l.placement);
-        let fp = if l.on_surface {
-            footprint::on_surface(target, &adj, &p, 3.0 * p.radius())
-        } else {
-            Some(footprint::projected(target, &adj, &p))
-        };
-        for (v, c) in fp.iter().flat_map(|f| f.vertices()) {
+    }
+    let placed: Vec<Placed> = layers
+        .iter()
+        .map(|l| Placed::new(l.stamp, l.placement))
+        .collect();
+    let adj = VertexAdjacency::from_mesh(target);
+    let footprints = footprints_of(target, &adj, &placed, &layers)?;
+    let mut in_pi = vec![false; target.vertex_count()];
+    for (p, fp) in placed.iter().zip(&footprints) {
+        for (v, c) in fp.vertices() {
             if p.inside_extent(c) && p.sample(c).0 > 0.0 {
                 in_pi[v] = true;
             }
@@ -874,6 +861,63 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
     Ok((0..target.vertex_count() as u32)
         .filter(|&v| in_pi[v as usize])
         .collect())
+}
+
+/// Each layer's footprint on `mesh` ([`super::footprint`]). The layers find them at once
+/// (each is independent of the others; those over the surface share their smoothing); a
+/// layer that finds no surface is an error naming its point, the first in layer order.
+fn footprints_of(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    placed: &[Placed],
+    layers: &[&StampLayer],
+) -> Result<Vec<Footprint>> {
+    // A later clip frame's stamp sits on its own S' (a crater below the pool's level): its
+    // origin may lie a little off the surface.
+    let reach = |p: &Placed, on_surface: bool| {
+        if on_surface {
+            3.0 * p.radius()
+        } else {
+            p.radius()
+        }
+    };
+    let surface: Vec<(&Placed, f32)> = placed
+        .iter()
+        .zip(layers)
+        .filter(|(_, l)| l.on_surface)
+        .map(|(p, _)| (p, reach(p, true)))
+        .collect();
+    let mut over_surface = footprint::on_surface(mesh, adj, &surface).into_iter();
+    let projected: Vec<Option<Footprint>> = placed
+        .par_iter()
+        .zip(layers.par_iter())
+        .map(|(p, l)| {
+            (!l.on_surface)
+                .then(|| footprint::projected(mesh, adj, p))
+                .filter(|f| !f.is_empty())
+        })
+        .collect();
+    let mut footprints = Vec::with_capacity(placed.len());
+    for ((p, l), fp) in placed.iter().zip(layers).zip(projected) {
+        let fp = if l.on_surface {
+            over_surface.next().flatten()
+        } else {
+            fp
+        };
+        let Some(fp) = fp else {
+            let o = p.placed_origin();
+            return Err(Error::invalid_parameter(format!(
+                "paste at ({:.4}, {:.4}, {:.4}): no target surface within {:.4} of the placed \
+                 stamp (the stamp would change nothing)",
+                o.x,
+                o.y,
+                o.z,
+                reach(p, l.on_surface)
+            )));
+        };
+        footprints.push(fp);
+    }
+    Ok(footprints)
 }
 
 /// Each layer's stamp sampled at its footprint's vertices, each once: refinement, the

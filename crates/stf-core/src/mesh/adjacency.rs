@@ -114,12 +114,10 @@ impl VertexAdjacency {
                 for &t in vt.of(v) {
                     for &w in &mesh.triangles[t as usize] {
                         if w as usize != v {
-                            row.push(w);
+                            insert_sorted(&mut row, w);
                         }
                     }
                 }
-                row.sort_unstable();
-                row.dedup();
                 lens.push(row.len() as u32);
                 nbrs.extend_from_slice(&row);
             }
@@ -163,6 +161,26 @@ impl VertexAdjacency {
     }
 }
 
+/// Inserts `w` into the ascending `row` unless it is there. Rows hold about six
+/// neighbours, each met twice: a scan from the end does less than sorting the twelve and
+/// removing the repeats.
+#[inline]
+fn insert_sorted(row: &mut Vec<u32>, w: u32) {
+    let mut i = row.len();
+    while i > 0 && row[i - 1] > w {
+        i -= 1;
+    }
+    if i > 0 && row[i - 1] == w {
+        return;
+    }
+    row.push(w);
+    let mut j = row.len() - 1;
+    while j > i {
+        row.swap(j, j - 1);
+        j -= 1;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,6 +198,38 @@ mod tests {
             assert_eq!(vt.of(v).len(), 3);
             let expect: Vec<u32> = (0..4).filter(|&w| w != v as u32).collect();
             assert_eq!(a.of(v), expect.as_slice());
+        }
+    }
+
+    #[test]
+    fn rows_are_the_sorted_distinct_corners_of_the_incident_triangles() {
+        // Random triangles over few vertices: repeated corners, non-manifold edges,
+        // triangles naming a vertex twice, high valences. The oracle collects and sorts.
+        let mut rng = crate::synth::SplitMix64(7);
+        let n = 40u32;
+        let triangles: Vec<[u32; 3]> = (0..400)
+            .map(|_| {
+                let mut r = || (rng.next_u64() % n as u64) as u32;
+                [r(), r(), r()]
+            })
+            .collect();
+        let m = TriMesh {
+            positions: vec![Vec3::ZERO; n as usize],
+            triangles,
+        };
+        let a = VertexAdjacency::from_mesh(&m);
+        for v in 0..n {
+            let mut expect: Vec<u32> = m
+                .triangles
+                .iter()
+                .filter(|t| t.contains(&v))
+                .flatten()
+                .copied()
+                .filter(|&w| w != v)
+                .collect();
+            expect.sort_unstable();
+            expect.dedup();
+            assert_eq!(a.of(v as usize), expect.as_slice(), "vertex {v}");
         }
     }
 
