@@ -394,15 +394,16 @@ fn pasted_frame(
     edit: &ClipEdit,
     t: i64,
 ) -> Result<(TriMesh, PasteStats, Vec<PastedPart>)> {
-    // The target's adjacency, built once for the placement and the stamps' footprints.
-    let adj = std::cell::OnceCell::new();
-    let Some(frame) = FramePaste::new(target, &adj, clip, edit, t)? else {
+    // The target's topology, built once for the placement, the stamps' footprints and
+    // refinement.
+    let topology = std::cell::OnceCell::new();
+    let Some(frame) = FramePaste::new(target, &topology, clip, edit, t)? else {
         return Ok((target.clone(), PasteStats::default(), Vec::new()));
     };
     let (mut out, stats) = if frame.layers.is_empty() {
         (target.clone(), PasteStats::default())
     } else {
-        super::paste::paste_stamps_sharing(target, &adj, &frame.layers, &edit.paste)?
+        super::paste::paste_stamps_sharing(target, &topology, &frame.layers, &edit.paste)?
     };
     let mut parts = Vec::new();
     for (m, motion) in frame.meshes {
@@ -462,7 +463,7 @@ struct FramePaste<'a> {
 impl<'a> FramePaste<'a> {
     fn new(
         target: &TriMesh,
-        adj: &std::cell::OnceCell<crate::mesh::VertexAdjacency>,
+        topology: &std::cell::OnceCell<super::paste::Topology>,
         clip: &'a FeatureClip,
         edit: &ClipEdit,
         t: i64,
@@ -478,7 +479,7 @@ impl<'a> FramePaste<'a> {
         let nearest = if alpha < 0.5 { k0 } else { k1 };
         let on_surface = edit.align && edit.at.is_some() && clip.base().is_some();
         let placement = match (on_surface, clip.base()) {
-            (true, Some(base)) => placed_on_surface_with(target, adj, base, &e.placement)?,
+            (true, Some(base)) => placed_on_surface_with(target, topology, base, &e.placement)?,
             _ => e.placement,
         };
         let moved = |offset: Vec3| Placement {
@@ -540,10 +541,10 @@ pub fn placed_on_surface(
     placed_on_surface_with(target, &std::cell::OnceCell::new(), base, p)
 }
 
-/// [`placed_on_surface`] with the target's adjacency built at most once in `adj`.
+/// [`placed_on_surface`] with the target's topology built at most once in `topology`.
 fn placed_on_surface_with(
     target: &TriMesh,
-    adj: &std::cell::OnceCell<crate::mesh::VertexAdjacency>,
+    topology: &std::cell::OnceCell<super::paste::Topology>,
     base: &crate::clip::Stamp,
     p: &Placement,
 ) -> Result<Placement> {
@@ -566,7 +567,9 @@ fn placed_on_surface_with(
             p.at.x, p.at.y, p.at.z
         )));
     }
-    let adj = adj.get_or_init(|| crate::mesh::VertexAdjacency::from_mesh(target));
+    let adj = &topology
+        .get_or_init(|| super::paste::Topology::of(target))
+        .adjacency;
     let n_target = super::footprint::surface_normal(target, adj, tri, point, 0.25 * size);
     // The point under `at` along that normal, not the closest one: on a rippled surface the
     // closest point slides sideways with the ripple's slope.

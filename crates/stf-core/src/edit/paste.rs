@@ -35,7 +35,7 @@ use super::footprint::{self, Footprint};
 use crate::clip::stamp::{boundary_vertices, membrane_positions, Stamp};
 use crate::clip::{sub_mesh, FrameRep};
 use crate::error::{Error, Result};
-use crate::mesh::{TriMesh, VertexAdjacency};
+use crate::mesh::{TriMesh, VertexAdjacency, VertexTriangles};
 
 /// Where and how a clip is placed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -645,11 +645,30 @@ pub fn paste_stamps_with_stats(
     paste_stamps_sharing(target, &std::cell::OnceCell::new(), layers, options)
 }
 
-/// [`paste_stamps_with_stats`] with the target's adjacency built at most once in `adj`
+/// The target's incidence and one-ring adjacency, built at most once for a frame's paste
+/// (the clip's placement, the footprints and refinement read them).
+pub(crate) struct Topology {
+    pub(crate) incidence: VertexTriangles,
+    pub(crate) adjacency: VertexAdjacency,
+}
+
+impl Topology {
+    pub(crate) fn of(mesh: &TriMesh) -> Self {
+        let incidence = VertexTriangles::build(mesh);
+        // One frame pasted alone: its rows are split between threads.
+        let adjacency = VertexAdjacency::build_split(mesh, &incidence);
+        Self {
+            incidence,
+            adjacency,
+        }
+    }
+}
+
+/// [`paste_stamps_with_stats`] with the target's topology built at most once in `topology`
 /// (shared with the placement of the same frame).
 pub(crate) fn paste_stamps_sharing(
     target: &TriMesh,
-    adj: &std::cell::OnceCell<VertexAdjacency>,
+    topology: &std::cell::OnceCell<Topology>,
     layers: &[StampLayer],
     options: &PasteOptions,
 ) -> Result<(TriMesh, PasteStats)> {
@@ -661,15 +680,17 @@ pub(crate) fn paste_stamps_sharing(
         l.stamp.validate()?;
     }
     let layers: Vec<&StampLayer> = layers.iter().filter(|l| l.weight > 0.0).collect();
+    // Each layer's locator is built on its own thread (a vector stamp's is a box tree).
     let placed: Vec<Placed> = layers
-        .iter()
+        .par_iter()
         .map(|l| Placed::new(l.stamp, l.placement))
         .collect();
     if placed.is_empty() || target.vertex_count() == 0 {
         return Ok((target.clone(), stats));
     }
     let mut mesh = target.clone();
-    let adj = adj.get_or_init(|| VertexAdjacency::from_mesh(target));
+    let topology = topology.get_or_init(|| Topology::of(target));
+    let adj = &topology.adjacency;
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
     let mut footprints = footprints_of(&mesh, adj, &placed, &layers)?;
@@ -721,7 +742,13 @@ pub(crate) fn paste_stamps_sharing(
                 samples: &mut samples,
             };
             let h = options.refine_factor * p.detail();
-            stats.refined += crate::mesh::refine::refine_guided(&mut mesh, h, budget, &mut guide);
+            stats.refined += crate::mesh::refine::refine_guided_from(
+                &mut mesh,
+                &topology.incidence,
+                h,
+                budget,
+                &mut guide,
+            );
         } else {
             // The layers of a blend cover nearly the same vertices: one refinement of the
             // union of their footprints, an edge split when any layer stretches it past
@@ -739,7 +766,13 @@ pub(crate) fn paste_stamps_sharing(
                     .collect(),
                 samples: &mut samples,
             };
-            stats.refined += crate::mesh::refine::refine_guided(&mut mesh, 1.0, budget, &mut guide);
+            stats.refined += crate::mesh::refine::refine_guided_from(
+                &mut mesh,
+                &topology.incidence,
+                1.0,
+                budget,
+                &mut guide,
+            );
         }
     }
     let mut in_pi = vec![false; mesh.vertex_count()];

@@ -29,10 +29,11 @@ pub(crate) fn for_chunks_mut<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T])
     }
 }
 
-/// `f(chunk_index)` for every `CHUNK`-sized piece of `0..n`, in order, in parallel when large.
-pub(crate) fn map_chunks<R: Send>(n: usize, f: impl Fn(usize) -> R + Sync + Send) -> Vec<R> {
+/// `f(chunk_index)` for every `CHUNK`-sized piece of `0..n`, in order, in parallel when
+/// `parallel`.
+fn map_chunks<R: Send>(n: usize, parallel: bool, f: impl Fn(usize) -> R + Sync + Send) -> Vec<R> {
     let k = n.div_ceil(CHUNK);
-    if n <= PAR_MIN {
+    if !parallel {
         (0..k).map(f).collect()
     } else {
         (0..k).into_par_iter().map(f).collect()
@@ -102,8 +103,19 @@ impl VertexAdjacency {
     /// from the same mesh), in parallel chunks for large meshes; the result does not depend
     /// on the thread count.
     pub fn build(mesh: &TriMesh, vt: &VertexTriangles) -> Self {
+        Self::build_rows(mesh, vt, mesh.positions.len() > PAR_MIN)
+    }
+
+    /// [`VertexAdjacency::build`] with the rows split between threads even for a small
+    /// mesh: for one frame worked on alone (a paste), where no other frame keeps the
+    /// threads busy. The same result.
+    pub fn build_split(mesh: &TriMesh, vt: &VertexTriangles) -> Self {
+        Self::build_rows(mesh, vt, true)
+    }
+
+    fn build_rows(mesh: &TriMesh, vt: &VertexTriangles, parallel: bool) -> Self {
         let n = mesh.positions.len();
-        let chunks: Vec<(Vec<u32>, Vec<u32>)> = map_chunks(n, |c| {
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = map_chunks(n, parallel, |c| {
             let lo = c * CHUNK;
             let hi = (lo + CHUNK).min(n);
             let mut lens = Vec::with_capacity(hi - lo);

@@ -99,6 +99,16 @@ pub const COORDINATE_LIMIT: f32 = 1e9;
 
 /// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
 fn check_coordinates(positions: &[Vec3]) -> Result<()> {
+    // The bits of |x| order like |x|, with infinities and NaNs above every finite value:
+    // one maximum without an early exit (which vectorises) says whether any is out of
+    // range, and only then is the first one looked for.
+    let largest = positions
+        .iter()
+        .flat_map(|p| p.to_array())
+        .fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
+    if largest <= COORDINATE_LIMIT.to_bits() {
+        return Ok(());
+    }
     for (i, p) in positions.iter().enumerate() {
         if !p.is_finite() {
             return Err(Error::new(ErrorKind::NonFinite).with_element(Element::Vertex(i)));
@@ -174,6 +184,11 @@ impl TriMesh {
         check_sizes(self.positions.len(), self.triangles.len())?;
         check_coordinates(&self.positions)?;
         let n = self.positions.len();
+        // As for the coordinates: the largest index first, the face only when one is out.
+        let largest = self.triangles.iter().flatten().copied().max();
+        if largest.is_none_or(|v| (v as usize) < n) {
+            return Ok(());
+        }
         for (fi, t) in self.triangles.iter().enumerate() {
             if let Some(&v) = t.iter().find(|&&v| v as usize >= n) {
                 return Err(Error::new(ErrorKind::IndexOutOfRange {

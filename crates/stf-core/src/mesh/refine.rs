@@ -88,11 +88,29 @@ pub fn refine_guided(
     max_new_vertices: usize,
     guide: &mut impl RefineGuide,
 ) -> usize {
+    let n = mesh.positions.len();
+    if mesh.triangles.iter().flatten().any(|&v| v as usize >= n) {
+        return 0;
+    }
+    let incidence = VertexTriangles::build(mesh);
+    refine_guided_from(mesh, &incidence, max_edge, max_new_vertices, guide)
+}
+
+/// [`refine_guided`] with the incidence of `mesh` as given already built (`incidence`,
+/// which must be of the same triangles).
+pub(crate) fn refine_guided_from(
+    mesh: &mut TriMesh,
+    incidence: &VertexTriangles,
+    max_edge: f32,
+    max_new_vertices: usize,
+    guide: &mut impl RefineGuide,
+) -> usize {
     if !(max_edge.is_finite() && max_edge > 0.0) {
         return 0;
     }
     let n = mesh.positions.len();
-    if mesh.triangles.iter().flatten().any(|&v| v as usize >= n) {
+    if incidence.offsets.len() != n + 1 || mesh.triangles.iter().flatten().any(|&v| v as usize >= n)
+    {
         return 0;
     }
     let limit2 = max_edge * max_edge;
@@ -105,7 +123,7 @@ pub fn refine_guided(
         return 0;
     }
     let mut vt = Incidence {
-        base: VertexTriangles::build(mesh),
+        base: incidence,
         changed: HashMap::new(),
     };
     // Active triangles found with no edge too long, unchanged since: their edges (and the
@@ -217,17 +235,17 @@ pub fn refine_guided(
 /// given, and a copy of each row once it changes (a few hundred, where a paste refines,
 /// instead of one list per vertex of the whole target). Rows are ascending and hold each
 /// triangle once, even one that names a vertex twice.
-struct Incidence {
-    base: VertexTriangles,
+struct Incidence<'a> {
+    base: &'a VertexTriangles,
     changed: HashMap<u32, Vec<u32>>,
 }
 
-impl Incidence {
+impl Incidence<'_> {
     fn row(&self, v: u32) -> Cow<'_, [u32]> {
         if let Some(r) = self.changed.get(&v) {
             return Cow::Borrowed(r);
         }
-        let r = base_row(&self.base, v);
+        let r = base_row(self.base, v);
         if r.windows(2).any(|w| w[0] == w[1]) {
             let mut r = r.to_vec();
             r.dedup();
@@ -238,7 +256,7 @@ impl Incidence {
     }
 
     fn row_mut(&mut self, v: u32) -> &mut Vec<u32> {
-        let base = &self.base;
+        let base = self.base;
         self.changed.entry(v).or_insert_with(|| {
             let mut r = base_row(base, v).to_vec();
             r.dedup();
