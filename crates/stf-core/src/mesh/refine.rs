@@ -13,10 +13,8 @@
 //! displaced afterwards, so no smoothing is done here). Triangles outside the predicate
 //! are split only where they share a split edge.
 
-use std::borrow::Cow;
-use std::collections::HashMap;
-
 use glam::Vec3;
+use std::borrow::Cow;
 
 use super::{TriMesh, VertexTriangles};
 
@@ -124,8 +122,15 @@ pub(crate) fn refine_guided_from(
     }
     let mut vt = Incidence {
         base: incidence,
-        changed: HashMap::new(),
+        slot: vec![UNCHANGED; n],
+        rows: Vec::new(),
     };
+    // Room for what the budget may add (up to as many vertices again as the mesh has; two
+    // triangles per split edge of a manifold mesh), so the arrays are not copied as they
+    // grow.
+    let room = max_new_vertices.min(n + 1024);
+    mesh.positions.reserve(room);
+    mesh.triangles.reserve(2 * room);
     // Active triangles found with no edge too long, unchanged since: their edges (and the
     // guide's lengths of them, a function of the end points) are the same next pass, so
     // they are not measured again until a split changes them.
@@ -138,9 +143,12 @@ pub(crate) fn refine_guided_from(
     }
     let mut touched = vec![0u32; mesh.triangles.len()];
     let mut pass = 0u32;
+    let mut candidates: Vec<u128> = Vec::new();
+    let mut faces: Vec<u32> = Vec::new();
     loop {
-        // Candidate edges of the active triangles, keyed by their sorted end points.
-        let mut candidates: Vec<(f32, (u32, u32))> = Vec::new();
+        // Candidate edges of the active triangles, keyed by their squared length and their
+        // sorted end points (`edge_key`).
+        candidates.clear();
         for &f in &active {
             if settled[f] {
                 continue;
@@ -152,7 +160,7 @@ pub(crate) fn refine_guided_from(
                 let l = guide.length(mesh, a, b);
                 let l2 = if l.is_finite() { l * l } else { 0.0 };
                 if l2 > limit2 {
-                    candidates.push((l2, (a.min(b), a.max(b))));
+                    candidates.push(edge_key(l2, a.min(b), a.max(b)));
                 }
             }
             settled[f] = candidates.len() == before;
@@ -162,23 +170,21 @@ pub(crate) fn refine_guided_from(
         }
         // Longest first; ties by vertex ids, so the result does not depend on the order.
         // (Equal keys are equal entries, so an unstable sort gives the same order.)
-        candidates.sort_unstable_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
-        candidates.dedup_by(|x, y| x.1 == y.1);
+        candidates.sort_unstable();
+        candidates.dedup_by(|x, y| *x as u64 == *y as u64);
         pass += 1;
         let mut split_any = false;
-        for &(_, (a, b)) in &candidates {
+        for &key in &candidates {
             if added >= max_new_vertices {
                 break;
             }
+            let (a, b) = ((key >> 32) as u32, key as u32);
             // Every triangle on the edge (neighbours outside the active set too).
-            let faces: Vec<u32> = {
+            faces.clear();
+            {
                 let on_b = vt.row(b);
-                vt.row(a)
-                    .iter()
-                    .copied()
-                    .filter(|f| on_b.contains(f))
-                    .collect()
-            };
+                faces.extend(vt.row(a).iter().copied().filter(|f| on_b.contains(f)));
+            }
             if faces.is_empty() || faces.iter().any(|&f| touched[f as usize] == pass) {
                 continue; // a neighbour changed this pass; the edge comes back next pass
             }
@@ -237,13 +243,24 @@ pub(crate) fn refine_guided_from(
 /// triangle once, even one that names a vertex twice.
 struct Incidence<'a> {
     base: &'a VertexTriangles,
-    changed: HashMap<u32, Vec<u32>>,
+    /// Per vertex, where its changed row is in `rows` (`UNCHANGED`: not changed).
+    slot: Vec<u32>,
+    rows: Vec<Vec<u32>>,
+}
+
+const UNCHANGED: u32 = u32::MAX;
+
+/// The sort key of a candidate edge (a, b), a < b, of squared length `l2` (positive, so
+/// its bits order like its value): ascending keys are the longest first, then by end
+/// points, the order of `(l2 descending, (a, b) ascending)`.
+fn edge_key(l2: f32, a: u32, b: u32) -> u128 {
+    (u128::from(!l2.to_bits()) << 64) | (u128::from(a) << 32) | u128::from(b)
 }
 
 impl Incidence<'_> {
     fn row(&self, v: u32) -> Cow<'_, [u32]> {
-        if let Some(r) = self.changed.get(&v) {
-            return Cow::Borrowed(r);
+        if let Some(&k) = self.slot.get(v as usize).filter(|&&k| k != UNCHANGED) {
+            return Cow::Borrowed(&self.rows[k as usize]);
         }
         let r = base_row(self.base, v);
         if r.windows(2).any(|w| w[0] == w[1]) {
@@ -256,12 +273,17 @@ impl Incidence<'_> {
     }
 
     fn row_mut(&mut self, v: u32) -> &mut Vec<u32> {
-        let base = self.base;
-        self.changed.entry(v).or_insert_with(|| {
-            let mut r = base_row(base, v).to_vec();
+        let i = v as usize;
+        if self.slot.len() <= i {
+            self.slot.resize(i + 1, UNCHANGED);
+        }
+        if self.slot[i] == UNCHANGED {
+            let mut r = base_row(self.base, v).to_vec();
             r.dedup();
-            r
-        })
+            self.slot[i] = self.rows.len() as u32;
+            self.rows.push(r);
+        }
+        &mut self.rows[self.slot[i] as usize]
     }
 }
 
