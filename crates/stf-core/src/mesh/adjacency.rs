@@ -123,12 +123,19 @@ impl VertexAdjacency {
             let mut row = Vec::with_capacity(32);
             for v in lo..hi {
                 row.clear();
-                for &t in vt.of(v) {
-                    for &w in &mesh.triangles[t as usize] {
-                        if w as usize != v {
-                            insert_sorted(&mut row, w);
-                        }
-                    }
+                let corners = vt
+                    .of(v)
+                    .iter()
+                    .flat_map(|&t| mesh.triangles[t as usize])
+                    .filter(|&w| w as usize != v);
+                if vt.of(v).len() <= INSERT_MAX {
+                    corners.for_each(|w| insert_sorted(&mut row, w));
+                } else {
+                    // A high valence (a fan's centre, hostile input): insertion would be
+                    // quadratic in it.
+                    row.extend(corners);
+                    row.sort_unstable();
+                    row.dedup();
                 }
                 lens.push(row.len() as u32);
                 nbrs.extend_from_slice(&row);
@@ -173,6 +180,9 @@ impl VertexAdjacency {
     }
 }
 
+/// Incident triangles up to which a row is built by sorted insertion.
+const INSERT_MAX: usize = 16;
+
 /// Inserts `w` into the ascending `row` unless it is there. Rows hold about six
 /// neighbours, each met twice: a scan from the end does less than sorting the twelve and
 /// removing the repeats.
@@ -215,33 +225,41 @@ mod tests {
 
     #[test]
     fn rows_are_the_sorted_distinct_corners_of_the_incident_triangles() {
-        // Random triangles over few vertices: repeated corners, non-manifold edges,
-        // triangles naming a vertex twice, high valences. The oracle collects and sorts.
+        // Random triangles: repeated corners, non-manifold edges, triangles naming a vertex
+        // twice; over 600 vertices valences are low (rows built by insertion), over 40
+        // they are high (sorted). The oracle collects and sorts.
         let mut rng = crate::synth::SplitMix64(7);
-        let n = 40u32;
-        let triangles: Vec<[u32; 3]> = (0..400)
-            .map(|_| {
-                let mut r = || (rng.next_u64() % n as u64) as u32;
-                [r(), r(), r()]
-            })
-            .collect();
-        let m = TriMesh {
-            positions: vec![Vec3::ZERO; n as usize],
-            triangles,
-        };
-        let a = VertexAdjacency::from_mesh(&m);
-        for v in 0..n {
-            let mut expect: Vec<u32> = m
-                .triangles
-                .iter()
-                .filter(|t| t.contains(&v))
-                .flatten()
-                .copied()
-                .filter(|&w| w != v)
+        for n in [600u32, 40] {
+            let triangles: Vec<[u32; 3]> = (0..400)
+                .map(|_| {
+                    let mut r = || (rng.next_u64() % n as u64) as u32;
+                    [r(), r(), r()]
+                })
                 .collect();
-            expect.sort_unstable();
-            expect.dedup();
-            assert_eq!(a.of(v as usize), expect.as_slice(), "vertex {v}");
+            let m = TriMesh {
+                positions: vec![Vec3::ZERO; n as usize],
+                triangles,
+            };
+            let vt = VertexTriangles::build(&m);
+            let a = VertexAdjacency::build(&m, &vt);
+            assert_eq!(a.neighbors, VertexAdjacency::build_split(&m, &vt).neighbors);
+            let mut long = 0;
+            for v in 0..n {
+                let mut expect: Vec<u32> = m
+                    .triangles
+                    .iter()
+                    .filter(|t| t.contains(&v))
+                    .flatten()
+                    .copied()
+                    .filter(|&w| w != v)
+                    .collect();
+                expect.sort_unstable();
+                expect.dedup();
+                assert_eq!(a.of(v as usize), expect.as_slice(), "vertex {v} of {n}");
+                long += usize::from(vt.of(v as usize).len() > INSERT_MAX);
+            }
+            // Both ways of building a row were taken.
+            assert_eq!(long > 0, n == 40, "{long} long rows of {n}");
         }
     }
 
