@@ -135,6 +135,26 @@ fn merge_refuses_other_sequences_other_parameters_and_bad_ranges_naming_them() {
         &merge(&["copy_a.stfp", "copy_b.stfp"]),
         &["copy_b.stfp is a chunk of another sequence"],
     );
+    // The frame put back, then the last frame simulated again with its size kept (one bit
+    // of its first coordinate changed): still another sequence.
+    std::fs::copy(drop.join("frame_0050.ply"), copy.join("frame_0050.ply")).unwrap();
+    partial(&copy, "40..", &p("copy_b2.stfp"), &[]);
+    merged(&[p("copy_a.stfp"), p("copy_b2.stfp")], &p("copy.stfx"));
+    let last = copy.join("frame_0071.ply");
+    let mut bytes = std::fs::read(&last).unwrap();
+    let header = b"end_header\n";
+    let body = bytes
+        .windows(header.len())
+        .position(|w| w == header)
+        .unwrap()
+        + header.len();
+    bytes[body] ^= 1;
+    std::fs::write(&last, bytes).unwrap();
+    partial(&copy, "40..", &p("copy_c.stfp"), &[]);
+    assert_error_line(
+        &merge(&["copy_a.stfp", "copy_c.stfp"]),
+        &["copy_c.stfp is a chunk of another sequence"],
+    );
     // A chunk file cut short, and a feature file given as a chunk.
     let bytes = std::fs::read(p("a.stfp")).unwrap();
     std::fs::write(p("short.stfp"), &bytes[..bytes.len() / 2]).unwrap();

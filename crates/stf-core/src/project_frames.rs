@@ -57,7 +57,8 @@ impl FrameSource for SequenceFrames {
         self.sequence.naming()
     }
     /// The files' names, numbers and sizes (not their paths, so that farm nodes mounting
-    /// the cache elsewhere agree), and the weld and up axis they are read with: FNV-1a.
+    /// the cache elsewhere agree), the last file's bytes, and the weld and up axis they are
+    /// read with: FNV-1a.
     fn fingerprint(&self) -> Option<u64> {
         let mut h = Fnv1a::default();
         for (t, path) in self.sequence.frames.iter().enumerate() {
@@ -69,6 +70,12 @@ impl FrameSource for SequenceFrames {
             h.write(&self.sequence.number(t).to_le_bytes());
             let len = std::fs::metadata(path).map_or(u64::MAX, |m| m.len());
             h.write(&len.to_le_bytes());
+        }
+        // The last frame's bytes too: frames simulated again with the same vertex counts
+        // keep their sizes, and the last frame is the one a change of the simulation
+        // reaches. One file read per chunk task, not the whole sequence.
+        if let Some(last) = self.sequence.frames.last() {
+            h.write(&content_digest(last).to_le_bytes());
         }
         h.write(&self.options.weld_eps.to_le_bytes());
         h.write(format!("{:?}", self.options.up).as_bytes());
@@ -99,6 +106,41 @@ impl Fnv1a {
             self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
         }
     }
+}
+
+/// FNV-1a over the 64-bit little-endian words of a file's bytes (the last word padded
+/// with zeros), read a mebibyte at a time; `u64::MAX` for a file that cannot be read.
+fn content_digest(path: &Path) -> u64 {
+    use std::io::Read;
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return u64::MAX;
+    };
+    let mut h = Fnv1a::default().0;
+    let mut buf = vec![0u8; 1 << 20];
+    let mut filled = 0;
+    loop {
+        match f.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(k) => filled += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(_) => return u64::MAX,
+        }
+        // Whole words only, until the end: the remainder moves to the front.
+        let whole = filled - filled % 8;
+        for w in buf[..whole].chunks_exact(8) {
+            let word = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+            h = (h ^ word).wrapping_mul(0x0100_0000_01b3);
+        }
+        buf.copy_within(whole..filled, 0);
+        filled -= whole;
+    }
+    if filled > 0 {
+        let mut w = [0u8; 8];
+        w[..filled].copy_from_slice(&buf[..filled]);
+        h = (h ^ u64::from_le_bytes(w)).wrapping_mul(0x0100_0000_01b3);
+    }
+    // The length too, so that trailing zero bytes are not lost in the padding.
+    (h ^ std::fs::metadata(path).map_or(0, |m| m.len())).wrapping_mul(0x0100_0000_01b3)
 }
 
 /// A generated sequence numbered from `first`.
@@ -255,5 +297,45 @@ impl FrameSource for UsdFrames {
     }
     fn frame_number(&self, t: usize) -> i64 {
         self.first + t as i64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A directory of three "frames" (the fingerprint reads bytes, it parses nothing).
+    fn frames(dir: &Path, last: &[u8]) {
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::write(dir.join("frame_0001.obj"), b"v 0 0 0\n").unwrap();
+        std::fs::write(dir.join("frame_0002.obj"), b"v 1 0 0\n").unwrap();
+        std::fs::write(dir.join("frame_0003.obj"), last).unwrap();
+    }
+
+    fn fingerprint(dir: &Path) -> Option<u64> {
+        let spec = SequenceSpec {
+            path: Some(dir.to_path_buf()),
+            ..Default::default()
+        };
+        SequenceFrames::open(&spec, dir).unwrap().fingerprint()
+    }
+
+    #[test]
+    fn a_last_frame_of_the_same_size_but_other_bytes_changes_the_fingerprint() {
+        let base = std::env::temp_dir().join(format!("stf-fingerprint-{}", std::process::id()));
+        let (a, b, c) = (base.join("a"), base.join("b"), base.join("c"));
+        frames(&a, b"v 0 0 2\nv 0 1 2\n");
+        // The same files elsewhere: the same sequence.
+        frames(&b, b"v 0 0 2\nv 0 1 2\n");
+        // One byte of the last frame changed, its size kept: another sequence.
+        frames(&c, b"v 0 0 3\nv 0 1 2\n");
+        assert!(fingerprint(&a).is_some());
+        assert_eq!(fingerprint(&a), fingerprint(&b));
+        assert_ne!(fingerprint(&a), fingerprint(&c));
+        // Words and their padding: a file one zero byte longer differs too.
+        let d = base.join("d");
+        frames(&d, b"v 0 0 2\nv 0 1 2\n\0");
+        assert_ne!(fingerprint(&a), fingerprint(&d));
+        let _ = std::fs::remove_dir_all(&base);
     }
 }
