@@ -956,8 +956,11 @@ fn footprints_of(
 /// Each layer's stamp sampled at its footprint's vertices, each once: refinement, the
 /// choice of Π and the displacement all read the same values.
 struct Samples {
-    of: Vec<Vec<Option<(f32, Vec3, Vec3)>>>,
+    of: Vec<Vec<Option<Sample>>>,
 }
+
+/// A stamp sampled at a point: (covered fraction, displacement, normal).
+type Sample = (f32, Vec3, Vec3);
 
 impl Samples {
     /// Layer `k`'s sample at vertex `v`, at stamp-plane point `c` (the vertex's own).
@@ -1013,6 +1016,81 @@ impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
     fn split(&mut self, new: u32, a: u32, b: u32) {
         for fp in self.footprints.iter_mut() {
             fp.split(new, a, b);
+        }
+    }
+
+    fn prepare(&mut self, mesh: &TriMesh, vertices: &[u32]) {
+        let fp = &self.footprints[self.layer];
+        displace_all(
+            mesh,
+            self.p,
+            fp,
+            self.layer,
+            vertices,
+            &mut self.moved,
+            self.samples,
+        );
+    }
+}
+
+/// Below this many vertices to displace, refinement displaces them as it measures.
+const DISPLACE_PARALLEL_MIN: usize = 256;
+
+/// The displaced positions (and stamp samples) of the `vertices` that layer `k` has not
+/// displaced yet, computed on several threads and kept as [`displaced`] keeps them, one
+/// at a time, giving the same values.
+fn displace_all(
+    mesh: &TriMesh,
+    p: &Placed,
+    fp: &Footprint,
+    k: usize,
+    vertices: &[u32],
+    moved: &mut Vec<Option<Vec3>>,
+    samples: &mut Samples,
+) {
+    let need: Vec<u32> = vertices
+        .iter()
+        .copied()
+        .filter(|&v| moved.get(v as usize).is_none_or(Option::is_none))
+        .collect();
+    if need.len() < DISPLACE_PARALLEL_MIN {
+        return;
+    }
+    let cached = &samples.of[k];
+    let found: Vec<(Vec3, Option<Sample>)> = need
+        .par_iter()
+        .map(|&v| {
+            let v = v as usize;
+            let q = mesh.positions[v];
+            let Some(c) = fp.coords.get(v).copied().flatten() else {
+                return (q, None);
+            };
+            let s = cached
+                .get(v)
+                .copied()
+                .flatten()
+                .unwrap_or_else(|| p.sample(c));
+            let (cov, d, _) = s;
+            let m = if cov > 0.0 {
+                q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
+            } else {
+                q
+            };
+            (m, Some(s))
+        })
+        .collect();
+    let row = &mut samples.of[k];
+    for (&v, (m, s)) in need.iter().zip(found) {
+        let v = v as usize;
+        if moved.len() <= v {
+            moved.resize(v + 1, None);
+        }
+        moved[v] = Some(m);
+        if let Some(s) = s {
+            if row.len() <= v {
+                row.resize(v + 1, None);
+            }
+            row[v] = Some(s);
         }
     }
 }
@@ -1099,6 +1177,17 @@ impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
     fn split(&mut self, new: u32, a: u32, b: u32) {
         for fp in self.footprints.iter_mut() {
             fp.split(new, a, b);
+        }
+    }
+
+    fn prepare(&mut self, mesh: &TriMesh, vertices: &[u32]) {
+        for k in 0..self.placed.len() {
+            // A layer without a positive limit is not measured (as `length`).
+            let h = self.limits[k];
+            if h.is_finite() && h > 0.0 {
+                let (p, fp) = (&self.placed[k], &self.footprints[k]);
+                displace_all(mesh, p, fp, k, vertices, &mut self.moved[k], self.samples);
+            }
         }
     }
 }

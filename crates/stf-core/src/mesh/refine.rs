@@ -45,6 +45,10 @@ pub trait RefineGuide {
     }
     /// Vertex `new` was made at the midpoint of edge (a, b).
     fn split(&mut self, _new: u32, _a: u32, _b: u32) {}
+    /// Called before each pass measures edges, with the end points of the edges it will
+    /// measure, each once: a guide whose `length` caches per vertex may fill its cache for
+    /// them at once (on several threads). By default nothing.
+    fn prepare(&mut self, _mesh: &TriMesh, _vertices: &[u32]) {}
 }
 
 /// As [`refine_long_edges`] with edge lengths measured by `length(i, p_i, j, p_j)` for
@@ -145,10 +149,29 @@ pub(crate) fn refine_guided_from(
     let mut pass = 0u32;
     let mut candidates: Vec<u128> = Vec::new();
     let mut faces: Vec<u32> = Vec::new();
+    // Per triangle, the last edge query that found it at the edge's second end.
+    let mut at_b: Vec<u32> = Vec::new();
+    let mut query = 0u32;
+    // Per vertex, the last pass that listed it among the end points to measure.
+    let mut marked: Vec<u32> = Vec::new();
+    let mut ends: Vec<u32> = Vec::new();
     loop {
         // Candidate edges of the active triangles, keyed by their squared length and their
         // sorted end points (`edge_key`).
         candidates.clear();
+        // The end points to be measured this pass, each once, handed to the guide first.
+        ends.clear();
+        marked.resize(mesh.positions.len(), u32::MAX);
+        for &f in &active {
+            if !settled[f] {
+                for v in mesh.triangles[f] {
+                    if std::mem::replace(&mut marked[v as usize], pass) != pass {
+                        ends.push(v);
+                    }
+                }
+            }
+        }
+        guide.prepare(mesh, &ends);
         for &f in &active {
             if settled[f] {
                 continue;
@@ -180,11 +203,24 @@ pub(crate) fn refine_guided_from(
             }
             let (a, b) = ((key >> 32) as u32, key as u32);
             // Every triangle on the edge (neighbours outside the active set too).
+            // Those at b marked, then a's that are marked, in a's order: linear in the two
+            // rows, which refinement lengthens around the vertices it splits next to.
             faces.clear();
-            {
-                let on_b = vt.row(b);
-                faces.extend(vt.row(a).iter().copied().filter(|f| on_b.contains(f)));
+            query = query.wrapping_add(1);
+            if query == 0 {
+                at_b.fill(0);
+                query = 1;
             }
+            at_b.resize(mesh.triangles.len(), 0);
+            for &f in vt.row(b).iter() {
+                at_b[f as usize] = query;
+            }
+            faces.extend(
+                vt.row(a)
+                    .iter()
+                    .copied()
+                    .filter(|&f| at_b[f as usize] == query),
+            );
             if faces.is_empty() || faces.iter().any(|&f| touched[f as usize] == pass) {
                 continue; // a neighbour changed this pass; the edge comes back next pass
             }
