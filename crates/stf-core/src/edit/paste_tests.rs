@@ -321,3 +321,76 @@ fn a_blend_refines_the_union_of_its_footprints_once() {
     let new = &apart.positions[coarse.vertex_count()..];
     assert!(new.iter().any(|p| p.x < 0.9) && new.iter().any(|p| p.x > 1.1));
 }
+
+#[test]
+fn displacing_many_vertices_at_once_gives_the_values_of_one_at_a_time() {
+    let vector = big_bump_stamp(&StampOptions {
+        vector: true,
+        ..Default::default()
+    });
+    let raster = Stamp {
+        vector: None,
+        ..vector.clone()
+    };
+    let target = grid_plane(45, 45, 2.0, 0.3, 3);
+    let adj = VertexAdjacency::from_mesh(&target);
+    for stamp in [&vector, &raster] {
+        let p = Placed::new(
+            stamp,
+            Placement {
+                at: Vec3::new(1.02, 0.97, 0.0),
+                ..Placement::identity(stamp.origin)
+            },
+        );
+        let fp = footprint::projected(&target, &adj, &p);
+        let all: Vec<u32> = (0..target.vertex_count() as u32).collect();
+        assert!(fp.vertices().count() > DISPLACE_PARALLEL_MIN);
+        // One at a time, as refinement measures edges without `prepare`.
+        let mut one = Samples {
+            of: vec![Vec::new()],
+        };
+        let mut moved_one = Vec::new();
+        let each: Vec<Vec3> = all
+            .iter()
+            .map(|&v| displaced(&target, &p, &fp, 0, v as usize, &mut moved_one, &mut one))
+            .collect();
+        // At once, with a few samples already cached; then read back through `displaced`.
+        let mut many = Samples {
+            of: vec![Vec::new()],
+        };
+        let mut moved_many = Vec::new();
+        for v in (0..target.vertex_count()).step_by(7) {
+            if let Some(c) = fp.coords[v] {
+                many.get(0, &p, v, c);
+            }
+        }
+        displace_all(&target, &p, &fp, 0, &all, &mut moved_many, &mut many);
+        assert!(moved_many.iter().all(Option::is_some));
+        for &v in &all {
+            let got = displaced(&target, &p, &fp, 0, v as usize, &mut moved_many, &mut many);
+            assert_eq!(
+                got.to_array().map(f32::to_bits),
+                each[v as usize].to_array().map(f32::to_bits)
+            );
+            let (a, b) = (
+                one.of[0].get(v as usize).copied().flatten(),
+                many.of[0].get(v as usize).copied().flatten(),
+            );
+            assert_eq!(a.is_some(), b.is_some(), "vertex {v}");
+            if let (Some(a), Some(b)) = (a, b) {
+                assert_eq!(
+                    (a.0.to_bits(), a.1, a.2),
+                    (b.0.to_bits(), b.1, b.2),
+                    "vertex {v}"
+                );
+            }
+        }
+        // Some vertices are moved by the stamp, some are outside it.
+        assert!(all
+            .iter()
+            .any(|&v| each[v as usize] != target.positions[v as usize]));
+        assert!(all
+            .iter()
+            .any(|&v| each[v as usize] == target.positions[v as usize]));
+    }
+}
