@@ -1019,6 +1019,13 @@ impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
         }
     }
 
+    fn lengths(&mut self, mesh: &TriMesh, edges: &[(u32, u32)], out: &mut Vec<f32>) {
+        let moved = std::slice::from_ref(&self.moved);
+        if !measure_all(moved, &[1.0], edges, out) {
+            out.extend(edges.iter().map(|&(a, b)| self.length(mesh, a, b)));
+        }
+    }
+
     fn prepare(&mut self, mesh: &TriMesh, vertices: &[u32]) {
         let fp = &self.footprints[self.layer];
         displace_all(
@@ -1031,6 +1038,46 @@ impl crate::mesh::refine::RefineGuide for RefineByDisplacement<'_, '_> {
             self.samples,
         );
     }
+}
+
+/// The lengths of `edges` measured as refinement measures them one at a time (the largest
+/// over layers of the displaced length in units of the layer's `limits`, 0 for a layer
+/// without a positive limit), on several threads, into `out`, when there are enough of
+/// them and every end point is displaced already by every measured layer (`moved`, per
+/// layer); `false`, with `out` emptied, when not.
+fn measure_all(
+    moved: &[Vec<Option<Vec3>>],
+    limits: &[f32],
+    edges: &[(u32, u32)],
+    out: &mut Vec<f32>,
+) -> bool {
+    out.clear();
+    let measured = |h: f32| h.is_finite() && h > 0.0;
+    let at = |k: usize, v: u32| moved[k].get(v as usize).copied().flatten();
+    let known = |k: usize, v: u32| !measured(limits[k]) || at(k, v).is_some();
+    if edges.len() < DISPLACE_PARALLEL_MIN
+        || !edges
+            .iter()
+            .all(|&(a, b)| (0..moved.len()).all(|k| known(k, a) && known(k, b)))
+    {
+        return false;
+    }
+    out.par_extend(edges.par_iter().map(|&(a, b)| {
+        (0..moved.len())
+            .map(|k| {
+                let h = limits[k];
+                if !measured(h) {
+                    return 0.0;
+                }
+                let (pa, pb) = (
+                    at(k, a).unwrap_or(Vec3::ZERO),
+                    at(k, b).unwrap_or(Vec3::ZERO),
+                );
+                pa.distance(pb) / h
+            })
+            .fold(0.0, f32::max)
+    }));
+    true
 }
 
 /// Below this many vertices to displace, refinement displaces them as it measures.
@@ -1177,6 +1224,12 @@ impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
     fn split(&mut self, new: u32, a: u32, b: u32) {
         for fp in self.footprints.iter_mut() {
             fp.split(new, a, b);
+        }
+    }
+
+    fn lengths(&mut self, mesh: &TriMesh, edges: &[(u32, u32)], out: &mut Vec<f32>) {
+        if !measure_all(&self.moved, &self.limits, edges, out) {
+            out.extend(edges.iter().map(|&(a, b)| self.length(mesh, a, b)));
         }
     }
 

@@ -392,5 +392,25 @@ fn displacing_many_vertices_at_once_gives_the_values_of_one_at_a_time() {
         assert!(all
             .iter()
             .any(|&v| each[v as usize] == target.positions[v as usize]));
+        // Edge lengths measured at once, as a blend's refinement measures them one at a
+        // time: the largest over its layers (here the same layer twice, the second with no
+        // limit, so not measured) of the displaced length in units of the limit.
+        let edges: Vec<(u32, u32)> = target
+            .triangles
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .collect();
+        let moved = [moved_many.clone(), Vec::new()];
+        let mut out = Vec::new();
+        assert!(measure_all(&moved, &[0.5, 0.0], &edges, &mut out));
+        for (&(a, b), &l) in edges.iter().zip(&out) {
+            let d = each[a as usize].distance(each[b as usize]) / 0.5;
+            assert_eq!(l.to_bits(), d.max(0.0).to_bits(), "edge {a}-{b}");
+        }
+        // An end point not displaced yet: not measured at once.
+        let mut partial = moved_many.clone();
+        partial[edges[0].0 as usize] = None;
+        assert!(!measure_all(&[partial], &[0.5], &edges, &mut out));
+        assert!(out.is_empty());
     }
 }

@@ -49,6 +49,13 @@ pub trait RefineGuide {
     /// measure, each once: a guide whose `length` caches per vertex may fill its cache for
     /// them at once (on several threads). By default nothing.
     fn prepare(&mut self, _mesh: &TriMesh, _vertices: &[u32]) {}
+    /// The lengths of `edges` into `out` (cleared first), in their order: by default
+    /// [`RefineGuide::length`] of each in turn. A guide may measure them at once (on
+    /// several threads), each to the value `length` gives.
+    fn lengths(&mut self, mesh: &TriMesh, edges: &[(u32, u32)], out: &mut Vec<f32>) {
+        out.clear();
+        out.extend(edges.iter().map(|&(a, b)| self.length(mesh, a, b)));
+    }
 }
 
 /// As [`refine_long_edges`] with edge lengths measured by `length(i, p_i, j, p_j)` for
@@ -146,6 +153,11 @@ pub(crate) fn refine_guided_from(
         is_active[f] = true;
     }
     let mut touched = vec![0u32; mesh.triangles.len()];
+    for flags in [&mut settled, &mut is_active] {
+        flags.reserve(2 * room);
+    }
+    touched.reserve(2 * room);
+    active.reserve(2 * room);
     let mut pass = 0u32;
     let mut candidates: Vec<u128> = Vec::new();
     let mut faces: Vec<u32> = Vec::new();
@@ -155,6 +167,8 @@ pub(crate) fn refine_guided_from(
     // Per vertex, the last pass that listed it among the end points to measure.
     let mut marked: Vec<u32> = Vec::new();
     let mut ends: Vec<u32> = Vec::new();
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    let mut lengths: Vec<f32> = Vec::new();
     loop {
         // Candidate edges of the active triangles, keyed by their squared length and their
         // sorted end points (`edge_key`).
@@ -172,15 +186,22 @@ pub(crate) fn refine_guided_from(
             }
         }
         guide.prepare(mesh, &ends);
+        // Every edge of those triangles measured at once, then read in the same order.
+        edges.clear();
+        for &f in &active {
+            if !settled[f] {
+                let t = mesh.triangles[f];
+                edges.extend((0..3).map(|e| (t[e], t[(e + 1) % 3])));
+            }
+        }
+        guide.lengths(mesh, &edges, &mut lengths);
+        let mut measured = edges.iter().zip(&lengths);
         for &f in &active {
             if settled[f] {
                 continue;
             }
-            let t = mesh.triangles[f];
             let before = candidates.len();
-            for e in 0..3 {
-                let (a, b) = (t[e], t[(e + 1) % 3]);
-                let l = guide.length(mesh, a, b);
+            for (&(a, b), &l) in measured.by_ref().take(3) {
                 let l2 = if l.is_finite() { l * l } else { 0.0 };
                 if l2 > limit2 {
                     candidates.push(edge_key(l2, a.min(b), a.max(b)));
@@ -314,7 +335,10 @@ impl Incidence<'_> {
             self.slot.resize(i + 1, UNCHANGED);
         }
         if self.slot[i] == UNCHANGED {
-            let mut r = base_row(self.base, v).to_vec();
+            // Room for the few triangles a split adds to the row.
+            let base = base_row(self.base, v);
+            let mut r = Vec::with_capacity(base.len() + 4);
+            r.extend_from_slice(base);
             r.dedup();
             self.slot[i] = self.rows.len() as u32;
             self.rows.push(r);
