@@ -316,6 +316,9 @@ struct VectorLocator<'a> {
     v: &'a crate::clip::stamp::VectorStamp,
     /// Triangle indices, ordered so that every node's triangles are contiguous.
     order: Vec<u32>,
+    /// The box of triangle `order[i]` grown well past where its barycentric slack
+    /// reaches: a point outside it is not in the triangle, which is then not measured.
+    reach: Vec<(Vec2, Vec2)>,
     nodes: Vec<BoxNode>,
 }
 
@@ -417,7 +420,23 @@ impl<'a> VectorLocator<'a> {
             stack.push((left, a, mid));
             stack.push((left + 1, mid, b));
         }
-        Some(Self { v, order, nodes })
+        // Weights of at least −SLACK_W each keep a point within the triangle scaled by
+        // 1 + 3·SLACK_W about its centroid, so inside its box grown by 3·SLACK_W of its
+        // size; ten times that covers the rounding of the weights.
+        let reach = order
+            .iter()
+            .map(|&k| {
+                let (lo, hi) = boxes[k as usize];
+                let grow = Vec2::splat(30.0 * SLACK_W * (hi - lo).max_element() + 1e-6);
+                (lo - grow, hi + grow)
+            })
+            .collect();
+        Some(Self {
+            v,
+            order,
+            reach,
+            nodes,
+        })
     }
 
     /// (covered, displacement, normal) at plane point `p`, interpolated at its exact
@@ -450,7 +469,11 @@ impl<'a> VectorLocator<'a> {
                 depth += 2;
                 continue;
             }
-            for &k in &self.order[node.first as usize..(node.first + node.count) as usize] {
+            let leaf = node.first as usize..(node.first + node.count) as usize;
+            for (&k, &(lo, hi)) in self.order[leaf.clone()].iter().zip(&self.reach[leaf]) {
+                if p.cmplt(lo).any() || p.cmpgt(hi).any() {
+                    continue;
+                }
                 let t = self.v.triangles[k as usize].map(|x| x as usize);
                 let [a, b, c] = t.map(|x| self.v.base[x].truncate());
                 let area = (b - a).perp_dot(c - a);
