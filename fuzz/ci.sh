@@ -11,6 +11,9 @@ secs="${1:-15}"
 [ $# -gt 0 ] && shift
 targets="${*:-read_ply read_obj read_gltf read_glb read_bobj read_usda read_project decode_clip decode_features decode_partial}"
 triple="$(rustc -vV | sed -n 's/^host: //p')"
+# Where cargo puts the binaries: CARGO_TARGET_DIR when set (relative to this folder, as
+# cargo takes it here), else this folder's target/.
+bin="${CARGO_TARGET_DIR:-target}/$triple/release"
 RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares -Cdebug-assertions -Coverflow-checks" \
@@ -21,7 +24,7 @@ for t in $targets; do
   mkdir -p "corpus/$t" "artifacts/$t" "seeds/$t"
   log="$(mktemp)"
   status=0
-  ./target/"$triple"/release/"$t" "corpus/$t" "seeds/$t" -max_total_time="$secs" \
+  "$bin/$t" "corpus/$t" "seeds/$t" -max_total_time="$secs" \
     -max_len=65536 -rss_limit_mb=2048 -timeout=20 -print_final_stats=1 \
     -artifact_prefix="artifacts/$t/" >"$log" 2>&1 || status=$?
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)

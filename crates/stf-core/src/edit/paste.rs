@@ -892,7 +892,8 @@ pub(crate) fn paste_stamps_sharing(
 }
 
 /// The target vertices that `layers` would move (Π, without refinement): a preview of a
-/// paste's footprint. An error, as for a paste, when a layer finds no surface.
+/// paste's footprint. A layer that finds no surface adds nothing (the paste itself is an
+/// error then, naming the point), so that a preview still shows where the others land.
 pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec<u32>> {
     target.validate()?;
     let layers: Vec<&StampLayer> = layers.iter().filter(|l| l.weight > 0.0).collect();
@@ -905,9 +906,10 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
         .map(|l| Placed::new(l.stamp, l.placement))
         .collect();
     let adj = VertexAdjacency::from_mesh(target);
-    let footprints = footprints_of(target, &adj, &placed, &layers)?;
+    let footprints = footprints_found(target, &adj, &placed, &layers);
     let mut in_pi = vec![false; target.vertex_count()];
     for (p, fp) in placed.iter().zip(&footprints) {
+        let Some(fp) = fp else { continue };
         for (v, c) in fp.vertices() {
             if p.inside_extent(c) && p.sample(c).0 > 0.0 {
                 in_pi[v] = true;
@@ -919,24 +921,53 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
         .collect())
 }
 
-/// Each layer's footprint on `mesh` ([`super::footprint`]). The layers find them at once
-/// (each is independent of the others; those over the surface share their smoothing); a
-/// layer that finds no surface is an error naming its point, the first in layer order.
+/// Each layer's footprint on `mesh`; a layer that finds no surface is an error naming its
+/// point, the first in layer order.
 fn footprints_of(
     mesh: &TriMesh,
     adj: &VertexAdjacency,
     placed: &[Placed],
     layers: &[&StampLayer],
 ) -> Result<Vec<Footprint>> {
-    // A later clip frame's stamp sits on its own S' (a crater below the pool's level): its
-    // origin may lie a little off the surface.
-    let reach = |p: &Placed, on_surface: bool| {
-        if on_surface {
-            3.0 * p.radius()
-        } else {
-            p.radius()
-        }
-    };
+    let found = footprints_found(mesh, adj, placed, layers);
+    let mut footprints = Vec::with_capacity(placed.len());
+    for ((p, l), fp) in placed.iter().zip(layers).zip(found) {
+        let Some(fp) = fp else {
+            let o = p.placed_origin();
+            return Err(Error::invalid_parameter(format!(
+                "paste at ({:.4}, {:.4}, {:.4}): no target surface within {:.4} of the placed \
+                 stamp (the stamp would change nothing)",
+                o.x,
+                o.y,
+                o.z,
+                reach(p, l.on_surface)
+            )));
+        };
+        footprints.push(fp);
+    }
+    Ok(footprints)
+}
+
+/// How far from its placed origin a layer looks for the surface. A later clip frame's
+/// stamp sits on its own S' (a crater below the pool's level): its origin may lie a little
+/// off the surface.
+fn reach(p: &Placed, on_surface: bool) -> f32 {
+    if on_surface {
+        3.0 * p.radius()
+    } else {
+        p.radius()
+    }
+}
+
+/// Each layer's footprint on `mesh` ([`super::footprint`]), `None` for a layer that finds
+/// no surface. The layers find them at once (each is independent of the others; those
+/// over the surface share their smoothing).
+fn footprints_found(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    placed: &[Placed],
+    layers: &[&StampLayer],
+) -> Vec<Option<Footprint>> {
     let surface: Vec<(&Placed, f32)> = placed
         .iter()
         .zip(layers)
@@ -953,27 +984,17 @@ fn footprints_of(
                 .filter(|f| !f.is_empty())
         })
         .collect();
-    let mut footprints = Vec::with_capacity(placed.len());
-    for ((p, l), fp) in placed.iter().zip(layers).zip(projected) {
-        let fp = if l.on_surface {
-            over_surface.next().flatten()
-        } else {
-            fp
-        };
-        let Some(fp) = fp else {
-            let o = p.placed_origin();
-            return Err(Error::invalid_parameter(format!(
-                "paste at ({:.4}, {:.4}, {:.4}): no target surface within {:.4} of the placed \
-                 stamp (the stamp would change nothing)",
-                o.x,
-                o.y,
-                o.z,
-                reach(p, l.on_surface)
-            )));
-        };
-        footprints.push(fp);
-    }
-    Ok(footprints)
+    layers
+        .iter()
+        .zip(projected)
+        .map(|(l, fp)| {
+            if l.on_surface {
+                over_surface.next().flatten()
+            } else {
+                fp
+            }
+        })
+        .collect()
 }
 
 /// Each layer's stamp sampled at its footprint's vertices, each once: refinement, the

@@ -284,6 +284,25 @@ fn zero_weight_leaves_the_target_alone_and_far_away_is_an_error() {
     let e = paste_frame(&target, &rep, &far, 1.0, &PasteOptions::default()).unwrap_err();
     assert!(e.to_string().contains("no target surface"), "{e}");
     assert!(e.to_string().contains("(50.0000, 0.0000, 0.0000)"), "{e}");
+    // A blend with one layer far away, over the surface and by projection: the paste is
+    // the error naming that point, its preview shows the near layer's footprint alone.
+    for on_surface in [true, false] {
+        let layer = |placement: Placement, blend: f32| StampLayer {
+            stamp: &stamp,
+            placement,
+            weight: 1.0,
+            blend,
+            on_surface,
+        };
+        let near = Placement::identity(stamp.origin);
+        let layers = [layer(near, 0.5), layer(far, 0.5)];
+        let e = paste_stamps(&target, &layers, &NO_REFINE).unwrap_err();
+        assert!(e.to_string().contains("(50.0000, 0.0000, 0.0000)"), "{e}");
+        let preview = footprint_vertices(&target, &layers).unwrap();
+        let alone = footprint_vertices(&target, &layers[..1]).unwrap();
+        assert!(!alone.is_empty());
+        assert_eq!(preview, alone, "on surface: {on_surface}");
+    }
 }
 
 /// A blend refines the union of its layers' footprints once: a stamp blended half and half
