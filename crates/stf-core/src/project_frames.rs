@@ -101,10 +101,17 @@ impl Default for Fnv1a {
 }
 
 impl Fnv1a {
+    const PRIME: u64 = 0x0100_0000_01b3;
+
     fn write(&mut self, bytes: &[u8]) {
         for &b in bytes {
-            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(Self::PRIME);
         }
+    }
+
+    /// One 64-bit word as one step (FNV-1a's step on words instead of bytes).
+    fn write_word(&mut self, word: u64) {
+        self.0 = (self.0 ^ word).wrapping_mul(Self::PRIME);
     }
 }
 
@@ -115,7 +122,7 @@ fn content_digest(path: &Path) -> u64 {
     let Ok(mut f) = std::fs::File::open(path) else {
         return u64::MAX;
     };
-    let mut h = Fnv1a::default().0;
+    let mut h = Fnv1a::default();
     let mut buf = vec![0u8; 1 << 20];
     let mut filled = 0;
     loop {
@@ -128,8 +135,9 @@ fn content_digest(path: &Path) -> u64 {
         // Whole words only, until the end: the remainder moves to the front.
         let whole = filled - filled % 8;
         for w in buf[..whole].chunks_exact(8) {
-            let word = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
-            h = (h ^ word).wrapping_mul(0x0100_0000_01b3);
+            h.write_word(u64::from_le_bytes([
+                w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
+            ]));
         }
         buf.copy_within(whole..filled, 0);
         filled -= whole;
@@ -137,10 +145,11 @@ fn content_digest(path: &Path) -> u64 {
     if filled > 0 {
         let mut w = [0u8; 8];
         w[..filled].copy_from_slice(&buf[..filled]);
-        h = (h ^ u64::from_le_bytes(w)).wrapping_mul(0x0100_0000_01b3);
+        h.write_word(u64::from_le_bytes(w));
     }
     // The length too, so that trailing zero bytes are not lost in the padding.
-    (h ^ std::fs::metadata(path).map_or(0, |m| m.len())).wrapping_mul(0x0100_0000_01b3)
+    h.write_word(std::fs::metadata(path).map_or(0, |m| m.len()));
+    h.0
 }
 
 /// A generated sequence numbered from `first`.

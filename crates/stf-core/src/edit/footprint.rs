@@ -29,7 +29,7 @@ use std::collections::BinaryHeap;
 use glam::{Mat2, Quat, Vec2, Vec3, Vec3A};
 
 use super::paste::Placed;
-use crate::mesh::{measures, TriMesh, VertexAdjacency};
+use crate::mesh::{measures, Aabb, TriMesh, VertexAdjacency};
 
 /// Per vertex of a target mesh: where the stamp is there.
 #[derive(Debug, Clone)]
@@ -122,8 +122,8 @@ pub fn closest_point(mesh: &TriMesh, q: Vec3) -> Option<(usize, Vec3, f32)> {
         // A triangle whose box is farther than the best so far cannot be nearer (with a
         // margin far above the rounding of either distance), so the answer is the same.
         if let Some(b) = best {
-            let (lo, hi) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
-            let gap = (lo - q).max(q - hi).max(Vec3::ZERO);
+            let bx = Aabb::from_points(&c);
+            let gap = (bx.min - q).max(q - bx.max).max(Vec3::ZERO);
             if gap.length_squared() * (1.0 - 1e-5) > b.2 {
                 continue;
             }
@@ -553,14 +553,15 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
     // beyond the slack and the rounding of a crossing, misses it is not tested. (Only a
     // triangle nearly parallel to the line, whose crossing is rounding noise, could have
     // passed the test from farther away.)
-    let (a, b) = (from - reach * d, from + reach * d);
-    let round = 1e-4 * (from.abs().max_element() + reach);
-    let (seg_lo, seg_hi) = (a.min(b) - Vec3::splat(round), a.max(b) + Vec3::splat(round));
+    let segment = Aabb::from_points(&[from - reach * d, from + reach * d])
+        .grown(1e-4 * (from.abs().max_element() + reach));
     for t in 0..mesh.triangle_count() {
         let c = mesh.corners(t);
-        let (lo, hi) = (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]));
-        let grow = Vec3::splat(1e-2 * (hi - lo).max_element());
-        if (lo - grow).cmpgt(seg_hi).any() || (hi + grow).cmplt(seg_lo).any() {
+        let bx = Aabb::from_points(&c);
+        if !bx
+            .grown(1e-2 * (bx.max - bx.min).max_element())
+            .overlaps(&segment)
+        {
             continue;
         }
         let Some(along) = measures::line_triangle(from, d, c, 1e-20, 1e-6) else {

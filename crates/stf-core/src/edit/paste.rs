@@ -1008,13 +1008,22 @@ type Sample = (f32, Vec3, Vec3);
 
 impl Samples {
     /// Layer `k`'s sample at vertex `v`, at stamp-plane point `c` (the vertex's own).
-    fn get(&mut self, k: usize, p: &Placed, v: usize, c: Vec2) -> (f32, Vec3, Vec3) {
-        let row = &mut self.of[k];
-        if row.len() <= v {
-            row.resize(v + 1, None);
-        }
-        *row[v].get_or_insert_with(|| p.sample(c))
+    fn get(&mut self, k: usize, p: &Placed, v: usize, c: Vec2) -> Sample {
+        *slot(&mut self.of[k], v).get_or_insert_with(|| p.sample(c))
     }
+}
+
+/// The entry of a per-vertex cache for vertex `v`, the cache grown to hold it.
+fn slot<T: Clone>(cache: &mut Vec<Option<T>>, v: usize) -> &mut Option<T> {
+    if cache.len() <= v {
+        cache.resize(v + 1, None);
+    }
+    &mut cache[v]
+}
+
+/// Keeps `x` for vertex `v` in a per-vertex cache.
+fn put<T: Clone>(cache: &mut Vec<Option<T>>, v: usize, x: T) {
+    *slot(cache, v) = Some(x);
 }
 
 /// Refinement guided by a footprint: triangles in it near the stamp's extent, edge lengths
@@ -1096,9 +1105,8 @@ fn measure_all(
     out: &mut Vec<f32>,
 ) -> bool {
     out.clear();
-    let measured = |h: f32| h.is_finite() && h > 0.0;
     let at = |k: usize, v: u32| moved[k].get(v as usize).copied().flatten();
-    let known = |k: usize, v: u32| !measured(limits[k]) || at(k, v).is_some();
+    let known = |k: usize, v: u32| !is_limit(limits[k]) || at(k, v).is_some();
     if edges.len() < DISPLACE_PARALLEL_MIN
         || !edges
             .iter()
@@ -1110,7 +1118,7 @@ fn measure_all(
         (0..moved.len())
             .map(|k| {
                 let h = limits[k];
-                if !measured(h) {
+                if !is_limit(h) {
                     return 0.0;
                 }
                 let (pa, pb) = (
@@ -1161,27 +1169,13 @@ fn displace_all(
                 .copied()
                 .flatten()
                 .unwrap_or_else(|| p.sample(c));
-            let (cov, d, _) = s;
-            let m = if cov > 0.0 {
-                q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
-            } else {
-                q
-            };
-            (m, Some(s))
+            (moved_by(q, p, fp, v, s), Some(s))
         })
         .collect();
-    let row = &mut samples.of[k];
     for (&v, (m, s)) in need.iter().zip(found) {
-        let v = v as usize;
-        if moved.len() <= v {
-            moved.resize(v + 1, None);
-        }
-        moved[v] = Some(m);
+        put(moved, v as usize, m);
         if let Some(s) = s {
-            if row.len() <= v {
-                row.resize(v + 1, None);
-            }
-            row[v] = Some(s);
+            put(&mut samples.of[k], v as usize, s);
         }
     }
 }
@@ -1217,26 +1211,33 @@ fn displaced(
     moved: &mut Vec<Option<Vec3>>,
     samples: &mut Samples,
 ) -> Vec3 {
-    if moved.len() <= v {
-        moved.resize(v + 1, None);
-    }
-    if let Some(m) = moved[v] {
+    if let Some(m) = *slot(moved, v) {
         return m;
     }
     let q = mesh.positions[v];
     let m = match fp.coords.get(v).copied().flatten() {
-        Some(c) => {
-            let (cov, d, _) = samples.get(k, p, v, c);
-            if cov > 0.0 {
-                q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
-            } else {
-                q
-            }
-        }
+        Some(c) => moved_by(q, p, fp, v, samples.get(k, p, v, c)),
         None => q,
     };
     moved[v] = Some(m);
     m
+}
+
+/// Vertex `v` of the footprint `fp`, at `q`, moved by the stamp `p` sampled there
+/// (`sample`): its displacement carried into the target, scaled by the coverage.
+fn moved_by(q: Vec3, p: &Placed, fp: &Footprint, v: usize, sample: Sample) -> Vec3 {
+    let (cov, d, _) = sample;
+    if cov > 0.0 {
+        q + cov.min(1.0) * (fp.transport[v] * (p.l * (p.frame * d)))
+    } else {
+        q
+    }
+}
+
+/// Whether a layer's edge-length limit is one refinement measures against (finite and
+/// positive); a layer without one does not refine.
+fn is_limit(h: f32) -> bool {
+    h.is_finite() && h > 0.0
 }
 
 impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
@@ -1252,9 +1253,8 @@ impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
     fn length(&mut self, mesh: &TriMesh, a: u32, b: u32) -> f32 {
         (0..self.placed.len())
             .map(|k| {
-                // A layer without a positive limit does not refine (as refine_guided).
                 let h = self.limits[k];
-                if !(h.is_finite() && h > 0.0) {
+                if !is_limit(h) {
                     return 0.0;
                 }
                 let d = self
@@ -1279,9 +1279,7 @@ impl crate::mesh::refine::RefineGuide for RefineByBlend<'_, '_> {
 
     fn prepare(&mut self, mesh: &TriMesh, vertices: &[u32]) {
         for k in 0..self.placed.len() {
-            // A layer without a positive limit is not measured (as `length`).
-            let h = self.limits[k];
-            if h.is_finite() && h > 0.0 {
+            if is_limit(self.limits[k]) {
                 let (p, fp) = (&self.placed[k], &self.footprints[k]);
                 displace_all(mesh, p, fp, k, vertices, &mut self.moved[k], self.samples);
             }

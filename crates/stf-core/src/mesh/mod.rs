@@ -77,6 +77,19 @@ impl Aabb {
         }
     }
 
+    /// The box grown by `by` on every side.
+    pub fn grown(self, by: f32) -> Self {
+        Self {
+            min: self.min - Vec3::splat(by),
+            max: self.max + Vec3::splat(by),
+        }
+    }
+
+    /// Whether the two boxes share a point (closed boxes: touching counts).
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        !(self.min.cmpgt(o.max).any() || self.max.cmplt(o.min).any())
+    }
+
     /// Whether the box contains no point.
     pub fn is_empty(&self) -> bool {
         self.min.x > self.max.x

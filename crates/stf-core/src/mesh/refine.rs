@@ -173,27 +173,23 @@ pub(crate) fn refine_guided_from(
         // Candidate edges of the active triangles, keyed by their squared length and their
         // sorted end points (`edge_key`).
         candidates.clear();
-        // The end points to be measured this pass, each once, handed to the guide first.
+        // Every edge of the triangles not settled, measured at once (their end points,
+        // each once, handed to the guide first), then read in the same order.
         ends.clear();
+        edges.clear();
         marked.resize(mesh.positions.len(), u32::MAX);
         for &f in &active {
             if !settled[f] {
-                for v in mesh.triangles[f] {
+                let t = mesh.triangles[f];
+                for v in t {
                     if std::mem::replace(&mut marked[v as usize], pass) != pass {
                         ends.push(v);
                     }
                 }
-            }
-        }
-        guide.prepare(mesh, &ends);
-        // Every edge of those triangles measured at once, then read in the same order.
-        edges.clear();
-        for &f in &active {
-            if !settled[f] {
-                let t = mesh.triangles[f];
                 edges.extend((0..3).map(|e| (t[e], t[(e + 1) % 3])));
             }
         }
+        guide.prepare(mesh, &ends);
         guide.lengths(mesh, &edges, &mut lengths);
         let mut measured = edges.iter().zip(&lengths);
         for &f in &active {
