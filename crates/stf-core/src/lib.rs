@@ -19,6 +19,7 @@
 //! | the whole of §4 over a sequence | [`mod@extract`] |
 //! | the heavy kernels (CPU reference; GPU in stf-gpu) | [`kernels`] |
 //! | §5.1 feature representation (copy): meshes, stamps | [`clip`], [`clip::stamp`] |
+//! | §5.1 the membrane S' (Δx = 0 inside a fixed border) | [`clip::membrane`] |
 //! | §6 cut | [`edit::cut`] |
 //! | file container | [`mod@format`] |
 //! | input and output | [`io`] |

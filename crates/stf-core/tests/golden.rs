@@ -254,6 +254,49 @@ fn clip_v1_still_decodes() {
             }
         }
     }
+    // The membrane S' is solved to a relative residual of 1e-7, by a solver that has
+    // changed since version 1 (Jacobi-preconditioned): S − S' and S' agree to far below a
+    // micrometre on this 1 m scene, not bit for bit. Close values are checked, then
+    // taken from the old file so that the rest compares exactly.
+    let mut worst = 0.0f32;
+    let pairs = old
+        .frames
+        .iter()
+        .zip(&mut now.frames)
+        .flat_map(|(fa, fb)| fa.parts.iter().zip(&mut fb.parts));
+    for (a, b) in pairs {
+        if let (FrameRep::Stamp(a), FrameRep::Stamp(b)) = (&a.rep, &mut b.rep) {
+            let mut close = |x: &mut [f32], y: &[f32]| {
+                assert_eq!(x.len(), y.len());
+                for (x, y) in x.iter_mut().zip(y) {
+                    worst = worst.max((*x - *y).abs());
+                    *x = *y;
+                }
+            };
+            close(b.origin.as_mut(), a.origin.as_ref());
+            close(b.tangent_u.as_mut(), a.tangent_u.as_ref());
+            close(b.tangent_v.as_mut(), a.tangent_v.as_ref());
+            close(b.normal.as_mut(), a.normal.as_ref());
+            close(b.extent_min.as_mut(), a.extent_min.as_ref());
+            close(b.extent_max.as_mut(), a.extent_max.as_ref());
+            close(
+                b.displacement.as_flattened_mut(),
+                a.displacement.as_flattened(),
+            );
+            close(&mut b.height, &a.height);
+            close(std::slice::from_mut(&mut b.amplitude), &[a.amplitude]);
+            if let (Some(va), Some(vb)) = (&a.vector, &mut b.vector) {
+                assert_eq!(vb.base.len(), va.base.len());
+                for (x, y) in vb.base.iter_mut().zip(&va.base) {
+                    close(x.as_mut(), y.as_ref());
+                }
+                for (x, y) in vb.displacement.iter_mut().zip(&va.displacement) {
+                    close(x.as_mut(), y.as_ref());
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-6, "stamps moved by {worst}");
     let mut old = old;
     for clip in [&mut old, &mut now] {
         for f in &mut clip.frames {

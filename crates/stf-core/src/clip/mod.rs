@@ -5,6 +5,7 @@
 //! keeps no reference to the source meshes, so it can be saved as a `.stf` file and pasted
 //! into another animation. Mixed clips (a drop that becomes a splash) are normal.
 
+pub mod membrane;
 pub mod raster;
 pub mod stamp;
 

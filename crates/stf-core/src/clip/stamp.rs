@@ -16,12 +16,12 @@
 //! 4. Optionally (§8, "vector stamps") the per-vertex values themselves are kept, so that
 //!    insertion can sample at exact barycentric points instead of texels.
 
-use glam::{DVec3, Vec2, Vec3};
+use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::membrane::membrane_positions;
 use super::raster::{Grid, ProjectedMesh};
 use crate::error::{Error, ErrorKind, Result};
-use crate::laplacian::FrameGeometry;
 use crate::mesh::{measures, Aabb, TriMesh};
 
 /// How open patches are copied as stamps (ARCHITECTURE.md D6).
@@ -230,112 +230,6 @@ impl From<StampV1> for Stamp {
 /// Largest texel count a decoded stamp may claim per axis.
 const MAX_AXIS: u32 = 8192;
 
-/// The membrane S' of a patch: positions with the interior relaxed, the border fixed.
-pub fn membrane_positions(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
-    membrane(mesh, boundary)
-}
-
-/// Solves Δx = 0 on the interior with the boundary fixed (conjugate gradients on the
-/// clamped cotangent system, one coordinate at a time).
-fn membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
-    let g = FrameGeometry::build(mesh);
-    let adj = &g.laplacian.adjacency;
-    let n = mesh.vertex_count();
-    // Clamped weights, uniform where a row has none, symmetric by construction.
-    let w: Vec<f64> = g
-        .laplacian
-        .weights
-        .iter()
-        .map(|&x| (x.max(0.0) as f64).max(1e-9))
-        .collect();
-    // Interior vertices that cannot reach the border (a whole closed piece inside the
-    // patch) would make the system singular: they stay where they are.
-    let mut reaches = boundary.to_vec();
-    let mut queue: Vec<usize> = (0..n).filter(|&i| boundary[i]).collect();
-    while let Some(i) = queue.pop() {
-        for &j in adj.of(i) {
-            if !reaches[j as usize] {
-                reaches[j as usize] = true;
-                queue.push(j as usize);
-            }
-        }
-    }
-    let interior: Vec<usize> = (0..n)
-        .filter(|&i| !boundary[i] && reaches[i] && !adj.of(i).is_empty())
-        .collect();
-    let mut index = vec![usize::MAX; n];
-    for (k, &i) in interior.iter().enumerate() {
-        index[i] = k;
-    }
-    let mut out: Vec<DVec3> = mesh.positions.iter().map(|p| p.as_dvec3()).collect();
-    if interior.is_empty() {
-        return mesh.positions.clone();
-    }
-    let apply = |x: &[f64], y: &mut [f64]| {
-        for (k, &i) in interior.iter().enumerate() {
-            let r = adj.range(i);
-            let mut s = 0.0;
-            let mut d = 0.0;
-            for (&j, &wj) in adj.neighbors[r.clone()].iter().zip(&w[r]) {
-                d += wj;
-                let kj = index[j as usize];
-                if kj != usize::MAX {
-                    s += wj * x[kj];
-                }
-            }
-            y[k] = d * x[k] - s;
-        }
-    };
-    for c in 0..3 {
-        let coord = |p: DVec3| p.to_array()[c];
-        // Right-hand side: boundary neighbours' pull.
-        let mut b = vec![0.0; interior.len()];
-        for (k, &i) in interior.iter().enumerate() {
-            let r = adj.range(i);
-            for (&j, &wj) in adj.neighbors[r.clone()].iter().zip(&w[r]) {
-                if index[j as usize] == usize::MAX {
-                    b[k] += wj * coord(out[j as usize]);
-                }
-            }
-        }
-        let mut x: Vec<f64> = interior.iter().map(|&i| coord(out[i])).collect();
-        let mut ax = vec![0.0; x.len()];
-        apply(&x, &mut ax);
-        let mut r: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
-        let mut p = r.clone();
-        let mut rr: f64 = r.iter().map(|v| v * v).sum();
-        let tol = 1e-14 * b.iter().map(|v| v * v).sum::<f64>().max(1e-30);
-        let mut ap = vec![0.0; x.len()];
-        for _ in 0..(2 * interior.len()).clamp(50, 2000) {
-            if rr <= tol {
-                break;
-            }
-            apply(&p, &mut ap);
-            let pap: f64 = p.iter().zip(&ap).map(|(a, b)| a * b).sum();
-            if !(pap.is_finite() && pap > 0.0) {
-                break;
-            }
-            let alpha = rr / pap;
-            for k in 0..x.len() {
-                x[k] += alpha * p[k];
-                r[k] -= alpha * ap[k];
-            }
-            let rr_new: f64 = r.iter().map(|v| v * v).sum();
-            let beta = rr_new / rr;
-            for k in 0..p.len() {
-                p[k] = r[k] + beta * p[k];
-            }
-            rr = rr_new;
-        }
-        for (k, &i) in interior.iter().enumerate() {
-            let mut a = out[i].to_array();
-            a[c] = x[k];
-            out[i] = DVec3::from_array(a);
-        }
-    }
-    out.iter().map(|p| p.as_vec3()).collect()
-}
-
 /// Whether no value is infinite or NaN. Without an early exit the test runs over whole
 /// vectors (a stamp's maps are checked at every paste).
 fn all_finite(values: &[f32]) -> bool {
@@ -380,7 +274,7 @@ impl Stamp {
     ) -> Result<Self> {
         s.validate()?;
         let boundary = boundary_vertices(s);
-        let base_positions = membrane(s, &boundary);
+        let base_positions = membrane_positions(s, &boundary);
         let base = TriMesh {
             positions: base_positions,
             triangles: s.triangles.clone(),
@@ -678,7 +572,7 @@ mod tests {
         }
         let b = boundary_vertices(&m);
         assert_eq!(b.iter().filter(|&&x| x).count(), 44);
-        let base = membrane(&m, &b);
+        let base = membrane_positions(&m, &b);
         let n = Vec3::new(0.0, -0.8, 0.6);
         for (p, q) in base.iter().zip(&m.positions) {
             assert!((*p - *q).dot(n).abs() < 1e-5, "{p} left the plane");

@@ -6,7 +6,8 @@
 //! the stamp construction, which removes the detail and keeps the surface watertight: the
 //! patch border does not move.
 
-use crate::clip::stamp::{boundary_vertices, membrane_positions};
+use crate::clip::membrane::membrane_positions;
+use crate::clip::stamp::boundary_vertices;
 use crate::clip::sub_mesh;
 use crate::error::{Error, Result};
 use crate::extract::FeatureSet;

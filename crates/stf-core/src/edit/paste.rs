@@ -32,7 +32,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::footprint::{self, Footprint};
-use crate::clip::stamp::{boundary_vertices, membrane_positions, Stamp};
+use crate::clip::membrane::membrane_positions;
+use crate::clip::stamp::{boundary_vertices, Stamp};
 use crate::clip::{sub_mesh, FrameRep};
 use crate::error::{Error, Result};
 use crate::mesh::{TriMesh, VertexAdjacency, VertexTriangles};
