@@ -450,7 +450,12 @@ impl<'a> VectorLocator<'a> {
         // height above the plane) is taken, as the raster's depth test does.
         // Depth first in a fixed order; a node whose `top` does not exceed the best height
         // so far holds no triangle that could replace it, so skipping it changes nothing.
-        let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
+        // The child that can hold the higher height is searched first, so that the best
+        // height found prunes more of the other. Equal heights go to the lower triangle
+        // index and a node is pruned only when its bound is below the best height, so the
+        // result is the same whatever the order: the highest triangle, the first of those
+        // equally high.
+        let mut best: Option<(f32, u32, [usize; 3], [f32; 3])> = None;
         let mut stack = [0u32; STACK];
         let mut depth = 1;
         while depth > 0 {
@@ -460,7 +465,7 @@ impl<'a> VectorLocator<'a> {
                 || p.y < node.lo.y - SLACK
                 || p.x > node.hi.x + SLACK
                 || p.y > node.hi.y + SLACK
-                || best.is_some_and(|(h, _, _)| node.top <= h)
+                || best.is_some_and(|(h, ..)| node.top < h)
             {
                 continue;
             }
@@ -490,13 +495,13 @@ impl<'a> VectorLocator<'a> {
                 let height = w[0] * self.v.base[t[0]].z
                     + w[1] * self.v.base[t[1]].z
                     + w[2] * self.v.base[t[2]].z;
-                if best.is_none_or(|(h, _, _)| height > h) {
-                    best = Some((height, t, w));
+                if best.is_none_or(|(h, bk, ..)| height > h || (height == h && k < bk)) {
+                    best = Some((height, k, t, w));
                 }
             }
         }
         match best {
-            Some((_, t, w)) => {
+            Some((_, _, t, w)) => {
                 let w = w.map(|x| x.max(0.0));
                 let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
                 let w = w.map(|x| x / sum);

@@ -433,3 +433,124 @@ fn displacing_many_vertices_at_once_gives_the_values_of_one_at_a_time() {
         assert!(out.is_empty());
     }
 }
+
+/// The sample of a vector stamp at `p` by brute force: of the base triangles whose
+/// barycentric weights at `p` are all at least −`SLACK_W`, the highest at `p`, the first
+/// of those equally high; its values interpolated as `VectorLocator::sample` does.
+fn brute_force_sample(v: &crate::clip::stamp::VectorStamp, p: Vec2) -> (f32, Vec3, Vec3) {
+    let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
+    for t in &v.triangles {
+        let t = t.map(|x| x as usize);
+        let [a, b, c] = t.map(|x| v.base[x].truncate());
+        let area = (b - a).perp_dot(c - a);
+        if area.abs() <= 1e-20 {
+            continue;
+        }
+        let wa = (b - p).perp_dot(c - p) / area;
+        let wb = (c - p).perp_dot(a - p) / area;
+        let w = [wa, wb, 1.0 - wa - wb];
+        if w[0].min(w[1]).min(w[2]) < -SLACK_W {
+            continue;
+        }
+        let height = w[0] * v.base[t[0]].z + w[1] * v.base[t[1]].z + w[2] * v.base[t[2]].z;
+        if best.is_none_or(|(h, _, _)| height > h) {
+            best = Some((height, t, w));
+        }
+    }
+    let Some((_, t, w)) = best else {
+        return (0.0, Vec3::ZERO, Vec3::ZERO);
+    };
+    let w = w.map(|x| x.max(0.0));
+    let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
+    let w = w.map(|x| x / sum);
+    let d = w[0] * v.displacement[t[0]] + w[1] * v.displacement[t[1]] + w[2] * v.displacement[t[2]];
+    let n = w[0] * v.normal[t[0]] + w[1] * v.normal[t[1]] + w[2] * v.normal[t[2]];
+    (1.0, d, n.normalize_or_zero())
+}
+
+/// A folded vector stamp (random overlapping triangles, a third of them flat at height 0
+/// above the others, so that several contain a point at exactly the same height): the locator's sample is
+/// the brute-force one, bit for bit, at points not within the slack band of any triangle's
+/// border (there the box tests, not the weights, decide).
+#[test]
+fn the_vector_locator_samples_the_brute_force_triangle() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let n = 90;
+    let base: Vec<Vec3> = (0..n)
+        .map(|k| {
+            let z = if k % 3 == 0 { 0.0 } else { -next() };
+            Vec3::new(next(), next(), z)
+        })
+        .collect();
+    let mut pick = |flat: bool| loop {
+        let k =
+            (next() * (n / 3) as f32) as u32 * 3 + if flat { 0 } else { (next() * 2.0) as u32 + 1 };
+        if (k as usize) < n {
+            break k;
+        }
+    };
+    let triangles: Vec<[u32; 3]> = (0..400)
+        .map(|i| {
+            let flat = i % 3 == 0;
+            [pick(flat), pick(flat), pick(flat || i % 5 == 0)]
+        })
+        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        .collect();
+    let displacement: Vec<Vec3> = (0..n).map(|_| Vec3::new(next(), next(), next())).collect();
+    let normal: Vec<Vec3> = (0..n)
+        .map(|_| Vec3::new(next() - 0.5, next() - 0.5, 1.0))
+        .collect();
+    let v = crate::clip::stamp::VectorStamp {
+        base,
+        displacement,
+        normal,
+        triangles,
+    };
+    let loc = VectorLocator::new(&v).unwrap();
+    let (mut used, mut ties) = (0, 0);
+    for _ in 0..4000 {
+        let p = Vec2::new(next(), next());
+        let mut near_border = false;
+        let mut heights = Vec::new();
+        for t in &v.triangles {
+            let [a, b, c] = t.map(|x| v.base[x as usize].truncate());
+            let area = (b - a).perp_dot(c - a);
+            let wa = (b - p).perp_dot(c - p) / area;
+            let wb = (c - p).perp_dot(a - p) / area;
+            let m = wa.min(wb).min(1.0 - wa - wb);
+            near_border |= (-4.0 * SLACK_W..1e-4).contains(&m);
+            if m >= 0.0 {
+                let z = t.map(|x| v.base[x as usize].z);
+                heights.push(wa * z[0] + wb * z[1] + (1.0 - wa - wb) * z[2]);
+            }
+        }
+        if near_border {
+            continue;
+        }
+        used += 1;
+        let top = heights.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        ties += usize::from(heights.iter().filter(|&&h| h == top).count() > 1);
+        let (a, b) = (loc.sample(p), brute_force_sample(&v, p));
+        assert_eq!(a.0.to_bits(), b.0.to_bits(), "{p}");
+        assert_eq!(
+            a.1.to_array().map(f32::to_bits),
+            b.1.to_array().map(f32::to_bits),
+            "{p}"
+        );
+        assert_eq!(
+            a.2.to_array().map(f32::to_bits),
+            b.2.to_array().map(f32::to_bits),
+            "{p}"
+        );
+    }
+    assert!(
+        used > 500 && ties > 50,
+        "{used} points, {ties} with tied heights"
+    );
+}
