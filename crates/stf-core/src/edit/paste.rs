@@ -448,13 +448,10 @@ impl<'a> VectorLocator<'a> {
         // inside the triangles there only up to rounding, so a small tolerance; where S'
         // folds over itself several triangles contain the point, and the top one (largest
         // height above the plane) is taken, as the raster's depth test does.
-        // Depth first in a fixed order; a node whose `top` does not exceed the best height
-        // so far holds no triangle that could replace it, so skipping it changes nothing.
-        // The child that can hold the higher height is searched first, so that the best
-        // height found prunes more of the other. Equal heights go to the lower triangle
-        // index and a node is pruned only when its bound is below the best height, so the
-        // result is the same whatever the order: the highest triangle, the first of those
-        // equally high.
+        // Depth first; a node whose `top` is below the best height so far holds no
+        // triangle that could replace it, so skipping it changes nothing. Equal heights go
+        // to the lower triangle index, so the result does not depend on the search order:
+        // the highest triangle, the first of those equally high.
         let mut best: Option<(f32, u32, [usize; 3], [f32; 3])> = None;
         let mut stack = [0u32; STACK];
         let mut depth = 1;
@@ -481,41 +478,57 @@ impl<'a> VectorLocator<'a> {
                     continue;
                 }
                 let t = self.v.triangles[k as usize].map(|x| x as usize);
-                let [a, b, c] = t.map(|x| self.v.base[x].truncate());
-                let area = (b - a).perp_dot(c - a);
-                if area.abs() <= 1e-20 {
+                let Some((w, height)) = weights_and_height(self.v, t, p) else {
                     continue;
-                }
-                let wa = (b - p).perp_dot(c - p) / area;
-                let wb = (c - p).perp_dot(a - p) / area;
-                let w = [wa, wb, 1.0 - wa - wb];
-                if w[0].min(w[1]).min(w[2]) < -SLACK_W {
-                    continue;
-                }
-                let height = w[0] * self.v.base[t[0]].z
-                    + w[1] * self.v.base[t[1]].z
-                    + w[2] * self.v.base[t[2]].z;
+                };
                 if best.is_none_or(|(h, bk, ..)| height > h || (height == h && k < bk)) {
                     best = Some((height, k, t, w));
                 }
             }
         }
         match best {
-            Some((_, _, t, w)) => {
-                let w = w.map(|x| x.max(0.0));
-                let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
-                let w = w.map(|x| x / sum);
-                let d = w[0] * self.v.displacement[t[0]]
-                    + w[1] * self.v.displacement[t[1]]
-                    + w[2] * self.v.displacement[t[2]];
-                let n = w[0] * self.v.normal[t[0]]
-                    + w[1] * self.v.normal[t[1]]
-                    + w[2] * self.v.normal[t[2]];
-                (1.0, d, n.normalize_or_zero())
-            }
-            _ => (0.0, Vec3::ZERO, Vec3::ZERO),
+            Some((_, _, t, w)) => interpolated(self.v, t, w),
+            None => (0.0, Vec3::ZERO, Vec3::ZERO),
         }
     }
+}
+
+/// The barycentric weights of `p` in base triangle `t` of a vector stamp and the height
+/// they interpolate there; `None` for a degenerate triangle or a point outside it by more
+/// than `SLACK_W` in any weight.
+fn weights_and_height(
+    v: &crate::clip::stamp::VectorStamp,
+    t: [usize; 3],
+    p: Vec2,
+) -> Option<([f32; 3], f32)> {
+    let [a, b, c] = t.map(|x| v.base[x].truncate());
+    let area = (b - a).perp_dot(c - a);
+    if area.abs() <= 1e-20 {
+        return None;
+    }
+    let wa = (b - p).perp_dot(c - p) / area;
+    let wb = (c - p).perp_dot(a - p) / area;
+    let w = [wa, wb, 1.0 - wa - wb];
+    if w[0].min(w[1]).min(w[2]) < -SLACK_W {
+        return None;
+    }
+    let height = w[0] * v.base[t[0]].z + w[1] * v.base[t[1]].z + w[2] * v.base[t[2]].z;
+    Some((w, height))
+}
+
+/// (covered, displacement, normal) of a vector stamp in triangle `t` at weights `w`,
+/// clamped to the triangle.
+fn interpolated(
+    v: &crate::clip::stamp::VectorStamp,
+    t: [usize; 3],
+    w: [f32; 3],
+) -> (f32, Vec3, Vec3) {
+    let w = w.map(|x| x.max(0.0));
+    let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
+    let w = w.map(|x| x / sum);
+    let d = w[0] * v.displacement[t[0]] + w[1] * v.displacement[t[1]] + w[2] * v.displacement[t[2]];
+    let n = w[0] * v.normal[t[0]] + w[1] * v.normal[t[1]] + w[2] * v.normal[t[2]];
+    (1.0, d, n.normalize_or_zero())
 }
 
 /// A stamp placed in the target: the map from target points to stamp coordinates.

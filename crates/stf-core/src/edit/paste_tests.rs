@@ -436,36 +436,21 @@ fn displacing_many_vertices_at_once_gives_the_values_of_one_at_a_time() {
 
 /// The sample of a vector stamp at `p` by brute force: of the base triangles whose
 /// barycentric weights at `p` are all at least −`SLACK_W`, the highest at `p`, the first
-/// of those equally high; its values interpolated as `VectorLocator::sample` does.
+/// of those equally high (the triangle test and the interpolation are the locator's own:
+/// what is checked is the search).
 fn brute_force_sample(v: &crate::clip::stamp::VectorStamp, p: Vec2) -> (f32, Vec3, Vec3) {
     let mut best: Option<(f32, [usize; 3], [f32; 3])> = None;
     for t in &v.triangles {
         let t = t.map(|x| x as usize);
-        let [a, b, c] = t.map(|x| v.base[x].truncate());
-        let area = (b - a).perp_dot(c - a);
-        if area.abs() <= 1e-20 {
-            continue;
-        }
-        let wa = (b - p).perp_dot(c - p) / area;
-        let wb = (c - p).perp_dot(a - p) / area;
-        let w = [wa, wb, 1.0 - wa - wb];
-        if w[0].min(w[1]).min(w[2]) < -SLACK_W {
-            continue;
-        }
-        let height = w[0] * v.base[t[0]].z + w[1] * v.base[t[1]].z + w[2] * v.base[t[2]].z;
-        if best.is_none_or(|(h, _, _)| height > h) {
-            best = Some((height, t, w));
+        if let Some((w, height)) = weights_and_height(v, t, p) {
+            if best.is_none_or(|(h, _, _)| height > h) {
+                best = Some((height, t, w));
+            }
         }
     }
-    let Some((_, t, w)) = best else {
-        return (0.0, Vec3::ZERO, Vec3::ZERO);
-    };
-    let w = w.map(|x| x.max(0.0));
-    let sum = (w[0] + w[1] + w[2]).max(f32::MIN_POSITIVE);
-    let w = w.map(|x| x / sum);
-    let d = w[0] * v.displacement[t[0]] + w[1] * v.displacement[t[1]] + w[2] * v.displacement[t[2]];
-    let n = w[0] * v.normal[t[0]] + w[1] * v.normal[t[1]] + w[2] * v.normal[t[2]];
-    (1.0, d, n.normalize_or_zero())
+    best.map_or((0.0, Vec3::ZERO, Vec3::ZERO), |(_, t, w)| {
+        interpolated(v, t, w)
+    })
 }
 
 /// A folded vector stamp (random overlapping triangles, a third of them flat at height 0
