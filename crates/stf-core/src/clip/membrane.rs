@@ -114,6 +114,17 @@ fn dot(a: &[DVec3], b: &[DVec3]) -> DVec3 {
     a.iter().zip(b).fold(DVec3::ZERO, |s, (a, b)| s + *a * *b)
 }
 
+/// The cotangent weights clamped at zero, 1e-9 where not positive: symmetric, and
+/// positive so that the system is definite (in the same order as the adjacency).
+fn clamped_weights(geometry: &FrameGeometry) -> Vec<f64> {
+    geometry
+        .laplacian
+        .weights
+        .iter()
+        .map(|&x| (x.max(0.0) as f64).max(1e-9))
+        .collect()
+}
+
 fn solve_with(mesh: &TriMesh, boundary: &[bool], preconditioner: Preconditioner) -> Membrane {
     let unchanged = |iterations| Membrane {
         positions: mesh.positions.clone(),
@@ -124,12 +135,7 @@ fn solve_with(mesh: &TriMesh, boundary: &[bool], preconditioner: Preconditioner)
     let adj = &geometry.laplacian.adjacency;
     let n = mesh.vertex_count();
     let fixed = |i: usize| boundary.get(i).copied().unwrap_or(false);
-    let weights: Vec<f64> = geometry
-        .laplacian
-        .weights
-        .iter()
-        .map(|&x| (x.max(0.0) as f64).max(1e-9))
-        .collect();
+    let weights = clamped_weights(&geometry);
     let mut reaches: Vec<bool> = (0..n).map(fixed).collect();
     let mut queue: Vec<usize> = (0..n).filter(|&i| fixed(i)).collect();
     while let Some(i) = queue.pop() {
@@ -279,17 +285,12 @@ mod tests {
         m
     }
 
-    /// The same system, assembled dense and solved by Gaussian elimination with partial
-    /// pivoting.
+    /// The same system (the same clamped weights), assembled dense and solved by
+    /// Gauss–Jordan elimination with partial pivoting.
     fn dense_membrane(mesh: &TriMesh, boundary: &[bool]) -> Vec<Vec3> {
         let g = FrameGeometry::build(mesh);
         let adj = &g.laplacian.adjacency;
-        let w: Vec<f64> = g
-            .laplacian
-            .weights
-            .iter()
-            .map(|&x| (x.max(0.0) as f64).max(1e-9))
-            .collect();
+        let w = clamped_weights(&g);
         let free: Vec<usize> = (0..mesh.vertex_count()).filter(|&i| !boundary[i]).collect();
         let at = |i: usize| free.iter().position(|&f| f == i);
         let m = free.len();
