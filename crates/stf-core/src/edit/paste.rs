@@ -310,6 +310,78 @@ pub fn append_mesh(out: &mut TriMesh, m: &TriMesh, placement: &Placement, weight
     out.append(&placed);
 }
 
+/// Binned surface-area split of `order` (triangle indices into `boxes`): in 2D the chance
+/// that a query point falls in a box is its area, so a split costs the left box's area
+/// times its count plus the right's, tried at 16 bins of the centres along either axis.
+/// Reorders `order` so that the left part comes first and returns its length; `None`
+/// when the centres cannot be told apart, and the caller halves instead.
+fn sah_split(boxes: &[(Vec2, Vec2)], order: &mut [u32]) -> Option<usize> {
+    const BINS: usize = 16;
+    const EMPTY: (Vec2, Vec2) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    let centre = |k: u32| {
+        let (l, h) = boxes[k as usize];
+        0.5 * (l + h)
+    };
+    let (mut clo, mut chi) = EMPTY;
+    for &k in order.iter() {
+        clo = clo.min(centre(k));
+        chi = chi.max(centre(k));
+    }
+    let area = |(lo, hi): (Vec2, Vec2)| {
+        let d = (hi - lo).max(Vec2::ZERO);
+        d.x * d.y
+    };
+    let grow = |(lo, hi): (Vec2, Vec2), (l, h): (Vec2, Vec2)| (lo.min(l), hi.max(h));
+    // NaN or equal centres give no width, and a NaN centre falls in bin 0.
+    let width = chi - clo;
+    let bin = |k: u32, axis: usize| {
+        ((centre(k)[axis] - clo[axis]) / width[axis] * BINS as f32).clamp(0.0, (BINS - 1) as f32)
+            as usize
+    };
+    let mut best: Option<(f32, usize, usize)> = None;
+    for axis in 0..2 {
+        if !(width[axis] > 0.0 && width[axis].is_finite()) {
+            continue;
+        }
+        let mut bins = [(EMPTY, 0usize); BINS];
+        for &k in order.iter() {
+            let b = &mut bins[bin(k, axis)];
+            b.0 = grow(b.0, boxes[k as usize]);
+            b.1 += 1;
+        }
+        // Box and count of bins i.. for each i, then one sweep from the left.
+        let mut right = [(0.0f32, 0usize); BINS];
+        let (mut acc, mut n) = (EMPTY, 0);
+        for i in (1..BINS).rev() {
+            acc = grow(acc, bins[i].0);
+            n += bins[i].1;
+            right[i] = (area(acc), n);
+        }
+        let (mut acc, mut n) = (EMPTY, 0);
+        for i in 1..BINS {
+            acc = grow(acc, bins[i - 1].0);
+            n += bins[i - 1].1;
+            let (right_area, right_n) = right[i];
+            if n == 0 || right_n == 0 {
+                continue;
+            }
+            let cost = area(acc) * n as f32 + right_area * right_n as f32;
+            if best.is_none_or(|(c, ..)| cost < c) {
+                best = Some((cost, axis, i));
+            }
+        }
+    }
+    let (_, axis, split) = best?;
+    let mut left = 0;
+    for i in 0..order.len() {
+        if bin(order[i], axis) < split {
+            order.swap(i, left);
+            left += 1;
+        }
+    }
+    Some(left)
+}
+
 /// Point location in a vector stamp's base triangles (their (u, v) projection), through a
 /// bounding-box hierarchy: a membrane squeezes most of a tall patch's triangles into a small
 /// spot, where a uniform grid would put them all in one bucket.
@@ -339,8 +411,12 @@ const LEAF: usize = 8;
 /// How far outside a base triangle (in barycentric weight) a point still samples it.
 const SLACK_W: f32 = 1e-3;
 
-/// The traversal stack: the hierarchy halves every range down to `LEAF` triangles, so it
-/// is at most 30 deep for `u32` triangle counts, and the stack holds at most depth + 1.
+/// Depth below which a node is split where the surface-area cost is least; deeper nodes
+/// are halved, so that no input, however uneven, makes the tree deeper than
+/// `SAH_DEPTH` + 30 for `u32` triangle counts.
+const SAH_DEPTH: usize = 24;
+
+/// The traversal stack: it holds at most the tree's depth + 1 entries (54 + 1, above).
 const STACK: usize = 64;
 
 impl<'a> VectorLocator<'a> {
@@ -375,7 +451,7 @@ impl<'a> VectorLocator<'a> {
             .collect();
         let mut order: Vec<u32> = (0..v.triangles.len() as u32).collect();
         let mut nodes = Vec::new();
-        // Iterative build: (node index, range start, range end).
+        // Iterative build: (node index, range start, range end, depth).
         nodes.push(BoxNode {
             lo: Vec2::ZERO,
             hi: Vec2::ZERO,
@@ -383,8 +459,8 @@ impl<'a> VectorLocator<'a> {
             first: 0,
             count: 0,
         });
-        let mut stack = vec![(0usize, 0usize, order.len())];
-        while let Some((node, a, b)) = stack.pop() {
+        let mut stack = vec![(0usize, 0usize, order.len(), 0usize)];
+        while let Some((node, a, b, depth)) = stack.pop() {
             let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
             let mut top = f32::NEG_INFINITY;
             for &k in &order[a..b] {
@@ -400,13 +476,23 @@ impl<'a> VectorLocator<'a> {
                 nodes[node].count = (b - a) as u32;
                 continue;
             }
-            let axis = usize::from(hi.y - lo.y > hi.x - lo.x);
-            let mid = (a + b) / 2;
-            let centre = |k: &u32| {
-                let (l, h) = boxes[*k as usize];
-                (l + h)[axis]
+            let sah = (depth < SAH_DEPTH)
+                .then(|| sah_split(&boxes, &mut order[a..b]))
+                .flatten();
+            let mid = match sah {
+                Some(m) => a + m,
+                None => {
+                    let axis = usize::from(hi.y - lo.y > hi.x - lo.x);
+                    let mid = (a + b) / 2;
+                    let centre = |k: &u32| {
+                        let (l, h) = boxes[*k as usize];
+                        (l + h)[axis]
+                    };
+                    order[a..b]
+                        .select_nth_unstable_by(mid - a, |x, y| centre(x).total_cmp(&centre(y)));
+                    mid
+                }
             };
-            order[a..b].select_nth_unstable_by(mid - a, |x, y| centre(x).total_cmp(&centre(y)));
             let left = nodes.len();
             for _ in 0..2 {
                 nodes.push(BoxNode {
@@ -418,8 +504,8 @@ impl<'a> VectorLocator<'a> {
                 });
             }
             nodes[node].first = left as u32;
-            stack.push((left, a, mid));
-            stack.push((left + 1, mid, b));
+            stack.push((left, a, mid, depth + 1));
+            stack.push((left + 1, mid, b, depth + 1));
         }
         // Weights of at least −SLACK_W each keep a point within the triangle scaled by
         // 1 + 3·SLACK_W about its centroid, so inside its box grown by 3·SLACK_W of its

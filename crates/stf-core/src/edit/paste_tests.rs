@@ -539,3 +539,49 @@ fn the_vector_locator_samples_the_brute_force_triangle() {
         "{used} points, {ties} with tied heights"
     );
 }
+
+/// Nested triangles in one corner, each 0.9 times the size of the one before (sizes over
+/// 18 orders of magnitude, where area-cost splits are most uneven): the tree stays within
+/// the traversal stack and samples as the brute force does.
+#[test]
+fn nested_triangles_stay_within_the_stack_and_sample_as_the_brute_force() {
+    let n = 400u32;
+    let mut base = Vec::new();
+    let mut triangles = Vec::new();
+    for k in 0..n {
+        let r = 0.9f32.powi(k as i32);
+        base.extend([
+            Vec3::new(0.0, 0.0, -(k as f32)),
+            Vec3::new(r, 0.0, -(k as f32)),
+            Vec3::new(0.0, r, -(k as f32)),
+        ]);
+        triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
+    }
+    let v = crate::clip::stamp::VectorStamp {
+        displacement: base.iter().map(|p| Vec3::new(0.0, 0.0, -p.z)).collect(),
+        normal: vec![Vec3::Z; base.len()],
+        base,
+        triangles,
+    };
+    let loc = VectorLocator::new(&v).unwrap();
+    let (mut deepest, mut todo) = (0, vec![(0usize, 0usize)]);
+    while let Some((i, d)) = todo.pop() {
+        deepest = deepest.max(d);
+        if loc.nodes[i].count == 0 {
+            let c = loc.nodes[i].first as usize;
+            todo.extend([(c, d + 1), (c + 1, d + 1)]);
+        }
+    }
+    assert!(deepest < STACK, "depth {deepest}");
+    for p in [
+        Vec2::new(0.3, 0.2),
+        Vec2::new(1e-3, 2e-3),
+        Vec2::new(1e-9, 2e-9),
+    ] {
+        let (a, b) = (loc.sample(p), brute_force_sample(&v, p));
+        assert_eq!((a.0, a.1, a.2), (b.0, b.1, b.2), "{p}");
+    }
+    // Far outside, the weights in a triangle 1e-7 across cancel to noise (the brute force
+    // can take one); the boxes cannot.
+    assert_eq!(loc.sample(Vec2::splat(5.0)).0, 0.0);
+}
