@@ -126,11 +126,6 @@ fn clamped_weights(geometry: &FrameGeometry) -> Vec<f64> {
 }
 
 fn solve_with(mesh: &TriMesh, boundary: &[bool], preconditioner: Preconditioner) -> Membrane {
-    let unchanged = |iterations| Membrane {
-        positions: mesh.positions.clone(),
-        iterations,
-        relative_residual: 0.0,
-    };
     let geometry = FrameGeometry::build(mesh);
     let adj = &geometry.laplacian.adjacency;
     let n = mesh.vertex_count();
@@ -150,7 +145,11 @@ fn solve_with(mesh: &TriMesh, boundary: &[bool], preconditioner: Preconditioner)
         .filter(|&i| !fixed(i) && reaches[i] && !adj.of(i).is_empty())
         .collect();
     if interior.is_empty() {
-        return unchanged(0);
+        return Membrane {
+            positions: mesh.positions.clone(),
+            iterations: 0,
+            relative_residual: 0.0,
+        };
     }
     let mut index = vec![usize::MAX; n];
     for (k, &i) in interior.iter().enumerate() {
@@ -330,6 +329,24 @@ mod tests {
             out[i] = (DVec3::new(a[k][m], a[k][m + 1], a[k][m + 2]) / a[k][k]).as_vec3();
         }
         out
+    }
+
+    #[test]
+    fn membrane_of_a_flat_patch_stays_in_its_plane() {
+        // Clamped weights are not linearly precise on a jittered grid, so vertices may slide
+        // within the plane (by less than a cell), but never leave it.
+        let mut m = crate::synth::grid_plane(12, 12, 1.0, 0.3, 1);
+        for p in &mut m.positions {
+            *p = Vec3::new(p.x, 0.6 * p.y, 0.8 * p.y + 2.0); // a tilted plane
+        }
+        let b = boundary_vertices(&m);
+        assert_eq!(b.iter().filter(|&&x| x).count(), 44);
+        let base = membrane_positions(&m, &b);
+        let n = Vec3::new(0.0, -0.8, 0.6);
+        for (p, q) in base.iter().zip(&m.positions) {
+            assert!((*p - *q).dot(n).abs() < 1e-5, "{p} left the plane");
+            assert!((*p - *q).length() < 1.0 / 11.0);
+        }
     }
 
     #[test]

@@ -563,24 +563,6 @@ mod tests {
     }
 
     #[test]
-    fn membrane_of_a_flat_patch_stays_in_its_plane() {
-        // Clamped weights are not linearly precise on a jittered grid, so vertices may slide
-        // within the plane (by less than a cell), but never leave it.
-        let mut m = grid_plane(12, 12, 1.0, 0.3, 1);
-        for p in &mut m.positions {
-            *p = Vec3::new(p.x, 0.6 * p.y, 0.8 * p.y + 2.0); // a tilted plane
-        }
-        let b = boundary_vertices(&m);
-        assert_eq!(b.iter().filter(|&&x| x).count(), 44);
-        let base = membrane_positions(&m, &b);
-        let n = Vec3::new(0.0, -0.8, 0.6);
-        for (p, q) in base.iter().zip(&m.positions) {
-            assert!((*p - *q).dot(n).abs() < 1e-5, "{p} left the plane");
-            assert!((*p - *q).length() < 1.0 / 11.0);
-        }
-    }
-
-    #[test]
     fn bump_stamp_holds_the_bump_height_profile() {
         let m = bump(31, 0.1);
         let s = stamp_of(&m, &StampOptions::default());

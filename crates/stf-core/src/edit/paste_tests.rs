@@ -541,8 +541,10 @@ fn the_vector_locator_samples_the_brute_force_triangle() {
 }
 
 /// Nested triangles in one corner, each 0.9 times the size of the one before (sizes over
-/// 18 orders of magnitude, where area-cost splits are most uneven): the tree stays within
-/// the traversal stack and samples as the brute force does.
+/// 18 orders of magnitude): the area-cost tree stays within the traversal stack and samples
+/// as the brute force does. (This input builds a tree 26 deep with or without the
+/// `SAH_DEPTH` cap; no input found so far needs the cap, which bounds the depth by
+/// construction.)
 #[test]
 fn nested_triangles_stay_within_the_stack_and_sample_as_the_brute_force() {
     let n = 400u32;
