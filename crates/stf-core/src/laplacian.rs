@@ -46,15 +46,26 @@ pub struct CotanLaplacian {
     pub diffusion_weights: Vec<f32>,
 }
 
+/// One triangle's quantities, held together: a vertex's row reads one record per
+/// incident triangle, not four arrays (on a million-vertex frame those reads miss the
+/// cache, and one record is one or two lines instead of four).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TriangleQuantities {
+    /// The triangle's corners, as in the mesh.
+    pub vertices: [u32; 3],
+    /// Cotangent of each corner's angle (0 for a triangle whose angles cannot be measured).
+    pub cot: [f64; 3],
+    /// Each corner's share of the mixed Voronoi area.
+    pub area: [f64; 3],
+    /// Unnormalised normal (twice the area vector).
+    pub cross: Vec3,
+}
+
 /// Per-triangle quantities computed once and gathered per vertex.
 #[derive(Debug, Clone)]
 pub struct TriangleGeometry {
-    /// Cotangent of each corner's angle (0 for a triangle whose angles cannot be measured).
-    pub cot: Vec<[f64; 3]>,
-    /// Each corner's share of the mixed Voronoi area.
-    pub area: Vec<[f64; 3]>,
-    /// Unnormalised normal (twice the area vector).
-    pub cross: Vec<Vec3>,
+    /// One record per triangle, in the order the geometry was built for.
+    pub triangles: Vec<TriangleQuantities>,
 }
 
 impl TriangleGeometry {
@@ -69,19 +80,14 @@ impl TriangleGeometry {
     }
 
     fn gather(mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) -> Self {
-        let mut g = TriangleGeometry {
-            cot: vec![[0.0; 3]; m],
-            area: vec![[0.0; 3]; m],
-            cross: vec![Vec3::ZERO; m],
-        };
-        /// One triangle's outputs, as the zipped iterators hand them out.
-        type Outputs<'a> = (usize, ((&'a mut [f64; 3], &'a mut [f64; 3]), &'a mut Vec3));
-        let per_triangle = |(k, ((cot_out, area_out), cross_out)): Outputs<'_>| {
-            let t = &mesh.triangles[id(k)];
+        let mut triangles = vec![TriangleQuantities::default(); m];
+        let per_triangle = |(k, out): (usize, &mut TriangleQuantities)| {
+            let t = mesh.triangles[id(k)];
+            out.vertices = t;
             let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
             let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
             let cross = e[0].cross(-e[2]);
-            *cross_out = cross.as_vec3();
+            out.cross = cross.as_vec3();
             // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
             let dbl = cross.length();
             let l2 = [
@@ -103,7 +109,7 @@ impl TriangleGeometry {
             let opp = |k: usize| l2[(k + 1) % 3];
             for i in 0..3 {
                 let (a, b) = ((i + 1) % 3, (i + 2) % 3);
-                area_out[i] = if c[i] < 0.0 {
+                out.area[i] = if c[i] < 0.0 {
                     tri_area / 2.0
                 } else if c[a] < 0.0 || c[b] < 0.0 {
                     tri_area / 4.0
@@ -112,24 +118,14 @@ impl TriangleGeometry {
                     (opp(b) * c[b] + opp(a) * c[a]) / 8.0
                 };
             }
-            *cot_out = c;
+            out.cot = c;
         };
         if m <= PAR_MIN {
-            g.cot
-                .iter_mut()
-                .zip(g.area.iter_mut())
-                .zip(g.cross.iter_mut())
-                .enumerate()
-                .for_each(per_triangle);
+            triangles.iter_mut().enumerate().for_each(per_triangle);
         } else {
-            g.cot
-                .par_iter_mut()
-                .zip(g.area.par_iter_mut())
-                .zip(g.cross.par_iter_mut())
-                .enumerate()
-                .for_each(per_triangle);
+            triangles.par_iter_mut().enumerate().for_each(per_triangle);
         }
-        g
+        TriangleGeometry { triangles }
     }
 
     /// Area-weighted unit vertex normals (zero where undefined).
@@ -141,7 +137,7 @@ impl TriangleGeometry {
                 let s: Vec3 = vt
                     .of(c * CHUNK + k)
                     .iter()
-                    .map(|&t| self.cross[t as usize])
+                    .map(|&t| self.triangles[t as usize].cross)
                     .sum();
                 *o = s.normalize_or_zero();
             }
@@ -163,8 +159,8 @@ pub struct FrameGeometry {
 }
 
 /// Vertices whose rows are gathered together in [`FrameGeometry::build`]: the quantities of
-/// the triangles of one block at a time are held (about 8 MB), not those of the whole mesh
-/// (160 MB at a million vertices, ARCHITECTURE.md D20).
+/// the triangles of one block at a time are held (about 9 MB), not those of the whole mesh
+/// (140 MB at a million vertices, ARCHITECTURE.md D20).
 const BLOCK: usize = 1 << 16;
 
 /// The rows of one chunk of vertices.
@@ -192,7 +188,7 @@ impl FrameGeometry {
         let parallel = n > PAR_MIN;
         if n <= block {
             let tg = TriangleGeometry::build(mesh);
-            let chunks = block_rows(mesh, &vt, &tg, |t| t as usize, n, |k| k, parallel);
+            let chunks = block_rows(&vt, &tg, |t| t as usize, n, |k| k, parallel);
             drop(tg);
             return Columns::appended(n, chunks).into_geometry();
         }
@@ -214,10 +210,7 @@ impl FrameGeometry {
             let tg = TriangleGeometry::of_triangles(mesh, &ids);
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
-            out.place(
-                vs,
-                block_rows(mesh, &vt, &tg, slot, vs.len(), vertex, parallel),
-            );
+            out.place(vs, block_rows(&vt, &tg, slot, vs.len(), vertex, parallel));
         }
         out.into_geometry()
     }
@@ -325,14 +318,27 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<u32> {
         let mut ids = Vec::with_capacity(32);
         for (k, o) in chunk.iter_mut().enumerate() {
             let v = c * CHUNK + k;
+            let ts = vt.of(v);
             ids.clear();
-            for &t in vt.of(v) {
-                let tri = mesh.triangles[t as usize];
-                let i = corner_of(tri, v);
-                ids.extend([tri[(i + 1) % 3], tri[(i + 2) % 3]]);
+            if ts.len() <= LINEAR_DEDUP_MAX {
+                for &t in ts {
+                    let tri = mesh.triangles[t as usize];
+                    let i = corner_of(tri, v);
+                    for j in [tri[(i + 1) % 3], tri[(i + 2) % 3]] {
+                        if !ids.contains(&j) {
+                            ids.push(j);
+                        }
+                    }
+                }
+            } else {
+                for &t in ts {
+                    let tri = mesh.triangles[t as usize];
+                    let i = corner_of(tri, v);
+                    ids.extend([tri[(i + 1) % 3], tri[(i + 2) % 3]]);
+                }
+                ids.sort_unstable();
+                ids.dedup();
             }
-            ids.sort_unstable();
-            ids.dedup();
             *o = ids.len() as u32;
         }
     });
@@ -379,7 +385,6 @@ fn corner_of(tri: [u32; 3], v: usize) -> usize {
 /// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
 /// quantities at `tg[slot(t)]`.
 fn block_rows(
-    mesh: &TriMesh,
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
     slot: impl Fn(u32) -> usize + Sync,
@@ -391,7 +396,7 @@ fn block_rows(
     let one = |c: usize| {
         let lo = c * CHUNK;
         let vs = (lo..(lo + CHUNK).min(count)).map(&vertex);
-        gather_rows(mesh, vt, tg, &slot, vs)
+        gather_rows(vt, tg, &slot, vs, LINEAR_DEDUP_MAX)
     };
     if parallel {
         (0..k).into_par_iter().map(one).collect()
@@ -400,13 +405,36 @@ fn block_rows(
     }
 }
 
-/// The rows of the vertices `vs`, their triangles' quantities at `tg[slot(t)]`.
+/// Incident triangles up to which a row's neighbours are merged by a linear search of
+/// the row so far (at most twice as many entries); above, by a sort, so that a vertex of
+/// thousands of faces costs `k log k`, not `k²`.
+const LINEAR_DEDUP_MAX: usize = 16;
+
+/// One entry of a row being gathered: neighbour, summed weight, faces on the edge.
+type RowEntry = (u32, f64, u32);
+
+/// Adds the contribution `w` of one face to the entry of neighbour `j`. Contributions to
+/// one entry are summed in the order of the vertex's incident triangles.
+#[inline(always)]
+fn add_to_row(row: &mut Vec<RowEntry>, j: u32, w: f64) {
+    for e in row.iter_mut() {
+        if e.0 == j {
+            e.1 += w;
+            e.2 += 1;
+            return;
+        }
+    }
+    row.push((j, w, 1));
+}
+
+/// The rows of the vertices `vs`, their triangles' quantities at `tg[slot(t)]`; rows of
+/// at most `linear_max` triangles are merged by linear search, the others by a sort.
 fn gather_rows(
-    mesh: &TriMesh,
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
     slot: &impl Fn(u32) -> usize,
     vs: impl ExactSizeIterator<Item = usize>,
+    linear_max: usize,
 ) -> Rows {
     let m = vs.len();
     let mut out = Rows {
@@ -418,51 +446,65 @@ fn gather_rows(
         normals: Vec::with_capacity(m),
         closed: Vec::with_capacity(m),
     };
-    let mut row: Vec<(u32, f64)> = Vec::with_capacity(32);
+    let mut row: Vec<RowEntry> = Vec::with_capacity(32);
+    let mut faces: Vec<RowEntry> = Vec::new();
     for v in vs {
         row.clear();
+        let ts = vt.of(v);
+        let linear = ts.len() <= linear_max;
+        faces.clear();
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
-        for &t in vt.of(v) {
-            let tri = mesh.triangles[t as usize];
-            let s = slot(t);
+        for &t in ts {
+            let q = &tg.triangles[slot(t)];
+            let tri = q.vertices;
             let i = corner_of(tri, v);
             let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
-            let cots = tg.cot[s];
+            let cots = q.cot;
             // The edge v–b is opposite corner a, the edge v–a opposite corner b.
-            row.push((tri[ib], 0.5 * cots[ia]));
-            row.push((tri[ia], 0.5 * cots[ib]));
-            area += tg.area[s][i];
-            normal += tg.cross[s];
+            let (eb, ea) = ((tri[ib], 0.5 * cots[ia], 1), (tri[ia], 0.5 * cots[ib], 1));
+            if linear {
+                add_to_row(&mut row, eb.0, eb.1);
+                add_to_row(&mut row, ea.0, ea.1);
+            } else {
+                faces.extend([eb, ea]);
+            }
+            area += q.area[i];
+            normal += q.cross;
         }
+        if !linear {
+            // Stable: equal neighbours keep the incidence order of their contributions.
+            faces.sort_by_key(|e| e.0);
+            for &(j, w, _) in &faces {
+                match row.last_mut() {
+                    Some(e) if e.0 == j => {
+                        e.1 += w;
+                        e.2 += 1;
+                    }
+                    _ => row.push((j, w, 1)),
+                }
+            }
+        }
+        // Keys are distinct now: the order of a sort is unique.
         row.sort_unstable_by_key(|e| e.0);
         let mut closed = !row.is_empty();
-        let mut len = 0u32;
         let mut positive = 0f64;
-        let mut k = 0;
-        while k < row.len() {
-            let (j, mut w) = row[k];
-            let mut count = 1;
-            while k + count < row.len() && row[k + count].0 == j {
-                w += row[k + count].1;
-                count += 1;
-            }
+        let start = out.weights.len();
+        for &(j, w, count) in &row {
             closed &= count == 2;
             out.nbrs.push(j);
             out.weights.push(w as f32);
             positive += w.max(0.0);
-            len += 1;
-            k += count;
         }
-        let row_w = &out.weights[out.weights.len() - len as usize..];
+        let row_w = &out.weights[start..];
         if positive > 0.0 && positive.is_finite() {
             out.diffusion
                 .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
         } else {
-            let u = 1.0 / len.max(1) as f32;
+            let u = 1.0 / row.len().max(1) as f32;
             out.diffusion.extend(row_w.iter().map(|_| u));
         }
-        out.lens.push(len);
+        out.lens.push(row.len() as u32);
         out.areas.push(area as f32);
         out.normals.push(normal.normalize_or_zero());
         out.closed.push(closed);
@@ -697,6 +739,52 @@ mod tests {
                     .map(|n| n.to_array().map(f32::to_bits))
                     .collect::<Vec<_>>()
             && a.closed_star == b.closed_star
+    }
+
+    #[test]
+    fn merging_by_search_and_by_sort_give_the_same_rows() {
+        // A sphere with a third and a fourth face on one edge (summed in incidence order
+        // by both paths) and an apex of 40 faces.
+        let mut m = icosphere(1.0, 2);
+        let [a, b, _] = m.triangles[0];
+        let n = m.positions.len() as u32;
+        m.positions.push(Vec3::splat(2.0));
+        m.positions.push(Vec3::new(2.0, -1.0, 0.5));
+        m.triangles.push([a, b, n]);
+        m.triangles.push([b, a, n + 1]);
+        let apex = m.positions.len() as u32;
+        m.positions.push(Vec3::new(0.0, 0.0, 3.0));
+        let rim: Vec<u32> = (0..40)
+            .map(|i| {
+                let t = i as f32 / 40.0 * std::f32::consts::TAU;
+                m.positions
+                    .push(Vec3::new(t.cos(), t.sin(), 2.5 + 0.1 * (3.0 * t).sin()));
+                apex + 1 + i
+            })
+            .collect();
+        for i in 0..40 {
+            m.triangles.push([apex, rim[i], rim[(i + 1) % 40]]);
+        }
+        let vt = VertexTriangles::build(&m);
+        let tg = TriangleGeometry::build(&m);
+        let n = m.positions.len();
+        let rows = |linear_max| gather_rows(&vt, &tg, &|t| t as usize, 0..n, linear_max);
+        let (search, sort) = (rows(usize::MAX), rows(0));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(search.lens, sort.lens);
+        assert_eq!(search.nbrs, sort.nbrs);
+        assert_eq!(bits(&search.weights), bits(&sort.weights));
+        assert_eq!(bits(&search.diffusion), bits(&sort.diffusion));
+        assert_eq!(search.closed, sort.closed);
+        assert!(!search.closed[a as usize] && search.closed[m.triangles[5][2] as usize]);
+        // Rows ascend by neighbour, and the apex's has its 40 rim vertices.
+        let mut e = 0;
+        for &l in &search.lens {
+            let r = &search.nbrs[e..e + l as usize];
+            assert!(r.windows(2).all(|w| w[0] < w[1]));
+            e += l as usize;
+        }
+        assert_eq!(search.lens[apex as usize], 40);
     }
 
     #[test]
