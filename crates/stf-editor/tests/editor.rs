@@ -331,7 +331,19 @@ fn drag(h: &mut Harness<'static, EditorApp>, from: egui::Pos2, to: egui::Pos2) {
         h.step();
     }
     h.drop_at(to);
-    h.run_steps(2);
+    // The placement of the drag's last step is made in the background.
+    let start = Instant::now();
+    while !h
+        .state()
+        .state
+        .selected_paste()
+        .is_none_or(|k| h.state().state.paste_preview_is_current(k))
+    {
+        assert!(start.elapsed() < Duration::from_secs(300), "not placed");
+        std::thread::sleep(Duration::from_millis(5));
+        h.step();
+    }
+    settle(h);
 }
 
 #[test]
@@ -351,9 +363,19 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     let anchor = edit(&h).at;
     assert!(anchor.is_none(), "pasted in place");
 
-    // Drag the x arrow's tip further out: the paste moves along +x only.
+    // Drag the x arrow's tip further out by half its length, in four steps whose
+    // placements are made in the background: the paste moves along +x by half the
+    // arrow's length, every step counted.
+    let k = h.state().state.selected_paste().unwrap();
+    let from = h.state_mut().state.paste_preview(k).expect("placed").at;
+    let len = 0.12 * h.state().state.bbox().diagonal();
     drag(&mut h, x, x + (x - o) * 0.5);
     let at = edit(&h).at.expect("moved");
+    let moved = at - from;
+    assert!(
+        (moved.x - 0.5 * len).abs() < 0.1 * len && moved.y.abs() < 0.05 * len,
+        "moved by {moved}, the arrow is {len} long"
+    );
     let [o2, ..] = h.state_mut().gizmo_handles().unwrap();
     assert!(o2.distance(o) > 5.0, "the gizmo followed the paste");
     assert!(at.x.is_finite());

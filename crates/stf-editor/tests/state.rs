@@ -180,8 +180,10 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
     );
     settle(&mut s);
     assert_eq!(s.paste_preview(k).map(|p| p.t), Some(6));
-    // Edited on the same frame (a gizmo drag), it is placed at once: each drag step
-    // starts from the new placement.
+    // Edited on the same frame (a gizmo drag), it is placed in the background too: the
+    // last placement stays, marked as not current, until the new one is made.
+    assert!(s.paste_preview_is_current(k));
+    let before = s.paste_preview(k).unwrap();
     let mut moved = s.paste(k).unwrap().1.clone();
     moved.at = moved.at.map(|a| a + glam::Vec3::new(0.05, 0.0, 0.0));
     s.apply(Command::EditPaste {
@@ -190,7 +192,12 @@ fn demo_detect_pick_copy_paste_undo_export_equals_apply() {
         label: "move paste",
     })
     .unwrap();
-    let now = s.paste_preview(k).expect("placed at once");
+    assert_eq!(s.paste_preview(k), Some(before), "the last one, while made");
+    assert!(!s.paste_preview_is_current(k));
+    assert!(s.preview_pending());
+    settle(&mut s);
+    let now = s.paste_preview(k).expect("placed");
+    assert!(s.paste_preview_is_current(k));
     assert_eq!((now.t, now.at), (6, placed(&s, &moved, 6)));
     assert_ne!(
         placed(&s, &moved, 6),

@@ -823,16 +823,9 @@ impl EditorState {
             .map(|(_, f)| f.clone())
     }
 
-    /// Where paste `k` lands at the current frame (or at its first frame when it does
-    /// not play now): its point on the surface, the normal it is turned to, and the
-    /// target vertices its stamps move. Cached per paste, frame and edit. On another
-    /// frame (playing, scrubbing) it is made in the background, a footprint over a frame
-    /// of a million vertices taking longer than a UI pass, and until then the last
-    /// preview of the same paste is returned. The same paste edited on the same frame
-    /// (a gizmo drag, whose every step starts from the new placement) is placed at once.
-    pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
+    /// The frame paste `k`'s preview is for and the key it is cached under.
+    fn preview_key(&self, k: PasteIndex) -> Option<(usize, i64, PreviewKey)> {
         let (_, edit) = self.paste(k)?;
-        let edit = edit.clone();
         let clip = self.clip_of(k)?;
         let now = self.project_frame(self.t);
         let (t, at_t) = if edit.at_frame(&clip, now).is_some() {
@@ -840,15 +833,21 @@ impl EditorState {
         } else {
             (self.frame_of_project_frame(edit.frame), edit.frame)
         };
-        let key = (k, t, self.doc.version, self.generation);
+        Some((t, at_t, (k, t, self.doc.version, self.generation)))
+    }
+
+    /// Where paste `k` lands at the current frame (or at its first frame when it does
+    /// not play now): its point on the surface, the normal it is turned to, and the
+    /// target vertices its stamps move. Cached per paste, frame and edit, and made in the
+    /// background (a footprint over a frame of a million vertices takes longer than a UI
+    /// pass): until it is made, the last preview of the same paste is returned, on
+    /// another frame (playing, scrubbing) as for a newer edit on this one (a gizmo drag,
+    /// whose steps then start from the edit rather than from the placement,
+    /// [`EditorState::paste_preview_is_current`]).
+    pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
+        let (t, at_t, key) = self.preview_key(k)?;
         let last = match &self.preview {
             Some((pk, p)) if *pk == key => return p.clone(),
-            Some((pk, _)) if pk.0 == k && pk.1 == t => {
-                let frame = self.source_frame(t)?;
-                let made = jobs::place_paste(&frame, &clip, &edit, t, at_t);
-                self.preview = Some((key, made.clone()));
-                return made;
-            }
             Some((pk, p)) if pk.0 == k => p.clone(),
             _ => None,
         };
@@ -858,6 +857,8 @@ impl EditorState {
             return last;
         }
         let frame = self.source_frame(t)?;
+        let edit = self.paste(k)?.1.clone();
+        let clip = self.clip_of(k)?;
         match jobs::paste_preview(
             frame,
             clip,
@@ -871,6 +872,16 @@ impl EditorState {
             Err(e) => self.status = e.to_string(),
         }
         last
+    }
+
+    /// Whether what [`EditorState::paste_preview`] returns for paste `k` was made for the
+    /// paste as it is now, on the frame it is shown on (else it is an earlier one, shown
+    /// while this one is made).
+    pub fn paste_preview_is_current(&self, k: PasteIndex) -> bool {
+        let Some((_, _, key)) = self.preview_key(k) else {
+            return false;
+        };
+        self.preview.as_ref().is_some_and(|(pk, _)| *pk == key)
     }
 
     /// Stores the paste preview job's result once it is done.

@@ -293,7 +293,14 @@ impl EditorApp {
                 };
                 let axis2d = tip - o;
                 let s = delta.dot(axis2d) / axis2d.length_sq().max(1e-6) * len;
-                e.at = Some(g.at + unit(a) * s);
+                // The placement of the last step is made in the background; until it
+                // is, steps add up from the point asked for, so none is lost.
+                let from = if self.state.paste_preview_is_current(k) {
+                    g.at
+                } else {
+                    edit.at.unwrap_or(g.at)
+                };
+                e.at = Some(from + unit(a) * s);
                 "move paste"
             }
             Handle::Turn(a) => {
