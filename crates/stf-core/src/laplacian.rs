@@ -315,30 +315,34 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<u32> {
     let n = mesh.positions.len();
     let mut offsets = vec![0u32; n + 1];
     for_chunks_mut(&mut offsets[1..], |c, chunk| {
-        let mut ids = Vec::with_capacity(32);
+        let mut ids = Vec::new();
+        let mut near = [0u32; 2 * LINEAR_DEDUP_MAX];
         for (k, o) in chunk.iter_mut().enumerate() {
             let v = c * CHUNK + k;
             let ts = vt.of(v);
-            ids.clear();
             if ts.len() <= LINEAR_DEDUP_MAX {
+                let mut len = 0;
                 for &t in ts {
                     let tri = mesh.triangles[t as usize];
-                    let i = corner_of(tri, v);
-                    for j in [tri[(i + 1) % 3], tri[(i + 2) % 3]] {
-                        if !ids.contains(&j) {
-                            ids.push(j);
+                    let (_, a, b) = corners_from(tri, v);
+                    for j in [tri[a], tri[b]] {
+                        if !near[..len].contains(&j) && len < near.len() {
+                            near[len] = j;
+                            len += 1;
                         }
                     }
                 }
-            } else {
-                for &t in ts {
-                    let tri = mesh.triangles[t as usize];
-                    let i = corner_of(tri, v);
-                    ids.extend([tri[(i + 1) % 3], tri[(i + 2) % 3]]);
-                }
-                ids.sort_unstable();
-                ids.dedup();
+                *o = len as u32;
+                continue;
             }
+            ids.clear();
+            for &t in ts {
+                let tri = mesh.triangles[t as usize];
+                let (_, a, b) = corners_from(tri, v);
+                ids.extend([tri[a], tri[b]]);
+            }
+            ids.sort_unstable();
+            ids.dedup();
             *o = ids.len() as u32;
         }
     });
@@ -373,15 +377,6 @@ fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usiz
     (order, starts)
 }
 
-/// Which corner of `tri` is vertex `v` (0 when none is: a mesh that passed validation
-/// has none such).
-// Forced inline: left to the compiler, the row loops cost 1M more instructions on a
-// 20k-vertex frame (callgrind).
-#[inline(always)]
-fn corner_of(tri: [u32; 3], v: usize) -> usize {
-    tri.iter().position(|&x| x as usize == v).unwrap_or(0)
-}
-
 /// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
 /// quantities at `tg[slot(t)]`.
 fn block_rows(
@@ -406,29 +401,105 @@ fn block_rows(
 }
 
 /// Incident triangles up to which a row's neighbours are merged by a linear search of
-/// the row so far (at most twice as many entries); above, by a sort, so that a vertex of
-/// thousands of faces costs `k log k`, not `k²`.
+/// the row so far, on the stack (at most twice as many entries); above, by a sort, so
+/// that a vertex of thousands of faces costs `k log k`, not `k²`.
 const LINEAR_DEDUP_MAX: usize = 16;
 
 /// One entry of a row being gathered: neighbour, summed weight, faces on the edge.
 type RowEntry = (u32, f64, u32);
 
-/// Adds the contribution `w` of one face to the entry of neighbour `j`. Contributions to
-/// one entry are summed in the order of the vertex's incident triangles.
-#[inline(always)]
-fn add_to_row(row: &mut Vec<RowEntry>, j: u32, w: f64) {
-    for e in row.iter_mut() {
-        if e.0 == j {
-            e.1 += w;
-            e.2 += 1;
-            return;
+/// A row of at most `2 * LINEAR_DEDUP_MAX` distinct neighbours being gathered, in
+/// parallel arrays on the stack.
+struct StackRow {
+    len: usize,
+    nbrs: [u32; 2 * LINEAR_DEDUP_MAX],
+    weights: [f64; 2 * LINEAR_DEDUP_MAX],
+    faces: [u32; 2 * LINEAR_DEDUP_MAX],
+}
+
+impl StackRow {
+    /// Adds the contribution `w` of one face to the entry of neighbour `j`. Contributions
+    /// to one entry are summed in the order of the vertex's incident triangles.
+    #[inline(always)]
+    fn add(&mut self, j: u32, w: f64) {
+        let len = self.len.min(self.nbrs.len());
+        if let Some(k) = self.nbrs[..len].iter().position(|&x| x == j) {
+            self.weights[k] += w;
+            self.faces[k] += 1;
+        } else if len < self.nbrs.len() {
+            self.nbrs[len] = j;
+            self.weights[len] = w;
+            self.faces[len] = 1;
+            self.len = len + 1;
         }
     }
-    row.push((j, w, 1));
+
+    /// Sorts the entries by neighbour (distinct, so the order is unique).
+    #[inline(always)]
+    fn sort(&mut self) {
+        let len = self.len.min(self.nbrs.len());
+        for k in 1..len {
+            let (j, w, c) = (self.nbrs[k], self.weights[k], self.faces[k]);
+            let mut m = k;
+            while m > 0 && self.nbrs[m - 1] > j {
+                self.nbrs[m] = self.nbrs[m - 1];
+                self.weights[m] = self.weights[m - 1];
+                self.faces[m] = self.faces[m - 1];
+                m -= 1;
+            }
+            self.nbrs[m] = j;
+            self.weights[m] = w;
+            self.faces[m] = c;
+        }
+    }
+}
+
+/// The corner of `tri` that is `v` and the two after it, in order (corner 0 when none
+/// is: a mesh that passed validation has none such).
+#[inline(always)]
+fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
+    if tri[0] as usize == v {
+        (0, 1, 2)
+    } else if tri[1] as usize == v {
+        (1, 2, 0)
+    } else if tri[2] as usize == v {
+        (2, 0, 1)
+    } else {
+        (0, 1, 2)
+    }
+}
+
+/// Appends one finished row (ascending by neighbour) to `out`.
+#[inline(always)]
+fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry>, area: f64, normal: Vec3) {
+    let start = out.weights.len();
+    let mut closed = true;
+    let mut positive = 0f64;
+    let mut len = 0u32;
+    for (j, w, count) in row {
+        closed &= count == 2;
+        out.nbrs.push(j);
+        out.weights.push(w as f32);
+        positive += w.max(0.0);
+        len += 1;
+    }
+    let row_w = &out.weights[start..];
+    if positive > 0.0 && positive.is_finite() {
+        out.diffusion
+            .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
+    } else {
+        let u = 1.0 / len.max(1) as f32;
+        out.diffusion.extend(row_w.iter().map(|_| u));
+    }
+    out.lens.push(len);
+    out.areas.push(area as f32);
+    out.normals.push(normal.normalize_or_zero());
+    out.closed.push(closed && len > 0);
 }
 
 /// The rows of the vertices `vs`, their triangles' quantities at `tg[slot(t)]`; rows of
-/// at most `linear_max` triangles are merged by linear search, the others by a sort.
+/// at most `linear_max` triangles (capped at [`LINEAR_DEDUP_MAX`]) are merged by linear
+/// search, the others by a sort.
 fn gather_rows(
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
@@ -446,68 +517,62 @@ fn gather_rows(
         normals: Vec::with_capacity(m),
         closed: Vec::with_capacity(m),
     };
-    let mut row: Vec<RowEntry> = Vec::with_capacity(32);
+    let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
+    let mut stack = StackRow {
+        len: 0,
+        nbrs: [0; 2 * LINEAR_DEDUP_MAX],
+        weights: [0.0; 2 * LINEAR_DEDUP_MAX],
+        faces: [0; 2 * LINEAR_DEDUP_MAX],
+    };
+    let mut row: Vec<RowEntry> = Vec::new();
     let mut faces: Vec<RowEntry> = Vec::new();
     for v in vs {
-        row.clear();
         let ts = vt.of(v);
-        let linear = ts.len() <= linear_max;
-        faces.clear();
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
+        if ts.len() <= linear_max {
+            stack.len = 0;
+            for &t in ts {
+                let q = &tg.triangles[slot(t)];
+                let (i, a, b) = corners_from(q.vertices, v);
+                // The edge v–b is opposite corner a, the edge v–a opposite corner b.
+                stack.add(q.vertices[b], 0.5 * q.cot[a]);
+                stack.add(q.vertices[a], 0.5 * q.cot[b]);
+                area += q.area[i];
+                normal += q.cross;
+            }
+            stack.sort();
+            let len = stack.len.min(stack.nbrs.len());
+            let entries = stack.nbrs[..len]
+                .iter()
+                .zip(&stack.weights[..len])
+                .zip(&stack.faces[..len])
+                .map(|((&j, &w), &c)| (j, w, c));
+            push_row(&mut out, entries, area, normal);
+            continue;
+        }
+        faces.clear();
         for &t in ts {
             let q = &tg.triangles[slot(t)];
-            let tri = q.vertices;
-            let i = corner_of(tri, v);
-            let (ia, ib) = ((i + 1) % 3, (i + 2) % 3);
-            let cots = q.cot;
-            // The edge v–b is opposite corner a, the edge v–a opposite corner b.
-            let (eb, ea) = ((tri[ib], 0.5 * cots[ia], 1), (tri[ia], 0.5 * cots[ib], 1));
-            if linear {
-                add_to_row(&mut row, eb.0, eb.1);
-                add_to_row(&mut row, ea.0, ea.1);
-            } else {
-                faces.extend([eb, ea]);
-            }
+            let (i, a, b) = corners_from(q.vertices, v);
+            faces.push((q.vertices[b], 0.5 * q.cot[a], 1));
+            faces.push((q.vertices[a], 0.5 * q.cot[b], 1));
             area += q.area[i];
             normal += q.cross;
         }
-        if !linear {
-            // Stable: equal neighbours keep the incidence order of their contributions.
-            faces.sort_by_key(|e| e.0);
-            for &(j, w, _) in &faces {
-                match row.last_mut() {
-                    Some(e) if e.0 == j => {
-                        e.1 += w;
-                        e.2 += 1;
-                    }
-                    _ => row.push((j, w, 1)),
+        // Stable: equal neighbours keep the incidence order of their contributions.
+        faces.sort_by_key(|e| e.0);
+        row.clear();
+        for &(j, w, _) in &faces {
+            match row.last_mut() {
+                Some(e) if e.0 == j => {
+                    e.1 += w;
+                    e.2 += 1;
                 }
+                _ => row.push((j, w, 1)),
             }
         }
-        // Keys are distinct now: the order of a sort is unique.
-        row.sort_unstable_by_key(|e| e.0);
-        let mut closed = !row.is_empty();
-        let mut positive = 0f64;
-        let start = out.weights.len();
-        for &(j, w, count) in &row {
-            closed &= count == 2;
-            out.nbrs.push(j);
-            out.weights.push(w as f32);
-            positive += w.max(0.0);
-        }
-        let row_w = &out.weights[start..];
-        if positive > 0.0 && positive.is_finite() {
-            out.diffusion
-                .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
-        } else {
-            let u = 1.0 / row.len().max(1) as f32;
-            out.diffusion.extend(row_w.iter().map(|_| u));
-        }
-        out.lens.push(row.len() as u32);
-        out.areas.push(area as f32);
-        out.normals.push(normal.normalize_or_zero());
-        out.closed.push(closed);
+        push_row(&mut out, row.iter().copied(), area, normal);
     }
     out
 }

@@ -333,7 +333,7 @@ impl Incidence<'_> {
         if self.slot[i] == UNCHANGED {
             // Room for the few triangles a split adds to the row.
             let base = base_row(self.base, v);
-            let mut r = Vec::with_capacity(base.len() + 4);
+            let mut r = Vec::with_capacity(base.len() + 12);
             r.extend_from_slice(base);
             r.dedup();
             self.slot[i] = self.rows.len() as u32;
