@@ -80,7 +80,41 @@ enum Command {
     ContactSheet(render::ContactSheetArgs),
 }
 
+/// Restarts the process once with glibc's allocator putting its memory on transparent
+/// huge pages (ARCHITECTURE.md D21): a frame of a million vertices makes and frees
+/// hundreds of megabytes, faulted in one 4 KiB page at a time otherwise. Only where the
+/// kernel gives huge pages on request (`madvise` mode); not when `GLIBC_TUNABLES` is set
+/// already (the user's own, or this restart's) or `STF_NO_HUGE_PAGES` is; when the restart
+/// fails the process goes on as it is.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn restart_with_huge_pages() {
+    use std::os::unix::process::CommandExt;
+    const TUNABLES: &str = "GLIBC_TUNABLES";
+    if std::env::var_os(TUNABLES).is_some() || std::env::var_os("STF_NO_HUGE_PAGES").is_some() {
+        return;
+    }
+    let mode = std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/enabled");
+    if !mode.is_ok_and(|m| m.contains("[madvise]")) {
+        return;
+    }
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    let mut args = std::env::args_os();
+    let mut command = std::process::Command::new(exe);
+    if let Some(arg0) = args.next() {
+        command.arg0(arg0);
+    }
+    // `exec` returns only when it failed.
+    let _failed = command
+        .args(args)
+        .env(TUNABLES, "glibc.malloc.hugetlb=1")
+        .exec();
+}
+
 fn main() -> ExitCode {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    restart_with_huge_pages();
     stf_core::notice::show_on_stderr();
     let cli = Cli::parse();
     if let Some(n) = cli.threads {

@@ -6,7 +6,7 @@ use std::path::Path;
 mod common;
 use common::{
     assert_error_line, assert_ok, clean, demo_at, demo_sequence, procedural, real_scene, s, stf,
-    stf_json, tmp, tmp_dir,
+    stf_command, stf_json, tmp, tmp_dir,
 };
 
 /// `stf <cmd> <input> --pick <a point near the top of the demo's falling ball> --frame
@@ -395,4 +395,31 @@ fn extract_on_the_gpu_backend_gives_the_cpu_features_on_real_data() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown backend 'tpu'"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_huge_page_restart_is_invisible() {
+    // On Linux with glibc, where the kernel gives huge pages on request, stf restarts
+    // itself once with glibc's huge-page tunable (ARCHITECTURE.md D21): the same output
+    // bytes, exit status and error line as without the restart.
+    let d = demo_at("huge_pages", "4", "0.05");
+    let run = |args: &[&str], restart: bool| {
+        let mut c = stf_command();
+        c.env_remove("GLIBC_TUNABLES");
+        if !restart {
+            c.env("STF_NO_HUGE_PAGES", "1");
+        }
+        c.args(args).output().expect("run stf")
+    };
+    let args = ["--backend", "cpu", "extract", s(&d), "--json"];
+    let (restarted, as_is) = (run(&args, true), run(&args, false));
+    assert_ok(&restarted);
+    assert_eq!(restarted.stdout, as_is.stdout);
+    let missing = d.join("no such folder");
+    let args = ["extract", s(&missing)];
+    let (restarted, as_is) = (run(&args, true), run(&args, false));
+    assert!(!restarted.status.success());
+    assert_eq!(restarted.status.code(), as_is.status.code());
+    assert_eq!(restarted.stderr, as_is.stderr);
+    clean(&[&d]);
 }

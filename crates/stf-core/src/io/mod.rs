@@ -115,13 +115,15 @@ pub fn parse_mesh_attributed(
     })?;
     let mut attrs = VertexAttributes::default();
     let raw = match kind {
-        MeshKind::Ply => ply::parse_attributed(bytes).map(|(p, f, a)| {
+        MeshKind::Ply => ply::parse_as_stored(bytes).map(|(p, f, a)| {
             attrs = a;
-            (p, f)
+            (p, f.into_list())
         }),
-        MeshKind::Obj => obj::parse(bytes),
-        MeshKind::Gltf => gltf::parse(bytes, path.parent()),
-        MeshKind::Bobj => bobj::parse_world(bytes, path),
+        MeshKind::Obj => obj::parse(bytes).map(|(p, f)| (p, ply::FaceList::Wide(f))),
+        MeshKind::Gltf => {
+            gltf::parse(bytes, path.parent()).map(|(p, f)| (p, ply::FaceList::Wide(f)))
+        }
+        MeshKind::Bobj => bobj::parse_world(bytes, path).map(|(p, f)| (p, ply::FaceList::Wide(f))),
     };
     let (mut positions, faces) = raw.map_err(|e| e.with_path(path))?;
     let up = opts.up.unwrap_or(kind.default_up());
@@ -131,7 +133,11 @@ pub fn parse_mesh_attributed(
         }
         attrs.map_velocities(|v| to_z_up(v, up));
     }
-    let (mesh, mut repairs) = TriMesh::from_raw(positions, faces).map_err(|e| e.with_path(path))?;
+    let made = match faces {
+        ply::FaceList::Stored { faces, signed } => TriMesh::from_raw_u32(positions, faces, signed),
+        ply::FaceList::Wide(wide) => TriMesh::from_raw(positions, wide),
+    };
+    let (mesh, mut repairs) = made.map_err(|e| e.with_path(path))?;
     if opts.weld_eps > 0.0 {
         let (w, r) = weld(&mesh, opts.weld_eps);
         repairs.welded_vertices += r.welded_vertices;

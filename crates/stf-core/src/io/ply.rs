@@ -262,6 +262,81 @@ pub fn parse_attributed(
     Vec<[i64; 3]>,
     crate::mesh::attributes::VertexAttributes,
 )> {
+    parse_as_stored(bytes).map(|(p, f, a)| (p, f.into_wide(), a))
+}
+
+/// A PLY's triangles as read (indices unchecked): 32-bit indices as the file stores them
+/// when all faces are in the layout simulators write (`list uchar int` or `uint`), kept
+/// narrow so that a million-vertex frame is not widened to `i64` (65 MB) and copied again
+/// ([`crate::mesh::TriMesh::from_raw_u32`]); widened otherwise.
+#[derive(Debug, Default)]
+pub struct Faces {
+    stored: Vec<[u32; 3]>,
+    signed: bool,
+    wide: Vec<[i64; 3]>,
+}
+
+impl Faces {
+    /// The indices widened to `i64`.
+    pub fn into_wide(self) -> Vec<[i64; 3]> {
+        let mut wide = widen(&self.stored, self.signed);
+        wide.extend(self.wide);
+        wide
+    }
+
+    /// The indices as stored, when every face was read so; else widened.
+    pub fn into_list(self) -> FaceList {
+        if self.wide.is_empty() {
+            FaceList::Stored {
+                faces: self.stored,
+                signed: self.signed,
+            }
+        } else {
+            FaceList::Wide(self.into_wide())
+        }
+    }
+
+    /// The widened list, to append to (what was kept narrow is widened first).
+    fn wide(&mut self) -> &mut Vec<[i64; 3]> {
+        if !self.stored.is_empty() {
+            let mut w = widen(&self.stored, self.signed);
+            w.append(&mut self.wide);
+            self.wide = w;
+            self.stored = Vec::new();
+        }
+        &mut self.wide
+    }
+
+    fn is_empty(&self) -> bool {
+        self.stored.is_empty() && self.wide.is_empty()
+    }
+}
+
+/// A PLY's face list in one form ([`Faces::into_list`]).
+#[derive(Debug)]
+pub enum FaceList {
+    /// 32-bit indices as stored, `i32` when `signed`.
+    Stored {
+        /// The triangles.
+        faces: Vec<[u32; 3]>,
+        /// Whether the indices are `int` rather than `uint`.
+        signed: bool,
+    },
+    /// Widened indices.
+    Wide(Vec<[i64; 3]>),
+}
+
+fn widen(faces: &[[u32; 3]], signed: bool) -> Vec<[i64; 3]> {
+    faces
+        .iter()
+        .map(|t| t.map(|v| if signed { (v as i32).into() } else { v.into() }))
+        .collect()
+}
+
+/// [`parse_attributed`] with the faces as the file stores them ([`Faces`]).
+pub fn parse_as_stored(
+    bytes: &[u8],
+) -> Result<(Vec<Vec3>, Faces, crate::mesh::attributes::VertexAttributes)> {
     let h = parse_header(bytes)?;
     let mut attrs = crate::mesh::attributes::VertexAttributes::default();
     let mut body = Body {
@@ -270,7 +345,7 @@ pub fn parse_attributed(
         enc: h.encoding,
     };
     let mut positions: Vec<Vec3> = Vec::new();
-    let mut faces: Vec<[i64; 3]> = Vec::new();
+    let mut faces = Faces::default();
     let mut saw_vertex = false;
     for el in &h.elements {
         // Smallest possible size of one record, to reject counts the file cannot hold.
@@ -381,7 +456,6 @@ pub fn parse_attributed(
                         "face element lacks a vertex_indices list",
                     ));
                 };
-                faces.reserve(count);
                 // Fast path: the layout simulators write (binary LE, one `list uchar int`).
                 if h.encoding == Encoding::BinaryLe && el.props.len() == 1 {
                     if let Property::List {
@@ -397,10 +471,22 @@ pub fn parse_attributed(
                                 ..
                             }
                         );
-                        read_faces_le(&mut body, count, signed, &mut faces)?;
+                        let mut read = Vec::with_capacity(count);
+                        read_faces_le(&mut body, count, &mut read)?;
+                        if faces.is_empty() {
+                            faces = Faces {
+                                stored: read,
+                                signed,
+                                wide: Vec::new(),
+                            };
+                        } else {
+                            faces.wide().extend(widen(&read, signed));
+                        }
                         continue;
                     }
                 }
+                let faces = faces.wide();
+                faces.reserve(count);
                 let mut poly: Vec<i64> = Vec::with_capacity(8);
                 for f in 0..count {
                     for (k, p) in el.props.iter().enumerate() {
@@ -484,23 +570,11 @@ fn read_prop(body: &mut Body, p: &Property, at: Element) -> Result<Option<f64>> 
     }
 }
 
-fn read_faces_le(
-    body: &mut Body,
-    count: usize,
-    signed: bool,
-    out: &mut Vec<[i64; 3]>,
-) -> Result<()> {
+/// The faces of a `list uchar int` (or `uint`) face element, their indices as stored.
+fn read_faces_le(body: &mut Body, count: usize, out: &mut Vec<[u32; 3]>) -> Result<()> {
     let b = body.bytes;
     let mut pos = body.pos;
-    let idx = |o: usize| -> i64 {
-        let a = [b[o], b[o + 1], b[o + 2], b[o + 3]];
-        if signed {
-            i32::from_le_bytes(a) as i64
-        } else {
-            u32::from_le_bytes(a) as i64
-        }
-    };
-    let mut poly: Vec<i64> = Vec::with_capacity(8);
+    let word = |o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
     for f in 0..count {
         let Some(&n) = b.get(pos) else {
             return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
@@ -519,20 +593,13 @@ fn read_faces_le(
             let r: &[u8; 12] = b[pos + 1..pos + 13].try_into().map_err(|_| {
                 Error::truncated(FMT, "data ends early").with_element(Element::Face(f))
             })?;
-            let word = |k: usize| {
-                let a = [r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]];
-                if signed {
-                    i32::from_le_bytes(a) as i64
-                } else {
-                    u32::from_le_bytes(a) as i64
-                }
-            };
-            out.push([word(0), word(1), word(2)]);
+            let w =
+                |k: usize| u32::from_le_bytes([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]]);
+            out.push([w(0), w(1), w(2)]);
         } else {
-            poly.clear();
-            poly.extend((0..n).map(|k| idx(pos + 1 + 4 * k)));
+            let first = word(pos + 1);
             for k in 1..n - 1 {
-                out.push([poly[0], poly[k], poly[k + 1]]);
+                out.push([first, word(pos + 1 + 4 * k), word(pos + 5 + 4 * k)]);
             }
         }
         pos += 1 + 4 * n;
@@ -724,6 +791,50 @@ mod tests {
         let (_, _, a) = parse_attributed(&b).unwrap();
         assert_eq!(a.names, ["red"]);
         assert_eq!(a.columns, [vec![255.0; 4]]);
+    }
+
+    #[test]
+    fn faces_kept_as_stored_are_the_widened_ones() {
+        // Binary LE `list uchar int` faces (a triangle, a quad, a negative index) in one
+        // element, then in two (the second widens the first): the stored list is the
+        // widened one, bit for bit.
+        let face = |b: &mut Vec<u8>, idx: &[i32]| {
+            b.push(idx.len() as u8);
+            for i in idx {
+                b.extend_from_slice(&i.to_le_bytes());
+            }
+        };
+        for (elements, ty) in [(1, "int"), (2, "int"), (1, "uint")] {
+            let mut b = String::from("ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n");
+            let counts: &[usize] = if elements == 1 { &[3] } else { &[1, 2] };
+            for c in counts {
+                b += &format!("element face {c}\nproperty list uchar {ty} vertex_indices\n");
+            }
+            b += "end_header\n";
+            let mut b = b.into_bytes();
+            for k in 0..12 {
+                b.extend_from_slice(&(k as f32).to_le_bytes());
+            }
+            face(&mut b, &[0, 1, 2]);
+            face(&mut b, &[0, 1, 2, 3]);
+            face(&mut b, &[3, -1, 0]);
+            let (_, stored, _) = parse_as_stored(&b).unwrap();
+            let wide = parse(&b).unwrap().1;
+            let signed = ty == "int";
+            let last = if signed { -1 } else { u32::MAX as i64 };
+            assert_eq!(wide, vec![[0, 1, 2], [0, 1, 2], [0, 2, 3], [3, last, 0]]);
+            match stored.into_list() {
+                FaceList::Stored { faces, signed: s } => {
+                    assert_eq!(elements, 1);
+                    assert_eq!(s, signed);
+                    assert_eq!(widen(&faces, s), wide);
+                }
+                FaceList::Wide(w) => {
+                    assert_eq!(elements, 2);
+                    assert_eq!(w, wide);
+                }
+            }
+        }
     }
 
     #[test]

@@ -191,6 +191,62 @@ impl TriMesh {
         ))
     }
 
+    /// [`TriMesh::from_raw`] for faces of 32-bit indices as a file stores them (read as
+    /// `i32` when `signed`), checked and filtered in place: no second array of faces is
+    /// made, which at a million vertices is 65 MB of `i64` and 32 MB more. Same errors,
+    /// repairs and result as `from_raw` of the same indices widened.
+    pub fn from_raw_u32(
+        positions: Vec<Vec3>,
+        mut faces: Vec<[u32; 3]>,
+        signed: bool,
+    ) -> Result<(Self, Repairs)> {
+        if positions.is_empty() {
+            return Err(Error::new(ErrorKind::Empty("no vertices")));
+        }
+        check_coordinates(&positions)?;
+        let n = positions.len();
+        let wide = |v: u32| {
+            if signed {
+                i64::from(v as i32)
+            } else {
+                i64::from(v)
+            }
+        };
+        let mut repairs = Repairs::default();
+        let mut kept = 0;
+        for fi in 0..faces.len() {
+            let t = faces[fi];
+            if let Some(&v) = t
+                .iter()
+                .find(|&&v| wide(v) < 0 || wide(v) as u64 >= n as u64)
+            {
+                return Err(Error::new(ErrorKind::IndexOutOfRange {
+                    index: wide(v),
+                    vertices: n,
+                })
+                .with_element(Element::Face(fi)));
+            }
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                repairs.dropped_repeated_index_faces += 1;
+                continue;
+            }
+            faces[kept] = t;
+            kept += 1;
+        }
+        faces.truncate(kept);
+        if faces.is_empty() {
+            return Err(Error::new(ErrorKind::Empty("no triangles")));
+        }
+        check_sizes(positions.len(), faces.len())?;
+        Ok((
+            Self {
+                positions,
+                triangles: faces,
+            },
+            repairs,
+        ))
+    }
+
     /// Checks what [`TriMesh::from_raw`] guarantees, for meshes built by hand (the fields
     /// are public): finite coordinates and triangle indices in range.
     pub fn validate(&self) -> Result<()> {
@@ -309,6 +365,41 @@ mod tests {
         let (m, r) = TriMesh::from_raw(quad(), vec![[0, 1, 2], [0, 0, 3], [2, 3, 0]]).unwrap();
         assert_eq!(m.triangles, vec![[0, 1, 2], [2, 3, 0]]);
         assert_eq!(r.dropped_repeated_index_faces, 1);
+    }
+
+    #[test]
+    fn narrow_faces_give_what_wide_ones_give() {
+        // In range, repeated, negative as i32 (huge as u32), past the end: the same mesh,
+        // repairs or error (kind, index, face) either way.
+        let cases: [&[[u32; 3]]; 6] = [
+            &[[0, 1, 2], [2, 3, 0]],
+            &[[0, 1, 2], [0, 0, 3], [2, 3, 0]],
+            &[[0, 1, 2], [0, u32::MAX, 2]],
+            &[[0, 1, 2], [0, 2, 4]],
+            &[[0x8000_0000, 1, 2]],
+            &[[1, 1, 1]],
+        ];
+        for faces in cases {
+            for signed in [false, true] {
+                let wide: Vec<[i64; 3]> = faces
+                    .iter()
+                    .map(|t| t.map(|v| if signed { (v as i32).into() } else { v.into() }))
+                    .collect();
+                let a = TriMesh::from_raw(quad(), wide);
+                let b = TriMesh::from_raw_u32(quad(), faces.to_vec(), signed);
+                match (a, b) {
+                    (Ok((ma, ra)), Ok((mb, rb))) => {
+                        assert_eq!(ma, mb);
+                        assert_eq!(ra, rb);
+                    }
+                    (Err(ea), Err(eb)) => {
+                        assert_eq!(format!("{:?}", ea.kind), format!("{:?}", eb.kind));
+                        assert_eq!(ea.element, eb.element);
+                    }
+                    (a, b) => panic!("{faces:?} signed {signed}: {a:?} against {b:?}"),
+                }
+            }
+        }
     }
 
     #[test]
