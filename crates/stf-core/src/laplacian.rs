@@ -79,8 +79,29 @@ impl TriangleGeometry {
         Self::gather(mesh, ids.len(), |k| ids[k] as usize)
     }
 
+    /// [`TriangleGeometry::of_triangles`] into `self`, its buffer reused: blocks of a
+    /// large frame refill one buffer instead of each mapping (and the kernel zeroing)
+    /// a fresh one.
+    pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
+        self.triangles.clear();
+        self.triangles
+            .resize(ids.len(), TriangleQuantities::default());
+        Self::fill(mesh, &mut self.triangles, |k| ids[k] as usize);
+    }
+
     fn gather(mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) -> Self {
         let mut triangles = vec![TriangleQuantities::default(); m];
+        Self::fill(mesh, &mut triangles, id);
+        TriangleGeometry { triangles }
+    }
+
+    /// Each record of `triangles` (default-valued) made from triangle `id(k)` of `mesh`.
+    fn fill(
+        mesh: &TriMesh,
+        triangles: &mut [TriangleQuantities],
+        id: impl Fn(usize) -> usize + Sync,
+    ) {
+        let m = triangles.len();
         let per_triangle = |(k, out): (usize, &mut TriangleQuantities)| {
             let t = mesh.triangles[id(k)];
             out.vertices = t;
@@ -125,7 +146,6 @@ impl TriangleGeometry {
         } else {
             triangles.par_iter_mut().enumerate().for_each(per_triangle);
         }
-        TriangleGeometry { triangles }
     }
 
     /// Area-weighted unit vertex normals (zero where undefined).
@@ -192,12 +212,15 @@ impl FrameGeometry {
             drop(tg);
             return Columns::appended(n, chunks).into_geometry();
         }
-        let mut out = Columns::sized(row_offsets(mesh, &vt));
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
+        let mut out = Columns::sized(row_offsets(mesh, &vt, &order));
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
         let mut local = vec![0u32; mesh.triangles.len()];
         let mut ids: Vec<u32> = Vec::new();
+        let mut tg = TriangleGeometry {
+            triangles: Vec::new(),
+        };
         for w in starts.windows(2) {
             let vs = &order[w[0]..w[1]];
             ids.clear();
@@ -207,7 +230,7 @@ impl FrameGeometry {
                     ids.push(t);
                 }
             }
-            let tg = TriangleGeometry::of_triangles(mesh, &ids);
+            tg.refill(mesh, &ids);
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
             out.place(vs, block_rows(&vt, &tg, slot, vs.len(), vertex, parallel));
@@ -310,15 +333,17 @@ impl Columns {
 }
 
 /// The row starts of every vertex (distinct neighbours counted first, so that rows made
-/// in any order go straight to their place); `n + 1` entries.
-fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<u32> {
+/// in any order go straight to their place); `n + 1` entries. Vertices are counted in
+/// `order` (a permutation of them), the order rows are made in: neighbouring triangles
+/// are then read together instead of across the whole mesh.
+fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> {
     let n = mesh.positions.len();
-    let mut offsets = vec![0u32; n + 1];
-    for_chunks_mut(&mut offsets[1..], |c, chunk| {
+    let mut lens = vec![0u32; order.len()];
+    for_chunks_mut(&mut lens, |c, chunk| {
         let mut ids = Vec::new();
         let mut near = [0u32; 2 * LINEAR_DEDUP_MAX];
         for (k, o) in chunk.iter_mut().enumerate() {
-            let v = c * CHUNK + k;
+            let v = order[c * CHUNK + k] as usize;
             let ts = vt.of(v);
             if ts.len() <= LINEAR_DEDUP_MAX {
                 let mut len = 0;
@@ -346,6 +371,10 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles) -> Vec<u32> {
             *o = ids.len() as u32;
         }
     });
+    let mut offsets = vec![0u32; n + 1];
+    for (&v, &l) in order.iter().zip(&lens) {
+        offsets[v as usize + 1] = l;
+    }
     for v in 0..n {
         offsets[v + 1] += offsets[v];
     }
