@@ -125,7 +125,19 @@ pub fn parse_mesh_attributed(
         }
         MeshKind::Bobj => bobj::parse_world(bytes, path).map(|(p, f)| (p, ply::FaceList::Wide(f))),
     };
-    let (mut positions, faces) = raw.map_err(|e| e.with_path(path))?;
+    let (positions, faces) = raw.map_err(|e| e.with_path(path))?;
+    mesh_of(kind, positions, faces, attrs, path, opts)
+}
+
+/// The mesh of what a reader gave, turned z up and welded as `opts` ask.
+fn mesh_of(
+    kind: MeshKind,
+    mut positions: Vec<glam::Vec3>,
+    faces: ply::FaceList,
+    mut attrs: VertexAttributes,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     let up = opts.up.unwrap_or(kind.default_up());
     if up != UpAxis::Z {
         for p in &mut positions {
@@ -162,6 +174,21 @@ pub fn read_mesh_attributed(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+    if MeshKind::of(path) == Some(MeshKind::Ply) {
+        // A PLY in the simulators' layout is read a chunk at a time, not held whole.
+        let size = file::regular_file_size(path)?;
+        if size > 0 && size <= file::MAX_MESH_BYTES {
+            let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+            let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
+            match read.map_err(|e| Error::io(path, e))? {
+                Some(Ok((p, faces, attrs))) => {
+                    return mesh_of(MeshKind::Ply, p, faces.into_list(), attrs, path, opts)
+                }
+                Some(Err(e)) => return Err(e.with_path(path)),
+                None => {}
+            }
+        }
+    }
     let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
     parse_mesh_attributed(&bytes, path, opts)
 }

@@ -269,7 +269,7 @@ pub fn parse_attributed(
 /// when all faces are in the layout simulators write (`list uchar int` or `uint`), kept
 /// narrow so that a million-vertex frame is not widened to `i64` (65 MB) and copied again
 /// ([`crate::mesh::TriMesh::from_raw_u32`]); widened otherwise.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, PartialEq)]
 pub struct Faces {
     stored: Vec<[u32; 3]>,
     signed: bool,
@@ -333,6 +333,76 @@ fn widen(faces: &[[u32; 3]], signed: bool) -> Vec<[i64; 3]> {
         .collect()
 }
 
+/// Rejects an element whose declared count the `remaining` bytes of the file (from byte
+/// `pos` on) cannot hold, at the smallest possible size of one record, before anything is
+/// allocated for it.
+fn check_count(el: &ElementDef, encoding: Encoding, remaining: usize, pos: usize) -> Result<()> {
+    let min_record: usize = if encoding == Encoding::Ascii {
+        // "x " per token; a face list has at least 4 tokens.
+        2 * el.props.len().max(1) + if el.name == "face" { 6 } else { 0 }
+    } else {
+        el.props
+            .iter()
+            .map(|p| match p {
+                Property::Scalar { ty, .. } => ty.size(),
+                // A face list holds at least 3 indices; other lists may be empty.
+                Property::List { count, item, name }
+                    if name == "vertex_indices" || name == "vertex_index" =>
+                {
+                    count.size() + 3 * item.size()
+                }
+                Property::List { count, .. } => count.size(),
+            })
+            .sum::<usize>()
+            .max(1)
+    };
+    if el.count.saturating_mul(min_record as u64) > remaining as u64 + 1 {
+        return Err(Error::truncated(
+            FMT,
+            format!(
+                "header declares {} {} records but only {} bytes follow",
+                el.count, el.name, remaining
+            ),
+        )
+        .with_element(match el.name.as_str() {
+            // The first record that cannot fit.
+            "face" => Element::Face(remaining / min_record),
+            "vertex" => Element::Vertex(remaining / min_record),
+            _ => Element::Byte(pos as u64),
+        }));
+    }
+    Ok(())
+}
+
+/// The vertex element's x, y and z properties, and its other scalars (not normals), which
+/// become attribute columns: their indices and names.
+fn vertex_properties(el: &ElementDef) -> Result<([usize; 3], Vec<usize>, Vec<String>)> {
+    let idx = |n: &str| {
+        el.props
+            .iter()
+            .position(|p| matches!(p, Property::Scalar { name, .. } if name == n))
+    };
+    let (Some(ix), Some(iy), Some(iz)) = (idx("x"), idx("y"), idx("z")) else {
+        return Err(Error::malformed(FMT, "vertex element lacks x, y or z"));
+    };
+    let mut names = Vec::new();
+    let extra = el
+        .props
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| match p {
+            Property::Scalar { name, .. }
+                if !["x", "y", "z", "nx", "ny", "nz"].contains(&name.as_str()) =>
+            {
+                names.push(name.clone());
+                Some(k)
+            }
+            _ => None,
+        })
+        .collect();
+    Ok(([ix, iy, iz], extra, names))
+}
+
 /// [`parse_attributed`] with the faces as the file stores them ([`Faces`]).
 pub fn parse_as_stored(
     bytes: &[u8],
@@ -348,71 +418,14 @@ pub fn parse_as_stored(
     let mut faces = Faces::default();
     let mut saw_vertex = false;
     for el in &h.elements {
-        // Smallest possible size of one record, to reject counts the file cannot hold.
-        let min_record: usize = if h.encoding == Encoding::Ascii {
-            // "x " per token; a face list has at least 4 tokens.
-            2 * el.props.len().max(1) + if el.name == "face" { 6 } else { 0 }
-        } else {
-            el.props
-                .iter()
-                .map(|p| match p {
-                    Property::Scalar { ty, .. } => ty.size(),
-                    // A face list holds at least 3 indices; other lists may be empty.
-                    Property::List { count, item, name }
-                        if name == "vertex_indices" || name == "vertex_index" =>
-                    {
-                        count.size() + 3 * item.size()
-                    }
-                    Property::List { count, .. } => count.size(),
-                })
-                .sum::<usize>()
-                .max(1)
-        };
-        if el.count.saturating_mul(min_record as u64) > body.remaining() as u64 + 1 {
-            return Err(Error::truncated(
-                FMT,
-                format!(
-                    "header declares {} {} records but only {} bytes follow",
-                    el.count,
-                    el.name,
-                    body.remaining()
-                ),
-            )
-            .with_element(match el.name.as_str() {
-                // The first record that cannot fit.
-                "face" => Element::Face(body.remaining() / min_record),
-                "vertex" => Element::Vertex(body.remaining() / min_record),
-                _ => Element::Byte(body.pos as u64),
-            }));
-        }
+        check_count(el, h.encoding, body.remaining(), body.pos)?;
         let count = el.count as usize;
         match el.name.as_str() {
             "vertex" => {
                 saw_vertex = true;
-                let idx = |n: &str| {
-                    el.props
-                        .iter()
-                        .position(|p| matches!(p, Property::Scalar { name, .. } if name == n))
-                };
-                let (Some(ix), Some(iy), Some(iz)) = (idx("x"), idx("y"), idx("z")) else {
-                    return Err(Error::malformed(FMT, "vertex element lacks x, y or z"));
-                };
+                let ([ix, iy, iz], extra, names) = vertex_properties(el)?;
                 // Only the last vertex element's properties (a file may repeat it).
-                attrs.names.clear();
-                let extra: Vec<usize> = el
-                    .props
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(k, p)| match p {
-                        Property::Scalar { name, .. }
-                            if !["x", "y", "z", "nx", "ny", "nz"].contains(&name.as_str()) =>
-                        {
-                            attrs.names.push(name.clone());
-                            Some(k)
-                        }
-                        _ => None,
-                    })
-                    .collect();
+                attrs.names = names;
                 attrs.columns = vec![Vec::with_capacity(count); extra.len()];
                 positions.reserve_exact(count);
                 let fast = h.encoding == Encoding::BinaryLe
@@ -570,14 +583,239 @@ fn read_prop(body: &mut Body, p: &Property, at: Element) -> Result<Option<f64>> 
     }
 }
 
+/// Bytes a streamed read takes from the file at a time ([`read_streamed`]).
+pub const STREAM_CHUNK: usize = 1 << 20;
+
+/// The most header bytes a streamed read looks through for `end_header`.
+const STREAM_HEADER_MAX: usize = 1 << 20;
+
+/// What a PLY parse gives: positions, faces and the vertex attributes.
+type Parsed = (Vec<Vec3>, Faces, crate::mesh::attributes::VertexAttributes);
+
+/// Reads a PLY of `size` bytes from `file` a chunk of `chunk` bytes at a time, when it has
+/// the layout simulators write (binary little-endian, a vertex element of scalars, then one
+/// face element of a `list uchar int` or `uint`), into what [`parse_as_stored`] gives for
+/// its bytes, errors included, without holding the file (66 MB at a million vertices).
+/// `Ok(None)` for any other layout, or a file that ends in its header: read it whole. The
+/// outer error is the file's (it could not be read, or it is shorter than `size`).
+pub fn read_streamed(
+    file: &mut impl std::io::Read,
+    size: u64,
+    chunk: usize,
+) -> std::io::Result<Option<Result<Parsed>>> {
+    let chunk = chunk.max(1);
+    let size = usize::try_from(size).unwrap_or(usize::MAX);
+    // The header, and whatever of the body came with it.
+    let mut buf: Vec<u8> = Vec::new();
+    let h = loop {
+        let got = fill(file, &mut buf, chunk.min(64 << 10))?;
+        // Complete when the `end_header` line's newline is in: a prefix ending inside that
+        // line, or a file ending there, is read whole.
+        if let Ok(h) = parse_header(&buf) {
+            if h.body_start > 0 && buf.get(h.body_start - 1) == Some(&b'\n') {
+                break h;
+            }
+        }
+        if got == 0 || buf.len() >= STREAM_HEADER_MAX {
+            return Ok(None);
+        }
+    };
+    let ([vertex, face], Encoding::BinaryLe) = (&h.elements[..], h.encoding) else {
+        return Ok(None);
+    };
+    let signed = match &face.props[..] {
+        [Property::List {
+            count: Scalar::U8,
+            item: item @ (Scalar::I32 | Scalar::U32),
+            name,
+        }] if name == "vertex_indices" || name == "vertex_index" => *item == Scalar::I32,
+        _ => return Ok(None),
+    };
+    let simple = |p: &Property| matches!(p, Property::Scalar { .. });
+    if vertex.name != "vertex" || face.name != "face" || !vertex.props.iter().all(simple) {
+        return Ok(None);
+    }
+    buf.drain(..h.body_start);
+    let mut stream = Stream {
+        file,
+        buf,
+        pos: h.body_start,
+        size,
+        chunk,
+    };
+    let vertices = match stream.vertices(vertex)? {
+        Ok(v) => v,
+        Err(e) => return Ok(Some(Err(e))),
+    };
+    let (positions, attrs) = vertices;
+    Ok(Some(stream.faces(face)?.map(|faces| {
+        (
+            positions,
+            Faces {
+                stored: faces,
+                signed,
+                wide: Vec::new(),
+            },
+            attrs,
+        )
+    })))
+}
+
+/// A PLY body read a chunk at a time: `buf` holds the file's bytes from `pos` on.
+struct Stream<'a, R> {
+    file: &'a mut R,
+    buf: Vec<u8>,
+    pos: usize,
+    size: usize,
+    chunk: usize,
+}
+
+impl<R: std::io::Read> Stream<'_, R> {
+    fn remaining(&self) -> usize {
+        self.size.saturating_sub(self.pos)
+    }
+
+    /// Reads `chunk` more bytes into `buf`; the file ending before `size` is its error.
+    fn more(&mut self, want: usize) -> std::io::Result<()> {
+        if fill(self.file, &mut self.buf, want)? == 0 {
+            return Err(std::io::ErrorKind::UnexpectedEof.into());
+        }
+        Ok(())
+    }
+
+    fn consume(&mut self, n: usize) {
+        self.buf.drain(..n);
+        self.pos += n;
+    }
+
+    /// The vertex element (all scalars), as [`parse_as_stored`] reads it.
+    fn vertices(
+        &mut self,
+        el: &ElementDef,
+    ) -> std::io::Result<Result<(Vec<Vec3>, crate::mesh::attributes::VertexAttributes)>> {
+        if let Err(e) = check_count(el, Encoding::BinaryLe, self.remaining(), self.pos) {
+            return Ok(Err(e));
+        }
+        let count = el.count as usize;
+        let (xyz, extra, names) = match vertex_properties(el) {
+            Ok(v) => v,
+            Err(e) => return Ok(Err(e)),
+        };
+        let mut attrs = crate::mesh::attributes::VertexAttributes {
+            names,
+            columns: vec![Vec::with_capacity(count); extra.len()],
+        };
+        let mut positions = Vec::with_capacity(count);
+        let stride: usize = el
+            .props
+            .iter()
+            .map(|p| match p {
+                Property::Scalar { ty, .. } => ty.size(),
+                Property::List { .. } => 0,
+            })
+            .sum();
+        if self.remaining() < stride * count {
+            let v = self.remaining() / stride.max(1);
+            return Ok(Err(
+                Error::truncated(FMT, "vertex data ends early").with_element(Element::Vertex(v))
+            ));
+        }
+        let per_chunk = (self.chunk / stride.max(1)).max(1);
+        let mut done = 0;
+        while done < count {
+            let k = per_chunk.min(count - done);
+            while self.buf.len() < k * stride {
+                self.more(k * stride - self.buf.len())?;
+            }
+            let mut body = Body {
+                bytes: &self.buf[..k * stride],
+                pos: 0,
+                enc: Encoding::BinaryLe,
+            };
+            let columns = (&extra[..], &mut attrs.columns[..]);
+            if let Err(e) = read_vertices_le(&mut body, el, xyz, k, &mut positions, columns) {
+                return Ok(Err(e));
+            }
+            self.consume(k * stride);
+            done += k;
+        }
+        Ok(Ok((positions, attrs)))
+    }
+
+    /// The face element (one `list uchar int` or `uint`), as [`parse_as_stored`] reads it.
+    fn faces(&mut self, el: &ElementDef) -> std::io::Result<Result<Vec<[u32; 3]>>> {
+        if let Err(e) = check_count(el, Encoding::BinaryLe, self.remaining(), self.pos) {
+            return Ok(Err(e));
+        }
+        let count = el.count as usize;
+        let mut faces = Vec::with_capacity(count);
+        let mut done = 0;
+        while done < count {
+            if self.buf.len() < self.chunk && self.pos + self.buf.len() < self.size {
+                self.more(self.chunk)?;
+            }
+            let at_end = self.pos + self.buf.len() >= self.size;
+            let (used, n) = match decode_faces_le(&self.buf, done, count - done, at_end, &mut faces)
+            {
+                Ok(v) => v,
+                Err(e) => return Ok(Err(e)),
+            };
+            self.consume(used);
+            done += n;
+            if n == 0 && done < count {
+                // A record longer than what is held: read on.
+                self.more(self.chunk)?;
+            }
+        }
+        Ok(Ok(faces))
+    }
+}
+
+/// Appends up to `want` more bytes of `file` to `buf`; the count read (0 at its end).
+fn fill(file: &mut impl std::io::Read, buf: &mut Vec<u8>, want: usize) -> std::io::Result<usize> {
+    let start = buf.len();
+    buf.resize(start + want, 0);
+    let mut got = 0;
+    while got < want {
+        match file.read(&mut buf[start + got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => {
+                buf.truncate(start + got);
+                return Err(e);
+            }
+        }
+    }
+    buf.truncate(start + got);
+    Ok(got)
+}
+
 /// The faces of a `list uchar int` (or `uint`) face element, their indices as stored.
 fn read_faces_le(body: &mut Body, count: usize, out: &mut Vec<[u32; 3]>) -> Result<()> {
-    let b = body.bytes;
-    let mut pos = body.pos;
+    let (used, _) = decode_faces_le(&body.bytes[body.pos..], 0, count, true, out)?;
+    body.pos += used;
+    Ok(())
+}
+
+/// Decodes faces `first..first + max` of a `list uchar int` (or `uint`) face element from
+/// `b`, their indices as stored. It stops before a record that `b` does not hold whole,
+/// unless `b` ends the file (`at_end`), where that record is the truncation error. Returns
+/// the bytes and the faces it used.
+fn decode_faces_le(
+    b: &[u8],
+    first: usize,
+    max: usize,
+    at_end: bool,
+    out: &mut Vec<[u32; 3]>,
+) -> Result<(usize, usize)> {
     let word = |o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
-    for f in 0..count {
+    let early = |f: usize| Error::truncated(FMT, "data ends early").with_element(Element::Face(f));
+    let mut pos = 0;
+    for k in 0..max {
+        let f = first + k;
         let Some(&n) = b.get(pos) else {
-            return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
+            return if at_end { Err(early(f)) } else { Ok((pos, k)) };
         };
         let n = n as usize;
         if n < 3 {
@@ -587,12 +825,10 @@ fn read_faces_le(body: &mut Body, count: usize, out: &mut Vec<[u32; 3]>) -> Resu
             );
         }
         if pos + 1 + 4 * n > b.len() {
-            return Err(Error::truncated(FMT, "data ends early").with_element(Element::Face(f)));
+            return if at_end { Err(early(f)) } else { Ok((pos, k)) };
         }
         if n == 3 {
-            let r: &[u8; 12] = b[pos + 1..pos + 13].try_into().map_err(|_| {
-                Error::truncated(FMT, "data ends early").with_element(Element::Face(f))
-            })?;
+            let r: &[u8; 12] = b[pos + 1..pos + 13].try_into().map_err(|_| early(f))?;
             let w =
                 |k: usize| u32::from_le_bytes([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]]);
             out.push([w(0), w(1), w(2)]);
@@ -604,8 +840,7 @@ fn read_faces_le(body: &mut Body, count: usize, out: &mut Vec<[u32; 3]>) -> Resu
         }
         pos += 1 + 4 * n;
     }
-    body.pos = pos;
-    Ok(())
+    Ok((pos, max))
 }
 
 fn read_vertices_le(
@@ -835,6 +1070,100 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// [`read_streamed`] of `bytes` in chunks of `chunk` bytes.
+    fn streamed(bytes: &[u8], chunk: usize) -> Option<Result<Parsed>> {
+        read_streamed(&mut &bytes[..], bytes.len() as u64, chunk).unwrap()
+    }
+
+    /// Whether two parses give the same arrays, or errors of the same kind and element.
+    fn same(a: &Result<Parsed>, b: &Result<Parsed>) -> bool {
+        let bits = |p: &[Vec3]| {
+            p.iter()
+                .map(|v| v.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        match (a, b) {
+            (Ok((pa, fa, aa)), Ok((pb, fb, ab))) => bits(pa) == bits(pb) && fa == fb && aa == ab,
+            (Err(ea), Err(eb)) => {
+                format!("{:?}", ea.kind) == format!("{:?}", eb.kind) && ea.element == eb.element
+            }
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn a_streamed_read_gives_what_the_whole_file_gives() {
+        // A sphere with velocities and normals, a quad and a triangle with `uint`
+        // indices, in chunks from one byte (every record split) to more than the file.
+        let m = icosphere(0.3, 2);
+        let n = m.positions.len();
+        let attrs = crate::mesh::attributes::VertexAttributes {
+            names: vec![
+                "velocity_x".into(),
+                "velocity_y".into(),
+                "velocity_z".into(),
+            ],
+            columns: (0..3)
+                .map(|c| (0..n).map(|i| (i * 3 + c) as f32 * 0.5).collect())
+                .collect(),
+        };
+        let normals = m
+            .positions
+            .iter()
+            .map(|p| p.normalize())
+            .collect::<Vec<_>>();
+        let sphere = write_binary(&m, &normals, &attrs);
+        let mut quad = b"ply\r\nformat binary_little_endian 1.0\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\nproperty float z\r\nelement face 2\r\nproperty list uchar uint vertex_indices\r\nend_header\r\n".to_vec();
+        for k in 0..12 {
+            quad.extend_from_slice(&(k as f32).to_le_bytes());
+        }
+        quad.push(4);
+        for i in [0u32, 1, 2, 3] {
+            quad.extend_from_slice(&i.to_le_bytes());
+        }
+        quad.push(3);
+        for i in [3u32, 2, 1] {
+            quad.extend_from_slice(&i.to_le_bytes());
+        }
+        for bytes in [&sphere, &quad] {
+            let whole = parse_as_stored(bytes);
+            assert!(whole.is_ok());
+            for chunk in [1, 5, 13, 64, 4096, 1 << 20] {
+                let s = streamed(bytes, chunk).expect("the simulators' layout");
+                assert!(same(&s, &whole), "chunk {chunk}");
+            }
+        }
+        // Other layouts are left to the whole read.
+        assert!(streamed(&write_ascii(&m), 64).is_none());
+    }
+
+    #[test]
+    fn every_truncation_streamed_is_the_whole_read_s_error() {
+        let m = icosphere(0.3, 1);
+        let bytes = write_binary(&m, &[], &Default::default());
+        let mut checked = 0;
+        for len in 0..bytes.len() {
+            let cut = &bytes[..len];
+            for chunk in [7, 100] {
+                if let Some(s) = streamed(cut, chunk) {
+                    assert!(
+                        same(&s, &parse_as_stored(cut)),
+                        "{len} bytes, chunk {chunk}"
+                    );
+                    assert!(s.is_err(), "{len} bytes");
+                    checked += 1;
+                }
+            }
+        }
+        // Every cut past the header is streamed.
+        let header = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        assert_eq!(checked, 2 * (bytes.len() - header));
     }
 
     #[test]
