@@ -84,22 +84,35 @@ enum Command {
 /// huge pages (ARCHITECTURE.md D21): a frame of a million vertices makes and frees
 /// hundreds of megabytes, faulted in one 4 KiB page at a time otherwise. Only where the
 /// kernel gives huge pages on request (`madvise` mode); not when `GLIBC_TUNABLES` is set
-/// already (the user's own, or this restart's) or `STF_NO_HUGE_PAGES` is; when the restart
-/// fails the process goes on as it is.
+/// already (the user's own), after the restart (`STF_HUGE_PAGES_RESTARTED`), when
+/// `STF_NO_HUGE_PAGES` is set, or when started through the dynamic loader. When the
+/// restart fails the process goes on as it is. The restarted process keeps the arguments
+/// and the environment (with the two variables added) but not a blocked signal mask,
+/// which `exec` through `Command` clears.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 fn restart_with_huge_pages() {
     use std::os::unix::process::CommandExt;
     const TUNABLES: &str = "GLIBC_TUNABLES";
-    if std::env::var_os(TUNABLES).is_some() || std::env::var_os("STF_NO_HUGE_PAGES").is_some() {
+    // Set by the restart: glibc drops `GLIBC_TUNABLES` for a setuid program, which would
+    // then restart again and again.
+    const RESTARTED: &str = "STF_HUGE_PAGES_RESTARTED";
+    let set = |name: &str| std::env::var_os(name).is_some();
+    if set(TUNABLES) || set(RESTARTED) || set("STF_NO_HUGE_PAGES") {
         return;
     }
     let mode = std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/enabled");
     if !mode.is_ok_and(|m| m.contains("[madvise]")) {
         return;
     }
+    // Started through the dynamic loader (`ld-linux… ./stf`), the process's executable is
+    // the loader, which would take the first argument for the program.
     let Ok(exe) = std::env::current_exe() else {
         return;
     };
+    let name = exe.file_name().map(|n| n.to_string_lossy().into_owned());
+    if name.is_none_or(|n| n.starts_with("ld-") || n.starts_with("ld.so")) {
+        return;
+    }
     let mut args = std::env::args_os();
     let mut command = std::process::Command::new(exe);
     if let Some(arg0) = args.next() {
@@ -109,6 +122,7 @@ fn restart_with_huge_pages() {
     let _failed = command
         .args(args)
         .env(TUNABLES, "glibc.malloc.hugetlb=1")
+        .env(RESTARTED, "1")
         .exec();
 }
 

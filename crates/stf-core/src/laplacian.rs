@@ -838,7 +838,8 @@ mod tests {
     #[test]
     fn merging_by_search_and_by_sort_give_the_same_rows() {
         // A sphere with a third and a fourth face on one edge (summed in incidence order
-        // by both paths) and an apex of 40 faces.
+        // by both paths) and an apex of 40 faces (sorted by both: the search is for rows
+        // of at most 16 faces).
         let mut m = icosphere(1.0, 2);
         let [a, b, _] = m.triangles[0];
         let n = m.positions.len() as u32;

@@ -176,9 +176,11 @@ pub fn read_mesh_attributed(
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     if MeshKind::of(path) == Some(MeshKind::Ply) {
         // A PLY in the simulators' layout is read a chunk at a time, not held whole.
-        let size = file::regular_file_size(path)?;
+        file::regular_file_size(path)?;
+        let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        // The size of the file opened, not of the path a moment before.
+        let size = f.metadata().map_err(|e| Error::io(path, e))?.len();
         if size > 0 && size <= file::MAX_MESH_BYTES {
-            let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
             let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
             match read.map_err(|e| Error::io(path, e))? {
                 Some(Ok((p, faces, attrs))) => {

@@ -603,12 +603,13 @@ pub fn read_streamed(
     size: u64,
     chunk: usize,
 ) -> std::io::Result<Option<Result<Parsed>>> {
-    let chunk = chunk.max(1);
+    let chunk = chunk.clamp(1, 64 << 20);
     let size = usize::try_from(size).unwrap_or(usize::MAX);
-    // The header, and whatever of the body came with it.
+    // The header, and whatever of the body came with it (4 KiB at least at a time, so a
+    // long header is not parsed again after every byte).
     let mut buf: Vec<u8> = Vec::new();
     let h = loop {
-        let got = fill(file, &mut buf, chunk.min(64 << 10))?;
+        let got = fill(file, &mut buf, chunk.clamp(4 << 10, 64 << 10))?;
         // Complete when the `end_header` line's newline is in: a prefix ending inside that
         // line, or a file ending there, is read whole.
         if let Ok(h) = parse_header(&buf) {
@@ -642,6 +643,7 @@ pub fn read_streamed(
         pos: h.body_start,
         size,
         chunk,
+        eof: false,
     };
     let vertices = match stream.vertices(vertex)? {
         Ok(v) => v,
@@ -661,26 +663,32 @@ pub fn read_streamed(
     })))
 }
 
-/// A PLY body read a chunk at a time: `buf` holds the file's bytes from `pos` on.
+/// A PLY body read a chunk at a time: `buf` holds the file's bytes from `pos` on. Counts
+/// are checked against `size`, the file's length when it was opened; its end is where
+/// reading ends (`eof`), should it have changed since.
 struct Stream<'a, R> {
     file: &'a mut R,
     buf: Vec<u8>,
     pos: usize,
     size: usize,
     chunk: usize,
+    eof: bool,
 }
+
+/// Arrays are reserved for at most this many records ahead of reading them: a header's
+/// count is checked against the file's size only, and a sparse file can be large.
+const RESERVE_MAX: usize = 1 << 24;
 
 impl<R: std::io::Read> Stream<'_, R> {
     fn remaining(&self) -> usize {
         self.size.saturating_sub(self.pos)
     }
 
-    /// Reads `chunk` more bytes into `buf`; the file ending before `size` is its error.
-    fn more(&mut self, want: usize) -> std::io::Result<()> {
-        if fill(self.file, &mut self.buf, want)? == 0 {
-            return Err(std::io::ErrorKind::UnexpectedEof.into());
-        }
-        Ok(())
+    /// Reads up to `want` more bytes into `buf`; whether the file had any.
+    fn more(&mut self, want: usize) -> std::io::Result<bool> {
+        let got = fill(self.file, &mut self.buf, want)?;
+        self.eof |= got == 0;
+        Ok(got > 0)
     }
 
     fn consume(&mut self, n: usize) {
@@ -701,11 +709,12 @@ impl<R: std::io::Read> Stream<'_, R> {
             Ok(v) => v,
             Err(e) => return Ok(Err(e)),
         };
+        let ahead = count.min(RESERVE_MAX);
         let mut attrs = crate::mesh::attributes::VertexAttributes {
             names,
-            columns: vec![Vec::with_capacity(count); extra.len()],
+            columns: vec![Vec::with_capacity(ahead); extra.len()],
         };
-        let mut positions = Vec::with_capacity(count);
+        let mut positions = Vec::with_capacity(ahead);
         let stride: usize = el
             .props
             .iter()
@@ -725,7 +734,12 @@ impl<R: std::io::Read> Stream<'_, R> {
         while done < count {
             let k = per_chunk.min(count - done);
             while self.buf.len() < k * stride {
-                self.more(k * stride - self.buf.len())?;
+                if !self.more(k * stride - self.buf.len())? {
+                    // Shorter than when it was opened.
+                    let v = done + self.buf.len() / stride.max(1);
+                    return Ok(Err(Error::truncated(FMT, "vertex data ends early")
+                        .with_element(Element::Vertex(v))));
+                }
             }
             let mut body = Body {
                 bytes: &self.buf[..k * stride],
@@ -748,22 +762,21 @@ impl<R: std::io::Read> Stream<'_, R> {
             return Ok(Err(e));
         }
         let count = el.count as usize;
-        let mut faces = Vec::with_capacity(count);
+        let mut faces = Vec::with_capacity(count.min(RESERVE_MAX));
         let mut done = 0;
         while done < count {
-            if self.buf.len() < self.chunk && self.pos + self.buf.len() < self.size {
+            if self.buf.len() < self.chunk && !self.eof {
                 self.more(self.chunk)?;
             }
-            let at_end = self.pos + self.buf.len() >= self.size;
-            let (used, n) = match decode_faces_le(&self.buf, done, count - done, at_end, &mut faces)
-            {
-                Ok(v) => v,
-                Err(e) => return Ok(Err(e)),
-            };
+            // Until the file's end is seen, a record `buf` does not hold whole is read on.
+            let (used, n) =
+                match decode_faces_le(&self.buf, done, count - done, self.eof, &mut faces) {
+                    Ok(v) => v,
+                    Err(e) => return Ok(Err(e)),
+                };
             self.consume(used);
             done += n;
             if n == 0 && done < count {
-                // A record longer than what is held: read on.
                 self.more(self.chunk)?;
             }
         }
@@ -1156,6 +1169,17 @@ mod tests {
                     checked += 1;
                 }
             }
+        }
+        // A file shorter than its size when opened (cut while read) ends in the same
+        // truncation errors, not in a read error.
+        for len in [bytes.len() - 1, bytes.len() / 2] {
+            let cut = &bytes[..len];
+            let s = read_streamed(&mut &cut[..], bytes.len() as u64, 64).unwrap();
+            let truncated = |e: &Error| matches!(e.kind, crate::error::ErrorKind::Truncated { .. });
+            assert!(
+                matches!(&s, Some(Err(e)) if truncated(e)),
+                "{len} bytes: {s:?}"
+            );
         }
         // Every cut past the header is streamed.
         let header = bytes

@@ -148,6 +148,8 @@ pub struct EditorState {
     edited: Option<(EditedKey, Arc<EditedFrame>)>,
     failed_edit: Option<EditedKey>,
     preview: Option<(PreviewKey, Option<PastePreview>)>,
+    /// The preview whose job failed (it is not started again for the same key).
+    preview_failed: Option<PreviewKey>,
     jobs: Jobs,
     t: usize,
     /// The last thing that happened, for the status line.
@@ -192,6 +194,7 @@ impl EditorState {
             edited: None,
             failed_edit: None,
             preview: None,
+            preview_failed: None,
             jobs: Jobs::default(),
             t: 0,
             status: String::new(),
@@ -853,7 +856,7 @@ impl EditorState {
         };
         // One preview job at a time: one for another frame finishes first, so playing
         // never piles up threads; the latest wanted frame starts after it.
-        if self.jobs.preview.is_some() {
+        if self.jobs.preview.is_some() || self.preview_failed == Some(key) {
             return last;
         }
         let frame = self.source_frame(t)?;
@@ -894,15 +897,14 @@ impl EditorState {
         };
         let made_for = *made_for;
         self.jobs.preview = None;
-        // A drag may have placed the same paste on the same frame for a later edit
-        // meanwhile: the job's older placement does not replace it.
-        let superseded = self.preview.as_ref().is_some_and(|(pk, _)| {
-            (pk.0, pk.1) == (made_for.0, made_for.1) && (pk.2, pk.3) > (made_for.2, made_for.3)
-        });
         match r {
-            Ok(_) if superseded => {}
             Ok(p) => self.preview = Some((made_for, p)),
-            Err(e) => self.status = e.to_string(),
+            Err(e) => {
+                // Said once; the last preview stays, and the same placement is not tried
+                // again at every pass.
+                self.status = e.to_string();
+                self.preview_failed = Some(made_for);
+            }
         }
     }
 

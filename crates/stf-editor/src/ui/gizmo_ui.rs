@@ -293,14 +293,11 @@ impl EditorApp {
                 };
                 let axis2d = tip - o;
                 let s = delta.dot(axis2d) / axis2d.length_sq().max(1e-6) * len;
-                // The placement of the last step is made in the background; until it
-                // is, steps add up from the point asked for, so none is lost.
-                let from = if self.state.paste_preview_is_current(k) {
-                    g.at
-                } else {
-                    edit.at.unwrap_or(g.at)
-                };
-                e.at = Some(from + unit(a) * s);
+                // Steps add up from the point the edit asks for, not from where the
+                // placement (made in the background) lands it, which adds the surface
+                // snap and the trajectory's offset at this frame; a paste in place
+                // starts from where it shows.
+                e.at = Some(edit.at.unwrap_or(g.at) + unit(a) * s);
                 "move paste"
             }
             Handle::Turn(a) => {
