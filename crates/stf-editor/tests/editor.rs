@@ -331,7 +331,12 @@ fn drag(h: &mut Harness<'static, EditorApp>, from: egui::Pos2, to: egui::Pos2) {
         h.step();
     }
     h.drop_at(to);
-    // The placement of the drag's last step is made in the background.
+    placed(h);
+}
+
+/// Steps until the selected paste's placement (made in the background) is the one for the
+/// paste as it is now, then until the editor is idle.
+fn placed(h: &mut Harness<'static, EditorApp>) {
     let start = Instant::now();
     while !h
         .state()
@@ -379,6 +384,36 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     let [o2, ..] = h.state_mut().gizmo_handles().unwrap();
     assert!(o2.distance(o) > 5.0, "the gizmo followed the paste");
     assert!(at.x.is_finite());
+
+    // With a trajectory offset along y, the placement (where the gizmo shows) is offset,
+    // but a move along x moves the edit's own point along x only: the offset is not
+    // taken into the edit at each step.
+    let mut e = edit(&h);
+    e.trajectory = vec![stf_core::edit::clip_edit::TrajectoryPoint {
+        frame: 0,
+        offset: glam::Vec3::new(0.0, 0.3 * len, 0.0),
+    }];
+    h.state_mut()
+        .state
+        .apply(Command::EditPaste {
+            paste: k,
+            edit: Box::new(e),
+            label: "trajectory",
+        })
+        .unwrap();
+    placed(&mut h);
+    let [o, x, ..] = h.state_mut().gizmo_handles().unwrap();
+    drag(&mut h, x, x + (x - o) * 0.5);
+    let moved = edit(&h).at.expect("moved") - at;
+    assert!(
+        (moved.x - 0.5 * len).abs() < 0.1 * len && moved.y.abs() < 1e-4 * len,
+        "moved by {moved} with the offset, the arrow is {len} long"
+    );
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    placed(&mut h);
+    assert_eq!(edit(&h).at, Some(at), "both undone");
 
     // Drag the ring a quarter turn: rotate_deg.z changes; the scale square: scale grows.
     let [o, _, _, _, ring2, square2] = h.state_mut().gizmo_handles().unwrap();
