@@ -71,28 +71,19 @@ pub struct TriangleGeometry {
 impl TriangleGeometry {
     /// The quantities of every triangle of `mesh`, in triangle order.
     pub fn build(mesh: &TriMesh) -> Self {
-        Self::gather(mesh, mesh.triangles.len(), |k| k)
+        let mut triangles = vec![TriangleQuantities::default(); mesh.triangles.len()];
+        Self::fill(mesh, &mut triangles, |k| k);
+        TriangleGeometry { triangles }
     }
 
-    /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`.
-    pub fn of_triangles(mesh: &TriMesh, ids: &[u32]) -> Self {
-        Self::gather(mesh, ids.len(), |k| ids[k] as usize)
-    }
-
-    /// [`TriangleGeometry::of_triangles`] into `self`, its buffer reused: blocks of a
-    /// large frame refill one buffer instead of each mapping (and the kernel zeroing)
-    /// a fresh one.
+    /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`, into
+    /// `self`, its buffer reused: blocks of a large frame refill one buffer instead of
+    /// each mapping (and the kernel zeroing) a fresh one.
     pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
         self.triangles.clear();
         self.triangles
             .resize(ids.len(), TriangleQuantities::default());
         Self::fill(mesh, &mut self.triangles, |k| ids[k] as usize);
-    }
-
-    fn gather(mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) -> Self {
-        let mut triangles = vec![TriangleQuantities::default(); m];
-        Self::fill(mesh, &mut triangles, id);
-        TriangleGeometry { triangles }
     }
 
     /// Each record of `triangles` (default-valued) made from triangle `id(k)` of `mesh`.
@@ -146,23 +137,6 @@ impl TriangleGeometry {
         } else {
             triangles.par_iter_mut().enumerate().for_each(per_triangle);
         }
-    }
-
-    /// Area-weighted unit vertex normals (zero where undefined).
-    pub fn vertex_normals(&self, vt: &VertexTriangles) -> Vec<Vec3> {
-        let n = vt.offsets.len().saturating_sub(1);
-        let mut out = vec![Vec3::ZERO; n];
-        for_chunks_mut(&mut out, |c, chunk| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let s: Vec3 = vt
-                    .of(c * CHUNK + k)
-                    .iter()
-                    .map(|&t| self.triangles[t as usize].cross)
-                    .sum();
-                *o = s.normalize_or_zero();
-            }
-        });
-        out
     }
 }
 
@@ -487,14 +461,10 @@ impl StackRow {
 /// is: a mesh that passed validation has none such).
 #[inline(always)]
 fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
-    if tri[0] as usize == v {
-        (0, 1, 2)
-    } else if tri[1] as usize == v {
-        (1, 2, 0)
-    } else if tri[2] as usize == v {
-        (2, 0, 1)
-    } else {
-        (0, 1, 2)
+    match tri.iter().position(|&x| x as usize == v) {
+        Some(1) => (1, 2, 0),
+        Some(2) => (2, 0, 1),
+        _ => (0, 1, 2),
     }
 }
 

@@ -56,12 +56,32 @@ pub fn regular_file_size(path: &Path) -> Result<u64> {
 
 /// Reads a regular file of at most `limit` bytes; `what` names it in the error.
 pub fn read_bounded(path: &Path, limit: u64, what: &'static str) -> Result<Vec<u8>> {
-    let size = regular_file_size(path)?;
+    let (file, size) = open_regular(path)?;
+    read_open_bounded(path, file, size, limit, what)
+}
+
+/// Opens a regular file and gives the size of the file opened (not of the path a moment
+/// before).
+pub fn open_regular(path: &Path) -> Result<(std::fs::File, u64)> {
+    regular_file_size(path)?;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    Ok((file, size))
+}
+
+/// [`read_bounded`] of a file opened at `path` ([`open_regular`]) of `size` bytes, read
+/// from where it stands.
+pub fn read_open_bounded(
+    path: &Path,
+    file: std::fs::File,
+    size: u64,
+    limit: u64,
+    what: &'static str,
+) -> Result<Vec<u8>> {
     let too_large = |size| Error::new(ErrorKind::TooLarge { what, size, limit }).with_path(path);
     if size > limit {
         return Err(too_large(size));
     }
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut bytes = Vec::new();
     bytes
         .try_reserve_exact(size as usize)

@@ -117,7 +117,7 @@ pub fn parse_mesh_attributed(
     let raw = match kind {
         MeshKind::Ply => ply::parse_as_stored(bytes).map(|(p, f, a)| {
             attrs = a;
-            (p, f.into_list())
+            (p, f)
         }),
         MeshKind::Obj => obj::parse(bytes).map(|(p, f)| (p, ply::FaceList::Wide(f))),
         MeshKind::Gltf => {
@@ -174,24 +174,25 @@ pub fn read_mesh_attributed(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-    if MeshKind::of(path) == Some(MeshKind::Ply) {
-        // A PLY in the simulators' layout is read a chunk at a time, not held whole.
-        file::regular_file_size(path)?;
-        let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        // The size of the file opened, not of the path a moment before.
-        let size = f.metadata().map_err(|e| Error::io(path, e))?.len();
-        if size > 0 && size <= file::MAX_MESH_BYTES {
-            let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
-            match read.map_err(|e| Error::io(path, e))? {
-                Some(Ok((p, faces, attrs))) => {
-                    return mesh_of(MeshKind::Ply, p, faces.into_list(), attrs, path, opts)
-                }
-                Some(Err(e)) => return Err(e.with_path(path)),
-                None => {}
-            }
-        }
+    if MeshKind::of(path) != Some(MeshKind::Ply) {
+        let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
+        return parse_mesh_attributed(&bytes, path, opts);
     }
-    let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
+    // A PLY in the simulators' layout is read a chunk at a time, not held whole; any
+    // other is read whole from the start, through the same open file.
+    let (mut f, size) = file::open_regular(path)?;
+    if size > 0 && size <= file::MAX_MESH_BYTES {
+        let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
+        match read.map_err(|e| Error::io(path, e))? {
+            Some(Ok((p, faces, attrs))) => {
+                return mesh_of(MeshKind::Ply, p, faces, attrs, path, opts)
+            }
+            Some(Err(e)) => return Err(e.with_path(path)),
+            None => {}
+        }
+        std::io::Seek::rewind(&mut f).map_err(|e| Error::io(path, e))?;
+    }
+    let bytes = file::read_open_bounded(path, f, size, file::MAX_MESH_BYTES, "the mesh file")?;
     parse_mesh_attributed(&bytes, path, opts)
 }
 

@@ -269,30 +269,47 @@ pub fn parse_attributed(
 /// when all faces are in the layout simulators write (`list uchar int` or `uint`), kept
 /// narrow so that a million-vertex frame is not widened to `i64` (65 MB) and copied again
 /// ([`crate::mesh::TriMesh::from_raw_u32`]); widened otherwise.
-#[derive(Debug, Default, PartialEq)]
-pub struct Faces {
+#[derive(Debug, PartialEq)]
+pub enum FaceList {
+    /// 32-bit indices as stored, `i32` when `signed`.
+    Stored {
+        /// The triangles.
+        faces: Vec<[u32; 3]>,
+        /// Whether the indices are `int` rather than `uint`.
+        signed: bool,
+    },
+    /// Widened indices.
+    Wide(Vec<[i64; 3]>),
+}
+
+impl FaceList {
+    /// The indices widened to `i64`.
+    pub fn into_wide(self) -> Vec<[i64; 3]> {
+        match self {
+            FaceList::Stored { faces, signed } => widen(&faces, signed),
+            FaceList::Wide(w) => w,
+        }
+    }
+}
+
+/// The faces of a PLY as its elements are read: kept as stored while they all are, widened
+/// from the first that is not (or the second face element).
+#[derive(Debug, Default)]
+struct Faces {
     stored: Vec<[u32; 3]>,
     signed: bool,
     wide: Vec<[i64; 3]>,
 }
 
 impl Faces {
-    /// The indices widened to `i64`.
-    pub fn into_wide(self) -> Vec<[i64; 3]> {
-        let mut wide = widen(&self.stored, self.signed);
-        wide.extend(self.wide);
-        wide
-    }
-
-    /// The indices as stored, when every face was read so; else widened.
-    pub fn into_list(self) -> FaceList {
+    fn finish(self) -> FaceList {
         if self.wide.is_empty() {
             FaceList::Stored {
                 faces: self.stored,
                 signed: self.signed,
             }
         } else {
-            FaceList::Wide(self.into_wide())
+            FaceList::Wide(self.wide)
         }
     }
 
@@ -310,20 +327,6 @@ impl Faces {
     fn is_empty(&self) -> bool {
         self.stored.is_empty() && self.wide.is_empty()
     }
-}
-
-/// A PLY's face list in one form ([`Faces::into_list`]).
-#[derive(Debug)]
-pub enum FaceList {
-    /// 32-bit indices as stored, `i32` when `signed`.
-    Stored {
-        /// The triangles.
-        faces: Vec<[u32; 3]>,
-        /// Whether the indices are `int` rather than `uint`.
-        signed: bool,
-    },
-    /// Widened indices.
-    Wide(Vec<[i64; 3]>),
 }
 
 fn widen(faces: &[[u32; 3]], signed: bool) -> Vec<[i64; 3]> {
@@ -403,10 +406,8 @@ fn vertex_properties(el: &ElementDef) -> Result<([usize; 3], Vec<usize>, Vec<Str
     Ok(([ix, iy, iz], extra, names))
 }
 
-/// [`parse_attributed`] with the faces as the file stores them ([`Faces`]).
-pub fn parse_as_stored(
-    bytes: &[u8],
-) -> Result<(Vec<Vec3>, Faces, crate::mesh::attributes::VertexAttributes)> {
+/// [`parse_attributed`] with the faces as the file stores them ([`FaceList`]).
+pub fn parse_as_stored(bytes: &[u8]) -> Result<Parsed> {
     let h = parse_header(bytes)?;
     let mut attrs = crate::mesh::attributes::VertexAttributes::default();
     let mut body = Body {
@@ -556,7 +557,7 @@ pub fn parse_as_stored(
     if !saw_vertex {
         return Err(Error::malformed(FMT, "no vertex element"));
     }
-    Ok((positions, faces, attrs))
+    Ok((positions, faces.finish(), attrs))
 }
 
 fn read_scalar(body: &mut Body, ty: Scalar, at: Element) -> Result<f64> {
@@ -590,7 +591,11 @@ pub const STREAM_CHUNK: usize = 1 << 20;
 const STREAM_HEADER_MAX: usize = 1 << 20;
 
 /// What a PLY parse gives: positions, faces and the vertex attributes.
-type Parsed = (Vec<Vec3>, Faces, crate::mesh::attributes::VertexAttributes);
+type Parsed = (
+    Vec<Vec3>,
+    FaceList,
+    crate::mesh::attributes::VertexAttributes,
+);
 
 /// Reads a PLY of `size` bytes from `file` a chunk of `chunk` bytes at a time, when it has
 /// the layout simulators write (binary little-endian, a vertex element of scalars, then one
@@ -651,15 +656,7 @@ pub fn read_streamed(
     };
     let (positions, attrs) = vertices;
     Ok(Some(stream.faces(face)?.map(|faces| {
-        (
-            positions,
-            Faces {
-                stored: faces,
-                signed,
-                wide: Vec::new(),
-            },
-            attrs,
-        )
+        (positions, FaceList::Stored { faces, signed }, attrs)
     })))
 }
 
@@ -1071,7 +1068,7 @@ mod tests {
             let signed = ty == "int";
             let last = if signed { -1 } else { u32::MAX as i64 };
             assert_eq!(wide, vec![[0, 1, 2], [0, 1, 2], [0, 2, 3], [3, last, 0]]);
-            match stored.into_list() {
+            match stored {
                 FaceList::Stored { faces, signed: s } => {
                     assert_eq!(elements, 1);
                     assert_eq!(s, signed);

@@ -138,6 +138,19 @@ fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     Ok(())
 }
 
+/// Positions from a file: some, all finite and within [`COORDINATE_LIMIT`].
+fn check_positions(positions: &[Vec3]) -> Result<()> {
+    if positions.is_empty() {
+        return Err(Error::new(ErrorKind::Empty("no vertices")));
+    }
+    check_coordinates(positions)
+}
+
+/// Index `index` of face `face` is not one of the `vertices` vertices.
+fn index_out_of_range(index: i64, vertices: usize, face: usize) -> Error {
+    Error::new(ErrorKind::IndexOutOfRange { index, vertices }).with_element(Element::Face(face))
+}
+
 /// Indices and CSR offsets are u32: a mesh must fit them.
 fn check_sizes(vertices: usize, triangles: usize) -> Result<()> {
     if vertices >= u32::MAX as usize || triangles.saturating_mul(6) >= u32::MAX as usize {
@@ -154,41 +167,16 @@ impl TriMesh {
     /// Errors (naming the element): a non-finite coordinate or one beyond
     /// [`COORDINATE_LIMIT`], a face index out of range, no vertices or no triangles. Repairs: faces that repeat an index are dropped.
     pub fn from_raw(positions: Vec<Vec3>, raw_faces: Vec<[i64; 3]>) -> Result<(Self, Repairs)> {
-        if positions.is_empty() {
-            return Err(Error::new(ErrorKind::Empty("no vertices")));
-        }
-        check_coordinates(&positions)?;
+        check_positions(&positions)?;
         let n = positions.len();
-        let mut repairs = Repairs::default();
-        let mut triangles = Vec::with_capacity(raw_faces.len());
+        let mut faces = Vec::with_capacity(raw_faces.len());
         for (fi, f) in raw_faces.iter().enumerate() {
-            for &v in f {
-                if v < 0 || v as u64 >= n as u64 {
-                    return Err(Error::new(ErrorKind::IndexOutOfRange {
-                        index: v,
-                        vertices: n,
-                    })
-                    .with_element(Element::Face(fi)));
-                }
+            if let Some(&v) = f.iter().find(|&&v| v < 0 || v as u64 >= n as u64) {
+                return Err(index_out_of_range(v, n, fi));
             }
-            let t = [f[0] as u32, f[1] as u32, f[2] as u32];
-            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
-                repairs.dropped_repeated_index_faces += 1;
-                continue;
-            }
-            triangles.push(t);
+            faces.push(f.map(|v| v as u32));
         }
-        if triangles.is_empty() {
-            return Err(Error::new(ErrorKind::Empty("no triangles")));
-        }
-        check_sizes(positions.len(), triangles.len())?;
-        Ok((
-            Self {
-                positions,
-                triangles,
-            },
-            repairs,
-        ))
+        Self::from_checked(positions, faces)
     }
 
     /// [`TriMesh::from_raw`] for faces of 32-bit indices as a file stores them (read as
@@ -197,13 +185,10 @@ impl TriMesh {
     /// repairs and result as `from_raw` of the same indices widened.
     pub fn from_raw_u32(
         positions: Vec<Vec3>,
-        mut faces: Vec<[u32; 3]>,
+        faces: Vec<[u32; 3]>,
         signed: bool,
     ) -> Result<(Self, Repairs)> {
-        if positions.is_empty() {
-            return Err(Error::new(ErrorKind::Empty("no vertices")));
-        }
-        check_coordinates(&positions)?;
+        check_positions(&positions)?;
         let n = positions.len();
         let wide = |v: u32| {
             if signed {
@@ -212,36 +197,34 @@ impl TriMesh {
                 i64::from(v)
             }
         };
-        let mut repairs = Repairs::default();
-        let mut kept = 0;
-        for fi in 0..faces.len() {
-            let t = faces[fi];
-            if let Some(&v) = t
+        for (fi, f) in faces.iter().enumerate() {
+            if let Some(&v) = f
                 .iter()
                 .find(|&&v| wide(v) < 0 || wide(v) as u64 >= n as u64)
             {
-                return Err(Error::new(ErrorKind::IndexOutOfRange {
-                    index: wide(v),
-                    vertices: n,
-                })
-                .with_element(Element::Face(fi)));
+                return Err(index_out_of_range(wide(v), n, fi));
             }
-            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
-                repairs.dropped_repeated_index_faces += 1;
-                continue;
-            }
-            faces[kept] = t;
-            kept += 1;
         }
-        faces.truncate(kept);
-        if faces.is_empty() {
+        Self::from_checked(positions, faces)
+    }
+
+    /// The mesh of checked positions and in-range faces: faces that repeat an index are
+    /// dropped (the repair), then none left or too many is an error.
+    fn from_checked(positions: Vec<Vec3>, mut triangles: Vec<[u32; 3]>) -> Result<(Self, Repairs)> {
+        let before = triangles.len();
+        triangles.retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        let repairs = Repairs {
+            dropped_repeated_index_faces: before - triangles.len(),
+            ..Repairs::default()
+        };
+        if triangles.is_empty() {
             return Err(Error::new(ErrorKind::Empty("no triangles")));
         }
-        check_sizes(positions.len(), faces.len())?;
+        check_sizes(positions.len(), triangles.len())?;
         Ok((
             Self {
                 positions,
-                triangles: faces,
+                triangles,
             },
             repairs,
         ))
@@ -260,11 +243,7 @@ impl TriMesh {
         }
         for (fi, t) in self.triangles.iter().enumerate() {
             if let Some(&v) = t.iter().find(|&&v| v as usize >= n) {
-                return Err(Error::new(ErrorKind::IndexOutOfRange {
-                    index: v as i64,
-                    vertices: n,
-                })
-                .with_element(Element::Face(fi)));
+                return Err(index_out_of_range(v as i64, n, fi));
             }
         }
         Ok(())

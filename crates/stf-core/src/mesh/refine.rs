@@ -331,7 +331,8 @@ impl Incidence<'_> {
             self.slot.resize(i + 1, UNCHANGED);
         }
         if self.slot[i] == UNCHANGED {
-            // Room for the few triangles a split adds to the row.
+            // Room for the triangles splits add to the row: with room for 4, a jet's
+            // blended paste grew some 8,000 rows again.
             let base = base_row(self.base, v);
             let mut r = Vec::with_capacity(base.len() + 12);
             r.extend_from_slice(base);

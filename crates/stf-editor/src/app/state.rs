@@ -844,9 +844,8 @@ impl EditorState {
     /// target vertices its stamps move. Cached per paste, frame and edit, and made in the
     /// background (a footprint over a frame of a million vertices takes longer than a UI
     /// pass): until it is made, the last preview of the same paste is returned, on
-    /// another frame (playing, scrubbing) as for a newer edit on this one (a gizmo drag,
-    /// whose steps then start from the edit rather than from the placement,
-    /// [`EditorState::paste_preview_is_current`]).
+    /// another frame (playing, scrubbing) as for a newer edit on this one (a gizmo drag);
+    /// [`EditorState::paste_preview_is_current`] tells which.
     pub fn paste_preview(&mut self, k: PasteIndex) -> Option<PastePreview> {
         let (t, at_t, key) = self.preview_key(k)?;
         let last = match &self.preview {
