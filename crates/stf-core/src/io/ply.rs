@@ -783,22 +783,10 @@ impl<R: std::io::Read> Stream<'_, R> {
 
 /// Appends up to `want` more bytes of `file` to `buf`; the count read (0 at its end).
 fn fill(file: &mut impl std::io::Read, buf: &mut Vec<u8>, want: usize) -> std::io::Result<usize> {
-    let start = buf.len();
-    buf.resize(start + want, 0);
-    let mut got = 0;
-    while got < want {
-        match file.read(&mut buf[start + got..]) {
-            Ok(0) => break,
-            Ok(n) => got += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => {
-                buf.truncate(start + got);
-                return Err(e);
-            }
-        }
-    }
-    buf.truncate(start + got);
-    Ok(got)
+    use std::io::Read;
+    // Into the vector's spare room, which `read_to_end` does not zero again.
+    buf.reserve(want);
+    file.take(want as u64).read_to_end(buf)
 }
 
 /// The faces of a `list uchar int` (or `uint`) face element, their indices as stored.
