@@ -125,7 +125,7 @@ pub(crate) fn refine_guided_from(
     let limit2 = max_edge * max_edge;
     let mut added = 0;
     // Only triangles selected at the start, and the pieces split off them, are examined.
-    let mut active: Vec<usize> = (0..mesh.triangles.len())
+    let active: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&f| guide.select(mesh, mesh.triangles[f]))
         .collect();
     if active.is_empty() {
@@ -142,10 +142,6 @@ pub(crate) fn refine_guided_from(
     let room = max_new_vertices.min(n + 1024);
     mesh.positions.reserve(room);
     mesh.triangles.reserve(2 * room);
-    // Active triangles found with no edge too long, unchanged since: their edges (and the
-    // guide's lengths of them, a function of the end points) are the same next pass, so
-    // they are not measured again until a split changes them.
-    let mut settled = vec![false; mesh.triangles.len()];
     // Whether a triangle is active, and the last pass that split it (each is split at most
     // once per pass), kept across passes.
     let mut is_active = vec![false; mesh.triangles.len()];
@@ -153,13 +149,16 @@ pub(crate) fn refine_guided_from(
         is_active[f] = true;
     }
     let mut touched = vec![0u32; mesh.triangles.len()];
-    for flags in [&mut settled, &mut is_active] {
-        flags.reserve(2 * room);
-    }
+    is_active.reserve(2 * room);
     touched.reserve(2 * room);
-    active.reserve(2 * room);
     let mut pass = 0u32;
+    // The long edges of the active triangles, longest first, each once (`edge_key`). An
+    // edge that is not split keeps its end points and so its length, and stays an edge of
+    // an active triangle (the pieces of an active triangle are active): it is carried to
+    // the next pass unmeasured, and only the edges that splits make are measured.
     let mut candidates: Vec<u128> = Vec::new();
+    let mut fresh: Vec<u128> = Vec::new();
+    let mut carried: Vec<u128> = Vec::new();
     let mut faces: Vec<u32> = Vec::new();
     // Per triangle, the last edge query that found it at the edge's second end.
     let mut at_b: Vec<u32> = Vec::new();
@@ -167,55 +166,50 @@ pub(crate) fn refine_guided_from(
     // Per vertex, the last pass that listed it among the end points to measure.
     let mut marked: Vec<u32> = Vec::new();
     let mut ends: Vec<u32> = Vec::new();
-    let mut edges: Vec<(u32, u32)> = Vec::new();
+    // The edges to measure: at first every edge of the active triangles, then those that
+    // the last pass made edges of active triangles (some twice).
+    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(3 * active.len());
+    for &f in &active {
+        let t = mesh.triangles[f];
+        edges.extend((0..3).map(|e| (t[e], t[(e + 1) % 3])));
+    }
     let mut lengths: Vec<f32> = Vec::new();
     loop {
-        // Candidate edges of the active triangles, keyed by their squared length and their
-        // sorted end points (`edge_key`).
-        candidates.clear();
-        // Every edge of the triangles not settled, measured at once (their end points,
-        // each once, handed to the guide first), then read in the same order.
+        // The end points, each once, handed to the guide first; then the edges measured
+        // at once.
         ends.clear();
-        edges.clear();
         marked.resize(mesh.positions.len(), u32::MAX);
-        for &f in &active {
-            if !settled[f] {
-                let t = mesh.triangles[f];
-                for v in t {
-                    if std::mem::replace(&mut marked[v as usize], pass) != pass {
-                        ends.push(v);
-                    }
+        for &(a, b) in &edges {
+            for v in [a, b] {
+                if std::mem::replace(&mut marked[v as usize], pass) != pass {
+                    ends.push(v);
                 }
-                edges.extend((0..3).map(|e| (t[e], t[(e + 1) % 3])));
             }
         }
         guide.prepare(mesh, &ends);
         guide.lengths(mesh, &edges, &mut lengths);
-        let mut measured = edges.iter().zip(&lengths);
-        for &f in &active {
-            if settled[f] {
-                continue;
+        fresh.clear();
+        for (&(a, b), &l) in edges.iter().zip(&lengths) {
+            let l2 = if l.is_finite() { l * l } else { 0.0 };
+            if l2 > limit2 {
+                fresh.push(edge_key(l2, a.min(b), a.max(b)));
             }
-            let before = candidates.len();
-            for (&(a, b), &l) in measured.by_ref().take(3) {
-                let l2 = if l.is_finite() { l * l } else { 0.0 };
-                if l2 > limit2 {
-                    candidates.push(edge_key(l2, a.min(b), a.max(b)));
-                }
-            }
-            settled[f] = candidates.len() == before;
-        }
-        if candidates.is_empty() || added >= max_new_vertices {
-            return added;
         }
         // Longest first; ties by vertex ids, so the result does not depend on the order.
         // (Equal keys are equal entries, so an unstable sort gives the same order.)
-        candidates.sort_unstable();
-        candidates.dedup_by(|x, y| *x as u64 == *y as u64);
+        fresh.sort_unstable();
+        merge_distinct(&candidates, &fresh, &mut carried);
+        std::mem::swap(&mut candidates, &mut carried);
+        if candidates.is_empty() || added >= max_new_vertices {
+            return added;
+        }
         pass += 1;
+        edges.clear();
+        carried.clear();
         let mut split_any = false;
-        for &key in &candidates {
+        for (i, &key) in candidates.iter().enumerate() {
             if added >= max_new_vertices {
+                carried.extend_from_slice(&candidates[i..]);
                 break;
             }
             let (a, b) = ((key >> 32) as u32, key as u32);
@@ -238,8 +232,12 @@ pub(crate) fn refine_guided_from(
                     .copied()
                     .filter(|&f| at_b[f as usize] == query),
             );
-            if faces.is_empty() || faces.iter().any(|&f| touched[f as usize] == pass) {
-                continue; // a neighbour changed this pass; the edge comes back next pass
+            if faces.is_empty() {
+                continue; // no longer an edge of the mesh
+            }
+            if faces.iter().any(|&f| touched[f as usize] == pass) {
+                carried.push(key); // a neighbour changed this pass; the edge comes back
+                continue;
             }
             let m = mesh.positions.len() as u32;
             mesh.positions
@@ -261,8 +259,6 @@ pub(crate) fn refine_guided_from(
                 mesh.triangles[f as usize] = [p, m, s];
                 mesh.triangles.push([m, q, s]);
                 touched.push(pass);
-                settled[f as usize] = false;
-                settled.push(false);
                 let g = (mesh.triangles.len() - 1) as u32;
                 // f keeps p and s and gains m; g takes q from f and shares s and m.
                 for x in vt.row_mut(q).iter_mut() {
@@ -272,20 +268,54 @@ pub(crate) fn refine_guided_from(
                 }
                 vt.row_mut(s).push(g);
                 vt.row_mut(m).extend([f, g]);
-                let keep = is_active[f as usize] || guide.select(mesh, [p, m, s]);
-                if keep && !is_active[f as usize] {
-                    is_active[f as usize] = true;
-                    active.push(f as usize);
+                let was_active = is_active[f as usize];
+                let keep = was_active || guide.select(mesh, [p, m, s]);
+                is_active[f as usize] = keep;
+                let keep_g = keep || guide.select(mesh, [m, q, s]);
+                is_active.push(keep_g);
+                // The edges now of an active triangle and not measured before: those at
+                // m, the old ones of a triangle that was not active, and the split edge
+                // itself where a triangle that names a vertex twice had it twice.
+                let again = |x: u32, y: u32| !was_active || (x.min(y), x.max(y)) == (a, b);
+                if keep {
+                    edges.extend([(p, m), (m, s)]);
+                    if again(s, p) {
+                        edges.push((s, p));
+                    }
                 }
-                is_active.push(false);
-                if keep || guide.select(mesh, [m, q, s]) {
-                    is_active[g as usize] = true;
-                    active.push(g as usize);
+                if keep_g {
+                    edges.push((m, q));
+                    if !keep {
+                        edges.push((s, m));
+                    }
+                    if again(q, s) {
+                        edges.push((q, s));
+                    }
                 }
             }
         }
+        std::mem::swap(&mut candidates, &mut carried);
         if !split_any {
             return added;
+        }
+    }
+}
+
+/// `a` and `b` (each ascending) merged into `out`, ascending, each key once.
+fn merge_distinct(a: &[u128], b: &[u128], out: &mut Vec<u128>) {
+    out.clear();
+    out.reserve(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() || j < b.len() {
+        let x = if j == b.len() || (i < a.len() && a[i] <= b[j]) {
+            i += 1;
+            a[i - 1]
+        } else {
+            j += 1;
+            b[j - 1]
+        };
+        if out.last() != Some(&x) {
+            out.push(x);
         }
     }
 }
@@ -421,6 +451,136 @@ mod tests {
         assert_eq!(m, before);
         assert_eq!(refine_long_edges(&mut m, 1e-4, 7, |_| true), 7);
         assert_eq!(m.vertex_count(), before.vertex_count() + 7);
+    }
+
+    /// The pass rule as the module states it, measured from scratch every pass: every
+    /// edge of every active triangle measured, the long ones sorted longest first (ties by
+    /// end points) and split in that order unless a triangle on the edge was split
+    /// earlier in the pass; the pieces of an active triangle are active.
+    fn refine_by_the_rule(
+        mesh: &mut TriMesh,
+        max_edge: f32,
+        budget: usize,
+        select: impl Fn([Vec3; 3]) -> bool,
+        length: impl Fn(Vec3, Vec3) -> f32,
+    ) -> usize {
+        let corners = |m: &TriMesh, t: [u32; 3]| t.map(|v| m.positions[v as usize]);
+        let sorted = |t: [u32; 3], e: usize| (t[e].min(t[(e + 1) % 3]), t[e].max(t[(e + 1) % 3]));
+        let mut active: Vec<bool> = mesh
+            .triangles
+            .iter()
+            .map(|&t| select(corners(mesh, t)))
+            .collect();
+        let mut added = 0;
+        loop {
+            let mut long: Vec<(f32, u32, u32)> = Vec::new();
+            for (f, &t) in mesh.triangles.iter().enumerate() {
+                for e in (0..3).filter(|_| active[f]) {
+                    let (a, b) = sorted(t, e);
+                    let l = length(mesh.positions[a as usize], mesh.positions[b as usize]);
+                    let l2 = if l.is_finite() { l * l } else { 0.0 };
+                    if l2 > max_edge * max_edge {
+                        long.push((l2, a, b));
+                    }
+                }
+            }
+            long.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+            long.dedup();
+            if long.is_empty() || added >= budget {
+                return added;
+            }
+            let mut touched = vec![false; mesh.triangles.len()];
+            let mut split_any = false;
+            for (_, a, b) in long {
+                if added >= budget {
+                    break;
+                }
+                let faces: Vec<usize> = (0..mesh.triangles.len())
+                    .filter(|&f| (0..3).any(|e| sorted(mesh.triangles[f], e) == (a, b)))
+                    .collect();
+                if faces.is_empty() || faces.iter().any(|&f| touched[f]) {
+                    continue;
+                }
+                let m = mesh.positions.len() as u32;
+                mesh.positions
+                    .push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
+                added += 1;
+                split_any = true;
+                for f in faces {
+                    let t = mesh.triangles[f];
+                    let r = (0..3).find(|&e| sorted(t, e) == (a, b)).unwrap_or(0);
+                    let (p, q, s) = (t[r], t[(r + 1) % 3], t[(r + 2) % 3]);
+                    mesh.triangles[f] = [p, m, s];
+                    mesh.triangles.push([m, q, s]);
+                    touched[f] = true;
+                    touched.push(true);
+                    let keep = active[f] || select(corners(mesh, [p, m, s]));
+                    active[f] = keep;
+                    active.push(keep || select(corners(mesh, [m, q, s])));
+                }
+            }
+            if !split_any {
+                return added;
+            }
+        }
+    }
+
+    /// Triangles as a sorted list, each rotated to start at its smallest index (the
+    /// order in which an edge's triangles are split only renumbers the pieces).
+    fn triangle_set(m: &TriMesh) -> Vec<[u32; 3]> {
+        let mut t: Vec<[u32; 3]> = m
+            .triangles
+            .iter()
+            .map(|t| {
+                let r = (0..3).min_by_key(|&e| t[e]).unwrap_or(0);
+                [t[r], t[(r + 1) % 3], t[(r + 2) % 3]]
+            })
+            .collect();
+        t.sort_unstable();
+        t
+    }
+
+    #[test]
+    fn carrying_unsplit_edges_gives_what_measuring_every_pass_gives() {
+        // A bump stretches edges near one pole, so lengths differ from the positions'
+        // and passes leave many long edges unsplit; a partial selection makes the active
+        // set grow through splits. A plane with a third triangle on one interior edge
+        // (non-manifold) and one naming a vertex twice covers the other edge kinds.
+        let bump = |p: Vec3| p + 1.5 * (-(p - Vec3::Z).length_squared() / 0.2).exp() * p;
+        let length = |a: Vec3, b: Vec3| bump(a).distance(bump(b));
+        let mut plane = grid_plane(5, 5, 1.0, 0.0, 0);
+        let apex = plane.positions.len() as u32;
+        plane.positions.push(Vec3::new(0.4, 0.4, 0.5));
+        let [a, b, _] = plane.triangles[12];
+        plane.triangles.push([a, b, apex]);
+        plane.triangles.push([a, a, b]);
+        for (mesh, max_edge, select) in [
+            (
+                icosphere(1.0, 2),
+                0.2,
+                (|c: [Vec3; 3]| c[0].z > -0.3) as fn([Vec3; 3]) -> bool,
+            ),
+            (plane, 0.08, |c: [Vec3; 3]| c[0].x < 0.6),
+        ] {
+            for budget in [usize::MAX, 60, 7] {
+                let (mut fast, mut rule) = (mesh.clone(), mesh.clone());
+                let added =
+                    refine_long_edges_by(&mut fast, max_edge, budget, select, |_, a, _, b| {
+                        length(a, b)
+                    });
+                let expected = refine_by_the_rule(&mut rule, max_edge, budget, select, length);
+                assert!(added > 0);
+                assert_eq!(added, expected, "budget {budget}");
+                let bits = |m: &TriMesh| {
+                    m.positions
+                        .iter()
+                        .map(|p| p.to_array().map(f32::to_bits))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(bits(&fast), bits(&rule), "budget {budget}");
+                assert_eq!(triangle_set(&fast), triangle_set(&rule), "budget {budget}");
+            }
+        }
     }
 
     #[test]
