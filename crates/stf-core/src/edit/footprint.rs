@@ -27,6 +27,7 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use glam::{Mat2, Quat, Vec2, Vec3, Vec3A};
+use rayon::prelude::*;
 
 use super::paste::Placed;
 use crate::mesh::{measures, Aabb, TriMesh, VertexAdjacency};
@@ -114,27 +115,51 @@ impl PartialOrd for Near {
     }
 }
 
-/// The closest point of `mesh` to `q`: (triangle, point, distance).
+/// The closest point of `mesh` to `q`: (triangle, point, distance); of several equally
+/// close triangles the first. Blocks of triangles are searched on several threads, each
+/// skipping the triangles whose box is farther than its best so far, and the blocks'
+/// answers are compared by (distance, triangle), so the answer is the one a single scan
+/// gives. A triangle whose distance is NaN is never the answer.
 pub fn closest_point(mesh: &TriMesh, q: Vec3) -> Option<(usize, Vec3, f32)> {
+    let n = mesh.triangle_count();
+    (0..n.div_ceil(SCAN_BLOCK))
+        .into_par_iter()
+        .filter_map(|b| closest_in(mesh, q, b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(n)))
+        .reduce_with(|x, y| if (y.2, y.0) < (x.2, x.0) { y } else { x })
+        .map(|(t, p, d)| (t, p, d.sqrt()))
+}
+
+/// Triangles per block of a scan over a whole mesh split between threads.
+const SCAN_BLOCK: usize = 4096;
+
+/// [`closest_point`] among the triangles `range`, with the squared distance.
+fn closest_in(
+    mesh: &TriMesh,
+    q: Vec3,
+    range: std::ops::Range<usize>,
+) -> Option<(usize, Vec3, f32)> {
     let mut best: Option<(usize, Vec3, f32)> = None;
-    for t in 0..mesh.triangle_count() {
-        let c = mesh.corners(t);
+    for t in range {
         // A triangle whose box is farther than the best so far cannot be nearer (with a
         // margin far above the rounding of either distance), so the answer is the same.
+        // (The box from the corners loaded one by one: built from an array of them, its
+        // loads waited on the array's stores.)
         if let Some(b) = best {
-            let bx = Aabb::from_points(&c);
-            let gap = (bx.min - q).max(q - bx.max).max(Vec3::ZERO);
+            let [i, j, k] = mesh.triangles[t].map(|v| Vec3A::from(mesh.positions[v as usize]));
+            let (lo, hi) = (i.min(j).min(k), i.max(j).max(k));
+            let q = Vec3A::from(q);
+            let gap = (lo - q).max(q - hi).max(Vec3A::ZERO);
             if gap.length_squared() * (1.0 - 1e-5) > b.2 {
                 continue;
             }
         }
-        let p = measures::closest_point_on_triangle(q, c);
+        let p = measures::closest_point_on_triangle(q, mesh.corners(t));
         let d = p.distance_squared(q);
-        if best.is_none_or(|b| d < b.2) {
+        if !d.is_nan() && best.is_none_or(|b| d < b.2) {
             best = Some((t, p, d));
         }
     }
-    best.map(|(t, p, d)| (t, p, d.sqrt()))
+    best
 }
 
 /// Vertices within `radius` of the seeds along the surface (Dijkstra over edges), in the
@@ -232,7 +257,6 @@ fn smoothed_normals(
 /// becomes the normalised sum of itself and its row, in row order. A large region's rows
 /// are split between threads; each value is computed alike whatever the split.
 fn smooth_rows(n: &mut Vec<Vec3A>, offsets: &[u32], inner: &[u32], steps: usize) {
-    use rayon::prelude::*;
     const ROWS: usize = 1024;
     let mut next = n.clone();
     for _ in 0..steps {
@@ -376,7 +400,6 @@ pub(super) fn on_surface(
     adj: &VertexAdjacency,
     placed: &[(&Placed, f32)],
 ) -> Vec<Option<Footprint>> {
-    use rayon::prelude::*;
     let regions: Vec<Option<SurfaceRegion>> = placed
         .par_iter()
         .map(|&(p, reach)| surface_region(mesh, adj, p, reach))
@@ -548,36 +571,60 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
     if d == Vec3::ZERO {
         return None;
     }
-    let mut best: Option<f32> = None;
     // A crossing within `reach` lies in the segment's box: a triangle whose box, grown far
     // beyond the slack and the rounding of a crossing, misses it is not tested. (Only a
     // triangle nearly parallel to the line, whose crossing is rounding noise, could have
     // passed the test from farther away.)
     let segment = Aabb::from_points(&[from - reach * d, from + reach * d])
         .grown(1e-4 * (from.abs().max_element() + reach));
-    for t in 0..mesh.triangle_count() {
-        let c = mesh.corners(t);
-        let bx = Aabb::from_points(&c);
-        if !bx
-            .grown(1e-2 * (bx.max - bx.min).max_element())
-            .overlaps(&segment)
-        {
-            continue;
+    // Blocks on several threads; the nearest crossing, of equally near ones the first
+    // triangle's, as one scan finds it.
+    let n = mesh.triangle_count();
+    let nearest_in = |range: std::ops::Range<usize>| {
+        let mut best: Option<(f32, usize)> = None;
+        for t in range {
+            let c = mesh.corners(t);
+            let bx = Aabb::from_points(&c);
+            if !bx
+                .grown(1e-2 * (bx.max - bx.min).max_element())
+                .overlaps(&segment)
+            {
+                continue;
+            }
+            let Some(along) = measures::line_triangle(from, d, c, 1e-20, 1e-6) else {
+                continue;
+            };
+            if along.abs() <= reach && best.is_none_or(|(b, _)| along.abs() < b.abs()) {
+                best = Some((along, t));
+            }
         }
-        let Some(along) = measures::line_triangle(from, d, c, 1e-20, 1e-6) else {
-            continue;
-        };
-        if along.abs() <= reach && best.is_none_or(|b| along.abs() < b.abs()) {
-            best = Some(along);
-        }
-    }
-    best.map(|s| from + s * d)
+        best
+    };
+    (0..n.div_ceil(SCAN_BLOCK))
+        .into_par_iter()
+        .filter_map(|b| nearest_in(b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(n)))
+        .reduce_with(|x, y| {
+            if (y.0.abs(), y.1) < (x.0.abs(), x.1) {
+                y
+            } else {
+                x
+            }
+        })
+        .map(|(s, _)| from + s * d)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::synth::icosphere;
+
+    /// `mesh` with its triangles listed `n` times over.
+    fn repeated(mesh: &TriMesh, n: usize) -> TriMesh {
+        TriMesh {
+            triangles: mesh.triangles.repeat(n),
+            ..mesh.clone()
+        }
+    }
 
     #[test]
     fn the_closest_point_is_the_brute_force_one() {
@@ -604,8 +651,17 @@ mod tests {
             let r = 0.2 + 0.01 * k as f32;
             queries.push(Vec3::new(r * a.cos(), r * a.sin(), r * (1.7 * a).sin()));
         }
-        for q in queries {
+        for &q in &queries {
             assert_eq!(closest_point(&mesh, q), oracle(&mesh, q), "at {q}");
+        }
+        // The triangles four times over: two blocks of the scan, every answer tied with
+        // copies in both, and the first copy is the answer.
+        let copies = repeated(&mesh, 4);
+        assert!(copies.triangle_count() > SCAN_BLOCK);
+        for &q in &queries {
+            let got = closest_point(&copies, q);
+            assert_eq!(got, oracle(&copies, q), "at {q}");
+            assert!(got.is_some_and(|(t, ..)| t < mesh.triangle_count()));
         }
         assert_eq!(closest_point(&TriMesh::default(), Vec3::ZERO), None);
     }
@@ -650,6 +706,19 @@ mod tests {
             hits > 200,
             "{hits} crossings: the lines should meet the surface"
         );
+        // Over two blocks of the scan, with ties between the copies.
+        let copies = repeated(&mesh, 4);
+        assert!(copies.triangle_count() > SCAN_BLOCK);
+        for k in 0..60 {
+            let a = k as f32 * 0.731;
+            let r = 0.2 + 0.03 * k as f32;
+            let from = Vec3::new(r * a.cos(), r * a.sin(), r * (1.7 * a).sin());
+            let dir = Vec3::new((2.3 * a).sin(), (1.1 * a).cos(), 0.4);
+            for reach in [0.1, 3.0] {
+                let got = along_line(&copies, from, dir, reach);
+                assert_eq!(got, oracle(&copies, from, dir, reach), "from {from}");
+            }
+        }
         assert_eq!(along_line(&mesh, Vec3::ZERO, Vec3::ZERO, 1.0), None);
     }
 }

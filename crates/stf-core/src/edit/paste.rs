@@ -395,8 +395,8 @@ struct VectorLocator<'a> {
     nodes: Vec<BoxNode>,
 }
 
-/// A node of the hierarchy: its box, the most any height interpolated in it can be, and
-/// either its two children or its triangles.
+/// A node of the hierarchy: its box (grown by `BOX_SLACK`), the most any height
+/// interpolated in it can be, and either its two children or its triangles.
 struct BoxNode {
     lo: Vec2,
     hi: Vec2,
@@ -410,6 +410,11 @@ const LEAF: usize = 8;
 
 /// How far outside a base triangle (in barycentric weight) a point still samples it.
 const SLACK_W: f32 = 1e-3;
+
+/// How far outside a node's box (in stamp coordinates) a point is still searched in it:
+/// a point on a shared edge or vertex (as the vertices of a relaxed patch are) is inside
+/// the triangles there only up to rounding.
+const BOX_SLACK: f32 = 1e-6;
 
 /// Depth below which a node is split where the surface-area cost is least; deeper nodes
 /// are halved, so that no input, however uneven, makes the tree deeper than
@@ -468,8 +473,8 @@ impl<'a> VectorLocator<'a> {
                 hi = hi.max(boxes[k as usize].1);
                 top = top.max(tops[k as usize]);
             }
-            nodes[node].lo = lo;
-            nodes[node].hi = hi;
+            nodes[node].lo = lo - BOX_SLACK;
+            nodes[node].hi = hi + BOX_SLACK;
             nodes[node].top = top;
             if b - a <= LEAF {
                 nodes[node].first = a as u32;
@@ -529,7 +534,6 @@ impl<'a> VectorLocator<'a> {
     /// (covered, displacement, normal) at plane point `p`, interpolated at its exact
     /// barycentric position in the base triangle under it.
     fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
-        const SLACK: f32 = 1e-6;
         // A point on a shared edge or vertex (as the vertices of a relaxed patch are) is
         // inside the triangles there only up to rounding, so a small tolerance; where S'
         // folds over itself several triangles contain the point, and the top one (largest
@@ -539,23 +543,31 @@ impl<'a> VectorLocator<'a> {
         // to the lower triangle index, so the result does not depend on the search order:
         // the highest triangle, the first of those equally high.
         let mut best: Option<(f32, u32, [usize; 3], [f32; 3])> = None;
-        let mut stack = [0u32; STACK];
-        let mut depth = 1;
+        // A node is pushed only when `p` is in its box (grown by `BOX_SLACK`), with its top: the two children of a node are tested together,
+        // side by side in `nodes`, and nodes that miss are never popped.
+        let contains =
+            |n: &BoxNode| p.x >= n.lo.x && p.y >= n.lo.y && p.x <= n.hi.x && p.y <= n.hi.y;
+        let mut stack = [(0u32, 0f32); STACK];
+        let mut depth = 0;
+        if let Some(root) = self.nodes.first().filter(|&r| contains(r)) {
+            stack[0] = (0, root.top);
+            depth = 1;
+        }
         while depth > 0 {
             depth -= 1;
-            let node = &self.nodes[stack[depth] as usize];
-            if p.x < node.lo.x - SLACK
-                || p.y < node.lo.y - SLACK
-                || p.x > node.hi.x + SLACK
-                || p.y > node.hi.y + SLACK
-                || best.is_some_and(|(h, ..)| node.top < h)
-            {
+            let (i, top) = stack[depth];
+            if best.is_some_and(|(h, ..)| top < h) {
                 continue;
             }
+            let node = &self.nodes[i as usize];
             if node.count == 0 {
-                stack[depth] = node.first;
-                stack[depth + 1] = node.first + 1;
-                depth += 2;
+                for c in [node.first, node.first + 1] {
+                    let child = &self.nodes[c as usize];
+                    if contains(child) && !best.is_some_and(|(h, ..)| child.top < h) {
+                        stack[depth] = (c, child.top);
+                        depth += 1;
+                    }
+                }
                 continue;
             }
             let leaf = node.first as usize..(node.first + node.count) as usize;
