@@ -144,6 +144,103 @@ pub struct VectorStamp {
     pub normal: Vec<Vec3>,
     /// The patch's triangles (S and S' share them), indexing the vectors above.
     pub triangles: Vec<[u32; 3]>,
+    /// What paste builds over `base` and `triangles` to find the triangle under a point,
+    /// kept for the next paste of this stamp; never stored in files.
+    #[serde(skip)]
+    pub(crate) locator: Memo<crate::edit::paste::LocatorTree>,
+}
+
+impl VectorStamp {
+    /// A vector stamp of these per-vertex values and triangles.
+    pub fn new(
+        base: Vec<Vec3>,
+        displacement: Vec<Vec3>,
+        normal: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Self {
+        Self {
+            base,
+            displacement,
+            normal,
+            triangles,
+            locator: Memo::default(),
+        }
+    }
+
+    /// FNV-1a of the bits of `base` and `triangles` and their lengths: what the locator
+    /// kept with the stamp was built from.
+    pub(crate) fn fingerprint(&self) -> u64 {
+        let words = [self.base.len() as u32, self.triangles.len() as u32]
+            .into_iter()
+            .chain(
+                self.base
+                    .iter()
+                    .flat_map(|p| p.to_array().map(f32::to_bits)),
+            )
+            .chain(self.triangles.iter().flatten().copied());
+        words.fold(0xcbf2_9ce4_8422_2325, |h, w| {
+            (h ^ u64::from(w)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+}
+
+/// A value derived from fields of the struct that holds it, computed on first use and
+/// kept while their fingerprint is the one it was computed from (ARCHITECTURE.md D22): a
+/// field changed since gives a new value, never a stale one. Empty when deserialized;
+/// clones share the value; it takes no part in comparisons.
+pub(crate) struct Memo<T>(std::sync::Mutex<Option<(u64, std::sync::Arc<T>)>>);
+
+impl<T> Memo<T> {
+    /// The value kept for `fingerprint`, else `build()`'s, kept (`None`: nothing kept).
+    pub(crate) fn get_or_build(
+        &self,
+        fingerprint: u64,
+        build: impl FnOnce() -> Option<T>,
+    ) -> Option<std::sync::Arc<T>> {
+        // The lock is held while building: a stamp sampled by two layers at once is built
+        // once. A panic while it was held leaves nothing half-built, so the poison is
+        // cleared.
+        let mut kept = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some((f, value)) = kept.as_ref() {
+            if *f == fingerprint {
+                return Some(std::sync::Arc::clone(value));
+            }
+        }
+        let value = std::sync::Arc::new(build()?);
+        *kept = Some((fingerprint, std::sync::Arc::clone(&value)));
+        Some(value)
+    }
+}
+
+impl<T> Default for Memo<T> {
+    fn default() -> Self {
+        Self(std::sync::Mutex::new(None))
+    }
+}
+
+impl<T> Clone for Memo<T> {
+    fn clone(&self) -> Self {
+        let kept = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        Self(std::sync::Mutex::new(kept.clone()))
+    }
+}
+
+impl<T> PartialEq for Memo<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<T> std::fmt::Debug for Memo<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Memo")
+    }
 }
 
 /// A differential representation `(τ_d, τ_n)` of one frame of a feature.
@@ -379,11 +476,13 @@ impl Stamp {
             detail: median,
             vector: (options.vector
                 || (options.auto_vector && folded_fraction(s, &base) > FOLD_LIMIT))
-                .then(|| VectorStamp {
-                    base: local.clone(),
-                    displacement: disp.clone(),
-                    normal: nrm.clone(),
-                    triangles: base.triangles.clone(),
+                .then(|| {
+                    VectorStamp::new(
+                        local.clone(),
+                        disp.clone(),
+                        nrm.clone(),
+                        base.triangles.clone(),
+                    )
                 }),
         };
         stamp.validate()?;

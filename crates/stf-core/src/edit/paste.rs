@@ -384,9 +384,15 @@ fn sah_split(boxes: &[(Vec2, Vec2)], order: &mut [u32]) -> Option<usize> {
 
 /// Point location in a vector stamp's base triangles (their (u, v) projection), through a
 /// bounding-box hierarchy: a membrane squeezes most of a tall patch's triangles into a small
-/// spot, where a uniform grid would put them all in one bucket.
+/// spot, where a uniform grid would put them all in one bucket. The hierarchy is kept with
+/// the stamp for its next paste (ARCHITECTURE.md D22).
 struct VectorLocator<'a> {
     v: &'a crate::clip::stamp::VectorStamp,
+    tree: std::sync::Arc<LocatorTree>,
+}
+
+/// The hierarchy of a [`VectorLocator`], a function of its stamp's base and triangles.
+pub(crate) struct LocatorTree {
     /// Triangle indices, ordered so that every node's triangles are contiguous.
     order: Vec<u32>,
     /// The box of triangle `order[i]` grown well past where its barycentric slack
@@ -425,7 +431,23 @@ const SAH_DEPTH: usize = 24;
 const STACK: usize = 64;
 
 impl<'a> VectorLocator<'a> {
+    /// The locator of `v`: the hierarchy kept with it when its base and triangles are
+    /// those it was built from, else built now (and kept); `None` for an empty stamp.
     fn new(v: &'a crate::clip::stamp::VectorStamp) -> Option<Self> {
+        let tree = v
+            .locator
+            .get_or_build(v.fingerprint(), || LocatorTree::build(v))?;
+        Some(Self { v, tree })
+    }
+
+    /// (covered, displacement, normal) at plane point `p`: see [`LocatorTree::sample`].
+    fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
+        self.tree.sample(self.v, p)
+    }
+}
+
+impl LocatorTree {
+    fn build(v: &crate::clip::stamp::VectorStamp) -> Option<Self> {
         if v.triangles.is_empty() || v.base.is_empty() {
             return None;
         }
@@ -524,16 +546,16 @@ impl<'a> VectorLocator<'a> {
             })
             .collect();
         Some(Self {
-            v,
             order,
             reach,
             nodes,
         })
     }
 
-    /// (covered, displacement, normal) at plane point `p`, interpolated at its exact
-    /// barycentric position in the base triangle under it.
-    fn sample(&self, p: Vec2) -> (f32, Vec3, Vec3) {
+    /// (covered, displacement, normal) of `v` (the stamp the tree was built over) at
+    /// plane point `p`, interpolated at its exact barycentric position in the base
+    /// triangle under it.
+    fn sample(&self, v: &crate::clip::stamp::VectorStamp, p: Vec2) -> (f32, Vec3, Vec3) {
         // A point on a shared edge or vertex (as the vertices of a relaxed patch are) is
         // inside the triangles there only up to rounding, so a small tolerance; where S'
         // folds over itself several triangles contain the point, and the top one (largest
@@ -575,8 +597,8 @@ impl<'a> VectorLocator<'a> {
                 if p.cmplt(lo).any() || p.cmpgt(hi).any() {
                     continue;
                 }
-                let t = self.v.triangles[k as usize].map(|x| x as usize);
-                let Some((w, height)) = weights_and_height(self.v, t, p) else {
+                let t = v.triangles[k as usize].map(|x| x as usize);
+                let Some((w, height)) = weights_and_height(v, t, p) else {
                     continue;
                 };
                 if best.is_none_or(|(h, bk, ..)| height > h || (height == h && k < bk)) {
@@ -585,7 +607,7 @@ impl<'a> VectorLocator<'a> {
             }
         }
         match best {
-            Some((_, _, t, w)) => interpolated(self.v, t, w),
+            Some((_, _, t, w)) => interpolated(v, t, w),
             None => (0.0, Vec3::ZERO, Vec3::ZERO),
         }
     }

@@ -491,12 +491,7 @@ fn the_vector_locator_samples_the_brute_force_triangle() {
     let normal: Vec<Vec3> = (0..n)
         .map(|_| Vec3::new(next() - 0.5, next() - 0.5, 1.0))
         .collect();
-    let v = crate::clip::stamp::VectorStamp {
-        base,
-        displacement,
-        normal,
-        triangles,
-    };
+    let v = crate::clip::stamp::VectorStamp::new(base, displacement, normal, triangles);
     let loc = VectorLocator::new(&v).unwrap();
     let (mut used, mut ties) = (0, 0);
     for _ in 0..4000 {
@@ -559,18 +554,18 @@ fn nested_triangles_stay_within_the_stack_and_sample_as_the_brute_force() {
         ]);
         triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
     }
-    let v = crate::clip::stamp::VectorStamp {
-        displacement: base.iter().map(|p| Vec3::new(0.0, 0.0, -p.z)).collect(),
-        normal: vec![Vec3::Z; base.len()],
-        base,
+    let v = crate::clip::stamp::VectorStamp::new(
+        base.clone(),
+        base.iter().map(|p| Vec3::new(0.0, 0.0, -p.z)).collect(),
+        vec![Vec3::Z; base.len()],
         triangles,
-    };
+    );
     let loc = VectorLocator::new(&v).unwrap();
     let (mut deepest, mut todo) = (0, vec![(0usize, 0usize)]);
     while let Some((i, d)) = todo.pop() {
         deepest = deepest.max(d);
-        if loc.nodes[i].count == 0 {
-            let c = loc.nodes[i].first as usize;
+        if loc.tree.nodes[i].count == 0 {
+            let c = loc.tree.nodes[i].first as usize;
             todo.extend([(c, d + 1), (c + 1, d + 1)]);
         }
     }
@@ -586,4 +581,70 @@ fn nested_triangles_stay_within_the_stack_and_sample_as_the_brute_force() {
     // Far outside, the weights in a triangle 1e-7 across cancel to noise (the brute force
     // can take one); the boxes cannot.
     assert_eq!(loc.sample(Vec2::splat(5.0)).0, 0.0);
+}
+
+/// The box tree kept with a vector stamp: the second locator of a stamp reuses the first's
+/// tree, clones share it, and a stamp whose base or triangles changed since samples as a
+/// new stamp of the same values does (the tree is rebuilt, never stale). The tree is not
+/// part of the stamp's value: equal stamps compare equal and serialize alike with or
+/// without it.
+#[test]
+fn the_kept_locator_is_reused_and_never_stale() {
+    use std::sync::Arc;
+    let base = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.5),
+    ];
+    let values = |z: f32| vec![Vec3::new(0.0, 0.0, z); 4];
+    let mut v = crate::clip::stamp::VectorStamp::new(
+        base,
+        values(1.0),
+        values(1.0),
+        vec![[0, 1, 2], [1, 3, 2]],
+    );
+    let fresh = v.clone();
+    let first = VectorLocator::new(&v).unwrap();
+    let again = VectorLocator::new(&v).unwrap();
+    assert!(Arc::ptr_eq(&first.tree, &again.tree));
+    let copy = v.clone();
+    assert!(Arc::ptr_eq(
+        &first.tree,
+        &VectorLocator::new(&copy).unwrap().tree
+    ));
+    assert_eq!(v, fresh);
+    let bytes = |s: &crate::clip::stamp::VectorStamp| serde_json::to_vec(s).unwrap();
+    assert_eq!(bytes(&v), bytes(&fresh));
+    let p = Vec2::new(0.8, 0.6);
+    assert_eq!(first.sample(p).0, 1.0);
+    drop((first, again));
+
+    // Move the second triangle away: the point is no longer covered.
+    v.base[3] = Vec3::new(5.0, 5.0, 0.5);
+    v.base[1] = Vec3::new(4.0, 5.0, 0.0);
+    let moved = VectorLocator::new(&v).unwrap();
+    let rebuilt = crate::clip::stamp::VectorStamp::new(
+        v.base.clone(),
+        v.displacement.clone(),
+        v.normal.clone(),
+        v.triangles.clone(),
+    );
+    for q in [p, Vec2::new(0.1, 0.1), Vec2::new(4.5, 4.9)] {
+        assert_eq!(
+            moved.sample(q),
+            VectorLocator::new(&rebuilt).unwrap().sample(q)
+        );
+        assert_eq!(moved.sample(q), brute_force_sample(&v, q));
+    }
+    assert_eq!(moved.sample(p).0, 0.0);
+    // Fewer triangles than the tree was built over: rebuilt, no index out of range.
+    v.triangles.truncate(1);
+    assert_eq!(
+        VectorLocator::new(&v)
+            .unwrap()
+            .sample(Vec2::new(4.5, 4.9))
+            .0,
+        0.0
+    );
 }
