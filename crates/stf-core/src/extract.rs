@@ -63,9 +63,10 @@ pub trait FrameSource: Sync {
     fn unchanged_file(&self, _t: usize) -> Option<(std::path::PathBuf, crate::io::MeshKind)> {
         None
     }
-    /// A digest of what the frames are read from (their files' names and sizes, the last
-    /// file's bytes, and the read options), so that chunks of a farm job ([`crate::partial`]) from different
-    /// sequences are told apart; `None` where the frames are not files.
+    /// A digest of what the frames are read from (their files' names, sizes and three
+    /// windows of their bytes, the last file's bytes, and the read options), so that
+    /// chunks of a farm job ([`crate::partial`]) from different sequences are told apart;
+    /// `None` where the frames are not files.
     fn fingerprint(&self) -> Option<u64> {
         None
     }

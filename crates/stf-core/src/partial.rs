@@ -37,8 +37,9 @@ pub struct SequenceIdentity {
     pub frames: usize,
     /// The number of its first frame.
     pub first_number: i64,
-    /// [`FrameSource::fingerprint`]: the frame files' names and sizes, the last one's bytes
-    /// and how they are read (`None` for frames that are not files).
+    /// [`FrameSource::fingerprint`]: the frame files' names, sizes and three windows of
+    /// their bytes, the last one's bytes and how they are read (`None` for frames that
+    /// are not files).
     pub fingerprint: Option<u64>,
 }
 

@@ -57,8 +57,8 @@ impl FrameSource for SequenceFrames {
         self.sequence.naming()
     }
     /// The files' names, numbers and sizes (not their paths, so that farm nodes mounting
-    /// the cache elsewhere agree), the last file's bytes, and the weld and up axis they are
-    /// read with: FNV-1a.
+    /// the cache elsewhere agree), three windows of each file's bytes, the last file's
+    /// bytes, and the weld and up axis they are read with: FNV-1a.
     fn fingerprint(&self) -> Option<u64> {
         let mut h = Fnv1a::default();
         for (t, path) in self.sequence.frames.iter().enumerate() {
@@ -70,6 +70,10 @@ impl FrameSource for SequenceFrames {
             h.write(&self.sequence.number(t).to_le_bytes());
             let len = std::fs::metadata(path).map_or(u64::MAX, |m| m.len());
             h.write(&len.to_le_bytes());
+            // Three windows of every frame: a frame range cached again (a fix re-baked
+            // over frames 40–50, say) keeps its sizes, but its positions differ from the
+            // first vertices on.
+            h.write_word(sampled_digest(path, len));
         }
         // The last frame's bytes too: frames simulated again with the same vertex counts
         // keep their sizes, and the last frame is the one a change of the simulation
@@ -113,6 +117,40 @@ impl Fnv1a {
     fn write_word(&mut self, word: u64) {
         self.0 = (self.0 ^ word).wrapping_mul(Self::PRIME);
     }
+}
+
+/// Bytes of each window of [`sampled_digest`].
+const WINDOW: u64 = 4096;
+
+/// FNV-1a of three windows of a file of `len` bytes: its first, middle and last
+/// [`WINDOW`] bytes (the whole file when shorter); `u64::MAX` for a file that cannot be
+/// read. Three small reads a frame, so that a chunk task of a long cache reads little.
+fn sampled_digest(path: &Path, len: u64) -> u64 {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return u64::MAX;
+    };
+    let mut h = Fnv1a::default();
+    let mut buf = vec![0u8; WINDOW as usize];
+    let mid = (len / 2).saturating_sub(WINDOW / 2);
+    for start in [0, mid, len.saturating_sub(WINDOW)] {
+        let want = WINDOW.min(len - start.min(len)) as usize;
+        if f.seek(SeekFrom::Start(start)).is_err() {
+            return u64::MAX;
+        }
+        let mut filled = 0;
+        while filled < want {
+            match f.read(&mut buf[filled..want]) {
+                Ok(0) => break,
+                Ok(k) => filled += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(_) => return u64::MAX,
+            }
+        }
+        h.write(&buf[..filled]);
+        h.write_word(filled as u64);
+    }
+    h.0
 }
 
 /// FNV-1a over the 64-bit little-endian words of a file's bytes (the last word padded
@@ -327,6 +365,44 @@ mod tests {
             ..Default::default()
         };
         SequenceFrames::open(&spec, dir).unwrap().fingerprint()
+    }
+
+    #[test]
+    fn a_middle_frame_cached_again_at_the_same_size_changes_the_fingerprint() {
+        let base = std::env::temp_dir().join(format!("stf-fingerprint-mid-{}", std::process::id()));
+        let write = |dir: &Path, middle: &str| {
+            std::fs::create_dir_all(dir).unwrap();
+            for (k, text) in [
+                (1, "v 0 0 0\n".to_string()),
+                (2, middle.to_string()),
+                (3, "v 2 0 0\n".to_string()),
+            ] {
+                std::fs::write(dir.join(format!("frame_{k:04}.obj")), text).unwrap();
+            }
+        };
+        // A frame of 40 kB: one vertex changed near its start, in its middle, near its end.
+        let lines: Vec<String> = (0..4000).map(|k| format!("v {k} 0 0\n")).collect();
+        let frame = |changed: Option<usize>| {
+            let mut l = lines.clone();
+            if let Some(k) = changed {
+                l[k] = l[k].replacen("0 0", "9 0", 1);
+            }
+            l.concat()
+        };
+        let (a, b) = (base.join("a"), base.join("b"));
+        write(&a, &frame(None));
+        write(&b, &frame(None));
+        assert_eq!(fingerprint(&a), fingerprint(&b));
+        for k in [3, 2000, 3998] {
+            let c = base.join(format!("c{k}"));
+            write(&c, &frame(Some(k)));
+            assert_eq!(
+                std::fs::metadata(c.join("frame_0002.obj")).unwrap().len(),
+                std::fs::metadata(a.join("frame_0002.obj")).unwrap().len()
+            );
+            assert_ne!(fingerprint(&a), fingerprint(&c), "vertex {k} changed");
+        }
+        let _ = std::fs::remove_dir_all(&base);
     }
 
     #[test]
