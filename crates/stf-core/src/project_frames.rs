@@ -153,6 +153,25 @@ fn sampled_digest(path: &Path, len: u64) -> u64 {
     h.0
 }
 
+/// [`content_digest`] of bytes in memory: the same value as for a file of these bytes.
+fn bytes_digest(bytes: &[u8]) -> u64 {
+    let mut h = Fnv1a::default();
+    let words = bytes.chunks_exact(8);
+    let rest = words.remainder();
+    for w in words {
+        h.write_word(u64::from_le_bytes([
+            w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
+        ]));
+    }
+    if !rest.is_empty() {
+        let mut w = [0u8; 8];
+        w[..rest.len()].copy_from_slice(rest);
+        h.write_word(u64::from_le_bytes(w));
+    }
+    h.write_word(bytes.len() as u64);
+    h.0
+}
+
 /// FNV-1a over the 64-bit little-endian words of a file's bytes (the last word padded
 /// with zeros), read a mebibyte at a time; `u64::MAX` for a file that cannot be read.
 fn content_digest(path: &Path) -> u64 {
@@ -220,6 +239,8 @@ pub struct UsdFrames {
     repairs: Vec<Repairs>,
     /// Per frame, the samples' velocities (z up, metres per second) when not welded.
     velocities: Vec<Option<Vec<glam::Vec3>>>,
+    /// The file's bytes (read whole anyway) and the up axis and weld they are read with.
+    fingerprint: u64,
 }
 
 impl UsdFrames {
@@ -234,6 +255,13 @@ impl UsdFrames {
         }
         let bytes =
             crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
+        let fingerprint = {
+            let mut h = Fnv1a::default();
+            h.write_word(bytes_digest(&bytes));
+            h.write(&spec.weld.unwrap_or(0.0).to_le_bytes());
+            h.write(format!("{:?}", spec.up).as_bytes());
+            h.0
+        };
         let text = crate::io::usd::usd_text(&bytes).map_err(|e| e.with_path(&path))?;
         let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
         if let Some(up) = spec.up {
@@ -287,6 +315,7 @@ impl UsdFrames {
             first,
             repairs,
             velocities,
+            fingerprint,
         };
         if let Some(r) = &spec.frames {
             let r: FrameRange = r.parse()?;
@@ -316,6 +345,10 @@ impl UsdFrames {
 impl FrameSource for UsdFrames {
     fn frame_count(&self) -> usize {
         self.frames.len()
+    }
+    /// The whole file's bytes (it is read whole to be parsed), the up axis and the weld.
+    fn fingerprint(&self) -> Option<u64> {
+        Some(self.fingerprint)
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         let m = self.frames.get(t).cloned().ok_or_else(|| {
@@ -365,6 +398,59 @@ mod tests {
             ..Default::default()
         };
         SequenceFrames::open(&spec, dir).unwrap().fingerprint()
+    }
+
+    #[test]
+    fn the_digest_of_bytes_is_the_digest_of_their_file() {
+        let dir = std::env::temp_dir().join(format!("stf-digest-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for n in [0usize, 5, 8, 17, 4096] {
+            let bytes: Vec<u8> = (0..n).map(|k| (k * 37 % 251) as u8).collect();
+            let f = dir.join(format!("{n}.bin"));
+            std::fs::write(&f, &bytes).unwrap();
+            assert_eq!(bytes_digest(&bytes), content_digest(&f), "{n} bytes");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A USD cache's identity is its whole file (read whole to be parsed): the same file
+    /// elsewhere is the same sequence, one vertex moved in its middle frame or another up
+    /// axis is another.
+    #[test]
+    fn a_usd_cache_changed_in_its_middle_frame_has_another_fingerprint() {
+        use crate::io::usd::{write_usda, UsdFrame, UsdStage};
+        let base = std::env::temp_dir().join(format!("stf-usd-fingerprint-{}", std::process::id()));
+        let write = |name: &str, dz: f32| {
+            let frames: Vec<UsdFrame> = (0..3)
+                .map(|t| {
+                    let mut m = crate::synth::icosphere(1.0, 1);
+                    if t == 1 {
+                        m.positions[5].z += dz;
+                    }
+                    UsdFrame::of_mesh(&m, Vec::new(), None, f64::from(t + 1))
+                })
+                .collect();
+            let dir = base.join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            let file = dir.join("cache.usda");
+            let stage = UsdStage::new(crate::io::UpAxis::Z, 24.0, 1.0, 3.0);
+            std::fs::write(&file, write_usda(&frames, &stage).unwrap()).unwrap();
+            file
+        };
+        let open = |file: &Path, up: Option<crate::io::UpAxis>| {
+            let spec = SequenceSpec {
+                path: Some(file.to_path_buf()),
+                up,
+                ..Default::default()
+            };
+            UsdFrames::open(&spec, Path::new("")).unwrap().fingerprint()
+        };
+        let (a, b, c) = (write("a", 0.0), write("b", 0.0), write("c", 0.25));
+        assert!(open(&a, None).is_some());
+        assert_eq!(open(&a, None), open(&b, None));
+        assert_ne!(open(&a, None), open(&c, None));
+        assert_ne!(open(&a, None), open(&a, Some(crate::io::UpAxis::Y)));
+        let _ = std::fs::remove_dir_all(&base);
     }
 
     #[test]
