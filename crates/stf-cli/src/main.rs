@@ -80,10 +80,22 @@ enum Command {
     ContactSheet(render::ContactSheetArgs),
 }
 
+/// What the restart sets: huge pages for glibc's heaps and large blocks, blocks below
+/// 4 MiB taken from the heaps (not mapped and unmapped each time), and up to 32 MiB free at
+/// a heap's top kept for the next frame. Fixed thresholds, since glibc's sliding ones gave
+/// a small frame's buffers back to the kernel after each frame.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const ALLOCATOR_TUNABLES: &str =
+    "glibc.malloc.hugetlb=1:glibc.malloc.mmap_threshold=4194304:glibc.malloc.trim_threshold=33554432";
+
 /// Restarts the process once with glibc's allocator putting its memory on transparent
-/// huge pages (ARCHITECTURE.md D21): a frame of a million vertices makes and frees
-/// hundreds of megabytes, faulted in one 4 KiB page at a time otherwise. Only where the
-/// kernel gives huge pages on request (`madvise` mode); not when `GLIBC_TUNABLES` is set
+/// huge pages and keeping freed blocks below 4 MiB for the next frame
+/// ([`ALLOCATOR_TUNABLES`], ARCHITECTURE.md D21): a frame of a million vertices makes and
+/// frees hundreds of megabytes, faulted in one 4 KiB page at a time otherwise, and small
+/// frames gave their buffers back to the kernel after each frame and faulted them in
+/// again. Only where the kernel gives huge pages on request (`madvise` mode; with small
+/// pages the fixed thresholds made large frames fault more, 286k faults against 238k on
+/// four 1.35M-vertex frames); not when `GLIBC_TUNABLES` is set
 /// already (the user's own), after the restart (`STF_HUGE_PAGES_RESTARTED`), when
 /// `STF_NO_HUGE_PAGES` is set, or when started through the dynamic loader. When the
 /// restart fails the process goes on as it is. The restarted process keeps the arguments
@@ -121,7 +133,7 @@ fn restart_with_huge_pages() {
     // `exec` returns only when it failed.
     let _failed = command
         .args(args)
-        .env(TUNABLES, "glibc.malloc.hugetlb=1")
+        .env(TUNABLES, ALLOCATOR_TUNABLES)
         .env(RESTARTED, "1")
         .exec();
 }
