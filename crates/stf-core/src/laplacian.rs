@@ -468,27 +468,27 @@ fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
     }
 }
 
-/// Appends one finished row (ascending by neighbour) to `out`.
+/// Appends one finished row (ascending by neighbour) to `out`. Its sums first, then each
+/// column at once: pushed one entry at a time, the running sum waited on its own store
+/// and reload at every entry.
 #[inline(always)]
-fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry>, area: f64, normal: Vec3) {
-    let start = out.weights.len();
+fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry> + Clone, area: f64, normal: Vec3) {
     let mut closed = true;
     let mut positive = 0f64;
     let mut len = 0u32;
-    for (j, w, count) in row {
+    for (_, w, count) in row.clone() {
         closed &= count == 2;
-        out.nbrs.push(j);
-        out.weights.push(w as f32);
         positive += w.max(0.0);
         len += 1;
     }
-    let row_w = &out.weights[start..];
+    out.nbrs.extend(row.clone().map(|e| e.0));
+    out.weights.extend(row.clone().map(|e| e.1 as f32));
     if positive > 0.0 && positive.is_finite() {
         out.diffusion
-            .extend(row_w.iter().map(|&x| (x.max(0.0) as f64 / positive) as f32));
+            .extend(row.map(|e| ((e.1 as f32).max(0.0) as f64 / positive) as f32));
     } else {
         let u = 1.0 / len.max(1) as f32;
-        out.diffusion.extend(row_w.iter().map(|_| u));
+        out.diffusion.extend(row.map(|_| u));
     }
     out.lens.push(len);
     out.areas.push(area as f32);
