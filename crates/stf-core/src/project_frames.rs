@@ -287,17 +287,35 @@ impl UsdFrames {
                 path.display()
             );
         }
+        // The frames asked for (all by default), found before any is converted: only
+        // they are made meshes, each moved out of the parsed samples (not copied).
+        let len = seq.frames.len();
+        let (lo, hi) = match &spec.frames {
+            Some(r) => {
+                let r: FrameRange = r.parse()?;
+                let lo = crate::io::sequence::index_of_number(r.start as i64, first, len)
+                    .map_err(|e| e.with_path(&path))?;
+                let hi = match r.end {
+                    Some(e) => {
+                        crate::io::sequence::index_of_number(e as i64 - 1, first, len)
+                            .map_err(|e| e.with_path(&path))?
+                            + 1
+                    }
+                    None => len,
+                };
+                (lo, hi)
+            }
+            None => (0, len),
+        };
         let weld = spec.weld.unwrap_or(0.0);
-        let mut frames = Vec::with_capacity(seq.frames.len());
-        let mut repairs = Vec::with_capacity(seq.frames.len());
-        let mut velocities = Vec::with_capacity(seq.frames.len());
-        for f in &seq.frames {
-            velocities.push(
-                f.velocities
-                    .clone()
-                    .filter(|v| weld <= 0.0 && v.len() == f.positions.len()),
-            );
-            let (m, mut r) = TriMesh::from_raw(f.positions.clone(), f.raw_faces())
+        let kept = hi.saturating_sub(lo);
+        let mut frames = Vec::with_capacity(kept);
+        let mut repairs = Vec::with_capacity(kept);
+        let mut velocities = Vec::with_capacity(kept);
+        for f in seq.frames.drain(..).skip(lo).take(kept) {
+            let n = f.positions.len();
+            velocities.push(f.velocities.filter(|v| weld <= 0.0 && v.len() == n));
+            let (m, mut r) = TriMesh::from_raw_u32(f.positions, f.triangles, false)
                 .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
             let m = if weld > 0.0 {
                 let (w, wr) = crate::mesh::weld::weld(&m, weld);
@@ -310,31 +328,13 @@ impl UsdFrames {
             frames.push(m);
             repairs.push(r);
         }
-        let mut s = Self {
+        let s = Self {
             frames,
-            first,
+            first: first + lo as i64,
             repairs,
             velocities,
             fingerprint,
         };
-        if let Some(r) = &spec.frames {
-            let r: FrameRange = r.parse()?;
-            let len = s.frames.len();
-            let start = crate::io::sequence::index_of_number(r.start as i64, first, len)
-                .map_err(|e| e.with_path(&path))?;
-            let end = match r.end {
-                Some(e) => {
-                    crate::io::sequence::index_of_number(e as i64 - 1, first, len)
-                        .map_err(|e| e.with_path(&path))?
-                        + 1
-                }
-                None => len,
-            };
-            s.frames = s.frames[start..end].to_vec();
-            s.repairs = s.repairs[start..end].to_vec();
-            s.velocities = s.velocities[start..end].to_vec();
-            s.first += start as i64;
-        }
         if s.frames.is_empty() {
             return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(&path));
         }
