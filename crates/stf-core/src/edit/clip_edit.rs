@@ -557,6 +557,12 @@ fn placed_on_surface_with(
     let size = (ext.x * (user.linear() * base.tangent_u))
         .length()
         .max((ext.y * (user.linear() * base.tangent_v)).length());
+    if !p.at.is_finite() {
+        return Err(Error::invalid_parameter(format!(
+            "paste at ({}, {}, {}): the point is not finite",
+            p.at.x, p.at.y, p.at.z
+        )));
+    }
     let Some((tri, point, d)) = super::footprint::closest_point(target, p.at) else {
         return Err(Error::invalid_parameter("the target has no triangles"));
     };
@@ -749,6 +755,23 @@ mod tests {
             &crate::kernels::CpuKernels,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_paste_point_that_is_not_finite_is_named_as_such() {
+        let base = bump_stamp(Vec3::new(0.5, 0.5, 0.0), 0.1);
+        let target = grid_plane(11, 11, 1.0, 0.0, 0);
+        let at = Placement {
+            at: Vec3::new(f32::NAN, 0.5, 0.0),
+            ..Placement::identity(base.origin)
+        };
+        let e = placed_on_surface(&target, &base, &at).unwrap_err();
+        assert!(e.to_string().contains("not finite"), "{e}");
+        let inside = Placement {
+            at: Vec3::new(0.5, 0.5, 0.0),
+            ..at
+        };
+        assert!(placed_on_surface(&target, &base, &inside).is_ok());
     }
 
     #[test]
