@@ -774,6 +774,71 @@ mod tests {
         assert!(placed_on_surface(&target, &base, &inside).is_ok());
     }
 
+    /// A blended paste of two vector stamps on a target of three scan blocks (the closest
+    /// point and the crossing searched in parallel, refinement measuring on several
+    /// threads) gives the same bits on one thread and on three.
+    #[test]
+    fn a_blended_vector_paste_does_not_depend_on_the_thread_count() {
+        let c = Vec3::new(0.5, 0.5, 0.0);
+        let vector = StampOptions {
+            vector: true,
+            ..StampOptions::default()
+        };
+        let stamp = |amp: f32| {
+            let mut m = grid_plane(31, 31, 1.0, 0.0, 0);
+            for p in &mut m.positions {
+                p.z = amp * (-(*p - c).truncate().length_squared() / 0.01).exp();
+            }
+            let keep: Vec<u32> = (0..m.vertex_count() as u32)
+                .filter(|&v| (m.positions[v as usize] - c).truncate().length() < 0.35)
+                .collect();
+            let (s, _) = crate::clip::sub_mesh(&m, &keep);
+            Stamp::build(&s, 1.0, &vector, &crate::kernels::CpuKernels).unwrap()
+        };
+        let clip = FeatureClip {
+            source: Text::from("bumps"),
+            source_characteristic_length: 1.0,
+            features: vec![crate::feature::FeatureId(0)],
+            frames: [0.1f32, 0.3]
+                .iter()
+                .enumerate()
+                .map(|(k, &a)| ClipFrame {
+                    source_frame: k,
+                    parts: vec![ClipPart {
+                        feature: crate::clip::ClipFeatureIndex(0),
+                        rep: FrameRep::Stamp(Box::new(stamp(a))),
+                    }],
+                })
+                .collect(),
+        };
+        assert!(clip.frames.iter().all(|f| matches!(
+            &f.parts[0].rep,
+            FrameRep::Stamp(s) if s.vector.is_some()
+        )));
+        let target = grid_plane(71, 71, 1.0, 0.0, 0);
+        assert!(target.triangle_count() > 2 * 4096);
+        let edit = ClipEdit {
+            time_scale: 2.0,
+            at: Some(c + Vec3::new(0.03, -0.02, 0.0)),
+            ..Default::default()
+        };
+        let bits = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let m = pool.install(|| paste_clip_frame(&target, &clip, &edit, 1).unwrap());
+            assert!(m.vertex_count() > target.vertex_count(), "refined");
+            let p: Vec<[u32; 3]> = m
+                .positions
+                .iter()
+                .map(|p| p.to_array().map(f32::to_bits))
+                .collect();
+            (p, m.triangles)
+        };
+        assert_eq!(bits(1), bits(3));
+    }
+
     #[test]
     fn slowed_stamps_blend_between_clip_frames() {
         let c = Vec3::new(0.5, 0.5, 0.0);
