@@ -37,6 +37,7 @@ pub mod edit;
 pub mod error;
 pub mod extract;
 pub mod feature;
+mod fnv;
 pub mod format;
 pub mod frame_cache;
 pub mod io;

@@ -1,6 +1,7 @@
 //! The frame sources a [`SequenceSpec`] opens: files, a USD file's time samples, and
 //! generated frames with their numbers (ARCHITECTURE.md D16).
 use super::*;
+use crate::fnv::{words_digest, Fnv1a};
 
 impl SequenceFrames {
     /// Opens a spec of files, resolving a relative path against `base`.
@@ -68,12 +69,12 @@ impl FrameSource for SequenceFrames {
                 .unwrap_or(&[]);
             h.write(name);
             h.write(&self.sequence.number(t).to_le_bytes());
-            let len = std::fs::metadata(path).map_or(u64::MAX, |m| m.len());
+            // Three windows of every frame too: a frame range cached again (a fix
+            // re-baked over frames 40–50, say) keeps its sizes, but its positions differ
+            // from the first vertices on.
+            let (len, windows) = size_and_windows(path);
             h.write(&len.to_le_bytes());
-            // Three windows of every frame: a frame range cached again (a fix re-baked
-            // over frames 40–50, say) keeps its sizes, but its positions differ from the
-            // first vertices on.
-            h.write_word(sampled_digest(path, len));
+            h.write_word(windows);
         }
         // The last frame's bytes too: frames simulated again with the same vertex counts
         // keep their sizes, and the last frame is the one a change of the simulation
@@ -95,81 +96,35 @@ impl FrameSource for SequenceFrames {
     }
 }
 
-/// The 64-bit FNV-1a hash (stable across builds and machines, unlike `std`'s hasher).
-struct Fnv1a(u64);
-
-impl Default for Fnv1a {
-    fn default() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Fnv1a {
-    const PRIME: u64 = 0x0100_0000_01b3;
-
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(Self::PRIME);
-        }
-    }
-
-    /// One 64-bit word as one step (FNV-1a's step on words instead of bytes).
-    fn write_word(&mut self, word: u64) {
-        self.0 = (self.0 ^ word).wrapping_mul(Self::PRIME);
-    }
-}
-
-/// Bytes of each window of [`sampled_digest`].
+/// Bytes of each window of [`size_and_windows`].
 const WINDOW: u64 = 4096;
 
-/// FNV-1a of three windows of a file of `len` bytes: its first, middle and last
-/// [`WINDOW`] bytes (the whole file when shorter); `u64::MAX` for a file that cannot be
-/// read. Three small reads a frame, so that a chunk task of a long cache reads little.
-fn sampled_digest(path: &Path, len: u64) -> u64 {
+/// The size of the file at `path` and FNV-1a of three windows of it: its first, middle
+/// and last [`WINDOW`] bytes (the whole file when shorter). Three small reads a frame, so
+/// that a chunk task of a long cache reads little. `u64::MAX` for what cannot be read.
+fn size_and_windows(path: &Path) -> (u64, u64) {
     use std::io::{Read, Seek, SeekFrom};
     let Ok(mut f) = std::fs::File::open(path) else {
-        return u64::MAX;
+        return (u64::MAX, u64::MAX);
+    };
+    let Ok(len) = f.metadata().map(|m| m.len()) else {
+        return (u64::MAX, u64::MAX);
     };
     let mut h = Fnv1a::default();
-    let mut buf = vec![0u8; WINDOW as usize];
+    let mut buf = Vec::with_capacity(WINDOW as usize);
     let mid = (len / 2).saturating_sub(WINDOW / 2);
     for start in [0, mid, len.saturating_sub(WINDOW)] {
-        let want = WINDOW.min(len - start.min(len)) as usize;
-        if f.seek(SeekFrom::Start(start)).is_err() {
-            return u64::MAX;
+        buf.clear();
+        let read = f
+            .seek(SeekFrom::Start(start))
+            .and_then(|_| (&mut f).take(WINDOW).read_to_end(&mut buf));
+        if read.is_err() {
+            return (len, u64::MAX);
         }
-        let mut filled = 0;
-        while filled < want {
-            match f.read(&mut buf[filled..want]) {
-                Ok(0) => break,
-                Ok(k) => filled += k,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                Err(_) => return u64::MAX,
-            }
-        }
-        h.write(&buf[..filled]);
-        h.write_word(filled as u64);
+        h.write(&buf);
+        h.write_word(buf.len() as u64);
     }
-    h.0
-}
-
-/// [`content_digest`] of bytes in memory: the same value as for a file of these bytes.
-fn bytes_digest(bytes: &[u8]) -> u64 {
-    let mut h = Fnv1a::default();
-    let words = bytes.chunks_exact(8);
-    let rest = words.remainder();
-    for w in words {
-        h.write_word(u64::from_le_bytes([
-            w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
-        ]));
-    }
-    if !rest.is_empty() {
-        let mut w = [0u8; 8];
-        w[..rest.len()].copy_from_slice(rest);
-        h.write_word(u64::from_le_bytes(w));
-    }
-    h.write_word(bytes.len() as u64);
-    h.0
+    (len, h.0)
 }
 
 /// FNV-1a over the 64-bit little-endian words of a file's bytes (the last word padded
@@ -190,22 +145,11 @@ fn content_digest(path: &Path) -> u64 {
             Err(_) => return u64::MAX,
         }
         // Whole words only, until the end: the remainder moves to the front.
-        let whole = filled - filled % 8;
-        for w in buf[..whole].chunks_exact(8) {
-            h.write_word(u64::from_le_bytes([
-                w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
-            ]));
-        }
-        buf.copy_within(whole..filled, 0);
-        filled -= whole;
+        let rest = h.write_words(&buf[..filled]).len();
+        buf.copy_within(filled - rest..filled, 0);
+        filled = rest;
     }
-    if filled > 0 {
-        let mut w = [0u8; 8];
-        w[..filled].copy_from_slice(&buf[..filled]);
-        h.write_word(u64::from_le_bytes(w));
-    }
-    // The length too, so that trailing zero bytes are not lost in the padding.
-    h.write_word(std::fs::metadata(path).map_or(0, |m| m.len()));
+    h.write_tail(&buf[..filled], f.metadata().map_or(0, |m| m.len()));
     h.0
 }
 
@@ -257,7 +201,7 @@ impl UsdFrames {
             crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
         let fingerprint = {
             let mut h = Fnv1a::default();
-            h.write_word(bytes_digest(&bytes));
+            h.write_word(words_digest(&bytes));
             h.write(&spec.weld.unwrap_or(0.0).to_le_bytes());
             h.write(format!("{:?}", spec.up).as_bytes());
             h.0
@@ -408,7 +352,7 @@ mod tests {
             let bytes: Vec<u8> = (0..n).map(|k| (k * 37 % 251) as u8).collect();
             let f = dir.join(format!("{n}.bin"));
             std::fs::write(&f, &bytes).unwrap();
-            assert_eq!(bytes_digest(&bytes), content_digest(&f), "{n} bytes");
+            assert_eq!(words_digest(&bytes), content_digest(&f), "{n} bytes");
         }
         let _ = std::fs::remove_dir_all(&dir);
     }

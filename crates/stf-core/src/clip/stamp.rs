@@ -170,6 +170,7 @@ impl VectorStamp {
     /// FNV-1a of the bits of `base` and `triangles` and their lengths: what the locator
     /// kept with the stamp was built from.
     pub(crate) fn fingerprint(&self) -> u64 {
+        let mut h = crate::fnv::Fnv1a::default();
         let words = [self.base.len() as u32, self.triangles.len() as u32]
             .into_iter()
             .chain(
@@ -178,9 +179,10 @@ impl VectorStamp {
                     .flat_map(|p| p.to_array().map(f32::to_bits)),
             )
             .chain(self.triangles.iter().flatten().copied());
-        words.fold(0xcbf2_9ce4_8422_2325, |h, w| {
-            (h ^ u64::from(w)).wrapping_mul(0x0000_0100_0000_01b3)
-        })
+        for w in words {
+            h.write_word(u64::from(w));
+        }
+        h.0
     }
 }
 

@@ -739,7 +739,7 @@ mod tests {
         assert!((r - 0.2).abs() < 1e-4, "radius {r}");
     }
 
-    fn bump_stamp(centre: Vec3, amp: f32) -> Stamp {
+    fn bump_stamp(centre: Vec3, amp: f32, options: &StampOptions) -> Stamp {
         let mut m = grid_plane(31, 31, 1.0, 0.0, 0);
         for p in &mut m.positions {
             p.z = amp * (-(*p - centre).truncate().length_squared() / 0.01).exp();
@@ -748,18 +748,32 @@ mod tests {
             .filter(|&v| (m.positions[v as usize] - centre).truncate().length() < 0.35)
             .collect();
         let (s, _) = crate::clip::sub_mesh(&m, &keep);
-        Stamp::build(
-            &s,
-            1.0,
-            &StampOptions::default(),
-            &crate::kernels::CpuKernels,
-        )
-        .unwrap()
+        Stamp::build(&s, 1.0, options, &crate::kernels::CpuKernels).unwrap()
+    }
+
+    /// A clip of one feature whose frames are `stamps`, in order.
+    fn clip_of_stamps(stamps: impl IntoIterator<Item = Stamp>) -> FeatureClip {
+        FeatureClip {
+            source: Text::from("bumps"),
+            source_characteristic_length: 1.0,
+            features: vec![crate::feature::FeatureId(0)],
+            frames: stamps
+                .into_iter()
+                .enumerate()
+                .map(|(k, s)| ClipFrame {
+                    source_frame: k,
+                    parts: vec![ClipPart {
+                        feature: crate::clip::ClipFeatureIndex(0),
+                        rep: FrameRep::Stamp(Box::new(s)),
+                    }],
+                })
+                .collect(),
+        }
     }
 
     #[test]
     fn a_paste_point_that_is_not_finite_is_named_as_such() {
-        let base = bump_stamp(Vec3::new(0.5, 0.5, 0.0), 0.1);
+        let base = bump_stamp(Vec3::new(0.5, 0.5, 0.0), 0.1, &StampOptions::default());
         let target = grid_plane(11, 11, 1.0, 0.0, 0);
         let at = Placement {
             at: Vec3::new(f32::NAN, 0.5, 0.0),
@@ -784,39 +798,13 @@ mod tests {
             vector: true,
             ..StampOptions::default()
         };
-        let stamp = |amp: f32| {
-            let mut m = grid_plane(31, 31, 1.0, 0.0, 0);
-            for p in &mut m.positions {
-                p.z = amp * (-(*p - c).truncate().length_squared() / 0.01).exp();
-            }
-            let keep: Vec<u32> = (0..m.vertex_count() as u32)
-                .filter(|&v| (m.positions[v as usize] - c).truncate().length() < 0.35)
-                .collect();
-            let (s, _) = crate::clip::sub_mesh(&m, &keep);
-            Stamp::build(&s, 1.0, &vector, &crate::kernels::CpuKernels).unwrap()
-        };
-        let clip = FeatureClip {
-            source: Text::from("bumps"),
-            source_characteristic_length: 1.0,
-            features: vec![crate::feature::FeatureId(0)],
-            frames: [0.1f32, 0.3]
-                .iter()
-                .enumerate()
-                .map(|(k, &a)| ClipFrame {
-                    source_frame: k,
-                    parts: vec![ClipPart {
-                        feature: crate::clip::ClipFeatureIndex(0),
-                        rep: FrameRep::Stamp(Box::new(stamp(a))),
-                    }],
-                })
-                .collect(),
-        };
+        let clip = clip_of_stamps([0.1, 0.3].map(|a| bump_stamp(c, a, &vector)));
         assert!(clip.frames.iter().all(|f| matches!(
             &f.parts[0].rep,
             FrameRep::Stamp(s) if s.vector.is_some()
         )));
         let target = grid_plane(71, 71, 1.0, 0.0, 0);
-        assert!(target.triangle_count() > 2 * 4096);
+        assert!(target.triangle_count() > 2 * crate::edit::footprint::SCAN_BLOCK);
         let edit = ClipEdit {
             time_scale: 2.0,
             at: Some(c + Vec3::new(0.03, -0.02, 0.0)),
@@ -842,22 +830,7 @@ mod tests {
     #[test]
     fn slowed_stamps_blend_between_clip_frames() {
         let c = Vec3::new(0.5, 0.5, 0.0);
-        let clip = FeatureClip {
-            source: Text::from("bumps"),
-            source_characteristic_length: 1.0,
-            features: vec![crate::feature::FeatureId(0)],
-            frames: [0.05f32, 0.15]
-                .iter()
-                .enumerate()
-                .map(|(k, &a)| ClipFrame {
-                    source_frame: k,
-                    parts: vec![ClipPart {
-                        feature: crate::clip::ClipFeatureIndex(0),
-                        rep: FrameRep::Stamp(Box::new(bump_stamp(c, a))),
-                    }],
-                })
-                .collect(),
-        };
+        let clip = clip_of_stamps([0.05, 0.15].map(|a| bump_stamp(c, a, &StampOptions::default())));
         let target = grid_plane(31, 31, 1.0, 0.0, 0);
         let edit = ClipEdit {
             time_scale: 2.0,

@@ -121,16 +121,30 @@ impl PartialOrd for Near {
 /// answers are compared by (distance, triangle), so the answer is the one a single scan
 /// gives. A triangle whose distance is NaN is never the answer.
 pub fn closest_point(mesh: &TriMesh, q: Vec3) -> Option<(usize, Vec3, f32)> {
-    let n = mesh.triangle_count();
-    (0..n.div_ceil(SCAN_BLOCK))
-        .into_par_iter()
-        .filter_map(|b| closest_in(mesh, q, b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(n)))
-        .reduce_with(|x, y| if (y.2, y.0) < (x.2, x.0) { y } else { x })
-        .map(|(t, p, d)| (t, p, d.sqrt()))
+    least_over_blocks(
+        mesh.triangle_count(),
+        |range| closest_in(mesh, q, range),
+        |&(t, _, d)| (d, t),
+    )
+    .map(|(t, p, d)| (t, p, d.sqrt()))
 }
 
 /// Triangles per block of a scan over a whole mesh split between threads.
-const SCAN_BLOCK: usize = 4096;
+pub(crate) const SCAN_BLOCK: usize = 4096;
+
+/// The least by `key` of `best_in`'s answers for the blocks of [`SCAN_BLOCK`] of `n`
+/// triangles, searched on several threads: with a key that ends in the triangle, the
+/// answer of one scan whatever the thread count.
+fn least_over_blocks<T: Send, K: PartialOrd>(
+    n: usize,
+    best_in: impl Fn(std::ops::Range<usize>) -> Option<T> + Sync,
+    key: impl Fn(&T) -> K + Sync,
+) -> Option<T> {
+    (0..n.div_ceil(SCAN_BLOCK))
+        .into_par_iter()
+        .filter_map(|b| best_in(b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(n)))
+        .reduce_with(|x, y| if key(&y) < key(&x) { y } else { x })
+}
 
 /// [`closest_point`] among the triangles `range`, with the squared distance.
 fn closest_in(
@@ -577,9 +591,7 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
     // passed the test from farther away.)
     let segment = Aabb::from_points(&[from - reach * d, from + reach * d])
         .grown(1e-4 * (from.abs().max_element() + reach));
-    // Blocks on several threads; the nearest crossing, of equally near ones the first
-    // triangle's, as one scan finds it.
-    let n = mesh.triangle_count();
+    // The nearest crossing, of equally near ones the first triangle's.
     let nearest_in = |range: std::ops::Range<usize>| {
         let mut best: Option<(f32, usize)> = None;
         for t in range {
@@ -600,16 +612,7 @@ pub fn along_line(mesh: &TriMesh, from: Vec3, dir: Vec3, reach: f32) -> Option<V
         }
         best
     };
-    (0..n.div_ceil(SCAN_BLOCK))
-        .into_par_iter()
-        .filter_map(|b| nearest_in(b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(n)))
-        .reduce_with(|x, y| {
-            if (y.0.abs(), y.1) < (x.0.abs(), x.1) {
-                y
-            } else {
-                x
-            }
-        })
+    least_over_blocks(mesh.triangle_count(), nearest_in, |&(s, t)| (s.abs(), t))
         .map(|(s, _)| from + s * d)
 }
 

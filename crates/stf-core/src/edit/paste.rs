@@ -565,8 +565,9 @@ impl LocatorTree {
         // to the lower triangle index, so the result does not depend on the search order:
         // the highest triangle, the first of those equally high.
         let mut best: Option<(f32, u32, [usize; 3], [f32; 3])> = None;
-        // A node is pushed only when `p` is in its box (grown by `BOX_SLACK`), with its top: the two children of a node are tested together,
-        // side by side in `nodes`, and nodes that miss are never popped.
+        // A node is pushed only when `p` is in its box (grown by `BOX_SLACK`), with its
+        // top: the two children of a node, side by side in `nodes`, are tested together,
+        // and nodes that miss are never popped.
         let contains =
             |n: &BoxNode| p.x >= n.lo.x && p.y >= n.lo.y && p.x <= n.hi.x && p.y <= n.hi.y;
         let mut stack = [(0u32, 0f32); STACK];

@@ -157,6 +157,9 @@ pub(crate) fn refine_guided_from(
     // an active triangle (the pieces of an active triangle are active): it is carried to
     // the next pass unmeasured, and only the edges that splits make are measured.
     let mut candidates: Vec<u128> = Vec::new();
+    // The long edges measured this pass, sorted, and the buffer swapped with
+    // `candidates`: the merge's output at the start of a pass, the keys the pass carries
+    // at its end.
     let mut fresh: Vec<u128> = Vec::new();
     let mut carried: Vec<u128> = Vec::new();
     let mut faces: Vec<u32> = Vec::new();
