@@ -416,3 +416,55 @@ fn a_frame_that_cannot_be_read_is_said_once_and_other_news_stays() {
     assert_eq!(s.status, said);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_paste_that_cannot_be_placed_is_said_once_and_not_retried() {
+    let mut s = open(document_for(None).unwrap(), None);
+    let set = s.features().cloned().unwrap();
+    // An open feature of the pool's surface: its clip has a base stamp, placed on the
+    // target's surface under the paste point.
+    let pool = set
+        .features
+        .iter()
+        .filter(|f| !f.frames[0].closed)
+        .max_by(|a, b| a.frames[0].area.total_cmp(&b.frames[0].area))
+        .unwrap();
+    s.apply(Command::Pick {
+        feature: pool.id,
+        add: false,
+    })
+    .unwrap();
+    s.apply(Command::Copy).unwrap();
+    settle(&mut s);
+    let clip = s.clip(s.current_clip.as_ref().unwrap()).unwrap();
+    assert!(clip.base().is_some(), "the copied clip has a base stamp");
+    // Twenty metres above the pool: no surface within four times the stamp's size.
+    let far = clip.anchor() + glam::Vec3::new(0.0, 0.0, 20.0);
+    s.apply(Command::PasteAt(Some(far))).unwrap();
+    let k = PasteIndex(0);
+    assert_eq!(s.paste_preview(k), None);
+    assert!(s.preview_pending());
+    settle(&mut s);
+    // Said (by the placement and by the edited frame, which cannot be made either), and
+    // kept for the paste's panel.
+    assert!(s.status.contains("more than four times"), "{}", s.status);
+    let why = s.paste_preview_failure(k).expect("the placement's failure");
+    assert!(why.contains("more than four times"), "{why}");
+    // Not tried again at every pass while the paste stays as it is.
+    assert_eq!(s.paste_preview(k), None);
+    assert!(!s.preview_pending());
+    // Moved back over the pool, it is placed.
+    let mut edit = s.paste(k).unwrap().1.clone();
+    edit.at = Some(clip.anchor());
+    s.apply(Command::EditPaste {
+        paste: k,
+        edit: Box::new(edit),
+        label: "move paste",
+    })
+    .unwrap();
+    assert_eq!(s.paste_preview(k), None);
+    assert!(s.preview_pending());
+    settle(&mut s);
+    assert!(s.paste_preview(k).is_some());
+    assert_eq!(s.paste_preview_failure(k), None);
+}

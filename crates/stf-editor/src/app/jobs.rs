@@ -166,7 +166,8 @@ pub fn edited(
 
 /// Where paste `edit` of `clip` lands on `frame` (target frame `t`, project frame `at_t`):
 /// [`EditorState::paste_preview`](super::state::EditorState::paste_preview) made off the
-/// UI thread. `None` when the clip does not play then or cannot be placed.
+/// UI thread. `Ok(None)` when the clip does not play then; an error when it cannot be
+/// placed there (e.g. on a frame without triangles).
 pub fn paste_preview(
     frame: Arc<CachedFrame>,
     clip: Arc<FeatureClip>,
@@ -175,7 +176,7 @@ pub fn paste_preview(
     at_t: i64,
     kernels: Arc<dyn Kernels>,
     repaint: Repaint,
-) -> EditorResult<Job<Option<PastePreview>>> {
+) -> EditorResult<Job<stf_core::Result<Option<PastePreview>>>> {
     Job::spawn(
         format!("placing a paste on frame {t}"),
         0,
@@ -192,14 +193,15 @@ pub fn place_paste(
     edit: &ClipEdit,
     t: usize,
     at_t: i64,
-) -> Option<PastePreview> {
+) -> stf_core::Result<Option<PastePreview>> {
     let mesh = &frame.mesh;
-    let (placement, footprint) = stf_core::edit::paste_preview(mesh, clip, edit, at_t)
-        .ok()
-        .flatten()?;
+    let Some((placement, footprint)) = stf_core::edit::paste_preview(mesh, clip, edit, at_t)?
+    else {
+        return Ok(None);
+    };
     let user = stf_core::edit::clip_edit::rotation_from_deg(edit.rotate_deg);
     let turn = placement.rotation * user.inverse();
-    Some(PastePreview {
+    Ok(Some(PastePreview {
         t,
         at: placement.at,
         turn,
@@ -209,7 +211,7 @@ pub fn place_paste(
             .step_by((footprint.len() / 3000).max(1))
             .filter_map(|&v| mesh.positions.get(v as usize).copied())
             .collect(),
-    })
+    }))
 }
 
 /// The features of a sequence, on half the cores (at least one thread): the other half

@@ -69,7 +69,7 @@ struct Jobs {
     load: Option<Job<stf_core::Result<SharedSource>>>,
     detect: Option<DetectJob>,
     edited: Option<(EditedKey, Job<stf_core::Result<EditedFrame>>)>,
-    preview: Option<(PreviewKey, Job<Option<PastePreview>>)>,
+    preview: Option<(PreviewKey, Job<stf_core::Result<Option<PastePreview>>>)>,
     extract: Option<(FeaturesKey, Job<stf_core::Result<FeatureSet>>)>,
     copy: Option<Job<Copied>>,
     export: Option<(
@@ -148,8 +148,9 @@ pub struct EditorState {
     edited: Option<(EditedKey, Arc<EditedFrame>)>,
     failed_edit: Option<EditedKey>,
     preview: Option<(PreviewKey, Option<PastePreview>)>,
-    /// The preview whose job failed (it is not started again for the same key).
-    preview_failed: Option<PreviewKey>,
+    /// The preview that could not be made, and why (it is not started again for the
+    /// same key).
+    preview_failed: Option<(PreviewKey, String)>,
     jobs: Jobs,
     t: usize,
     /// The last thing that happened, for the status line.
@@ -855,7 +856,7 @@ impl EditorState {
         };
         // One preview job at a time: one for another frame finishes first, so playing
         // never piles up threads; the latest wanted frame starts after it.
-        if self.jobs.preview.is_some() || self.preview_failed == Some(key) {
+        if self.jobs.preview.is_some() || self.preview_failed.as_ref().is_some_and(|f| f.0 == key) {
             return last;
         }
         let frame = self.source_frame(t)?;
@@ -896,15 +897,28 @@ impl EditorState {
         };
         let made_for = *made_for;
         self.jobs.preview = None;
-        match r {
-            Ok(p) => self.preview = Some((made_for, p)),
-            Err(e) => {
-                // Said once; the last preview stays, and the same placement is not tried
-                // again at every pass.
-                self.status = e.to_string();
-                self.preview_failed = Some(made_for);
+        // A failure is said once; the last preview stays, and the same placement is not
+        // tried again at every pass.
+        let why = match r {
+            Ok(Ok(p)) => {
+                self.preview = Some((made_for, p));
+                return;
             }
-        }
+            Ok(Err(e)) => e.to_string(),
+            Err(e) => e.to_string(),
+        };
+        // Numbered as the paste list shows them.
+        let (k, t) = (made_for.0 .0 + 1, made_for.1);
+        self.status = format!("paste {k} on frame {t}: {why}");
+        self.preview_failed = Some((made_for, why));
+    }
+
+    /// Why paste `k` cannot be placed at the current frame (as it is now), when its
+    /// placement failed: the view then shows no gizmo for it.
+    pub fn paste_preview_failure(&self, k: PasteIndex) -> Option<&str> {
+        let (_, _, key) = self.preview_key(k)?;
+        let (failed, why) = self.preview_failed.as_ref()?;
+        (*failed == key).then_some(why.as_str())
     }
 
     /// Whether a paste preview is being made.

@@ -60,6 +60,12 @@ impl EditorApp {
         let Some(k) = selected else {
             return;
         };
+        if let Some(why) = self.state.paste_preview_failure(k) {
+            ui.colored_label(
+                ui.visuals().error_fg_color,
+                format!("cannot be placed: {why}"),
+            );
+        }
         let Some((_, edit)) = self.state.paste(k) else {
             return;
         };
