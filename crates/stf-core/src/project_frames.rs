@@ -236,18 +236,9 @@ impl UsdFrames {
         let len = seq.frames.len();
         let (lo, hi) = match &spec.frames {
             Some(r) => {
-                let r: FrameRange = r.parse()?;
-                let lo = crate::io::sequence::index_of_number(r.start as i64, first, len)
-                    .map_err(|e| e.with_path(&path))?;
-                let hi = match r.end {
-                    Some(e) => {
-                        crate::io::sequence::index_of_number(e as i64 - 1, first, len)
-                            .map_err(|e| e.with_path(&path))?
-                            + 1
-                    }
-                    None => len,
-                };
-                (lo, hi)
+                let r = r.parse::<FrameRange>()?.indices(first, len);
+                let r = r.map_err(|e| e.with_path(&path))?;
+                (r.start, r.end)
             }
             None => (0, len),
         };

@@ -82,9 +82,7 @@ fn usda_corpus() {
         if let Ok(mut seq) = stf_core::io::usd::parse_usda(&text) {
             seq.to_z_up_meters();
             for fr in &seq.frames {
-                if let Ok((mesh, _)) =
-                    stf_core::TriMesh::from_raw(fr.positions.clone(), fr.raw_faces())
-                {
+                if let Ok((mesh, _)) = fr.to_mesh() {
                     mesh.validate().unwrap();
                 }
             }

@@ -236,15 +236,16 @@ fn extract_partial(a: ExtractArgs) -> Result<()> {
     Ok(())
 }
 
-/// The indices of frame numbers `r` in a sequence of `n` frames numbered from `first`.
+/// The indices of frame numbers `r` in a sequence of `n` frames numbered from `first`;
+/// the last chunk of a farm job may run past the sequence's end.
 fn chunk_indices(r: FrameRange, first: i64, n: usize) -> Result<std::ops::Range<usize>> {
     let last = first + n as i64 - 1;
-    let lo = r.start as i64;
-    let hi = r.end.map_or(last, |e| e as i64 - 1).min(last);
-    if lo < first || lo > hi {
-        bail!("--frames {r}: not frames of the sequence's {first}..={last}");
-    }
-    Ok((lo - first) as usize..(hi - first + 1) as usize)
+    let cut = if r.start as i64 <= last {
+        r.ending_by(last)
+    } else {
+        r
+    };
+    Ok(cut.indices(first, n).context(format!("--frames {r}"))?)
 }
 
 #[derive(Args)]

@@ -86,6 +86,33 @@ impl std::str::FromStr for FrameRange {
     }
 }
 
+impl FrameRange {
+    /// The indices of these frame numbers in frames `first..first + len` (an open end runs
+    /// to the last one), or an error naming both ranges. The one conversion of frame
+    /// numbers to indices: a sequence's `frames`, a USD file's and a farm chunk's.
+    pub fn indices(&self, first: i64, len: usize) -> Result<std::ops::Range<usize>> {
+        let last = first + len as i64 - 1;
+        let start = self.start as i64;
+        let end = self.end.map_or(last + 1, |e| e as i64);
+        if start < first || end > last + 1 || start >= end {
+            return Err(Error::invalid_parameter(format!(
+                "frames {start}..{end} are outside the sequence's frames {first}..={last}"
+            )));
+        }
+        Ok((start - first) as usize..(end - first) as usize)
+    }
+
+    /// This range with its end cut at frame number `last` (a farm's last chunk may run
+    /// past the sequence's end).
+    pub fn ending_by(self, last: i64) -> Self {
+        let cap = usize::try_from(last.saturating_add(1)).unwrap_or(0);
+        FrameRange {
+            end: Some(self.end.map_or(cap, |e| e.min(cap))),
+            ..self
+        }
+    }
+}
+
 /// The index of frame `number` in frames `first..first + len`, or an error naming them.
 pub fn index_of_number(number: i64, first: i64, len: usize) -> Result<usize> {
     let t = number.checked_sub(first).unwrap_or(-1);
@@ -381,18 +408,10 @@ impl Sequence {
 
     /// The sub-sequence of the frames whose numbers are in `range`.
     pub fn select_numbers(&self, range: FrameRange) -> Result<Self> {
-        let first = self.first_number();
-        let last = first + self.len() as i64 - 1;
-        let end = range.end.map_or(last + 1, |e| e as i64);
-        let start = range.start as i64;
-        if start < first || end > last + 1 || start >= end {
-            return Err(Error::invalid_parameter(format!(
-                "frames {start}..{end} are outside the sequence's frames {first}..={last}"
-            )));
-        }
+        let r = range.indices(self.first_number(), self.len())?;
         self.select(FrameRange {
-            start: (start - first) as usize,
-            end: Some((end - first) as usize),
+            start: r.start,
+            end: Some(r.end),
         })
     }
 
@@ -553,6 +572,31 @@ mod tests {
                 std::fs::remove_dir_all(&d).unwrap();
             }
         }
+    }
+
+    #[test]
+    fn frame_numbers_become_indices_or_an_error_naming_both_ranges() {
+        let r = |t: &str| t.parse::<FrameRange>().unwrap();
+        // Frames 1001..=1010.
+        assert_eq!(r("1001..1011").indices(1001, 10).unwrap(), 0..10);
+        assert_eq!(r("1003..=1004").indices(1001, 10).unwrap(), 2..4);
+        assert_eq!(r("1005..").indices(1001, 10).unwrap(), 4..10);
+        assert_eq!(r("1010").indices(1001, 10).unwrap(), 9..10);
+        for bad in ["1000..1005", "1005..1012", "1011..", "0..3"] {
+            let e = r(bad).indices(1001, 10).unwrap_err().to_string();
+            assert!(e.contains("1001..=1010"), "{bad}: {e}");
+        }
+        // A farm's last chunk runs past the end; its start must still be a frame.
+        assert_eq!(
+            r("1008..1020").ending_by(1010).indices(1001, 10).unwrap(),
+            7..10
+        );
+        assert_eq!(r("1008..").ending_by(1010).end, Some(1011));
+        assert_eq!(r("1002..1004").ending_by(1010), r("1002..1004"));
+        assert!(r("1011..1020").ending_by(1010).indices(1001, 10).is_err());
+        assert_eq!(r("0..5").ending_by(-3).end, Some(0));
+        // Negative numbers (a sequence numbered from below zero) stay in range.
+        assert_eq!(r("0..2").indices(-2, 5).unwrap(), 2..4);
     }
 
     #[test]

@@ -193,12 +193,11 @@ impl UsdFrame {
         }
     }
 
-    /// The triangles as [`crate::mesh::TriMesh::from_raw`] takes them.
-    pub fn raw_faces(&self) -> Vec<[i64; 3]> {
-        self.triangles
-            .iter()
-            .map(|t| [t[0] as i64, t[1] as i64, t[2] as i64])
-            .collect()
+    /// The frame as a checked mesh (as the USD frame source reads it): non-finite
+    /// coordinates and indices out of range are errors, faces that repeat an index are
+    /// dropped and counted (see [`crate::mesh::TriMesh::from_raw`]).
+    pub fn to_mesh(&self) -> Result<(crate::mesh::TriMesh, crate::mesh::Repairs)> {
+        crate::mesh::TriMesh::from_raw_u32(self.positions.clone(), self.triangles.clone(), false)
     }
 }
 

@@ -66,7 +66,7 @@ fn write_then_parse_round_trips() {
         }
         assert_eq!(r.normals, f.normals);
         assert_eq!(r.velocities, f.velocities);
-        let (m, _) = TriMesh::from_raw(r.positions.clone(), r.raw_faces()).unwrap();
+        let (m, _) = r.to_mesh().unwrap();
         assert_eq!(m.triangles.len(), f.triangles.len());
     }
     // The layout usd-core reads: interpolation declared before the samples, blocked
@@ -189,7 +189,7 @@ fn fixtures_from_blender_usd_core_and_by_hand_parse() {
     assert_eq!(s.frames[2].positions[1], Vec3::new(-2.0, -0.16666667, 0.0));
     assert_eq!(s.frames[0].triangles, vec![[2, 1, 0], [1, 2, 3]]);
     for f in &s.frames {
-        TriMesh::from_raw(f.positions.clone(), f.raw_faces()).unwrap();
+        f.to_mesh().unwrap();
     }
     // usd-core's Python API, Blender's hierarchy.
     let s = parse_usda(&fixture("api_blender_style.usda")).unwrap();
@@ -328,7 +328,7 @@ fn syntax_variety_parses() {
     assert!(p.x.is_nan() && p.y == f32::INFINITY && p.z == f32::NEG_INFINITY);
     // Non-finite coordinates are refused when the mesh is built.
     let f = &s.frames[1];
-    assert!(TriMesh::from_raw(f.positions.clone(), f.raw_faces()).is_err());
+    assert!(f.to_mesh().is_err());
     // Metadata alone: framesPerSecond stands in for timeCodesPerSecond.
     let text = VARIETY.replacen(
             "    prepend subLayers",
