@@ -245,7 +245,7 @@ fn chunk_indices(r: FrameRange, first: i64, n: usize) -> Result<std::ops::Range<
     } else {
         r
     };
-    Ok(cut.indices(first, n).context(format!("--frames {r}"))?)
+    cut.indices(first, n).context(format!("--frames {r}"))
 }
 
 #[derive(Args)]
