@@ -239,7 +239,7 @@ fn extract_partial(a: ExtractArgs) -> Result<()> {
 /// The indices of frame numbers `r` in a sequence of `n` frames numbered from `first`;
 /// the last chunk of a farm job may run past the sequence's end.
 fn chunk_indices(r: FrameRange, first: i64, n: usize) -> Result<std::ops::Range<usize>> {
-    let last = first + n as i64 - 1;
+    let last = first.saturating_add(n as i64).saturating_sub(1);
     let cut = if r.start as i64 <= last {
         r.ending_by(last)
     } else {

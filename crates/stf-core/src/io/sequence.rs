@@ -91,9 +91,9 @@ impl FrameRange {
     /// to the last one), or an error naming both ranges. The one conversion of frame
     /// numbers to indices: a sequence's `frames`, a USD file's and a farm chunk's.
     pub fn indices(&self, first: i64, len: usize) -> Result<std::ops::Range<usize>> {
-        let last = first + len as i64 - 1;
+        let last = first.saturating_add(len as i64).saturating_sub(1);
         let start = self.start as i64;
-        let end = self.end.map_or(last + 1, |e| e as i64);
+        let end = self.end.map_or(last.saturating_add(1), |e| e as i64);
         if start < first || end > last + 1 || start >= end {
             return Err(Error::invalid_parameter(format!(
                 "frames {start}..{end} are outside the sequence's frames {first}..={last}"
