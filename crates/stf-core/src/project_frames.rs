@@ -176,19 +176,24 @@ impl FrameSource for Renumbered {
 
 /// The mesh of a USD file, one frame per time sample, turned z up and scaled to metres
 /// from the stage's `upAxis` and `metersPerUnit` (or the spec's `up`), numbered by the
-/// samples' time codes.
+/// samples' time codes. The file's text is kept and each frame is read from it when it
+/// is loaded ([`crate::io::usd::UsdLayer`]): memory is the text and the frames in flight,
+/// not every frame, and frames are read in parallel.
 pub struct UsdFrames {
-    frames: Vec<TriMesh>,
+    layer: crate::io::usd::UsdLayer,
+    /// The layer's frames that are this source's: `spec.frames`, or all.
+    picked: std::ops::Range<usize>,
     first: i64,
-    repairs: Vec<Repairs>,
-    /// Per frame, the samples' velocities (z up, metres per second) when not welded.
-    velocities: Vec<Option<Vec<glam::Vec3>>>,
-    /// The file's bytes (read whole anyway) and the up axis and weld they are read with.
+    up: crate::io::usd::UpAxis,
+    weld: f32,
+    path: PathBuf,
+    /// The file's bytes and the up axis and weld they are read with.
     fingerprint: u64,
 }
 
 impl UsdFrames {
-    /// Reads and parses the whole file (see [`crate::io::usd`] for what is read).
+    /// Reads the file and parses its structure (see [`crate::io::usd`] for what is read);
+    /// frames are read by [`FrameSource::load`].
     pub fn open(spec: &SequenceSpec, base: &Path) -> Result<Self> {
         let path = spec.resolved(base)?;
         if spec.repeat.is_some() {
@@ -197,107 +202,120 @@ impl UsdFrames {
                     .with_path(&path),
             );
         }
+        let weld = spec.weld.unwrap_or(0.0);
+        if !(weld.is_finite() && weld >= 0.0) {
+            return Err(Error::invalid_parameter(
+                "weld must be a non-negative number",
+            ));
+        }
         let bytes =
             crate::io::file::read_bounded(&path, crate::io::file::MAX_MESH_BYTES, "the USD file")?;
         let fingerprint = {
             let mut h = Fnv1a::default();
             h.write_word(words_digest(&bytes));
-            h.write(&spec.weld.unwrap_or(0.0).to_le_bytes());
+            h.write(&weld.to_le_bytes());
             h.write(format!("{:?}", spec.up).as_bytes());
             h.0
         };
-        let text = crate::io::usd::usd_text(&bytes).map_err(|e| e.with_path(&path))?;
-        let mut seq = crate::io::usd::parse_usda(text).map_err(|e| e.with_path(&path))?;
-        if let Some(up) = spec.up {
-            seq.stage.up_axis = up;
-        }
-        seq.to_z_up_meters();
-        if seq.transformed {
+        let text = crate::io::usd::usd_text_owned(bytes).map_err(|e| e.with_path(&path))?;
+        let layer = crate::io::usd::UsdLayer::parse(text).map_err(|e| e.with_path(&path))?;
+        if layer.transformed {
             log::warn!(
                 "{}: {} has transforms (xformOps), which are not applied",
                 path.display(),
-                seq.prim_path
+                layer.prim_path
             );
         }
-        let first = seq.frames.first().map_or(0, |f| f.time.round() as i64);
-        if seq
-            .frames
-            .iter()
-            .enumerate()
-            .any(|(k, f)| f.time != (first + k as i64) as f64)
-        {
-            log::warn!(
-                "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
-                path.display()
-            );
-        }
-        // The frames asked for (all by default), found before any is converted: only
-        // they are made meshes, each moved out of the parsed samples (not copied).
-        let len = seq.frames.len();
-        let (lo, hi) = match &spec.frames {
-            Some(r) => {
-                let r = r.parse::<FrameRange>()?.indices(first, len);
-                let r = r.map_err(|e| e.with_path(&path))?;
-                (r.start, r.end)
-            }
-            None => (0, len),
+        // Frames are numbered by their index from the first sample's time.
+        let times = layer.times();
+        let first = first_frame_number(times, &path);
+        let picked = match &spec.frames {
+            Some(r) => r
+                .parse::<FrameRange>()?
+                .indices(first, times.len())
+                .map_err(|e| e.with_path(&path))?,
+            None => 0..times.len(),
         };
-        let weld = spec.weld.unwrap_or(0.0);
-        let kept = hi.saturating_sub(lo);
-        let mut frames = Vec::with_capacity(kept);
-        let mut repairs = Vec::with_capacity(kept);
-        let mut velocities = Vec::with_capacity(kept);
-        for f in seq.frames.drain(..).skip(lo).take(kept) {
-            let n = f.positions.len();
-            velocities.push(f.velocities.filter(|v| weld <= 0.0 && v.len() == n));
-            let (m, mut r) = TriMesh::from_raw_u32(f.positions, f.triangles, false)
-                .map_err(|e| e.with_path(&path).with_frame(f.time as i64))?;
-            let m = if weld > 0.0 {
-                let (w, wr) = crate::mesh::weld::weld(&m, weld);
-                r.welded_vertices += wr.welded_vertices;
-                r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
-                w
-            } else {
-                m
-            };
-            frames.push(m);
-            repairs.push(r);
-        }
-        let s = Self {
-            frames,
-            first: first + lo as i64,
-            repairs,
-            velocities,
-            fingerprint,
-        };
-        if s.frames.is_empty() {
+        if picked.is_empty() {
             return Err(Error::new(crate::error::ErrorKind::NoFrames).with_path(&path));
         }
-        Ok(s)
+        Ok(Self {
+            up: spec.up.unwrap_or(layer.stage.up_axis),
+            first: first + picked.start as i64,
+            layer,
+            picked,
+            weld,
+            path,
+            fingerprint,
+        })
     }
+
+    /// Frame `t` read from the text: z up in metres, checked (and welded), with its
+    /// velocities when not welded.
+    fn read(&self, t: usize) -> Result<(TriMesh, Repairs, Option<Vec<glam::Vec3>>)> {
+        let k = self
+            .picked
+            .start
+            .checked_add(t)
+            .filter(|k| *k < self.picked.end)
+            .ok_or_else(|| {
+                Error::invalid_parameter(format!(
+                    "frame {t} is past the end ({} frames)",
+                    self.picked.len()
+                ))
+            })?;
+        let named = |e: Error| e.with_path(&self.path).with_frame(self.frame_number(t));
+        let mut f = self.layer.frame(k).map_err(named)?;
+        let mpu = self.layer.stage.meters_per_unit;
+        f.to_z_up_meters(self.up, mpu);
+        let n = f.positions.len();
+        let velocities = f.velocities.filter(|v| self.weld <= 0.0 && v.len() == n);
+        let (m, mut r) = TriMesh::from_raw_u32(f.positions, f.triangles, false).map_err(named)?;
+        let m = if self.weld > 0.0 {
+            let (w, wr) = crate::mesh::weld::weld(&m, self.weld);
+            r.welded_vertices += wr.welded_vertices;
+            r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
+            w
+        } else {
+            m
+        };
+        Ok((m, r, velocities))
+    }
+}
+
+/// The number of a USD file's first frame, its first sample's time rounded (with a
+/// warning when the samples are not one per frame from there).
+fn first_frame_number(times: &[f64], path: &Path) -> i64 {
+    let first = times.first().map_or(0, |t| t.round() as i64);
+    if times
+        .iter()
+        .enumerate()
+        .any(|(k, &t)| t != (first + k as i64) as f64)
+    {
+        log::warn!(
+            "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
+            path.display()
+        );
+    }
+    first
 }
 
 impl FrameSource for UsdFrames {
     fn frame_count(&self) -> usize {
-        self.frames.len()
+        self.picked.len()
     }
     /// The whole file's bytes (it is read whole to be parsed), the up axis and the weld.
     fn fingerprint(&self) -> Option<u64> {
         Some(self.fingerprint)
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
-        let m = self.frames.get(t).cloned().ok_or_else(|| {
-            Error::invalid_parameter(format!(
-                "frame {t} is past the end ({} frames)",
-                self.frames.len()
-            ))
-        })?;
-        Ok((m, self.repairs.get(t).copied().unwrap_or_default()))
+        let (m, r, _) = self.read(t)?;
+        Ok((m, r))
     }
     /// The sample's velocities as `velocity_x/y/z` columns.
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-        let (m, r) = self.load(t)?;
-        let attrs = match self.velocities.get(t).cloned().flatten() {
+        let (m, r, velocities) = self.read(t)?;
+        let attrs = match velocities {
             Some(v) => VertexAttributes {
                 names: ["velocity_x", "velocity_y", "velocity_z"]
                     .map(String::from)
@@ -386,6 +404,68 @@ mod tests {
         assert_ne!(open(&a, None), open(&c, None));
         assert_ne!(open(&a, None), open(&a, Some(crate::io::UpAxis::Y)));
         let _ = std::fs::remove_dir_all(&base);
+    }
+
+    /// A USD cache's frames are read when loaded: a frame range gives the whole file's
+    /// frames (numbers, meshes, velocities) with the same identity, and a frame that
+    /// cannot be made a mesh is an error of that frame, not of the others.
+    #[test]
+    fn usd_frames_are_read_when_loaded_and_a_range_gives_the_whole_s_frames() {
+        use crate::io::usd::{write_usda, UsdFrame, UsdStage};
+        let dir = std::env::temp_dir().join(format!("stf-usd-lazy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let frames: Vec<UsdFrame> = (0..5)
+            .map(|t| {
+                let m = crate::synth::icosphere(1.0 + t as f32 * 0.1, (t % 3) as u32);
+                let v = m.positions.iter().map(|p| *p * t as f32).collect();
+                UsdFrame::of_mesh(&m, Vec::new(), Some(v), f64::from(t + 1001))
+            })
+            .collect();
+        let file = dir.join("cache.usda");
+        // Y-up centimetres: every frame is turned and scaled when it is read.
+        let stage = UsdStage {
+            meters_per_unit: 0.01,
+            ..UsdStage::new(crate::io::UpAxis::Y, 24.0, 1001.0, 1005.0)
+        };
+        std::fs::write(&file, write_usda(&frames, &stage).unwrap()).unwrap();
+        let open = |frames: Option<&str>| {
+            let spec = SequenceSpec {
+                path: Some(file.clone()),
+                frames: frames.map(String::from),
+                ..Default::default()
+            };
+            UsdFrames::open(&spec, Path::new(""))
+        };
+        let whole = open(None).unwrap();
+        assert_eq!(whole.frame_count(), 5);
+        let part = open(Some("1002..=1003")).unwrap();
+        assert_eq!(part.frame_count(), 2);
+        assert_eq!(part.fingerprint(), whole.fingerprint());
+        for t in 0..2 {
+            assert_eq!(part.frame_number(t), whole.frame_number(t + 1));
+            let (a, ra, va) = part.load_attributed(t).unwrap();
+            let (b, rb, vb) = whole.load_attributed(t + 1).unwrap();
+            assert_eq!((a, ra, va), (b, rb, vb));
+        }
+        let (m, _) = whole.load(1).unwrap();
+        let src = frames[1].positions[0];
+        let y_up = crate::io::UpAxis::Y;
+        let want = crate::io::usd::to_z_up(crate::io::usd::scale_to_meters(src, 0.01), y_up);
+        assert_eq!(m.positions[0], want);
+        assert!(part.load(2).is_err(), "past the range's end");
+        assert!(open(Some("1004..1009")).is_err());
+        // Frame 1004's indices out of range: only that frame fails, named.
+        let text = std::fs::read_to_string(&file).unwrap();
+        let n = frames[3].positions.len();
+        let needle = format!("1004: [{}", frames[3].triangles[0][0]);
+        assert!(text.contains(&needle), "{needle}");
+        let bad = text.replacen(&needle, &format!("1004: [{n}"), 1);
+        std::fs::write(&file, bad).unwrap();
+        let broken = open(None).unwrap();
+        assert!(broken.load(2).is_ok());
+        let e = broken.load(3).unwrap_err().to_string();
+        assert!(e.contains("1004") && e.contains("cache.usda"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -79,7 +79,21 @@ fn usda_corpus() {
         let Ok(text) = String::from_utf8(std::fs::read(&f).unwrap()) else {
             continue;
         };
-        if let Ok(mut seq) = stf_core::io::usd::parse_usda(&text) {
+        // The layer that reads frames when asked gives the whole parse's frames.
+        let whole = stf_core::io::usd::parse_usda(&text);
+        let layer = stf_core::io::usd::UsdLayer::parse(text.clone()).and_then(|l| {
+            (0..l.times().len())
+                .map(|k| l.frame(k))
+                .collect::<stf_core::Result<Vec<_>>>()
+        });
+        match (&whole, &layer) {
+            (Ok(seq), Ok(frames)) => {
+                assert_eq!(format!("{:?}", seq.frames), format!("{frames:?}"), "{f:?}")
+            }
+            (Ok(_), Err(e)) => panic!("{f:?}: the layer refuses what the parse reads: {e}"),
+            _ => {}
+        }
+        if let Ok(mut seq) = whole {
             seq.to_z_up_meters();
             for fr in &seq.frames {
                 if let Ok((mesh, _)) = fr.to_mesh() {

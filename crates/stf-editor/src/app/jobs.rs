@@ -103,7 +103,8 @@ impl<T> Job<T> {
 }
 
 /// Opens the frames of `spec` (relative paths against `base`): lists the files (a USD
-/// file is parsed whole); the frames themselves are read by the editor's frame cache.
+/// file is read whole and its structure parsed); the frames themselves are read by the
+/// editor's frame cache.
 pub fn load(
     spec: &SequenceSpec,
     base: &std::path::Path,

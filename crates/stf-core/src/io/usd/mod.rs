@@ -26,7 +26,10 @@
 //! `.spline` (skipped), relationships, `variantSet`s (skipped), metadata blocks with nested
 //! dictionaries, lists and tuples, strings of all quote styles, asset paths, path
 //! references, comments (`#` to the end of a line outside strings) and numbers in any
-//! form (`1e-05`, `-0`, `nan`, `inf`).
+//! form (`1e-05`, `-0`, `nan`, `inf`). [`UsdLayer`] reads the same, but finds each time
+//! sample's array by its brackets (an array of anything but numbers, names, commas,
+//! brackets and comments is read at once) and reads it when its frame is asked for: the
+//! same frames, bit for bit, and the same errors, an array's when its frame is read.
 //!
 //! The mesh is the first `Mesh` prim in file order that is defined (`def`, under `def`
 //! ancestors only) and active. For every time in the union of the sample times of
@@ -77,7 +80,7 @@ mod parse;
 #[cfg(test)]
 mod tests;
 
-pub use parse::parse_usda;
+pub use parse::{parse_usda, UsdLayer};
 
 /// The first bytes of a binary USD ("crate") file.
 const USDC_MAGIC: &[u8] = b"PXR-USDC";
@@ -88,12 +91,24 @@ const USDC_MAGIC: &[u8] = b"PXR-USDC";
 /// usd-core's files, but a single flipped byte makes it ask for hundreds of terabytes and
 /// abort the process, which no input may do to stf.
 pub fn usd_text(bytes: &[u8]) -> Result<&str> {
+    refuse_binary(bytes)?;
+    std::str::from_utf8(bytes).map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {e}")))
+}
+
+/// [`usd_text`] of bytes that are kept: the same checks, the bytes not copied.
+pub fn usd_text_owned(bytes: Vec<u8>) -> Result<String> {
+    refuse_binary(&bytes)?;
+    String::from_utf8(bytes)
+        .map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {}", e.utf8_error())))
+}
+
+fn refuse_binary(bytes: &[u8]) -> Result<()> {
     if bytes.starts_with(USDC_MAGIC) {
         return Err(Error::new(ErrorKind::Unsupported(
             "binary USD (usdc); convert it to text first: usdcat IN.usdc -o OUT.usda".into(),
         )));
     }
-    std::str::from_utf8(bytes).map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {e}")))
+    Ok(())
 }
 
 const FMT: &str = "USDA";
@@ -193,6 +208,21 @@ impl UsdFrame {
         }
     }
 
+    /// The frame of a stage with `up` and `meters_per_unit` in Z-up metres ([`to_z_up`],
+    /// [`scale_to_meters`]): positions and velocities rotated and scaled, normals rotated.
+    pub fn to_z_up_meters(&mut self, up: UpAxis, meters_per_unit: f64) {
+        for p in self
+            .positions
+            .iter_mut()
+            .chain(self.velocities.iter_mut().flatten())
+        {
+            *p = to_z_up(scale_to_meters(*p, meters_per_unit), up);
+        }
+        for n in self.normals.iter_mut().flatten() {
+            *n = to_z_up(*n, up);
+        }
+    }
+
     /// The frame as a checked mesh (as the USD frame source reads it): non-finite
     /// coordinates and indices out of range are errors, faces that repeat an index are
     /// dropped and counted (see [`crate::mesh::TriMesh::from_raw`]).
@@ -215,21 +245,12 @@ pub struct UsdMeshSequence {
 }
 
 impl UsdMeshSequence {
-    /// Converts every frame to Z-up metres ([`to_z_up`], [`scale_to_meters`]): positions
-    /// and velocities are rotated and scaled, normals rotated; the stage then says Z and 1.
+    /// Converts every frame to Z-up metres ([`UsdFrame::to_z_up_meters`]); the stage then
+    /// says Z and 1.
     pub fn to_z_up_meters(&mut self) {
         let (up, m) = (self.stage.up_axis, self.stage.meters_per_unit);
         for f in &mut self.frames {
-            for p in f
-                .positions
-                .iter_mut()
-                .chain(f.velocities.iter_mut().flatten())
-            {
-                *p = to_z_up(scale_to_meters(*p, m), up);
-            }
-            for n in f.normals.iter_mut().flatten() {
-                *n = to_z_up(*n, up);
-            }
+            f.to_z_up_meters(up, m);
         }
         self.stage.up_axis = UpAxis::Z;
         self.stage.meters_per_unit = 1.0;

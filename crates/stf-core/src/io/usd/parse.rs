@@ -10,14 +10,30 @@ use super::*;
 #[derive(Debug, Default)]
 struct Attr<T> {
     default: Option<Option<T>>,
-    samples: Vec<(f64, Option<T>)>,
+    samples: Vec<(f64, Sample<T>)>,
+    line: usize,
+}
+
+/// One time sample's value: read (`None`: blocked), or found and left to be read when a
+/// selected frame needs it ([`parse_usda_selected`]).
+#[derive(Debug)]
+enum Sample<T> {
+    Read(Option<T>),
+    Deferred(Span),
+}
+
+/// Where a deferred value lies in the text: from `start` (on line `line`) to `end`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Span {
+    start: usize,
+    end: usize,
     line: usize,
 }
 
 /// What one declaration of an attribute says.
 enum Opinion<T> {
     Default(Option<T>),
-    Samples(Vec<(f64, Option<T>)>),
+    Samples(Vec<(f64, Sample<T>)>),
 }
 
 impl<T> Attr<T> {
@@ -36,7 +52,7 @@ impl<T> Attr<T> {
     /// Sorts the samples by time, the last of equal times winning.
     fn finish(&mut self) {
         self.samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut out: Vec<(f64, Option<T>)> = Vec::with_capacity(self.samples.len());
+        let mut out: Vec<(f64, Sample<T>)> = Vec::with_capacity(self.samples.len());
         for s in self.samples.drain(..) {
             match out.last_mut() {
                 Some(last) if last.0 == s.0 => *last = s,
@@ -55,13 +71,104 @@ impl<T> Attr<T> {
         Some(k.saturating_sub(1))
     }
 
+    /// The value from `src` (none for a deferred one: see [`value_at`]).
     fn value(&self, src: Option<usize>) -> Option<&T> {
         match src {
-            Some(k) => self.samples.get(k).and_then(|s| s.1.as_ref()),
+            Some(k) => match self.samples.get(k).map(|s| &s.1) {
+                Some(Sample::Read(v)) => v.as_ref(),
+                _ => None,
+            },
             None => self.default.as_ref().and_then(|d| d.as_ref()),
         }
     }
 }
+
+/// Reads the deferred value at `span` with `item`; it must end where it was found to.
+fn read_deferred<'t, T>(
+    text: &'t str,
+    span: Span,
+    item: impl Fn(&mut Parser<'t>) -> Result<T>,
+) -> Result<T> {
+    let mut p = Parser {
+        lx: Lexer {
+            text,
+            pos: span.start,
+            line: span.line,
+            peeked: None,
+        },
+        mesh: None,
+        in_mesh: false,
+        defer: false,
+    };
+    let v = item(&mut p)?;
+    if p.lx.peeked.is_some() || p.lx.pos != span.end {
+        return Err(err_at(
+            span.line,
+            "the array ends where its brackets do not",
+        ));
+    }
+    Ok(v)
+}
+
+/// The end of the array that starts at `text[start]` (a `[`), found by its brackets
+/// without reading its numbers, and the line ends within it; `None` when it holds
+/// anything but numbers, names, commas, brackets, blanks and comments (strings, asset
+/// paths, dictionaries), or when its brackets do not match: such a value is read at once,
+/// so that the tokens found after it are the lexer's.
+fn array_end(text: &str, start: usize) -> Option<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut stack: Vec<u8> = Vec::new();
+    let mut lines = 0usize;
+    let mut i = start;
+    loop {
+        // The bytes of numbers and names and their separators, skipped a run at a time.
+        while b.get(i).is_some_and(|&c| PLAIN[c as usize]) {
+            i += 1;
+        }
+        let &c = b.get(i)?;
+        match c {
+            b'[' | b'(' => {
+                if stack.len() >= MAX_DEPTH {
+                    return None;
+                }
+                stack.push(if c == b'[' { b']' } else { b')' });
+            }
+            b']' | b')' => {
+                if stack.pop() != Some(c) {
+                    return None;
+                }
+                if stack.is_empty() {
+                    return Some((i + 1, lines));
+                }
+            }
+            b'\n' => lines += 1,
+            b'#' => {
+                let rest = &b[i..];
+                i += rest.iter().position(|&c| c == b'\n').unwrap_or(rest.len());
+                continue;
+            }
+            _ => return None,
+        }
+        i += 1;
+    }
+}
+
+/// The bytes [`array_end`] passes over: ASCII letters and digits, blanks (not line ends),
+/// `,`, `.`, `+`, `-` and `_`.
+const PLAIN: [bool; 256] = {
+    let mut t = [false; 256];
+    let mut c = 0;
+    while c < 256 {
+        let b = c as u8;
+        t[c] = b.is_ascii_alphanumeric()
+            || matches!(b, b' ' | b'\t' | b'\r' | b',' | b'.' | b'+' | b'-' | b'_');
+        c += 1;
+    }
+    t
+};
+
+/// An attribute of arrays of vectors.
+type Vec3Attr = Attr<Vec<Vec3>>;
 
 /// The attributes of the mesh prim being read.
 #[derive(Debug, Default)]
@@ -115,6 +222,9 @@ struct Parser<'a> {
     mesh: Option<MeshPrim>,
     /// Whether the prim whose body is being read is the mesh.
     in_mesh: bool,
+    /// Whether the mesh's sampled arrays are found and left to be read
+    /// ([`parse_usda_selected`]).
+    defer: bool,
 }
 
 fn is_vec3_type(ty: &str) -> bool {
@@ -531,7 +641,7 @@ impl<'a> Parser<'a> {
     }
 
     /// A default value (`samples` false) or a `.timeSamples` dictionary of values read by
-    /// `item`; `None` is a blocked value.
+    /// `item`; `None` is a blocked value. With `defer`, sampled arrays are found, not read.
     fn opinion<T>(
         &mut self,
         samples: bool,
@@ -559,12 +669,37 @@ impl<'a> Parser<'a> {
                 return Err(err_at(tline, format!("time code {time}")));
             }
             self.expect(b':')?;
-            out.push((time, value(self)?));
+            let sample = match self.deferred() {
+                Some(span) => Sample::Deferred(span),
+                None => Sample::Read(value(self)?),
+            };
+            out.push((time, sample));
             if self.list_closed(b'}')? {
                 break;
             }
         }
         Ok(Opinion::Samples(out))
+    }
+
+    /// With `defer`, the span of the array that comes next, the lexer moved past it.
+    fn deferred(&mut self) -> Option<Span> {
+        if !self.defer || self.lx.peeked.is_some() {
+            return None;
+        }
+        self.lx.skip_space();
+        let start = self.lx.pos;
+        if self.lx.byte(0) != Some(b'[') {
+            return None;
+        }
+        let (end, lines) = array_end(self.lx.text, start)?;
+        let span = Span {
+            start,
+            end,
+            line: self.lx.line,
+        };
+        self.lx.pos = end;
+        self.lx.line += lines;
+        Some(span)
     }
 
     /// Reads what follows a list item: `,` (false) or the list's `close` (true).
@@ -631,6 +766,111 @@ pub fn parse_usda(text: &str) -> Result<UsdMeshSequence> {
 }
 
 pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> {
+    let (stage, mut mesh) = parse_structure(text, false)?;
+    let (times, normals) = prepare(&mut mesh, stage.start)?;
+    let prim_path = mesh.path.clone();
+    let transformed = mesh.transformed;
+    let frames = build_frames(mesh, &times, normals, budget)?;
+    Ok(UsdMeshSequence {
+        stage,
+        prim_path,
+        transformed,
+        frames,
+    })
+}
+
+/// A `.usda` layer whose mesh's sampled arrays are found by their brackets and not read:
+/// each frame is read when it is asked for ([`UsdLayer::frame`]), from the text it keeps.
+/// A frame source then holds the text, not every frame, and reads frames in parallel; a
+/// farm task converts only its own frames' numbers. A malformed array is an error when
+/// its frame is read.
+#[derive(Debug)]
+pub struct UsdLayer {
+    text: String,
+    /// Stage metadata (USD's fallbacks where unauthored); `prim_name` is the mesh's name.
+    pub stage: UsdStage,
+    /// The mesh prim's path.
+    pub prim_path: String,
+    /// Whether the mesh or one of its ancestors authors a transform, which is not applied.
+    pub transformed: bool,
+    times: Vec<f64>,
+    mesh: MeshPrim,
+    normals: Option<Vec3Attr>,
+}
+
+impl UsdLayer {
+    /// Parses `text` (see the module docs for what is read), leaving the sampled arrays.
+    pub fn parse(mut text: String) -> Result<Self> {
+        // Spans are offsets into the text the lexer reads, after any byte order mark.
+        if text.starts_with('\u{feff}') {
+            text.drain(..'\u{feff}'.len_utf8());
+        }
+        let (stage, mut mesh) = parse_structure(&text, true)?;
+        let (times, normals) = prepare(&mut mesh, stage.start)?;
+        Ok(Self {
+            prim_path: mesh.path.clone(),
+            transformed: mesh.transformed,
+            text,
+            stage,
+            times,
+            mesh,
+            normals,
+        })
+    }
+
+    /// The frames' time codes, increasing: one frame each.
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// Frame `k` (as [`parse_usda`] gives it), its arrays read now.
+    pub fn frame(&self, k: usize) -> Result<UsdFrame> {
+        let Some(&t) = self.times.get(k) else {
+            return Err(Error::invalid_parameter(format!(
+                "frame {k} is past the end ({} frames)",
+                self.times.len()
+            )));
+        };
+        let text = self.text.as_str();
+        let (vecs, ints) = (Parser::vec3_array, Parser::int_array);
+        let m = &self.mesh;
+        let normals = match &self.normals {
+            Some(n) => value_at(n, t, text, vecs)?,
+            None => None,
+        };
+        assemble(
+            m,
+            t,
+            value_at(&m.points, t, text, vecs)?,
+            value_at(&m.counts, t, text, ints)?,
+            value_at(&m.indices, t, text, ints)?,
+            normals,
+            value_at(&m.velocities, t, text, vecs)?,
+        )
+    }
+}
+
+/// The value of `a` at time `t`: a deferred sample read from `text` by `item`, a read one
+/// cloned.
+fn value_at<'t, T: Clone>(
+    a: &Attr<T>,
+    t: f64,
+    text: &'t str,
+    item: fn(&mut Parser<'t>) -> Result<T>,
+) -> Result<Option<T>> {
+    match a.source(t) {
+        Some(k) => match a.samples.get(k).map(|s| &s.1) {
+            Some(Sample::Read(v)) => Ok(v.clone()),
+            Some(Sample::Deferred(span)) => read_deferred(text, *span, item).map(Some),
+            None => Ok(None),
+        },
+        None => Ok(a.default.clone().flatten()),
+    }
+}
+
+/// The layer metadata and the mesh prim of `text`; with `defer`, the mesh's sampled
+/// arrays are found, not read.
+fn parse_structure(text: &str, defer: bool) -> Result<(UsdStage, MeshPrim)> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if !text.starts_with("#usda ") {
         return Err(err_at(1, "missing the '#usda 1.0' header"));
@@ -639,6 +879,7 @@ pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> 
         lx: Lexer::new(text),
         mesh: None,
         in_mesh: false,
+        defer,
     };
     let mut meta = LayerMeta::default();
     if p.lx.peek()?.0 == Tok::Punct(b'(') {
@@ -671,24 +912,15 @@ pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> 
         Some(x) => Err(Error::malformed(FMT, format!("{name} {x} is not positive"))),
     };
     let fps = positive(meta.fps, "framesPerSecond", 24.0)?;
-    let start = meta.start.unwrap_or(0.0);
     let stage = UsdStage {
         up_axis: meta.up_axis.unwrap_or(UpAxis::Y),
         meters_per_unit: positive(meta.meters_per_unit, "metersPerUnit", 0.01)?,
         time_codes_per_second: positive(meta.tcps, "timeCodesPerSecond", fps)?,
-        start,
+        start: meta.start.unwrap_or(0.0),
         end: meta.end.unwrap_or(0.0),
         prim_name: mesh.path.rsplit('/').next().unwrap_or("").to_string(),
     };
-    let prim_path = mesh.path.clone();
-    let transformed = mesh.transformed;
-    let frames = build_frames(mesh, start, budget)?;
-    Ok(UsdMeshSequence {
-        stage,
-        prim_path,
-        transformed,
-        frames,
-    })
+    Ok((stage, mesh))
 }
 
 /// The value of `a` at each of `times`, moved out of `a` at its last use and cloned
@@ -708,7 +940,10 @@ fn resolve_all<T: Clone>(a: &mut Attr<T>, times: &[f64]) -> Vec<Option<T>> {
             let left = uses.get_mut(slot(s))?;
             *left -= 1;
             let cell = match s {
-                Some(k) => &mut a.samples.get_mut(k)?.1,
+                Some(k) => match &mut a.samples.get_mut(k)?.1 {
+                    Sample::Read(v) => v,
+                    Sample::Deferred(_) => return None,
+                },
                 None => a.default.as_mut()?,
             };
             if *left == 0 {
@@ -770,7 +1005,10 @@ fn triangulate(
     Ok(out)
 }
 
-fn build_frames(mut m: MeshPrim, start: f64, budget: u64) -> Result<Vec<UsdFrame>> {
+/// The mesh's attributes checked and sorted by time; the frames' times (the union of the
+/// sample times of `points`, `faceVertexCounts` and `faceVertexIndices`, or `start`) and
+/// the normals that are read (`primvars:normals` wins; only per-vertex, unindexed ones).
+fn prepare(m: &mut MeshPrim, start: f64) -> Result<(Vec<f64>, Option<Vec3Attr>)> {
     let arcs = if m.has_arcs {
         " (its references and payloads are not followed)"
     } else {
@@ -803,17 +1041,26 @@ fn build_frames(mut m: MeshPrim, start: f64, budget: u64) -> Result<Vec<UsdFrame
     if times.is_empty() {
         times.push(start);
     }
-    // Normals: primvars:normals wins; only per-vertex, unindexed ones are read.
     let per_vertex = |i: &Option<String>| i.as_deref().is_none_or(|i| i == "vertex");
-    let mut normals = if m.primvar_normals.authored() {
+    let normals = if m.primvar_normals.authored() {
         let ok = per_vertex(&m.primvar_normals_interp) && !m.primvar_normals_indexed;
-        ok.then_some(std::mem::take(&mut m.primvar_normals))
+        ok.then(|| std::mem::take(&mut m.primvar_normals))
     } else {
-        per_vertex(&m.normals_interp).then_some(std::mem::take(&mut m.normals))
+        per_vertex(&m.normals_interp).then(|| std::mem::take(&mut m.normals))
     };
+    Ok((times, normals))
+}
+
+/// Every frame of `times`, each attribute's values moved out of `m` at their last use.
+fn build_frames(
+    mut m: MeshPrim,
+    times: &[f64],
+    mut normals: Option<Vec3Attr>,
+    budget: u64,
+) -> Result<Vec<UsdFrame>> {
     // What the frames will take, held samples included, before any is built.
     let mut bytes = 0u64;
-    for &t in &times {
+    for &t in times {
         let len = |v: Option<usize>| v.unwrap_or(0) as u64;
         let np = len(m.points.value(m.points.source(t)).map(Vec::len));
         let ni = len(m.indices.value(m.indices.source(t)).map(Vec::len));
@@ -825,38 +1072,47 @@ fn build_frames(mut m: MeshPrim, start: f64, budget: u64) -> Result<Vec<UsdFrame
             format!("held samples would expand to {bytes} bytes, more than the limit of {budget}"),
         ));
     }
-    let points = resolve_all(&mut m.points, &times);
-    let counts = resolve_all(&mut m.counts, &times);
-    let indices = resolve_all(&mut m.indices, &times);
-    let normals = normals.as_mut().map(|n| resolve_all(n, &times));
-    let velocities = resolve_all(&mut m.velocities, &times);
-    let blocked = |name: &str, line: usize, t: f64| {
-        err_at(line, format!("'{name}' is blocked (None) at time {t}"))
-    };
-    let mut frames = Vec::with_capacity(times.len());
+    let points = resolve_all(&mut m.points, times);
+    let counts = resolve_all(&mut m.counts, times);
+    let indices = resolve_all(&mut m.indices, times);
+    let normals = normals.as_mut().map(|n| resolve_all(n, times));
+    let velocities = resolve_all(&mut m.velocities, times);
     let all = times
         .iter()
         .zip(points)
         .zip(counts)
         .zip(indices)
         .zip(velocities);
-    for (k, ((((&t, p), c), i), vel)) in all.enumerate() {
-        let positions = p.ok_or_else(|| blocked("points", m.points.line, t))?;
-        let c = c.ok_or_else(|| blocked("faceVertexCounts", m.counts.line, t))?;
-        let i = i.ok_or_else(|| blocked("faceVertexIndices", m.indices.line, t))?;
-        let triangles = triangulate(&c, &i, m.left_handed, (t, m.counts.line, m.indices.line))?;
-        let n = positions.len();
-        let normals = normals
-            .as_ref()
-            .and_then(|v| v.get(k).cloned().flatten())
-            .filter(|v| v.len() == n);
-        frames.push(UsdFrame {
-            time: t,
-            positions,
-            triangles,
-            normals,
-            velocities: vel.filter(|v| v.len() == n),
-        });
-    }
-    Ok(frames)
+    all.enumerate()
+        .map(|(k, ((((&t, p), c), i), vel))| {
+            let n = normals.as_ref().and_then(|v| v.get(k).cloned().flatten());
+            assemble(&m, t, p, c, i, n, vel)
+        })
+        .collect()
+}
+
+/// The frame at time `t` from its attributes' values there (`None`: blocked or none).
+fn assemble(
+    m: &MeshPrim,
+    t: f64,
+    points: Option<Vec<Vec3>>,
+    counts: Option<Vec<i32>>,
+    indices: Option<Vec<i32>>,
+    normals: Option<Vec<Vec3>>,
+    velocities: Option<Vec<Vec3>>,
+) -> Result<UsdFrame> {
+    let blocked =
+        |name: &str, line: usize| err_at(line, format!("'{name}' is blocked (None) at time {t}"));
+    let positions = points.ok_or_else(|| blocked("points", m.points.line))?;
+    let c = counts.ok_or_else(|| blocked("faceVertexCounts", m.counts.line))?;
+    let i = indices.ok_or_else(|| blocked("faceVertexIndices", m.indices.line))?;
+    let triangles = triangulate(&c, &i, m.left_handed, (t, m.counts.line, m.indices.line))?;
+    let n = positions.len();
+    Ok(UsdFrame {
+        time: t,
+        positions,
+        triangles,
+        normals: normals.filter(|v| v.len() == n),
+        velocities: velocities.filter(|v| v.len() == n),
+    })
 }

@@ -420,6 +420,9 @@ fn hostile_input_is_an_error_with_its_line() {
         let e = parse_usda(&mesh_layer(body)).unwrap_err();
         assert!(matches!(e.kind, ErrorKind::Malformed { .. }), "{body}: {e}");
         assert_eq!(e.element, Some(Element::Line(line)), "{body}: {e}");
+        // The layer says the same, on parsing or on reading the frame.
+        let l = layer_frames(&mesh_layer(body)).map(|_| ()).unwrap_err();
+        assert_eq!(l.element, e.element, "{body}: {l}");
     }
     assert!(parse_usda("").is_err());
     assert!(parse_usda("#sdf 1.0\n").is_err());
@@ -459,6 +462,7 @@ fn every_prefix_and_garbage_never_panics() {
     for len in 0..text.len() - 1 {
         if let Some(prefix) = text.get(..len) {
             ok += parse_usda(prefix).is_ok() as usize;
+            ok += layer_frames(prefix).is_ok() as usize;
         }
     }
     assert_eq!(ok, 0, "a cut file parsed");
@@ -466,6 +470,7 @@ fn every_prefix_and_garbage_never_panics() {
         let t = fixture(name);
         for len in (0..t.len()).step_by(7) {
             let _ = parse_usda(&t[..len]);
+            let _ = layer_frames(&t[..len]);
         }
     }
     // Bytes shuffled by a fixed generator.
@@ -481,6 +486,8 @@ fn every_prefix_and_garbage_never_panics() {
         }
         let _ = parse_usda(&s);
         let _ = parse_usda(&VARIETY.replacen("{", &s, 1));
+        let _ = layer_frames(&s);
+        let _ = layer_frames(&VARIETY.replacen("{", &s, 1));
     }
 }
 
@@ -530,4 +537,92 @@ fn binary_usd_is_refused_with_the_way_to_convert_it() {
     assert!(e.to_string().contains("usdcat"), "{e}");
     assert!(usd_text(fixture("houdini_style.usda").as_bytes()).is_ok());
     assert!(usd_text(&[0xff, 0xfe]).is_err());
+}
+
+/// Every frame of `text` read through [`UsdLayer`], one at a time.
+fn layer_frames(text: &str) -> Result<(UsdLayer, Vec<UsdFrame>)> {
+    let layer = UsdLayer::parse(text.to_string())?;
+    let frames = (0..layer.times().len())
+        .map(|k| layer.frame(k))
+        .collect::<Result<Vec<_>>>()?;
+    Ok((layer, frames))
+}
+
+/// The layer's frames are the whole parse's, bit for bit (NaNs included), and so are
+/// its stage, path and transform flag.
+fn assert_layer_reads_as_parse(name: &str, text: &str) {
+    let whole = parse_usda(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let (layer, frames) = layer_frames(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(layer.stage, whole.stage, "{name}");
+    assert_eq!(layer.prim_path, whole.prim_path, "{name}");
+    assert_eq!(layer.transformed, whole.transformed, "{name}");
+    assert_eq!(frames.len(), whole.frames.len(), "{name}");
+    for (a, b) in frames.iter().zip(&whole.frames) {
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name} at {}", b.time);
+    }
+}
+
+#[test]
+fn a_layer_reads_each_frame_as_the_whole_parse_does() {
+    for name in [
+        "blender_export2.usda",
+        "api_blender_style.usda",
+        "minimal_final.usda",
+        "metadata_after_samples.usda",
+        "no_interpolation.usda",
+        "houdini_style.usda",
+    ] {
+        assert_layer_reads_as_parse(name, &fixture(name));
+    }
+    assert_layer_reads_as_parse("variety", VARIETY);
+    let written = write_usda(&sequence(), &stage("liquid")).unwrap();
+    assert_layer_reads_as_parse("written", &written);
+    // A byte order mark: spans count from after it.
+    assert_layer_reads_as_parse("bom", &format!("\u{feff}{written}"));
+    // Held, blocked and default values; arrays with comments, line ends and brackets in
+    // comments (found by their brackets), and arrays holding what only the lexer reads
+    // (a string: read at once).
+    let text = mesh_layer(
+        "int[] faceVertexCounts.timeSamples = { 1: [3], 2: [3, 3], 3: [3] }
+         int[] faceVertexIndices.timeSamples = { 1: [0, 1, 2], 2: [0, 1, 2,
+             0, 2, 3], # a comment with ] and ( in it
+             3: [1, 2, 3] }
+         point3f[] points = [(9, 9, 9)]
+         point3f[] points.timeSamples = { 0: [(0,0,0), (1,0,0), # ]]
+             (0,1,0), (1,1,1)], 2.5: [(0,0,0), (2,0,0), (0,2,0), (2,2,2)] }
+         normal3f[] normals.timeSamples = { 2: None, 3: [(0, 0, 1), (0, 0, 1), (0, 0, 1), (0, 0, 1)] }
+         vector3f[] velocities.timeSamples = { 1: [(1e-05, -0, +2.5), (nan, inf, -inf), (1, 1, 1), (0, 0, 0)] }",
+    );
+    assert_layer_reads_as_parse("held", &text);
+    let stringy = text.replace("3: [1, 2, 3] }", "3: [1, 2, \"3\"] }");
+    let e = parse_usda(&stringy).unwrap_err();
+    let l = UsdLayer::parse(stringy).unwrap_err();
+    assert_eq!(l.element, e.element, "{l} / {e}");
+}
+
+#[test]
+fn a_malformed_array_is_an_error_when_its_frame_is_read_naming_its_line() {
+    // The third frame's points hold a pair (line 9): the whole parse refuses the file,
+    // the layer reads frames 0 and 1 and refuses frame 2 with the same line.
+    let text = mesh_layer(
+        "int[] faceVertexCounts = [3]
+         int[] faceVertexIndices = [0, 1, 2]
+         point3f[] points.timeSamples = {
+             1: [(0,0,0), (1,0,0), (0,1,0)],
+             2: [(0,0,0), (2,0,0), (0,2,0)],
+             3: [(0,0,0), (3,0),
+                 (0,3,0)],
+         }",
+    );
+    let e = parse_usda(&text).unwrap_err();
+    assert_eq!(e.element, Some(Element::Line(9)), "{e}");
+    let layer = UsdLayer::parse(text).unwrap();
+    assert_eq!(layer.times(), &[1.0, 2.0, 3.0]);
+    assert_eq!(
+        layer.frame(1).unwrap().positions[1],
+        Vec3::new(2.0, 0.0, 0.0)
+    );
+    let l = layer.frame(2).unwrap_err();
+    assert_eq!((l.element, l.to_string()), (e.element, e.to_string()));
+    assert!(layer.frame(3).is_err(), "past the end");
 }
