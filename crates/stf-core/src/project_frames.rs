@@ -176,9 +176,9 @@ impl FrameSource for Renumbered {
 
 /// The mesh of a USD file, one frame per time sample, turned z up and scaled to metres
 /// from the stage's `upAxis` and `metersPerUnit` (or the spec's `up`), numbered by the
-/// samples' time codes. The file's text is kept and each frame is read from it when it
-/// is loaded ([`crate::io::usd::UsdLayer`]): memory is the text and the frames in flight,
-/// not every frame, and frames are read in parallel.
+/// samples' time codes. The file is read whole to find its frames, and each frame's arrays
+/// are read from the file again when it is loaded ([`crate::io::usd::UsdLayer`]): memory is
+/// the frames in flight, not every frame nor the text, and frames are read in parallel.
 pub struct UsdFrames {
     layer: crate::io::usd::UsdLayer,
     /// The layer's frames that are this source's: `spec.frames`, or all.
@@ -218,7 +218,8 @@ impl UsdFrames {
             h.0
         };
         let text = crate::io::usd::usd_text_owned(bytes).map_err(|e| e.with_path(&path))?;
-        let layer = crate::io::usd::UsdLayer::parse(text).map_err(|e| e.with_path(&path))?;
+        let layer =
+            crate::io::usd::UsdLayer::parse_file(&path, text).map_err(|e| e.with_path(&path))?;
         if layer.transformed {
             log::warn!(
                 "{}: {} has transforms (xformOps), which are not applied",
@@ -465,6 +466,13 @@ mod tests {
         assert!(broken.load(2).is_ok());
         let e = broken.load(3).unwrap_err().to_string();
         assert!(e.contains("1004") && e.contains("cache.usda"), "{e}");
+        // Frames are read from the file when loaded: one that changed size since is
+        // refused, not misread.
+        let mut grown = std::fs::read(&file).unwrap();
+        grown.extend_from_slice(b"\n# appended\n");
+        std::fs::write(&file, grown).unwrap();
+        let e = broken.load(2).unwrap_err().to_string();
+        assert!(e.contains("changed since it was opened"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -2,6 +2,7 @@
 //! resolved at each sample time, triangulated (see the module above for what is read).
 
 use super::*;
+use std::path::{Path, PathBuf};
 
 // ---------------------------------------------------------------------------------------
 // Parser
@@ -83,17 +84,18 @@ impl<T> Attr<T> {
     }
 }
 
-/// Reads the deferred value at `span` with `item`; it must end where it was found to.
+/// Reads the deferred value whose text (from its `[`) is `text`, on line `line` on, with
+/// `item`; it must end where its text does.
 fn read_deferred<'t, T>(
     text: &'t str,
-    span: Span,
+    line: usize,
     item: impl Fn(&mut Parser<'t>) -> Result<T>,
 ) -> Result<T> {
     let mut p = Parser {
         lx: Lexer {
             text,
-            pos: span.start,
-            line: span.line,
+            pos: 0,
+            line,
             peeked: None,
         },
         mesh: None,
@@ -101,11 +103,8 @@ fn read_deferred<'t, T>(
         defer: false,
     };
     let v = item(&mut p)?;
-    if p.lx.peeked.is_some() || p.lx.pos != span.end {
-        return Err(err_at(
-            span.line,
-            "the array ends where its brackets do not",
-        ));
+    if p.lx.peeked.is_some() || p.lx.pos != text.len() {
+        return Err(err_at(line, "the array ends where its brackets do not"));
     }
     Ok(v)
 }
@@ -780,13 +779,14 @@ pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> 
 }
 
 /// A `.usda` layer whose mesh's sampled arrays are found by their brackets and not read:
-/// each frame is read when it is asked for ([`UsdLayer::frame`]), from the text it keeps.
-/// A frame source then holds the text, not every frame, and reads frames in parallel; a
-/// farm task converts only its own frames' numbers. A malformed array is an error when
-/// its frame is read.
+/// each frame is read when it is asked for ([`UsdLayer::frame`]), from the text it keeps
+/// ([`UsdLayer::parse`]) or from its file ([`UsdLayer::parse_file`]). A frame source
+/// then holds neither every frame nor the text, and reads frames in parallel; a farm task
+/// converts only its own frames' numbers. A malformed array is an error when its frame is
+/// read.
 #[derive(Debug)]
 pub struct UsdLayer {
-    text: String,
+    text: LayerText,
     /// Stage metadata (USD's fallbacks where unauthored); `prim_name` is the mesh's name.
     pub stage: UsdStage,
     /// The mesh prim's path.
@@ -798,19 +798,48 @@ pub struct UsdLayer {
     normals: Option<Vec3Attr>,
 }
 
+/// Where a layer's deferred arrays are read from.
+#[derive(Debug)]
+enum LayerText {
+    /// The text itself (after any byte order mark).
+    Held(String),
+    /// The file the text was read from: `skip` bytes (a byte order mark) before the text
+    /// the spans count in, `len` bytes in all when it was parsed.
+    File { path: PathBuf, skip: u64, len: u64 },
+}
+
 impl UsdLayer {
-    /// Parses `text` (see the module docs for what is read), leaving the sampled arrays.
-    pub fn parse(mut text: String) -> Result<Self> {
-        // Spans are offsets into the text the lexer reads, after any byte order mark.
-        if text.starts_with('\u{feff}') {
-            text.drain(..'\u{feff}'.len_utf8());
-        }
-        let (stage, mut mesh) = parse_structure(&text, true)?;
+    /// Parses `text` (see the module docs for what is read), leaving the sampled arrays,
+    /// and keeps it to read them from.
+    pub fn parse(text: String) -> Result<Self> {
+        let (text, _) = without_bom(text);
+        let mut layer = Self::parse_str(&text)?;
+        layer.text = LayerText::Held(text);
+        Ok(layer)
+    }
+
+    /// [`UsdLayer::parse`] of `text`, the contents of the file at `path`, which is not
+    /// kept: frames read their arrays from the file. A file whose size has changed when a
+    /// frame is read is an error (one rewritten at the same size is not detected).
+    pub fn parse_file(path: &Path, text: String) -> Result<Self> {
+        let len = text.len() as u64;
+        let (text, skip) = without_bom(text);
+        let mut layer = Self::parse_str(&text)?;
+        layer.text = LayerText::File {
+            path: path.to_path_buf(),
+            skip,
+            len,
+        };
+        Ok(layer)
+    }
+
+    fn parse_str(text: &str) -> Result<Self> {
+        let (stage, mut mesh) = parse_structure(text, true)?;
         let (times, normals) = prepare(&mut mesh, stage.start)?;
         Ok(Self {
             prim_path: mesh.path.clone(),
             transformed: mesh.transformed,
-            text,
+            text: LayerText::Held(String::new()),
             stage,
             times,
             mesh,
@@ -831,41 +860,98 @@ impl UsdLayer {
                 self.times.len()
             )));
         };
-        let text = self.text.as_str();
-        let (vecs, ints) = (Parser::vec3_array, Parser::int_array);
-        let m = &self.mesh;
+        let mut file = None;
+        let mut at = |a: &Vec3Attr| self.value_at(a, t, &mut file, |p| p.vec3_array());
+        let points = at(&self.mesh.points)?;
+        let velocities = at(&self.mesh.velocities)?;
         let normals = match &self.normals {
-            Some(n) => value_at(n, t, text, vecs)?,
+            Some(n) => at(n)?,
             None => None,
         };
-        assemble(
-            m,
-            t,
-            value_at(&m.points, t, text, vecs)?,
-            value_at(&m.counts, t, text, ints)?,
-            value_at(&m.indices, t, text, ints)?,
-            normals,
-            value_at(&m.velocities, t, text, vecs)?,
-        )
+        let m = &self.mesh;
+        let counts = self.value_at(&m.counts, t, &mut file, |p| p.int_array())?;
+        let indices = self.value_at(&m.indices, t, &mut file, |p| p.int_array())?;
+        assemble(m, t, points, counts, indices, normals, velocities)
+    }
+
+    /// The value of `a` at time `t`: a deferred sample read by `item` (from the file
+    /// opened into `file` at the first such read), a read one cloned.
+    fn value_at<T: Clone>(
+        &self,
+        a: &Attr<T>,
+        t: f64,
+        file: &mut Option<std::fs::File>,
+        item: impl for<'x> Fn(&mut Parser<'x>) -> Result<T>,
+    ) -> Result<Option<T>> {
+        let span = match a.source(t) {
+            Some(k) => match a.samples.get(k).map(|s| &s.1) {
+                Some(Sample::Read(v)) => return Ok(v.clone()),
+                Some(Sample::Deferred(span)) => *span,
+                None => return Ok(None),
+            },
+            None => return Ok(a.default.clone().flatten()),
+        };
+        match &self.text {
+            LayerText::Held(text) => {
+                let s = text.get(span.start..span.end).unwrap_or("");
+                read_deferred(s, span.line, item).map(Some)
+            }
+            LayerText::File { path, skip, len } => {
+                let s = read_span(path, *skip, *len, span, file)?;
+                read_deferred(&s, span.line, item).map(Some)
+            }
+        }
     }
 }
 
-/// The value of `a` at time `t`: a deferred sample read from `text` by `item`, a read one
-/// cloned.
-fn value_at<'t, T: Clone>(
-    a: &Attr<T>,
-    t: f64,
-    text: &'t str,
-    item: fn(&mut Parser<'t>) -> Result<T>,
-) -> Result<Option<T>> {
-    match a.source(t) {
-        Some(k) => match a.samples.get(k).map(|s| &s.1) {
-            Some(Sample::Read(v)) => Ok(v.clone()),
-            Some(Sample::Deferred(span)) => read_deferred(text, *span, item).map(Some),
-            None => Ok(None),
-        },
-        None => Ok(a.default.clone().flatten()),
+/// `text` without its byte order mark, if any, and the mark's length.
+fn without_bom(mut text: String) -> (String, u64) {
+    let bom = '\u{feff}';
+    if text.starts_with(bom) {
+        text.drain(..bom.len_utf8());
+        return (text, bom.len_utf8() as u64);
     }
+    (text, 0)
+}
+
+/// The text of `span` in the file at `path` (`skip` bytes before the text, `len` in all),
+/// opened into `file` on the first read.
+fn read_span(
+    path: &Path,
+    skip: u64,
+    len: u64,
+    span: Span,
+    file: &mut Option<std::fs::File>,
+) -> Result<String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |e: std::io::Error| Error::io(path, e);
+    let f = match file {
+        Some(f) => f,
+        None => {
+            let f = std::fs::File::open(path).map_err(io)?;
+            let now = f.metadata().map_err(io)?.len();
+            if now != len {
+                return Err(Error::malformed(
+                    FMT,
+                    format!("the file changed since it was opened ({len} bytes, now {now})"),
+                )
+                .with_path(path));
+            }
+            file.insert(f)
+        }
+    };
+    f.seek(SeekFrom::Start(skip + span.start as u64))
+        .map_err(io)?;
+    let mut bytes = vec![0u8; span.end.saturating_sub(span.start)];
+    f.read_exact(&mut bytes).map_err(io)?;
+    String::from_utf8(bytes).map_err(|_| {
+        Error::malformed(
+            FMT,
+            "the file changed since it was opened (not text where it was)",
+        )
+        .with_element(Element::Line(span.line))
+        .with_path(path)
+    })
 }
 
 /// The layer metadata and the mesh prim of `text`; with `defer`, the mesh's sampled

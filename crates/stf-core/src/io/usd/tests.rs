@@ -560,6 +560,15 @@ fn assert_layer_reads_as_parse(name: &str, text: &str) {
     for (a, b) in frames.iter().zip(&whole.frames) {
         assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name} at {}", b.time);
     }
+    // Read back from its file, the text not kept.
+    let path = std::env::temp_dir().join(format!("stf-layer-{}-{name}.usda", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let layer = UsdLayer::parse_file(&path, text.to_string()).unwrap();
+    for (k, b) in whole.frames.iter().enumerate() {
+        let a = layer.frame(k).unwrap();
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name} from its file");
+    }
+    let _ = std::fs::remove_file(&path);
 }
 
 #[test]
