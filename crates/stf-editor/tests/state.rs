@@ -31,6 +31,17 @@ fn settle(s: &mut EditorState) {
     settle_state(s, Duration::from_secs(600), |_| {});
 }
 
+/// Picks feature `id` alone and copies it, the clip made.
+fn copy_feature(s: &mut EditorState, id: stf_core::FeatureId) {
+    s.apply(Command::Pick {
+        feature: id,
+        add: false,
+    })
+    .unwrap();
+    s.apply(Command::Copy).unwrap();
+    settle(s);
+}
+
 /// What `stf apply` writes for the project saved at `saved`, file name → bytes.
 fn apply(saved: &Path, dir: &Path) -> Vec<(String, Vec<u8>)> {
     let project = Project::read(saved).unwrap();
@@ -345,13 +356,7 @@ fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
     assert_eq!(s.project_frame(0), 1001);
     let set = s.features().cloned().unwrap();
     let ball = common::falling_ball(&set);
-    s.apply(Command::Pick {
-        feature: ball.id,
-        add: false,
-    })
-    .unwrap();
-    s.apply(Command::Copy).unwrap();
-    settle(&mut s);
+    copy_feature(&mut s, ball.id);
     // Pasted at the fourth frame: the project names it 1004.
     s.apply(Command::SetFrame(3)).unwrap();
     let clip = s.clip(s.current_clip.as_ref().unwrap()).unwrap();
@@ -429,13 +434,7 @@ fn a_paste_that_cannot_be_placed_is_said_once_and_not_retried() {
         .filter(|f| !f.frames[0].closed)
         .max_by(|a, b| a.frames[0].area.total_cmp(&b.frames[0].area))
         .unwrap();
-    s.apply(Command::Pick {
-        feature: pool.id,
-        add: false,
-    })
-    .unwrap();
-    s.apply(Command::Copy).unwrap();
-    settle(&mut s);
+    copy_feature(&mut s, pool.id);
     let clip = s.clip(s.current_clip.as_ref().unwrap()).unwrap();
     assert!(clip.base().is_some(), "the copied clip has a base stamp");
     // Twenty metres above the pool: no surface within four times the stamp's size.
