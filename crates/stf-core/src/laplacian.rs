@@ -187,7 +187,17 @@ impl FrameGeometry {
             return Columns::appended(n, chunks).into_geometry();
         }
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
-        let mut out = Columns::sized(row_offsets(mesh, &vt, &order));
+        // Vertices numbered in the order the triangles first use them (as most surface
+        // extractors write them) are grouped in their own order: their rows are appended
+        // as made, without counting them first and placing them after.
+        let in_order = order.iter().enumerate().all(|(i, &v)| i == v as usize);
+        let mut out = if in_order {
+            // Room for every row of a closed or once-bounded star; what is not written is
+            // never touched (nor resident).
+            Columns::reserved(n, vt.triangles.len() + n)
+        } else {
+            Columns::sized(row_offsets(mesh, &vt, &order))
+        };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
         let mut local = vec![0u32; mesh.triangles.len()];
@@ -207,7 +217,12 @@ impl FrameGeometry {
             tg.refill(mesh, &ids);
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
-            out.place(vs, block_rows(&vt, &tg, slot, vs.len(), vertex, parallel));
+            let rows = block_rows(&vt, &tg, slot, vs.len(), vertex, parallel);
+            if in_order {
+                out.append(rows);
+            } else {
+                out.place(vs, rows);
+            }
         }
         out.into_geometry()
     }
@@ -228,30 +243,41 @@ impl Columns {
     /// The rows of every vertex, in vertex order.
     fn appended(n: usize, chunks: Vec<Rows>) -> Self {
         let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
-        let mut out = Columns {
-            offsets: Vec::with_capacity(n + 1),
+        let mut out = Self::reserved(n, nnz);
+        out.append(chunks);
+        out
+    }
+
+    /// No rows yet, room for `n` vertices' and `nnz` entries.
+    fn reserved(n: usize, nnz: usize) -> Self {
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        Columns {
+            offsets,
             neighbors: Vec::with_capacity(nnz),
             weights: Vec::with_capacity(nnz),
             diffusion_weights: Vec::with_capacity(nnz),
             areas: Vec::with_capacity(n),
             normals: Vec::with_capacity(n),
             closed_star: Vec::with_capacity(n),
-        };
-        out.offsets.push(0);
-        let mut acc = 0u32;
+        }
+    }
+
+    /// Appends the rows `chunks` of the vertices after the last one appended.
+    fn append(&mut self, chunks: Vec<Rows>) {
+        let mut acc = self.offsets.last().copied().unwrap_or(0);
         for c in chunks {
             for l in c.lens {
                 acc += l;
-                out.offsets.push(acc);
+                self.offsets.push(acc);
             }
-            out.neighbors.extend_from_slice(&c.nbrs);
-            out.weights.extend_from_slice(&c.weights);
-            out.diffusion_weights.extend_from_slice(&c.diffusion);
-            out.areas.extend_from_slice(&c.areas);
-            out.normals.extend_from_slice(&c.normals);
-            out.closed_star.extend_from_slice(&c.closed);
+            self.neighbors.extend_from_slice(&c.nbrs);
+            self.weights.extend_from_slice(&c.weights);
+            self.diffusion_weights.extend_from_slice(&c.diffusion);
+            self.areas.extend_from_slice(&c.areas);
+            self.normals.extend_from_slice(&c.normals);
+            self.closed_star.extend_from_slice(&c.closed);
         }
-        out
     }
 
     /// Zeroed columns for the rows at `offsets`, to be [`Columns::place`]d in any order.
@@ -879,7 +905,29 @@ mod tests {
         odd.positions.push(glam::Vec3::splat(5.0));
         odd.triangles.push([3, 4, k]);
         odd.triangles.push([0, 1, k]);
-        for mesh in [grid, shuffled, icosphere(1.0, 5), odd] {
+        // The shuffled grid numbered again in the order its triangles first use its
+        // vertices: its rows are appended as made, the others' counted and placed.
+        let mut first_use = vec![u32::MAX; n];
+        let mut next = 0;
+        for &v in shuffled.triangles.iter().flatten() {
+            if first_use[v as usize] == u32::MAX {
+                first_use[v as usize] = next;
+                next += 1;
+            }
+        }
+        let mut in_order = shuffled.clone();
+        for (old, &new) in first_use.iter().enumerate() {
+            in_order.positions[new as usize] = shuffled.positions[old];
+        }
+        for t in in_order.triangles.iter_mut() {
+            *t = t.map(|v| first_use[v as usize]);
+        }
+        let identity = |m: &TriMesh, block: usize| {
+            let (order, _) = by_first_triangle(&VertexTriangles::build(m), 2 * block);
+            order.iter().enumerate().all(|(i, &v)| i == v as usize)
+        };
+        assert!(identity(&in_order, CHUNK) && !identity(&shuffled, CHUNK));
+        for mesh in [grid, shuffled, in_order, icosphere(1.0, 5), odd] {
             let whole = FrameGeometry::build_by_blocks(&mesh, usize::MAX);
             // Blocks are whole chunks: every mesh here spans two blocks or more.
             for block in [CHUNK, 2 * CHUNK] {
