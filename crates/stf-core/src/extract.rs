@@ -18,7 +18,7 @@ use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
 use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::{Aabb, Repairs, TriMesh};
-use crate::segment::frame_features;
+use crate::segment::frame_features_renumbered;
 
 /// Every parameter of extraction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -283,9 +283,52 @@ pub fn analyze_frame(
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
-    let geometry = FrameGeometry::build(mesh);
+    analyze_valid_frame(mesh, None, t, params, run)
+}
+
+/// Vertices above which a frame read for extraction is numbered again by first use
+/// before its analysis (ARCHITECTURE.md D20): below, a frame's arrays stay in cache.
+const RENUMBER_MIN: usize = 1 << 16;
+
+/// [`analyze_frame`] of a frame that is not needed after: a large one numbered otherwise
+/// than by first use is numbered so first, for memory locality, with the same result bit
+/// for bit.
+pub fn analyze_owned_frame(
+    mesh: TriMesh,
+    t: usize,
+    params: &ExtractParams,
+    run: &Run,
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    mesh.validate()?;
+    let order = if mesh.vertex_count() > RENUMBER_MIN {
+        crate::mesh::order::first_use_order(&mesh)
+    } else {
+        None
+    };
+    match order {
+        Some(new_of) => {
+            let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
+            drop(new_of);
+            analyze_valid_frame(&m, Some(&old_of), t, params, run)
+        }
+        None => analyze_valid_frame(&mesh, None, t, params, run),
+    }
+}
+
+/// The analysis of a validated frame, numbered again from `old_of` when given.
+fn analyze_valid_frame(
+    mesh: &TriMesh,
+    old_of: Option<&[u32]>,
+    t: usize,
+    params: &ExtractParams,
+    run: &Run,
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    let geometry = match old_of {
+        Some(o) => FrameGeometry::build_renumbered(mesh, o),
+        None => FrameGeometry::build(mesh),
+    };
     let region = select_region(mesh, &geometry, t, &params.detect, run)?;
-    let mut feats = frame_features(mesh, &geometry, &region, t);
+    let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
         f.component = k;
@@ -357,7 +400,7 @@ pub(crate) fn analyze_frames(
         .map(|t| {
             run.check()?;
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) = analyze_frame(&mesh, t, params, run)
+            let (mut s, f) = analyze_owned_frame(mesh, t, params, run)
                 .map_err(|e| e.with_frame(source.frame_number(t)))?;
             s.repairs = repairs;
             (run.progress)();
@@ -522,6 +565,56 @@ mod tests {
     use super::*;
     use crate::synth::icosphere;
     use glam::Vec3;
+
+    /// A large frame numbered otherwise than by first use is numbered again before its
+    /// analysis: the same summary and frame features, bit for bit, as without.
+    #[test]
+    fn a_renumbered_frame_gives_the_features_of_the_frame_as_numbered() {
+        // A rippled sphere of 164k vertices with its vertices shuffled, two droplets, a
+        // fin (a third face on an edge) and an isolated vertex.
+        let mut m = icosphere(1.0, 7);
+        for p in m.positions.iter_mut() {
+            *p *= 1.0 + 0.1 * (23.0 * p.x).sin() * (17.0 * p.y).cos() * (13.0 * p.z).sin();
+        }
+        for (c, r) in [
+            (Vec3::new(2.5, 0.0, 0.0), 0.1),
+            (Vec3::new(0.0, 2.5, 0.3), 0.07),
+        ] {
+            let mut d = icosphere(r, 3);
+            for p in d.positions.iter_mut() {
+                *p += c;
+            }
+            m.append(&d);
+        }
+        let [a, b, _] = m.triangles[100];
+        m.positions.push(Vec3::new(0.0, 0.0, 1.4));
+        m.triangles.push([a, b, m.positions.len() as u32 - 1]);
+        m.positions.push(Vec3::splat(7.0));
+        let n = m.positions.len();
+        let order: Vec<usize> = (0..n).map(|i| (i * 104_729) % n).collect();
+        let mut new_of = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            new_of[old] = new as u32;
+        }
+        let mut shuffled = m.clone();
+        shuffled.positions = order.iter().map(|&o| m.positions[o]).collect();
+        for t in shuffled.triangles.iter_mut() {
+            *t = t.map(|v| new_of[v as usize]);
+        }
+        assert!(n > RENUMBER_MIN);
+        assert!(crate::mesh::order::first_use_order(&shuffled).is_some());
+        let params = ExtractParams {
+            min_vertices: 1,
+            ..Default::default()
+        };
+        let run = Run::default();
+        let (s0, f0) = analyze_frame(&shuffled, 3, &params, &run).unwrap();
+        let (s1, f1) = analyze_owned_frame(shuffled, 3, &params, &run).unwrap();
+        assert!(f0.len() >= 3, "{} features", f0.len());
+        assert!(f0.iter().any(|f| f.closed), "the droplets are closed");
+        assert_eq!(s0, s1);
+        assert_eq!(f0, f1);
+    }
 
     /// Zero-area triangles, a non-manifold edge, duplicate and isolated vertices together:
     /// extraction gives finite measures and no panic.

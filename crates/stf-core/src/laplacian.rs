@@ -155,7 +155,7 @@ pub struct FrameGeometry {
 /// Vertices whose rows are gathered together in [`FrameGeometry::build`]: the quantities of
 /// the triangles of one block at a time are held (about 9 MB), not those of the whole mesh
 /// (140 MB at a million vertices, ARCHITECTURE.md D20).
-const BLOCK: usize = 1 << 16;
+const BLOCK: usize = 1 << 15;
 
 /// The rows of one chunk of vertices.
 struct Rows {
@@ -171,18 +171,28 @@ struct Rows {
 impl FrameGeometry {
     /// The geometry of `mesh` (of large meshes in parallel, by chunks of vertices).
     pub fn build(mesh: &TriMesh) -> Self {
-        Self::build_by_blocks(mesh, BLOCK)
+        Self::build_by_blocks(mesh, BLOCK, &|j| j)
+    }
+
+    /// [`FrameGeometry::build`] of a mesh numbered again (by [`crate::mesh::order`]), each
+    /// row in the order of its neighbours' former indices `old_of`: the rows, and so every
+    /// sum over them, are those of the mesh as it was numbered, entry for entry.
+    pub fn build_renumbered(mesh: &TriMesh, old_of: &[u32]) -> Self {
+        Self::build_by_blocks(mesh, BLOCK, &|j| {
+            old_of.get(j as usize).copied().unwrap_or(j)
+        })
     }
 
     /// [`FrameGeometry::build`] with the triangle quantities of about `block` vertices at a
-    /// time; the result does not depend on `block`.
-    fn build_by_blocks(mesh: &TriMesh, block: usize) -> Self {
+    /// time, each row ascending by `key` of its neighbours (a one-to-one map); the result
+    /// does not depend on `block`.
+    fn build_by_blocks(mesh: &TriMesh, block: usize, key: &(impl Fn(u32) -> u32 + Sync)) -> Self {
         let n = mesh.positions.len();
         let vt = VertexTriangles::build(mesh);
         let parallel = n > PAR_MIN;
         if n <= block {
             let tg = TriangleGeometry::build(mesh);
-            let chunks = block_rows(&vt, &tg, |t| t as usize, n, |k| k, parallel);
+            let chunks = block_rows(&vt, &tg, |t| t as usize, n, |k| k, key, parallel);
             drop(tg);
             return Columns::appended(n, chunks).into_geometry();
         }
@@ -191,12 +201,14 @@ impl FrameGeometry {
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
         let in_order = order.iter().enumerate().all(|(i, &v)| i == v as usize);
-        let mut out = if in_order {
-            // Room for every row of a closed or once-bounded star; what is not written is
+        let (order, mut out) = if in_order {
+            // The identity is not kept (each block's vertices are a range), and there is
+            // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
-            Columns::reserved(n, vt.triangles.len() + n)
+            (None, Columns::reserved(n, vt.triangles.len() + n))
         } else {
-            Columns::sized(row_offsets(mesh, &vt, &order))
+            let offsets = row_offsets(mesh, &vt, &order);
+            (Some(order), Columns::sized(offsets))
         };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
@@ -205,8 +217,16 @@ impl FrameGeometry {
         let mut tg = TriangleGeometry {
             triangles: Vec::new(),
         };
+        let mut range = Vec::new();
         for w in starts.windows(2) {
-            let vs = &order[w[0]..w[1]];
+            let vs = match &order {
+                Some(o) => &o[w[0]..w[1]],
+                None => {
+                    range.clear();
+                    range.extend(w[0] as u32..w[1] as u32);
+                    &range[..]
+                }
+            };
             ids.clear();
             for &t in vs.iter().flat_map(|&v| vt.of(v as usize)) {
                 if ids.get(local[t as usize] as usize) != Some(&t) {
@@ -217,7 +237,7 @@ impl FrameGeometry {
             tg.refill(mesh, &ids);
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
-            let rows = block_rows(&vt, &tg, slot, vs.len(), vertex, parallel);
+            let rows = block_rows(&vt, &tg, slot, vs.len(), vertex, key, parallel);
             if in_order {
                 out.append(rows);
             } else {
@@ -407,20 +427,21 @@ fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usiz
 }
 
 /// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
-/// quantities at `tg[slot(t)]`.
+/// quantities at `tg[slot(t)]`, each ascending by `key`.
 fn block_rows(
     vt: &VertexTriangles,
     tg: &TriangleGeometry,
     slot: impl Fn(u32) -> usize + Sync,
     count: usize,
     vertex: impl Fn(usize) -> usize + Sync,
+    key: &(impl Fn(u32) -> u32 + Sync),
     parallel: bool,
 ) -> Vec<Rows> {
     let k = count.div_ceil(CHUNK);
     let one = |c: usize| {
         let lo = c * CHUNK;
         let vs = (lo..(lo + CHUNK).min(count)).map(&vertex);
-        gather_rows(vt, tg, &slot, vs, LINEAR_DEDUP_MAX)
+        gather_rows(vt, tg, &slot, vs, key, LINEAR_DEDUP_MAX)
     };
     if parallel {
         (0..k).into_par_iter().map(one).collect()
@@ -463,14 +484,15 @@ impl StackRow {
         }
     }
 
-    /// Sorts the entries by neighbour (distinct, so the order is unique).
+    /// Sorts the entries by `key` of their neighbour (one-to-one, so the order is unique).
     #[inline(always)]
-    fn sort(&mut self) {
+    fn sort(&mut self, key: impl Fn(u32) -> u32) {
         let len = self.len.min(self.nbrs.len());
         for k in 1..len {
             let (j, w, c) = (self.nbrs[k], self.weights[k], self.faces[k]);
+            let kj = key(j);
             let mut m = k;
-            while m > 0 && self.nbrs[m - 1] > j {
+            while m > 0 && key(self.nbrs[m - 1]) > kj {
                 self.nbrs[m] = self.nbrs[m - 1];
                 self.weights[m] = self.weights[m - 1];
                 self.faces[m] = self.faces[m - 1];
@@ -494,7 +516,7 @@ fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
     }
 }
 
-/// Appends one finished row (ascending by neighbour) to `out`. Its sums first, then each
+/// Appends one finished row (in its neighbours' key order) to `out`. Its sums first, then each
 /// column at once: pushed one entry at a time, the running sum waited on its own store
 /// and reload at every entry.
 #[inline(always)]
@@ -522,7 +544,8 @@ fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry> + Clone, area: f
     out.closed.push(closed && len > 0);
 }
 
-/// The rows of the vertices `vs`, their triangles' quantities at `tg[slot(t)]`; rows of
+/// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
+/// quantities at `tg[slot(t)]`; rows of
 /// at most `linear_max` triangles (capped at [`LINEAR_DEDUP_MAX`]) are merged by linear
 /// search, the others by a sort.
 fn gather_rows(
@@ -530,6 +553,7 @@ fn gather_rows(
     tg: &TriangleGeometry,
     slot: &impl Fn(u32) -> usize,
     vs: impl ExactSizeIterator<Item = usize>,
+    key: &impl Fn(u32) -> u32,
     linear_max: usize,
 ) -> Rows {
     let m = vs.len();
@@ -566,7 +590,7 @@ fn gather_rows(
                 area += q.area[i];
                 normal += q.cross;
             }
-            stack.sort();
+            stack.sort(key);
             let len = stack.len.min(stack.nbrs.len());
             let entries = stack.nbrs[..len]
                 .iter()
@@ -586,7 +610,7 @@ fn gather_rows(
             normal += q.cross;
         }
         // Stable: equal neighbours keep the incidence order of their contributions.
-        faces.sort_by_key(|e| e.0);
+        faces.sort_by_key(|e| key(e.0));
         row.clear();
         for &(j, w, _) in &faces {
             match row.last_mut() {
@@ -859,7 +883,7 @@ mod tests {
         let vt = VertexTriangles::build(&m);
         let tg = TriangleGeometry::build(&m);
         let n = m.positions.len();
-        let rows = |linear_max| gather_rows(&vt, &tg, &|t| t as usize, 0..n, linear_max);
+        let rows = |linear_max| gather_rows(&vt, &tg, &|t| t as usize, 0..n, &|j| j, linear_max);
         let (search, sort) = (rows(usize::MAX), rows(0));
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(search.lens, sort.lens);
@@ -876,6 +900,55 @@ mod tests {
             e += l as usize;
         }
         assert_eq!(search.lens[apex as usize], 40);
+    }
+
+    /// The rows of a mesh numbered again, in its former indices' order, are the rows of
+    /// the mesh as it was numbered, entry for entry and bit for bit.
+    #[test]
+    fn rows_of_a_renumbered_mesh_are_the_rows_as_numbered() {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
+        for p in grid.positions.iter_mut() {
+            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+        }
+        // A fin, so that one row is merged by the sort, and a star of 40 faces.
+        let [a, b, _] = grid.triangles[77];
+        grid.positions.push(glam::Vec3::new(0.5, 0.5, 0.4));
+        grid.triangles.push([a, b, grid.positions.len() as u32 - 1]);
+        for mesh in [grid, icosphere(1.0, 2)] {
+            let before = FrameGeometry::build(&mesh);
+            // Blocks of the renumbered mesh: one block and several.
+            let new_of: Vec<u32> = {
+                let n = mesh.positions.len() as u32;
+                (0..n).map(|v| (v * 7919) % n).collect()
+            };
+            let (r, old_of) = crate::mesh::order::renumbered(mesh.clone(), &new_of);
+            for block in [usize::MAX, CHUNK] {
+                let key = |j: u32| old_of[j as usize];
+                let after = FrameGeometry::build_by_blocks(&r, block, &key);
+                let (lb, la) = (&before.laplacian, &after.laplacian);
+                for (new, &old) in old_of.iter().enumerate() {
+                    let (ro, rn) = (lb.adjacency.range(old as usize), la.adjacency.range(new));
+                    let mapped: Vec<u32> = la.adjacency.neighbors[rn.clone()]
+                        .iter()
+                        .map(|&j| old_of[j as usize])
+                        .collect();
+                    assert_eq!(mapped, lb.adjacency.neighbors[ro.clone()], "vertex {old}");
+                    assert_eq!(bits(&la.weights[rn.clone()]), bits(&lb.weights[ro.clone()]));
+                    assert_eq!(
+                        bits(&la.diffusion_weights[rn]),
+                        bits(&lb.diffusion_weights[ro])
+                    );
+                    assert_eq!(la.areas[new].to_bits(), lb.areas[old as usize].to_bits());
+                    let (na, nb) = (after.normals[new], before.normals[old as usize]);
+                    assert_eq!(
+                        na.to_array().map(f32::to_bits),
+                        nb.to_array().map(f32::to_bits)
+                    );
+                    assert_eq!(after.closed_star[new], before.closed_star[old as usize]);
+                }
+            }
+        }
     }
 
     #[test]
@@ -928,11 +1001,11 @@ mod tests {
         };
         assert!(identity(&in_order, CHUNK) && !identity(&shuffled, CHUNK));
         for mesh in [grid, shuffled, in_order, icosphere(1.0, 5), odd] {
-            let whole = FrameGeometry::build_by_blocks(&mesh, usize::MAX);
+            let whole = FrameGeometry::build_by_blocks(&mesh, usize::MAX, &|j| j);
             // Blocks are whole chunks: every mesh here spans two blocks or more.
             for block in [CHUNK, 2 * CHUNK] {
                 assert!(mesh.vertex_count() > block);
-                let by = FrameGeometry::build_by_blocks(&mesh, block);
+                let by = FrameGeometry::build_by_blocks(&mesh, block, &|j| j);
                 assert!(
                     same_bits(&whole, &by),
                     "{} vertices, block {block}",

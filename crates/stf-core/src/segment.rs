@@ -56,9 +56,30 @@ pub fn frame_features(
     r: &Region,
     frame: usize,
 ) -> Vec<FrameFeature> {
+    frame_features_renumbered(mesh, geometry, r, frame, None)
+}
+
+/// [`frame_features`] of a mesh numbered again ([`crate::mesh::order`]) with `old_of`, the
+/// former index of each vertex: the features of the mesh as it was numbered, bit for bit
+/// (vertices in their former indices, components numbered and measures summed in their
+/// former order).
+pub fn frame_features_renumbered(
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    r: &Region,
+    frame: usize,
+    old_of: Option<&[u32]>,
+) -> Vec<FrameFeature> {
     let lap = &geometry.laplacian;
     let adj = &lap.adjacency;
-    let comps = components(adj, r);
+    let mut comps = components(adj, r);
+    if let Some(old_of) = old_of {
+        let old = |v: &u32| old_of.get(*v as usize).copied().unwrap_or(*v);
+        for c in comps.iter_mut() {
+            c.sort_unstable_by_key(old);
+        }
+        comps.sort_unstable_by_key(|c| c.first().map(old));
+    }
     // A component is closed iff no vertex has a neighbour outside it (so it is a whole
     // connected piece of the mesh) and every edge at its vertices has two faces.
     let closed: Vec<bool> = comps
@@ -106,6 +127,13 @@ pub fn frame_features(
                 acc / area
             } else {
                 mean / vertices.len() as f64
+            };
+            let vertices = match old_of {
+                Some(o) => vertices
+                    .iter()
+                    .map(|&v| o.get(v as usize).copied().unwrap_or(v))
+                    .collect(),
+                None => vertices,
             };
             FrameFeature {
                 frame,

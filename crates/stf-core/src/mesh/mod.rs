@@ -10,6 +10,7 @@
 pub mod adjacency;
 pub mod attributes;
 pub mod measures;
+pub mod order;
 pub mod refine;
 pub mod subdivide;
 pub mod weld;

@@ -1,0 +1,100 @@
+//! Vertex order by first use: a mesh's vertices numbered again in the order its triangles
+//! first name them.
+//!
+//! Surface extractors write vertices in about that order, and the per-frame geometry reads
+//! such a mesh block by block from memory it has just read (ARCHITECTURE.md D20). A mesh
+//! numbered otherwise (`stf subdivide` numbers new vertices after the old ones) makes every
+//! per-vertex pass wait on memory; [`first_use_order`] finds the order and
+//! [`renumbered`] applies it. Triangles keep their order and their corners' order, so each
+//! vertex keeps its incident triangles in the same order; vertices no triangle uses come
+//! after the used ones, in their own order.
+
+use super::TriMesh;
+
+/// The new index of each vertex of `mesh` by first use, or `None` when the mesh is
+/// numbered so already. Indices must be in range (a validated mesh).
+pub fn first_use_order(mesh: &TriMesh) -> Option<Vec<u32>> {
+    let n = mesh.positions.len();
+    let mut new_of = vec![u32::MAX; n];
+    let mut next = 0u32;
+    let mut same = true;
+    for &v in mesh.triangles.iter().flatten() {
+        let Some(slot) = new_of.get_mut(v as usize) else {
+            continue;
+        };
+        if *slot == u32::MAX {
+            same &= next == v;
+            *slot = next;
+            next += 1;
+        }
+    }
+    for (v, slot) in new_of.iter_mut().enumerate() {
+        if *slot == u32::MAX {
+            same &= next as usize == v;
+            *slot = next;
+            next += 1;
+        }
+    }
+    (!same).then_some(new_of)
+}
+
+/// `mesh` with vertex `v` moved to `new_of[v]` (a permutation, as [`first_use_order`]
+/// gives), and the old index of each new vertex.
+pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
+    let n = mesh.positions.len();
+    let mut old_of = vec![0u32; n];
+    for (old, &new) in new_of.iter().enumerate() {
+        if let Some(o) = old_of.get_mut(new as usize) {
+            *o = old as u32;
+        }
+    }
+    mesh.positions = old_of
+        .iter()
+        .map(|&old| mesh.positions[old as usize])
+        .collect();
+    for t in mesh.triangles.iter_mut() {
+        *t = t.map(|v| new_of.get(v as usize).copied().unwrap_or(v));
+    }
+    (mesh, old_of)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::icosphere;
+
+    #[test]
+    fn renumbering_by_first_use_is_a_permutation_that_keeps_every_triangle() {
+        let mut m = icosphere(1.0, 3);
+        // An unused vertex in the middle.
+        m.positions.insert(7, glam::Vec3::splat(9.0));
+        for t in m.triangles.iter_mut() {
+            *t = t.map(|v| if v >= 7 { v + 1 } else { v });
+        }
+        let new_of = first_use_order(&m).expect("an icosphere is not numbered by first use");
+        let (r, old_of) = renumbered(m.clone(), &new_of);
+        // A permutation, and its inverse.
+        let mut seen = vec![false; m.positions.len()];
+        for (old, &new) in new_of.iter().enumerate() {
+            assert!(!seen[new as usize]);
+            seen[new as usize] = true;
+            assert_eq!(old_of[new as usize] as usize, old);
+        }
+        // The same triangles, corners in the same order, in the same order.
+        for (a, b) in m.triangles.iter().zip(&r.triangles) {
+            assert_eq!(
+                a.map(|v| m.positions[v as usize]),
+                b.map(|v| r.positions[v as usize])
+            );
+        }
+        // Numbered by first use now (the unused vertex last), so nothing more to do.
+        assert_eq!(first_use_order(&r), None);
+        assert_eq!(*old_of.last().unwrap(), 7);
+        let firsts: Vec<u32> = r.triangles.iter().flatten().copied().collect();
+        let mut max = 0;
+        for v in firsts {
+            assert!(v <= max + 1);
+            max = max.max(v);
+        }
+    }
+}
