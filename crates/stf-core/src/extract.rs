@@ -307,9 +307,12 @@ pub fn analyze_owned_frame(
     };
     match order {
         Some(new_of) => {
+            // The box in the former order: of equal coordinates −0 and +0, the last wins.
+            let bbox = mesh.bounding_box();
             let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
             drop(new_of);
-            analyze_valid_frame(&m, Some(&old_of), t, params, run)
+            let (summary, feats) = analyze_valid_frame(&m, Some(&old_of), t, params, run)?;
+            Ok((FrameSummary { bbox, ..summary }, feats))
         }
         None => analyze_valid_frame(&mesh, None, t, params, run),
     }
@@ -614,6 +617,24 @@ mod tests {
         assert!(f0.iter().any(|f| f.closed), "the droplets are closed");
         assert_eq!(s0, s1);
         assert_eq!(f0, f1);
+        // A flat frame at z = ±0, shuffled: the box's −0 and +0 are those of the frame as
+        // numbered (equal as numbers, not as bits).
+        let mut flat = crate::synth::grid_plane(300, 300, 1.0, 0.0, 0);
+        for (k, p) in flat.positions.iter_mut().enumerate() {
+            p.z = if k % 3 == 0 { -0.0 } else { 0.0 };
+        }
+        let n = flat.positions.len();
+        let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+        let mut new_of = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            new_of[old] = new as u32;
+        }
+        let (flat, _) = crate::mesh::order::renumbered(flat, &new_of);
+        assert!(crate::mesh::order::first_use_order(&flat).is_some());
+        let (s0, _) = analyze_frame(&flat, 0, &params, &run).unwrap();
+        let (s1, _) = analyze_owned_frame(flat, 0, &params, &run).unwrap();
+        let bits = |b: &crate::mesh::Aabb| [b.min.z.to_bits(), b.max.z.to_bits()];
+        assert_eq!(bits(&s0.bbox), bits(&s1.bbox));
     }
 
     /// Zero-area triangles, a non-manifold edge, duplicate and isolated vertices together:

@@ -176,8 +176,9 @@ impl FrameGeometry {
 
     /// [`FrameGeometry::build`] of a mesh numbered again (by [`crate::mesh::order`]), each
     /// row in the order of its neighbours' former indices `old_of`: the rows, and so every
-    /// sum over them, are those of the mesh as it was numbered, entry for entry.
-    pub fn build_renumbered(mesh: &TriMesh, old_of: &[u32]) -> Self {
+    /// sum over them, are those of the mesh as it was numbered, entry for entry. (Rows do
+    /// not ascend by neighbour then, as [`VertexAdjacency`] otherwise has them.)
+    pub(crate) fn build_renumbered(mesh: &TriMesh, old_of: &[u32]) -> Self {
         Self::build_by_blocks(mesh, BLOCK, &|j| {
             old_of.get(j as usize).copied().unwrap_or(j)
         })
@@ -407,8 +408,11 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> 
 /// indices a triangle's corners fall in several blocks and it is computed in each.
 fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usize>) {
     let n = vt.offsets.len().saturating_sub(1);
-    let key = |v: usize| vt.of(v).first().map_or(0, |&t| t as usize / tblock);
-    let groups = (0..n).map(key).max().map_or(0, |k| k + 1);
+    // A vertex of no triangle goes in the last group, where a mesh numbered by first use
+    // has them (crate::mesh::order), so that such a mesh stays in its own order.
+    let used = |v: usize| vt.of(v).first().map(|&t| t as usize / tblock);
+    let groups = (0..n).filter_map(used).max().map_or(1, |k| k + 1);
+    let key = |v: usize| used(v).unwrap_or(groups - 1);
     let mut starts = vec![0usize; groups + 1];
     for v in 0..n {
         starts[key(v) + 1] += 1;

@@ -170,7 +170,7 @@ impl FrameSource for Renumbered {
         self.inner.load_attributed(t)
     }
     fn frame_number(&self, t: usize) -> i64 {
-        self.first + t as i64
+        self.first.saturating_add(t as i64)
     }
 }
 
@@ -242,7 +242,7 @@ impl UsdFrames {
         }
         Ok(Self {
             up: spec.up.unwrap_or(layer.stage.up_axis),
-            first: first + picked.start as i64,
+            first: first.saturating_add(picked.start as i64),
             layer,
             picked,
             weld,
@@ -291,7 +291,7 @@ fn first_frame_number(times: &[f64], path: &Path) -> i64 {
     if times
         .iter()
         .enumerate()
-        .any(|(k, &t)| t != (first + k as i64) as f64)
+        .any(|(k, &t)| t != first.saturating_add(k as i64) as f64)
     {
         log::warn!(
             "{}: the time samples are not one per frame from {first}; frames are numbered from {first} in sample order",
@@ -330,7 +330,7 @@ impl FrameSource for UsdFrames {
         Ok((m, r, attrs))
     }
     fn frame_number(&self, t: usize) -> i64 {
-        self.first + t as i64
+        self.first.saturating_add(t as i64)
     }
 }
 
@@ -473,6 +473,21 @@ mod tests {
         std::fs::write(&file, grown).unwrap();
         let e = broken.load(2).unwrap_err().to_string();
         assert!(e.contains("changed since it was opened"), "{e}");
+        // Nor one rewritten at the same size: one digit of frame 1002's points changed.
+        let text = std::fs::read_to_string(&file).unwrap();
+        let points = text.find("points.timeSamples").unwrap();
+        let at = points + text[points..].find("1002: [(").unwrap() + "1002: [(".len();
+        let digit = text[at..].find(|c: char| c.is_ascii_digit()).unwrap() + at;
+        let mut same_size = text.into_bytes();
+        same_size[digit] = if same_size[digit] == b'7' { b'8' } else { b'7' };
+        let opened = open(None).unwrap();
+        std::fs::write(&file, same_size).unwrap();
+        let e = opened.load(1).unwrap_err().to_string();
+        assert!(e.contains("changed since it was opened"), "{e}");
+        assert!(
+            opened.load(0).is_ok(),
+            "frame 1001's arrays are as they were"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

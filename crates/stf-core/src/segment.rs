@@ -63,7 +63,7 @@ pub fn frame_features(
 /// former index of each vertex: the features of the mesh as it was numbered, bit for bit
 /// (vertices in their former indices, components numbered and measures summed in their
 /// former order).
-pub fn frame_features_renumbered(
+pub(crate) fn frame_features_renumbered(
     mesh: &TriMesh,
     geometry: &FrameGeometry,
     r: &Region,

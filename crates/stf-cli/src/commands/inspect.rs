@@ -240,11 +240,8 @@ fn extract_partial(a: ExtractArgs) -> Result<()> {
 /// the last chunk of a farm job may run past the sequence's end.
 fn chunk_indices(r: FrameRange, first: i64, n: usize) -> Result<std::ops::Range<usize>> {
     let last = first.saturating_add(n as i64).saturating_sub(1);
-    let cut = if r.start as i64 <= last {
-        r.ending_by(last)
-    } else {
-        r
-    };
+    let within = (i128::from(first)..=i128::from(last)).contains(&(r.start as i128));
+    let cut = if within { r.ending_by(last) } else { r };
     cut.indices(first, n).context(format!("--frames {r}"))
 }
 

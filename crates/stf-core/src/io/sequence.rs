@@ -91,10 +91,12 @@ impl FrameRange {
     /// to the last one), or an error naming both ranges. The one conversion of frame
     /// numbers to indices: a sequence's `frames`, a USD file's and a farm chunk's.
     pub fn indices(&self, first: i64, len: usize) -> Result<std::ops::Range<usize>> {
-        let last = first.saturating_add(len as i64).saturating_sub(1);
-        let start = self.start as i64;
-        let end = self.end.map_or(last.saturating_add(1), |e| e as i64);
-        if start < first || end > last + 1 || start >= end {
+        // In i128, where no frame number or count can overflow.
+        let (first, n) = (i128::from(first), len as i128);
+        let start = self.start as i128;
+        let end = self.end.map_or(first + n, |e| e as i128);
+        if start < first || end > first + n || start >= end {
+            let last = first + n - 1;
             return Err(Error::invalid_parameter(format!(
                 "frames {start}..{end} are outside the sequence's frames {first}..={last}"
             )));
@@ -119,7 +121,7 @@ pub fn index_of_number(number: i64, first: i64, len: usize) -> Result<usize> {
     if t < 0 || t >= len as i64 {
         return Err(Error::invalid_parameter(format!(
             "frame {number} is not in the sequence, whose frames are {first}..={}",
-            first + len as i64 - 1
+            i128::from(first) + len as i128 - 1
         )));
     }
     Ok(t as usize)
@@ -595,8 +597,21 @@ mod tests {
         assert_eq!(r("1002..1004").ending_by(1010), r("1002..1004"));
         assert!(r("1011..1020").ending_by(1010).indices(1001, 10).is_err());
         assert_eq!(r("0..5").ending_by(-3).end, Some(0));
-        // Negative numbers (a sequence numbered from below zero) stay in range.
+        // Negative numbers (a sequence numbered from below zero) stay in range, and numbers
+        // at the ends of the integers neither overflow nor wrap.
         assert_eq!(r("0..2").indices(-2, 5).unwrap(), 2..4);
+        let top = FrameRange {
+            start: i64::MAX as usize,
+            end: None,
+        };
+        assert_eq!(top.indices(i64::MAX, 1).unwrap(), 0..1);
+        assert!(top.indices(i64::MAX - 1, 1).is_err());
+        let huge = FrameRange {
+            start: usize::MAX,
+            end: None,
+        };
+        assert!(huge.indices(-2, 5).is_err());
+        assert!(index_of_number(0, i64::MAX, 3).is_err());
     }
 
     #[test]

@@ -907,14 +907,17 @@ impl EditorState {
             Ok(Err(e)) => e.to_string(),
             Err(e) => e.to_string(),
         };
-        // Numbered as the paste list shows them.
-        let (k, t) = (made_for.0 .0 + 1, made_for.1);
+        // Numbered as the paste list and the timeline show them.
+        let (k, t) = (made_for.0 .0 + 1, self.project_frame(made_for.1));
         self.status = format!("paste {k} on frame {t}: {why}");
         self.preview_failed = Some((made_for, why));
     }
 
     /// Why paste `k` cannot be placed at the current frame (as it is now), when its
-    /// placement failed: the view then shows no gizmo for it.
+    /// placement failed: the view keeps the paste's last placement, which
+    /// [`EditorState::paste_preview_is_current`] says is not current. Only the latest
+    /// failure is kept: another paste's failure replaces it, and this one is tried again
+    /// when it is selected again.
     pub fn paste_preview_failure(&self, k: PasteIndex) -> Option<&str> {
         let (_, _, key) = self.preview_key(k)?;
         let (failed, why) = self.preview_failed.as_ref()?;

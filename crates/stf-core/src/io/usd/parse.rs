@@ -23,12 +23,14 @@ enum Sample<T> {
     Deferred(Span),
 }
 
-/// Where a deferred value lies in the text: from `start` (on line `line`) to `end`.
+/// Where a deferred value lies in the text: from `start` (on line `line`) to `end`, and
+/// (for a layer read back from its file) the digest of its bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Span {
     start: usize,
     end: usize,
     line: usize,
+    digest: u64,
 }
 
 /// What one declaration of an attribute says.
@@ -695,6 +697,7 @@ impl<'a> Parser<'a> {
             start,
             end,
             line: self.lx.line,
+            digest: 0,
         };
         self.lx.pos = end;
         self.lx.line += lines;
@@ -765,6 +768,7 @@ pub fn parse_usda(text: &str) -> Result<UsdMeshSequence> {
 }
 
 pub(super) fn parse_bounded(text: &str, budget: u64) -> Result<UsdMeshSequence> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let (stage, mut mesh) = parse_structure(text, false)?;
     let (times, normals) = prepare(&mut mesh, stage.start)?;
     let prim_path = mesh.path.clone();
@@ -819,12 +823,27 @@ impl UsdLayer {
     }
 
     /// [`UsdLayer::parse`] of `text`, the contents of the file at `path`, which is not
-    /// kept: frames read their arrays from the file. A file whose size has changed when a
-    /// frame is read is an error (one rewritten at the same size is not detected).
+    /// kept: frames read their arrays from the file. A file whose size, or the bytes of an
+    /// array a frame reads, changed since is an error.
     pub fn parse_file(path: &Path, text: String) -> Result<Self> {
         let len = text.len() as u64;
         let (text, skip) = without_bom(text);
         let mut layer = Self::parse_str(&text)?;
+        // Each array's bytes are checked against what was parsed when they are read back.
+        let bytes = text.as_bytes();
+        let m = &mut layer.mesh;
+        let vecs = [
+            &mut m.points,
+            &mut m.normals,
+            &mut m.primvar_normals,
+            &mut m.velocities,
+        ];
+        for a in vecs.into_iter().chain(layer.normals.as_mut()) {
+            digest_spans(&mut a.samples, bytes);
+        }
+        for a in [&mut m.counts, &mut m.indices] {
+            digest_spans(&mut a.samples, bytes);
+        }
         layer.text = LayerText::File {
             path: path.to_path_buf(),
             skip,
@@ -944,20 +963,30 @@ fn read_span(
         .map_err(io)?;
     let mut bytes = vec![0u8; span.end.saturating_sub(span.start)];
     f.read_exact(&mut bytes).map_err(io)?;
-    String::from_utf8(bytes).map_err(|_| {
-        Error::malformed(
-            FMT,
-            "the file changed since it was opened (not text where it was)",
-        )
-        .with_element(Element::Line(span.line))
-        .with_path(path)
-    })
+    let changed = || {
+        Error::malformed(FMT, "the file changed since it was opened")
+            .with_element(Element::Line(span.line))
+            .with_path(path)
+    };
+    if crate::fnv::words_digest(&bytes) != span.digest {
+        return Err(changed());
+    }
+    String::from_utf8(bytes).map_err(|_| changed())
 }
 
-/// The layer metadata and the mesh prim of `text`; with `defer`, the mesh's sampled
-/// arrays are found, not read.
+/// Each deferred sample's digest of its bytes in `text`.
+fn digest_spans<T>(samples: &mut [(f64, Sample<T>)], text: &[u8]) {
+    for (_, s) in samples.iter_mut() {
+        if let Sample::Deferred(span) = s {
+            let bytes = text.get(span.start..span.end).unwrap_or(&[]);
+            span.digest = crate::fnv::words_digest(bytes);
+        }
+    }
+}
+
+/// The layer metadata and the mesh prim of `text` (after any byte order mark); with
+/// `defer`, the mesh's sampled arrays are found, not read.
 fn parse_structure(text: &str, defer: bool) -> Result<(UsdStage, MeshPrim)> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if !text.starts_with("#usda ") {
         return Err(err_at(1, "missing the '#usda 1.0' header"));
     }

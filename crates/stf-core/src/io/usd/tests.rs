@@ -586,8 +586,13 @@ fn a_layer_reads_each_frame_as_the_whole_parse_does() {
     assert_layer_reads_as_parse("variety", VARIETY);
     let written = write_usda(&sequence(), &stage("liquid")).unwrap();
     assert_layer_reads_as_parse("written", &written);
-    // A byte order mark: spans count from after it.
+    // A byte order mark: spans count from after it. Two are not a header, for both.
     assert_layer_reads_as_parse("bom", &format!("\u{feff}{written}"));
+    let twice = format!("\u{feff}\u{feff}{written}");
+    assert!(parse_usda(&twice).is_err());
+    assert!(UsdLayer::parse(twice.clone()).is_err());
+    let path = std::env::temp_dir().join(format!("stf-layer-{}-bom2.usda", std::process::id()));
+    assert!(UsdLayer::parse_file(&path, twice).is_err());
     // Held, blocked and default values; arrays with comments, line ends and brackets in
     // comments (found by their brackets), and arrays holding what only the lexer reads
     // (a string: read at once).
