@@ -12,11 +12,7 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let whole = parse_usda(text);
-    let layer = UsdLayer::parse(text.to_string()).and_then(|l| {
-        (0..l.times().len())
-            .map(|k| l.frame(k))
-            .collect::<stf_core::Result<Vec<_>>>()
-    });
+    let layer = UsdLayer::parse(text.to_string()).and_then(|l| l.frames());
     match (&whole, &layer) {
         (Ok(seq), Ok(frames)) => {
             assert_eq!(format!("{:?}", seq.frames), format!("{frames:?}"));

@@ -287,7 +287,7 @@ pub fn analyze_frame(
 }
 
 /// Vertices above which a frame read for extraction is numbered again by first use
-/// before its analysis (ARCHITECTURE.md D20): below, a frame's arrays stay in cache.
+/// before its analysis (ARCHITECTURE.md D23): below, a frame's arrays stay in cache.
 const RENUMBER_MIN: usize = 1 << 16;
 
 /// [`analyze_frame`] of a frame that is not needed after: a large one numbered otherwise
@@ -593,18 +593,8 @@ mod tests {
         m.positions.push(Vec3::new(0.0, 0.0, 1.4));
         m.triangles.push([a, b, m.positions.len() as u32 - 1]);
         m.positions.push(Vec3::splat(7.0));
-        let n = m.positions.len();
-        let order: Vec<usize> = (0..n).map(|i| (i * 104_729) % n).collect();
-        let mut new_of = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            new_of[old] = new as u32;
-        }
-        let mut shuffled = m.clone();
-        shuffled.positions = order.iter().map(|&o| m.positions[o]).collect();
-        for t in shuffled.triangles.iter_mut() {
-            *t = t.map(|v| new_of[v as usize]);
-        }
-        assert!(n > RENUMBER_MIN);
+        let shuffled = crate::mesh::order::shuffled(m, 104_729);
+        assert!(shuffled.vertex_count() > RENUMBER_MIN);
         assert!(crate::mesh::order::first_use_order(&shuffled).is_some());
         let params = ExtractParams {
             min_vertices: 1,
@@ -623,13 +613,7 @@ mod tests {
         for (k, p) in flat.positions.iter_mut().enumerate() {
             p.z = if k % 3 == 0 { -0.0 } else { 0.0 };
         }
-        let n = flat.positions.len();
-        let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
-        let mut new_of = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            new_of[old] = new as u32;
-        }
-        let (flat, _) = crate::mesh::order::renumbered(flat, &new_of);
+        let flat = crate::mesh::order::shuffled(flat, 7919);
         assert!(crate::mesh::order::first_use_order(&flat).is_some());
         let (s0, _) = analyze_frame(&flat, 0, &params, &run).unwrap();
         let (s1, _) = analyze_owned_frame(flat, 0, &params, &run).unwrap();

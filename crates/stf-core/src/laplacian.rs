@@ -153,7 +153,7 @@ pub struct FrameGeometry {
 }
 
 /// Vertices whose rows are gathered together in [`FrameGeometry::build`]: the quantities of
-/// the triangles of one block at a time are held (about 9 MB), not those of the whole mesh
+/// the triangles of one block at a time are held (about 5 MB), not those of the whole mesh
 /// (140 MB at a million vertices, ARCHITECTURE.md D20).
 const BLOCK: usize = 1 << 15;
 
@@ -201,7 +201,7 @@ impl FrameGeometry {
         // Vertices numbered in the order the triangles first use them (as most surface
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
-        let in_order = order.iter().enumerate().all(|(i, &v)| i == v as usize);
+        let in_order = is_identity(&order);
         let (order, mut out) = if in_order {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
@@ -400,6 +400,11 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> 
         offsets[v + 1] += offsets[v];
     }
     offsets
+}
+
+/// Whether `order` is `0, 1, 2, ...`.
+fn is_identity(order: &[u32]) -> bool {
+    order.iter().enumerate().all(|(i, &v)| i == v as usize)
 }
 
 /// The vertices grouped by their first triangle's block of `tblock` triangles (ascending
@@ -922,10 +927,8 @@ mod tests {
         for mesh in [grid, icosphere(1.0, 2)] {
             let before = FrameGeometry::build(&mesh);
             // Blocks of the renumbered mesh: one block and several.
-            let new_of: Vec<u32> = {
-                let n = mesh.positions.len() as u32;
-                (0..n).map(|v| (v * 7919) % n).collect()
-            };
+            let n = mesh.positions.len() as u32;
+            let new_of: Vec<u32> = (0..n).map(|v| (v * 7919) % n).collect();
             let (r, old_of) = crate::mesh::order::renumbered(mesh.clone(), &new_of);
             for block in [usize::MAX, CHUNK] {
                 let key = |j: u32| old_of[j as usize];
@@ -964,17 +967,7 @@ mod tests {
         for p in grid.positions.iter_mut() {
             p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
         }
-        let n = grid.positions.len();
-        let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
-        let mut new_of = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            new_of[old] = new as u32;
-        }
-        let mut shuffled = grid.clone();
-        shuffled.positions = order.iter().map(|&o| grid.positions[o]).collect();
-        for t in shuffled.triangles.iter_mut() {
-            *t = t.map(|v| new_of[v as usize]);
-        }
+        let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
         let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
         odd.positions[8] = odd.positions[9];
         let k = odd.positions.len() as u32;
@@ -984,24 +977,10 @@ mod tests {
         odd.triangles.push([0, 1, k]);
         // The shuffled grid numbered again in the order its triangles first use its
         // vertices: its rows are appended as made, the others' counted and placed.
-        let mut first_use = vec![u32::MAX; n];
-        let mut next = 0;
-        for &v in shuffled.triangles.iter().flatten() {
-            if first_use[v as usize] == u32::MAX {
-                first_use[v as usize] = next;
-                next += 1;
-            }
-        }
-        let mut in_order = shuffled.clone();
-        for (old, &new) in first_use.iter().enumerate() {
-            in_order.positions[new as usize] = shuffled.positions[old];
-        }
-        for t in in_order.triangles.iter_mut() {
-            *t = t.map(|v| first_use[v as usize]);
-        }
+        let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
+        let (in_order, _) = crate::mesh::order::renumbered(shuffled.clone(), &first_use);
         let identity = |m: &TriMesh, block: usize| {
-            let (order, _) = by_first_triangle(&VertexTriangles::build(m), 2 * block);
-            order.iter().enumerate().all(|(i, &v)| i == v as usize)
+            is_identity(&by_first_triangle(&VertexTriangles::build(m), 2 * block).0)
         };
         assert!(identity(&in_order, CHUNK) && !identity(&shuffled, CHUNK));
         for mesh in [grid, shuffled, in_order, icosphere(1.0, 5), odd] {

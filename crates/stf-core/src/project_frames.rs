@@ -217,7 +217,7 @@ impl UsdFrames {
             h.write(format!("{:?}", spec.up).as_bytes());
             h.0
         };
-        let text = crate::io::usd::usd_text_owned(bytes).map_err(|e| e.with_path(&path))?;
+        let text = crate::io::usd::usd_text(bytes).map_err(|e| e.with_path(&path))?;
         let layer =
             crate::io::usd::UsdLayer::parse_file(&path, text).map_err(|e| e.with_path(&path))?;
         if layer.transformed {
@@ -251,9 +251,9 @@ impl UsdFrames {
         })
     }
 
-    /// Frame `t` read from the text: z up in metres, checked (and welded), with its
-    /// velocities when not welded.
-    fn read(&self, t: usize) -> Result<(TriMesh, Repairs, Option<Vec<glam::Vec3>>)> {
+    /// Frame `t` read from the file: z up in metres, checked and welded as the spec asks
+    /// (as files are: [`crate::io::mesh_of`]), with its velocities when not welded.
+    fn read(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         let k = self
             .picked
             .start
@@ -267,20 +267,17 @@ impl UsdFrames {
             })?;
         let named = |e: Error| e.with_path(&self.path).with_frame(self.frame_number(t));
         let mut f = self.layer.frame(k).map_err(named)?;
-        let mpu = self.layer.stage.meters_per_unit;
-        f.to_z_up_meters(self.up, mpu);
-        let n = f.positions.len();
-        let velocities = f.velocities.filter(|v| self.weld <= 0.0 && v.len() == n);
-        let (m, mut r) = TriMesh::from_raw_u32(f.positions, f.triangles, false).map_err(named)?;
-        let m = if self.weld > 0.0 {
-            let (w, wr) = crate::mesh::weld::weld(&m, self.weld);
-            r.welded_vertices += wr.welded_vertices;
-            r.dropped_repeated_index_faces += wr.dropped_repeated_index_faces;
-            w
-        } else {
-            m
+        // In metres here, turned z up with the velocities by `mesh_of`.
+        f.to_z_up_meters(crate::io::UpAxis::Z, self.layer.stage.meters_per_unit);
+        let mut attrs = VertexAttributes::default();
+        if let Some(v) = &f.velocities {
+            attrs.push_velocities(v);
+        }
+        let faces = crate::io::ply::FaceList::Stored {
+            faces: f.triangles,
+            signed: false,
         };
-        Ok((m, r, velocities))
+        crate::io::mesh_of(f.positions, faces, attrs, &self.path, self.up, self.weld).map_err(named)
     }
 }
 
@@ -315,19 +312,7 @@ impl FrameSource for UsdFrames {
     }
     /// The sample's velocities as `velocity_x/y/z` columns.
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-        let (m, r, velocities) = self.read(t)?;
-        let attrs = match velocities {
-            Some(v) => VertexAttributes {
-                names: ["velocity_x", "velocity_y", "velocity_z"]
-                    .map(String::from)
-                    .to_vec(),
-                columns: (0..3)
-                    .map(|a| v.iter().map(|x| x.to_array()[a]).collect())
-                    .collect(),
-            },
-            None => VertexAttributes::default(),
-        };
-        Ok((m, r, attrs))
+        self.read(t)
     }
     fn frame_number(&self, t: usize) -> i64 {
         self.first.saturating_add(t as i64)

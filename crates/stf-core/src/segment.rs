@@ -72,13 +72,14 @@ pub(crate) fn frame_features_renumbered(
 ) -> Vec<FrameFeature> {
     let lap = &geometry.laplacian;
     let adj = &lap.adjacency;
+    // A vertex's index in the frame as numbered.
+    let old = |v: u32| old_of.and_then(|o| o.get(v as usize).copied()).unwrap_or(v);
     let mut comps = components(adj, r);
-    if let Some(old_of) = old_of {
-        let old = |v: &u32| old_of.get(*v as usize).copied().unwrap_or(*v);
+    if old_of.is_some() {
         for c in comps.iter_mut() {
-            c.sort_unstable_by_key(old);
+            c.sort_unstable_by_key(|&v| old(v));
         }
-        comps.sort_unstable_by_key(|c| c.first().map(old));
+        comps.sort_unstable_by_key(|c| c.first().map(|&v| old(v)));
     }
     // A component is closed iff no vertex has a neighbour outside it (so it is a whole
     // connected piece of the mesh) and every edge at its vertices has two faces.
@@ -129,10 +130,7 @@ pub(crate) fn frame_features_renumbered(
                 mean / vertices.len() as f64
             };
             let vertices = match old_of {
-                Some(o) => vertices
-                    .iter()
-                    .map(|&v| o.get(v as usize).copied().unwrap_or(v))
-                    .collect(),
+                Some(_) => vertices.iter().map(|&v| old(v)).collect(),
                 None => vertices,
             };
             FrameFeature {

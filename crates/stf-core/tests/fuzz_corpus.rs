@@ -81,11 +81,7 @@ fn usda_corpus() {
         };
         // The layer that reads frames when asked gives the whole parse's frames.
         let whole = stf_core::io::usd::parse_usda(&text);
-        let layer = stf_core::io::usd::UsdLayer::parse(text.clone()).and_then(|l| {
-            (0..l.times().len())
-                .map(|k| l.frame(k))
-                .collect::<stf_core::Result<Vec<_>>>()
-        });
+        let layer = stf_core::io::usd::UsdLayer::parse(text.clone()).and_then(|l| l.frames());
         match (&whole, &layer) {
             (Ok(seq), Ok(frames)) => {
                 assert_eq!(format!("{:?}", seq.frames), format!("{frames:?}"), "{f:?}")

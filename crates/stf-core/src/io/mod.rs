@@ -126,19 +126,20 @@ pub fn parse_mesh_attributed(
         MeshKind::Bobj => bobj::parse_world(bytes, path).map(|(p, f)| (p, ply::FaceList::Wide(f))),
     };
     let (positions, faces) = raw.map_err(|e| e.with_path(path))?;
-    mesh_of(kind, positions, faces, attrs, path, opts)
+    let up = opts.up.unwrap_or(kind.default_up());
+    mesh_of(positions, faces, attrs, path, up, opts.weld_eps)
 }
 
-/// The mesh of what a reader gave, turned z up and welded as `opts` ask.
-fn mesh_of(
-    kind: MeshKind,
+/// The mesh of what a reader gave (in `up` axes), turned z up and welded by `weld_eps`
+/// (attributes are left out of a welded mesh, whose vertices are others).
+pub(crate) fn mesh_of(
     mut positions: Vec<glam::Vec3>,
     faces: ply::FaceList,
     mut attrs: VertexAttributes,
     path: &Path,
-    opts: &ReadOptions,
+    up: UpAxis,
+    weld_eps: f32,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-    let up = opts.up.unwrap_or(kind.default_up());
     if up != UpAxis::Z {
         for p in &mut positions {
             *p = to_z_up(*p, up);
@@ -150,8 +151,8 @@ fn mesh_of(
         ply::FaceList::Wide(wide) => TriMesh::from_raw(positions, wide),
     };
     let (mesh, mut repairs) = made.map_err(|e| e.with_path(path))?;
-    if opts.weld_eps > 0.0 {
-        let (w, r) = weld(&mesh, opts.weld_eps);
+    if weld_eps > 0.0 {
+        let (w, r) = weld(&mesh, weld_eps);
         repairs.welded_vertices += r.welded_vertices;
         repairs.dropped_repeated_index_faces += r.dropped_repeated_index_faces;
         if w.triangles.is_empty() {
@@ -185,7 +186,8 @@ pub fn read_mesh_attributed(
         let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
         match read.map_err(|e| Error::io(path, e))? {
             Some(Ok((p, faces, attrs))) => {
-                return mesh_of(MeshKind::Ply, p, faces, attrs, path, opts)
+                let up = opts.up.unwrap_or(MeshKind::Ply.default_up());
+                return mesh_of(p, faces, attrs, path, up, opts.weld_eps);
             }
             Some(Err(e)) => return Err(e.with_path(path)),
             None => {}

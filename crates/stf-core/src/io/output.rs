@@ -471,15 +471,7 @@ fn frame_with_velocities(
         output.fps as f32,
         reach,
     );
-    for (a, name) in ["velocity_x", "velocity_y", "velocity_z"]
-        .iter()
-        .enumerate()
-    {
-        attrs.names.push(name.to_string());
-        attrs
-            .columns
-            .push(v.iter().map(|x| x.to_array()[a]).collect());
-    }
+    attrs.push_velocities(&v);
     Ok((m, attrs))
 }
 

@@ -66,6 +66,15 @@ impl VertexAttributes {
         )
     }
 
+    /// Appends `v` as the columns `velocity_x/y/z`.
+    pub fn push_velocities(&mut self, v: &[Vec3]) {
+        for (a, name) in VELOCITY_NAMES[0].iter().enumerate() {
+            self.names.push(name.to_string());
+            self.columns
+                .push(v.iter().map(|x| x.to_array()[a]).collect());
+        }
+    }
+
     /// Turns the velocity columns with `f` (a change of axes).
     pub fn map_velocities(&mut self, f: impl Fn(Vec3) -> Vec3) {
         let Some([x, y, z]) = self.velocity_columns() else {

@@ -58,6 +58,22 @@ pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
     (mesh, old_of)
 }
 
+/// `mesh` with vertex `v` moved to `(v * step) % n`: a shuffle for tests (`step` prime to
+/// the vertex count `n`).
+#[cfg(test)]
+pub(crate) fn shuffled(mesh: TriMesh, step: usize) -> TriMesh {
+    let n = mesh.positions.len();
+    let new_of: Vec<u32> = (0..n).map(|v| ((v * step) % n) as u32).collect();
+    let mut seen = vec![false; n];
+    for &v in &new_of {
+        assert!(
+            !std::mem::replace(&mut seen[v as usize], true),
+            "{step} is not prime to {n}"
+        );
+    }
+    renumbered(mesh, &new_of).0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

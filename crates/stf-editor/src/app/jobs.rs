@@ -168,7 +168,7 @@ pub fn edited(
 /// Where paste `edit` of `clip` lands on `frame` (target frame `t`, project frame `at_t`):
 /// [`EditorState::paste_preview`](super::state::EditorState::paste_preview) made off the
 /// UI thread. `Ok(None)` when the clip does not play then; an error when it cannot be
-/// placed there (e.g. on a frame without triangles).
+/// placed there (e.g. no target surface near enough to an aligned paste's point).
 pub fn paste_preview(
     frame: Arc<CachedFrame>,
     clip: Arc<FeatureClip>,

@@ -85,30 +85,20 @@ pub use parse::{parse_usda, UsdLayer};
 /// The first bytes of a binary USD ("crate") file.
 const USDC_MAGIC: &[u8] = b"PXR-USDC";
 
-/// A USD file as USDA text: the file itself when it is text. A binary crate file
+/// A USD file as USDA text: its bytes themselves (kept, not copied) when they are text. A
+/// binary crate file
 /// (`.usdc`, or a binary `.usd`) is an error that says how to convert it: the pure-Rust
 /// `openusd` 0.6 reader (the newest release that builds on Rust 1.95) reads Blender's and
 /// usd-core's files, but a single flipped byte makes it ask for hundreds of terabytes and
 /// abort the process, which no input may do to stf.
-pub fn usd_text(bytes: &[u8]) -> Result<&str> {
-    refuse_binary(bytes)?;
-    std::str::from_utf8(bytes).map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {e}")))
-}
-
-/// [`usd_text`] of bytes that are kept: the same checks, the bytes not copied.
-pub fn usd_text_owned(bytes: Vec<u8>) -> Result<String> {
-    refuse_binary(&bytes)?;
-    String::from_utf8(bytes)
-        .map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {}", e.utf8_error())))
-}
-
-fn refuse_binary(bytes: &[u8]) -> Result<()> {
+pub fn usd_text(bytes: Vec<u8>) -> Result<String> {
     if bytes.starts_with(USDC_MAGIC) {
         return Err(Error::new(ErrorKind::Unsupported(
             "binary USD (usdc); convert it to text first: usdcat IN.usdc -o OUT.usda".into(),
         )));
     }
-    Ok(())
+    String::from_utf8(bytes)
+        .map_err(|e| Error::malformed("USDA", format!("not UTF-8 text: {}", e.utf8_error())))
 }
 
 const FMT: &str = "USDA";

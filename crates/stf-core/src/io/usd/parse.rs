@@ -16,7 +16,7 @@ struct Attr<T> {
 }
 
 /// One time sample's value: read (`None`: blocked), or found and left to be read when a
-/// selected frame needs it ([`parse_usda_selected`]).
+/// frame needs it ([`UsdLayer`]).
 #[derive(Debug)]
 enum Sample<T> {
     Read(Option<T>),
@@ -223,8 +223,7 @@ struct Parser<'a> {
     mesh: Option<MeshPrim>,
     /// Whether the prim whose body is being read is the mesh.
     in_mesh: bool,
-    /// Whether the mesh's sampled arrays are found and left to be read
-    /// ([`parse_usda_selected`]).
+    /// Whether the mesh's sampled arrays are found and left to be read ([`UsdLayer`]).
     defer: bool,
 }
 
@@ -832,13 +831,10 @@ impl UsdLayer {
         // Each array's bytes are checked against what was parsed when they are read back.
         let bytes = text.as_bytes();
         let m = &mut layer.mesh;
-        let vecs = [
-            &mut m.points,
-            &mut m.normals,
-            &mut m.primvar_normals,
-            &mut m.velocities,
-        ];
-        for a in vecs.into_iter().chain(layer.normals.as_mut()) {
+        for a in [&mut m.points, &mut m.velocities]
+            .into_iter()
+            .chain(layer.normals.as_mut())
+        {
             digest_spans(&mut a.samples, bytes);
         }
         for a in [&mut m.counts, &mut m.indices] {
@@ -869,6 +865,11 @@ impl UsdLayer {
     /// The frames' time codes, increasing: one frame each.
     pub fn times(&self) -> &[f64] {
         &self.times
+    }
+
+    /// Every frame, in order (as [`parse_usda`] gives them), read now.
+    pub fn frames(&self) -> Result<Vec<UsdFrame>> {
+        (0..self.times.len()).map(|k| self.frame(k)).collect()
     }
 
     /// Frame `k` (as [`parse_usda`] gives it), its arrays read now.
@@ -1156,12 +1157,17 @@ fn prepare(m: &mut MeshPrim, start: f64) -> Result<(Vec<f64>, Option<Vec3Attr>)>
     if times.is_empty() {
         times.push(start);
     }
+    // Both taken out of the mesh: the one left out is never read.
     let per_vertex = |i: &Option<String>| i.as_deref().is_none_or(|i| i == "vertex");
-    let normals = if m.primvar_normals.authored() {
+    let (primvar, plain) = (
+        std::mem::take(&mut m.primvar_normals),
+        std::mem::take(&mut m.normals),
+    );
+    let normals = if primvar.authored() {
         let ok = per_vertex(&m.primvar_normals_interp) && !m.primvar_normals_indexed;
-        ok.then(|| std::mem::take(&mut m.primvar_normals))
+        ok.then_some(primvar)
     } else {
-        per_vertex(&m.normals_interp).then(|| std::mem::take(&mut m.normals))
+        per_vertex(&m.normals_interp).then_some(plain)
     };
     Ok((times, normals))
 }

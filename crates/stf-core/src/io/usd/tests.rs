@@ -533,18 +533,16 @@ fn fixture_bytes(name: &str) -> Vec<u8> {
 #[test]
 fn binary_usd_is_refused_with_the_way_to_convert_it() {
     // A y-up centimetre stage written by usd-core as .usdc.
-    let e = usd_text(&fixture_bytes("houdini_style_cm.usdc")).unwrap_err();
+    let e = usd_text(fixture_bytes("houdini_style_cm.usdc")).unwrap_err();
     assert!(e.to_string().contains("usdcat"), "{e}");
-    assert!(usd_text(fixture("houdini_style.usda").as_bytes()).is_ok());
-    assert!(usd_text(&[0xff, 0xfe]).is_err());
+    assert!(usd_text(fixture("houdini_style.usda").into_bytes()).is_ok());
+    assert!(usd_text(vec![0xff, 0xfe]).is_err());
 }
 
 /// Every frame of `text` read through [`UsdLayer`], one at a time.
 fn layer_frames(text: &str) -> Result<(UsdLayer, Vec<UsdFrame>)> {
     let layer = UsdLayer::parse(text.to_string())?;
-    let frames = (0..layer.times().len())
-        .map(|k| layer.frame(k))
-        .collect::<Result<Vec<_>>>()?;
+    let frames = layer.frames()?;
     Ok((layer, frames))
 }
 
@@ -563,11 +561,13 @@ fn assert_layer_reads_as_parse(name: &str, text: &str) {
     // Read back from its file, the text not kept.
     let path = std::env::temp_dir().join(format!("stf-layer-{}-{name}.usda", std::process::id()));
     std::fs::write(&path, text).unwrap();
-    let layer = UsdLayer::parse_file(&path, text.to_string()).unwrap();
-    for (k, b) in whole.frames.iter().enumerate() {
-        let a = layer.frame(k).unwrap();
-        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name} from its file");
-    }
+    let from_file = UsdLayer::parse_file(&path, text.to_string()).unwrap();
+    let frames = from_file.frames().unwrap();
+    assert_eq!(
+        format!("{frames:?}"),
+        format!("{:?}", whole.frames),
+        "{name} from its file"
+    );
     let _ = std::fs::remove_file(&path);
 }
 
