@@ -16,6 +16,7 @@ use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
+use crate::laplacian::GeometryBuffers;
 use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features_renumbered;
@@ -283,7 +284,7 @@ pub fn analyze_frame(
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
-    analyze_valid_frame(mesh, None, t, params, run)
+    analyze_valid_frame(mesh, None, t, params, run, &mut GeometryBuffers::default())
 }
 
 /// Vertices above which a frame read for extraction is numbered again by first use
@@ -299,6 +300,18 @@ pub fn analyze_owned_frame(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
+    analyze_owned_frame_in(mesh, t, params, run, &mut GeometryBuffers::default())
+}
+
+/// [`analyze_owned_frame`] with its geometry built in the arrays of `buffers`, which keep
+/// them after for the next frame's (ARCHITECTURE.md D24). The same result.
+fn analyze_owned_frame_in(
+    mesh: TriMesh,
+    t: usize,
+    params: &ExtractParams,
+    run: &Run,
+    buffers: &mut GeometryBuffers,
+) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let order = if mesh.vertex_count() > RENUMBER_MIN {
         crate::mesh::order::first_use_order(&mesh)
@@ -311,27 +324,28 @@ pub fn analyze_owned_frame(
             let bbox = mesh.bounding_box();
             let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
             drop(new_of);
-            let (summary, feats) = analyze_valid_frame(&m, Some(&old_of), t, params, run)?;
+            let (summary, feats) = analyze_valid_frame(&m, Some(&old_of), t, params, run, buffers)?;
             Ok((FrameSummary { bbox, ..summary }, feats))
         }
-        None => analyze_valid_frame(&mesh, None, t, params, run),
+        None => analyze_valid_frame(&mesh, None, t, params, run, buffers),
     }
 }
 
-/// The analysis of a validated frame, numbered again from `old_of` when given.
+/// The analysis of a validated frame, numbered again from `old_of` when given, its
+/// geometry built in and then kept in `buffers`.
 fn analyze_valid_frame(
     mesh: &TriMesh,
     old_of: Option<&[u32]>,
     t: usize,
     params: &ExtractParams,
     run: &Run,
+    buffers: &mut GeometryBuffers,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
-    let geometry = match old_of {
-        Some(o) => FrameGeometry::build_renumbered(mesh, o),
-        None => FrameGeometry::build(mesh),
-    };
+    let weights = !run.kernels.selects_from_curvature();
+    let geometry = FrameGeometry::build_for_analysis(mesh, old_of, weights, buffers);
     let region = select_region(mesh, &geometry, t, &params.detect, run)?;
     let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of);
+    buffers.keep(geometry);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
         f.component = k;
@@ -398,13 +412,24 @@ pub(crate) fn analyze_frames(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<(Vec<FrameSummary>, Vec<Vec<FrameFeature>>)> {
+    // The arrays of finished frames' geometry, one set per frame that was in flight at
+    // once, for the next frames' (ARCHITECTURE.md D24); freed when the range is done.
+    let spare: std::sync::Mutex<Vec<GeometryBuffers>> = Default::default();
     let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = range
         .into_par_iter()
         .map(|t| {
             run.check()?;
             let (mesh, repairs) = source.load(t)?;
-            let (mut s, f) = analyze_owned_frame(mesh, t, params, run)
+            let mut buffers = spare
+                .lock()
+                .ok()
+                .and_then(|mut s| s.pop())
+                .unwrap_or_default();
+            let (mut s, f) = analyze_owned_frame_in(mesh, t, params, run, &mut buffers)
                 .map_err(|e| e.with_frame(source.frame_number(t)))?;
+            if let Ok(mut s) = spare.lock() {
+                s.push(buffers);
+            }
             s.repairs = repairs;
             (run.progress)();
             Ok((s, f))

@@ -48,6 +48,24 @@ pub trait Kernels: Send + Sync {
 
     /// The stamp raster over `grid`, with the semantics of [`rasterize`].
     fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster>;
+
+    /// Whether [`Kernels::select_region`] reads, of the geometry it is given, the
+    /// curvature, the diffusion weights and the adjacency but not the Laplacian's weights:
+    /// an extraction then builds geometry without them (ARCHITECTURE.md D25). `false` by
+    /// default.
+    fn selects_from_curvature(&self) -> bool {
+        false
+    }
+}
+
+/// Eq. 1 of `mesh`: the curvature `geometry` gathered with its rows, or, where it holds
+/// none for this mesh (geometry put together by hand), computed from its Laplacian.
+fn eq_1(mesh: &TriMesh, geometry: &FrameGeometry) -> Vec<f32> {
+    if geometry.curvature.len() == mesh.vertex_count() {
+        geometry.curvature.clone()
+    } else {
+        curvature::signed_curvature(mesh, &geometry.laplacian, &geometry.normals)
+    }
 }
 
 /// The CPU reference implementation.
@@ -133,7 +151,7 @@ impl Kernels for CpuKernels {
         params: &DetectParams,
     ) -> Result<Detection> {
         params.validate()?;
-        let raw = curvature::signed_curvature(mesh, &geometry.laplacian, &geometry.normals);
+        let raw = eq_1(mesh, geometry);
         let diffused =
             curvature::diffuse_curvature(&geometry.laplacian, &raw, params.beta, params.lambda);
         let region = threshold(&diffused, params.gamma, params.mode);
@@ -144,7 +162,70 @@ impl Kernels for CpuKernels {
         })
     }
 
+    /// [`Kernels::detect_region`]'s region, the curvature diffused in its own buffer.
+    fn select_region(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+    ) -> Result<Region> {
+        params.validate()?;
+        let raw = eq_1(mesh, geometry);
+        let diffused = curvature::diffuse_owned_curvature(
+            &geometry.laplacian,
+            raw,
+            params.beta,
+            params.lambda,
+        );
+        Ok(threshold(&diffused, params.gamma, params.mode))
+    }
+
+    fn selects_from_curvature(&self) -> bool {
+        true
+    }
+
     fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster> {
         Ok(rasterize(grid, mesh))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::ThresholdMode;
+    use crate::synth::icosphere;
+
+    /// The region of [`CpuKernels::select_region`], which diffuses in the curvature's own
+    /// buffer, is [`CpuKernels::detect_region`]'s, with and without diffusion.
+    #[test]
+    fn the_cpu_selection_is_the_region_of_the_detection() {
+        let mut m = icosphere(1.0, 4);
+        for p in m.positions.iter_mut() {
+            *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
+        }
+        let g = FrameGeometry::build(&m);
+        for (beta, mode) in [
+            (0, ThresholdMode::Signed),
+            (10, ThresholdMode::Signed),
+            (3, ThresholdMode::Magnitude),
+        ] {
+            let params = DetectParams {
+                beta,
+                mode,
+                gamma: 2.5,
+                ..DetectParams::default()
+            };
+            let detected = CpuKernels.detect_region(&m, &g, &params).unwrap().region;
+            let selected = CpuKernels.select_region(&m, &g, &params).unwrap();
+            assert!(
+                !detected.is_empty() && detected.len() < m.vertex_count(),
+                "β {beta}"
+            );
+            assert_eq!(
+                selected.vertices().collect::<Vec<_>>(),
+                detected.vertices().collect::<Vec<_>>(),
+                "β {beta}"
+            );
+        }
     }
 }

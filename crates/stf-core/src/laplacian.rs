@@ -38,7 +38,9 @@ use crate::mesh::TriMesh;
 pub struct CotanLaplacian {
     /// The one-ring of each vertex: the sparsity pattern of the operator.
     pub adjacency: VertexAdjacency,
-    /// `w_ij`, unclamped, one per entry of `adjacency.neighbors`.
+    /// `w_ij`, unclamped, one per entry of `adjacency.neighbors`; empty in the geometry
+    /// an extraction builds for kernels that select from the curvature alone
+    /// ([`crate::Kernels::selects_from_curvature`]), which it never returns.
     pub weights: Vec<f32>,
     /// Mixed Voronoi area of each vertex.
     pub areas: Vec<f32>,
@@ -150,12 +152,43 @@ pub struct FrameGeometry {
     pub normals: Vec<Vec3>,
     /// Whether every edge at the vertex has exactly two faces (a closed, edge-manifold star).
     pub closed_star: Vec<bool>,
+    /// Eq. 1, the signed curvature `n · Δpos` (0 where undefined), gathered with the rows:
+    /// what [`crate::detect::curvature::signed_curvature`] gives, bit for bit.
+    pub curvature: Vec<f32>,
+}
+
+/// What a build gathers besides the rows' pattern, diffusion weights, areas, normals and
+/// stars.
+#[derive(Clone, Copy)]
+struct Parts<'a> {
+    /// The Laplacian's weights.
+    weights: bool,
+    /// Eq. 1 at each vertex, from these positions (the mesh's).
+    curvature: Option<&'a [Vec3]>,
 }
 
 /// Vertices whose rows are gathered together in [`FrameGeometry::build`]: the quantities of
 /// the triangles of one block at a time are held (about 5 MB), not those of the whole mesh
 /// (140 MB at a million vertices, ARCHITECTURE.md D20).
 const BLOCK: usize = 1 << 15;
+
+/// The arrays of one frame's [`FrameGeometry`] and of its building (the incidence, the
+/// map of a block's triangles), kept to build the next frame's in (ARCHITECTURE.md D24):
+/// at 1.35M vertices they are 175 MB that the kernel would otherwise map and zero again
+/// for every frame.
+#[derive(Debug, Default)]
+pub(crate) struct GeometryBuffers {
+    columns: Columns,
+    incidence: VertexTriangles,
+    local: Vec<u32>,
+}
+
+impl GeometryBuffers {
+    /// Keeps the arrays of `geometry`, no longer needed, for the next frame's.
+    pub(crate) fn keep(&mut self, geometry: FrameGeometry) {
+        self.columns = Columns::of(geometry);
+    }
+}
 
 /// The rows of one chunk of vertices.
 struct Rows {
@@ -166,36 +199,81 @@ struct Rows {
     areas: Vec<f32>,
     normals: Vec<Vec3>,
     closed: Vec<bool>,
+    curvature: Vec<f32>,
+}
+
+impl Parts<'_> {
+    /// Every part, the curvature from `mesh`'s positions.
+    fn all(mesh: &TriMesh) -> Parts<'_> {
+        Parts {
+            weights: true,
+            curvature: Some(&mesh.positions),
+        }
+    }
 }
 
 impl FrameGeometry {
     /// The geometry of `mesh` (of large meshes in parallel, by chunks of vertices).
     pub fn build(mesh: &TriMesh) -> Self {
-        Self::build_by_blocks(mesh, BLOCK, &|j| j)
+        Self::build_in(mesh, &mut GeometryBuffers::default())
     }
 
-    /// [`FrameGeometry::build`] of a mesh numbered again (by [`crate::mesh::order`]), each
-    /// row in the order of its neighbours' former indices `old_of`: the rows, and so every
-    /// sum over them, are those of the mesh as it was numbered, entry for entry. (Rows do
-    /// not ascend by neighbour then, as [`VertexAdjacency`] otherwise has them.)
-    pub(crate) fn build_renumbered(mesh: &TriMesh, old_of: &[u32]) -> Self {
-        Self::build_by_blocks(mesh, BLOCK, &|j| {
-            old_of.get(j as usize).copied().unwrap_or(j)
-        })
+    /// [`FrameGeometry::build`] in the arrays of `buffers` (another frame's, whatever its
+    /// size), which keep those of the building after. The same result.
+    pub(crate) fn build_in(mesh: &TriMesh, buffers: &mut GeometryBuffers) -> Self {
+        Self::build_by_blocks(mesh, BLOCK, &|j| j, Parts::all(mesh), buffers)
+    }
+
+    /// The geometry an extraction analyses a frame with (ARCHITECTURE.md D25): without
+    /// the Laplacian's weights unless `weights` (33 MB at a million vertices that a
+    /// selection from the curvature does not read); the rows of a mesh numbered again in
+    /// the order of former indices `old_of` (each row in the order of its neighbours' former indices: the rows, and so every sum
+    /// over them, are those of the mesh as it was numbered, entry for entry; rows do not
+    /// ascend by neighbour then, as [`VertexAdjacency`] otherwise has them); in
+    /// the arrays of `buffers`.
+    pub(crate) fn build_for_analysis(
+        mesh: &TriMesh,
+        old_of: Option<&[u32]>,
+        weights: bool,
+        buffers: &mut GeometryBuffers,
+    ) -> Self {
+        let parts = Parts {
+            weights,
+            ..Parts::all(mesh)
+        };
+        match old_of {
+            Some(o) => {
+                let key = |j: u32| o.get(j as usize).copied().unwrap_or(j);
+                Self::build_by_blocks(mesh, BLOCK, &key, parts, buffers)
+            }
+            None => Self::build_by_blocks(mesh, BLOCK, &|j| j, parts, buffers),
+        }
     }
 
     /// [`FrameGeometry::build`] with the triangle quantities of about `block` vertices at a
     /// time, each row ascending by `key` of its neighbours (a one-to-one map); the result
-    /// does not depend on `block`.
-    fn build_by_blocks(mesh: &TriMesh, block: usize, key: &(impl Fn(u32) -> u32 + Sync)) -> Self {
+    /// does not depend on `block`, nor on the arrays `buffers` gives; the building's are
+    /// left in it.
+    fn build_by_blocks(
+        mesh: &TriMesh,
+        block: usize,
+        key: &(impl Fn(u32) -> u32 + Sync),
+        parts: Parts<'_>,
+        buffers: &mut GeometryBuffers,
+    ) -> Self {
         let n = mesh.positions.len();
-        let vt = VertexTriangles::build(mesh);
+        let spare = std::mem::take(buffers);
+        let vt = VertexTriangles::build_in(mesh, spare.incidence);
         let parallel = n > PAR_MIN;
         if n <= block {
             let tg = TriangleGeometry::build(mesh);
-            let chunks = block_rows(&vt, &tg, |t| t as usize, n, |k| k, key, parallel);
+            let at = |t: u32| &tg.triangles[t as usize];
+            let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
             drop(tg);
-            return Columns::appended(n, chunks).into_geometry();
+            let out = Columns::appended(spare.columns, n, chunks, parts);
+            buffers.incidence = vt;
+            buffers.local = spare.local;
+            return out.into_geometry();
         }
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
         // Vertices numbered in the order the triangles first use them (as most surface
@@ -206,14 +284,17 @@ impl FrameGeometry {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
-            (None, Columns::reserved(n, vt.triangles.len() + n))
+            let nnz = vt.triangles.len() + n;
+            (None, Columns::reserved(spare.columns, n, nnz, parts))
         } else {
             let offsets = row_offsets(mesh, &vt, &order);
-            (Some(order), Columns::sized(offsets))
+            (Some(order), Columns::sized(spare.columns, offsets, parts))
         };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
-        let mut local = vec![0u32; mesh.triangles.len()];
+        let mut local = spare.local;
+        local.clear();
+        local.resize(mesh.triangles.len(), 0);
         let mut ids: Vec<u32> = Vec::new();
         let mut tg = TriangleGeometry {
             triangles: Vec::new(),
@@ -238,18 +319,22 @@ impl FrameGeometry {
             tg.refill(mesh, &ids);
             let slot = |t: u32| local[t as usize] as usize;
             let vertex = |k: usize| vs[k] as usize;
-            let rows = block_rows(&vt, &tg, slot, vs.len(), vertex, key, parallel);
+            let at = |t: u32| &tg.triangles[slot(t)];
+            let rows = block_rows(&vt, &at, vs.len(), vertex, key, parts, parallel);
             if in_order {
                 out.append(rows);
             } else {
                 out.place(vs, rows);
             }
         }
+        buffers.incidence = vt;
+        buffers.local = local;
         out.into_geometry()
     }
 }
 
 /// The columns of a [`FrameGeometry`] being assembled.
+#[derive(Debug, Default)]
 struct Columns {
     offsets: Vec<u32>,
     neighbors: Vec<u32>,
@@ -258,29 +343,40 @@ struct Columns {
     areas: Vec<f32>,
     normals: Vec<Vec3>,
     closed_star: Vec<bool>,
+    curvature: Vec<f32>,
 }
 
 impl Columns {
-    /// The rows of every vertex, in vertex order.
-    fn appended(n: usize, chunks: Vec<Rows>) -> Self {
+    /// The rows of every vertex, in vertex order, in the arrays of `spare`.
+    fn appended(spare: Self, n: usize, chunks: Vec<Rows>, parts: Parts<'_>) -> Self {
         let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
-        let mut out = Self::reserved(n, nnz);
+        let mut out = Self::reserved(spare, n, nnz, parts);
         out.append(chunks);
         out
     }
 
-    /// No rows yet, room for `n` vertices' and `nnz` entries.
-    fn reserved(n: usize, nnz: usize) -> Self {
-        let mut offsets = Vec::with_capacity(n + 1);
+    /// No rows yet, room for `n` vertices' and `nnz` entries (of the `parts` gathered),
+    /// in the arrays of `spare`.
+    fn reserved(spare: Self, n: usize, nnz: usize, parts: Parts<'_>) -> Self {
+        fn emptied<T>(mut v: Vec<T>, room: usize) -> Vec<T> {
+            v.clear();
+            v.reserve_exact(room);
+            v
+        }
+        let mut offsets = emptied(spare.offsets, n + 1);
         offsets.push(0);
         Columns {
             offsets,
-            neighbors: Vec::with_capacity(nnz),
-            weights: Vec::with_capacity(nnz),
-            diffusion_weights: Vec::with_capacity(nnz),
-            areas: Vec::with_capacity(n),
-            normals: Vec::with_capacity(n),
-            closed_star: Vec::with_capacity(n),
+            neighbors: emptied(spare.neighbors, nnz),
+            weights: emptied(spare.weights, if parts.weights { nnz } else { 0 }),
+            diffusion_weights: emptied(spare.diffusion_weights, nnz),
+            areas: emptied(spare.areas, n),
+            normals: emptied(spare.normals, n),
+            closed_star: emptied(spare.closed_star, n),
+            curvature: emptied(
+                spare.curvature,
+                if parts.curvature.is_some() { n } else { 0 },
+            ),
         }
     }
 
@@ -298,21 +394,47 @@ impl Columns {
             self.areas.extend_from_slice(&c.areas);
             self.normals.extend_from_slice(&c.normals);
             self.closed_star.extend_from_slice(&c.closed);
+            self.curvature.extend_from_slice(&c.curvature);
         }
     }
 
-    /// Zeroed columns for the rows at `offsets`, to be [`Columns::place`]d in any order.
-    fn sized(offsets: Vec<u32>) -> Self {
+    /// Zeroed columns for the rows at `offsets` (of the `parts` gathered), to be
+    /// [`Columns::place`]d in any order, in the arrays of `spare`.
+    fn sized(spare: Self, offsets: Vec<u32>, parts: Parts<'_>) -> Self {
+        fn zeroed<T: Clone + Default>(mut v: Vec<T>, len: usize) -> Vec<T> {
+            v.clear();
+            v.resize(len, T::default());
+            v
+        }
         let n = offsets.len().saturating_sub(1);
         let nnz = offsets.last().map_or(0, |&e| e as usize);
         Columns {
             offsets,
-            neighbors: vec![0; nnz],
-            weights: vec![0.0; nnz],
-            diffusion_weights: vec![0.0; nnz],
-            areas: vec![0.0; n],
-            normals: vec![Vec3::ZERO; n],
-            closed_star: vec![false; n],
+            neighbors: zeroed(spare.neighbors, nnz),
+            weights: zeroed(spare.weights, if parts.weights { nnz } else { 0 }),
+            diffusion_weights: zeroed(spare.diffusion_weights, nnz),
+            areas: zeroed(spare.areas, n),
+            normals: zeroed(spare.normals, n),
+            closed_star: zeroed(spare.closed_star, n),
+            curvature: zeroed(
+                spare.curvature,
+                if parts.curvature.is_some() { n } else { 0 },
+            ),
+        }
+    }
+
+    /// The columns of `geometry`, for another frame's.
+    fn of(geometry: FrameGeometry) -> Self {
+        let l = geometry.laplacian;
+        Columns {
+            offsets: l.adjacency.offsets,
+            neighbors: l.adjacency.neighbors,
+            weights: l.weights,
+            diffusion_weights: l.diffusion_weights,
+            areas: l.areas,
+            normals: geometry.normals,
+            closed_star: geometry.closed_star,
+            curvature: geometry.curvature,
         }
     }
 
@@ -326,11 +448,18 @@ impl Columns {
                 let o = self.offsets[v] as usize;
                 debug_assert_eq!(self.offsets[v + 1] as usize - o, l);
                 self.neighbors[o..o + l].copy_from_slice(&c.nbrs[e..e + l]);
-                self.weights[o..o + l].copy_from_slice(&c.weights[e..e + l]);
+                if let (Some(to), Some(from)) =
+                    (self.weights.get_mut(o..o + l), c.weights.get(e..e + l))
+                {
+                    to.copy_from_slice(from);
+                }
                 self.diffusion_weights[o..o + l].copy_from_slice(&c.diffusion[e..e + l]);
                 self.areas[v] = c.areas[i];
                 self.normals[v] = c.normals[i];
                 self.closed_star[v] = c.closed[i];
+                if let (Some(to), Some(&from)) = (self.curvature.get_mut(v), c.curvature.get(i)) {
+                    *to = from;
+                }
                 e += l;
             }
         }
@@ -349,6 +478,7 @@ impl Columns {
             },
             normals: self.normals,
             closed_star: self.closed_star,
+            curvature: self.curvature,
         }
     }
 }
@@ -435,22 +565,22 @@ fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usiz
     (order, starts)
 }
 
-/// The rows of the `count` vertices `vertex(0..count)`, by chunks, their triangles'
-/// quantities at `tg[slot(t)]`, each ascending by `key`.
-fn block_rows(
+/// The rows of the `count` vertices `vertex(0..count)`, by chunks, the quantities of
+/// triangle `t` at `quantities(t)`, each ascending by `key`.
+fn block_rows<'q>(
     vt: &VertexTriangles,
-    tg: &TriangleGeometry,
-    slot: impl Fn(u32) -> usize + Sync,
+    quantities: &(impl Fn(u32) -> &'q TriangleQuantities + Sync),
     count: usize,
     vertex: impl Fn(usize) -> usize + Sync,
     key: &(impl Fn(u32) -> u32 + Sync),
+    parts: Parts<'_>,
     parallel: bool,
 ) -> Vec<Rows> {
     let k = count.div_ceil(CHUNK);
     let one = |c: usize| {
         let lo = c * CHUNK;
         let vs = (lo..(lo + CHUNK).min(count)).map(&vertex);
-        gather_rows(vt, tg, &slot, vs, key, LINEAR_DEDUP_MAX)
+        gather_rows(vt, quantities, vs, key, parts, LINEAR_DEDUP_MAX)
     };
     if parallel {
         (0..k).into_par_iter().map(one).collect()
@@ -525,11 +655,18 @@ fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
     }
 }
 
-/// Appends one finished row (in its neighbours' key order) to `out`. Its sums first, then each
-/// column at once: pushed one entry at a time, the running sum waited on its own store
-/// and reload at every entry.
+/// Appends one finished row of vertex `v` (in its neighbours' key order) to `out`. Its
+/// sums first, then each column at once: pushed one entry at a time, the running sum
+/// waited on its own store and reload at every entry.
 #[inline(always)]
-fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry> + Clone, area: f64, normal: Vec3) {
+fn push_row(
+    out: &mut Rows,
+    v: usize,
+    row: impl Iterator<Item = RowEntry> + Clone,
+    area: f64,
+    normal: Vec3,
+    parts: Parts<'_>,
+) {
     let mut closed = true;
     let mut positive = 0f64;
     let mut len = 0u32;
@@ -539,7 +676,26 @@ fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry> + Clone, area: f
         len += 1;
     }
     out.nbrs.extend(row.clone().map(|e| e.0));
-    out.weights.extend(row.clone().map(|e| e.1 as f32));
+    if parts.weights {
+        out.weights.extend(row.clone().map(|e| e.1 as f32));
+    }
+    let normal = normal.normalize_or_zero();
+    if let Some(p) = parts.curvature {
+        // As CotanLaplacian::row_apply on the stored (f32) weight and area, then Eq. 1.
+        let a = area as f32 as f64;
+        let d = if a.is_nan() || a <= 0.0 {
+            DVec3::ZERO
+        } else {
+            let pv = p[v].as_dvec3();
+            let mut s = DVec3::ZERO;
+            for (j, w, _) in row.clone() {
+                s += w as f32 as f64 * (pv - p[j as usize].as_dvec3());
+            }
+            s / a
+        };
+        let c = normal.dot(d.as_vec3());
+        out.curvature.push(if c.is_finite() { c } else { 0.0 });
+    }
     if positive > 0.0 && positive.is_finite() {
         out.diffusion
             .extend(row.map(|e| ((e.1 as f32).max(0.0) as f64 / positive) as f32));
@@ -549,31 +705,32 @@ fn push_row(out: &mut Rows, row: impl Iterator<Item = RowEntry> + Clone, area: f
     }
     out.lens.push(len);
     out.areas.push(area as f32);
-    out.normals.push(normal.normalize_or_zero());
+    out.normals.push(normal);
     out.closed.push(closed && len > 0);
 }
 
 /// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
-/// quantities at `tg[slot(t)]`; rows of
+/// quantities at `quantities(t)`; rows of
 /// at most `linear_max` triangles (capped at [`LINEAR_DEDUP_MAX`]) are merged by linear
 /// search, the others by a sort.
-fn gather_rows(
+fn gather_rows<'q>(
     vt: &VertexTriangles,
-    tg: &TriangleGeometry,
-    slot: &impl Fn(u32) -> usize,
+    quantities: &impl Fn(u32) -> &'q TriangleQuantities,
     vs: impl ExactSizeIterator<Item = usize>,
     key: &impl Fn(u32) -> u32,
+    parts: Parts<'_>,
     linear_max: usize,
 ) -> Rows {
     let m = vs.len();
     let mut out = Rows {
         lens: Vec::with_capacity(m),
         nbrs: Vec::with_capacity(m * 7),
-        weights: Vec::with_capacity(m * 7),
+        weights: Vec::with_capacity(if parts.weights { m * 7 } else { 0 }),
         diffusion: Vec::with_capacity(m * 7),
         areas: Vec::with_capacity(m),
         normals: Vec::with_capacity(m),
         closed: Vec::with_capacity(m),
+        curvature: Vec::with_capacity(if parts.curvature.is_some() { m } else { 0 }),
     };
     let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
     let mut stack = StackRow {
@@ -591,7 +748,7 @@ fn gather_rows(
         if ts.len() <= linear_max {
             stack.len = 0;
             for &t in ts {
-                let q = &tg.triangles[slot(t)];
+                let q = quantities(t);
                 let (i, a, b) = corners_from(q.vertices, v);
                 // The edge v–b is opposite corner a, the edge v–a opposite corner b.
                 stack.add(q.vertices[b], 0.5 * q.cot[a]);
@@ -606,12 +763,12 @@ fn gather_rows(
                 .zip(&stack.weights[..len])
                 .zip(&stack.faces[..len])
                 .map(|((&j, &w), &c)| (j, w, c));
-            push_row(&mut out, entries, area, normal);
+            push_row(&mut out, v, entries, area, normal, parts);
             continue;
         }
         faces.clear();
         for &t in ts {
-            let q = &tg.triangles[slot(t)];
+            let q = quantities(t);
             let (i, a, b) = corners_from(q.vertices, v);
             faces.push((q.vertices[b], 0.5 * q.cot[a], 1));
             faces.push((q.vertices[a], 0.5 * q.cot[b], 1));
@@ -630,7 +787,7 @@ fn gather_rows(
                 _ => row.push((j, w, 1)),
             }
         }
-        push_row(&mut out, row.iter().copied(), area, normal);
+        push_row(&mut out, v, row.iter().copied(), area, normal, parts);
     }
     out
 }
@@ -638,16 +795,31 @@ fn gather_rows(
 impl CotanLaplacian {
     /// The Laplacian of `mesh` (the [`FrameGeometry`] built and its other parts dropped).
     pub fn from_mesh(mesh: &TriMesh) -> Self {
-        FrameGeometry::build(mesh).laplacian
+        let parts = Parts {
+            weights: true,
+            curvature: None,
+        };
+        FrameGeometry::build_by_blocks(mesh, BLOCK, &|j| j, parts, &mut Default::default())
+            .laplacian
     }
 
     /// `Δpos` at every vertex (the mean-curvature normal, `2H n` for outward `n`).
     pub fn apply_positions(&self, positions: &[Vec3]) -> Vec<Vec3> {
-        let mut out = vec![Vec3::ZERO; positions.len()];
+        self.map_positions(positions, |_, d| d)
+    }
+
+    /// `f(i, Δpos_i)` at every vertex `i`, as [`CotanLaplacian::apply_positions`] gives
+    /// `Δpos_i`.
+    pub(crate) fn map_positions<T: Copy + Default + Send>(
+        &self,
+        positions: &[Vec3],
+        f: impl Fn(usize, Vec3) -> T + Sync,
+    ) -> Vec<T> {
+        let mut out = vec![T::default(); positions.len()];
         for_chunks_mut(&mut out, |c, chunk| {
             for (k, o) in chunk.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                *o = self.row_apply(i, |j| positions[j].as_dvec3()).as_vec3();
+                *o = f(i, self.row_apply(i, |j| positions[j].as_dvec3()).as_vec3());
             }
         });
         out
@@ -725,8 +897,14 @@ impl DiffusionOperator<'_> {
 
     /// β steps of Eq. 2, ping-ponging two buffers.
     pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
-        let mut a = f.to_vec();
-        let mut b = vec![0f32; f.len()];
+        self.diffuse_owned(f.to_vec(), beta, lambda)
+    }
+
+    /// [`DiffusionOperator::diffuse`] of a field not needed after, its buffer one of the
+    /// two.
+    pub fn diffuse_owned(&self, f: Vec<f32>, beta: usize, lambda: f32) -> Vec<f32> {
+        let mut a = f;
+        let mut b = vec![0f32; a.len()];
         for _ in 0..beta {
             self.step(&a, lambda, &mut b);
             std::mem::swap(&mut a, &mut b);
@@ -862,6 +1040,7 @@ mod tests {
                     .map(|n| n.to_array().map(f32::to_bits))
                     .collect::<Vec<_>>()
             && a.closed_star == b.closed_star
+            && bits(&a.curvature) == bits(&b.curvature)
     }
 
     #[test]
@@ -892,13 +1071,15 @@ mod tests {
         let vt = VertexTriangles::build(&m);
         let tg = TriangleGeometry::build(&m);
         let n = m.positions.len();
-        let rows = |linear_max| gather_rows(&vt, &tg, &|t| t as usize, 0..n, &|j| j, linear_max);
+        let at = |t: u32| &tg.triangles[t as usize];
+        let rows = |linear_max| gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), linear_max);
         let (search, sort) = (rows(usize::MAX), rows(0));
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(search.lens, sort.lens);
         assert_eq!(search.nbrs, sort.nbrs);
         assert_eq!(bits(&search.weights), bits(&sort.weights));
         assert_eq!(bits(&search.diffusion), bits(&sort.diffusion));
+        assert_eq!(bits(&search.curvature), bits(&sort.curvature));
         assert_eq!(search.closed, sort.closed);
         assert!(!search.closed[a as usize] && search.closed[m.triangles[5][2] as usize]);
         // Rows ascend by neighbour, and the apex's has its 40 rim vertices.
@@ -932,7 +1113,13 @@ mod tests {
             let (r, old_of) = crate::mesh::order::renumbered(mesh.clone(), &new_of);
             for block in [usize::MAX, CHUNK] {
                 let key = |j: u32| old_of[j as usize];
-                let after = FrameGeometry::build_by_blocks(&r, block, &key);
+                let after = FrameGeometry::build_by_blocks(
+                    &r,
+                    block,
+                    &key,
+                    Parts::all(&r),
+                    &mut Default::default(),
+                );
                 let (lb, la) = (&before.laplacian, &after.laplacian);
                 for (new, &old) in old_of.iter().enumerate() {
                     let (ro, rn) = (lb.adjacency.range(old as usize), la.adjacency.range(new));
@@ -953,6 +1140,10 @@ mod tests {
                         nb.to_array().map(f32::to_bits)
                     );
                     assert_eq!(after.closed_star[new], before.closed_star[old as usize]);
+                    assert_eq!(
+                        after.curvature[new].to_bits(),
+                        before.curvature[old as usize].to_bits()
+                    );
                 }
             }
         }
@@ -984,16 +1175,142 @@ mod tests {
         };
         assert!(identity(&in_order, CHUNK) && !identity(&shuffled, CHUNK));
         for mesh in [grid, shuffled, in_order, icosphere(1.0, 5), odd] {
-            let whole = FrameGeometry::build_by_blocks(&mesh, usize::MAX, &|j| j);
+            let whole = FrameGeometry::build_by_blocks(
+                &mesh,
+                usize::MAX,
+                &|j| j,
+                Parts::all(&mesh),
+                &mut Default::default(),
+            );
             // Blocks are whole chunks: every mesh here spans two blocks or more.
             for block in [CHUNK, 2 * CHUNK] {
                 assert!(mesh.vertex_count() > block);
-                let by = FrameGeometry::build_by_blocks(&mesh, block, &|j| j);
+                let by = FrameGeometry::build_by_blocks(
+                    &mesh,
+                    block,
+                    &|j| j,
+                    Parts::all(&mesh),
+                    &mut Default::default(),
+                );
                 assert!(
                     same_bits(&whole, &by),
                     "{} vertices, block {block}",
                     mesh.vertex_count()
                 );
+            }
+        }
+    }
+
+    /// Geometry built in the arrays of other frames' (larger, smaller, of the other path)
+    /// has the bits of geometry built in fresh ones, and those arrays are used.
+    #[test]
+    fn geometry_built_in_another_frames_arrays_has_the_same_bits() {
+        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
+        for p in grid.positions.iter_mut() {
+            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+        }
+        let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
+        let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
+        let (in_order, old_of) = crate::mesh::order::renumbered(shuffled.clone(), &first_use);
+        let small = icosphere(1.0, 3);
+        let mut carried = GeometryBuffers::default();
+        // Large after large, small after large, large after small, each path.
+        for (mesh, renumbered) in [
+            (&in_order, true),
+            (&shuffled, false),
+            (&small, false),
+            (&in_order, true),
+            (&grid, false),
+            (&small, false),
+        ] {
+            let key = |j: u32| if renumbered { old_of[j as usize] } else { j };
+            for block in [CHUNK, usize::MAX] {
+                let fresh = FrameGeometry::build_by_blocks(
+                    mesh,
+                    block,
+                    &key,
+                    Parts::all(mesh),
+                    &mut Default::default(),
+                );
+                let room = carried.columns.neighbors.capacity();
+                let reused = FrameGeometry::build_by_blocks(
+                    mesh,
+                    block,
+                    &key,
+                    Parts::all(mesh),
+                    &mut carried,
+                );
+                assert!(
+                    same_bits(&fresh, &reused),
+                    "{} vertices, block {block}",
+                    mesh.vertex_count()
+                );
+                let kept = reused.laplacian.adjacency.neighbors.capacity();
+                assert!(kept >= room, "{kept} entries' room, {room} before");
+                assert_eq!(
+                    carried.incidence.offsets,
+                    VertexTriangles::build(mesh).offsets
+                );
+                carried.keep(reused);
+            }
+        }
+    }
+
+    /// The curvature gathered with the rows is Eq. 1 of the Laplacian built, bit for bit
+    /// (in one block and in several, on degenerate and non-manifold meshes), and geometry
+    /// built without the weights is the same in all else.
+    #[test]
+    fn curvature_gathered_with_the_rows_is_eq_1_of_the_laplacian() {
+        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
+        for p in grid.positions.iter_mut() {
+            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+        }
+        let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
+        let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
+        odd.positions[8] = odd.positions[9];
+        let k = odd.positions.len() as u32;
+        odd.positions.push(odd.positions[3]);
+        odd.positions.push(glam::Vec3::splat(5.0));
+        odd.triangles.push([3, 4, k]);
+        odd.triangles.push([0, 1, k]);
+        let mut bumpy = icosphere(1.0, 4);
+        for p in bumpy.positions.iter_mut() {
+            *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (mesh, curved) in [(grid, true), (shuffled, true), (odd, false), (bumpy, true)] {
+            for block in [CHUNK, usize::MAX] {
+                let all = Parts::all(&mesh);
+                let g = FrameGeometry::build_by_blocks(
+                    &mesh,
+                    block,
+                    &|j| j,
+                    all,
+                    &mut Default::default(),
+                );
+                let eq1 =
+                    crate::detect::curvature::signed_curvature(&mesh, &g.laplacian, &g.normals);
+                assert_eq!(
+                    bits(&g.curvature),
+                    bits(&eq1),
+                    "{} vertices",
+                    mesh.vertex_count()
+                );
+                assert_eq!(g.curvature.iter().any(|&c| c != 0.0), curved);
+                let no_weights = Parts {
+                    weights: false,
+                    ..all
+                };
+                let mut h = FrameGeometry::build_by_blocks(
+                    &mesh,
+                    block,
+                    &|j| j,
+                    no_weights,
+                    &mut Default::default(),
+                );
+                assert!(h.laplacian.weights.is_empty());
+                h.laplacian.weights = g.laplacian.weights.clone();
+                assert!(same_bits(&g, &h), "{} vertices", mesh.vertex_count());
             }
         }
     }

@@ -11,20 +11,17 @@ use glam::Vec3;
 use crate::laplacian::CotanLaplacian;
 use crate::mesh::TriMesh;
 
-/// Eq. 1 at every vertex.
+/// Eq. 1 at every vertex: `Δpos` of each vertex projected as it is made, not held (16 MB
+/// at a million vertices).
 pub fn signed_curvature(mesh: &TriMesh, lap: &CotanLaplacian, normals: &[Vec3]) -> Vec<f32> {
-    lap.apply_positions(&mesh.positions)
-        .iter()
-        .zip(normals)
-        .map(|(d, n)| {
-            let c = n.dot(*d);
-            if c.is_finite() {
-                c
-            } else {
-                0.0
-            }
-        })
-        .collect()
+    lap.map_positions(&mesh.positions, |i, d| {
+        let c = normals.get(i).map_or(f32::NAN, |n| n.dot(d));
+        if c.is_finite() {
+            c
+        } else {
+            0.0
+        }
+    })
 }
 
 /// β steps of Eq. 2.
@@ -34,10 +31,21 @@ pub fn diffuse_curvature(
     beta: usize,
     lambda: f32,
 ) -> Vec<f32> {
+    diffuse_owned_curvature(lap, curvature.to_vec(), beta, lambda)
+}
+
+/// [`diffuse_curvature`] of a curvature not needed after, diffused in its own buffer.
+pub fn diffuse_owned_curvature(
+    lap: &CotanLaplacian,
+    curvature: Vec<f32>,
+    beta: usize,
+    lambda: f32,
+) -> Vec<f32> {
     if beta == 0 {
-        return curvature.to_vec();
+        return curvature;
     }
-    lap.diffusion_operator().diffuse(curvature, beta, lambda)
+    lap.diffusion_operator()
+        .diffuse_owned(curvature, beta, lambda)
 }
 
 #[cfg(test)]

@@ -57,8 +57,17 @@ impl VertexTriangles {
     /// Panics if a triangle names a vertex out of range, which a [`TriMesh`] built by
     /// [`TriMesh::from_raw`] does not.
     pub fn build(mesh: &TriMesh) -> Self {
+        Self::build_in(mesh, Self::default())
+    }
+
+    /// [`VertexTriangles::build`] in the arrays of `spare` (another mesh's incidence,
+    /// whatever its size): a frame analysed after another reuses memory already mapped
+    /// (ARCHITECTURE.md D24). The same result.
+    pub fn build_in(mesh: &TriMesh, spare: Self) -> Self {
         let n = mesh.positions.len();
-        let mut counts = vec![0u32; n + 1];
+        let mut counts = spare.offsets;
+        counts.clear();
+        counts.resize(n + 1, 0);
         for t in &mesh.triangles {
             for &v in t {
                 counts[v as usize + 1] += 1;
@@ -69,7 +78,9 @@ impl VertexTriangles {
         }
         let offsets = counts;
         let mut cursor = offsets.clone();
-        let mut triangles = vec![0u32; offsets[n] as usize];
+        let mut triangles = spare.triangles;
+        triangles.clear();
+        triangles.resize(offsets[n] as usize, 0);
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
                 let c = &mut cursor[v as usize];

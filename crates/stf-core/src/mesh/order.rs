@@ -103,6 +103,10 @@ mod tests {
                 b.map(|v| r.positions[v as usize])
             );
         }
+        // Each position moved whole to its new place, the unused vertex's too.
+        for (new, &old) in old_of.iter().enumerate() {
+            assert_eq!(r.positions[new], m.positions[old as usize], "vertex {old}");
+        }
         // Numbered by first use now (the unused vertex last), so nothing more to do.
         assert_eq!(first_use_order(&r), None);
         assert_eq!(*old_of.last().unwrap(), 7);
