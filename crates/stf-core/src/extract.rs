@@ -49,6 +49,13 @@ pub trait FrameSource: Sync {
     fn frame_count(&self) -> usize;
     /// Frame `t` (0-based) and the repairs made while reading it; an error past the end.
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)>;
+    /// [`FrameSource::load`] into the arrays of `spare`, a mesh no longer needed (whatever
+    /// its size), where the source can: an extraction hands each worker's last frame back
+    /// (ARCHITECTURE.md D24). The default drops `spare`.
+    fn load_into(&self, t: usize, spare: TriMesh) -> Result<(TriMesh, Repairs)> {
+        drop(spare);
+        self.load(t)
+    }
     /// The number of frame `t` in its sequence (`fluid.1001.ply` is 1001): what users and
     /// projects name frames by. Frames are numbered without gaps; the default is `t`.
     fn frame_number(&self, t: usize) -> i64 {
@@ -92,6 +99,9 @@ impl FrameSource for DiskSource<'_> {
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.sequence.load(t, &self.options)
+    }
+    fn load_into(&self, t: usize, spare: TriMesh) -> Result<(TriMesh, Repairs)> {
+        self.sequence.load_into(t, &self.options, spare)
     }
     fn frame_number(&self, t: usize) -> i64 {
         self.sequence.number(t)
@@ -284,7 +294,7 @@ pub fn analyze_frame(
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
-    analyze_valid_frame(mesh, None, t, params, run, &mut GeometryBuffers::default())
+    analyze_valid_frame(mesh, None, t, params, run, &mut FrameBuffers::default())
 }
 
 /// Vertices above which a frame read for extraction is numbered again by first use
@@ -300,17 +310,26 @@ pub fn analyze_owned_frame(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
-    analyze_owned_frame_in(mesh, t, params, run, &mut GeometryBuffers::default())
+    analyze_owned_frame_in(mesh, t, params, run, &mut FrameBuffers::default())
+}
+
+/// What a worker of [`analyze_frames`] keeps of its last frame to read and analyse the
+/// next in (ARCHITECTURE.md D24).
+#[derive(Debug, Default)]
+struct FrameBuffers {
+    /// The last frame's mesh, its arrays to read the next into.
+    mesh: TriMesh,
+    geometry: GeometryBuffers,
 }
 
 /// [`analyze_owned_frame`] with its geometry built in the arrays of `buffers`, which keep
-/// them after for the next frame's (ARCHITECTURE.md D24). The same result.
+/// them and the mesh's after for the next frame (ARCHITECTURE.md D24). The same result.
 fn analyze_owned_frame_in(
     mesh: TriMesh,
     t: usize,
     params: &ExtractParams,
     run: &Run,
-    buffers: &mut GeometryBuffers,
+    buffers: &mut FrameBuffers,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
     let order = if mesh.vertex_count() > RENUMBER_MIN {
@@ -324,10 +343,16 @@ fn analyze_owned_frame_in(
             let bbox = mesh.bounding_box();
             let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
             drop(new_of);
-            let (summary, feats) = analyze_valid_frame(&m, Some(&old_of), t, params, run, buffers)?;
+            let analysed = analyze_valid_frame(&m, Some(&old_of), t, params, run, buffers);
+            buffers.mesh = m;
+            let (summary, feats) = analysed?;
             Ok((FrameSummary { bbox, ..summary }, feats))
         }
-        None => analyze_valid_frame(&mesh, None, t, params, run, buffers),
+        None => {
+            let analysed = analyze_valid_frame(&mesh, None, t, params, run, buffers);
+            buffers.mesh = mesh;
+            analysed
+        }
     }
 }
 
@@ -339,13 +364,13 @@ fn analyze_valid_frame(
     t: usize,
     params: &ExtractParams,
     run: &Run,
-    buffers: &mut GeometryBuffers,
+    buffers: &mut FrameBuffers,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     let weights = !run.kernels.selects_from_curvature();
-    let geometry = FrameGeometry::build_for_analysis(mesh, old_of, weights, buffers);
+    let geometry = FrameGeometry::build_for_analysis(mesh, old_of, weights, &mut buffers.geometry);
     let region = select_region(mesh, &geometry, t, &params.detect, run)?;
     let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of);
-    buffers.keep(geometry);
+    buffers.geometry.keep(geometry);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
         f.component = k;
@@ -412,19 +437,20 @@ pub(crate) fn analyze_frames(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<(Vec<FrameSummary>, Vec<Vec<FrameFeature>>)> {
-    // The arrays of finished frames' geometry, one set per frame that was in flight at
-    // once, for the next frames' (ARCHITECTURE.md D24); freed when the range is done.
-    let spare: std::sync::Mutex<Vec<GeometryBuffers>> = Default::default();
+    // The arrays of finished frames (mesh and geometry), one set per frame that was in
+    // flight at once, for the next frames (ARCHITECTURE.md D24); freed when the range is
+    // done.
+    let spare: std::sync::Mutex<Vec<FrameBuffers>> = Default::default();
     let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = range
         .into_par_iter()
         .map(|t| {
             run.check()?;
-            let (mesh, repairs) = source.load(t)?;
             let mut buffers = spare
                 .lock()
                 .ok()
                 .and_then(|mut s| s.pop())
                 .unwrap_or_default();
+            let (mesh, repairs) = source.load_into(t, std::mem::take(&mut buffers.mesh))?;
             let (mut s, f) = analyze_owned_frame_in(mesh, t, params, run, &mut buffers)
                 .map_err(|e| e.with_frame(source.frame_number(t)))?;
             if let Ok(mut s) = spare.lock() {

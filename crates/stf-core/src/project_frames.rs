@@ -48,6 +48,9 @@ impl FrameSource for SequenceFrames {
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.sequence.load(t, &self.options)
     }
+    fn load_into(&self, t: usize, spare: TriMesh) -> Result<(TriMesh, Repairs)> {
+        self.sequence.load_into(t, &self.options, spare)
+    }
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         self.sequence.load_attributed(t, &self.options)
     }
@@ -165,6 +168,9 @@ impl FrameSource for Renumbered {
     }
     fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
         self.inner.load(t)
+    }
+    fn load_into(&self, t: usize, spare: TriMesh) -> Result<(TriMesh, Repairs)> {
+        self.inner.load_into(t, spare)
     }
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         self.inner.load_attributed(t)

@@ -170,10 +170,29 @@ pub fn read_mesh(path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> 
     read_mesh_attributed(path, opts).map(|(m, r, _)| (m, r))
 }
 
+/// [`read_mesh`] into the arrays of `spare`, a mesh no longer needed, where the file is
+/// read a chunk at a time (a PLY in the simulators' layout, [`ply::read_streamed_into`]).
+/// The same result.
+pub fn read_mesh_into(
+    path: &Path,
+    opts: &ReadOptions,
+    spare: TriMesh,
+) -> Result<(TriMesh, Repairs)> {
+    read_attributed_into(path, opts, spare).map(|(m, r, _)| (m, r))
+}
+
 /// Reads one mesh file with its per-vertex attributes ([`parse_mesh_attributed`]).
 pub fn read_mesh_attributed(
     path: &Path,
     opts: &ReadOptions,
+) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+    read_attributed_into(path, opts, TriMesh::default())
+}
+
+fn read_attributed_into(
+    path: &Path,
+    opts: &ReadOptions,
+    spare: TriMesh,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     if MeshKind::of(path) != Some(MeshKind::Ply) {
         let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
@@ -183,7 +202,7 @@ pub fn read_mesh_attributed(
     // other is read whole from the start, through the same open file.
     let (mut f, size) = file::open_regular(path)?;
     if size > 0 && size <= file::MAX_MESH_BYTES {
-        let read = ply::read_streamed(&mut f, size, ply::STREAM_CHUNK);
+        let read = ply::read_streamed_into(&mut f, size, ply::STREAM_CHUNK, spare);
         match read.map_err(|e| Error::io(path, e))? {
             Some(Ok((p, faces, attrs))) => {
                 let up = opts.up.unwrap_or(MeshKind::Ply.default_up());

@@ -9,6 +9,7 @@
 use glam::Vec3;
 
 use crate::error::{Element, Error, Result};
+use crate::mesh::TriMesh;
 
 const FMT: &str = "PLY";
 
@@ -608,6 +609,18 @@ pub fn read_streamed(
     size: u64,
     chunk: usize,
 ) -> std::io::Result<Option<Result<Parsed>>> {
+    read_streamed_into(file, size, chunk, TriMesh::default())
+}
+
+/// [`read_streamed`] into the arrays of `spare`, a mesh no longer needed (whatever its
+/// size): frames read one after another reuse memory already mapped (ARCHITECTURE.md
+/// D24). The same result.
+pub fn read_streamed_into(
+    file: &mut impl std::io::Read,
+    size: u64,
+    chunk: usize,
+    spare: TriMesh,
+) -> std::io::Result<Option<Result<Parsed>>> {
     let chunk = chunk.clamp(1, 64 << 20);
     let size = usize::try_from(size).unwrap_or(usize::MAX);
     // The header, and whatever of the body came with it (4 KiB at least at a time, so a
@@ -650,12 +663,12 @@ pub fn read_streamed(
         chunk,
         eof: false,
     };
-    let vertices = match stream.vertices(vertex)? {
+    let vertices = match stream.vertices(vertex, spare.positions)? {
         Ok(v) => v,
         Err(e) => return Ok(Some(Err(e))),
     };
     let (positions, attrs) = vertices;
-    Ok(Some(stream.faces(face)?.map(|faces| {
+    Ok(Some(stream.faces(face, spare.triangles)?.map(|faces| {
         (positions, FaceList::Stored { faces, signed }, attrs)
     })))
 }
@@ -693,10 +706,12 @@ impl<R: std::io::Read> Stream<'_, R> {
         self.pos += n;
     }
 
-    /// The vertex element (all scalars), as [`parse_as_stored`] reads it.
+    /// The vertex element (all scalars), as [`parse_as_stored`] reads it, its positions in
+    /// the array of `spare`.
     fn vertices(
         &mut self,
         el: &ElementDef,
+        spare: Vec<Vec3>,
     ) -> std::io::Result<Result<(Vec<Vec3>, crate::mesh::attributes::VertexAttributes)>> {
         if let Err(e) = check_count(el, Encoding::BinaryLe, self.remaining(), self.pos) {
             return Ok(Err(e));
@@ -711,7 +726,9 @@ impl<R: std::io::Read> Stream<'_, R> {
             names,
             columns: vec![Vec::with_capacity(ahead); extra.len()],
         };
-        let mut positions = Vec::with_capacity(ahead);
+        let mut positions = spare;
+        positions.clear();
+        positions.reserve(ahead);
         let stride: usize = el
             .props
             .iter()
@@ -753,13 +770,20 @@ impl<R: std::io::Read> Stream<'_, R> {
         Ok(Ok((positions, attrs)))
     }
 
-    /// The face element (one `list uchar int` or `uint`), as [`parse_as_stored`] reads it.
-    fn faces(&mut self, el: &ElementDef) -> std::io::Result<Result<Vec<[u32; 3]>>> {
+    /// The face element (one `list uchar int` or `uint`), as [`parse_as_stored`] reads
+    /// it, in the array of `spare`.
+    fn faces(
+        &mut self,
+        el: &ElementDef,
+        spare: Vec<[u32; 3]>,
+    ) -> std::io::Result<Result<Vec<[u32; 3]>>> {
         if let Err(e) = check_count(el, Encoding::BinaryLe, self.remaining(), self.pos) {
             return Ok(Err(e));
         }
         let count = el.count as usize;
-        let mut faces = Vec::with_capacity(count.min(RESERVE_MAX));
+        let mut faces = spare;
+        faces.clear();
+        faces.reserve(count.min(RESERVE_MAX));
         let mut done = 0;
         while done < count {
             if self.buf.len() < self.chunk && !self.eof {
@@ -1135,6 +1159,33 @@ mod tests {
         }
         // Other layouts are left to the whole read.
         assert!(streamed(&write_ascii(&m), 64).is_none());
+    }
+
+    #[test]
+    fn reading_into_another_meshs_arrays_gives_the_same_arrays() {
+        let big = icosphere(1.0, 4);
+        let small = icosphere(0.5, 1);
+        let (b, s) = (
+            write_binary(&big, &[], &Default::default()),
+            write_binary(&small, &[], &Default::default()),
+        );
+        // Small into large arrays, large into small ones, and a cut file's error.
+        for (bytes, spare) in [(&s, &big), (&b, &small), (&b, &big)] {
+            let spare = spare.clone();
+            let room = spare.triangles.capacity();
+            for chunk in [64, 1 << 20] {
+                let into =
+                    read_streamed_into(&mut &bytes[..], bytes.len() as u64, chunk, spare.clone());
+                let into = into.unwrap().unwrap();
+                assert!(same(&into, &parse_as_stored(bytes)), "chunk {chunk}");
+                if let Ok((_, FaceList::Stored { faces, .. }, _)) = &into {
+                    assert!(faces.capacity() >= room);
+                }
+            }
+            let cut = &bytes[..bytes.len() - 5];
+            let into = read_streamed_into(&mut &cut[..], cut.len() as u64, 64, spare);
+            assert!(same(&into.unwrap().unwrap(), &parse_as_stored(cut)));
+        }
     }
 
     #[test]

@@ -460,6 +460,21 @@ impl Sequence {
         read_mesh(path, opts).map_err(|e| e.with_path(path).with_frame(self.number(t)))
     }
 
+    /// [`Sequence::load`] into the arrays of `spare`, a mesh no longer needed
+    /// ([`super::read_mesh_into`]).
+    pub fn load_into(
+        &self,
+        t: usize,
+        opts: &ReadOptions,
+        spare: TriMesh,
+    ) -> Result<(TriMesh, Repairs)> {
+        let path = self.frames.get(t).ok_or_else(|| {
+            Error::invalid_parameter(format!("frame {t} is past the end ({} frames)", self.len()))
+        })?;
+        super::read_mesh_into(path, opts, spare)
+            .map_err(|e| e.with_path(path).with_frame(self.number(t)))
+    }
+
     /// [`Sequence::load`] with the frame's per-vertex attributes
     /// ([`super::read_mesh_attributed`]).
     pub fn load_attributed(
