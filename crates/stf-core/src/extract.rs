@@ -6,7 +6,6 @@
 //! Aggregation then needs L(M), the diagonal of the whole sequence's bounding box, which is
 //! known only after every frame has been seen.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
@@ -437,33 +436,51 @@ pub(crate) fn analyze_frames(
     params: &ExtractParams,
     run: &Run,
 ) -> Result<(Vec<FrameSummary>, Vec<Vec<FrameFeature>>)> {
-    // The arrays of finished frames (mesh and geometry), one set per frame that was in
-    // flight at once, for the next frames (ARCHITECTURE.md D24); freed when the range is
-    // done.
-    let spare: std::sync::Mutex<Vec<FrameBuffers>> = Default::default();
-    let results: Vec<Result<(FrameSummary, Vec<FrameFeature>)>> = range
-        .into_par_iter()
-        .map(|t| {
-            run.check()?;
-            let mut buffers = spare
-                .lock()
-                .ok()
-                .and_then(|mut s| s.pop())
-                .unwrap_or_default();
-            let (mesh, repairs) = source.load_into(t, std::mem::take(&mut buffers.mesh))?;
-            let (mut s, f) = analyze_owned_frame_in(mesh, t, params, run, &mut buffers)
-                .map_err(|e| e.with_frame(source.frame_number(t)))?;
-            if let Ok(mut s) = spare.lock() {
-                s.push(buffers);
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::{Mutex, PoisonError};
+    // One task per thread of the pool takes the next frame until none is left, each frame
+    // in the arrays of its task's last (ARCHITECTURE.md D24). A frame's own parallel
+    // passes leave only their parts to steal, so a thread waiting in one does not start
+    // another frame: frames in flight are the tasks, each with its one set of arrays.
+    // After a failure no frame is started; those before it all finish, so the error is
+    // the first in frame order, as when every frame is analysed.
+    type Analysed = Result<(FrameSummary, Vec<FrameFeature>)>;
+    let next = AtomicUsize::new(range.start);
+    let failed = AtomicBool::new(false);
+    let done: Mutex<Vec<(usize, Analysed)>> = Mutex::new(Vec::with_capacity(range.len()));
+    let worker = || {
+        let mut buffers = FrameBuffers::default();
+        while !failed.load(Ordering::Relaxed) {
+            let t = next.fetch_add(1, Ordering::Relaxed);
+            if t >= range.end {
+                break;
             }
-            s.repairs = repairs;
-            (run.progress)();
-            Ok((s, f))
-        })
-        .collect();
+            let frame = (|| {
+                run.check()?;
+                let (mesh, repairs) = source.load_into(t, std::mem::take(&mut buffers.mesh))?;
+                let (mut s, f) = analyze_owned_frame_in(mesh, t, params, run, &mut buffers)
+                    .map_err(|e| e.with_frame(source.frame_number(t)))?;
+                s.repairs = repairs;
+                (run.progress)();
+                Ok((s, f))
+            })();
+            failed.fetch_or(frame.is_err(), Ordering::Relaxed);
+            done.lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .push((t, frame));
+        }
+    };
+    let tasks = rayon::current_num_threads().clamp(1, range.len().max(1));
+    rayon::scope(|s| {
+        for _ in 0..tasks {
+            s.spawn(|_| worker());
+        }
+    });
+    let mut results = done.into_inner().unwrap_or_else(PoisonError::into_inner);
+    results.sort_unstable_by_key(|r| r.0);
     let mut frames = Vec::with_capacity(results.len());
     let mut per_frame = Vec::with_capacity(results.len());
-    for r in results {
+    for (_, r) in results {
         let (s, f) = r?;
         frames.push(s);
         per_frame.push(f);
@@ -619,6 +636,69 @@ mod tests {
     use super::*;
     use crate::synth::icosphere;
     use glam::Vec3;
+
+    /// Frames of spheres of growing size, two of which cannot be read, and a count of
+    /// those read.
+    struct TwoBad {
+        loaded: AtomicUsize,
+    }
+
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    impl FrameSource for TwoBad {
+        fn frame_count(&self) -> usize {
+            40
+        }
+        fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
+            self.loaded.fetch_add(1, Ordering::Relaxed);
+            if t == 9 || t == 23 {
+                let e = Error::invalid_parameter(format!("frame {t} is bad"));
+                return Err(e.with_frame(self.frame_number(t)));
+            }
+            Ok((
+                icosphere(1.0 + t as f32, 1 + (t % 3) as u32),
+                Repairs::default(),
+            ))
+        }
+        fn frame_number(&self, t: usize) -> i64 {
+            1001 + t as i64
+        }
+    }
+
+    /// With frames analysed on several threads, a failure is the first in frame order
+    /// (as when every frame is analysed), no frame is started after it, and without one
+    /// every frame is there in order, whatever the thread count.
+    #[test]
+    fn the_first_failing_frame_is_the_error_and_frames_come_in_order() {
+        let params = ExtractParams::default();
+        for threads in [1, 2, 5] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let bad = TwoBad {
+                loaded: AtomicUsize::new(0),
+            };
+            let e = pool
+                .install(|| analyze_frames(&bad, 0..40, &params, &Run::default()))
+                .unwrap_err();
+            assert_eq!(e.frame, Some(1010), "{threads} threads: {e}");
+            // Frames 0..=9 are all read; at most one more per other thread.
+            let loaded = bad.loaded.load(Ordering::Relaxed);
+            assert!(
+                (10..10 + threads).contains(&loaded),
+                "{threads} threads: {loaded} read"
+            );
+            let (frames, _) = pool
+                .install(|| analyze_frames(&bad, 10..23, &params, &Run::default()))
+                .unwrap();
+            let sizes: Vec<usize> = frames.iter().map(|f| f.vertices).collect();
+            let one_by_one: Vec<usize> = (10..23)
+                .map(|t| bad.load(t).unwrap().0.vertex_count())
+                .collect();
+            assert_eq!(sizes, one_by_one, "{threads} threads");
+        }
+    }
 
     /// A large frame numbered otherwise than by first use is numbered again before its
     /// analysis: the same summary and frame features, bit for bit, as without.
