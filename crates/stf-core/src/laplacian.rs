@@ -601,6 +601,9 @@ type RowEntry = (u32, f64, u32);
 /// parallel arrays on the stack.
 struct StackRow {
     len: usize,
+    /// Each neighbour's key, found once for its sort: in a frame numbered again the key
+    /// is a lookup in a table of a whole frame's size.
+    keys: [u32; 2 * LINEAR_DEDUP_MAX],
     nbrs: [u32; 2 * LINEAR_DEDUP_MAX],
     weights: [f64; 2 * LINEAR_DEDUP_MAX],
     faces: [u32; 2 * LINEAR_DEDUP_MAX],
@@ -627,16 +630,20 @@ impl StackRow {
     #[inline(always)]
     fn sort(&mut self, key: impl Fn(u32) -> u32) {
         let len = self.len.min(self.nbrs.len());
+        for k in 0..len {
+            self.keys[k] = key(self.nbrs[k]);
+        }
         for k in 1..len {
-            let (j, w, c) = (self.nbrs[k], self.weights[k], self.faces[k]);
-            let kj = key(j);
+            let (kj, j, w, c) = (self.keys[k], self.nbrs[k], self.weights[k], self.faces[k]);
             let mut m = k;
-            while m > 0 && key(self.nbrs[m - 1]) > kj {
+            while m > 0 && self.keys[m - 1] > kj {
+                self.keys[m] = self.keys[m - 1];
                 self.nbrs[m] = self.nbrs[m - 1];
                 self.weights[m] = self.weights[m - 1];
                 self.faces[m] = self.faces[m - 1];
                 m -= 1;
             }
+            self.keys[m] = kj;
             self.nbrs[m] = j;
             self.weights[m] = w;
             self.faces[m] = c;
@@ -735,6 +742,7 @@ fn gather_rows<'q>(
     let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
     let mut stack = StackRow {
         len: 0,
+        keys: [0; 2 * LINEAR_DEDUP_MAX],
         nbrs: [0; 2 * LINEAR_DEDUP_MAX],
         weights: [0.0; 2 * LINEAR_DEDUP_MAX],
         faces: [0; 2 * LINEAR_DEDUP_MAX],
