@@ -438,12 +438,14 @@ pub(crate) fn analyze_frames(
 ) -> Result<(Vec<FrameSummary>, Vec<Vec<FrameFeature>>)> {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     use std::sync::{Mutex, PoisonError};
-    // One task per thread of the pool takes the next frame until none is left, each frame
-    // in the arrays of its task's last (ARCHITECTURE.md D24). A frame's own parallel
-    // passes leave only their parts to steal, so a thread waiting in one does not start
-    // another frame: frames in flight are the tasks, each with its one set of arrays.
-    // After a failure no frame is started; those before it all finish, so the error is
-    // the first in frame order, as when every frame is analysed.
+    // Every thread of the pool runs one loop that takes the next frame until none is left,
+    // each frame in the arrays of its loop's last (ARCHITECTURE.md D24). A thread waiting
+    // in a frame's own parallel pass steals only parts of passes, never another loop (a
+    // broadcast gives each thread its own), so frames in flight are the threads, each
+    // with one set of arrays. The call returns when every thread has run its loop: one
+    // busy with other work joins late and finds the frames taken. After a failure no
+    // frame is started; those before it all finish, so the error is the first in frame
+    // order, as when every frame is analysed.
     type Analysed = Result<(FrameSummary, Vec<FrameFeature>)>;
     let next = AtomicUsize::new(range.start);
     let failed = AtomicBool::new(false);
@@ -470,12 +472,7 @@ pub(crate) fn analyze_frames(
                 .push((t, frame));
         }
     };
-    let tasks = rayon::current_num_threads().clamp(1, range.len().max(1));
-    rayon::scope(|s| {
-        for _ in 0..tasks {
-            s.spawn(|_| worker());
-        }
-    });
+    rayon::broadcast(|_| worker());
     let mut results = done.into_inner().unwrap_or_else(PoisonError::into_inner);
     results.sort_unstable_by_key(|r| r.0);
     let mut frames = Vec::with_capacity(results.len());
