@@ -73,73 +73,76 @@ pub struct TriangleGeometry {
 impl TriangleGeometry {
     /// The quantities of every triangle of `mesh`, in triangle order.
     pub fn build(mesh: &TriMesh) -> Self {
-        let mut triangles = vec![TriangleQuantities::default(); mesh.triangles.len()];
-        Self::fill(mesh, &mut triangles, |k| k);
-        TriangleGeometry { triangles }
+        let mut tg = TriangleGeometry {
+            triangles: Vec::new(),
+        };
+        tg.fill(mesh, mesh.triangles.len(), |k| k);
+        tg
     }
 
     /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`, into
     /// `self`, its buffer reused: blocks of a large frame refill one buffer instead of
     /// each mapping (and the kernel zeroing) a fresh one.
     pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
-        self.triangles.clear();
-        self.triangles
-            .resize(ids.len(), TriangleQuantities::default());
-        Self::fill(mesh, &mut self.triangles, |k| ids[k] as usize);
+        self.fill(mesh, ids.len(), |k| ids[k] as usize);
     }
 
-    /// Each record of `triangles` (default-valued) made from triangle `id(k)` of `mesh`.
-    fn fill(
-        mesh: &TriMesh,
-        triangles: &mut [TriangleQuantities],
-        id: impl Fn(usize) -> usize + Sync,
-    ) {
-        let m = triangles.len();
-        let per_triangle = |(k, out): (usize, &mut TriangleQuantities)| {
-            let t = mesh.triangles[id(k)];
-            out.vertices = t;
-            let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
-            let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
-            let cross = e[0].cross(-e[2]);
-            out.cross = cross.as_vec3();
-            // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
-            let dbl = cross.length();
-            let l2 = [
-                e[0].length_squared(),
-                e[1].length_squared(),
-                e[2].length_squared(),
-            ];
-            let scale = l2[0].max(l2[1]).max(l2[2]);
-            if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
-                return;
-            }
-            let c = [
-                -e[0].dot(e[2]) / dbl, // corner 0: between p1−p0 and p2−p0
-                -e[1].dot(e[0]) / dbl, // corner 1: between p2−p1 and p0−p1
-                -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
-            ];
-            let tri_area = 0.5 * dbl;
-            // Edge opposite corner k has squared length l2[(k + 1) % 3].
-            let opp = |k: usize| l2[(k + 1) % 3];
-            for i in 0..3 {
-                let (a, b) = ((i + 1) % 3, (i + 2) % 3);
-                out.area[i] = if c[i] < 0.0 {
-                    tri_area / 2.0
-                } else if c[a] < 0.0 || c[b] < 0.0 {
-                    tri_area / 4.0
-                } else {
-                    // Edge i–a is opposite b, edge i–b opposite a.
-                    (opp(b) * c[b] + opp(a) * c[a]) / 8.0
-                };
-            }
-            out.cot = c;
-        };
+    /// The records of triangles `id(0..m)` of `mesh`, each written once (not set to a
+    /// default first).
+    fn fill(&mut self, mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) {
+        self.triangles.clear();
+        let one = |k: usize| quantities(mesh, mesh.triangles[id(k)]);
         if m <= PAR_MIN {
-            triangles.iter_mut().enumerate().for_each(per_triangle);
+            self.triangles.extend((0..m).map(one));
         } else {
-            triangles.par_iter_mut().enumerate().for_each(per_triangle);
+            self.triangles.par_extend((0..m).into_par_iter().map(one));
         }
     }
+}
+
+/// The quantities of triangle `t` of `mesh`.
+#[inline(always)]
+fn quantities(mesh: &TriMesh, t: [u32; 3]) -> TriangleQuantities {
+    let mut out = TriangleQuantities {
+        vertices: t,
+        ..TriangleQuantities::default()
+    };
+    let p = t.map(|v| mesh.positions[v as usize].as_dvec3());
+    let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+    let cross = e[0].cross(-e[2]);
+    out.cross = cross.as_vec3();
+    // |cross| is twice the area for every corner: cot_i = (u·v) / |u×v|.
+    let dbl = cross.length();
+    let l2 = [
+        e[0].length_squared(),
+        e[1].length_squared(),
+        e[2].length_squared(),
+    ];
+    let scale = l2[0].max(l2[1]).max(l2[2]);
+    if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
+        return out;
+    }
+    let c = [
+        -e[0].dot(e[2]) / dbl, // corner 0: between p1−p0 and p2−p0
+        -e[1].dot(e[0]) / dbl, // corner 1: between p2−p1 and p0−p1
+        -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
+    ];
+    let tri_area = 0.5 * dbl;
+    // Edge opposite corner k has squared length l2[(k + 1) % 3].
+    let opp = |k: usize| l2[(k + 1) % 3];
+    for i in 0..3 {
+        let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+        out.area[i] = if c[i] < 0.0 {
+            tri_area / 2.0
+        } else if c[a] < 0.0 || c[b] < 0.0 {
+            tri_area / 4.0
+        } else {
+            // Edge i–a is opposite b, edge i–b opposite a.
+            (opp(b) * c[b] + opp(a) * c[a]) / 8.0
+        };
+    }
+    out.cot = c;
+    out
 }
 
 /// Everything per-vertex that detection and segmentation need from one frame, built in one
