@@ -1034,6 +1034,28 @@ mod tests {
     }
 
     /// Bitwise equality of two frame geometries.
+    /// A jittered 150 × 100 grid with waves (15k vertices).
+    fn wavy_grid() -> TriMesh {
+        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
+        for p in grid.positions.iter_mut() {
+            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+        }
+        grid
+    }
+
+    /// A flat grid with a repeated point, a sliver, a third face on an edge and an
+    /// isolated vertex.
+    fn odd_plane() -> TriMesh {
+        let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
+        odd.positions[8] = odd.positions[9];
+        let k = odd.positions.len() as u32;
+        odd.positions.push(odd.positions[3]);
+        odd.positions.push(glam::Vec3::splat(5.0));
+        odd.triangles.push([3, 4, k]);
+        odd.triangles.push([0, 1, k]);
+        odd
+    }
+
     fn same_bits(a: &FrameGeometry, b: &FrameGeometry) -> bool {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let (la, lb) = (&a.laplacian, &b.laplacian);
@@ -1108,10 +1130,7 @@ mod tests {
     #[test]
     fn rows_of_a_renumbered_mesh_are_the_rows_as_numbered() {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
-        for p in grid.positions.iter_mut() {
-            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
-        }
+        let mut grid = wavy_grid();
         // A fin, so that one row is merged by the sort, and a star of 40 faces.
         let [a, b, _] = grid.triangles[77];
         grid.positions.push(glam::Vec3::new(0.5, 0.5, 0.4));
@@ -1165,18 +1184,9 @@ mod tests {
         // A wavy grid with its vertices shuffled (so triangles straddle blocks), a sphere,
         // and the degenerate additions of the test above: a repeated point, a sliver, a
         // third face on an edge and an isolated vertex.
-        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
-        for p in grid.positions.iter_mut() {
-            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
-        }
+        let grid = wavy_grid();
         let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
-        let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
-        odd.positions[8] = odd.positions[9];
-        let k = odd.positions.len() as u32;
-        odd.positions.push(odd.positions[3]);
-        odd.positions.push(glam::Vec3::splat(5.0));
-        odd.triangles.push([3, 4, k]);
-        odd.triangles.push([0, 1, k]);
+        let odd = odd_plane();
         // The shuffled grid numbered again in the order its triangles first use its
         // vertices: its rows are appended as made, the others' counted and placed.
         let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
@@ -1216,10 +1226,7 @@ mod tests {
     /// has the bits of geometry built in fresh ones, and those arrays are used.
     #[test]
     fn geometry_built_in_another_frames_arrays_has_the_same_bits() {
-        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
-        for p in grid.positions.iter_mut() {
-            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
-        }
+        let grid = wavy_grid();
         let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
         let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
         let (in_order, old_of) = crate::mesh::order::renumbered(shuffled.clone(), &first_use);
@@ -1272,18 +1279,9 @@ mod tests {
     /// built without the weights is the same in all else.
     #[test]
     fn curvature_gathered_with_the_rows_is_eq_1_of_the_laplacian() {
-        let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
-        for p in grid.positions.iter_mut() {
-            p.z = 0.05 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
-        }
+        let grid = wavy_grid();
         let shuffled = crate::mesh::order::shuffled(grid.clone(), 7919);
-        let mut odd = grid_plane(100, 90, 1.0, 0.0, 0);
-        odd.positions[8] = odd.positions[9];
-        let k = odd.positions.len() as u32;
-        odd.positions.push(odd.positions[3]);
-        odd.positions.push(glam::Vec3::splat(5.0));
-        odd.triangles.push([3, 4, k]);
-        odd.triangles.push([0, 1, k]);
+        let odd = odd_plane();
         let mut bumpy = icosphere(1.0, 4);
         for p in bumpy.positions.iter_mut() {
             *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
