@@ -663,8 +663,8 @@ mod tests {
     }
 
     /// With frames analysed on several threads, a failure is the first in frame order
-    /// (as when every frame is analysed), no frame is started after it, and without one
-    /// every frame is there in order, whatever the thread count.
+    /// (as when every frame is analysed), on one thread no frame is read after it, and
+    /// without one every frame is there in order, whatever the thread count.
     #[test]
     fn the_first_failing_frame_is_the_error_and_frames_come_in_order() {
         let params = ExtractParams::default();
@@ -680,12 +680,13 @@ mod tests {
                 .install(|| analyze_frames(&bad, 0..40, &params, &Run::default()))
                 .unwrap_err();
             assert_eq!(e.frame, Some(1010), "{threads} threads: {e}");
-            // Frames 0..=9 are all read; at most one more per other thread.
+            // Frames 0..=9 are all read; on one thread, none after (on several, how many
+            // others start before the failure is seen depends on the scheduler).
             let loaded = bad.loaded.load(Ordering::Relaxed);
-            assert!(
-                (10..10 + threads).contains(&loaded),
-                "{threads} threads: {loaded} read"
-            );
+            assert!(loaded >= 10, "{threads} threads: {loaded} read");
+            if threads == 1 {
+                assert_eq!(loaded, 10);
+            }
             let (frames, _) = pool
                 .install(|| analyze_frames(&bad, 10..23, &params, &Run::default()))
                 .unwrap();
