@@ -218,22 +218,19 @@ impl Parts<'_> {
 impl FrameGeometry {
     /// The geometry of `mesh` (of large meshes in parallel, by chunks of vertices).
     pub fn build(mesh: &TriMesh) -> Self {
-        Self::build_in(mesh, &mut GeometryBuffers::default())
+        let fresh = &mut GeometryBuffers::default();
+        Self::build_by_blocks(mesh, BLOCK, &|j| j, Parts::all(mesh), fresh)
     }
 
-    /// [`FrameGeometry::build`] in the arrays of `buffers` (another frame's, whatever its
-    /// size), which keep those of the building after. The same result.
-    pub(crate) fn build_in(mesh: &TriMesh, buffers: &mut GeometryBuffers) -> Self {
-        Self::build_by_blocks(mesh, BLOCK, &|j| j, Parts::all(mesh), buffers)
-    }
-
-    /// The geometry an extraction analyses a frame with (ARCHITECTURE.md D25): without
-    /// the Laplacian's weights unless `weights` (33 MB at a million vertices that a
-    /// selection from the curvature does not read); the rows of a mesh numbered again in
-    /// the order of former indices `old_of` (each row in the order of its neighbours' former indices: the rows, and so every sum
-    /// over them, are those of the mesh as it was numbered, entry for entry; rows do not
-    /// ascend by neighbour then, as [`VertexAdjacency`] otherwise has them); in
-    /// the arrays of `buffers`.
+    /// The geometry an extraction analyses a frame with (ARCHITECTURE.md D25):
+    /// - without the Laplacian's weights unless `weights` (33 MB at a million vertices
+    ///   that a selection from the curvature does not read);
+    /// - for a mesh numbered again, each row in the order of its neighbours' former
+    ///   indices `old_of`, so that the rows, and every sum over them, are those of the mesh
+    ///   as it was numbered, entry for entry (rows do not ascend by neighbour then, as
+    ///   [`VertexAdjacency`] otherwise has them);
+    /// - in the arrays of `buffers` (another frame's, whatever its size), which keep those
+    ///   of the building after (D24). The same result as in fresh arrays.
     pub(crate) fn build_for_analysis(
         mesh: &TriMesh,
         old_of: Option<&[u32]>,
