@@ -440,9 +440,9 @@ pub(crate) fn analyze_frames(
     use std::sync::{Mutex, PoisonError};
     // Every thread of the pool runs one loop that takes the next frame until none is left,
     // each frame in the arrays of its loop's last (ARCHITECTURE.md D24). A thread waiting
-    // in a frame's own parallel pass steals only parts of passes, never another loop (a
-    // broadcast gives each thread its own), so frames in flight are the threads, each
-    // with one set of arrays. The call returns when every thread has run its loop: one
+    // in a frame's own parallel pass steals only parts of passes, never another loop of
+    // this call (a broadcast gives each thread its own), so frames in flight are the
+    // threads, each with one set of arrays. The call returns when every thread has run its loop: one
     // busy with other work joins late and finds the frames taken. After a failure no
     // frame is started; those before it all finish, so the error is the first in frame
     // order, as when every frame is analysed.
@@ -634,13 +634,17 @@ mod tests {
     use crate::synth::icosphere;
     use glam::Vec3;
 
-    /// Frames of spheres of growing size, two of which cannot be read, and a count of
-    /// those read.
+    /// Frames of spheres of growing size (every fourth larger than a block of rows), two
+    /// of which cannot be read, and a count of those read. With `late`, the first bad
+    /// frame fails only once the second has (or after 5 s): a failure recorded first
+    /// that is not first in frame order.
     struct TwoBad {
         loaded: AtomicUsize,
+        late: bool,
+        second_failed: AtomicBool,
     }
 
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
     impl FrameSource for TwoBad {
         fn frame_count(&self) -> usize {
@@ -648,53 +652,71 @@ mod tests {
         }
         fn load(&self, t: usize) -> Result<(TriMesh, Repairs)> {
             self.loaded.fetch_add(1, Ordering::Relaxed);
+            if t == 9 && self.late {
+                let start = std::time::Instant::now();
+                while !self.second_failed.load(Ordering::Relaxed)
+                    && start.elapsed() < std::time::Duration::from_secs(5)
+                {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+            }
             if t == 9 || t == 23 {
+                self.second_failed.fetch_or(t == 23, Ordering::Relaxed);
                 let e = Error::invalid_parameter(format!("frame {t} is bad"));
                 return Err(e.with_frame(self.frame_number(t)));
             }
-            Ok((
-                icosphere(1.0 + t as f32, 1 + (t % 3) as u32),
-                Repairs::default(),
-            ))
+            let levels = if t.is_multiple_of(4) { 6 } else { 1 + (t % 3) as u32 };
+            Ok((icosphere(1.0 + t as f32, levels), Repairs::default()))
         }
         fn frame_number(&self, t: usize) -> i64 {
             1001 + t as i64
         }
     }
 
-    /// With frames analysed on several threads, a failure is the first in frame order
-    /// (as when every frame is analysed), on one thread no frame is read after it, and
-    /// without one every frame is there in order, whatever the thread count.
+    /// With frames analysed on several threads, the error is the first failure in frame
+    /// order, also when a later frame failed first; on one thread no frame is read after
+    /// it; and without one every frame's summary and features are those of the frame
+    /// analysed alone, in order, whatever the thread count.
     #[test]
     fn the_first_failing_frame_is_the_error_and_frames_come_in_order() {
         let params = ExtractParams::default();
+        let bad = |late| TwoBad {
+            loaded: AtomicUsize::new(0),
+            late,
+            second_failed: AtomicBool::new(false),
+        };
+        let alone: Vec<_> = (10..23)
+            .map(|t| {
+                let (m, _) = bad(false).load(t).unwrap();
+                analyze_owned_frame(m, t, &params, &Run::default()).unwrap()
+            })
+            .collect();
         for threads in [1, 2, 5] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let bad = TwoBad {
-                loaded: AtomicUsize::new(0),
+            let run = |source: &TwoBad, range| {
+                pool.install(|| analyze_frames(source, range, &params, &Run::default()))
             };
-            let e = pool
-                .install(|| analyze_frames(&bad, 0..40, &params, &Run::default()))
-                .unwrap_err();
+            let early = bad(false);
+            let e = run(&early, 0..40).unwrap_err();
             assert_eq!(e.frame, Some(1010), "{threads} threads: {e}");
             // Frames 0..=9 are all read; on one thread, none after (on several, how many
             // others start before the failure is seen depends on the scheduler).
-            let loaded = bad.loaded.load(Ordering::Relaxed);
+            let loaded = early.loaded.load(Ordering::Relaxed);
             assert!(loaded >= 10, "{threads} threads: {loaded} read");
             if threads == 1 {
                 assert_eq!(loaded, 10);
+            } else {
+                let late = bad(true);
+                let e = run(&late, 0..40).unwrap_err();
+                assert!(late.second_failed.load(Ordering::Relaxed));
+                assert_eq!(e.frame, Some(1010), "{threads} threads, late: {e}");
             }
-            let (frames, _) = pool
-                .install(|| analyze_frames(&bad, 10..23, &params, &Run::default()))
-                .unwrap();
-            let sizes: Vec<usize> = frames.iter().map(|f| f.vertices).collect();
-            let one_by_one: Vec<usize> = (10..23)
-                .map(|t| bad.load(t).unwrap().0.vertex_count())
-                .collect();
-            assert_eq!(sizes, one_by_one, "{threads} threads");
+            let (frames, features) = run(&early, 10..23).unwrap();
+            let together: Vec<_> = frames.into_iter().zip(features).collect();
+            assert!(together == alone, "{threads} threads");
         }
     }
 

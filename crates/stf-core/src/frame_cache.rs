@@ -333,6 +333,12 @@ impl FrameSource for FrameCache {
             None => self.shared.source.load(t),
         }
     }
+    fn load_into(&self, t: usize, spare: TriMesh) -> Result<(TriMesh, Repairs)> {
+        match self.get(t) {
+            Some(f) => Ok((f.mesh.clone(), f.repairs)),
+            None => self.shared.source.load_into(t, spare),
+        }
+    }
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         match self.get(t) {
             Some(f) => Ok((f.mesh.clone(), f.repairs, f.attributes.clone())),

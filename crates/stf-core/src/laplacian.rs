@@ -223,8 +223,8 @@ impl FrameGeometry {
     }
 
     /// The geometry an extraction analyses a frame with (ARCHITECTURE.md D25):
-    /// - without the Laplacian's weights unless `weights` (33 MB at a million vertices
-    ///   that a selection from the curvature does not read);
+    /// - without the Laplacian's weights unless `weights` (32 MB at 1.35M vertices that
+    ///   a selection from the curvature does not read);
     /// - for a mesh numbered again, each row in the order of its neighbours' former
     ///   indices `old_of`, so that the rows, and every sum over them, are those of the mesh
     ///   as it was numbered, entry for entry (rows do not ascend by neighbour then, as
@@ -1030,7 +1030,6 @@ mod tests {
         assert!(lp.iter().all(|p| p.is_finite()));
     }
 
-    /// Bitwise equality of two frame geometries.
     /// A jittered 150 × 100 grid with waves (15k vertices).
     fn wavy_grid() -> TriMesh {
         let mut grid = grid_plane(150, 100, 1.0, 0.3, 5);
@@ -1053,6 +1052,7 @@ mod tests {
         odd
     }
 
+    /// Bitwise equality of two frame geometries.
     fn same_bits(a: &FrameGeometry, b: &FrameGeometry) -> bool {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let (la, lb) = (&a.laplacian, &b.laplacian);

@@ -12,7 +12,7 @@ use crate::laplacian::CotanLaplacian;
 use crate::mesh::TriMesh;
 
 /// Eq. 1 at every vertex: `Δpos` of each vertex projected as it is made, not held (16 MB
-/// at a million vertices).
+/// at 1.35M vertices).
 pub fn signed_curvature(mesh: &TriMesh, lap: &CotanLaplacian, normals: &[Vec3]) -> Vec<f32> {
     lap.map_positions(&mesh.positions, |i, d| {
         let c = normals.get(i).map_or(f32::NAN, |n| n.dot(d));

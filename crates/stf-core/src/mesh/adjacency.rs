@@ -62,7 +62,8 @@ impl VertexTriangles {
 
     /// [`VertexTriangles::build`] in the arrays of `spare` (another mesh's incidence,
     /// whatever its size): a frame analysed after another reuses memory already mapped
-    /// (ARCHITECTURE.md D24). The same result.
+    /// (ARCHITECTURE.md D24). The same result, and the same panic on a triangle naming a
+    /// vertex out of range.
     pub fn build_in(mesh: &TriMesh, spare: Self) -> Self {
         let n = mesh.positions.len();
         let mut counts = spare.offsets;
