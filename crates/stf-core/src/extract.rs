@@ -665,7 +665,11 @@ mod tests {
                 let e = Error::invalid_parameter(format!("frame {t} is bad"));
                 return Err(e.with_frame(self.frame_number(t)));
             }
-            let levels = if t.is_multiple_of(4) { 6 } else { 1 + (t % 3) as u32 };
+            let levels = if t.is_multiple_of(4) {
+                6
+            } else {
+                1 + (t % 3) as u32
+            };
             Ok((icosphere(1.0 + t as f32, levels), Repairs::default()))
         }
         fn frame_number(&self, t: usize) -> i64 {
