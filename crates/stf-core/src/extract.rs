@@ -293,7 +293,16 @@ pub fn analyze_frame(
     run: &Run,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
-    analyze_valid_frame(mesh, None, t, params, run, &mut FrameBuffers::default())
+    let bbox = mesh.bounding_box();
+    analyze_valid_frame(
+        mesh,
+        None,
+        bbox,
+        t,
+        params,
+        run,
+        &mut FrameBuffers::default(),
+    )
 }
 
 /// Vertices above which a frame read for extraction is numbered again by first use
@@ -331,35 +340,31 @@ fn analyze_owned_frame_in(
     buffers: &mut FrameBuffers,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
     mesh.validate()?;
+    // The box in the former order: of equal coordinates −0 and +0, the last wins.
+    let bbox = mesh.bounding_box();
     let order = if mesh.vertex_count() > RENUMBER_MIN {
         crate::mesh::order::first_use_order(&mesh)
     } else {
         None
     };
-    match order {
+    let (mesh, old_of) = match order {
         Some(new_of) => {
-            // The box in the former order: of equal coordinates −0 and +0, the last wins.
-            let bbox = mesh.bounding_box();
             let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
-            drop(new_of);
-            let analysed = analyze_valid_frame(&m, Some(&old_of), t, params, run, buffers);
-            buffers.mesh = m;
-            let (summary, feats) = analysed?;
-            Ok((FrameSummary { bbox, ..summary }, feats))
+            (m, Some(old_of))
         }
-        None => {
-            let analysed = analyze_valid_frame(&mesh, None, t, params, run, buffers);
-            buffers.mesh = mesh;
-            analysed
-        }
-    }
+        None => (mesh, None),
+    };
+    let analysed = analyze_valid_frame(&mesh, old_of.as_deref(), bbox, t, params, run, buffers);
+    buffers.mesh = mesh;
+    analysed
 }
 
-/// The analysis of a validated frame, numbered again from `old_of` when given, its
-/// geometry built in and then kept in `buffers`.
+/// The analysis of a validated frame, numbered again from `old_of` when given, whose box
+/// as numbered is `bbox`, its geometry built in and then kept in `buffers`.
 fn analyze_valid_frame(
     mesh: &TriMesh,
     old_of: Option<&[u32]>,
+    bbox: Aabb,
     t: usize,
     params: &ExtractParams,
     run: &Run,
@@ -377,7 +382,7 @@ fn analyze_valid_frame(
     let summary = FrameSummary {
         vertices: mesh.vertex_count(),
         triangles: mesh.triangle_count(),
-        bbox: mesh.bounding_box(),
+        bbox,
         repairs: Repairs::default(),
         region_vertices: region.len(),
     };
@@ -442,10 +447,10 @@ pub(crate) fn analyze_frames(
     // each frame in the arrays of its loop's last (ARCHITECTURE.md D24). A thread waiting
     // in a frame's own parallel pass steals only parts of passes, never another loop of
     // this call (a broadcast gives each thread its own), so frames in flight are the
-    // threads, each with one set of arrays. The call returns when every thread has run its loop: one
-    // busy with other work joins late and finds the frames taken. After a failure no
-    // frame is started; those before it all finish, so the error is the first in frame
-    // order, as when every frame is analysed.
+    // threads, each with one set of arrays. The call returns when every thread has run
+    // its loop: one busy with other work joins late and finds the frames taken. After a
+    // failure no frame is started; those before it all finish, so the error is the first
+    // in frame order, as when every frame is analysed.
     type Analysed = Result<(FrameSummary, Vec<FrameFeature>)>;
     let next = AtomicUsize::new(range.start);
     let failed = AtomicBool::new(false);

@@ -60,11 +60,11 @@ pub trait Kernels: Send + Sync {
 
 /// Eq. 1 of `mesh`: the curvature `geometry` gathered with its rows, or, where it holds
 /// none for this mesh (geometry put together by hand), computed from its Laplacian.
-fn eq_1(mesh: &TriMesh, geometry: &FrameGeometry) -> Vec<f32> {
+fn eq_1<'g>(mesh: &TriMesh, geometry: &'g FrameGeometry) -> std::borrow::Cow<'g, [f32]> {
     if geometry.curvature.len() == mesh.vertex_count() {
-        geometry.curvature.clone()
+        std::borrow::Cow::Borrowed(&geometry.curvature)
     } else {
-        curvature::signed_curvature(mesh, &geometry.laplacian, &geometry.normals)
+        curvature::signed_curvature(mesh, &geometry.laplacian, &geometry.normals).into()
     }
 }
 
@@ -151,7 +151,7 @@ impl Kernels for CpuKernels {
         params: &DetectParams,
     ) -> Result<Detection> {
         params.validate()?;
-        let raw = eq_1(mesh, geometry);
+        let raw = eq_1(mesh, geometry).into_owned();
         let diffused =
             curvature::diffuse_curvature(&geometry.laplacian, &raw, params.beta, params.lambda);
         let region = threshold(&diffused, params.gamma, params.mode);
@@ -162,7 +162,7 @@ impl Kernels for CpuKernels {
         })
     }
 
-    /// [`Kernels::detect_region`]'s region, the curvature diffused in its own buffer.
+    /// [`Kernels::detect_region`]'s region, without a copy of the curvature to return.
     fn select_region(
         &self,
         mesh: &TriMesh,
@@ -171,12 +171,8 @@ impl Kernels for CpuKernels {
     ) -> Result<Region> {
         params.validate()?;
         let raw = eq_1(mesh, geometry);
-        let diffused = curvature::diffuse_owned_curvature(
-            &geometry.laplacian,
-            raw,
-            params.beta,
-            params.lambda,
-        );
+        let diffused =
+            curvature::diffuse_curvature(&geometry.laplacian, &raw, params.beta, params.lambda);
         Ok(threshold(&diffused, params.gamma, params.mode))
     }
 
@@ -195,8 +191,9 @@ mod tests {
     use crate::detect::ThresholdMode;
     use crate::synth::icosphere;
 
-    /// The region of [`CpuKernels::select_region`], which diffuses in the curvature's own
-    /// buffer, is [`CpuKernels::detect_region`]'s, with and without diffusion.
+    /// The region of [`CpuKernels::select_region`] is [`CpuKernels::detect_region`]'s,
+    /// with and without diffusion, from the curvature the geometry gathered and from
+    /// geometry that holds none (Eq. 1 then computed from its Laplacian).
     #[test]
     fn the_cpu_selection_is_the_region_of_the_detection() {
         let mut m = icosphere(1.0, 4);
@@ -204,6 +201,10 @@ mod tests {
             *p *= 1.0 + 0.2 * (5.0 * p.x).sin() * (3.0 * p.y).cos();
         }
         let g = FrameGeometry::build(&m);
+        let bare = FrameGeometry {
+            curvature: Vec::new(),
+            ..g.clone()
+        };
         for (beta, mode) in [
             (0, ThresholdMode::Signed),
             (10, ThresholdMode::Signed),
@@ -217,15 +218,14 @@ mod tests {
             };
             let detected = CpuKernels.detect_region(&m, &g, &params).unwrap().region;
             let selected = CpuKernels.select_region(&m, &g, &params).unwrap();
+            let computed = CpuKernels.select_region(&m, &bare, &params).unwrap();
             assert!(
                 !detected.is_empty() && detected.len() < m.vertex_count(),
                 "β {beta}"
             );
-            assert_eq!(
-                selected.vertices().collect::<Vec<_>>(),
-                detected.vertices().collect::<Vec<_>>(),
-                "β {beta}"
-            );
+            let vertices = |r: &Region| r.vertices().collect::<Vec<_>>();
+            assert_eq!(vertices(&selected), vertices(&detected), "β {beta}");
+            assert_eq!(vertices(&computed), vertices(&detected), "β {beta}");
         }
     }
 }

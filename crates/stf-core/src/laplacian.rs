@@ -213,6 +213,24 @@ impl Parts<'_> {
             curvature: Some(&mesh.positions),
         }
     }
+
+    /// The weights' length for rows of `nnz` entries.
+    fn weights_len(self, nnz: usize) -> usize {
+        if self.weights {
+            nnz
+        } else {
+            0
+        }
+    }
+
+    /// The curvature's length for `n` vertices.
+    fn curvature_len(self, n: usize) -> usize {
+        if self.curvature.is_some() {
+            n
+        } else {
+            0
+        }
+    }
 }
 
 impl FrameGeometry {
@@ -279,8 +297,7 @@ impl FrameGeometry {
         // Vertices numbered in the order the triangles first use them (as most surface
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
-        let in_order = is_identity(&order);
-        let (order, mut out) = if in_order {
+        let (order, mut out) = if is_identity(&order) {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
@@ -299,32 +316,23 @@ impl FrameGeometry {
         let mut tg = TriangleGeometry {
             triangles: Vec::new(),
         };
-        let mut range = Vec::new();
         for w in starts.windows(2) {
-            let vs = match &order {
-                Some(o) => &o[w[0]..w[1]],
-                None => {
-                    range.clear();
-                    range.extend(w[0] as u32..w[1] as u32);
-                    &range[..]
-                }
-            };
+            let (lo, count) = (w[0], w[1] - w[0]);
+            // The block's k-th vertex: of the grouping, or of the range it is in order.
+            let vertex = |k: usize| order.as_ref().map_or(lo + k, |o| o[lo + k] as usize);
             ids.clear();
-            for &t in vs.iter().flat_map(|&v| vt.of(v as usize)) {
+            for &t in (0..count).flat_map(|k| vt.of(vertex(k))) {
                 if ids.get(local[t as usize] as usize) != Some(&t) {
                     local[t as usize] = ids.len() as u32;
                     ids.push(t);
                 }
             }
             tg.refill(mesh, &ids);
-            let slot = |t: u32| local[t as usize] as usize;
-            let vertex = |k: usize| vs[k] as usize;
-            let at = |t: u32| &tg.triangles[slot(t)];
-            let rows = block_rows(&vt, &at, vs.len(), vertex, key, parts, parallel);
-            if in_order {
-                out.append(rows);
-            } else {
-                out.place(vs, rows);
+            let at = |t: u32| &tg.triangles[local[t as usize] as usize];
+            let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
+            match &order {
+                Some(o) => out.place(&o[lo..w[1]], rows),
+                None => out.append(rows),
             }
         }
         buffers.incidence = vt;
@@ -368,15 +376,12 @@ impl Columns {
         Columns {
             offsets,
             neighbors: emptied(spare.neighbors, nnz),
-            weights: emptied(spare.weights, if parts.weights { nnz } else { 0 }),
+            weights: emptied(spare.weights, parts.weights_len(nnz)),
             diffusion_weights: emptied(spare.diffusion_weights, nnz),
             areas: emptied(spare.areas, n),
             normals: emptied(spare.normals, n),
             closed_star: emptied(spare.closed_star, n),
-            curvature: emptied(
-                spare.curvature,
-                if parts.curvature.is_some() { n } else { 0 },
-            ),
+            curvature: emptied(spare.curvature, parts.curvature_len(n)),
         }
     }
 
@@ -411,15 +416,12 @@ impl Columns {
         Columns {
             offsets,
             neighbors: zeroed(spare.neighbors, nnz),
-            weights: zeroed(spare.weights, if parts.weights { nnz } else { 0 }),
+            weights: zeroed(spare.weights, parts.weights_len(nnz)),
             diffusion_weights: zeroed(spare.diffusion_weights, nnz),
             areas: zeroed(spare.areas, n),
             normals: zeroed(spare.normals, n),
             closed_star: zeroed(spare.closed_star, n),
-            curvature: zeroed(
-                spare.curvature,
-                if parts.curvature.is_some() { n } else { 0 },
-            ),
+            curvature: zeroed(spare.curvature, parts.curvature_len(n)),
         }
     }
 
@@ -732,12 +734,12 @@ fn gather_rows<'q>(
     let mut out = Rows {
         lens: Vec::with_capacity(m),
         nbrs: Vec::with_capacity(m * 7),
-        weights: Vec::with_capacity(if parts.weights { m * 7 } else { 0 }),
+        weights: Vec::with_capacity(parts.weights_len(m * 7)),
         diffusion: Vec::with_capacity(m * 7),
         areas: Vec::with_capacity(m),
         normals: Vec::with_capacity(m),
         closed: Vec::with_capacity(m),
-        curvature: Vec::with_capacity(if parts.curvature.is_some() { m } else { 0 }),
+        curvature: Vec::with_capacity(parts.curvature_len(m)),
     };
     let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
     let mut stack = StackRow {
@@ -905,14 +907,8 @@ impl DiffusionOperator<'_> {
 
     /// β steps of Eq. 2, ping-ponging two buffers.
     pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
-        self.diffuse_owned(f.to_vec(), beta, lambda)
-    }
-
-    /// [`DiffusionOperator::diffuse`] of a field not needed after, its buffer one of the
-    /// two.
-    pub fn diffuse_owned(&self, f: Vec<f32>, beta: usize, lambda: f32) -> Vec<f32> {
-        let mut a = f;
-        let mut b = vec![0f32; a.len()];
+        let mut a = f.to_vec();
+        let mut b = vec![0f32; f.len()];
         for _ in 0..beta {
             self.step(&a, lambda, &mut b);
             std::mem::swap(&mut a, &mut b);

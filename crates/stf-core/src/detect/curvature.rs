@@ -31,21 +31,10 @@ pub fn diffuse_curvature(
     beta: usize,
     lambda: f32,
 ) -> Vec<f32> {
-    diffuse_owned_curvature(lap, curvature.to_vec(), beta, lambda)
-}
-
-/// [`diffuse_curvature`] of a curvature not needed after, diffused in its own buffer.
-pub fn diffuse_owned_curvature(
-    lap: &CotanLaplacian,
-    curvature: Vec<f32>,
-    beta: usize,
-    lambda: f32,
-) -> Vec<f32> {
     if beta == 0 {
-        return curvature;
+        return curvature.to_vec();
     }
-    lap.diffusion_operator()
-        .diffuse_owned(curvature, beta, lambda)
+    lap.diffusion_operator().diffuse(curvature, beta, lambda)
 }
 
 #[cfg(test)]
