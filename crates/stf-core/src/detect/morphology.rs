@@ -92,28 +92,83 @@ pub fn border(adj: &VertexAdjacency, r: &Region) -> Region {
     map_vertices(adj, |v| r.contains(v) && has_neighbour(adj, r, v, false))
 }
 
+/// The flags of `r` for `n` vertices: cut, or extended with vertices outside.
+fn mask_of(r: &Region, n: usize) -> Vec<bool> {
+    let m = r.mask();
+    let mut mask = m[..m.len().min(n)].to_vec();
+    mask.resize(n, false);
+    mask
+}
+
 /// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
+///
+/// The first pass removes ∂R (Eq. 8), found among the vertices of R; each later one only
+/// the remaining neighbours of the vertices the pass before removed, since a vertex with a
+/// neighbour outside the region has one among those (`neib` is symmetric, as a mesh's
+/// one-ring is). Vertices past the end of `r` count as outside it; the result has
+/// `adj`'s vertex count (`r` itself when k is 0).
 pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
-    let mut r = r.clone();
-    for _ in 0..k {
-        let prev = r;
-        r = map_vertices(adj, |v| {
-            prev.contains(v) && !has_neighbour(adj, &prev, v, false)
-        });
+    if k == 0 {
+        return r.clone();
     }
-    r
+    let n = adj.vertex_count();
+    let mut mask = mask_of(r, n);
+    let inside = |mask: &[bool], w: u32| mask.get(w as usize).copied().unwrap_or(false);
+    let mut last: Vec<u32> = (0..n)
+        .filter(|&v| mask[v] && adj.of(v).iter().any(|&w| !inside(&mask, w)))
+        .map(|v| v as u32)
+        .collect();
+    for &v in &last {
+        mask[v as usize] = false;
+    }
+    for _ in 1..k {
+        let mut removed = Vec::new();
+        for &v in &last {
+            for &w in adj.of(v as usize) {
+                if let Some(m) = mask.get_mut(w as usize).filter(|m| **m) {
+                    *m = false;
+                    removed.push(w);
+                }
+            }
+        }
+        if removed.is_empty() {
+            break;
+        }
+        last = removed;
+    }
+    Region::from_mask(mask)
 }
 
 /// Eq. 11 (made extensive, see the module docs) applied k times.
+///
+/// Each pass adds the neighbours of the vertices the pass before added (of R's for the
+/// first): the only vertices that can have a neighbour new to the region (`neib` is
+/// symmetric, as a mesh's one-ring is). Not a pass over every vertex and its one-ring: on
+/// a frame where a tenth of the vertices is selected that was most of the morphology's
+/// cost. The result has `adj`'s vertex count (`r` itself when k is 0).
 pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
-    let mut r = r.clone();
-    for _ in 0..k {
-        let prev = r;
-        r = map_vertices(adj, |v| {
-            prev.contains(v) || has_neighbour(adj, &prev, v, true)
-        });
+    if k == 0 {
+        return r.clone();
     }
-    r
+    let n = adj.vertex_count();
+    let mut mask = mask_of(r, n);
+    let mut last: Vec<u32> = (0..n).filter(|&v| mask[v]).map(|v| v as u32).collect();
+    for _ in 0..k {
+        let mut added = Vec::new();
+        for &v in &last {
+            for &w in adj.of(v as usize) {
+                if let Some(m) = mask.get_mut(w as usize).filter(|m| !**m) {
+                    *m = true;
+                    added.push(w);
+                }
+            }
+        }
+        if added.is_empty() {
+            break;
+        }
+        last = added;
+    }
+    Region::from_mask(mask)
 }
 
 /// Eq. 14: `dil^k(ero^k(R))`; removes parts thinner than about 2k rings.
@@ -161,6 +216,44 @@ mod tests {
             let mut rb = r.clone();
             for v in b.vertices() { rb.remove(v as usize); }
             prop_assert_eq!(erode(&adj, &r, 1), rb);
+        }
+    }
+
+    /// Eq. 10 and 11 as written: every vertex against its one-ring, k times.
+    fn by_every_vertex(adj: &VertexAdjacency, r: &Region, k: usize, dilation: bool) -> Region {
+        let mut r = r.clone();
+        for _ in 0..k {
+            let prev = r;
+            r = map_vertices(adj, |v| {
+                if dilation {
+                    prev.contains(v) || has_neighbour(adj, &prev, v, true)
+                } else {
+                    prev.contains(v) && !has_neighbour(adj, &prev, v, false)
+                }
+            });
+        }
+        r
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Passes from the last pass's changes against passes over every vertex, on a
+        /// closed mesh and on one with a boundary, and on a region of another size.
+        #[test]
+        fn passes_from_the_changes_are_passes_over_every_vertex(
+            bits in proptest::collection::vec(any::<bool>(), 1..300),
+            k in 0usize..5,
+            short in 0usize..20,
+        ) {
+            for m in [icosphere(1.0, 2), grid_plane(17, 13, 1.0, 0.0, 0)] {
+                let adj = VertexAdjacency::from_mesh(&m);
+                let n = m.vertex_count();
+                for count in [n, n.saturating_sub(short)] {
+                    let r = random_region(count, &bits);
+                    prop_assert_eq!(erode(&adj, &r, k), by_every_vertex(&adj, &r, k, false));
+                    prop_assert_eq!(dilate(&adj, &r, k), by_every_vertex(&adj, &r, k, true));
+                }
+            }
         }
     }
 
