@@ -184,6 +184,8 @@ pub(crate) struct GeometryBuffers {
     columns: Columns,
     incidence: VertexTriangles,
     local: Vec<u32>,
+    /// The records of a block's triangles (of the whole mesh's for a small one).
+    quantities: Vec<TriangleQuantities>,
 }
 
 impl GeometryBuffers {
@@ -283,27 +285,31 @@ impl FrameGeometry {
         let spare = std::mem::take(buffers);
         let vt = VertexTriangles::build_in(mesh, spare.incidence);
         let parallel = n > PAR_MIN;
+        let mut tg = TriangleGeometry {
+            triangles: spare.quantities,
+        };
         if n <= block {
-            let tg = TriangleGeometry::build(mesh);
+            tg.fill(mesh, mesh.triangles.len(), |k| k);
             let at = |t: u32| &tg.triangles[t as usize];
             let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
-            drop(tg);
             let out = Columns::appended(spare.columns, n, chunks, parts);
             buffers.incidence = vt;
             buffers.local = spare.local;
+            buffers.quantities = tg.triangles;
             return out.into_geometry();
         }
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
         // Vertices numbered in the order the triangles first use them (as most surface
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
-        let (order, mut out) = if is_identity(&order) {
+        let (order, mut out) = if order.is_none() {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
             let nnz = vt.triangles.len() + n;
             (None, Columns::reserved(spare.columns, n, nnz, parts))
         } else {
+            let order = order.unwrap_or_default();
             let offsets = row_offsets(mesh, &vt, &order);
             (Some(order), Columns::sized(spare.columns, offsets, parts))
         };
@@ -313,9 +319,6 @@ impl FrameGeometry {
         local.clear();
         local.resize(mesh.triangles.len(), 0);
         let mut ids: Vec<u32> = Vec::new();
-        let mut tg = TriangleGeometry {
-            triangles: Vec::new(),
-        };
         for w in starts.windows(2) {
             let (lo, count) = (w[0], w[1] - w[0]);
             // The block's k-th vertex: of the grouping, or of the range it is in order.
@@ -337,6 +340,7 @@ impl FrameGeometry {
         }
         buffers.incidence = vt;
         buffers.local = local;
+        buffers.quantities = tg.triangles;
         out.into_geometry()
     }
 }
@@ -534,16 +538,13 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> 
     offsets
 }
 
-/// Whether `order` is `0, 1, 2, ...`.
-fn is_identity(order: &[u32]) -> bool {
-    order.iter().enumerate().all(|(i, &v)| i == v as usize)
-}
-
 /// The vertices grouped by their first triangle's block of `tblock` triangles (ascending
-/// within a group), and the groups' starts. By first triangle, not by index: a subdivided
-/// mesh numbers its new vertices after the old ones, so that with blocks of consecutive
-/// indices a triangle's corners fall in several blocks and it is computed in each.
-fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usize>) {
+/// within a group), and the groups' starts; no grouping (`None`) where it is the vertices'
+/// own order, as in a mesh numbered by first use. By first triangle, not by index: a
+/// subdivided mesh numbers its new vertices after the old ones, so that with blocks of
+/// consecutive indices a triangle's corners fall in several blocks and it is computed in
+/// each.
+fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Option<Vec<u32>>, Vec<usize>) {
     let n = vt.offsets.len().saturating_sub(1);
     // A vertex of no triangle goes in the last group, where a mesh numbered by first use
     // has them (crate::mesh::order), so that such a mesh stays in its own order.
@@ -551,11 +552,19 @@ fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usiz
     let groups = (0..n).filter_map(used).max().map_or(1, |k| k + 1);
     let key = |v: usize| used(v).unwrap_or(groups - 1);
     let mut starts = vec![0usize; groups + 1];
+    let mut ascending = true;
+    let mut last = 0;
     for v in 0..n {
-        starts[key(v) + 1] += 1;
+        let g = key(v);
+        ascending &= last <= g;
+        last = g;
+        starts[g + 1] += 1;
     }
     for g in 0..groups {
         starts[g + 1] += starts[g];
+    }
+    if ascending {
+        return (None, starts);
     }
     let mut next = starts.clone();
     let mut order = vec![0u32; n];
@@ -564,7 +573,7 @@ fn by_first_triangle(vt: &VertexTriangles, tblock: usize) -> (Vec<u32>, Vec<usiz
         order[next[g]] = v as u32;
         next[g] += 1;
     }
-    (order, starts)
+    (Some(order), starts)
 }
 
 /// The rows of the `count` vertices `vertex(0..count)`, by chunks, the quantities of
@@ -1185,7 +1194,9 @@ mod tests {
         let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
         let (in_order, _) = crate::mesh::order::renumbered(shuffled.clone(), &first_use);
         let identity = |m: &TriMesh, block: usize| {
-            is_identity(&by_first_triangle(&VertexTriangles::build(m), 2 * block).0)
+            by_first_triangle(&VertexTriangles::build(m), 2 * block)
+                .0
+                .is_none()
         };
         assert!(identity(&in_order, CHUNK) && !identity(&shuffled, CHUNK));
         for mesh in [grid, shuffled, in_order, icosphere(1.0, 5), odd] {

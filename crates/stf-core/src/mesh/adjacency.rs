@@ -77,19 +77,27 @@ impl VertexTriangles {
         for i in 0..n {
             counts[i + 1] += counts[i];
         }
-        let offsets = counts;
-        let mut cursor = offsets.clone();
+        // Each row is filled at `cursor[v + 1]`, the end of the row before, which it
+        // moves to its own end: the offsets are then in place, without a second array
+        // of the frame's size (which the kernel mapped and zeroed for every frame).
+        let mut cursor = counts;
         let mut triangles = spare.triangles;
         triangles.clear();
-        triangles.resize(offsets[n] as usize, 0);
+        triangles.resize(cursor[n] as usize, 0);
+        for i in (0..n).rev() {
+            cursor[i + 1] = cursor[i];
+        }
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
-                let c = &mut cursor[v as usize];
+                let c = &mut cursor[v as usize + 1];
                 triangles[*c as usize] = ti as u32;
                 *c += 1;
             }
         }
-        Self { offsets, triangles }
+        Self {
+            offsets: cursor,
+            triangles,
+        }
     }
 
     /// The triangles incident to vertex `v`, ascending. Panics if `v` is out of range.
