@@ -1255,6 +1255,7 @@ mod tests {
                     &mut Default::default(),
                 );
                 let room = carried.columns.neighbors.capacity();
+                let records = carried.quantities.capacity();
                 let reused = FrameGeometry::build_by_blocks(
                     mesh,
                     block,
@@ -1269,6 +1270,11 @@ mod tests {
                 );
                 let kept = reused.laplacian.adjacency.neighbors.capacity();
                 assert!(kept >= room, "{kept} entries' room, {room} before");
+                let held = carried.quantities.capacity();
+                assert!(
+                    held >= records && held > 0,
+                    "{held} records' room, {records} before"
+                );
                 assert_eq!(
                     carried.incidence.offsets,
                     VertexTriangles::build(mesh).offsets

@@ -249,7 +249,8 @@ mod tests {
         // twice; over 600 vertices valences are low (rows built by insertion), over 40
         // they are high (sorted). The oracle collects and sorts.
         let mut rng = crate::synth::SplitMix64(7);
-        for n in [600u32, 40] {
+        let mut spare = VertexTriangles::default();
+        for n in [600u32, 40, 900] {
             let triangles: Vec<[u32; 3]> = (0..400)
                 .map(|_| {
                     let mut r = || (rng.next_u64() % n as u64) as u32;
@@ -261,6 +262,13 @@ mod tests {
                 triangles,
             };
             let vt = VertexTriangles::build(&m);
+            // In the arrays of the mesh before, larger or smaller: the same incidence.
+            let carried = VertexTriangles::build_in(&m, std::mem::take(&mut spare));
+            assert_eq!(
+                (&carried.offsets, &carried.triangles),
+                (&vt.offsets, &vt.triangles)
+            );
+            spare = carried;
             let a = VertexAdjacency::build(&m, &vt);
             assert_eq!(a.neighbors, VertexAdjacency::build_split(&m, &vt).neighbors);
             let mut long = 0;
@@ -276,6 +284,14 @@ mod tests {
                 expect.sort_unstable();
                 expect.dedup();
                 assert_eq!(a.of(v as usize), expect.as_slice(), "vertex {v} of {n}");
+                // Each triangle once per corner that is v, ascending.
+                let faces: Vec<u32> = (0..m.triangles.len() as u32)
+                    .flat_map(|t| {
+                        let k = m.triangles[t as usize].iter().filter(|&&c| c == v).count();
+                        std::iter::repeat_n(t, k)
+                    })
+                    .collect();
+                assert_eq!(vt.of(v as usize), faces.as_slice(), "vertex {v} of {n}");
                 long += usize::from(vt.of(v as usize).len() > INSERT_MAX);
             }
             // Both ways of building a row were taken.
