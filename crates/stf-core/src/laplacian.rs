@@ -207,6 +207,39 @@ struct Rows {
     curvature: Vec<f32>,
 }
 
+impl Rows {
+    /// No rows yet, room for `m` vertices' (of the `parts` gathered).
+    fn with_room(m: usize, parts: Parts<'_>) -> Rows {
+        Rows {
+            lens: Vec::with_capacity(m),
+            nbrs: Vec::with_capacity(m * 7),
+            weights: Vec::with_capacity(parts.weights_len(m * 7)),
+            diffusion: Vec::with_capacity(m * 7),
+            areas: Vec::with_capacity(m),
+            normals: Vec::with_capacity(m),
+            closed: Vec::with_capacity(m),
+            curvature: Vec::with_capacity(parts.curvature_len(m)),
+        }
+    }
+
+    /// No rows yet, in the arrays of `spare`, made room for `n` vertices and `nnz`
+    /// entries; the lengths after a first 0, so that their running sums are the offsets
+    /// in place ([`Columns::of_rows`]).
+    fn in_arrays(spare: Columns, n: usize, nnz: usize, parts: Parts<'_>) -> Rows {
+        let c = Columns::reserved(spare, n, nnz, parts);
+        Rows {
+            lens: c.offsets,
+            nbrs: c.neighbors,
+            weights: c.weights,
+            diffusion: c.diffusion_weights,
+            areas: c.areas,
+            normals: c.normals,
+            closed: c.closed_star,
+            curvature: c.curvature,
+        }
+    }
+}
+
 impl Parts<'_> {
     /// Every part, the curvature from `mesh`'s positions.
     fn all(mesh: &TriMesh) -> Parts<'_> {
@@ -291,8 +324,17 @@ impl FrameGeometry {
         if n <= block {
             tg.fill(mesh, mesh.triangles.len(), |k| k);
             let at = |t: u32| &tg.triangles[t as usize];
-            let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
-            let out = Columns::appended(spare.columns, n, chunks, parts);
+            let out = if parallel {
+                let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
+                Columns::appended(spare.columns, n, chunks, parts)
+            } else {
+                // On one thread, straight into the frame's arrays: not by chunks copied
+                // after (room for every row of a closed or once-bounded star).
+                let nnz = vt.triangles.len() + n;
+                let mut rows = Rows::in_arrays(spare.columns, n, nnz, parts);
+                gather_rows(&vt, &at, 0..n, key, parts, LINEAR_DEDUP_MAX, &mut rows);
+                Columns::of_rows(rows)
+            };
             buffers.incidence = vt;
             buffers.local = spare.local;
             buffers.quantities = tg.triangles;
@@ -386,6 +428,24 @@ impl Columns {
             normals: emptied(spare.normals, n),
             closed_star: emptied(spare.closed_star, n),
             curvature: emptied(spare.curvature, parts.curvature_len(n)),
+        }
+    }
+
+    /// The columns of rows made [`Rows::in_arrays`], in those arrays.
+    fn of_rows(rows: Rows) -> Self {
+        let mut offsets = rows.lens;
+        for i in 1..offsets.len() {
+            offsets[i] += offsets[i - 1];
+        }
+        Columns {
+            offsets,
+            neighbors: rows.nbrs,
+            weights: rows.weights,
+            diffusion_weights: rows.diffusion,
+            areas: rows.areas,
+            normals: rows.normals,
+            closed_star: rows.closed,
+            curvature: rows.curvature,
         }
     }
 
@@ -590,8 +650,18 @@ fn block_rows<'q>(
     let k = count.div_ceil(CHUNK);
     let one = |c: usize| {
         let lo = c * CHUNK;
-        let vs = (lo..(lo + CHUNK).min(count)).map(&vertex);
-        gather_rows(vt, quantities, vs, key, parts, LINEAR_DEDUP_MAX)
+        let vs = lo..(lo + CHUNK).min(count);
+        let mut out = Rows::with_room(vs.len(), parts);
+        gather_rows(
+            vt,
+            quantities,
+            vs.map(&vertex),
+            key,
+            parts,
+            LINEAR_DEDUP_MAX,
+            &mut out,
+        );
+        out
     };
     if parallel {
         (0..k).into_par_iter().map(one).collect()
@@ -728,28 +798,18 @@ fn push_row(
 }
 
 /// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
-/// quantities at `quantities(t)`; rows of
+/// quantities at `quantities(t)`, appended to `out`; rows of
 /// at most `linear_max` triangles (capped at [`LINEAR_DEDUP_MAX`]) are merged by linear
 /// search, the others by a sort.
 fn gather_rows<'q>(
     vt: &VertexTriangles,
     quantities: &impl Fn(u32) -> &'q TriangleQuantities,
-    vs: impl ExactSizeIterator<Item = usize>,
+    vs: impl Iterator<Item = usize>,
     key: &impl Fn(u32) -> u32,
     parts: Parts<'_>,
     linear_max: usize,
-) -> Rows {
-    let m = vs.len();
-    let mut out = Rows {
-        lens: Vec::with_capacity(m),
-        nbrs: Vec::with_capacity(m * 7),
-        weights: Vec::with_capacity(parts.weights_len(m * 7)),
-        diffusion: Vec::with_capacity(m * 7),
-        areas: Vec::with_capacity(m),
-        normals: Vec::with_capacity(m),
-        closed: Vec::with_capacity(m),
-        curvature: Vec::with_capacity(parts.curvature_len(m)),
-    };
+    out: &mut Rows,
+) {
     let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
     let mut stack = StackRow {
         len: 0,
@@ -782,7 +842,7 @@ fn gather_rows<'q>(
                 .zip(&stack.weights[..len])
                 .zip(&stack.faces[..len])
                 .map(|((&j, &w), &c)| (j, w, c));
-            push_row(&mut out, v, entries, area, normal, parts);
+            push_row(out, v, entries, area, normal, parts);
             continue;
         }
         faces.clear();
@@ -806,9 +866,8 @@ fn gather_rows<'q>(
                 _ => row.push((j, w, 1)),
             }
         }
-        push_row(&mut out, v, row.iter().copied(), area, normal, parts);
+        push_row(out, v, row.iter().copied(), area, normal, parts);
     }
-    out
 }
 
 impl CotanLaplacian {
@@ -1107,7 +1166,11 @@ mod tests {
         let tg = TriangleGeometry::build(&m);
         let n = m.positions.len();
         let at = |t: u32| &tg.triangles[t as usize];
-        let rows = |linear_max| gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), linear_max);
+        let rows = |linear_max| {
+            let mut out = Rows::with_room(n, Parts::all(&m));
+            gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), linear_max, &mut out);
+            out
+        };
         let (search, sort) = (rows(usize::MAX), rows(0));
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(search.lens, sort.lens);

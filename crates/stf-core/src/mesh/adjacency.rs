@@ -66,27 +66,24 @@ impl VertexTriangles {
     /// vertex out of range.
     pub fn build_in(mesh: &TriMesh, spare: Self) -> Self {
         let n = mesh.positions.len();
-        let mut counts = spare.offsets;
-        counts.clear();
-        counts.resize(n + 1, 0);
+        // Vertex v's count at `v + 2`, so that after the running sums `cursor[v + 1]` is
+        // where row v starts; filling the row moves it to the row's end, which is where
+        // row v + 1 starts: the offsets are then in place, without a second array of the
+        // frame's size (which the kernel mapped and zeroed for every frame).
+        let mut cursor = spare.offsets;
+        cursor.clear();
+        cursor.resize(n + 2, 0);
         for t in &mesh.triangles {
             for &v in t {
-                counts[v as usize + 1] += 1;
+                cursor[v as usize + 2] += 1;
             }
         }
-        for i in 0..n {
-            counts[i + 1] += counts[i];
+        for i in 0..=n {
+            cursor[i + 1] += cursor[i];
         }
-        // Each row is filled at `cursor[v + 1]`, the end of the row before, which it
-        // moves to its own end: the offsets are then in place, without a second array
-        // of the frame's size (which the kernel mapped and zeroed for every frame).
-        let mut cursor = counts;
         let mut triangles = spare.triangles;
         triangles.clear();
-        triangles.resize(cursor[n] as usize, 0);
-        for i in (0..n).rev() {
-            cursor[i + 1] = cursor[i];
-        }
+        triangles.resize(cursor[n + 1] as usize, 0);
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
                 let c = &mut cursor[v as usize + 1];
@@ -94,6 +91,7 @@ impl VertexTriangles {
                 *c += 1;
             }
         }
+        cursor.truncate(n + 1);
         Self {
             offsets: cursor,
             triangles,
