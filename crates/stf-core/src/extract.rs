@@ -15,7 +15,7 @@ use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
-use crate::laplacian::GeometryBuffers;
+use crate::laplacian::{GeometryBuffers, Threads};
 use crate::mesh::attributes::VertexAttributes;
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features_renumbered;
@@ -462,6 +462,14 @@ pub(crate) fn analyze_frames(
             if t >= range.end {
                 break;
             }
+            // While frames are left for the other threads, this one builds its frame
+            // alone; the last frames of the range are built in parallel.
+            let left = range.end - (t + 1);
+            buffers.geometry.threads = if left + 1 >= rayon::current_num_threads() {
+                Threads::One
+            } else {
+                Threads::Auto
+            };
             let frame = (|| {
                 run.check()?;
                 let (mesh, repairs) = source.load_into(t, std::mem::take(&mut buffers.mesh))?;

@@ -76,7 +76,8 @@ impl TriangleGeometry {
         let mut tg = TriangleGeometry {
             triangles: Vec::new(),
         };
-        tg.fill(mesh, mesh.triangles.len(), |k| k);
+        let m = mesh.triangles.len();
+        tg.fill(mesh, m, |k| k, m > PAR_MIN);
         tg
     }
 
@@ -84,15 +85,21 @@ impl TriangleGeometry {
     /// `self`, its buffer reused: blocks of a large frame refill one buffer instead of
     /// each mapping (and the kernel zeroing) a fresh one.
     pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
-        self.fill(mesh, ids.len(), |k| ids[k] as usize);
+        self.fill(mesh, ids.len(), |k| ids[k] as usize, ids.len() > PAR_MIN);
     }
 
     /// The records of triangles `id(0..m)` of `mesh`, each written once (not set to a
-    /// default first).
-    fn fill(&mut self, mesh: &TriMesh, m: usize, id: impl Fn(usize) -> usize + Sync) {
+    /// default first); in parallel when `parallel`.
+    fn fill(
+        &mut self,
+        mesh: &TriMesh,
+        m: usize,
+        id: impl Fn(usize) -> usize + Sync,
+        parallel: bool,
+    ) {
         self.triangles.clear();
         let one = |k: usize| quantities(mesh, mesh.triangles[id(k)]);
-        if m <= PAR_MIN {
+        if !parallel {
             self.triangles.extend((0..m).map(one));
         } else {
             self.triangles.par_extend((0..m).into_par_iter().map(one));
@@ -186,6 +193,23 @@ pub(crate) struct GeometryBuffers {
     local: Vec<u32>,
     /// The records of a block's triangles (of the whole mesh's for a small one).
     quantities: Vec<TriangleQuantities>,
+    /// How the next frame is built (ARCHITECTURE.md D24).
+    pub(crate) threads: Threads,
+}
+
+/// The threads a frame's geometry is built on.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Threads {
+    /// In parallel where the frame is large.
+    #[default]
+    Auto,
+    /// On the calling thread alone, other frames keeping the other threads busy: the rows
+    /// then go straight into the frame's arrays, not by chunks made in parallel and copied
+    /// after.
+    One,
+    /// In parallel whatever the size (the parallel path tested on small meshes).
+    #[cfg(test)]
+    All,
 }
 
 impl GeometryBuffers {
@@ -305,8 +329,8 @@ impl FrameGeometry {
 
     /// [`FrameGeometry::build`] with the triangle quantities of about `block` vertices at a
     /// time, each row ascending by `key` of its neighbours (a one-to-one map); the result
-    /// does not depend on `block`, nor on the arrays `buffers` gives; the building's are
-    /// left in it.
+    /// does not depend on `block`, nor on the arrays `buffers` gives, nor on whether it is
+    /// built on one thread; the building's are left in it.
     fn build_by_blocks(
         mesh: &TriMesh,
         block: usize,
@@ -316,13 +340,26 @@ impl FrameGeometry {
     ) -> Self {
         let n = mesh.positions.len();
         let spare = std::mem::take(buffers);
+        buffers.threads = spare.threads;
         let vt = VertexTriangles::build_in(mesh, spare.incidence);
-        let parallel = n > PAR_MIN;
+        // Whether a pass over `len` elements is split between threads.
+        let split = |len: usize| match spare.threads {
+            Threads::Auto => len > PAR_MIN,
+            Threads::One => false,
+            #[cfg(test)]
+            Threads::All => true,
+        };
+        let parallel = split(n);
         let mut tg = TriangleGeometry {
             triangles: spare.quantities,
         };
         if n <= block {
-            tg.fill(mesh, mesh.triangles.len(), |k| k);
+            tg.fill(
+                mesh,
+                mesh.triangles.len(),
+                |k| k,
+                split(mesh.triangles.len()),
+            );
             let at = |t: u32| &tg.triangles[t as usize];
             let out = if parallel {
                 let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
@@ -344,16 +381,27 @@ impl FrameGeometry {
         // Vertices numbered in the order the triangles first use them (as most surface
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
-        let (order, mut out) = if order.is_none() {
+        // On one thread, such rows go straight into the frame's arrays (`direct`).
+        let (order, mut out, mut direct) = if order.is_none() {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
             let nnz = vt.triangles.len() + n;
-            (None, Columns::reserved(spare.columns, n, nnz, parts))
+            if parallel {
+                let out = Columns::reserved(spare.columns, n, nnz, parts);
+                (None, out, None)
+            } else {
+                let rows = Rows::in_arrays(spare.columns, n, nnz, parts);
+                (None, Columns::default(), Some(rows))
+            }
         } else {
             let order = order.unwrap_or_default();
             let offsets = row_offsets(mesh, &vt, &order);
-            (Some(order), Columns::sized(spare.columns, offsets, parts))
+            (
+                Some(order),
+                Columns::sized(spare.columns, offsets, parts),
+                None,
+            )
         };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
@@ -372,13 +420,21 @@ impl FrameGeometry {
                     ids.push(t);
                 }
             }
-            tg.refill(mesh, &ids);
+            tg.fill(mesh, ids.len(), |k| ids[k] as usize, split(ids.len()));
             let at = |t: u32| &tg.triangles[local[t as usize] as usize];
+            if let Some(rows) = direct.as_mut() {
+                let vs = (0..count).map(vertex);
+                gather_rows(&vt, &at, vs, key, parts, LINEAR_DEDUP_MAX, rows);
+                continue;
+            }
             let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
             match &order {
                 Some(o) => out.place(&o[lo..w[1]], rows),
                 None => out.append(rows),
             }
+        }
+        if let Some(rows) = direct {
+            out = Columns::of_rows(rows);
         }
         buffers.incidence = vt;
         buffers.local = local;
@@ -1319,6 +1375,22 @@ mod tests {
                 );
                 let room = carried.columns.neighbors.capacity();
                 let records = carried.quantities.capacity();
+                // Straight into the arrays on one thread, or by chunks in parallel.
+                carried.threads = Threads::All;
+                let chunked = FrameGeometry::build_by_blocks(
+                    mesh,
+                    block,
+                    &key,
+                    Parts::all(mesh),
+                    &mut carried,
+                );
+                assert!(
+                    same_bits(&fresh, &chunked),
+                    "{} vertices",
+                    mesh.vertex_count()
+                );
+                carried.keep(chunked);
+                carried.threads = Threads::One;
                 let reused = FrameGeometry::build_by_blocks(
                     mesh,
                     block,
