@@ -82,8 +82,8 @@ impl TriangleGeometry {
     }
 
     /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`, into
-    /// `self`, its buffer reused: blocks of a large frame refill one buffer instead of
-    /// each mapping (and the kernel zeroing) a fresh one.
+    /// `self`, its buffer reused (as the blocks of a large frame are filled, ARCHITECTURE.md
+    /// D20), not a fresh one that the kernel would map and zero.
     pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
         self.fill(mesh, ids.len(), |k| ids[k] as usize, ids.len() > PAR_MIN);
     }
@@ -183,18 +183,33 @@ struct Parts<'a> {
 const BLOCK: usize = 1 << 15;
 
 /// The arrays of one frame's [`FrameGeometry`] and of its building (the incidence, the
-/// map of a block's triangles), kept to build the next frame's in (ARCHITECTURE.md D24):
-/// at 1.35M vertices they are 175 MB that the kernel would otherwise map and zero again
-/// for every frame.
+/// map of a block's triangles, a block's records), kept to build the next frame's in, and
+/// how the next is to be built (ARCHITECTURE.md D24): at 1.35M vertices they are 180 MB
+/// that the kernel would otherwise map and zero again for every frame.
 #[derive(Debug, Default)]
 pub(crate) struct GeometryBuffers {
     columns: Columns,
     incidence: VertexTriangles,
     local: Vec<u32>,
-    /// The records of a block's triangles (of the whole mesh's for a small one).
+    /// The records of a block's triangles (of the whole mesh's for a small one), at most
+    /// [`KEPT_RECORDS_MAX`].
     quantities: Vec<TriangleQuantities>,
     /// How the next frame is built (ARCHITECTURE.md D24).
     pub(crate) threads: Threads,
+}
+
+/// Triangle records kept from one frame for the next at most (19 MB, about four blocks'
+/// worth): a frame of few vertices and very many triangles keeps none, instead of holding
+/// them through its detection and every frame after.
+const KEPT_RECORDS_MAX: usize = 8 * BLOCK;
+
+/// `records`, if few enough to keep for the next frame ([`KEPT_RECORDS_MAX`]).
+fn kept(records: Vec<TriangleQuantities>) -> Vec<TriangleQuantities> {
+    if records.capacity() <= KEPT_RECORDS_MAX {
+        records
+    } else {
+        Vec::new()
+    }
 }
 
 /// The threads a frame's geometry is built on.
@@ -204,8 +219,8 @@ pub(crate) enum Threads {
     #[default]
     Auto,
     /// On the calling thread alone, other frames keeping the other threads busy: the rows
-    /// then go straight into the frame's arrays, not by chunks made in parallel and copied
-    /// after.
+    /// of a mesh in first-use order (D23) then go straight into the frame's arrays, not by
+    /// chunks made in parallel and copied after.
     One,
     /// In parallel whatever the size (the parallel path tested on small meshes).
     #[cfg(test)]
@@ -219,7 +234,8 @@ impl GeometryBuffers {
     }
 }
 
-/// The rows of one chunk of vertices.
+/// Rows as they are made: of one chunk of vertices, or of a whole frame in its arrays
+/// ([`Rows::in_arrays`]).
 struct Rows {
     lens: Vec<u32>,
     nbrs: Vec<u32>,
@@ -361,6 +377,8 @@ impl FrameGeometry {
                 split(mesh.triangles.len()),
             );
             let at = |t: u32| &tg.triangles[t as usize];
+            // In chunks only with `Threads::All` (a test's): a frame of at most a block
+            // is not large enough to be split.
             let out = if parallel {
                 let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
                 Columns::appended(spare.columns, n, chunks, parts)
@@ -374,7 +392,7 @@ impl FrameGeometry {
             };
             buffers.incidence = vt;
             buffers.local = spare.local;
-            buffers.quantities = tg.triangles;
+            buffers.quantities = kept(tg.triangles);
             return out.into_geometry();
         }
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
@@ -382,26 +400,25 @@ impl FrameGeometry {
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
         // On one thread, such rows go straight into the frame's arrays (`direct`).
-        let (order, mut out, mut direct) = if order.is_none() {
+        let (order, mut out, mut direct) = match order {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
-            let nnz = vt.triangles.len() + n;
-            if parallel {
-                let out = Columns::reserved(spare.columns, n, nnz, parts);
-                (None, out, None)
-            } else {
-                let rows = Rows::in_arrays(spare.columns, n, nnz, parts);
-                (None, Columns::default(), Some(rows))
+            None => {
+                let nnz = vt.triangles.len() + n;
+                if parallel {
+                    let out = Columns::reserved(spare.columns, n, nnz, parts);
+                    (None, out, None)
+                } else {
+                    let rows = Rows::in_arrays(spare.columns, n, nnz, parts);
+                    (None, Columns::default(), Some(rows))
+                }
             }
-        } else {
-            let order = order.unwrap_or_default();
-            let offsets = row_offsets(mesh, &vt, &order);
-            (
-                Some(order),
-                Columns::sized(spare.columns, offsets, parts),
-                None,
-            )
+            Some(order) => {
+                let offsets = row_offsets(mesh, &vt, &order);
+                let out = Columns::sized(spare.columns, offsets, parts);
+                (Some(order), out, None)
+            }
         };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
         // so the map needs no clearing between blocks.
@@ -438,7 +455,7 @@ impl FrameGeometry {
         }
         buffers.incidence = vt;
         buffers.local = local;
-        buffers.quantities = tg.triangles;
+        buffers.quantities = kept(tg.triangles);
         out.into_geometry()
     }
 }
@@ -1354,8 +1371,11 @@ mod tests {
         let first_use = crate::mesh::order::first_use_order(&shuffled).unwrap();
         let (in_order, old_of) = crate::mesh::order::renumbered(shuffled.clone(), &first_use);
         let small = icosphere(1.0, 3);
+        let odd = odd_plane();
         let mut carried = GeometryBuffers::default();
-        // Large after large, small after large, large after small, each path.
+        // Large after large, small after large, large after small, each path; and the
+        // degenerate additions (a repeated point, a sliver, a third face on an edge, an
+        // isolated vertex).
         for (mesh, renumbered) in [
             (&in_order, true),
             (&shuffled, false),
@@ -1363,6 +1383,7 @@ mod tests {
             (&in_order, true),
             (&grid, false),
             (&small, false),
+            (&odd, false),
         ] {
             let key = |j: u32| if renumbered { old_of[j as usize] } else { j };
             for block in [CHUNK, usize::MAX] {

@@ -92,12 +92,31 @@ pub fn border(adj: &VertexAdjacency, r: &Region) -> Region {
     map_vertices(adj, |v| r.contains(v) && has_neighbour(adj, r, v, false))
 }
 
-/// The flags of `r` for `n` vertices: cut, or extended with vertices outside.
+/// The flags of `r` for `n` vertices (at least as many as `r` has), extended with
+/// vertices outside.
 fn mask_of(r: &Region, n: usize) -> Vec<bool> {
-    let m = r.mask();
-    let mut mask = m[..m.len().min(n)].to_vec();
+    let mut mask = r.mask().to_vec();
     mask.resize(n, false);
     mask
+}
+
+/// Eq. 10 (`dilation` false) or 11, k times, as written: each pass over every vertex and
+/// its one-ring. The definition [`erode`] and [`dilate`] keep, and what they do for a
+/// region of more vertices than `adj` has (whose vertices past its end an adjacency not
+/// of a mesh might name).
+fn passes_over_every_vertex(adj: &VertexAdjacency, r: &Region, k: usize, dilation: bool) -> Region {
+    let mut r = r.clone();
+    for _ in 0..k {
+        let prev = r;
+        r = map_vertices(adj, |v| {
+            if dilation {
+                prev.contains(v) || has_neighbour(adj, &prev, v, true)
+            } else {
+                prev.contains(v) && !has_neighbour(adj, &prev, v, false)
+            }
+        });
+    }
+    r
 }
 
 /// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
@@ -105,13 +124,17 @@ fn mask_of(r: &Region, n: usize) -> Vec<bool> {
 /// The first pass removes ∂R (Eq. 8), found among the vertices of R; each later one only
 /// the remaining neighbours of the vertices the pass before removed, since a vertex with a
 /// neighbour outside the region has one among those (`neib` is symmetric, as a mesh's
-/// one-ring is). Vertices past the end of `r` count as outside it; the result has
-/// `adj`'s vertex count (`r` itself when k is 0).
+/// one-ring is; for an adjacency that is not, the result is that of no definition).
+/// Vertices past the end of `r` count as outside it; the result has `adj`'s vertex count
+/// (`r` itself when k is 0).
 pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    let n = adj.vertex_count();
     if k == 0 {
         return r.clone();
     }
-    let n = adj.vertex_count();
+    if r.vertex_count() > n {
+        return passes_over_every_vertex(adj, r, k, false);
+    }
     let mut mask = mask_of(r, n);
     let inside = |mask: &[bool], w: u32| mask.get(w as usize).copied().unwrap_or(false);
     let mut last: Vec<u32> = (0..n)
@@ -143,14 +166,19 @@ pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
 ///
 /// Each pass adds the neighbours of the vertices the pass before added (of R's for the
 /// first): the only vertices that can have a neighbour new to the region (`neib` is
-/// symmetric, as a mesh's one-ring is). Not a pass over every vertex and its one-ring: on
-/// a frame where a tenth of the vertices is selected that was most of the morphology's
-/// cost. The result has `adj`'s vertex count (`r` itself when k is 0).
+/// symmetric, as a mesh's one-ring is; for an adjacency that is not, the result is that of
+/// no definition). Not a pass over every vertex and its one-ring: on a frame where a tenth
+/// of the vertices is selected that was most of the morphology's cost. Vertices past the
+/// end of `r` count as outside it; the result has `adj`'s vertex count (`r` itself when
+/// k is 0).
 pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    let n = adj.vertex_count();
     if k == 0 {
         return r.clone();
     }
-    let n = adj.vertex_count();
+    if r.vertex_count() > n {
+        return passes_over_every_vertex(adj, r, k, true);
+    }
     let mut mask = mask_of(r, n);
     let mut last: Vec<u32> = (0..n).filter(|&v| mask[v]).map(|v| v as u32).collect();
     for _ in 0..k {
@@ -219,26 +247,11 @@ mod tests {
         }
     }
 
-    /// Eq. 10 and 11 as written: every vertex against its one-ring, k times.
-    fn by_every_vertex(adj: &VertexAdjacency, r: &Region, k: usize, dilation: bool) -> Region {
-        let mut r = r.clone();
-        for _ in 0..k {
-            let prev = r;
-            r = map_vertices(adj, |v| {
-                if dilation {
-                    prev.contains(v) || has_neighbour(adj, &prev, v, true)
-                } else {
-                    prev.contains(v) && !has_neighbour(adj, &prev, v, false)
-                }
-            });
-        }
-        r
-    }
-
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(48))]
         /// Passes from the last pass's changes against passes over every vertex, on a
-        /// closed mesh and on one with a boundary, and on a region of another size.
+        /// closed mesh and on one with a boundary, and on regions of fewer vertices than
+        /// the mesh and of more.
         #[test]
         fn passes_from_the_changes_are_passes_over_every_vertex(
             bits in proptest::collection::vec(any::<bool>(), 1..300),
@@ -250,8 +263,17 @@ mod tests {
                 let n = m.vertex_count();
                 for count in [n, n.saturating_sub(short)] {
                     let r = random_region(count, &bits);
-                    prop_assert_eq!(erode(&adj, &r, k), by_every_vertex(&adj, &r, k, false));
-                    prop_assert_eq!(dilate(&adj, &r, k), by_every_vertex(&adj, &r, k, true));
+                    let (e, d) = (erode(&adj, &r, k), dilate(&adj, &r, k));
+                    prop_assert_eq!(e, passes_over_every_vertex(&adj, &r, k, false));
+                    prop_assert_eq!(d, passes_over_every_vertex(&adj, &r, k, true));
+                }
+                // A mesh's one-ring names none of a longer region's extra vertices: the
+                // region cut to the mesh gives the same result.
+                if k > 0 {
+                    let long = random_region(n + short + 1, &bits);
+                    let cut = Region::from_mask(long.mask()[..n].to_vec());
+                    prop_assert_eq!(erode(&adj, &long, k), erode(&adj, &cut, k));
+                    prop_assert_eq!(dilate(&adj, &long, k), dilate(&adj, &cut, k));
                 }
             }
         }
