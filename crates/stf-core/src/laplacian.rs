@@ -200,17 +200,8 @@ pub(crate) struct GeometryBuffers {
 
 /// Triangle records kept from one frame for the next at most (19 MB, about four blocks'
 /// worth): a frame of few vertices and very many triangles keeps none, instead of holding
-/// them through its detection and every frame after.
+/// them through every frame after.
 const KEPT_RECORDS_MAX: usize = 8 * BLOCK;
-
-/// `records`, if few enough to keep for the next frame ([`KEPT_RECORDS_MAX`]).
-fn kept(records: Vec<TriangleQuantities>) -> Vec<TriangleQuantities> {
-    if records.capacity() <= KEPT_RECORDS_MAX {
-        records
-    } else {
-        Vec::new()
-    }
-}
 
 /// The threads a frame's geometry is built on.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -228,9 +219,13 @@ pub(crate) enum Threads {
 }
 
 impl GeometryBuffers {
-    /// Keeps the arrays of `geometry`, no longer needed, for the next frame's.
+    /// Keeps the arrays of `geometry`, no longer needed, for the next frame's, and the
+    /// triangle records if there are not too many ([`KEPT_RECORDS_MAX`]).
     pub(crate) fn keep(&mut self, geometry: FrameGeometry) {
         self.columns = Columns::of(geometry);
+        if self.quantities.capacity() > KEPT_RECORDS_MAX {
+            self.quantities = Vec::new();
+        }
     }
 }
 
@@ -392,7 +387,7 @@ impl FrameGeometry {
             };
             buffers.incidence = vt;
             buffers.local = spare.local;
-            buffers.quantities = kept(tg.triangles);
+            buffers.quantities = tg.triangles;
             return out.into_geometry();
         }
         let (order, starts) = by_first_triangle(&vt, 2 * block.max(1));
@@ -455,7 +450,7 @@ impl FrameGeometry {
         }
         buffers.incidence = vt;
         buffers.local = local;
-        buffers.quantities = kept(tg.triangles);
+        buffers.quantities = tg.triangles;
         out.into_geometry()
     }
 }
@@ -1437,6 +1432,21 @@ mod tests {
                 );
                 carried.keep(reused);
             }
+        }
+    }
+
+    /// A frame's triangle records are kept for the next, unless there are more than
+    /// [`KEPT_RECORDS_MAX`] (a frame of few vertices and very many triangles).
+    #[test]
+    fn too_many_triangle_records_are_not_kept() {
+        let small = icosphere(1.0, 2);
+        for (room, kept) in [(1000, true), (KEPT_RECORDS_MAX + 1, false)] {
+            let mut buffers = GeometryBuffers {
+                quantities: Vec::with_capacity(room),
+                ..Default::default()
+            };
+            buffers.keep(FrameGeometry::build(&small));
+            assert_eq!(buffers.quantities.capacity() >= room, kept, "room {room}");
         }
     }
 
