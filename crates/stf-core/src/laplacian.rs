@@ -1382,38 +1382,20 @@ mod tests {
         ] {
             let key = |j: u32| if renumbered { old_of[j as usize] } else { j };
             for block in [CHUNK, usize::MAX] {
-                let fresh = FrameGeometry::build_by_blocks(
-                    mesh,
-                    block,
-                    &key,
-                    Parts::all(mesh),
-                    &mut Default::default(),
-                );
+                let build = |buffers: &mut GeometryBuffers| {
+                    FrameGeometry::build_by_blocks(mesh, block, &key, Parts::all(mesh), buffers)
+                };
+                let fresh = build(&mut Default::default());
                 let room = carried.columns.neighbors.capacity();
                 let records = carried.quantities.capacity();
                 // Straight into the arrays on one thread, or by chunks in parallel.
                 carried.threads = Threads::All;
-                let chunked = FrameGeometry::build_by_blocks(
-                    mesh,
-                    block,
-                    &key,
-                    Parts::all(mesh),
-                    &mut carried,
-                );
-                assert!(
-                    same_bits(&fresh, &chunked),
-                    "{} vertices",
-                    mesh.vertex_count()
-                );
+                let chunked = build(&mut carried);
+                let n = mesh.vertex_count();
+                assert!(same_bits(&fresh, &chunked), "{n} vertices");
                 carried.keep(chunked);
                 carried.threads = Threads::One;
-                let reused = FrameGeometry::build_by_blocks(
-                    mesh,
-                    block,
-                    &key,
-                    Parts::all(mesh),
-                    &mut carried,
-                );
+                let reused = build(&mut carried);
                 assert!(
                     same_bits(&fresh, &reused),
                     "{} vertices, block {block}",

@@ -119,6 +119,41 @@ fn passes_over_every_vertex(adj: &VertexAdjacency, r: &Region, k: usize, dilatio
     r
 }
 
+/// What the passes from the last pass's changes leave to the definition: `r` itself for
+/// k = 0, and the passes over every vertex for a region of more vertices than `adj`.
+fn by_definition(adj: &VertexAdjacency, r: &Region, k: usize, dilation: bool) -> Option<Region> {
+    if k == 0 {
+        return Some(r.clone());
+    }
+    (r.vertex_count() > adj.vertex_count()).then(|| passes_over_every_vertex(adj, r, k, dilation))
+}
+
+/// `passes` passes each setting to `value` the flags of the neighbours of the vertices the
+/// pass before set (`last` for the first) that are not `value` yet.
+fn spread(
+    adj: &VertexAdjacency,
+    mask: &mut [bool],
+    mut last: Vec<u32>,
+    passes: usize,
+    value: bool,
+) {
+    for _ in 0..passes {
+        let mut changed = Vec::new();
+        for &v in &last {
+            for &w in adj.of(v as usize) {
+                if let Some(m) = mask.get_mut(w as usize).filter(|m| **m != value) {
+                    *m = value;
+                    changed.push(w);
+                }
+            }
+        }
+        if changed.is_empty() {
+            break;
+        }
+        last = changed;
+    }
+}
+
 /// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
 ///
 /// The first pass removes ∂R (Eq. 8), found among the vertices of R; each later one only
@@ -128,37 +163,20 @@ fn passes_over_every_vertex(adj: &VertexAdjacency, r: &Region, k: usize, dilatio
 /// Vertices past the end of `r` count as outside it; the result has `adj`'s vertex count
 /// (`r` itself when k is 0).
 pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
+    if let Some(done) = by_definition(adj, r, k, false) {
+        return done;
+    }
     let n = adj.vertex_count();
-    if k == 0 {
-        return r.clone();
-    }
-    if r.vertex_count() > n {
-        return passes_over_every_vertex(adj, r, k, false);
-    }
     let mut mask = mask_of(r, n);
     let inside = |mask: &[bool], w: u32| mask.get(w as usize).copied().unwrap_or(false);
-    let mut last: Vec<u32> = (0..n)
+    let border: Vec<u32> = (0..n)
         .filter(|&v| mask[v] && adj.of(v).iter().any(|&w| !inside(&mask, w)))
         .map(|v| v as u32)
         .collect();
-    for &v in &last {
+    for &v in &border {
         mask[v as usize] = false;
     }
-    for _ in 1..k {
-        let mut removed = Vec::new();
-        for &v in &last {
-            for &w in adj.of(v as usize) {
-                if let Some(m) = mask.get_mut(w as usize).filter(|m| **m) {
-                    *m = false;
-                    removed.push(w);
-                }
-            }
-        }
-        if removed.is_empty() {
-            break;
-        }
-        last = removed;
-    }
+    spread(adj, &mut mask, border, k - 1, false);
     Region::from_mask(mask)
 }
 
@@ -172,30 +190,12 @@ pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
 /// end of `r` count as outside it; the result has `adj`'s vertex count (`r` itself when
 /// k is 0).
 pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
-    let n = adj.vertex_count();
-    if k == 0 {
-        return r.clone();
+    if let Some(done) = by_definition(adj, r, k, true) {
+        return done;
     }
-    if r.vertex_count() > n {
-        return passes_over_every_vertex(adj, r, k, true);
-    }
-    let mut mask = mask_of(r, n);
-    let mut last: Vec<u32> = (0..n).filter(|&v| mask[v]).map(|v| v as u32).collect();
-    for _ in 0..k {
-        let mut added = Vec::new();
-        for &v in &last {
-            for &w in adj.of(v as usize) {
-                if let Some(m) = mask.get_mut(w as usize).filter(|m| !**m) {
-                    *m = true;
-                    added.push(w);
-                }
-            }
-        }
-        if added.is_empty() {
-            break;
-        }
-        last = added;
-    }
+    let mut mask = mask_of(r, adj.vertex_count());
+    let members: Vec<u32> = r.vertices().collect();
+    spread(adj, &mut mask, members, k, true);
     Region::from_mask(mask)
 }
 
