@@ -81,15 +81,9 @@ impl TriangleGeometry {
         tg
     }
 
-    /// The quantities of the triangles `ids` of `mesh`, in the order of `ids`, into
-    /// `self`, its buffer reused (as the blocks of a large frame are filled, ARCHITECTURE.md
-    /// D20), not a fresh one that the kernel would map and zero.
-    pub fn refill(&mut self, mesh: &TriMesh, ids: &[u32]) {
-        self.fill(mesh, ids.len(), |k| ids[k] as usize, ids.len() > PAR_MIN);
-    }
-
-    /// The records of triangles `id(0..m)` of `mesh`, each written once (not set to a
-    /// default first); in parallel when `parallel`.
+    /// The records of triangles `id(0..m)` of `mesh` in `self`, its buffer reused (a
+    /// block's records fill the last block's, ARCHITECTURE.md D20), each written once (not
+    /// set to a default first); in parallel when `parallel`.
     fn fill(
         &mut self,
         mesh: &TriMesh,
@@ -181,6 +175,9 @@ struct Parts<'a> {
 /// the triangles of one block at a time are held (about 5 MB), not those of the whole mesh
 /// (140 MB at a million vertices, ARCHITECTURE.md D20).
 const BLOCK: usize = 1 << 15;
+
+// A frame of at most a block is gathered on one thread (`build_by_blocks`).
+const _: () = assert!(BLOCK <= PAR_MIN);
 
 /// The arrays of one frame's [`FrameGeometry`] and of its building (the incidence, the
 /// map of a block's triangles, a block's records), kept to build the next frame's in, and
@@ -372,19 +369,12 @@ impl FrameGeometry {
                 split(mesh.triangles.len()),
             );
             let at = |t: u32| &tg.triangles[t as usize];
-            // In chunks only with `Threads::All` (a test's): a frame of at most a block
-            // is not large enough to be split.
-            let out = if parallel {
-                let chunks = block_rows(&vt, &at, n, |k| k, key, parts, parallel);
-                Columns::appended(spare.columns, n, chunks, parts)
-            } else {
-                // On one thread, straight into the frame's arrays: not by chunks copied
-                // after (room for every row of a closed or once-bounded star).
-                let nnz = vt.triangles.len() + n;
-                let mut rows = Rows::in_arrays(spare.columns, n, nnz, parts);
-                gather_rows(&vt, &at, 0..n, key, parts, LINEAR_DEDUP_MAX, &mut rows);
-                Columns::of_rows(rows)
-            };
+            // Straight into the frame's arrays, on this thread (a frame of at most a block
+            // is below `PAR_MIN`), with room for every row of a closed or once-bounded star.
+            let nnz = vt.triangles.len() + n;
+            let mut rows = Rows::in_arrays(spare.columns, n, nnz, parts);
+            gather_rows(&vt, &at, 0..n, key, parts, LINEAR_DEDUP_MAX, &mut rows);
+            let out = Columns::of_rows(rows);
             buffers.incidence = vt;
             buffers.local = spare.local;
             buffers.quantities = tg.triangles;
@@ -394,25 +384,22 @@ impl FrameGeometry {
         // Vertices numbered in the order the triangles first use them (as most surface
         // extractors write them) are grouped in their own order: their rows are appended
         // as made, without counting them first and placing them after.
-        // On one thread, such rows go straight into the frame's arrays (`direct`).
-        let (order, mut out, mut direct) = match order {
+        // On one thread, such rows go straight into the frame's arrays.
+        let mut sink = match &order {
             // The identity is not kept (each block's vertices are a range), and there is
             // room for every row of a closed or once-bounded star; what is not written is
             // never touched (nor resident).
             None => {
                 let nnz = vt.triangles.len() + n;
                 if parallel {
-                    let out = Columns::reserved(spare.columns, n, nnz, parts);
-                    (None, out, None)
+                    Sink::Chunks(Columns::reserved(spare.columns, n, nnz, parts))
                 } else {
-                    let rows = Rows::in_arrays(spare.columns, n, nnz, parts);
-                    (None, Columns::default(), Some(rows))
+                    Sink::Rows(Rows::in_arrays(spare.columns, n, nnz, parts))
                 }
             }
             Some(order) => {
-                let offsets = row_offsets(mesh, &vt, &order);
-                let out = Columns::sized(spare.columns, offsets, parts);
-                (Some(order), out, None)
+                let offsets = row_offsets(mesh, &vt, order);
+                Sink::Chunks(Columns::sized(spare.columns, offsets, parts))
             }
         };
         // A sparse set: `ids[local[t]] == t` says that triangle t is in this block's list,
@@ -434,25 +421,37 @@ impl FrameGeometry {
             }
             tg.fill(mesh, ids.len(), |k| ids[k] as usize, split(ids.len()));
             let at = |t: u32| &tg.triangles[local[t as usize] as usize];
-            if let Some(rows) = direct.as_mut() {
-                let vs = (0..count).map(vertex);
-                gather_rows(&vt, &at, vs, key, parts, LINEAR_DEDUP_MAX, rows);
-                continue;
-            }
-            let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
-            match &order {
-                Some(o) => out.place(&o[lo..w[1]], rows),
-                None => out.append(rows),
+            match &mut sink {
+                Sink::Rows(rows) => {
+                    let vs = (0..count).map(vertex);
+                    gather_rows(&vt, &at, vs, key, parts, LINEAR_DEDUP_MAX, rows);
+                }
+                Sink::Chunks(out) => {
+                    let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
+                    match &order {
+                        Some(o) => out.place(&o[lo..w[1]], rows),
+                        None => out.append(rows),
+                    }
+                }
             }
         }
-        if let Some(rows) = direct {
-            out = Columns::of_rows(rows);
-        }
+        let out = match sink {
+            Sink::Rows(rows) => Columns::of_rows(rows),
+            Sink::Chunks(out) => out,
+        };
         buffers.incidence = vt;
         buffers.local = local;
         buffers.quantities = tg.triangles;
         out.into_geometry()
     }
+}
+
+/// Where a large frame's rows go as its blocks make them.
+enum Sink {
+    /// Straight into the frame's arrays, on this thread.
+    Rows(Rows),
+    /// Made by chunks in parallel and appended, or placed where a grouping puts them.
+    Chunks(Columns),
 }
 
 /// The columns of a [`FrameGeometry`] being assembled.
@@ -469,14 +468,6 @@ struct Columns {
 }
 
 impl Columns {
-    /// The rows of every vertex, in vertex order, in the arrays of `spare`.
-    fn appended(spare: Self, n: usize, chunks: Vec<Rows>, parts: Parts<'_>) -> Self {
-        let nnz: usize = chunks.iter().map(|c| c.nbrs.len()).sum();
-        let mut out = Self::reserved(spare, n, nnz, parts);
-        out.append(chunks);
-        out
-    }
-
     /// No rows yet, room for `n` vertices' and `nnz` entries (of the `parts` gathered),
     /// in the arrays of `spare`.
     fn reserved(spare: Self, n: usize, nnz: usize, parts: Parts<'_>) -> Self {
@@ -1041,9 +1032,12 @@ impl DiffusionOperator<'_> {
         });
     }
 
-    /// β steps of Eq. 2, ping-ponging two buffers.
+    /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0).
     pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
         let mut a = f.to_vec();
+        if beta == 0 {
+            return a;
+        }
         let mut b = vec![0f32; f.len()];
         for _ in 0..beta {
             self.step(&a, lambda, &mut b);

@@ -31,9 +31,6 @@ pub fn diffuse_curvature(
     beta: usize,
     lambda: f32,
 ) -> Vec<f32> {
-    if beta == 0 {
-        return curvature.to_vec();
-    }
     lap.diffusion_operator().diffuse(curvature, beta, lambda)
 }
 
