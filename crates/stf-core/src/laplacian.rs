@@ -738,7 +738,8 @@ const LINEAR_DEDUP_MAX: usize = 16;
 type RowEntry = (u32, f64, u32);
 
 /// A row of at most `2 * LINEAR_DEDUP_MAX` distinct neighbours being gathered, in
-/// parallel arrays on the stack.
+/// parallel arrays on the stack, its entries found by neighbour in a small open-addressing
+/// table (a linear search of the row cost about 22 instructions per contribution).
 struct StackRow {
     len: usize,
     /// Each neighbour's key, found once for its sort: in a frame numbered again the key
@@ -747,22 +748,72 @@ struct StackRow {
     nbrs: [u32; 2 * LINEAR_DEDUP_MAX],
     weights: [f64; 2 * LINEAR_DEDUP_MAX],
     faces: [u32; 2 * LINEAR_DEDUP_MAX],
+    /// `row << ROW_SHIFT | entry` where the entry of a neighbour hashing there is; a slot
+    /// of another row is free, so that starting a row clears nothing.
+    slots: [u32; SLOTS],
+    /// The row being gathered (from 1, so that the zeroed table is free).
+    row: u32,
 }
 
+/// Slots of a [`StackRow`]'s table: at most half full.
+const SLOTS: usize = 4 * LINEAR_DEDUP_MAX;
+/// Bits of a slot that hold the entry.
+const ROW_SHIFT: u32 = (2 * LINEAR_DEDUP_MAX).trailing_zeros();
+const _: () = assert!(1 << ROW_SHIFT == 2 * LINEAR_DEDUP_MAX && SLOTS.is_power_of_two());
+
 impl StackRow {
+    fn new() -> Self {
+        StackRow {
+            len: 0,
+            keys: [0; 2 * LINEAR_DEDUP_MAX],
+            nbrs: [0; 2 * LINEAR_DEDUP_MAX],
+            weights: [0.0; 2 * LINEAR_DEDUP_MAX],
+            faces: [0; 2 * LINEAR_DEDUP_MAX],
+            slots: [0; SLOTS],
+            row: 0,
+        }
+    }
+
+    /// Empties the row.
+    #[inline(always)]
+    fn start(&mut self) {
+        self.len = 0;
+        self.row += 1;
+        if self.row >= u32::MAX >> ROW_SHIFT {
+            // The tags would wrap: clear the table once every 134M rows.
+            self.slots = [0; SLOTS];
+            self.row = 1;
+        }
+    }
+
     /// Adds the contribution `w` of one face to the entry of neighbour `j`. Contributions
     /// to one entry are summed in the order of the vertex's incident triangles.
     #[inline(always)]
     fn add(&mut self, j: u32, w: f64) {
-        let len = self.len.min(self.nbrs.len());
-        if let Some(k) = self.nbrs[..len].iter().position(|&x| x == j) {
-            self.weights[k] += w;
-            self.faces[k] += 1;
-        } else if len < self.nbrs.len() {
-            self.nbrs[len] = j;
-            self.weights[len] = w;
-            self.faces[len] = 1;
-            self.len = len + 1;
+        let row = self.row;
+        let mut h = (j.wrapping_mul(0x9E37_79B1) >> (32 - SLOTS.trailing_zeros())) as usize;
+        // At most `2 * LINEAR_DEDUP_MAX` of the slots are taken: a free one is always found.
+        loop {
+            h &= SLOTS - 1;
+            let slot = self.slots[h];
+            if slot >> ROW_SHIFT != row {
+                let len = self.len;
+                if len < self.nbrs.len() {
+                    self.slots[h] = row << ROW_SHIFT | len as u32;
+                    self.nbrs[len] = j;
+                    self.weights[len] = w;
+                    self.faces[len] = 1;
+                    self.len = len + 1;
+                }
+                return;
+            }
+            let k = (slot as usize) & (self.nbrs.len() - 1);
+            if self.nbrs[k] == j {
+                self.weights[k] += w;
+                self.faces[k] += 1;
+                return;
+            }
+            h += 1;
         }
     }
 
@@ -870,13 +921,7 @@ fn gather_rows<'q>(
     out: &mut Rows,
 ) {
     let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
-    let mut stack = StackRow {
-        len: 0,
-        keys: [0; 2 * LINEAR_DEDUP_MAX],
-        nbrs: [0; 2 * LINEAR_DEDUP_MAX],
-        weights: [0.0; 2 * LINEAR_DEDUP_MAX],
-        faces: [0; 2 * LINEAR_DEDUP_MAX],
-    };
+    let mut stack = StackRow::new();
     let mut row: Vec<RowEntry> = Vec::new();
     let mut faces: Vec<RowEntry> = Vec::new();
     for v in vs {
@@ -884,7 +929,7 @@ fn gather_rows<'q>(
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
         if ts.len() <= linear_max {
-            stack.len = 0;
+            stack.start();
             for &t in ts {
                 let q = quantities(t);
                 let (i, a, b) = corners_from(q.vertices, v);
@@ -1106,6 +1151,71 @@ mod tests {
         spike[55] = 1.0;
         let out = d.diffuse(&spike, 50, 1.0);
         assert!(out.iter().all(|&x| (0.0..=1.0).contains(&x)));
+    }
+
+    #[test]
+    fn a_stack_row_is_what_a_linear_search_of_the_row_gives() {
+        // Rows of up to 40 contributions (past the 32 entries a row holds) to neighbours
+        // that often share a slot, and a row after the tags wrap, whose tag is that of a
+        // first row of the same neighbours: each entry is its neighbour's contributions
+        // summed in order, the entries in first-contribution order.
+        let slot = |j: u32| j.wrapping_mul(0x9E37_79B1) >> (32 - SLOTS.trailing_zeros());
+        let same_slot: Vec<u32> = (0..100_000).filter(|&j| slot(j) == 5).take(40).collect();
+        assert_eq!(same_slot.len(), 40);
+        let mut seed = 12345u64;
+        let mut next = |m: u64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) % m
+        };
+        let check = |stack: &mut StackRow, adds: &[(u32, f64)], what: &str| {
+            stack.start();
+            let mut oracle: Vec<RowEntry> = Vec::new();
+            for &(j, w) in adds {
+                stack.add(j, w);
+                let full = oracle.len() == 2 * LINEAR_DEDUP_MAX;
+                match oracle.iter_mut().find(|e| e.0 == j) {
+                    Some(e) => {
+                        e.1 += w;
+                        e.2 += 1;
+                    }
+                    None if !full => oracle.push((j, w, 1)),
+                    None => {}
+                }
+            }
+            let got: Vec<RowEntry> = (0..stack.len)
+                .map(|k| (stack.nbrs[k], stack.weights[k], stack.faces[k]))
+                .collect();
+            let same = |a: &RowEntry, b: &RowEntry| {
+                a.0 == b.0 && a.1.to_bits() == b.1.to_bits() && a.2 == b.2
+            };
+            assert!(
+                got.len() == oracle.len() && got.iter().zip(&oracle).all(|(a, b)| same(a, b)),
+                "{what}: {got:?} != {oracle:?}"
+            );
+        };
+        let mut stack = StackRow::new();
+        for r in 0..3000 {
+            let adds: Vec<(u32, f64)> = (0..next(41))
+                .map(|_| {
+                    let j = match next(3) {
+                        0 => same_slot[next(40) as usize],
+                        1 => next(12) as u32,
+                        _ => next(1 << 20) as u32,
+                    };
+                    (j, next(1000) as f64 / 7.0 - 50.0)
+                })
+                .collect();
+            check(&mut stack, &adds, &format!("row {r}"));
+        }
+        let mut stack = StackRow::new();
+        let first: Vec<(u32, f64)> = (0..32).map(|k| (1000 + k, k as f64)).collect();
+        check(&mut stack, &first, "first row");
+        stack.row = (u32::MAX >> ROW_SHIFT) - 1;
+        let again: Vec<(u32, f64)> = first.iter().rev().map(|&(j, w)| (j, w + 0.5)).collect();
+        check(&mut stack, &again, "the row after the wrap");
+        assert_eq!(stack.row, 1, "the tags started again");
     }
 
     #[test]

@@ -836,6 +836,18 @@ fn decode_faces_le(
     let mut pos = 0;
     for k in 0..max {
         let f = first + k;
+        // A triangle (nearly every face a simulation writes): one bounds check.
+        if let Some(r) = b
+            .get(pos..pos + 13)
+            .and_then(|r| <&[u8; 13]>::try_from(r).ok())
+        {
+            if r[0] == 3 {
+                let w = |o: usize| u32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
+                out.push([w(1), w(5), w(9)]);
+                pos += 13;
+                continue;
+            }
+        }
         let Some(&n) = b.get(pos) else {
             return if at_end { Err(early(f)) } else { Ok((pos, k)) };
         };
@@ -849,16 +861,10 @@ fn decode_faces_le(
         if pos + 1 + 4 * n > b.len() {
             return if at_end { Err(early(f)) } else { Ok((pos, k)) };
         }
-        if n == 3 {
-            let r: &[u8; 12] = b[pos + 1..pos + 13].try_into().map_err(|_| early(f))?;
-            let w =
-                |k: usize| u32::from_le_bytes([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]]);
-            out.push([w(0), w(1), w(2)]);
-        } else {
-            let first = word(pos + 1);
-            for k in 1..n - 1 {
-                out.push([first, word(pos + 1 + 4 * k), word(pos + 5 + 4 * k)]);
-            }
+        // A polygon, fanned from its first corner.
+        let first = word(pos + 1);
+        for k in 1..n - 1 {
+            out.push([first, word(pos + 1 + 4 * k), word(pos + 5 + 4 * k)]);
         }
         pos += 1 + 4 * n;
     }
@@ -903,8 +909,18 @@ fn read_vertices_le(
     if xyz.iter().all(|&k| types[k] == Scalar::F32) {
         // The common layout: three fixed offsets, no per-property dispatch.
         let [ox, oy, oz] = xyz.map(|k| offsets[k]);
-        let f = |r: &[u8], o: usize| f32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
-        out.extend(records().map(|r| Vec3::new(f(r, ox), f(r, oy), f(r, oz))));
+        if oy == ox + 4 && oz == ox + 8 {
+            // x, y, z side by side (most writers): one bounds check per record, not twelve.
+            let xyz = |r: &[u8]| -> Option<Vec3> {
+                let b: &[u8; 12] = r.get(ox..ox + 12)?.try_into().ok()?;
+                let f = |k: usize| f32::from_le_bytes([b[k], b[k + 1], b[k + 2], b[k + 3]]);
+                Some(Vec3::new(f(0), f(4), f(8)))
+            };
+            out.extend(records().map(|r| xyz(r).unwrap_or(Vec3::ZERO)));
+        } else {
+            let f = |r: &[u8], o: usize| f32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
+            out.extend(records().map(|r| Vec3::new(f(r, ox), f(r, oy), f(r, oz))));
+        }
     } else {
         out.extend(
             records().map(|r| Vec3::new(scalar(r, xyz[0]), scalar(r, xyz[1]), scalar(r, xyz[2]))),
@@ -1048,6 +1064,54 @@ mod tests {
         let (_, _, a) = parse_attributed(&b).unwrap();
         assert_eq!(a.names, ["red"]);
         assert_eq!(a.columns, [vec![255.0; 4]]);
+    }
+
+    #[test]
+    fn float_coordinates_at_any_offset_and_in_any_order() {
+        // x, y, z side by side after another property (the one-check path), and in
+        // another order (the path per coordinate); a quad between two triangles.
+        let points = [
+            [0.5f32, -1.0, 2.0],
+            [3.0, 4.5, -6.0],
+            [7.0, 8.0, 9.25],
+            [1.0, 2.0, 3.0],
+        ];
+        for (names, order) in [
+            (["nx", "x", "y", "z"], [1, 2, 3]),
+            (["x", "y", "z", "nx"], [0, 1, 2]),
+            (["y", "nx", "z", "x"], [3, 0, 2]),
+        ] {
+            let mut b = b"ply\nformat binary_little_endian 1.0\nelement vertex 4\n".to_vec();
+            for name in names {
+                b.extend_from_slice(format!("property float {name}\n").as_bytes());
+            }
+            b.extend_from_slice(
+                b"element face 3\nproperty list uchar int vertex_indices\nend_header\n",
+            );
+            for p in points {
+                let mut record = [-9.0f32; 4];
+                for (axis, &slot) in order.iter().enumerate() {
+                    record[slot] = p[axis];
+                }
+                for c in record {
+                    b.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+            for face in [&[0u32, 1, 2][..], &[0, 1, 2, 3], &[3, 2, 1]] {
+                b.push(face.len() as u8);
+                for i in face {
+                    b.extend_from_slice(&i.to_le_bytes());
+                }
+            }
+            let (p, f) = parse(&b).unwrap();
+            let expected: Vec<Vec3> = points.iter().map(|&p| Vec3::from_array(p)).collect();
+            assert_eq!(p, expected, "{names:?}");
+            assert_eq!(
+                f,
+                vec![[0, 1, 2], [0, 1, 2], [0, 2, 3], [3, 2, 1]],
+                "{names:?}"
+            );
+        }
     }
 
     #[test]

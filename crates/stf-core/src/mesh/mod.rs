@@ -112,6 +112,21 @@ impl Aabb {
 pub const COORDINATE_LIMIT: f32 = 1e9;
 
 /// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
+/// Whether any index of `triangles` is `n` or more: their maximum first, without an early
+/// exit (which vectorises).
+fn any_index_from(triangles: &[[u32; 3]], n: usize) -> bool {
+    match u32::try_from(n) {
+        Ok(n) => {
+            triangles
+                .as_flattened()
+                .iter()
+                .fold(0u32, |any, &v| any | u32::from(v >= n))
+                != 0
+        }
+        Err(_) => false,
+    }
+}
+
 fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     // The bits of |x| order like |x|, with infinities and NaNs above every finite value:
     // one maximum without an early exit (which vectorises) says whether any is out of
@@ -198,12 +213,16 @@ impl TriMesh {
                 i64::from(v)
             }
         };
-        for (fi, f) in faces.iter().enumerate() {
-            if let Some(&v) = f
-                .iter()
-                .find(|&&v| wide(v) < 0 || wide(v) as u64 >= n as u64)
-            {
-                return Err(index_out_of_range(wide(v), n, fi));
+        // Whether any index is out first, as `validate` does: with n ≤ 2³¹, none is out of
+        // range nor negative read as `i32` (a negative one is 2³¹ or more as `u32`).
+        if n as u64 > 1 << 31 || any_index_from(&faces, n) {
+            for (fi, f) in faces.iter().enumerate() {
+                if let Some(&v) = f
+                    .iter()
+                    .find(|&&v| wide(v) < 0 || wide(v) as u64 >= n as u64)
+                {
+                    return Err(index_out_of_range(wide(v), n, fi));
+                }
             }
         }
         Self::from_checked(positions, faces)
@@ -213,7 +232,11 @@ impl TriMesh {
     /// dropped (the repair), then none left or too many is an error.
     fn from_checked(positions: Vec<Vec3>, mut triangles: Vec<[u32; 3]>) -> Result<(Self, Repairs)> {
         let before = triangles.len();
-        triangles.retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        let distinct = |t: &[u32; 3]| t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+        // Looked for first: `retain` moves every face even where none is dropped.
+        if !triangles.iter().all(distinct) {
+            triangles.retain(distinct);
+        }
         let repairs = Repairs {
             dropped_repeated_index_faces: before - triangles.len(),
             ..Repairs::default()
@@ -237,9 +260,8 @@ impl TriMesh {
         check_sizes(self.positions.len(), self.triangles.len())?;
         check_coordinates(&self.positions)?;
         let n = self.positions.len();
-        // As for the coordinates: the largest index first, the face only when one is out.
-        let largest = self.triangles.iter().flatten().copied().max();
-        if largest.is_none_or(|v| (v as usize) < n) {
+        // As for the coordinates: whether any index is out first, the face only then.
+        if !any_index_from(&self.triangles, n) {
             return Ok(());
         }
         for (fi, t) in self.triangles.iter().enumerate() {
