@@ -119,7 +119,10 @@ fn quantities(mesh: &TriMesh, t: [u32; 3]) -> TriangleQuantities {
         e[1].length_squared(),
         e[2].length_squared(),
     ];
-    let scale = l2[0].max(l2[1]).max(l2[2]);
+    // A comparison, not `f64::max`, whose NaN rule costs six instructions: the squares
+    // of finite coordinates are not NaN, and where one overflows `dbl` is not finite.
+    let larger = |a: f64, b: f64| if a > b { a } else { b };
+    let scale = larger(larger(l2[0], l2[1]), l2[2]);
     if dbl * dbl <= 1e-24 * scale * scale || !dbl.is_finite() {
         return out;
     }
@@ -842,14 +845,58 @@ impl StackRow {
     }
 }
 
-/// The corner of `tri` that is `v` and the two after it, in order (corner 0 when none
-/// is: a mesh that passed validation has none such).
+/// What one incident triangle gives the row of its corner `v`.
+struct CornerView {
+    /// The neighbour after the next one and the cotangent of the next corner: the edge
+    /// v–b is opposite corner a.
+    first: (u32, f64),
+    /// The next neighbour and the cotangent of the corner after it.
+    second: (u32, f64),
+    /// The corner's share of the area.
+    area: f64,
+}
+
+impl TriangleQuantities {
+    /// The triangle as its corner `v` sees it (as [`corners_from`] orders the corners),
+    /// chosen by comparisons instead of indices into the record.
+    #[inline(always)]
+    fn seen_from(&self, v: usize) -> CornerView {
+        let [x, y, z] = self.vertices;
+        let (c, a) = (self.cot, self.area);
+        if y as usize == v {
+            CornerView {
+                first: (x, c[2]),
+                second: (z, c[0]),
+                area: a[1],
+            }
+        } else if z as usize == v {
+            CornerView {
+                first: (y, c[0]),
+                second: (x, c[1]),
+                area: a[2],
+            }
+        } else {
+            CornerView {
+                first: (z, c[1]),
+                second: (y, c[2]),
+                area: a[0],
+            }
+        }
+    }
+}
+
+/// The corner of `tri` that is `v` and the two after it, in order: corner 1 or 2 where
+/// it is `v`, else corner 0 (also where none is: a mesh that passed validation has none
+/// such). A triangle that repeats `v` (which validation drops) gives the same two
+/// neighbours whichever of its corners is taken, and no weight (it has no area).
 #[inline(always)]
 fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
-    match tri.iter().position(|&x| x as usize == v) {
-        Some(1) => (1, 2, 0),
-        Some(2) => (2, 0, 1),
-        _ => (0, 1, 2),
+    if tri[1] as usize == v {
+        (1, 2, 0)
+    } else if tri[2] as usize == v {
+        (2, 0, 1)
+    } else {
+        (0, 1, 2)
     }
 }
 
@@ -932,11 +979,10 @@ fn gather_rows<'q>(
             stack.start();
             for &t in ts {
                 let q = quantities(t);
-                let (i, a, b) = corners_from(q.vertices, v);
-                // The edge v–b is opposite corner a, the edge v–a opposite corner b.
-                stack.add(q.vertices[b], 0.5 * q.cot[a]);
-                stack.add(q.vertices[a], 0.5 * q.cot[b]);
-                area += q.area[i];
+                let s = q.seen_from(v);
+                stack.add(s.first.0, 0.5 * s.first.1);
+                stack.add(s.second.0, 0.5 * s.second.1);
+                area += s.area;
                 normal += q.cross;
             }
             stack.sort(key);
@@ -952,10 +998,10 @@ fn gather_rows<'q>(
         faces.clear();
         for &t in ts {
             let q = quantities(t);
-            let (i, a, b) = corners_from(q.vertices, v);
-            faces.push((q.vertices[b], 0.5 * q.cot[a], 1));
-            faces.push((q.vertices[a], 0.5 * q.cot[b], 1));
-            area += q.area[i];
+            let s = q.seen_from(v);
+            faces.push((s.first.0, 0.5 * s.first.1, 1));
+            faces.push((s.second.0, 0.5 * s.second.1, 1));
+            area += s.area;
             normal += q.cross;
         }
         // Stable: equal neighbours keep the incidence order of their contributions.
