@@ -132,19 +132,25 @@ fn quantities(mesh: &TriMesh, t: [u32; 3]) -> TriangleQuantities {
         -e[2].dot(e[1]) / dbl, // corner 2: between p0−p2 and p1−p2
     ];
     let tri_area = 0.5 * dbl;
-    // Edge opposite corner k has squared length l2[(k + 1) % 3].
-    let opp = |k: usize| l2[(k + 1) % 3];
-    for i in 0..3 {
-        let (a, b) = ((i + 1) % 3, (i + 2) % 3);
-        out.area[i] = if c[i] < 0.0 {
-            tri_area / 2.0
-        } else if c[a] < 0.0 || c[b] < 0.0 {
-            tri_area / 4.0
-        } else {
-            // Edge i–a is opposite b, edge i–b opposite a.
-            (opp(b) * c[b] + opp(a) * c[a]) / 8.0
+    // Edge opposite corner k has squared length l2[(k + 1) % 3]; the corner between
+    // edges i–a and i–b has its Voronoi share from the corners a and b they are opposite.
+    out.area = if c[0] >= 0.0 && c[1] >= 0.0 && c[2] >= 0.0 {
+        let voronoi = |i: usize| {
+            let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+            (l2[(b + 1) % 3] * c[b] + l2[(a + 1) % 3] * c[a]) / 8.0
         };
-    }
+        [voronoi(0), voronoi(1), voronoi(2)]
+    } else {
+        // Obtuse: half the area to the obtuse corner, a quarter to each other one.
+        let share = |i: usize| {
+            if c[i] < 0.0 {
+                tri_area / 2.0
+            } else {
+                tri_area / 4.0
+            }
+        };
+        [share(0), share(1), share(2)]
+    };
     out.cot = c;
     out
 }

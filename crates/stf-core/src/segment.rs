@@ -1,6 +1,6 @@
 //! Segmentation (§4.2, Eq. 4): the connected components of a region, each a frame feature.
 //!
-//! Components are found by breadth-first search over the one-ring restricted to R and are
+//! Components are found by a search over the one-ring restricted to R and are
 //! numbered by their smallest vertex, so the order does not depend on the thread count.
 //! Measures of a component C (used by Eq. 5):
 //! - area: the sum of the mixed Voronoi areas of its vertices (robust for thin patches,
@@ -12,8 +12,6 @@
 //!   component open;
 //! - volume: the divergence-theorem volume of its triangles, only when closed.
 
-use std::collections::VecDeque;
-
 use glam::DVec3;
 
 use crate::detect::Region;
@@ -22,29 +20,41 @@ use crate::laplacian::FrameGeometry;
 use crate::mesh::{TriMesh, VertexAdjacency};
 
 /// The connected components of `r`, each a sorted list of vertices.
+///
+/// Each vertex is labelled with its component by a search from the component's smallest
+/// vertex; the lists are then filled in one ascending pass over the labels, so they come
+/// out sorted without a sort.
 pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
+    const NONE: u32 = u32::MAX;
     let n = adj.vertex_count();
-    let mut seen = vec![false; n];
-    let mut out = Vec::new();
-    let mut queue = VecDeque::new();
+    let mut label = vec![NONE; n];
+    let mut sizes: Vec<usize> = Vec::new();
+    let mut stack = Vec::new();
     for s in 0..n {
-        if seen[s] || !r.contains(s) {
+        if label[s] != NONE || !r.contains(s) {
             continue;
         }
-        let mut comp = Vec::new();
-        seen[s] = true;
-        queue.push_back(s as u32);
-        while let Some(v) = queue.pop_front() {
-            comp.push(v);
+        // Fewer than u32::MAX components: vertex indices are u32.
+        let k = sizes.len() as u32;
+        label[s] = k;
+        stack.push(s as u32);
+        let mut size = 0;
+        while let Some(v) = stack.pop() {
+            size += 1;
             for &w in adj.of(v as usize) {
-                if !seen[w as usize] && r.contains(w as usize) {
-                    seen[w as usize] = true;
-                    queue.push_back(w);
+                if label[w as usize] == NONE && r.contains(w as usize) {
+                    label[w as usize] = k;
+                    stack.push(w);
                 }
             }
         }
-        comp.sort_unstable();
-        out.push(comp);
+        sizes.push(size);
+    }
+    let mut out: Vec<Vec<u32>> = sizes.iter().map(|&s| Vec::with_capacity(s)).collect();
+    for (v, &k) in label.iter().enumerate() {
+        if let Some(c) = out.get_mut(k as usize) {
+            c.push(v as u32);
+        }
     }
     out
 }
@@ -169,6 +179,57 @@ mod tests {
         assert!((f[1].volume.unwrap() - v0 / 8.0).abs() < 0.02 * v0 / 8.0);
         assert!((f[1].centroid - glam::DVec3::new(5.0, 0.0, 0.0)).length() < 1e-4);
         assert!((f[0].area - 4.0 * std::f64::consts::PI).abs() < 0.02 * 4.0 * std::f64::consts::PI);
+    }
+
+    #[test]
+    fn components_are_those_a_union_find_of_the_region_edges_gives() {
+        // Random regions of a jittered grid and of two spheres: the same partition as a
+        // union-find over the mesh edges with both ends in R, each list ascending, the
+        // lists in order of their smallest vertex.
+        let mut seed = 7u64;
+        let mut next = |m: u64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) % m
+        };
+        let mut two = icosphere(1.0, 2);
+        two.append(&icosphere(0.5, 2));
+        for m in [grid_plane(17, 13, 1.0, 0.3, 3), two] {
+            let adj = VertexAdjacency::from_mesh(&m);
+            let n = m.vertex_count();
+            for density in [0, 20, 50, 80, 100] {
+                let r = Region::from_mask((0..n).map(|_| next(100) < density).collect());
+                let mut parent: Vec<usize> = (0..n).collect();
+                fn root(parent: &mut [usize], mut v: usize) -> usize {
+                    while parent[v] != v {
+                        parent[v] = parent[parent[v]];
+                        v = parent[v];
+                    }
+                    v
+                }
+                for t in &m.triangles {
+                    for k in 0..3 {
+                        let (a, b) = (t[k] as usize, t[(k + 1) % 3] as usize);
+                        if r.contains(a) && r.contains(b) {
+                            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                            parent[ra.max(rb)] = ra.min(rb);
+                        }
+                    }
+                }
+                let mut oracle: Vec<Vec<u32>> = Vec::new();
+                let mut list_of = vec![usize::MAX; n];
+                for v in (0..n).filter(|&v| r.contains(v)) {
+                    let root = root(&mut parent, v);
+                    if list_of[root] == usize::MAX {
+                        list_of[root] = oracle.len();
+                        oracle.push(Vec::new());
+                    }
+                    oracle[list_of[root]].push(v as u32);
+                }
+                assert_eq!(components(&adj, &r), oracle, "density {density}%");
+            }
+        }
     }
 
     #[test]
