@@ -811,14 +811,47 @@ enum LayerText {
     File { path: PathBuf, skip: u64, len: u64 },
 }
 
+/// What a layer's text gives before it is settled where its deferred arrays are read from.
+struct LayerParts {
+    stage: UsdStage,
+    mesh: MeshPrim,
+    times: Vec<f64>,
+    normals: Option<Vec3Attr>,
+}
+
+impl LayerParts {
+    fn parse(text: &str) -> Result<Self> {
+        let (stage, mut mesh) = parse_structure(text, true)?;
+        let (times, normals) = prepare(&mut mesh, stage.start)?;
+        Ok(Self {
+            stage,
+            mesh,
+            times,
+            normals,
+        })
+    }
+
+    /// The layer, its deferred arrays read from `text`.
+    fn reading_from(self, text: LayerText) -> UsdLayer {
+        UsdLayer {
+            prim_path: self.mesh.path.clone(),
+            transformed: self.mesh.transformed,
+            text,
+            stage: self.stage,
+            times: self.times,
+            mesh: self.mesh,
+            normals: self.normals,
+        }
+    }
+}
+
 impl UsdLayer {
     /// Parses `text` (see the module docs for what is read), leaving the sampled arrays,
     /// and keeps it to read them from.
     pub fn parse(text: String) -> Result<Self> {
         let (text, _) = without_bom(text);
-        let mut layer = Self::parse_str(&text)?;
-        layer.text = LayerText::Held(text);
-        Ok(layer)
+        let parts = LayerParts::parse(&text)?;
+        Ok(parts.reading_from(LayerText::Held(text)))
     }
 
     /// [`UsdLayer::parse`] of `text`, the contents of the file at `path`, which is not
@@ -827,39 +860,24 @@ impl UsdLayer {
     pub fn parse_file(path: &Path, text: String) -> Result<Self> {
         let len = text.len() as u64;
         let (text, skip) = without_bom(text);
-        let mut layer = Self::parse_str(&text)?;
+        let mut parts = LayerParts::parse(&text)?;
         // Each array's bytes are checked against what was parsed when they are read back.
         let bytes = text.as_bytes();
-        let m = &mut layer.mesh;
+        let m = &mut parts.mesh;
         for a in [&mut m.points, &mut m.velocities]
             .into_iter()
-            .chain(layer.normals.as_mut())
+            .chain(parts.normals.as_mut())
         {
             digest_spans(&mut a.samples, bytes);
         }
         for a in [&mut m.counts, &mut m.indices] {
             digest_spans(&mut a.samples, bytes);
         }
-        layer.text = LayerText::File {
+        Ok(parts.reading_from(LayerText::File {
             path: path.to_path_buf(),
             skip,
             len,
-        };
-        Ok(layer)
-    }
-
-    fn parse_str(text: &str) -> Result<Self> {
-        let (stage, mut mesh) = parse_structure(text, true)?;
-        let (times, normals) = prepare(&mut mesh, stage.start)?;
-        Ok(Self {
-            prim_path: mesh.path.clone(),
-            transformed: mesh.transformed,
-            text: LayerText::Held(String::new()),
-            stage,
-            times,
-            mesh,
-            normals,
-        })
+        }))
     }
 
     /// The frames' time codes, increasing: one frame each.
