@@ -910,7 +910,8 @@ fn read_vertices_le(
         // The common layout: three fixed offsets, no per-property dispatch.
         let [ox, oy, oz] = xyz.map(|k| offsets[k]);
         if oy == ox + 4 && oz == ox + 8 {
-            // x, y, z side by side (most writers): one bounds check per record, not twelve.
+            // x, y, z side by side (most writers): one bounds check per record, not twelve
+            // (it never fails: a record is the stride, which covers every property).
             let xyz = |r: &[u8]| -> Option<Vec3> {
                 let b: &[u8; 12] = r.get(ox..ox + 12)?.try_into().ok()?;
                 let f = |k: usize| f32::from_le_bytes([b[k], b[k + 1], b[k + 2], b[k + 3]]);

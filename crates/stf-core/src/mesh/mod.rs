@@ -111,9 +111,8 @@ impl Aabb {
 /// millions of them far from f32's 3.4e38, and is a million kilometres in metres.
 pub const COORDINATE_LIMIT: f32 = 1e9;
 
-/// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
-/// Whether any index of `triangles` is `n` or more: their maximum first, without an early
-/// exit (which vectorises).
+/// Whether any index of `triangles` is `n` or more: one fold over them all without an
+/// early exit (which vectorises), the faces looked at only where one is.
 fn any_index_from(triangles: &[[u32; 3]], n: usize) -> bool {
     match u32::try_from(n) {
         Ok(n) => {
@@ -127,6 +126,7 @@ fn any_index_from(triangles: &[[u32; 3]], n: usize) -> bool {
     }
 }
 
+/// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
 fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     // The bits of |x| order like |x|, with infinities and NaNs above every finite value:
     // one maximum without an early exit (which vectorises) says whether any is out of
