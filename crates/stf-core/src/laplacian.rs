@@ -382,7 +382,7 @@ impl FrameGeometry {
             // is below `PAR_MIN`), with room for every row of a closed or once-bounded star.
             let nnz = vt.triangles.len() + n;
             let mut rows = Rows::in_arrays(spare.columns, n, nnz, parts);
-            gather_rows(&vt, &at, 0..n, key, parts, LINEAR_DEDUP_MAX, &mut rows);
+            gather_rows(&vt, &at, 0..n, key, parts, STACK_ROW_MAX, &mut rows);
             let out = Columns::of_rows(rows);
             buffers.incidence = vt;
             buffers.local = spare.local;
@@ -433,7 +433,7 @@ impl FrameGeometry {
             match &mut sink {
                 Sink::Rows(rows) => {
                     let vs = (0..count).map(vertex);
-                    gather_rows(&vt, &at, vs, key, parts, LINEAR_DEDUP_MAX, rows);
+                    gather_rows(&vt, &at, vs, key, parts, STACK_ROW_MAX, rows);
                 }
                 Sink::Chunks(out) => {
                     let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
@@ -626,11 +626,11 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> 
     let mut lens = vec![0u32; order.len()];
     for_chunks_mut(&mut lens, |c, chunk| {
         let mut ids = Vec::new();
-        let mut near = [0u32; 2 * LINEAR_DEDUP_MAX];
+        let mut near = [0u32; 2 * STACK_ROW_MAX];
         for (k, o) in chunk.iter_mut().enumerate() {
             let v = order[c * CHUNK + k] as usize;
             let ts = vt.of(v);
-            if ts.len() <= LINEAR_DEDUP_MAX {
+            if ts.len() <= STACK_ROW_MAX {
                 let mut len = 0;
                 for &t in ts {
                     let tri = mesh.triangles[t as usize];
@@ -726,7 +726,7 @@ fn block_rows<'q>(
             vs.map(&vertex),
             key,
             parts,
-            LINEAR_DEDUP_MAX,
+            STACK_ROW_MAX,
             &mut out,
         );
         out
@@ -738,25 +738,26 @@ fn block_rows<'q>(
     }
 }
 
-/// Incident triangles up to which a row's neighbours are merged by a linear search of
-/// the row so far, on the stack (at most twice as many entries); above, by a sort, so
-/// that a vertex of thousands of faces costs `k log k`, not `k²`.
-const LINEAR_DEDUP_MAX: usize = 16;
+/// Incident triangles up to which a row's neighbours are merged on the stack (at most
+/// twice as many entries: a [`StackRow`] when gathered, a linear search when counted by
+/// [`row_offsets`]); above, by a sort, so that a vertex of thousands of faces costs
+/// `k log k`, not `k²`.
+const STACK_ROW_MAX: usize = 16;
 
 /// One entry of a row being gathered: neighbour, summed weight, faces on the edge.
 type RowEntry = (u32, f64, u32);
 
-/// A row of at most `2 * LINEAR_DEDUP_MAX` distinct neighbours being gathered, in
+/// A row of at most `2 * STACK_ROW_MAX` distinct neighbours being gathered, in
 /// parallel arrays on the stack, its entries found by neighbour in a small open-addressing
 /// table (a linear search of the row cost about 22 instructions per contribution).
 struct StackRow {
     len: usize,
     /// Each neighbour's key, found once for its sort: in a frame numbered again the key
     /// is a lookup in a table of a whole frame's size.
-    keys: [u32; 2 * LINEAR_DEDUP_MAX],
-    nbrs: [u32; 2 * LINEAR_DEDUP_MAX],
-    weights: [f64; 2 * LINEAR_DEDUP_MAX],
-    faces: [u32; 2 * LINEAR_DEDUP_MAX],
+    keys: [u32; 2 * STACK_ROW_MAX],
+    nbrs: [u32; 2 * STACK_ROW_MAX],
+    weights: [f64; 2 * STACK_ROW_MAX],
+    faces: [u32; 2 * STACK_ROW_MAX],
     /// `row << ROW_SHIFT | entry` where the entry of a neighbour hashing there is; a slot
     /// of another row is free, so that starting a row clears nothing.
     slots: [u32; SLOTS],
@@ -765,19 +766,19 @@ struct StackRow {
 }
 
 /// Slots of a [`StackRow`]'s table: at most half full.
-const SLOTS: usize = 4 * LINEAR_DEDUP_MAX;
+const SLOTS: usize = 4 * STACK_ROW_MAX;
 /// Bits of a slot that hold the entry.
-const ROW_SHIFT: u32 = (2 * LINEAR_DEDUP_MAX).trailing_zeros();
-const _: () = assert!(1 << ROW_SHIFT == 2 * LINEAR_DEDUP_MAX && SLOTS.is_power_of_two());
+const ROW_SHIFT: u32 = (2 * STACK_ROW_MAX).trailing_zeros();
+const _: () = assert!(1 << ROW_SHIFT == 2 * STACK_ROW_MAX && SLOTS.is_power_of_two());
 
 impl StackRow {
     fn new() -> Self {
         StackRow {
             len: 0,
-            keys: [0; 2 * LINEAR_DEDUP_MAX],
-            nbrs: [0; 2 * LINEAR_DEDUP_MAX],
-            weights: [0.0; 2 * LINEAR_DEDUP_MAX],
-            faces: [0; 2 * LINEAR_DEDUP_MAX],
+            keys: [0; 2 * STACK_ROW_MAX],
+            nbrs: [0; 2 * STACK_ROW_MAX],
+            weights: [0.0; 2 * STACK_ROW_MAX],
+            faces: [0; 2 * STACK_ROW_MAX],
             slots: [0; SLOTS],
             row: 0,
         }
@@ -801,7 +802,7 @@ impl StackRow {
     fn add(&mut self, j: u32, w: f64) {
         let row = self.row;
         let mut h = (j.wrapping_mul(0x9E37_79B1) >> (32 - SLOTS.trailing_zeros())) as usize;
-        // At most `2 * LINEAR_DEDUP_MAX` of the slots are taken: a free one is always found.
+        // At most `2 * STACK_ROW_MAX` of the slots are taken: a free one is always found.
         loop {
             h &= SLOTS - 1;
             let slot = self.slots[h];
@@ -962,18 +963,18 @@ fn push_row(
 
 /// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
 /// quantities at `quantities(t)`, appended to `out`; rows of
-/// at most `linear_max` triangles (capped at [`LINEAR_DEDUP_MAX`]) are merged by linear
-/// search, the others by a sort.
+/// at most `stack_max` triangles (capped at [`STACK_ROW_MAX`]) are merged in a
+/// [`StackRow`], the others by a sort.
 fn gather_rows<'q>(
     vt: &VertexTriangles,
     quantities: &impl Fn(u32) -> &'q TriangleQuantities,
     vs: impl Iterator<Item = usize>,
     key: &impl Fn(u32) -> u32,
     parts: Parts<'_>,
-    linear_max: usize,
+    stack_max: usize,
     out: &mut Rows,
 ) {
-    let linear_max = linear_max.min(LINEAR_DEDUP_MAX);
+    let stack_max = stack_max.min(STACK_ROW_MAX);
     let mut stack = StackRow::new();
     let mut row: Vec<RowEntry> = Vec::new();
     let mut faces: Vec<RowEntry> = Vec::new();
@@ -981,7 +982,7 @@ fn gather_rows<'q>(
         let ts = vt.of(v);
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
-        if ts.len() <= linear_max {
+        if ts.len() <= stack_max {
             stack.start();
             for &t in ts {
                 let q = quantities(t);
@@ -1226,7 +1227,7 @@ mod tests {
             let mut oracle: Vec<RowEntry> = Vec::new();
             for &(j, w) in adds {
                 stack.add(j, w);
-                let full = oracle.len() == 2 * LINEAR_DEDUP_MAX;
+                let full = oracle.len() == 2 * STACK_ROW_MAX;
                 match oracle.iter_mut().find(|e| e.0 == j) {
                     Some(e) => {
                         e.1 += w;
@@ -1390,9 +1391,9 @@ mod tests {
         let tg = TriangleGeometry::build(&m);
         let n = m.positions.len();
         let at = |t: u32| &tg.triangles[t as usize];
-        let rows = |linear_max| {
+        let rows = |stack_max| {
             let mut out = Rows::with_room(n, Parts::all(&m));
-            gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), linear_max, &mut out);
+            gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), stack_max, &mut out);
             out
         };
         let (search, sort) = (rows(usize::MAX), rows(0));
