@@ -626,23 +626,20 @@ fn row_offsets(mesh: &TriMesh, vt: &VertexTriangles, order: &[u32]) -> Vec<u32> 
     let mut lens = vec![0u32; order.len()];
     for_chunks_mut(&mut lens, |c, chunk| {
         let mut ids = Vec::new();
-        let mut near = [0u32; 2 * STACK_ROW_MAX];
+        let mut stack = StackRow::new();
         for (k, o) in chunk.iter_mut().enumerate() {
             let v = order[c * CHUNK + k] as usize;
             let ts = vt.of(v);
             if ts.len() <= STACK_ROW_MAX {
-                let mut len = 0;
+                // As the row will be gathered, without its weights.
+                stack.start();
                 for &t in ts {
                     let tri = mesh.triangles[t as usize];
                     let (_, a, b) = corners_from(tri, v);
-                    for j in [tri[a], tri[b]] {
-                        if !near[..len].contains(&j) && len < near.len() {
-                            near[len] = j;
-                            len += 1;
-                        }
-                    }
+                    stack.add(tri[b], 0.0);
+                    stack.add(tri[a], 0.0);
                 }
-                *o = len as u32;
+                *o = stack.len as u32;
                 continue;
             }
             ids.clear();
@@ -738,10 +735,9 @@ fn block_rows<'q>(
     }
 }
 
-/// Incident triangles up to which a row's neighbours are merged on the stack (at most
-/// twice as many entries: a [`StackRow`] when gathered, a linear search when counted by
-/// [`row_offsets`]); above, by a sort, so that a vertex of thousands of faces costs
-/// `k log k`, not `k²`.
+/// Incident triangles up to which a row's neighbours are merged in a [`StackRow`] (at
+/// most twice as many entries), when gathered and when counted by [`row_offsets`];
+/// above, by a sort, so that a vertex of thousands of faces costs `k log k`, not `k²`.
 const STACK_ROW_MAX: usize = 16;
 
 /// One entry of a row being gathered: neighbour, summed weight, faces on the edge.
@@ -1215,13 +1211,8 @@ mod tests {
         let slot = |j: u32| j.wrapping_mul(0x9E37_79B1) >> (32 - SLOTS.trailing_zeros());
         let same_slot: Vec<u32> = (0..100_000).filter(|&j| slot(j) == 5).take(40).collect();
         assert_eq!(same_slot.len(), 40);
-        let mut seed = 12345u64;
-        let mut next = |m: u64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 33) % m
-        };
+        let mut rng = crate::synth::SplitMix64(12345);
+        let mut next = |m: u64| rng.next_u64() % m;
         let check = |stack: &mut StackRow, adds: &[(u32, f64)], what: &str| {
             stack.start();
             let mut oracle: Vec<RowEntry> = Vec::new();

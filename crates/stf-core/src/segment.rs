@@ -181,52 +181,52 @@ mod tests {
         assert!((f[0].area - 4.0 * std::f64::consts::PI).abs() < 0.02 * 4.0 * std::f64::consts::PI);
     }
 
+    /// The components of `r` by a union-find over the edges of `m` with both ends in `r`:
+    /// each list ascending, the lists in order of their smallest vertex.
+    fn components_by_union_find(m: &TriMesh, r: &Region) -> Vec<Vec<u32>> {
+        fn root(parent: &mut [usize], mut v: usize) -> usize {
+            while parent[v] != v {
+                parent[v] = parent[parent[v]];
+                v = parent[v];
+            }
+            v
+        }
+        let n = m.vertex_count();
+        let mut parent: Vec<usize> = (0..n).collect();
+        for t in &m.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k] as usize, t[(k + 1) % 3] as usize);
+                if r.contains(a) && r.contains(b) {
+                    let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                    parent[ra.max(rb)] = ra.min(rb);
+                }
+            }
+        }
+        let mut lists: Vec<Vec<u32>> = Vec::new();
+        let mut list_of = vec![usize::MAX; n];
+        for v in (0..n).filter(|&v| r.contains(v)) {
+            let root = root(&mut parent, v);
+            if list_of[root] == usize::MAX {
+                list_of[root] = lists.len();
+                lists.push(Vec::new());
+            }
+            lists[list_of[root]].push(v as u32);
+        }
+        lists
+    }
+
     #[test]
     fn components_are_those_a_union_find_of_the_region_edges_gives() {
-        // Random regions of a jittered grid and of two spheres: the same partition as a
-        // union-find over the mesh edges with both ends in R, each list ascending, the
-        // lists in order of their smallest vertex.
-        let mut seed = 7u64;
-        let mut next = |m: u64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 33) % m
-        };
+        // Random regions of a jittered grid and of two spheres.
+        let mut rng = crate::synth::SplitMix64(7);
         let mut two = icosphere(1.0, 2);
         two.append(&icosphere(0.5, 2));
         for m in [grid_plane(17, 13, 1.0, 0.3, 3), two] {
             let adj = VertexAdjacency::from_mesh(&m);
-            let n = m.vertex_count();
             for density in [0, 20, 50, 80, 100] {
-                let r = Region::from_mask((0..n).map(|_| next(100) < density).collect());
-                let mut parent: Vec<usize> = (0..n).collect();
-                fn root(parent: &mut [usize], mut v: usize) -> usize {
-                    while parent[v] != v {
-                        parent[v] = parent[parent[v]];
-                        v = parent[v];
-                    }
-                    v
-                }
-                for t in &m.triangles {
-                    for k in 0..3 {
-                        let (a, b) = (t[k] as usize, t[(k + 1) % 3] as usize);
-                        if r.contains(a) && r.contains(b) {
-                            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-                            parent[ra.max(rb)] = ra.min(rb);
-                        }
-                    }
-                }
-                let mut oracle: Vec<Vec<u32>> = Vec::new();
-                let mut list_of = vec![usize::MAX; n];
-                for v in (0..n).filter(|&v| r.contains(v)) {
-                    let root = root(&mut parent, v);
-                    if list_of[root] == usize::MAX {
-                        list_of[root] = oracle.len();
-                        oracle.push(Vec::new());
-                    }
-                    oracle[list_of[root]].push(v as u32);
-                }
+                let mask = (0..m.vertex_count()).map(|_| rng.next_u64() % 100 < density);
+                let r = Region::from_mask(mask.collect());
+                let oracle = components_by_union_find(&m, &r);
                 assert_eq!(components(&adj, &r), oracle, "density {density}%");
             }
         }
