@@ -1106,7 +1106,42 @@ pub struct DiffusionOperator<'a> {
 
 impl DiffusionOperator<'_> {
     /// One step of Eq. 2: `out_i = f_i − λ Δ̂f_i = (1 − λ) f_i + λ avg_i(f)`.
+    ///
+    /// Rows that do not fit `f` and `out` (offsets descending or past the arrays, a
+    /// neighbour past `f`) are read with every index checked, which panics there.
     pub fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
+        match self.checked_rows(f.len(), out.len()) {
+            Some(rows) => rows.step(f, lambda, out),
+            None => self.step_indexed(f, lambda, out),
+        }
+    }
+
+    /// The rows, once checked to fit vectors of `n` values (ARCHITECTURE.md D26).
+    fn checked_rows(&self, n: usize, out: usize) -> Option<CheckedRows<'_>> {
+        let offsets = &self.adjacency.offsets;
+        if out != n || offsets.len() != n + 1 {
+            return None;
+        }
+        let ascending = offsets.windows(2).all(|w| w[0] <= w[1]);
+        let nnz = offsets.last().map_or(0, |&o| o as usize);
+        if !ascending
+            || nnz > self.adjacency.neighbors.len()
+            || nnz > self.weights.len()
+            || self.adjacency.neighbors[..nnz]
+                .iter()
+                .any(|&j| j as usize >= n)
+        {
+            return None;
+        }
+        Some(CheckedRows {
+            offsets,
+            neighbors: &self.adjacency.neighbors[..nnz],
+            weights: &self.weights[..nnz],
+        })
+    }
+
+    /// [`DiffusionOperator::step`] with every index checked where it is read.
+    fn step_indexed(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
         let adj = self.adjacency;
         for_chunks_mut(out, |c, chunk| {
             let lo = c * CHUNK;
@@ -1126,18 +1161,73 @@ impl DiffusionOperator<'_> {
         });
     }
 
-    /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0).
+    /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0); the rows
+    /// are checked once for all the steps.
     pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
         let mut a = f.to_vec();
         if beta == 0 {
             return a;
         }
         let mut b = vec![0f32; f.len()];
+        let rows = self.checked_rows(f.len(), f.len());
         for _ in 0..beta {
-            self.step(&a, lambda, &mut b);
+            match &rows {
+                Some(rows) => rows.step(&a, lambda, &mut b),
+                None => self.step_indexed(&a, lambda, &mut b),
+            }
             std::mem::swap(&mut a, &mut b);
         }
         a
+    }
+}
+
+/// The rows of a [`DiffusionOperator`] checked to fit vectors of `offsets.len() - 1`
+/// values: `offsets` ascend, and every neighbour of the first
+/// `offsets[n]` entries (the length of `neighbors` and `weights`) is below `n`. Only
+/// [`DiffusionOperator::checked_rows`] makes one.
+struct CheckedRows<'a> {
+    offsets: &'a [u32],
+    neighbors: &'a [u32],
+    weights: &'a [f32],
+}
+
+impl CheckedRows<'_> {
+    /// [`DiffusionOperator::step`], each row's sum in the same order, without a bounds
+    /// check per entry (ARCHITECTURE.md D26); `f` and `out` have `n` values.
+    fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
+        let (offsets, neighbors, weights) = (self.offsets, self.neighbors, self.weights);
+        for_chunks_mut(out, |c, chunk| {
+            let lo = c * CHUNK;
+            let offs = &offsets[lo..lo + chunk.len() + 1];
+            for ((o, w), &fi) in chunk.iter_mut().zip(offs.windows(2)).zip(&f[lo..]) {
+                let (s, e) = (w[0] as usize, w[1] as usize);
+                if s == e {
+                    *o = fi;
+                    continue;
+                }
+                // SAFETY: `offsets` ascend to at most `neighbors.len()` (which is
+                // `weights.len()`), so s ≤ k < e ≤ that length for every k read here, and
+                // every neighbour is below n = f.len() (both checked in `checked_rows`).
+                // The weight is read as volatile only so that LLVM does not pair the
+                // loads of a six-entry row into vectors (12 more instructions a row).
+                let term = |k: usize| unsafe {
+                    let j = *neighbors.get_unchecked(k) as usize;
+                    std::ptr::read_volatile(weights.as_ptr().add(k)) * *f.get_unchecked(j)
+                };
+                let mut avg = 0f32;
+                if e - s == 6 {
+                    // Most rows of a surface mesh: a loop of known length, unrolled.
+                    for k in s..s + 6 {
+                        avg += term(k);
+                    }
+                } else {
+                    for k in s..e {
+                        avg += term(k);
+                    }
+                }
+                *o = fi + lambda * (avg - fi);
+            }
+        });
     }
 }
 
@@ -1200,6 +1290,80 @@ mod tests {
         spike[55] = 1.0;
         let out = d.diffuse(&spike, 50, 1.0);
         assert!(out.iter().all(|&x| (0.0..=1.0).contains(&x)));
+    }
+
+    #[test]
+    fn checked_rows_step_as_every_index_checked_does_bit_for_bit() {
+        // Rows of 3 to 8 entries (a bounded, jittered grid and a sphere's 5s and 6s), so
+        // the six-entry path and the general one both run, over several steps.
+        for m in [grid_plane(12, 9, 1.0, 0.3, 5), icosphere(0.7, 2)] {
+            let lap = CotanLaplacian::from_mesh(&m);
+            let d = lap.diffusion_operator();
+            let n = m.positions.len();
+            let lens: std::collections::BTreeSet<usize> =
+                (0..n).map(|i| lap.adjacency.range(i).len()).collect();
+            assert!(lens.contains(&6) && lens.len() > 1, "{lens:?}");
+            let mut rng = crate::synth::SplitMix64(99);
+            let f: Vec<f32> = (0..n)
+                .map(|_| (rng.next_u64() % 2001) as f32 / 1000.0 - 1.0)
+                .collect();
+            let rows = d
+                .checked_rows(n, n)
+                .expect("a Laplacian's rows fit its mesh");
+            let (mut a, mut b) = (f.clone(), f.clone());
+            for _ in 0..7 {
+                let (mut fast, mut slow) = (vec![0f32; n], vec![0f32; n]);
+                rows.step(&a, 0.6, &mut fast);
+                d.step_indexed(&b, 0.6, &mut slow);
+                assert!(fast
+                    .iter()
+                    .zip(&slow)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()));
+                (a, b) = (fast, slow);
+            }
+            let diffused = d.diffuse(&f, 7, 0.6);
+            assert!(diffused
+                .iter()
+                .zip(&a)
+                .all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+    }
+
+    #[test]
+    fn rows_that_do_not_fit_are_not_read_unchecked() {
+        let m = grid_plane(4, 4, 1.0, 0.0, 1);
+        let lap = CotanLaplacian::from_mesh(&m);
+        let n = m.positions.len();
+        let weights = lap.diffusion_weights.clone();
+        let check = |adjacency: &VertexAdjacency, weights: &[f32], len: usize| {
+            DiffusionOperator { adjacency, weights }
+                .checked_rows(len, len)
+                .is_some()
+        };
+        assert!(check(&lap.adjacency, &weights, n));
+        // A neighbour past the values, descending offsets, offsets past the arrays, too
+        // few weights, values of another length: each is refused.
+        let mut past = lap.adjacency.clone();
+        past.neighbors[3] = n as u32;
+        assert!(!check(&past, &weights, n));
+        let mut descending = lap.adjacency.clone();
+        descending.offsets.swap(2, 3);
+        assert!(!check(&descending, &weights, n));
+        let mut long = lap.adjacency.clone();
+        *long.offsets.last_mut().expect("rows") += 1;
+        assert!(!check(&long, &weights, n));
+        assert!(!check(&lap.adjacency, &weights[..weights.len() - 1], n));
+        assert!(!check(&lap.adjacency, &weights, n - 1));
+        // Such an operator is read with its indices checked: a neighbour past the values
+        // panics there, as indexing does, instead of reading past them.
+        let step = std::panic::catch_unwind(|| {
+            let d = DiffusionOperator {
+                adjacency: &past,
+                weights: &weights,
+            };
+            d.diffuse(&vec![1.0; n], 2, 0.5)
+        });
+        assert!(step.is_err());
     }
 
     #[test]
