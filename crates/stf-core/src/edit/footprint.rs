@@ -44,11 +44,18 @@ pub struct Footprint {
 }
 
 impl Footprint {
-    fn empty(n: usize) -> Self {
+    /// No vertex of `n` in the region, with room for `room` vertices (those refinement
+    /// may add), so that the arrays are not moved as it adds them.
+    fn empty(n: usize, room: usize) -> Self {
+        fn filled<T: Clone>(x: T, n: usize, room: usize) -> Vec<T> {
+            let mut v = Vec::with_capacity(room.max(n));
+            v.resize(n, x);
+            v
+        }
         Self {
-            coords: vec![None; n],
-            transport: vec![Quat::IDENTITY; n],
-            normal: vec![Vec3::ZERO; n],
+            coords: filled(None, n, room),
+            transport: filled(Quat::IDENTITY, n, room),
+            normal: filled(Vec3::ZERO, n, room),
         }
     }
 
@@ -352,8 +359,13 @@ fn median_edge(adj: &VertexAdjacency, positions: &[Vec3], region: &[(u32, f32)])
 /// from the target vertex nearest the placed origin through vertices over the stamp's
 /// extent (ARCHITECTURE.md D7: walking the extent, not the coverage, finds a ring-shaped
 /// crown whole around its uncovered crater).
-pub(super) fn projected(mesh: &TriMesh, adj: &VertexAdjacency, p: &Placed) -> Footprint {
-    let mut fp = Footprint::empty(mesh.vertex_count());
+pub(super) fn projected(
+    mesh: &TriMesh,
+    adj: &VertexAdjacency,
+    p: &Placed,
+    room: usize,
+) -> Footprint {
+    let mut fp = Footprint::empty(mesh.vertex_count(), room);
     let origin = p.placed_origin();
     let Some(start) = (0..mesh.vertex_count()).min_by(|&a, &b| {
         mesh.positions[a]
@@ -413,6 +425,7 @@ pub(super) fn on_surface(
     mesh: &TriMesh,
     adj: &VertexAdjacency,
     placed: &[(&Placed, f32)],
+    room: usize,
 ) -> Vec<Option<Footprint>> {
     let regions: Vec<Option<SurfaceRegion>> = placed
         .par_iter()
@@ -438,7 +451,7 @@ pub(super) fn on_surface(
         .map(|(&(p, _), r)| {
             let r = r.as_ref()?;
             let k = steps.binary_search(&r.steps).ok()?;
-            exponential_map(mesh, adj, p, r, &fields[k])
+            exponential_map(mesh, adj, p, r, &fields[k], room)
         })
         .collect()
 }
@@ -502,10 +515,11 @@ fn exponential_map(
     p: &Placed,
     r: &SurfaceRegion,
     normals: &[Vec3],
+    room: usize,
 ) -> Option<Footprint> {
     let (region, seed) = (&r.region, r.seed);
     let n_seed = blend_at(mesh, r.tri, seed, normals).normalize_or(p.normal());
-    let mut fp = Footprint::empty(mesh.vertex_count());
+    let mut fp = Footprint::empty(mesh.vertex_count(), room);
     // Seed tangent basis, and the map from it to stamp coordinates.
     let e1 = (p.axis_u() - p.axis_u().dot(n_seed) * n_seed)
         .normalize_or(n_seed.any_orthonormal_vector());

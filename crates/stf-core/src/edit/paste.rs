@@ -851,12 +851,34 @@ pub(crate) fn paste_stamps_sharing(
     if placed.is_empty() || target.vertex_count() == 0 {
         return Ok((target.clone(), stats));
     }
-    let mut mesh = target.clone();
     let topology = topology.get_or_init(|| Topology::of(target));
     let adj = &topology.adjacency;
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
-    let mut footprints = footprints_of(&mesh, adj, &placed, &layers)?;
+    // Room in the footprints for what refinement may add at most (its budget below is
+    // at most this), so that their arrays are not moved when it starts.
+    let room = if options.refine {
+        let source = placed
+            .iter()
+            .map(|p| match &p.s.vector {
+                Some(v) => 4 * v.base.len(),
+                None => p.s.coverage.len() / 2,
+            })
+            .max()
+            .unwrap_or(0);
+        target.vertex_count() + (2 * target.vertex_count() + source + 256).min(200_000)
+    } else {
+        target.vertex_count()
+    };
+    let mut footprints = footprints_of(target, adj, &placed, &layers, room)?;
+    // The mesh refined, with room for the vertices and triangles refinement may add.
+    let extra = room - target.vertex_count();
+    let mut mesh = TriMesh {
+        positions: Vec::with_capacity(room),
+        triangles: Vec::with_capacity(target.triangle_count() + 2 * extra),
+    };
+    mesh.positions.extend_from_slice(&target.positions);
+    mesh.triangles.extend_from_slice(&target.triangles);
     let mut samples = Samples {
         of: vec![Vec::new(); placed.len()],
     };
@@ -949,10 +971,11 @@ pub(crate) fn paste_stamps_sharing(
     let pi: Vec<u32> = (0..mesh.vertex_count() as u32)
         .filter(|&v| in_pi[v as usize])
         .collect();
-    let mut out = mesh.clone();
     if pi.is_empty() {
-        return Ok((out, stats));
+        return Ok((without_room(mesh), stats));
     }
+    // The displaced positions; the mesh keeps the refined ones until the end.
+    let mut displaced = mesh.positions.clone();
     // Replace: Π relaxed to its membrane Π' is the base, its normals the target's.
     let mut base: Option<(Vec<Vec3>, Vec<Vec3>, Vec<bool>)> = None;
     if options.mode == PasteMode::Replace {
@@ -1013,7 +1036,7 @@ pub(crate) fn paste_stamps_sharing(
         let from = base.as_ref().map_or(mesh.positions[v], |b| b.0[v]);
         let moved = from + disp / total;
         let orig = mesh.positions[v];
-        out.positions[v] = orig + total.min(1.0) * (moved - orig);
+        displaced[v] = orig + total.min(1.0) * (moved - orig);
         stats.displaced += 1;
     }
     for (k, t) in mesh.triangles.iter().enumerate() {
@@ -1021,14 +1044,22 @@ pub(crate) fn paste_stamps_sharing(
             continue;
         }
         let before = crate::mesh::measures::triangle_cross(mesh.corners(k));
-        let after = crate::mesh::measures::triangle_cross(out.corners(k));
+        let after = crate::mesh::measures::triangle_cross(t.map(|v| displaced[v as usize]));
         if after.length() < 1e-6 * before.length() {
             stats.degenerate += 1;
         } else if after.dot(before) < 0.0 {
             stats.flipped += 1;
         }
     }
-    Ok((out, stats))
+    mesh.positions = displaced;
+    Ok((without_room(mesh), stats))
+}
+
+/// `mesh` without the room left for refinement, as a copy would be (shrunk in place).
+fn without_room(mut mesh: TriMesh) -> TriMesh {
+    mesh.positions.shrink_to_fit();
+    mesh.triangles.shrink_to_fit();
+    mesh
 }
 
 /// The target vertices that `layers` would move (Π, without refinement): a preview of a
@@ -1046,7 +1077,7 @@ pub fn footprint_vertices(target: &TriMesh, layers: &[StampLayer]) -> Result<Vec
         .map(|l| Placed::new(l.stamp, l.placement))
         .collect();
     let adj = VertexAdjacency::from_mesh(target);
-    let footprints = footprints_found(target, &adj, &placed, &layers);
+    let footprints = footprints_found(target, &adj, &placed, &layers, target.vertex_count());
     let mut in_pi = vec![false; target.vertex_count()];
     for (p, fp) in placed.iter().zip(&footprints) {
         let Some(fp) = fp else { continue };
@@ -1068,8 +1099,9 @@ fn footprints_of(
     adj: &VertexAdjacency,
     placed: &[Placed],
     layers: &[&StampLayer],
+    room: usize,
 ) -> Result<Vec<Footprint>> {
-    let found = footprints_found(mesh, adj, placed, layers);
+    let found = footprints_found(mesh, adj, placed, layers, room);
     let mut footprints = Vec::with_capacity(placed.len());
     for ((p, l), fp) in placed.iter().zip(layers).zip(found) {
         let Some(fp) = fp else {
@@ -1107,6 +1139,7 @@ fn footprints_found(
     adj: &VertexAdjacency,
     placed: &[Placed],
     layers: &[&StampLayer],
+    room: usize,
 ) -> Vec<Option<Footprint>> {
     let surface: Vec<(&Placed, f32)> = placed
         .iter()
@@ -1114,13 +1147,13 @@ fn footprints_found(
         .filter(|(_, l)| l.on_surface)
         .map(|(p, _)| (p, reach(p, true)))
         .collect();
-    let mut over_surface = footprint::on_surface(mesh, adj, &surface).into_iter();
+    let mut over_surface = footprint::on_surface(mesh, adj, &surface, room).into_iter();
     let projected: Vec<Option<Footprint>> = placed
         .par_iter()
         .zip(layers.par_iter())
         .map(|(p, l)| {
             (!l.on_surface)
-                .then(|| footprint::projected(mesh, adj, p))
+                .then(|| footprint::projected(mesh, adj, p, room))
                 .filter(|f| !f.is_empty())
         })
         .collect();

@@ -361,7 +361,7 @@ fn displacing_many_vertices_at_once_gives_the_values_of_one_at_a_time() {
                 ..Placement::identity(stamp.origin)
             },
         );
-        let fp = footprint::projected(&target, &adj, &p);
+        let fp = footprint::projected(&target, &adj, &p, target.vertex_count());
         let all: Vec<u32> = (0..target.vertex_count() as u32).collect();
         assert!(fp.vertices().count() > DISPLACE_PARALLEL_MIN);
         // One at a time, as refinement measures edges without `prepare`.

@@ -144,13 +144,14 @@ pub(crate) fn refine_guided_from(
     mesh.triangles.reserve(2 * room);
     // Whether a triangle is active, and the last pass that split it (each is split at most
     // once per pass), kept across passes.
-    let mut is_active = vec![false; mesh.triangles.len()];
+    let m = mesh.triangles.len();
+    let mut is_active = Vec::with_capacity(m + 2 * room);
+    is_active.resize(m, false);
     for &f in &active {
         is_active[f] = true;
     }
-    let mut touched = vec![0u32; mesh.triangles.len()];
-    is_active.reserve(2 * room);
-    touched.reserve(2 * room);
+    let mut touched = Vec::with_capacity(m + 2 * room);
+    touched.resize(m, 0u32);
     let mut pass = 0u32;
     // The long edges of the active triangles, longest first, each once (`edge_key`). An
     // edge that is not split keeps its end points and so its length, and stays an edge of
