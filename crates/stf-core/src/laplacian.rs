@@ -1134,6 +1134,7 @@ impl DiffusionOperator<'_> {
             return None;
         }
         Some(CheckedRows {
+            n,
             offsets,
             neighbors: &self.adjacency.neighbors[..nnz],
             weights: &self.weights[..nnz],
@@ -1181,11 +1182,12 @@ impl DiffusionOperator<'_> {
     }
 }
 
-/// The rows of a [`DiffusionOperator`] checked to fit vectors of `offsets.len() - 1`
-/// values: `offsets` ascend, and every neighbour of the first
-/// `offsets[n]` entries (the length of `neighbors` and `weights`) is below `n`. Only
+/// The rows of a [`DiffusionOperator`] checked to fit vectors of `n` values: `n + 1`
+/// `offsets` that ascend, and every neighbour of the first `offsets[n]` entries (the
+/// length of `neighbors` and `weights`) below `n`. Only
 /// [`DiffusionOperator::checked_rows`] makes one.
 struct CheckedRows<'a> {
+    n: usize,
     offsets: &'a [u32],
     neighbors: &'a [u32],
     weights: &'a [f32],
@@ -1193,9 +1195,11 @@ struct CheckedRows<'a> {
 
 impl CheckedRows<'_> {
     /// [`DiffusionOperator::step`], each row's sum in the same order, without a bounds
-    /// check per entry (ARCHITECTURE.md D26); `f` and `out` have `n` values.
+    /// check per entry (ARCHITECTURE.md D26), for `f` and `out` of `n` values (a shorter
+    /// `f`, or an `out` of other rows, panics at the checked slicing here).
     fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
         let (offsets, neighbors, weights) = (self.offsets, self.neighbors, self.weights);
+        let f = &f[..self.n];
         for_chunks_mut(out, |c, chunk| {
             let lo = c * CHUNK;
             let offs = &offsets[lo..lo + chunk.len() + 1];
@@ -1207,7 +1211,8 @@ impl CheckedRows<'_> {
                 }
                 // SAFETY: `offsets` ascend to at most `neighbors.len()` (which is
                 // `weights.len()`), so s ≤ k < e ≤ that length for every k read here, and
-                // every neighbour is below n = f.len() (both checked in `checked_rows`).
+                // every neighbour is below n = f.len() (both checked in `checked_rows`,
+                // f sliced to n above).
                 // The weight is read as volatile only so that LLVM does not pair the
                 // loads of a six-entry row into vectors (12 more instructions a row).
                 let term = |k: usize| unsafe {
