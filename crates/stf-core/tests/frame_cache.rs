@@ -80,18 +80,19 @@ fn scrubbing_two_hundred_frames_stays_within_the_budget() {
         assert!(stats.bytes <= budget, "{stats:?}");
         assert!(stats.frames <= 8, "{stats:?}");
     }
-    // The last move was backwards (102 → 60): the reader holds two frames before 60 for
-    // each one after it.
+    // The last move was backwards (102 → 60): the reader comes to hold two frames before
+    // 60 for each one after it. It reads in the background: eight frames resident may
+    // still include two from around 100, evicted only as it reads 55 and 62, so the set is
+    // waited for (a slow machine showed [56..=61, 98, 99] at the first eight).
+    let wanted = vec![55, 56, 57, 58, 59, 60, 61, 62];
+    let resident = || -> Vec<usize> { (0..FRAMES).filter(|&t| cache.get(t).is_some()).collect() };
     let start = Instant::now();
-    while cache.stats().frames < 8 && start.elapsed() < Duration::from_secs(20) {
+    while resident() != wanted && start.elapsed() < Duration::from_secs(20) {
+        assert!(cache.stats().bytes <= budget, "{:?}", cache.stats());
         std::thread::sleep(Duration::from_millis(2));
     }
-    let resident: Vec<usize> = (0..FRAMES).filter(|&t| cache.get(t).is_some()).collect();
-    assert_eq!(
-        resident,
-        vec![55, 56, 57, 58, 59, 60, 61, 62],
-        "{resident:?}"
-    );
+    let resident = resident();
+    assert_eq!(resident, wanted, "{resident:?}");
 
     // Reading through the cache (extraction, export) keeps nothing.
     let before = cache.stats();
