@@ -1107,19 +1107,40 @@ pub struct DiffusionOperator<'a> {
 impl DiffusionOperator<'_> {
     /// One step of Eq. 2: `out_i = f_i − λ Δ̂f_i = (1 − λ) f_i + λ avg_i(f)`.
     ///
-    /// Rows that do not fit `f` and `out` (offsets descending or past the arrays, a
-    /// neighbour past `f`) are read with every index checked, which panics there.
+    /// Rows that do not fit `f` (offsets descending or past the arrays, a neighbour past
+    /// `f`) are read with every index checked, which panics there.
     pub fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
-        match self.checked_rows(f.len(), out.len()) {
+        self.step_with(self.checked_rows(f.len()).as_ref(), f, lambda, out);
+    }
+
+    /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0); the rows
+    /// are checked once for all the steps.
+    pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
+        let mut a = f.to_vec();
+        if beta == 0 {
+            return a;
+        }
+        let mut b = vec![0f32; f.len()];
+        let rows = self.checked_rows(f.len());
+        for _ in 0..beta {
+            self.step_with(rows.as_ref(), &a, lambda, &mut b);
+            std::mem::swap(&mut a, &mut b);
+        }
+        a
+    }
+
+    /// A step by the rows checked for `f` where they were, else with every index checked.
+    fn step_with(&self, rows: Option<&CheckedRows<'_>>, f: &[f32], lambda: f32, out: &mut [f32]) {
+        match rows {
             Some(rows) => rows.step(f, lambda, out),
             None => self.step_indexed(f, lambda, out),
         }
     }
 
     /// The rows, once checked to fit vectors of `n` values (ARCHITECTURE.md D26).
-    fn checked_rows(&self, n: usize, out: usize) -> Option<CheckedRows<'_>> {
+    fn checked_rows(&self, n: usize) -> Option<CheckedRows<'_>> {
         let offsets = &self.adjacency.offsets;
-        if out != n || offsets.len() != n + 1 {
+        if offsets.len() != n + 1 {
             return None;
         }
         let ascending = offsets.windows(2).all(|w| w[0] <= w[1]);
@@ -1141,7 +1162,9 @@ impl DiffusionOperator<'_> {
         })
     }
 
-    /// [`DiffusionOperator::step`] with every index checked where it is read.
+    /// [`DiffusionOperator::step`] with every index checked where it is read. The loop
+    /// over rows is [`CheckedRows::step`]'s: one loop for both, a closure summing the row,
+    /// cost 0.9M more instructions on `drop`'s frame 30.
     fn step_indexed(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
         let adj = self.adjacency;
         for_chunks_mut(out, |c, chunk| {
@@ -1161,25 +1184,6 @@ impl DiffusionOperator<'_> {
             }
         });
     }
-
-    /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0); the rows
-    /// are checked once for all the steps.
-    pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
-        let mut a = f.to_vec();
-        if beta == 0 {
-            return a;
-        }
-        let mut b = vec![0f32; f.len()];
-        let rows = self.checked_rows(f.len(), f.len());
-        for _ in 0..beta {
-            match &rows {
-                Some(rows) => rows.step(&a, lambda, &mut b),
-                None => self.step_indexed(&a, lambda, &mut b),
-            }
-            std::mem::swap(&mut a, &mut b);
-        }
-        a
-    }
 }
 
 /// The rows of a [`DiffusionOperator`] checked to fit vectors of `n` values: `n + 1`
@@ -1195,8 +1199,8 @@ struct CheckedRows<'a> {
 
 impl CheckedRows<'_> {
     /// [`DiffusionOperator::step`], each row's sum in the same order, without a bounds
-    /// check per entry (ARCHITECTURE.md D26), for `f` and `out` of `n` values (a shorter
-    /// `f`, or an `out` of other rows, panics at the checked slicing here).
+    /// check per entry (ARCHITECTURE.md D26), for `f` of `n` values (a shorter `f`, or an
+    /// `out` of more rows, panics at the checked slicing).
     fn step(&self, f: &[f32], lambda: f32, out: &mut [f32]) {
         let (offsets, neighbors, weights) = (self.offsets, self.neighbors, self.weights);
         let f = &f[..self.n];
@@ -1212,9 +1216,9 @@ impl CheckedRows<'_> {
                 // SAFETY: `offsets` ascend to at most `neighbors.len()` (which is
                 // `weights.len()`), so s ≤ k < e ≤ that length for every k read here, and
                 // every neighbour is below n = f.len() (both checked in `checked_rows`,
-                // f sliced to n above).
-                // The weight is read as volatile only so that LLVM does not pair the
-                // loads of a six-entry row into vectors (12 more instructions a row).
+                // f sliced to n above). The weight is read as volatile only so that LLVM
+                // does not pair the loads of a six-entry row into vectors (12 more
+                // instructions a row).
                 let term = |k: usize| unsafe {
                     let j = *neighbors.get_unchecked(k) as usize;
                     std::ptr::read_volatile(weights.as_ptr().add(k)) * *f.get_unchecked(j)
@@ -1312,9 +1316,7 @@ mod tests {
             let f: Vec<f32> = (0..n)
                 .map(|_| (rng.next_u64() % 2001) as f32 / 1000.0 - 1.0)
                 .collect();
-            let rows = d
-                .checked_rows(n, n)
-                .expect("a Laplacian's rows fit its mesh");
+            let rows = d.checked_rows(n).expect("a Laplacian's rows fit its mesh");
             let (mut a, mut b) = (f.clone(), f.clone());
             for _ in 0..7 {
                 let (mut fast, mut slow) = (vec![0f32; n], vec![0f32; n]);
@@ -1342,7 +1344,7 @@ mod tests {
         let weights = lap.diffusion_weights.clone();
         let check = |adjacency: &VertexAdjacency, weights: &[f32], len: usize| {
             DiffusionOperator { adjacency, weights }
-                .checked_rows(len, len)
+                .checked_rows(len)
                 .is_some()
         };
         assert!(check(&lap.adjacency, &weights, n));

@@ -59,14 +59,6 @@ impl Footprint {
         }
     }
 
-    /// Makes room for vertices up to `n` without moving the arrays again.
-    pub fn reserve_to(&mut self, n: usize) {
-        let extra = n.saturating_sub(self.coords.len());
-        self.coords.reserve(extra);
-        self.transport.reserve(extra);
-        self.normal.reserve(extra);
-    }
-
     /// Records vertex `new`, made at the midpoint of edge (a, b), by interpolation.
     pub fn split(&mut self, new: u32, a: u32, b: u32) {
         let (a, b, new) = (a as usize, b as usize, new as usize);

@@ -855,20 +855,19 @@ pub(crate) fn paste_stamps_sharing(
     let adj = &topology.adjacency;
     // Footprints once, on the target as given; refinement keeps every one of them up to
     // date as it splits edges, so they hold for the refined mesh too.
-    // Room in the footprints for what refinement may add at most (its budget below is
-    // at most this), so that their arrays are not moved when it starts.
+    // Room in the footprints for what refinement may add at most (its budget below, of
+    // footprints of at most every vertex), so that their arrays are not moved when it
+    // starts.
+    let sources: Vec<usize> = placed.iter().map(refinement_source).collect();
+    let n = target.vertex_count();
     let room = if options.refine {
-        let source = placed
+        n + sources
             .iter()
-            .map(|p| match &p.s.vector {
-                Some(v) => 4 * v.base.len(),
-                None => p.s.coverage.len() / 2,
-            })
+            .map(|&s| refinement_budget(s, n))
             .max()
-            .unwrap_or(0);
-        target.vertex_count() + (2 * target.vertex_count() + source + 256).min(200_000)
+            .unwrap_or(0)
     } else {
-        target.vertex_count()
+        n
     };
     let mut footprints = footprints_of(target, adj, &placed, &layers, room)?;
     // The mesh refined, with room for the vertices and triangles refinement may add.
@@ -886,26 +885,15 @@ pub(crate) fn paste_stamps_sharing(
         // Layers of one frame (or the two clip frames blended in time) share one budget,
         // the largest any of them would have alone, spent by the heaviest layer first: the
         // layers of a blend cover nearly the same vertices.
-        let budgets: Vec<usize> = placed
+        let budget = sources
             .iter()
             .zip(&footprints)
-            .map(|(p, fp)| {
-                // A vector stamp's patch is rebuilt at its own resolution, so it may take
-                // four times its vertices; maps half their covered texels.
-                let source = match &p.s.vector {
-                    Some(v) => 4 * v.base.len(),
-                    None => p.s.coverage.iter().filter(|&&c| c).count() / 2,
-                };
-                (2 * fp.vertices().count() + source + 256).min(200_000)
-            })
-            .collect();
-        let budget = budgets.iter().copied().max().unwrap_or(0);
+            .map(|(&s, fp)| refinement_budget(s, fp.vertices().count()))
+            .max()
+            .unwrap_or(0);
         // Refinement adds at most `budget` vertices: room for them at once, so the
-        // per-vertex arrays are not copied as they grow.
+        // per-vertex arrays are not copied as they grow (the footprints have it already).
         let room = mesh.vertex_count() + budget;
-        for fp in &mut footprints {
-            fp.reserve_to(room);
-        }
         for row in &mut samples.of {
             row.reserve(room);
         }
@@ -1053,6 +1041,22 @@ pub(crate) fn paste_stamps_sharing(
     }
     mesh.positions = displaced;
     Ok((without_room(mesh), stats))
+}
+
+/// The vertices a layer's stamp may need refinement to add besides twice its footprint's:
+/// a vector stamp's patch is rebuilt at its own resolution, so it may take four times its
+/// vertices; a map half its covered texels.
+fn refinement_source(p: &Placed) -> usize {
+    match &p.s.vector {
+        Some(v) => 4 * v.base.len(),
+        None => p.s.coverage.iter().filter(|&&c| c).count() / 2,
+    }
+}
+
+/// The vertices refinement may add for a layer of `source` ([`refinement_source`]) over
+/// a footprint of `footprint` vertices.
+fn refinement_budget(source: usize, footprint: usize) -> usize {
+    (2 * footprint + source + 256).min(200_000)
 }
 
 /// `mesh` without the room left for refinement, as a copy would be (shrunk in place).
