@@ -382,7 +382,7 @@ impl FrameGeometry {
             // is below `PAR_MIN`), with room for every row of a closed or once-bounded star.
             let nnz = vt.triangles.len() + n;
             let mut rows = Rows::in_arrays(spare.columns, n, nnz, parts);
-            gather_rows(&vt, &at, 0..n, key, parts, STACK_ROW_MAX, &mut rows);
+            gather_rows(&vt, &at, 0..n, key, parts, MERGE, &mut rows);
             let out = Columns::of_rows(rows);
             buffers.incidence = vt;
             buffers.local = spare.local;
@@ -433,7 +433,7 @@ impl FrameGeometry {
             match &mut sink {
                 Sink::Rows(rows) => {
                     let vs = (0..count).map(vertex);
-                    gather_rows(&vt, &at, vs, key, parts, STACK_ROW_MAX, rows);
+                    gather_rows(&vt, &at, vs, key, parts, MERGE, rows);
                 }
                 Sink::Chunks(out) => {
                     let rows = block_rows(&vt, &at, count, vertex, key, parts, parallel);
@@ -717,15 +717,7 @@ fn block_rows<'q>(
         let lo = c * CHUNK;
         let vs = lo..(lo + CHUNK).min(count);
         let mut out = Rows::with_room(vs.len(), parts);
-        gather_rows(
-            vt,
-            quantities,
-            vs.map(&vertex),
-            key,
-            parts,
-            STACK_ROW_MAX,
-            &mut out,
-        );
+        gather_rows(vt, quantities, vs.map(&vertex), key, parts, MERGE, &mut out);
         out
     };
     if parallel {
@@ -848,6 +840,231 @@ impl StackRow {
     }
 }
 
+/// Incident triangles up to which a row is first tried as a closed fan ([`Fan`]).
+const FAN_MAX: usize = 8;
+
+/// How many incident triangles a row may have to be merged in a [`Fan`] and in a
+/// [`StackRow`]; rows of more are merged by a sort. Tests lower them to compare the three.
+#[derive(Debug, Clone, Copy)]
+struct MergeLimits {
+    fan: usize,
+    stack: usize,
+}
+
+/// The limits rows are gathered with: the fan where its comparisons are SSE2's (x86-64);
+/// elsewhere its loop is slower than the [`StackRow`]'s table (+2.2M instructions on
+/// `drop`'s frame 30 when measured on x86-64), so that rows go straight to the table.
+const MERGE: MergeLimits = MergeLimits {
+    fan: if cfg!(all(target_arch = "x86_64", target_feature = "sse2")) {
+        FAN_MAX
+    } else {
+        0
+    },
+    stack: STACK_ROW_MAX,
+};
+
+/// The star of a vertex of at most [`FAN_MAX`] triangles, as a closed, consistently
+/// oriented fan (ARCHITECTURE.md D27): each neighbour is once the corner before the vertex
+/// in one triangle and once the corner after it in another, and its entry is the sum of
+/// those two contributions. The pairs are found by comparing each neighbour with the eight
+/// corners after at once, and each entry's place in the row by counting the keys below
+/// its own, instead of through a [`StackRow`]'s table and insertion sort. A star that is
+/// not such a fan (a boundary, a non-manifold edge, a flipped face) is said so, and merged
+/// by the table after.
+struct Fan {
+    len: usize,
+    /// Each triangle's corner before the vertex, and half the cotangent opposite it.
+    first: [u32; FAN_MAX],
+    first_w: [f64; FAN_MAX],
+    /// Each triangle's corner after the vertex, the last one in lane 0, `u32::MAX - 1`
+    /// in the lanes past `len` (so that a neighbour of that index matches a lane past the
+    /// star, and the star is merged by the table); built in registers, not stored and
+    /// loaded back (a vector load of lanes just stored one by one waits on the stores).
+    second: Lanes,
+    second_w: [f64; FAN_MAX],
+    /// The row, ascending by key, once matched.
+    nbrs: [u32; FAN_MAX],
+    weights: [f64; FAN_MAX],
+}
+
+impl Fan {
+    fn new() -> Self {
+        Fan {
+            len: 0,
+            first: [0; FAN_MAX],
+            first_w: [0.0; FAN_MAX],
+            second: Lanes::filled(u32::MAX - 1),
+            second_w: [0.0; FAN_MAX],
+            nbrs: [0; FAN_MAX],
+            weights: [0.0; FAN_MAX],
+        }
+    }
+
+    /// Empties the star.
+    #[inline(always)]
+    fn clear(&mut self) {
+        self.second = Lanes::filled(u32::MAX - 1);
+        self.len = 0;
+    }
+
+    /// Adds one triangle's two corners and their cotangents (as [`CornerView`] has them),
+    /// of at most [`FAN_MAX`] in all (`gather_rows` tries no larger star).
+    #[inline(always)]
+    fn push(&mut self, first: (u32, f64), second: (u32, f64)) {
+        debug_assert!(self.len < FAN_MAX);
+        let k = self.len & (FAN_MAX - 1);
+        self.first[k] = first.0;
+        self.first_w[k] = 0.5 * first.1;
+        self.second.push(second.0);
+        self.second_w[k] = 0.5 * second.1;
+        self.len += 1;
+    }
+
+    /// The row's length, its entries in `nbrs` and `weights` ascending by `key`, where
+    /// the star is a closed fan; `None` where it is not.
+    #[inline(always)]
+    fn matched_sorted(&mut self, key: impl Fn(u32) -> u32) -> Option<usize> {
+        let len = self.len.min(FAN_MAX);
+        // Each first neighbour is some triangle's second one, a different one for each.
+        let (mut covered, mut sum, mut found) = (0u32, 0u32, true);
+        let mut partner = [0u32; FAN_MAX];
+        let mut keys = Lanes::filled(u32::MAX);
+        let mut key_of = [0u32; FAN_MAX];
+        for k in 0..len {
+            let m = self.second.equal(self.first[k]);
+            found &= m != 0;
+            covered |= m;
+            sum += m;
+            partner[k] = m.trailing_zeros();
+            key_of[k] = key(self.first[k]);
+            keys.push(key_of[k]);
+        }
+        if !found || sum != covered || covered != (1u32 << len) - 1 {
+            return None;
+        }
+        // Keys are distinct (the neighbours are, and `key` is one-to-one): an entry's
+        // place is the count of keys below its own (`u32::MAX` past `len`, below none).
+        for k in 0..len {
+            let r = keys.below(key_of[k]) as usize & (FAN_MAX - 1);
+            // Lane i holds the corner after the vertex of triangle len - 1 - i.
+            let m = (len - 1).wrapping_sub(partner[k] as usize) & (FAN_MAX - 1);
+            self.nbrs[r] = self.first[k];
+            // Two terms: the sum does not depend on their order.
+            self.weights[r] = self.first_w[k] + self.second_w[m];
+        }
+        Some(len)
+    }
+}
+
+/// Eight `u32` compared with one at a time: in two SSE2 vectors on x86-64 (part of its
+/// baseline), in an array elsewhere. Values are pushed in at lane 0, the others moving up
+/// a lane and the one in lane 7 dropped.
+#[derive(Clone, Copy)]
+struct Lanes {
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    v: [std::arch::x86_64::__m128i; 2],
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+    v: [u32; FAN_MAX],
+}
+
+/// Bits set in each byte.
+const BITS_SET: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = (i as u32).count_ones() as u8;
+        i += 1;
+    }
+    t
+};
+
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+impl Lanes {
+    /// Every lane `x`.
+    #[inline(always)]
+    fn filled(x: u32) -> Lanes {
+        use std::arch::x86_64::_mm_set1_epi32;
+        // SAFETY: the intrinsics of `Lanes` need SSE2 alone, which this build enables.
+        let v = unsafe { _mm_set1_epi32(x as i32) };
+        Lanes { v: [v, v] }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, x: u32) {
+        use std::arch::x86_64::*;
+        let [lo, hi] = self.v;
+        // SAFETY: as in `Lanes::filled`.
+        self.v = unsafe {
+            [
+                _mm_or_si128(_mm_slli_si128::<4>(lo), _mm_cvtsi32_si128(x as i32)),
+                _mm_or_si128(_mm_slli_si128::<4>(hi), _mm_srli_si128::<12>(lo)),
+            ]
+        };
+    }
+
+    /// Bit i set where lane i is `x`.
+    #[inline(always)]
+    fn equal(&self, x: u32) -> u32 {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `Lanes::filled`.
+        let (lo, hi) = unsafe {
+            let x = _mm_set1_epi32(x as i32);
+            (
+                _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(self.v[0], x))),
+                _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(self.v[1], x))),
+            )
+        };
+        (lo | hi << 4) as u32
+    }
+
+    /// The lanes below `x`.
+    #[inline(always)]
+    fn below(&self, x: u32) -> u32 {
+        use std::arch::x86_64::*;
+        // Unsigned order through the signed comparison: both sides' top bit flipped.
+        // SAFETY: as in `Lanes::filled`.
+        let m = unsafe {
+            let bias = _mm_set1_epi32(i32::MIN);
+            let x = _mm_set1_epi32((x ^ 0x8000_0000) as i32);
+            let lo = _mm_cmpgt_epi32(x, _mm_xor_si128(self.v[0], bias));
+            let hi = _mm_cmpgt_epi32(x, _mm_xor_si128(self.v[1], bias));
+            _mm_movemask_ps(_mm_castsi128_ps(lo)) | _mm_movemask_ps(_mm_castsi128_ps(hi)) << 4
+        };
+        u32::from(BITS_SET[(m & 0xff) as usize])
+    }
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+impl Lanes {
+    /// Every lane `x`.
+    #[inline(always)]
+    fn filled(x: u32) -> Lanes {
+        Lanes { v: [x; FAN_MAX] }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, x: u32) {
+        self.v.copy_within(0..FAN_MAX - 1, 1);
+        self.v[0] = x;
+    }
+
+    /// Bit i set where lane i is `x`.
+    #[inline(always)]
+    fn equal(&self, x: u32) -> u32 {
+        let mut m = 0u32;
+        for (i, &y) in self.v.iter().enumerate() {
+            m |= u32::from(y == x) << i;
+        }
+        m
+    }
+
+    /// The lanes below `x`.
+    #[inline(always)]
+    fn below(&self, x: u32) -> u32 {
+        self.v.iter().map(|&y| u32::from(y < x)).sum()
+    }
+}
+
 /// What one incident triangle gives the row of its corner `v`.
 struct CornerView {
     /// The neighbour after the next one and the cotangent of the next corner: the edge
@@ -927,7 +1144,7 @@ fn push_row(
     if parts.weights {
         out.weights.extend(row.clone().map(|e| e.1 as f32));
     }
-    let normal = normal.normalize_or_zero();
+    let normal = unit_or_zero(normal);
     if let Some(p) = parts.curvature {
         // As CotanLaplacian::row_apply on the stored (f32) weight and area, then Eq. 1.
         let a = area as f32 as f64;
@@ -944,7 +1161,8 @@ fn push_row(
         let c = normal.dot(d.as_vec3());
         out.curvature.push(if c.is_finite() { c } else { 0.0 });
     }
-    if positive > 0.0 && positive.is_finite() {
+    // Positive and finite, in two comparisons (`is_finite` is a dozen instructions).
+    if positive > 0.0 && positive < f64::INFINITY {
         out.diffusion
             .extend(row.map(|e| ((e.1 as f32).max(0.0) as f64 / positive) as f32));
     } else {
@@ -957,27 +1175,64 @@ fn push_row(
     out.closed.push(closed && len > 0);
 }
 
+/// `v.normalize_or_zero()`, bit for bit, its test of the reciprocal length (finite and
+/// positive) made in two comparisons.
+#[inline(always)]
+fn unit_or_zero(v: Vec3) -> Vec3 {
+    let rcp = 1.0 / v.length();
+    if rcp > 0.0 && rcp < f32::INFINITY {
+        v * rcp
+    } else {
+        Vec3::ZERO
+    }
+}
+
 /// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
-/// quantities at `quantities(t)`, appended to `out`; rows of
-/// at most `stack_max` triangles (capped at [`STACK_ROW_MAX`]) are merged in a
-/// [`StackRow`], the others by a sort.
+/// quantities at `quantities(t)`, appended to `out`; rows of at most `limits.fan`
+/// triangles (capped at [`FAN_MAX`]) are first tried as a [`Fan`], rows of at most
+/// `limits.stack` (capped at [`STACK_ROW_MAX`]) merged in a [`StackRow`], the others by a
+/// sort. Every path gives the same rows, bit for bit.
 fn gather_rows<'q>(
     vt: &VertexTriangles,
     quantities: &impl Fn(u32) -> &'q TriangleQuantities,
     vs: impl Iterator<Item = usize>,
     key: &impl Fn(u32) -> u32,
     parts: Parts<'_>,
-    stack_max: usize,
+    limits: MergeLimits,
     out: &mut Rows,
 ) {
-    let stack_max = stack_max.min(STACK_ROW_MAX);
+    let fan_max = limits.fan.min(FAN_MAX);
+    let stack_max = limits.stack.min(STACK_ROW_MAX);
     let mut stack = StackRow::new();
+    let mut fan = Fan::new();
     let mut row: Vec<RowEntry> = Vec::new();
     let mut faces: Vec<RowEntry> = Vec::new();
     for v in vs {
         let ts = vt.of(v);
         let mut area = 0.0f64;
         let mut normal = Vec3::ZERO;
+        if ts.len() <= fan_max {
+            fan.clear();
+            for &t in ts {
+                let q = quantities(t);
+                let s = q.seen_from(v);
+                fan.push(s.first, s.second);
+                area += s.area;
+                normal += q.cross;
+            }
+            if let Some(len) = fan.matched_sorted(key) {
+                // Every entry of a closed fan has two faces.
+                let entries = fan.nbrs[..len]
+                    .iter()
+                    .zip(&fan.weights[..len])
+                    .map(|(&j, &w)| (j, w, 2));
+                push_row(out, v, entries, area, normal, parts);
+                continue;
+            }
+            // Summed again, in the same order, by the path that merges this row.
+            area = 0.0;
+            normal = Vec3::ZERO;
+        }
         if ts.len() <= stack_max {
             stack.start();
             for &t in ts {
@@ -1434,6 +1689,118 @@ mod tests {
     }
 
     #[test]
+    fn a_fan_is_matched_exactly_where_it_is_closed_and_gives_the_table_s_row() {
+        // Random stars of up to 8 triangles over few neighbours (so that corners repeat,
+        // are missing or are paired wrongly), among them closed fans (a cyclic order of
+        // distinct neighbours, shuffled), some with the neighbour u32::MAX - 1 that the
+        // fan keeps past its stars: a fan is matched exactly where every corner before the
+        // vertex is the corner after it of one other triangle (and is not that neighbour
+        // in a star of fewer than 8), and then its row is the table's, sorted, with two
+        // faces to each entry.
+        let mut rng = crate::synth::SplitMix64(2027);
+        let mut next = |m: u64| rng.next_u64() % m;
+        let mut fan = Fan::new();
+        let mut stack = StackRow::new();
+        let key = |j: u32| j.wrapping_mul(2_654_435_761) ^ 0x5555;
+        let (mut matched, mut refused) = (0, 0);
+        for r in 0..20_000 {
+            let k = 1 + next(FAN_MAX as u64) as usize;
+            let corners: Vec<(u32, u32)> = if next(2) == 0 {
+                let mut ring: Vec<u32> = Vec::new();
+                while ring.len() < k {
+                    let j = match next(20) {
+                        0 => u32::MAX - 1,
+                        _ => next(50) as u32,
+                    };
+                    if !ring.contains(&j) {
+                        ring.push(j);
+                    }
+                }
+                let mut c: Vec<(u32, u32)> = (0..k).map(|i| (ring[i], ring[(i + 1) % k])).collect();
+                for i in (1..k).rev() {
+                    c.swap(i, next(i as u64 + 1) as usize);
+                }
+                c
+            } else {
+                (0..k).map(|_| (next(6) as u32, next(6) as u32)).collect()
+            };
+            let ws: Vec<(f64, f64)> = (0..k)
+                .map(|_| {
+                    (
+                        next(1000) as f64 / 7.0 - 50.0,
+                        next(1000) as f64 / 3.0 - 90.0,
+                    )
+                })
+                .collect();
+            fan.clear();
+            stack.start();
+            for (&(a, b), &(wa, wb)) in corners.iter().zip(&ws) {
+                fan.push((a, wa), (b, wb));
+                stack.add(a, 0.5 * wa);
+                stack.add(b, 0.5 * wb);
+            }
+            let closed = corners.iter().all(|&(a, _)| {
+                corners.iter().filter(|&&(_, b)| b == a).count() == 1
+                    && corners.iter().filter(|&&(x, _)| x == a).count() == 1
+            });
+            // A neighbour u32::MAX - 1 matches the lanes past a star of fewer than 8.
+            let padded = k < FAN_MAX && corners.iter().any(|&(a, _)| a == u32::MAX - 1);
+            let got = fan.matched_sorted(key);
+            assert_eq!(got.is_some(), closed && !padded, "star {r}: {corners:?}");
+            let Some(len) = got else {
+                refused += 1;
+                continue;
+            };
+            matched += 1;
+            stack.sort(key);
+            assert_eq!(len, stack.len, "star {r}");
+            for e in 0..len {
+                assert_eq!(fan.nbrs[e], stack.nbrs[e], "star {r}, entry {e}");
+                assert_eq!(
+                    fan.weights[e].to_bits(),
+                    stack.weights[e].to_bits(),
+                    "star {r}"
+                );
+                assert_eq!(stack.faces[e], 2, "star {r}");
+            }
+        }
+        assert!(
+            matched > 5000 && refused > 5000,
+            "{matched} matched, {refused} refused"
+        );
+    }
+
+    #[test]
+    fn unit_or_zero_is_normalize_or_zero_bit_for_bit() {
+        let special = [
+            0.0,
+            -0.0,
+            1e-30,
+            -1e-40,
+            f32::MIN_POSITIVE,
+            1.0,
+            -3.5,
+            1e19,
+            3e38,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let mut rng = crate::synth::SplitMix64(7);
+        let mut pick = || special[(rng.next_u64() % special.len() as u64) as usize];
+        for _ in 0..20_000 {
+            let v = Vec3::new(pick(), pick(), pick());
+            let (a, b) = (unit_or_zero(v), v.normalize_or_zero());
+            assert_eq!(
+                a.to_array().map(f32::to_bits),
+                b.to_array().map(f32::to_bits),
+                "{v}"
+            );
+        }
+    }
+
+    #[test]
     fn high_valence_closed_stars() {
         // A closed double cone: two fans of 70 triangles around two apexes.
         let k = 70u32;
@@ -1525,10 +1892,10 @@ mod tests {
     }
 
     #[test]
-    fn merging_by_search_and_by_sort_give_the_same_rows() {
+    fn merging_as_a_fan_by_search_and_by_sort_give_the_same_rows() {
         // A sphere with a third and a fourth face on one edge (summed in incidence order
-        // by both paths) and an apex of 40 faces (sorted by both: the search is for rows
-        // of at most 16 faces).
+        // by every path, a fan refused there) and an apex of 40 faces (sorted by all: the
+        // fan is for rows of at most 8 faces, the search for rows of at most 16).
         let mut m = icosphere(1.0, 2);
         let [a, b, _] = m.triangles[0];
         let n = m.positions.len() as u32;
@@ -1553,19 +1920,23 @@ mod tests {
         let tg = TriangleGeometry::build(&m);
         let n = m.positions.len();
         let at = |t: u32| &tg.triangles[t as usize];
-        let rows = |stack_max| {
+        let rows = |fan, stack| {
             let mut out = Rows::with_room(n, Parts::all(&m));
-            gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), stack_max, &mut out);
+            let limits = MergeLimits { fan, stack };
+            gather_rows(&vt, &at, 0..n, &|j| j, Parts::all(&m), limits, &mut out);
             out
         };
-        let (search, sort) = (rows(usize::MAX), rows(0));
+        let (fan, search, sort) = (rows(FAN_MAX, 0), rows(0, usize::MAX), rows(0, 0));
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(search.lens, sort.lens);
-        assert_eq!(search.nbrs, sort.nbrs);
-        assert_eq!(bits(&search.weights), bits(&sort.weights));
-        assert_eq!(bits(&search.diffusion), bits(&sort.diffusion));
-        assert_eq!(bits(&search.curvature), bits(&sort.curvature));
-        assert_eq!(search.closed, sort.closed);
+        for (other, what) in [(&fan, "fan"), (&search, "table")] {
+            assert_eq!(other.lens, sort.lens, "{what}");
+            assert_eq!(other.nbrs, sort.nbrs, "{what}");
+            assert_eq!(bits(&other.weights), bits(&sort.weights), "{what}");
+            assert_eq!(bits(&other.diffusion), bits(&sort.diffusion), "{what}");
+            assert_eq!(bits(&other.curvature), bits(&sort.curvature), "{what}");
+            assert_eq!(bits(&other.areas), bits(&sort.areas), "{what}");
+            assert_eq!(other.closed, sort.closed, "{what}");
+        }
         assert!(!search.closed[a as usize] && search.closed[m.triangles[5][2] as usize]);
         // Rows ascend by neighbour, and the apex's has its 40 rim vertices.
         let mut e = 0;
