@@ -1,71 +1,28 @@
 //! Copy and paste speed on the real `drop` scene: copying the crown splash with its
-//! droplets (features 1, 3, 11, 13, 16, 19, 20, 21, 24, 29 at the default parameters) as one
-//! clip, and pasting it, 2× slower, into the 72-frame `drop` sequence itself at another
-//! place (each target frame has about 20k vertices).
+//! droplets as one clip, and pasting it, 2× slower, into the 72-frame `drop` sequence
+//! itself at another place (each target frame has about 20k vertices; the scene is
+//! `crown`'s).
 //!
 //! `cargo bench -p stf-core --bench paste`. Skipped with a message without the data.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: failures may panic
 
 mod common;
+mod crown;
 
 use common::data_dir;
 use criterion::{criterion_group, criterion_main, Criterion};
-use glam::Vec3;
-use stf_core::clip::{FeatureClip, StampOptions};
-use stf_core::edit::{paste_clip_frame, ClipEdit};
-use stf_core::extract::{extract, DiskSource, ExtractParams};
-use stf_core::io::{ReadOptions, Sequence};
-
-const CROWN: [usize; 10] = [1, 3, 11, 13, 16, 19, 20, 21, 24, 29];
+use crown::{beside, CrownScene};
+use stf_core::edit::paste_clip_frame;
 
 fn benches(c: &mut Criterion) {
     let Some(data) = data_dir() else { return };
-    let seq = Sequence::open(&data.join("drop")).expect("drop sequence");
-    let opts = ReadOptions::default();
-    let src = DiskSource {
-        sequence: &seq,
-        options: opts,
-    };
-    let set = extract(
-        &src,
-        "drop",
-        &ExtractParams::default(),
-        &stf_core::Run::default(),
-    )
-    .expect("extract");
-    let features: Vec<_> = CROWN
-        .iter()
-        .filter_map(|&id| {
-            set.features
-                .iter()
-                .find(|f| f.id == stf_core::FeatureId(id))
-        })
-        .collect();
-    let frames: Vec<_> = (0..seq.len())
-        .map(|t| seq.load(t, &opts).expect("frame").0)
-        .collect();
-    let copy = || {
-        FeatureClip::from_features(
-            &features,
-            "drop",
-            set.characteristic_length,
-            &StampOptions::default(),
-            &stf_core::CpuKernels,
-            |t| Ok(frames[t].clone()),
-        )
-        .expect("copy")
-    };
+    let scene = CrownScene::open(&data.join("drop")).expect("drop sequence");
+    let frames = &scene.frames;
     let mut g = c.benchmark_group("crown");
     g.sample_size(10);
-    g.bench_function("copy_clip", |b| b.iter(copy));
-    let clip = copy();
-    // On the pool beside where the splash was (the base, its first stamp, lands there).
-    let base = clip.base().expect("the crown has stamps").origin;
-    let edit = ClipEdit {
-        at: Some(base + Vec3::new(0.2, -0.15, 0.0)),
-        time_scale: 2.0,
-        ..Default::default()
-    };
+    g.bench_function("copy_clip", |b| b.iter(|| scene.copy().expect("copy")));
+    let clip = scene.copy().expect("copy");
+    let edit = beside(&clip).expect("the crown has stamps");
     // One frame of each kind: crown ring (clip frame 12), jet (22), droplets (30); odd
     // target frames fall between clip frames and blend two stamps.
     for (name, t) in [
