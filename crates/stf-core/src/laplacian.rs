@@ -967,17 +967,6 @@ struct Lanes {
     v: [u32; FAN_MAX],
 }
 
-/// Bits set in each byte.
-const BITS_SET: [u8; 256] = {
-    let mut t = [0u8; 256];
-    let mut i = 0;
-    while i < 256 {
-        t[i] = (i as u32).count_ones() as u8;
-        i += 1;
-    }
-    t
-};
-
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 impl Lanes {
     /// Every lane `x`.
@@ -989,6 +978,7 @@ impl Lanes {
         Lanes { v: [v, v] }
     }
 
+    /// `x` into lane 0, the others up a lane.
     #[inline(always)]
     fn push(&mut self, x: u32) {
         use std::arch::x86_64::*;
@@ -1030,6 +1020,16 @@ impl Lanes {
             let hi = _mm_cmpgt_epi32(x, _mm_xor_si128(self.v[1], bias));
             _mm_movemask_ps(_mm_castsi128_ps(lo)) | _mm_movemask_ps(_mm_castsi128_ps(hi)) << 4
         };
+        // Bits set in each byte: one load, where x86-64's baseline has no `popcnt`.
+        const BITS_SET: [u8; 256] = {
+            let mut t = [0u8; 256];
+            let mut i = 0;
+            while i < 256 {
+                t[i] = (i as u32).count_ones() as u8;
+                i += 1;
+            }
+            t
+        };
         u32::from(BITS_SET[(m & 0xff) as usize])
     }
 }
@@ -1042,6 +1042,7 @@ impl Lanes {
         Lanes { v: [x; FAN_MAX] }
     }
 
+    /// `x` into lane 0, the others up a lane.
     #[inline(always)]
     fn push(&mut self, x: u32) {
         self.v.copy_within(0..FAN_MAX - 1, 1);

@@ -871,7 +871,7 @@ pub(crate) fn paste_stamps_sharing(
     };
     let mut footprints = footprints_of(target, adj, &placed, &layers, room)?;
     // The mesh refined, with room for the vertices and triangles refinement may add.
-    let extra = room - target.vertex_count();
+    let extra = room - n;
     let mut mesh = TriMesh {
         positions: Vec::with_capacity(room),
         triangles: Vec::with_capacity(target.triangle_count() + 2 * extra),
