@@ -94,6 +94,21 @@ impl TriangleGeometry {
         self.triangles.clear();
         let one = |k: usize| quantities(mesh, mesh.triangles[id(k)]);
         if !parallel {
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+            {
+                // Two at a time (D28), then the last one if m is odd.
+                let ts = &mesh.triangles;
+                // A flat map of arrays has a known length: no capacity test per record,
+                // around which the registers were spilled.
+                self.triangles.extend(
+                    (0..m / 2)
+                        .flat_map(|k| quantities_pair(mesh, ts[id(2 * k)], ts[id(2 * k + 1)])),
+                );
+                if m % 2 == 1 {
+                    self.triangles.push(one(m - 1));
+                }
+            }
+            #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
             self.triangles.extend((0..m).map(one));
         } else {
             self.triangles.par_extend((0..m).into_par_iter().map(one));
@@ -153,6 +168,236 @@ fn quantities(mesh: &TriMesh, t: [u32; 3]) -> TriangleQuantities {
     };
     out.cot = c;
     out
+}
+
+/// The quantities of triangles `t` and `u` of `mesh`, [`quantities`]' of each bit for bit:
+/// the same operations in the same order, on the two triangles at once, one in each lane
+/// of SSE2's `f64` vectors (ARCHITECTURE.md D28). Both of [`quantities`]' branches are
+/// taken and each lane's result chosen by its own comparisons, which are IEEE's as the
+/// scalar ones are (false where a NaN is compared).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[inline(always)]
+fn quantities_pair(mesh: &TriMesh, t: [u32; 3], u: [u32; 3]) -> [TriangleQuantities; 2] {
+    use pair::{F2, V2};
+    let corner = |k: usize| {
+        let (a, b) = (mesh.positions[t[k] as usize], mesh.positions[u[k] as usize]);
+        V2 {
+            x: F2::new(a.x, b.x),
+            y: F2::new(a.y, b.y),
+            z: F2::new(a.z, b.z),
+        }
+    };
+    let p = [corner(0), corner(1), corner(2)];
+    let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+    let cross = e[0].cross(-e[2]);
+    let dbl = cross.dot(cross).sqrt();
+    let l2 = [e[0].dot(e[0]), e[1].dot(e[1]), e[2].dot(e[2])];
+    let larger = |a: F2, b: F2| F2::select(a.gt(b), a, b);
+    let scale = larger(larger(l2[0], l2[1]), l2[2]);
+    // The lanes `quantities` does not return early from, with zeros.
+    let flat = (dbl * dbl).le(F2::splat(1e-24) * scale * scale);
+    let keep = dbl.is_finite().and_not(flat);
+    let c = [
+        -e[0].dot(e[2]) / dbl,
+        -e[1].dot(e[0]) / dbl,
+        -e[2].dot(e[1]) / dbl,
+    ];
+    let tri_area = F2::splat(0.5) * dbl;
+    let zero = F2::splat(0.0);
+    let acute = c[0].ge(zero).and(c[1].ge(zero)).and(c[2].ge(zero));
+    let eight = F2::splat(8.0);
+    let voronoi = [
+        (l2[0] * c[2] + l2[2] * c[1]) / eight,
+        (l2[1] * c[0] + l2[0] * c[2]) / eight,
+        (l2[2] * c[1] + l2[1] * c[0]) / eight,
+    ];
+    let (half, quarter) = (tri_area / F2::splat(2.0), tri_area / F2::splat(4.0));
+    let share = |c: F2| F2::select(c.lt(zero), half, quarter);
+    let area = [
+        keep.and(F2::select(acute, voronoi[0], share(c[0]))).lanes(),
+        keep.and(F2::select(acute, voronoi[1], share(c[1]))).lanes(),
+        keep.and(F2::select(acute, voronoi[2], share(c[2]))).lanes(),
+    ];
+    let cot = [
+        keep.and(c[0]).lanes(),
+        keep.and(c[1]).lanes(),
+        keep.and(c[2]).lanes(),
+    ];
+    let cross = [cross.x.as_f32(), cross.y.as_f32(), cross.z.as_f32()];
+    // Each record written out, not made by a closure per lane (which LLVM did not inline).
+    [
+        TriangleQuantities {
+            vertices: t,
+            cot: [cot[0][0], cot[1][0], cot[2][0]],
+            area: [area[0][0], area[1][0], area[2][0]],
+            cross: Vec3::new(cross[0][0], cross[1][0], cross[2][0]),
+        },
+        TriangleQuantities {
+            vertices: u,
+            cot: [cot[0][1], cot[1][1], cot[2][1]],
+            area: [area[0][1], area[1][1], area[2][1]],
+            cross: Vec3::new(cross[0][1], cross[1][1], cross[2][1]),
+        },
+    ]
+}
+
+/// Two `f64` in SSE2's registers, for [`quantities_pair`]: each operation the scalar one
+/// in each lane, rounded as it is.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod pair {
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    // SAFETY (every `unsafe` block below): the intrinsics need SSE2 alone, which this
+    // build enables, and take no pointer.
+
+    /// One value of each of two triangles; a comparison's result is a mask, all ones in
+    /// a lane where it holds.
+    #[derive(Clone, Copy)]
+    pub(super) struct F2(__m128d);
+
+    /// A vector of each of two triangles.
+    #[derive(Clone, Copy)]
+    pub(super) struct V2 {
+        pub(super) x: F2,
+        pub(super) y: F2,
+        pub(super) z: F2,
+    }
+
+    impl F2 {
+        /// `a` in the first lane, `b` in the second, widened exactly.
+        #[inline(always)]
+        pub(super) fn new(a: f32, b: f32) -> F2 {
+            F2(unsafe { _mm_set_pd(f64::from(b), f64::from(a)) })
+        }
+        #[inline(always)]
+        pub(super) fn splat(x: f64) -> F2 {
+            F2(unsafe { _mm_set1_pd(x) })
+        }
+        #[inline(always)]
+        pub(super) fn sqrt(self) -> F2 {
+            F2(unsafe { _mm_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        pub(super) fn gt(self, b: F2) -> F2 {
+            F2(unsafe { _mm_cmpgt_pd(self.0, b.0) })
+        }
+        #[inline(always)]
+        pub(super) fn ge(self, b: F2) -> F2 {
+            F2(unsafe { _mm_cmpge_pd(self.0, b.0) })
+        }
+        #[inline(always)]
+        pub(super) fn lt(self, b: F2) -> F2 {
+            F2(unsafe { _mm_cmplt_pd(self.0, b.0) })
+        }
+        #[inline(always)]
+        pub(super) fn le(self, b: F2) -> F2 {
+            F2(unsafe { _mm_cmple_pd(self.0, b.0) })
+        }
+        /// `f64::is_finite`: |x| < ∞, which a NaN is not.
+        #[inline(always)]
+        pub(super) fn is_finite(self) -> F2 {
+            F2(unsafe { _mm_andnot_pd(_mm_set1_pd(-0.0), self.0) }).lt(F2::splat(f64::INFINITY))
+        }
+        /// The bits of both.
+        #[inline(always)]
+        pub(super) fn and(self, b: F2) -> F2 {
+            F2(unsafe { _mm_and_pd(self.0, b.0) })
+        }
+        /// The bits of `self` not in the mask `m`.
+        #[inline(always)]
+        pub(super) fn and_not(self, m: F2) -> F2 {
+            F2(unsafe { _mm_andnot_pd(m.0, self.0) })
+        }
+        /// `a` where the mask `m` is set, else `b`.
+        #[inline(always)]
+        pub(super) fn select(m: F2, a: F2, b: F2) -> F2 {
+            F2(unsafe { _mm_or_pd(_mm_and_pd(m.0, a.0), _mm_andnot_pd(m.0, b.0)) })
+        }
+        #[inline(always)]
+        pub(super) fn lanes(self) -> [f64; 2] {
+            unsafe {
+                [
+                    _mm_cvtsd_f64(self.0),
+                    _mm_cvtsd_f64(_mm_unpackhi_pd(self.0, self.0)),
+                ]
+            }
+        }
+        /// Both lanes rounded to `f32` as `as f32` rounds them.
+        #[inline(always)]
+        pub(super) fn as_f32(self) -> [f32; 2] {
+            unsafe {
+                let s = _mm_cvtpd_ps(self.0);
+                [_mm_cvtss_f32(s), _mm_cvtss_f32(_mm_shuffle_ps::<1>(s, s))]
+            }
+        }
+    }
+
+    macro_rules! lanewise {
+        ($trait:ident, $method:ident, $intrinsic:ident) => {
+            impl $trait for F2 {
+                type Output = F2;
+                #[inline(always)]
+                fn $method(self, b: F2) -> F2 {
+                    F2(unsafe { $intrinsic(self.0, b.0) })
+                }
+            }
+        };
+    }
+    lanewise!(Add, add, _mm_add_pd);
+    lanewise!(Sub, sub, _mm_sub_pd);
+    lanewise!(Mul, mul, _mm_mul_pd);
+    lanewise!(Div, div, _mm_div_pd);
+
+    impl Neg for F2 {
+        type Output = F2;
+        /// The sign bit flipped, as scalar negation does.
+        #[inline(always)]
+        fn neg(self) -> F2 {
+            F2(unsafe { _mm_xor_pd(self.0, _mm_set1_pd(-0.0)) })
+        }
+    }
+
+    impl Sub for V2 {
+        type Output = V2;
+        #[inline(always)]
+        fn sub(self, b: V2) -> V2 {
+            V2 {
+                x: self.x - b.x,
+                y: self.y - b.y,
+                z: self.z - b.z,
+            }
+        }
+    }
+
+    impl Neg for V2 {
+        type Output = V2;
+        #[inline(always)]
+        fn neg(self) -> V2 {
+            V2 {
+                x: -self.x,
+                y: -self.y,
+                z: -self.z,
+            }
+        }
+    }
+
+    impl V2 {
+        /// As `DVec3::dot`: `(x·x' + y·y') + z·z'`.
+        #[inline(always)]
+        pub(super) fn dot(self, b: V2) -> F2 {
+            self.x * b.x + self.y * b.y + self.z * b.z
+        }
+        /// As `DVec3::cross`.
+        #[inline(always)]
+        pub(super) fn cross(self, b: V2) -> V2 {
+            V2 {
+                x: self.y * b.z - b.y * self.z,
+                y: self.z * b.x - b.z * self.x,
+                z: self.x * b.y - b.x * self.y,
+            }
+        }
+    }
 }
 
 /// Everything per-vertex that detection and segmentation need from one frame, built in one
@@ -1687,6 +1932,92 @@ mod tests {
         let again: Vec<(u32, f64)> = first.iter().rev().map(|&(j, w)| (j, w + 0.5)).collect();
         check(&mut stack, &again, "the row after the wrap");
         assert_eq!(stack.row, 1, "the tags started again");
+    }
+
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[test]
+    fn a_pair_of_triangles_gets_each_one_s_quantities_bit_for_bit() {
+        // Corners drawn from every kind of triangle `quantities` tells apart: acute,
+        // obtuse, right (a cotangent of exactly 0), flat (collinear or a repeated corner,
+        // the early return), of tiny and huge extents, and with infinite or NaN
+        // coordinates (which validation refuses, but the lanes must still agree); each
+        // pair's two records equal the scalar ones in every bit.
+        let mut rng = crate::synth::SplitMix64(2028);
+        let mut next = |m: u64| rng.next_u64() % m;
+        let mut positions = vec![
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.5, 0.01, 0.0),
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            Vec3::new(0.0, f32::NAN, 1.0),
+            Vec3::new(f32::MAX, -f32::MAX, f32::MAX),
+            Vec3::new(1e-30, 2e-30, 0.0),
+            Vec3::new(f32::MIN_POSITIVE, 0.0, f32::MIN_POSITIVE),
+        ];
+        for _ in 0..300 {
+            let scale = [1e-20f32, 1e-3, 1.0, 1e3, 1e18][next(5) as usize];
+            let c = |x: u64| (x as f32 / 500.0 - 1.0) * scale;
+            positions.push(Vec3::new(c(next(1000)), c(next(1000)), c(next(1000))));
+        }
+        // Heights about the flat test's threshold (twice the area 1e-12 of the longest
+        // edge's squared length), on both sides of it.
+        let mut triangles = Vec::new();
+        for k in 0..200 {
+            let h = 1e-12 * (0.5 + k as f32 / 200.0);
+            let v = positions.len() as u32;
+            positions.extend([Vec3::ZERO, Vec3::X, Vec3::new(0.5, h, 0.0)]);
+            triangles.push([v, v + 1, v + 2]);
+        }
+        let n = positions.len() as u64;
+        for _ in 0..20_000 {
+            let mut t = [next(n) as u32, next(n) as u32, next(n) as u32];
+            if next(8) == 0 {
+                t[2] = t[next(2) as usize]; // a repeated corner
+            }
+            triangles.push(t);
+        }
+        let mesh = TriMesh {
+            positions,
+            triangles,
+        };
+        let bits = |q: &TriangleQuantities| {
+            (
+                q.vertices,
+                q.cot.map(f64::to_bits),
+                q.area.map(f64::to_bits),
+                q.cross.to_array().map(f32::to_bits),
+            )
+        };
+        let (mut kept, mut flat) = (0, 0);
+        for p in mesh.triangles.chunks_exact(2) {
+            let pair = quantities_pair(&mesh, p[0], p[1]);
+            for (q, &t) in pair.iter().zip(p) {
+                let one = quantities(&mesh, t);
+                assert_eq!(bits(q), bits(&one), "triangle {t:?}");
+                if one.cot == [0.0; 3] {
+                    flat += 1;
+                } else {
+                    kept += 1;
+                }
+            }
+        }
+        assert!(kept > 5_000 && flat > 1_000, "{kept} kept, {flat} flat");
+        let swept = |k: usize| quantities(&mesh, mesh.triangles[k]).cot == [0.0; 3];
+        assert!(swept(0) && !swept(199), "the sweep crosses the flat test");
+        // The mesh's records, made in pairs, are those made one at a time.
+        let mut tg = TriangleGeometry {
+            triangles: Vec::new(),
+        };
+        for m in [0, 1, 2, 7, mesh.triangles.len()] {
+            tg.fill(&mesh, m, |k| k, false);
+            let each: Vec<_> = mesh.triangles[..m]
+                .iter()
+                .map(|&t| bits(&quantities(&mesh, t)))
+                .collect();
+            assert_eq!(tg.triangles.iter().map(bits).collect::<Vec<_>>(), each);
+        }
     }
 
     #[test]
