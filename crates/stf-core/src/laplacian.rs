@@ -83,7 +83,8 @@ impl TriangleGeometry {
 
     /// The records of triangles `id(0..m)` of `mesh` in `self`, its buffer reused (a
     /// block's records fill the last block's, ARCHITECTURE.md D20), each written once (not
-    /// set to a default first); in parallel when `parallel`.
+    /// set to a default first); in parallel when `parallel`, else two at a time where SSE2
+    /// is (D28).
     fn fill(
         &mut self,
         mesh: &TriMesh,
@@ -96,10 +97,9 @@ impl TriangleGeometry {
         if !parallel {
             #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
             {
-                // Two at a time (D28), then the last one if m is odd.
+                // A flat map of pairs has a known length: no capacity test per record,
+                // around which the registers were spilled. The last one alone if m is odd.
                 let ts = &mesh.triangles;
-                // A flat map of arrays has a known length: no capacity test per record,
-                // around which the registers were spilled.
                 self.triangles.extend(
                     (0..m / 2)
                         .flat_map(|k| quantities_pair(mesh, ts[id(2 * k)], ts[id(2 * k + 1)])),
@@ -194,7 +194,7 @@ fn quantities_pair(mesh: &TriMesh, t: [u32; 3], u: [u32; 3]) -> [TriangleQuantit
     let l2 = [e[0].dot(e[0]), e[1].dot(e[1]), e[2].dot(e[2])];
     let larger = |a: F2, b: F2| F2::select(a.gt(b), a, b);
     let scale = larger(larger(l2[0], l2[1]), l2[2]);
-    // The lanes `quantities` does not return early from, with zeros.
+    // The lanes `quantities` does not return early from (it leaves zeros there).
     let flat = (dbl * dbl).le(F2::splat(1e-24) * scale * scale);
     let keep = dbl.is_finite().and_not(flat);
     let c = [
