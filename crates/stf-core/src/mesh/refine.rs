@@ -131,23 +131,18 @@ pub(crate) fn refine_guided_from(
     if active.is_empty() {
         return 0;
     }
+    let mut vt = Incidence {
+        base: incidence,
+        slot: vec![UNCHANGED; n],
+        spans: Vec::new(),
+        arena: Vec::new(),
+    };
     // Room for what the budget may add (up to as many vertices again as the mesh has; two
     // triangles per split edge of a manifold mesh), so the arrays are not copied as they
     // grow.
     let room = max_new_vertices.min(n + 1024);
     mesh.positions.reserve(room);
     mesh.triangles.reserve(2 * room);
-    // A split changes the rows of three vertices, each of some 6 triangles and room for
-    // 12 more, and a row may move once: the arena's room for that many rows, for about as
-    // many splits as there are active triangles (beyond, it grows; a paste into a large
-    // target does not reserve for its whole budget).
-    let splits = room.min(2 * active.len() + 1024);
-    let mut vt = Incidence {
-        base: incidence,
-        slot: vec![UNCHANGED; n],
-        spans: Vec::with_capacity(3 * splits),
-        arena: Vec::with_capacity(3 * 24 * splits),
-    };
     // Whether a triangle is active, and the last pass that split it (each is split at most
     // once per pass), kept across passes.
     let m = mesh.triangles.len();
@@ -163,19 +158,19 @@ pub(crate) fn refine_guided_from(
     // edge that is not split keeps its end points and so its length, and stays an edge of
     // an active triangle (the pieces of an active triangle are active): it is carried to
     // the next pass unmeasured, and only the edges that splits make are measured.
-    let mut candidates: Vec<u128> = Vec::with_capacity(3 * active.len());
+    let mut candidates: Vec<u128> = Vec::new();
     // The long edges measured this pass, sorted, and the buffer swapped with
     // `candidates`: the merge's output at the start of a pass, the keys the pass carries
     // at its end.
-    let mut fresh: Vec<u128> = Vec::with_capacity(3 * active.len());
-    let mut carried: Vec<u128> = Vec::with_capacity(3 * active.len());
+    let mut fresh: Vec<u128> = Vec::new();
+    let mut carried: Vec<u128> = Vec::new();
     let mut faces: Vec<u32> = Vec::new();
     // Per triangle, the last edge query that found it at the edge's second end.
-    let mut at_b: Vec<u32> = Vec::with_capacity(m + 2 * room);
+    let mut at_b: Vec<u32> = Vec::new();
     let mut query = 0u32;
     // Per vertex, the last pass that listed it among the end points to measure.
-    let mut marked: Vec<u32> = Vec::with_capacity(n + room);
-    let mut ends: Vec<u32> = Vec::with_capacity(6 * active.len());
+    let mut marked: Vec<u32> = Vec::new();
+    let mut ends: Vec<u32> = Vec::new();
     // The edges to measure: at first every edge of the active triangles, then those that
     // the last pass made edges of active triangles (some twice).
     let mut edges: Vec<(u32, u32)> = Vec::with_capacity(3 * active.len());
