@@ -134,8 +134,7 @@ pub(crate) fn refine_guided_from(
     let mut vt = Incidence {
         base: incidence,
         slot: vec![UNCHANGED; n],
-        spans: Vec::new(),
-        arena: Vec::new(),
+        rows: Vec::new(),
     };
     // Room for what the budget may add (up to as many vertices again as the mesh has; two
     // triangles per split edge of a manifold mesh), so the arrays are not copied as they
@@ -271,9 +270,8 @@ pub(crate) fn refine_guided_from(
                         *x = g;
                     }
                 }
-                vt.push(s, g);
-                vt.push(m, f);
-                vt.push(m, g);
+                vt.row_mut(s).push(g);
+                vt.row_mut(m).extend([f, g]);
                 let was_active = is_active[f as usize];
                 let keep = was_active || guide.select(mesh, [p, m, s]);
                 is_active[f as usize] = keep;
@@ -327,26 +325,14 @@ fn merge_distinct(a: &[u128], b: &[u128], out: &mut Vec<u128>) {
 }
 
 /// The triangles at each vertex as refinement changes them: the incidence of the mesh as
-/// given, and a copy of each row once it changes (a few thousand, where a paste refines,
-/// instead of one list per vertex of the whole target), all in one arena: a row of its
-/// own per changed vertex cost an allocation and a free each (4 % of a jet's blended
-/// paste). Rows are ascending and hold each triangle once, even one that names a vertex
-/// twice.
+/// given, and a copy of each row once it changes (a few hundred, where a paste refines,
+/// instead of one list per vertex of the whole target). Rows are ascending and hold each
+/// triangle once, even one that names a vertex twice.
 struct Incidence<'a> {
     base: &'a VertexTriangles,
-    /// Per vertex, which of `spans` its changed row is (`UNCHANGED`: not changed).
+    /// Per vertex, where its changed row is in `rows` (`UNCHANGED`: not changed).
     slot: Vec<u32>,
-    /// Each changed row's start in `arena`, length and room.
-    spans: Vec<RowSpan>,
-    arena: Vec<u32>,
-}
-
-/// Where a changed row of an [`Incidence`] is in its arena.
-#[derive(Clone, Copy)]
-struct RowSpan {
-    start: usize,
-    len: usize,
-    room: usize,
+    rows: Vec<Vec<u32>>,
 }
 
 const UNCHANGED: u32 = u32::MAX;
@@ -361,8 +347,7 @@ fn edge_key(l2: f32, a: u32, b: u32) -> u128 {
 impl Incidence<'_> {
     fn row(&self, v: u32) -> Cow<'_, [u32]> {
         if let Some(&k) = self.slot.get(v as usize).filter(|&&k| k != UNCHANGED) {
-            let r = self.spans[k as usize];
-            return Cow::Borrowed(&self.arena[r.start..r.start + r.len]);
+            return Cow::Borrowed(&self.rows[k as usize]);
         }
         let r = base_row(self.base, v);
         if r.windows(2).any(|w| w[0] == w[1]) {
@@ -374,55 +359,22 @@ impl Incidence<'_> {
         }
     }
 
-    /// The changed row of `v`, copied from the base row the first time.
-    fn span(&mut self, v: u32) -> usize {
+    fn row_mut(&mut self, v: u32) -> &mut Vec<u32> {
         let i = v as usize;
         if self.slot.len() <= i {
             self.slot.resize(i + 1, UNCHANGED);
         }
         if self.slot[i] == UNCHANGED {
             // Room for the triangles splits add to the row: with room for 4, a jet's
-            // blended paste moved some 8,000 rows again.
+            // blended paste grew some 8,000 rows again.
             let base = base_row(self.base, v);
-            let start = self.arena.len();
-            self.arena.extend_from_slice(base);
-            // The base row without repeats (of a triangle naming `v` twice).
-            let mut len = 0;
-            for k in 0..base.len() {
-                if k == 0 || self.arena[start + k] != self.arena[start + len - 1] {
-                    self.arena[start + len] = self.arena[start + k];
-                    len += 1;
-                }
-            }
-            let room = base.len() + 12;
-            self.arena.resize(start + room, 0);
-            self.slot[i] = self.spans.len() as u32;
-            self.spans.push(RowSpan { start, len, room });
+            let mut r = Vec::with_capacity(base.len() + 12);
+            r.extend_from_slice(base);
+            r.dedup();
+            self.slot[i] = self.rows.len() as u32;
+            self.rows.push(r);
         }
-        self.slot[i] as usize
-    }
-
-    fn row_mut(&mut self, v: u32) -> &mut [u32] {
-        let k = self.span(v);
-        let r = self.spans[k];
-        &mut self.arena[r.start..r.start + r.len]
-    }
-
-    /// Appends triangle `t` to the row of `v`, moving the row to the arena's end with
-    /// twice the room when it is full.
-    fn push(&mut self, v: u32, t: u32) {
-        let k = self.span(v);
-        let mut r = self.spans[k];
-        if r.len == r.room {
-            let start = self.arena.len();
-            self.arena.extend_from_within(r.start..r.start + r.len);
-            r.room = 2 * r.room.max(1);
-            self.arena.resize(start + r.room, 0);
-            r.start = start;
-        }
-        self.arena[r.start + r.len] = t;
-        r.len += 1;
-        self.spans[k] = r;
+        &mut self.rows[self.slot[i] as usize]
     }
 }
 
@@ -451,62 +403,6 @@ mod tests {
             }
         }
         c
-    }
-
-    #[test]
-    fn changed_rows_in_the_arena_are_what_rows_of_their_own_would_be() {
-        // Rows changed in turn, each pushed past its room (so that it moves to the arena's
-        // end, some twice) between the others' changes, against a vector per row.
-        let mut m = icosphere(1.0, 1);
-        m.triangles.push([0, 0, 1]); // names vertex 0 twice: its row holds it once
-        let base = VertexTriangles::build(&m);
-        let n = m.positions.len() as u32;
-        let mut vt = Incidence {
-            base: &base,
-            slot: vec![UNCHANGED; n as usize],
-            spans: Vec::new(),
-            arena: Vec::new(),
-        };
-        let mut own: HashMap<u32, Vec<u32>> = HashMap::new();
-        let row_of = |v: u32| {
-            let mut r = base_row(&base, v).to_vec();
-            r.dedup();
-            r
-        };
-        for step in 0..2000u32 {
-            // Old vertices and new ones (past the base), in an order that interleaves them.
-            let v = (step * 7) % (n + 5);
-            let t = 1000 + step;
-            own.entry(v).or_insert_with(|| row_of(v)).push(t);
-            vt.push(v, t);
-            if step % 3 == 0 {
-                let w = (step * 11) % n;
-                let r = own.entry(w).or_insert_with(|| row_of(w));
-                let from = r.first().copied();
-                for x in r.iter_mut() {
-                    if Some(*x) == from {
-                        *x = 5000 + step;
-                    }
-                }
-                for x in vt.row_mut(w).iter_mut() {
-                    if Some(*x) == from {
-                        *x = 5000 + step;
-                    }
-                }
-            }
-        }
-        assert!(vt.spans.iter().any(|r| r.room > 40), "no row was moved");
-        for v in 0..n + 5 {
-            let want = own.get(&v).cloned().unwrap_or_else(|| row_of(v));
-            assert_eq!(vt.row(v).to_vec(), want, "vertex {v}");
-        }
-        assert_eq!(
-            vt.row(0)
-                .iter()
-                .filter(|&&t| t as usize == m.triangles.len() - 1)
-                .count(),
-            1
-        );
     }
 
     #[test]
