@@ -278,31 +278,10 @@ mod pair {
         pub(super) fn sqrt(self) -> F2 {
             F2(unsafe { _mm_sqrt_pd(self.0) })
         }
-        #[inline(always)]
-        pub(super) fn gt(self, b: F2) -> F2 {
-            F2(unsafe { _mm_cmpgt_pd(self.0, b.0) })
-        }
-        #[inline(always)]
-        pub(super) fn ge(self, b: F2) -> F2 {
-            F2(unsafe { _mm_cmpge_pd(self.0, b.0) })
-        }
-        #[inline(always)]
-        pub(super) fn lt(self, b: F2) -> F2 {
-            F2(unsafe { _mm_cmplt_pd(self.0, b.0) })
-        }
-        #[inline(always)]
-        pub(super) fn le(self, b: F2) -> F2 {
-            F2(unsafe { _mm_cmple_pd(self.0, b.0) })
-        }
         /// `f64::is_finite`: |x| < ∞, which a NaN is not.
         #[inline(always)]
         pub(super) fn is_finite(self) -> F2 {
             F2(unsafe { _mm_andnot_pd(_mm_set1_pd(-0.0), self.0) }).lt(F2::splat(f64::INFINITY))
-        }
-        /// The bits of both.
-        #[inline(always)]
-        pub(super) fn and(self, b: F2) -> F2 {
-            F2(unsafe { _mm_and_pd(self.0, b.0) })
         }
         /// The bits of `self` not in the mask `m`.
         #[inline(always)]
@@ -331,6 +310,30 @@ mod pair {
                 [_mm_cvtss_f32(s), _mm_cvtss_f32(_mm_shuffle_ps::<1>(s, s))]
             }
         }
+    }
+
+    /// Methods of two operands, each one intrinsic lane by lane.
+    macro_rules! lanewise_methods {
+        ($($(#[$doc:meta])* $name:ident => $intrinsic:ident;)*) => {
+            impl F2 {
+                $(
+                    $(#[$doc])*
+                    #[inline(always)]
+                    pub(super) fn $name(self, b: F2) -> F2 {
+                        F2(unsafe { $intrinsic(self.0, b.0) })
+                    }
+                )*
+            }
+        };
+    }
+    lanewise_methods! {
+        /// A mask of the lanes where `self > b` (IEEE's: false where a NaN is).
+        gt => _mm_cmpgt_pd;
+        ge => _mm_cmpge_pd;
+        lt => _mm_cmplt_pd;
+        le => _mm_cmple_pd;
+        /// The bits of both.
+        and => _mm_and_pd;
     }
 
     macro_rules! lanewise {
