@@ -1177,23 +1177,24 @@ impl Fan {
         let (mut covered, mut sum, mut found) = (0u32, 0u32, true);
         let mut partner = [0u32; FAN_MAX];
         let mut keys = Lanes::filled(u32::MAX);
-        let mut key_of = [0u32; FAN_MAX];
         for k in 0..len {
             let m = self.second.equal(self.first[k]);
             found &= m != 0;
             covered |= m;
             sum += m;
             partner[k] = m.trailing_zeros();
-            key_of[k] = key(self.first[k]);
-            keys.push(key_of[k]);
+            keys.push(key(self.first[k]));
         }
         if !found || sum != covered || covered != (1u32 << len) - 1 {
             return None;
         }
         // Keys are distinct (the neighbours are, and `key` is one-to-one): an entry's
         // place is the count of keys below its own (`u32::MAX` past `len`, below none).
+        // Each key found again, not kept in an array: with the identity for a key, LLVM
+        // made that array a `memcpy` call, around which the vectors were spilled (0.4M
+        // instructions on frame 30); a renumbered frame's lookup is in the cache by now.
         for k in 0..len {
-            let r = keys.below(key_of[k]) as usize & (FAN_MAX - 1);
+            let r = keys.below(key(self.first[k])) as usize & (FAN_MAX - 1);
             // Lane i holds the corner after the vertex of triangle len - 1 - i.
             let m = (len - 1).wrapping_sub(partner[k] as usize) & (FAN_MAX - 1);
             self.nbrs[r] = self.first[k];
