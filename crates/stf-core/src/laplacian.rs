@@ -1171,6 +1171,9 @@ impl Fan {
     /// The row's length, its entries in `nbrs` and `weights` ascending by `key`, where
     /// the star is a closed fan; `None` where it is not.
     #[inline(always)]
+    // Indexed loops: written with zipped iterators they took 0.44M more instructions on
+    // `drop`'s frame 30.
+    #[allow(clippy::needless_range_loop)]
     fn matched_sorted(&mut self, key: impl Fn(u32) -> u32) -> Option<usize> {
         let len = self.len.min(FAN_MAX);
         // Each first neighbour is some triangle's second one, a different one for each.
@@ -1191,7 +1194,7 @@ impl Fan {
         // Keys are distinct (the neighbours are, and `key` is one-to-one): an entry's
         // place is the count of keys below its own (`u32::MAX` past `len`, below none).
         // Each key found again, not kept in an array: with the identity for a key, LLVM
-        // made that array a `memcpy` call, around which the vectors were spilled (0.4M
+        // made that array a `memcpy` call, around which the vectors were spilled (1.2M
         // instructions on frame 30); a renumbered frame's lookup is in the cache by now.
         for k in 0..len {
             let r = keys.below(key(self.first[k])) as usize & (FAN_MAX - 1);
