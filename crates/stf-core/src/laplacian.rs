@@ -1170,9 +1170,10 @@ impl Fan {
 
     /// The row's length, its entries in `nbrs` and `weights` ascending by `key`, where
     /// the star is a closed fan; `None` where it is not.
+    ///
+    /// Its loops are indexed: written with zipped iterators they took 0.44M more
+    /// instructions on `drop`'s frame 30.
     #[inline(always)]
-    // Indexed loops: written with zipped iterators they took 0.44M more instructions on
-    // `drop`'s frame 30.
     #[allow(clippy::needless_range_loop)]
     fn matched_sorted(&mut self, key: impl Fn(u32) -> u32) -> Option<usize> {
         let len = self.len.min(FAN_MAX);
