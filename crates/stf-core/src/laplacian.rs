@@ -83,8 +83,8 @@ impl TriangleGeometry {
 
     /// The records of triangles `id(0..m)` of `mesh` in `self`, its buffer reused (a
     /// block's records fill the last block's, ARCHITECTURE.md D20), each written once (not
-    /// set to a default first); in parallel when `parallel`, else two at a time where SSE2
-    /// is (D28).
+    /// set to a default first); in parallel when `parallel`, else four at a time where the
+    /// processor has AVX (D28).
     fn fill(
         &mut self,
         mesh: &TriMesh,
@@ -94,25 +94,17 @@ impl TriangleGeometry {
     ) {
         self.triangles.clear();
         let one = |k: usize| quantities(mesh, mesh.triangles[id(k)]);
-        if !parallel {
-            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-            {
-                // A flat map of pairs has a known length: no capacity test per record,
-                // around which the registers were spilled. The last one alone if m is odd.
-                let ts = &mesh.triangles;
-                self.triangles.extend(
-                    (0..m / 2)
-                        .flat_map(|k| quantities_pair(mesh, ts[id(2 * k)], ts[id(2 * k + 1)])),
-                );
-                if m % 2 == 1 {
-                    self.triangles.push(one(m - 1));
-                }
-            }
-            #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
-            self.triangles.extend((0..m).map(one));
-        } else {
+        if parallel {
             self.triangles.par_extend((0..m).into_par_iter().map(one));
+            return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if quad::available() {
+            // SAFETY: AVX is available, just checked.
+            unsafe { quad::fill(&mut self.triangles, mesh, m, &id) };
+            return;
+        }
+        self.triangles.extend((0..m).map(one));
     }
 }
 
@@ -170,202 +162,243 @@ fn quantities(mesh: &TriMesh, t: [u32; 3]) -> TriangleQuantities {
     out
 }
 
-/// The quantities of triangles `t` and `u` of `mesh`, [`quantities`]' of each bit for bit:
-/// the same operations in the same order, on the two triangles at once, one in each lane
-/// of SSE2's `f64` vectors (ARCHITECTURE.md D28). Both of [`quantities`]' branches are
-/// taken and each lane's result chosen by its own comparisons, which are IEEE's as the
-/// scalar ones are (false where a NaN is compared).
-#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-#[inline(always)]
-fn quantities_pair(mesh: &TriMesh, t: [u32; 3], u: [u32; 3]) -> [TriangleQuantities; 2] {
-    use pair::{F2, V2};
-    let corner = |k: usize| {
-        let (a, b) = (mesh.positions[t[k] as usize], mesh.positions[u[k] as usize]);
-        V2 {
-            x: F2::new(a.x, b.x),
-            y: F2::new(a.y, b.y),
-            z: F2::new(a.z, b.z),
-        }
-    };
-    let p = [corner(0), corner(1), corner(2)];
-    let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
-    let cross = e[0].cross(-e[2]);
-    let dbl = cross.dot(cross).sqrt();
-    let l2 = [e[0].dot(e[0]), e[1].dot(e[1]), e[2].dot(e[2])];
-    let larger = |a: F2, b: F2| F2::select(a.gt(b), a, b);
-    let scale = larger(larger(l2[0], l2[1]), l2[2]);
-    // The lanes `quantities` does not return early from (it leaves zeros there).
-    let flat = (dbl * dbl).le(F2::splat(1e-24) * scale * scale);
-    let keep = dbl.is_finite().and_not(flat);
-    let c = [
-        -e[0].dot(e[2]) / dbl,
-        -e[1].dot(e[0]) / dbl,
-        -e[2].dot(e[1]) / dbl,
-    ];
-    let tri_area = F2::splat(0.5) * dbl;
-    let zero = F2::splat(0.0);
-    let acute = c[0].ge(zero).and(c[1].ge(zero)).and(c[2].ge(zero));
-    let eight = F2::splat(8.0);
-    let voronoi = [
-        (l2[0] * c[2] + l2[2] * c[1]) / eight,
-        (l2[1] * c[0] + l2[0] * c[2]) / eight,
-        (l2[2] * c[1] + l2[1] * c[0]) / eight,
-    ];
-    let (half, quarter) = (tri_area / F2::splat(2.0), tri_area / F2::splat(4.0));
-    let share = |c: F2| F2::select(c.lt(zero), half, quarter);
-    let area = [
-        keep.and(F2::select(acute, voronoi[0], share(c[0]))).lanes(),
-        keep.and(F2::select(acute, voronoi[1], share(c[1]))).lanes(),
-        keep.and(F2::select(acute, voronoi[2], share(c[2]))).lanes(),
-    ];
-    let cot = [
-        keep.and(c[0]).lanes(),
-        keep.and(c[1]).lanes(),
-        keep.and(c[2]).lanes(),
-    ];
-    let cross = [cross.x.as_f32(), cross.y.as_f32(), cross.z.as_f32()];
-    // Each record written out, not made by a closure per lane (which LLVM did not inline).
-    [
-        TriangleQuantities {
-            vertices: t,
-            cot: [cot[0][0], cot[1][0], cot[2][0]],
-            area: [area[0][0], area[1][0], area[2][0]],
-            cross: Vec3::new(cross[0][0], cross[1][0], cross[2][0]),
-        },
-        TriangleQuantities {
-            vertices: u,
-            cot: [cot[0][1], cot[1][1], cot[2][1]],
-            area: [area[0][1], area[1][1], area[2][1]],
-            cross: Vec3::new(cross[0][1], cross[1][1], cross[2][1]),
-        },
-    ]
-}
-
-/// Two `f64` in SSE2's registers, for [`quantities_pair`]: each operation the scalar one
-/// in each lane, rounded as it is.
-#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-mod pair {
+/// Triangle quantities four at a time, one triangle in each lane of AVX's `f64` vectors
+/// (ARCHITECTURE.md D28): [`quantities`]' operations in the same order, so that each lane
+/// rounds as the scalar path does. Both of its branches are taken and each lane's result
+/// chosen by its own comparisons, IEEE's as the scalar ones are (false where a NaN is
+/// compared).
+///
+/// AVX is detected at run time. Its intrinsics are called in `unsafe` blocks in the lanes'
+/// methods, which are private to this module and run only inside [`quantities_quad`],
+/// whose callers guarantee AVX: [`fill`], itself compiled for AVX so that they inline, and
+/// the test after detecting it. None takes a pointer.
+#[cfg(target_arch = "x86_64")]
+mod quad {
+    use super::{quantities, TriMesh, TriangleQuantities};
+    use glam::Vec3;
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
-    // SAFETY (every `unsafe` block below): the intrinsics need SSE2 alone, which this
-    // build enables, and take no pointer.
-
-    /// One value of each of two triangles; a comparison's result is a mask, all ones in
-    /// a lane where it holds.
-    #[derive(Clone, Copy)]
-    pub(super) struct F2(__m128d);
-
-    /// A vector of each of two triangles.
-    #[derive(Clone, Copy)]
-    pub(super) struct V2 {
-        pub(super) x: F2,
-        pub(super) y: F2,
-        pub(super) z: F2,
+    /// Whether this processor has AVX (detected once, then cached by the standard library).
+    pub(super) fn available() -> bool {
+        std::is_x86_feature_detected!("avx")
     }
 
-    impl F2 {
-        /// `a` in the first lane, `b` in the second, widened exactly.
+    /// The records of triangles `id(0..m)` of `mesh` appended to `out`, four at a time,
+    /// the last `m % 4` one at a time.
+    ///
+    /// # Safety
+    /// The processor has AVX ([`available`]).
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn fill(
+        out: &mut Vec<TriangleQuantities>,
+        mesh: &TriMesh,
+        m: usize,
+        id: &impl Fn(usize) -> usize,
+    ) {
+        let ts = &mesh.triangles;
+        // A flat map of arrays has a known length: no capacity test per record, around
+        // which the registers were spilled.
+        out.extend((0..m / 4).flat_map(|k| {
+            let t = [
+                ts[id(4 * k)],
+                ts[id(4 * k + 1)],
+                ts[id(4 * k + 2)],
+                ts[id(4 * k + 3)],
+            ];
+            // SAFETY: AVX, this function's own requirement.
+            unsafe { quantities_quad(mesh, t) }
+        }));
+        out.extend((4 * (m / 4)..m).map(|k| quantities(mesh, ts[id(k)])));
+    }
+
+    /// The quantities of triangles `t` of `mesh`, [`quantities`]' of each bit for bit.
+    ///
+    /// # Safety
+    /// The processor has AVX ([`available`]).
+    #[inline(always)]
+    pub(super) unsafe fn quantities_quad(
+        mesh: &TriMesh,
+        t: [[u32; 3]; 4],
+    ) -> [TriangleQuantities; 4] {
+        // The corners one by one, not by arrays' `map`, which LLVM left as calls.
+        let pos = &mesh.positions;
+        let corner = |k: usize| {
+            let (a, b, c, d) = (
+                pos[t[0][k] as usize],
+                pos[t[1][k] as usize],
+                pos[t[2][k] as usize],
+                pos[t[3][k] as usize],
+            );
+            V4 {
+                x: F4::new([a.x, b.x, c.x, d.x]),
+                y: F4::new([a.y, b.y, c.y, d.y]),
+                z: F4::new([a.z, b.z, c.z, d.z]),
+            }
+        };
+        let p = [corner(0), corner(1), corner(2)];
+        let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+        let cross = e[0].cross(-e[2]);
+        let dbl = cross.dot(cross).sqrt();
+        let l2 = [e[0].dot(e[0]), e[1].dot(e[1]), e[2].dot(e[2])];
+        let larger = |a: F4, b: F4| F4::select(a.gt(b), a, b);
+        let scale = larger(larger(l2[0], l2[1]), l2[2]);
+        // The lanes `quantities` does not return early from (it leaves zeros there).
+        let flat = (dbl * dbl).le(F4::splat(1e-24) * scale * scale);
+        let keep = dbl.is_finite().and_not(flat);
+        let c = [
+            -e[0].dot(e[2]) / dbl,
+            -e[1].dot(e[0]) / dbl,
+            -e[2].dot(e[1]) / dbl,
+        ];
+        let tri_area = F4::splat(0.5) * dbl;
+        let zero = F4::splat(0.0);
+        let acute = c[0].ge(zero).and(c[1].ge(zero)).and(c[2].ge(zero));
+        let eight = F4::splat(8.0);
+        let voronoi = [
+            (l2[0] * c[2] + l2[2] * c[1]) / eight,
+            (l2[1] * c[0] + l2[0] * c[2]) / eight,
+            (l2[2] * c[1] + l2[1] * c[0]) / eight,
+        ];
+        let (half, quarter) = (tri_area / F4::splat(2.0), tri_area / F4::splat(4.0));
+        let share = |c: F4| F4::select(c.lt(zero), half, quarter);
+        let area = [
+            keep.and(F4::select(acute, voronoi[0], share(c[0]))).lanes(),
+            keep.and(F4::select(acute, voronoi[1], share(c[1]))).lanes(),
+            keep.and(F4::select(acute, voronoi[2], share(c[2]))).lanes(),
+        ];
+        let cot = [
+            keep.and(c[0]).lanes(),
+            keep.and(c[1]).lanes(),
+            keep.and(c[2]).lanes(),
+        ];
+        let cross = [cross.x.as_f32(), cross.y.as_f32(), cross.z.as_f32()];
+        let record = |i: usize| TriangleQuantities {
+            vertices: t[i],
+            cot: [cot[0][i], cot[1][i], cot[2][i]],
+            area: [area[0][i], area[1][i], area[2][i]],
+            cross: Vec3::new(cross[0][i], cross[1][i], cross[2][i]),
+        };
+        [record(0), record(1), record(2), record(3)]
+    }
+
+    // SAFETY (every `unsafe` block below): AVX, which every caller of `quantities_quad`,
+    // where all these values are made, guarantees; no intrinsic takes a pointer.
+
+    /// One value of each of four triangles; a comparison's result is a mask, all ones in
+    /// a lane where it holds.
+    #[derive(Clone, Copy)]
+    struct F4(__m256d);
+
+    /// A vector of each of four triangles.
+    #[derive(Clone, Copy)]
+    struct V4 {
+        x: F4,
+        y: F4,
+        z: F4,
+    }
+
+    impl F4 {
+        /// Lane i is `a[i]`, widened exactly.
         #[inline(always)]
-        pub(super) fn new(a: f32, b: f32) -> F2 {
-            F2(unsafe { _mm_set_pd(f64::from(b), f64::from(a)) })
+        fn new(a: [f32; 4]) -> F4 {
+            F4(unsafe { _mm256_cvtps_pd(std::mem::transmute::<[f32; 4], __m128>(a)) })
         }
         #[inline(always)]
-        pub(super) fn splat(x: f64) -> F2 {
-            F2(unsafe { _mm_set1_pd(x) })
+        fn splat(x: f64) -> F4 {
+            F4(unsafe { _mm256_set1_pd(x) })
         }
         #[inline(always)]
-        pub(super) fn sqrt(self) -> F2 {
-            F2(unsafe { _mm_sqrt_pd(self.0) })
+        fn sqrt(self) -> F4 {
+            F4(unsafe { _mm256_sqrt_pd(self.0) })
         }
         /// `f64::is_finite`: |x| < ∞, which a NaN is not.
         #[inline(always)]
-        pub(super) fn is_finite(self) -> F2 {
-            F2(unsafe { _mm_andnot_pd(_mm_set1_pd(-0.0), self.0) }).lt(F2::splat(f64::INFINITY))
+        fn is_finite(self) -> F4 {
+            F4(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+                .lt(F4::splat(f64::INFINITY))
         }
         /// The bits of `self` not in the mask `m`.
         #[inline(always)]
-        pub(super) fn and_not(self, m: F2) -> F2 {
-            F2(unsafe { _mm_andnot_pd(m.0, self.0) })
+        fn and_not(self, m: F4) -> F4 {
+            F4(unsafe { _mm256_andnot_pd(m.0, self.0) })
         }
         /// `a` where the mask `m` is set, else `b`.
         #[inline(always)]
-        pub(super) fn select(m: F2, a: F2, b: F2) -> F2 {
-            F2(unsafe { _mm_or_pd(_mm_and_pd(m.0, a.0), _mm_andnot_pd(m.0, b.0)) })
+        fn select(m: F4, a: F4, b: F4) -> F4 {
+            F4(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
         }
         #[inline(always)]
-        pub(super) fn lanes(self) -> [f64; 2] {
-            unsafe {
-                [
-                    _mm_cvtsd_f64(self.0),
-                    _mm_cvtsd_f64(_mm_unpackhi_pd(self.0, self.0)),
-                ]
-            }
+        fn lanes(self) -> [f64; 4] {
+            unsafe { std::mem::transmute::<__m256d, [f64; 4]>(self.0) }
         }
-        /// Both lanes rounded to `f32` as `as f32` rounds them.
+        /// Every lane rounded to `f32` as `as f32` rounds it.
         #[inline(always)]
-        pub(super) fn as_f32(self) -> [f32; 2] {
-            unsafe {
-                let s = _mm_cvtpd_ps(self.0);
-                [_mm_cvtss_f32(s), _mm_cvtss_f32(_mm_shuffle_ps::<1>(s, s))]
-            }
+        fn as_f32(self) -> [f32; 4] {
+            unsafe { std::mem::transmute::<__m128, [f32; 4]>(_mm256_cvtpd_ps(self.0)) }
         }
     }
 
-    /// Methods of two operands, each one intrinsic lane by lane.
-    macro_rules! lanewise_methods {
-        ($($(#[$doc:meta])* $name:ident => $intrinsic:ident;)*) => {
-            impl F2 {
+    /// Comparisons, each a mask of the lanes where it holds (IEEE's, ordered: false where
+    /// a NaN is, as the scalar comparisons are).
+    macro_rules! compare {
+        ($($name:ident => $predicate:ident;)*) => {
+            impl F4 {
                 $(
-                    $(#[$doc])*
                     #[inline(always)]
-                    pub(super) fn $name(self, b: F2) -> F2 {
-                        F2(unsafe { $intrinsic(self.0, b.0) })
+                    fn $name(self, b: F4) -> F4 {
+                        F4(unsafe { _mm256_cmp_pd::<$predicate>(self.0, b.0) })
                     }
                 )*
             }
         };
     }
-    lanewise_methods! {
-        /// A mask of the lanes where `self > b` (IEEE's: false where a NaN is).
-        gt => _mm_cmpgt_pd;
-        ge => _mm_cmpge_pd;
-        lt => _mm_cmplt_pd;
-        le => _mm_cmple_pd;
-        /// The bits of both.
-        and => _mm_and_pd;
+    compare! {
+        gt => _CMP_GT_OQ;
+        ge => _CMP_GE_OQ;
+        lt => _CMP_LT_OQ;
+        le => _CMP_LE_OQ;
     }
 
+    impl F4 {
+        /// The bits of both.
+        #[inline(always)]
+        fn and(self, b: F4) -> F4 {
+            F4(unsafe { _mm256_and_pd(self.0, b.0) })
+        }
+    }
+
+    /// An arithmetic operator, one intrinsic lane by lane.
     macro_rules! lanewise {
         ($trait:ident, $method:ident, $intrinsic:ident) => {
-            impl $trait for F2 {
-                type Output = F2;
+            impl $trait for F4 {
+                type Output = F4;
                 #[inline(always)]
-                fn $method(self, b: F2) -> F2 {
-                    F2(unsafe { $intrinsic(self.0, b.0) })
+                fn $method(self, b: F4) -> F4 {
+                    F4(unsafe { $intrinsic(self.0, b.0) })
                 }
             }
         };
     }
-    lanewise!(Add, add, _mm_add_pd);
-    lanewise!(Sub, sub, _mm_sub_pd);
-    lanewise!(Mul, mul, _mm_mul_pd);
-    lanewise!(Div, div, _mm_div_pd);
+    lanewise!(Add, add, _mm256_add_pd);
+    lanewise!(Sub, sub, _mm256_sub_pd);
+    lanewise!(Mul, mul, _mm256_mul_pd);
+    lanewise!(Div, div, _mm256_div_pd);
 
-    impl Neg for F2 {
-        type Output = F2;
+    impl Neg for F4 {
+        type Output = F4;
         /// The sign bit flipped, as scalar negation does.
         #[inline(always)]
-        fn neg(self) -> F2 {
-            F2(unsafe { _mm_xor_pd(self.0, _mm_set1_pd(-0.0)) })
+        fn neg(self) -> F4 {
+            F4(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
         }
     }
 
-    impl Sub for V2 {
-        type Output = V2;
+    impl Sub for V4 {
+        type Output = V4;
         #[inline(always)]
-        fn sub(self, b: V2) -> V2 {
-            V2 {
+        fn sub(self, b: V4) -> V4 {
+            V4 {
                 x: self.x - b.x,
                 y: self.y - b.y,
                 z: self.z - b.z,
@@ -373,11 +406,11 @@ mod pair {
         }
     }
 
-    impl Neg for V2 {
-        type Output = V2;
+    impl Neg for V4 {
+        type Output = V4;
         #[inline(always)]
-        fn neg(self) -> V2 {
-            V2 {
+        fn neg(self) -> V4 {
+            V4 {
                 x: -self.x,
                 y: -self.y,
                 z: -self.z,
@@ -385,16 +418,16 @@ mod pair {
         }
     }
 
-    impl V2 {
+    impl V4 {
         /// As `DVec3::dot`: `(x·x' + y·y') + z·z'`.
         #[inline(always)]
-        pub(super) fn dot(self, b: V2) -> F2 {
+        fn dot(self, b: V4) -> F4 {
             self.x * b.x + self.y * b.y + self.z * b.z
         }
         /// As `DVec3::cross`.
         #[inline(always)]
-        pub(super) fn cross(self, b: V2) -> V2 {
-            V2 {
+        fn cross(self, b: V4) -> V4 {
+            V4 {
                 x: self.y * b.z - b.y * self.z,
                 y: self.z * b.x - b.z * self.x,
                 z: self.x * b.y - b.x * self.y,
@@ -1942,14 +1975,18 @@ mod tests {
         assert_eq!(stack.row, 1, "the tags started again");
     }
 
-    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[cfg(target_arch = "x86_64")]
     #[test]
-    fn a_pair_of_triangles_gets_each_one_s_quantities_bit_for_bit() {
+    fn a_quad_of_triangles_gets_each_one_s_quantities_bit_for_bit() {
         // Corners drawn from every kind of triangle `quantities` tells apart: acute,
         // obtuse, right (a cotangent of exactly 0), flat (collinear or a repeated corner,
         // the early return), of tiny and huge extents, and with infinite or NaN
         // coordinates (which validation refuses, but the lanes must still agree); each
-        // pair's two records equal the scalar ones in every bit.
+        // quad's four records equal the scalar ones in every bit.
+        if !quad::available() {
+            eprintln!("skipped the quads of triangles: this processor has no AVX");
+            return;
+        }
         let mut rng = crate::synth::SplitMix64(2028);
         let mut next = |m: u64| rng.next_u64() % m;
         let mut positions = vec![
@@ -1990,18 +2027,24 @@ mod tests {
             positions,
             triangles,
         };
+        // Every bit, but a NaN's sign and payload: LLVM's arithmetic does not fix which
+        // operand's NaN an operation returns, and NaN corners never pass validation.
         let bits = |q: &TriangleQuantities| {
+            let f64_bits = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
+            let f32_bits = |x: f32| if x.is_nan() { u32::MAX } else { x.to_bits() };
             (
                 q.vertices,
-                q.cot.map(f64::to_bits),
-                q.area.map(f64::to_bits),
-                q.cross.to_array().map(f32::to_bits),
+                q.cot.map(f64_bits),
+                q.area.map(f64_bits),
+                q.cross.to_array().map(f32_bits),
             )
         };
         let (mut kept, mut flat) = (0, 0);
-        for p in mesh.triangles.chunks_exact(2) {
-            let pair = quantities_pair(&mesh, p[0], p[1]);
-            for (q, &t) in pair.iter().zip(p) {
+        for p in mesh.triangles.chunks_exact(4) {
+            let t = [p[0], p[1], p[2], p[3]];
+            // SAFETY: AVX, checked at the test's start.
+            let quad = unsafe { quad::quantities_quad(&mesh, t) };
+            for (q, &t) in quad.iter().zip(p) {
                 let one = quantities(&mesh, t);
                 assert_eq!(bits(q), bits(&one), "triangle {t:?}");
                 if one.cot == [0.0; 3] {
@@ -2014,11 +2057,12 @@ mod tests {
         assert!(kept > 5_000 && flat > 1_000, "{kept} kept, {flat} flat");
         let swept = |k: usize| quantities(&mesh, mesh.triangles[k]).cot == [0.0; 3];
         assert!(swept(0) && !swept(199), "the sweep crosses the flat test");
-        // The mesh's records, made in pairs, are those made one at a time.
+        // The mesh's records, made four at a time, are those made one at a time (the
+        // last `m % 4` one at a time too).
         let mut tg = TriangleGeometry {
             triangles: Vec::new(),
         };
-        for m in [0, 1, 2, 7, mesh.triangles.len()] {
+        for m in [0, 1, 2, 3, 4, 5, 7, 8, mesh.triangles.len()] {
             tg.fill(&mesh, m, |k| k, false);
             let each: Vec<_> = mesh.triangles[..m]
                 .iter()
