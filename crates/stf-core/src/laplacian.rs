@@ -1479,7 +1479,49 @@ fn unit_or_zero(v: Vec3) -> Vec3 {
 /// triangles (capped at [`FAN_MAX`]) are first tried as a [`Fan`], rows of at most
 /// `limits.stack` (capped at [`STACK_ROW_MAX`]) merged in a [`StackRow`], the others by a
 /// sort. Every path gives the same rows, bit for bit.
+///
+/// Where the processor has AVX2, the gather runs compiled for it (ARCHITECTURE.md D29).
 fn gather_rows<'q>(
+    vt: &VertexTriangles,
+    quantities: &impl Fn(u32) -> &'q TriangleQuantities,
+    vs: impl Iterator<Item = usize>,
+    key: &impl Fn(u32) -> u32,
+    parts: Parts<'_>,
+    limits: MergeLimits,
+    out: &mut Rows,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        unsafe { gather_rows_avx2(vt, quantities, vs, key, parts, limits, out) };
+        return;
+    }
+    gather_rows_as_built(vt, quantities, vs, key, parts, limits, out)
+}
+
+/// [`gather_rows_as_built`] compiled for AVX2 (ARCHITECTURE.md D29): the same operations in
+/// the same order, so the same rows bit for bit, in VEX's three-operand encoding.
+///
+/// # Safety
+/// The processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gather_rows_avx2<'q>(
+    vt: &VertexTriangles,
+    quantities: &impl Fn(u32) -> &'q TriangleQuantities,
+    vs: impl Iterator<Item = usize>,
+    key: &impl Fn(u32) -> u32,
+    parts: Parts<'_>,
+    limits: MergeLimits,
+    out: &mut Rows,
+) {
+    gather_rows_as_built(vt, quantities, vs, key, parts, limits, out)
+}
+
+/// [`gather_rows`] as the build targets it (x86-64's baseline there), inlined into each of
+/// its two compilations.
+#[inline(always)]
+fn gather_rows_as_built<'q>(
     vt: &VertexTriangles,
     quantities: &impl Fn(u32) -> &'q TriangleQuantities,
     vs: impl Iterator<Item = usize>,
@@ -2320,6 +2362,37 @@ mod tests {
             assert_eq!(bits(&other.curvature), bits(&sort.curvature), "{what}");
             assert_eq!(bits(&other.areas), bits(&sort.areas), "{what}");
             assert_eq!(other.closed, sort.closed, "{what}");
+        }
+        // Compiled for AVX2 where the processor has it (D29), the gather gives the rows
+        // of the gather as built, on each path.
+        for (fan, stack) in [
+            (FAN_MAX, 0),
+            (0, usize::MAX),
+            (0, 0),
+            (FAN_MAX, STACK_ROW_MAX),
+        ] {
+            let mut built = Rows::with_room(n, Parts::all(&m));
+            let limits = MergeLimits { fan, stack };
+            gather_rows_as_built(&vt, &at, 0..n, &|j| j, Parts::all(&m), limits, &mut built);
+            let run = rows(fan, stack);
+            let what = format!("fan {fan}, stack {stack}");
+            assert_eq!(run.lens, built.lens, "{what}");
+            assert_eq!(run.nbrs, built.nbrs, "{what}");
+            assert_eq!(bits(&run.weights), bits(&built.weights), "{what}");
+            assert_eq!(bits(&run.diffusion), bits(&built.diffusion), "{what}");
+            assert_eq!(bits(&run.curvature), bits(&built.curvature), "{what}");
+            assert_eq!(bits(&run.areas), bits(&built.areas), "{what}");
+            assert_eq!(run.closed, built.closed, "{what}");
+            let normal_bits = |v: &[Vec3]| {
+                v.iter()
+                    .map(|x| x.to_array().map(f32::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(
+                normal_bits(&run.normals),
+                normal_bits(&built.normals),
+                "{what}"
+            );
         }
         assert!(!search.closed[a as usize] && search.closed[m.triangles[5][2] as usize]);
         // Rows ascend by neighbour, and the apex's has its 40 rim vertices.
