@@ -1500,7 +1500,9 @@ fn gather_rows<'q>(
 }
 
 /// [`gather_rows_as_built`] compiled for AVX2 (ARCHITECTURE.md D29): the same operations in
-/// the same order, so the same rows bit for bit, in VEX's three-operand encoding.
+/// the same order, so the same rows bit for bit, in VEX's three-operand encoding. Its
+/// arguments are [`gather_rows`]' one by one, not in a struct, whose references LLVM
+/// would not know to be unaliased (+0.41M instructions on frame 30).
 ///
 /// # Safety
 /// The processor has AVX2.
