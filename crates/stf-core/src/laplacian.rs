@@ -2319,6 +2319,24 @@ mod tests {
             && bits(&a.curvature) == bits(&b.curvature)
     }
 
+    /// Rows `a` equal `b` entry for entry and bit for bit, `what` naming them if not.
+    fn assert_same_rows(a: &Rows, b: &Rows, what: &str) {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let vec_bits = |v: &[Vec3]| {
+            v.iter()
+                .map(|x| x.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(a.lens, b.lens, "{what}");
+        assert_eq!(a.nbrs, b.nbrs, "{what}");
+        assert_eq!(bits(&a.weights), bits(&b.weights), "{what}");
+        assert_eq!(bits(&a.diffusion), bits(&b.diffusion), "{what}");
+        assert_eq!(bits(&a.curvature), bits(&b.curvature), "{what}");
+        assert_eq!(bits(&a.areas), bits(&b.areas), "{what}");
+        assert_eq!(vec_bits(&a.normals), vec_bits(&b.normals), "{what}");
+        assert_eq!(a.closed, b.closed, "{what}");
+    }
+
     #[test]
     fn merging_as_a_fan_by_search_and_by_sort_give_the_same_rows() {
         // A sphere with a third and a fourth face on one edge (summed in incidence order
@@ -2355,15 +2373,8 @@ mod tests {
             out
         };
         let (fan, search, sort) = (rows(FAN_MAX, 0), rows(0, usize::MAX), rows(0, 0));
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for (other, what) in [(&fan, "fan"), (&search, "table")] {
-            assert_eq!(other.lens, sort.lens, "{what}");
-            assert_eq!(other.nbrs, sort.nbrs, "{what}");
-            assert_eq!(bits(&other.weights), bits(&sort.weights), "{what}");
-            assert_eq!(bits(&other.diffusion), bits(&sort.diffusion), "{what}");
-            assert_eq!(bits(&other.curvature), bits(&sort.curvature), "{what}");
-            assert_eq!(bits(&other.areas), bits(&sort.areas), "{what}");
-            assert_eq!(other.closed, sort.closed, "{what}");
+            assert_same_rows(other, &sort, what);
         }
         // Compiled for AVX2 where the processor has it (D29), the gather gives the rows
         // of the gather as built, on each path.
@@ -2376,24 +2387,10 @@ mod tests {
             let mut built = Rows::with_room(n, Parts::all(&m));
             let limits = MergeLimits { fan, stack };
             gather_rows_as_built(&vt, &at, 0..n, &|j| j, Parts::all(&m), limits, &mut built);
-            let run = rows(fan, stack);
-            let what = format!("fan {fan}, stack {stack}");
-            assert_eq!(run.lens, built.lens, "{what}");
-            assert_eq!(run.nbrs, built.nbrs, "{what}");
-            assert_eq!(bits(&run.weights), bits(&built.weights), "{what}");
-            assert_eq!(bits(&run.diffusion), bits(&built.diffusion), "{what}");
-            assert_eq!(bits(&run.curvature), bits(&built.curvature), "{what}");
-            assert_eq!(bits(&run.areas), bits(&built.areas), "{what}");
-            assert_eq!(run.closed, built.closed, "{what}");
-            let normal_bits = |v: &[Vec3]| {
-                v.iter()
-                    .map(|x| x.to_array().map(f32::to_bits))
-                    .collect::<Vec<_>>()
-            };
-            assert_eq!(
-                normal_bits(&run.normals),
-                normal_bits(&built.normals),
-                "{what}"
+            assert_same_rows(
+                &rows(fan, stack),
+                &built,
+                &format!("fan {fan}, stack {stack}"),
             );
         }
         assert!(!search.closed[a as usize] && search.closed[m.triangles[5][2] as usize]);
