@@ -1152,7 +1152,7 @@ const MERGE: MergeLimits = MergeLimits {
 /// its own, instead of through a [`StackRow`]'s table and insertion sort. A star that is
 /// not such a fan (a boundary, a non-manifold edge, a flipped face) is said so, and merged
 /// by the table after.
-struct Fan {
+struct Fan<L> {
     len: usize,
     /// Each triangle's corner before the vertex, and half the cotangent opposite it.
     first: [u32; FAN_MAX],
@@ -1161,20 +1161,20 @@ struct Fan {
     /// in the lanes past `len` (so that a neighbour of that index matches a lane past the
     /// star, and the star is merged by the table); built in registers, not stored and
     /// loaded back (a vector load of lanes just stored one by one waits on the stores).
-    second: Lanes,
+    second: L,
     second_w: [f64; FAN_MAX],
     /// The row, ascending by key, once matched.
     nbrs: [u32; FAN_MAX],
     weights: [f64; FAN_MAX],
 }
 
-impl Fan {
+impl<L: EightLanes> Fan<L> {
     fn new() -> Self {
         Fan {
             len: 0,
             first: [0; FAN_MAX],
             first_w: [0.0; FAN_MAX],
-            second: Lanes::filled(u32::MAX - 1),
+            second: L::filled(u32::MAX - 1),
             second_w: [0.0; FAN_MAX],
             nbrs: [0; FAN_MAX],
             weights: [0.0; FAN_MAX],
@@ -1184,7 +1184,7 @@ impl Fan {
     /// Empties the star.
     #[inline(always)]
     fn clear(&mut self) {
-        self.second = Lanes::filled(u32::MAX - 1);
+        self.second = L::filled(u32::MAX - 1);
         self.len = 0;
     }
 
@@ -1213,7 +1213,7 @@ impl Fan {
         // Each first neighbour is some triangle's second one, a different one for each.
         let (mut covered, mut sum, mut found) = (0u32, 0u32, true);
         let mut partner = [0u32; FAN_MAX];
-        let mut keys = Lanes::filled(u32::MAX);
+        let mut keys = L::filled(u32::MAX);
         for k in 0..len {
             let m = self.second.equal(self.first[k]);
             found &= m != 0;
@@ -1242,9 +1242,21 @@ impl Fan {
     }
 }
 
-/// Eight `u32` compared with one at a time: in two SSE2 vectors on x86-64 (part of its
-/// baseline), in an array elsewhere. Values are pushed in at lane 0, the others moving up
-/// a lane and the one in lane 7 dropped.
+/// Eight `u32` compared with one at a time. Values are pushed in at lane 0, the others
+/// moving up a lane and the one in lane 7 dropped.
+trait EightLanes: Copy {
+    /// Every lane `x`.
+    fn filled(x: u32) -> Self;
+    /// `x` into lane 0, the others up a lane.
+    fn push(&mut self, x: u32);
+    /// Bit i set where lane i is `x`.
+    fn equal(&self, x: u32) -> u32;
+    /// The lanes below `x`.
+    fn below(&self, x: u32) -> u32;
+}
+
+/// [`EightLanes`] in two SSE2 vectors on x86-64 (part of its baseline), in an array
+/// elsewhere.
 #[derive(Clone, Copy)]
 struct Lanes {
     #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
@@ -1254,8 +1266,7 @@ struct Lanes {
 }
 
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-impl Lanes {
-    /// Every lane `x`.
+impl EightLanes for Lanes {
     #[inline(always)]
     fn filled(x: u32) -> Lanes {
         use std::arch::x86_64::_mm_set1_epi32;
@@ -1264,7 +1275,6 @@ impl Lanes {
         Lanes { v: [v, v] }
     }
 
-    /// `x` into lane 0, the others up a lane.
     #[inline(always)]
     fn push(&mut self, x: u32) {
         use std::arch::x86_64::*;
@@ -1278,7 +1288,6 @@ impl Lanes {
         };
     }
 
-    /// Bit i set where lane i is `x`.
     #[inline(always)]
     fn equal(&self, x: u32) -> u32 {
         use std::arch::x86_64::*;
@@ -1293,7 +1302,6 @@ impl Lanes {
         (lo | hi << 4) as u32
     }
 
-    /// The lanes below `x`.
     #[inline(always)]
     fn below(&self, x: u32) -> u32 {
         use std::arch::x86_64::*;
@@ -1306,36 +1314,88 @@ impl Lanes {
             let hi = _mm_cmpgt_epi32(x, _mm_xor_si128(self.v[1], bias));
             _mm_movemask_ps(_mm_castsi128_ps(lo)) | _mm_movemask_ps(_mm_castsi128_ps(hi)) << 4
         };
-        // Bits set in each byte: one load, where x86-64's baseline has no `popcnt`.
-        const BITS_SET: [u8; 256] = {
-            let mut t = [0u8; 256];
-            let mut i = 0;
-            while i < 256 {
-                t[i] = (i as u32).count_ones() as u8;
-                i += 1;
-            }
-            t
+        u32::from(BITS_SET[(m & 0xff) as usize])
+    }
+}
+
+/// Bits set in each byte: one load, where x86-64's baseline has no `popcnt`.
+#[cfg(target_arch = "x86_64")]
+const BITS_SET: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = (i as u32).count_ones() as u8;
+        i += 1;
+    }
+    t
+};
+
+/// [`EightLanes`] in one AVX2 vector, each lane's top bit flipped (so that AVX2's signed
+/// comparison orders them as unsigned), for the gather compiled for AVX2 (ARCHITECTURE.md
+/// D29). Only [`gather_rows_avx2`], which runs where the processor has AVX2, makes one.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Lanes256 {
+    v: std::arch::x86_64::__m256i,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl EightLanes for Lanes256 {
+    #[inline(always)]
+    fn filled(x: u32) -> Lanes256 {
+        use std::arch::x86_64::_mm256_set1_epi32;
+        // SAFETY: a `Lanes256` is made only where the processor has AVX2 (its docs).
+        let v = unsafe { _mm256_set1_epi32((x ^ 0x8000_0000) as i32) };
+        Lanes256 { v }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, x: u32) {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `Lanes256::filled`.
+        self.v = unsafe {
+            let up = _mm256_permutevar8x32_epi32(self.v, _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6));
+            let x = _mm256_castsi128_si256(_mm_cvtsi32_si128((x ^ 0x8000_0000) as i32));
+            _mm256_blend_epi32::<1>(up, x)
+        };
+    }
+
+    #[inline(always)]
+    fn equal(&self, x: u32) -> u32 {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `Lanes256::filled`.
+        let m = unsafe {
+            let x = _mm256_set1_epi32((x ^ 0x8000_0000) as i32);
+            _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(self.v, x)))
+        };
+        m as u32
+    }
+
+    #[inline(always)]
+    fn below(&self, x: u32) -> u32 {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `Lanes256::filled`.
+        let m = unsafe {
+            let x = _mm256_set1_epi32((x ^ 0x8000_0000) as i32);
+            _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(x, self.v)))
         };
         u32::from(BITS_SET[(m & 0xff) as usize])
     }
 }
 
 #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
-impl Lanes {
-    /// Every lane `x`.
+impl EightLanes for Lanes {
     #[inline(always)]
     fn filled(x: u32) -> Lanes {
         Lanes { v: [x; FAN_MAX] }
     }
 
-    /// `x` into lane 0, the others up a lane.
     #[inline(always)]
     fn push(&mut self, x: u32) {
         self.v.copy_within(0..FAN_MAX - 1, 1);
         self.v[0] = x;
     }
 
-    /// Bit i set where lane i is `x`.
     #[inline(always)]
     fn equal(&self, x: u32) -> u32 {
         let mut m = 0u32;
@@ -1345,7 +1405,6 @@ impl Lanes {
         m
     }
 
-    /// The lanes below `x`.
     #[inline(always)]
     fn below(&self, x: u32) -> u32 {
         self.v.iter().map(|&y| u32::from(y < x)).sum()
@@ -1496,7 +1555,7 @@ fn gather_rows<'q>(
         unsafe { gather_rows_avx2(vt, quantities, vs, key, parts, limits, out) };
         return;
     }
-    gather_rows_as_built(vt, quantities, vs, key, parts, limits, out)
+    gather_rows_as_built::<Lanes>(vt, quantities, vs, key, parts, limits, out)
 }
 
 /// [`gather_rows_as_built`] compiled for AVX2 (ARCHITECTURE.md D29): the same operations in
@@ -1517,13 +1576,13 @@ unsafe fn gather_rows_avx2<'q>(
     limits: MergeLimits,
     out: &mut Rows,
 ) {
-    gather_rows_as_built(vt, quantities, vs, key, parts, limits, out)
+    gather_rows_as_built::<Lanes256>(vt, quantities, vs, key, parts, limits, out)
 }
 
-/// [`gather_rows`] as the build targets it (x86-64's baseline there), inlined into each of
-/// its two compilations.
+/// [`gather_rows`] as the build targets it (x86-64's baseline there), its fans' corners in
+/// lanes `L`, inlined into each of its two compilations.
 #[inline(always)]
-fn gather_rows_as_built<'q>(
+fn gather_rows_as_built<'q, L: EightLanes>(
     vt: &VertexTriangles,
     quantities: &impl Fn(u32) -> &'q TriangleQuantities,
     vs: impl Iterator<Item = usize>,
@@ -1535,7 +1594,7 @@ fn gather_rows_as_built<'q>(
     let fan_max = limits.fan.min(FAN_MAX);
     let stack_max = limits.stack.min(STACK_ROW_MAX);
     let mut stack = StackRow::new();
-    let mut fan = Fan::new();
+    let mut fan = Fan::<L>::new();
     let mut row: Vec<RowEntry> = Vec::new();
     let mut faces: Vec<RowEntry> = Vec::new();
     for v in vs {
@@ -1731,13 +1790,15 @@ impl DiffusionOperator<'_> {
         }
         let ascending = offsets.windows(2).all(|w| w[0] <= w[1]);
         let nnz = offsets.last().map_or(0, |&o| o as usize);
-        if !ascending
-            || nnz > self.adjacency.neighbors.len()
-            || nnz > self.weights.len()
-            || self.adjacency.neighbors[..nnz]
-                .iter()
-                .any(|&j| j as usize >= n)
-        {
+        if !ascending || nnz > self.adjacency.neighbors.len() || nnz > self.weights.len() {
+            return None;
+        }
+        // The largest neighbour, not a search for one past n: a fold without an early
+        // exit is made vectors (0.45M fewer instructions on `drop`'s frame 30).
+        let largest = self.adjacency.neighbors[..nnz]
+            .iter()
+            .fold(0u32, |m, &j| m.max(j));
+        if nnz > 0 && largest as usize >= n {
             return None;
         }
         Some(CheckedRows {
@@ -2116,6 +2177,55 @@ mod tests {
         }
     }
 
+    /// Each kind of [`EightLanes`] holds what an array shifted by hand holds, and finds
+    /// the same lanes equal to and below a value, on values around the top bit (which
+    /// [`Lanes256`] flips) and the ends of `u32`.
+    #[test]
+    fn eight_lanes_are_an_array_shifted_by_hand() {
+        fn check<L: EightLanes>() {
+            let mut rng = crate::synth::SplitMix64(77);
+            let edges = [
+                0,
+                1,
+                0x7fff_ffff,
+                0x8000_0000,
+                0x8000_0001,
+                u32::MAX - 1,
+                u32::MAX,
+            ];
+            let value = |r: &mut crate::synth::SplitMix64| match r.next_u64() % 3 {
+                0 => edges[(r.next_u64() % 7) as usize],
+                1 => (r.next_u64() % 10) as u32,
+                _ => r.next_u64() as u32,
+            };
+            for round in 0..2000 {
+                let fill = value(&mut rng);
+                let (mut lanes, mut model) = (L::filled(fill), [fill; FAN_MAX]);
+                for _ in 0..rng.next_u64() % 12 {
+                    let x = value(&mut rng);
+                    lanes.push(x);
+                    model.copy_within(0..FAN_MAX - 1, 1);
+                    model[0] = x;
+                }
+                for _ in 0..8 {
+                    let x = match rng.next_u64() % 2 {
+                        0 => model[(rng.next_u64() % 8) as usize],
+                        _ => value(&mut rng),
+                    };
+                    let equal = (0..FAN_MAX).fold(0, |m, i| m | u32::from(model[i] == x) << i);
+                    let below = model.iter().filter(|&&y| y < x).count() as u32;
+                    assert_eq!(lanes.equal(x), equal, "round {round}, {model:?} = {x}");
+                    assert_eq!(lanes.below(x), below, "round {round}, {model:?} < {x}");
+                }
+            }
+        }
+        check::<Lanes>();
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            check::<Lanes256>();
+        }
+    }
+
     #[test]
     fn a_fan_is_matched_exactly_where_it_is_closed_and_gives_the_table_s_row() {
         // Random stars of up to 8 triangles over few neighbours (so that corners repeat,
@@ -2125,9 +2235,19 @@ mod tests {
         // vertex is the corner after it of one other triangle (and is not that neighbour
         // in a star of fewer than 8), and then its row is the table's, sorted, with two
         // faces to each entry.
+        // With the lanes of each build, and those of the gather compiled for AVX2 where
+        // the processor has it.
+        fans_are_matched_where_closed::<Lanes>();
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            fans_are_matched_where_closed::<Lanes256>();
+        }
+    }
+
+    fn fans_are_matched_where_closed<L: EightLanes>() {
         let mut rng = crate::synth::SplitMix64(2027);
         let mut next = |m: u64| rng.next_u64() % m;
-        let mut fan = Fan::new();
+        let mut fan = Fan::<L>::new();
         let mut stack = StackRow::new();
         let key = |j: u32| j.wrapping_mul(2_654_435_761) ^ 0x5555;
         let (mut matched, mut refused) = (0, 0);
@@ -2386,7 +2506,8 @@ mod tests {
         ] {
             let mut built = Rows::with_room(n, Parts::all(&m));
             let limits = MergeLimits { fan, stack };
-            gather_rows_as_built(&vt, &at, 0..n, &|j| j, Parts::all(&m), limits, &mut built);
+            let (vs, key) = (0..n, &|j| j);
+            gather_rows_as_built::<Lanes>(&vt, &at, vs, key, Parts::all(&m), limits, &mut built);
             assert_same_rows(
                 &rows(fan, stack),
                 &built,

@@ -25,7 +25,9 @@ use crate::mesh::{TriMesh, VertexAdjacency};
 /// vertex; the lists are then filled in one ascending pass over the labels, so they come
 /// out sorted without a sort.
 pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
-    const NONE: u32 = u32::MAX;
+    // Component k is labelled k + 1, so that the labels start as zeros, which the
+    // allocator gives without writing them.
+    const NONE: u32 = 0;
     let n = adj.vertex_count();
     let mut label = vec![NONE; n];
     let mut sizes: Vec<usize> = Vec::new();
@@ -34,8 +36,8 @@ pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
         if label[s] != NONE || !r.contains(s) {
             continue;
         }
-        // Fewer than u32::MAX components: vertex indices are u32.
-        let k = sizes.len() as u32;
+        // Fewer than u32::MAX components (vertex indices are u32): k + 1 does not wrap.
+        let k = sizes.len() as u32 + 1;
         label[s] = k;
         stack.push(s as u32);
         let mut size = 0;
@@ -52,7 +54,7 @@ pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
     }
     let mut out: Vec<Vec<u32>> = sizes.iter().map(|&s| Vec::with_capacity(s)).collect();
     for (v, &k) in label.iter().enumerate() {
-        if let Some(c) = out.get_mut(k as usize) {
+        if let Some(c) = out.get_mut((k as usize).wrapping_sub(1)) {
             c.push(v as u32);
         }
     }
@@ -104,19 +106,20 @@ pub(crate) fn frame_features_renumbered(
         .collect();
     let mut volume = vec![0f64; comps.len()];
     if closed.iter().any(|&c| c) {
-        let mut label = vec![u32::MAX; mesh.vertex_count()];
+        // Component k's vertices labelled k + 1, as in `components`.
+        let mut label = vec![0u32; mesh.vertex_count()];
         for (k, c) in comps.iter().enumerate() {
             if closed[k] {
                 for &v in c {
-                    label[v as usize] = k as u32;
+                    label[v as usize] = k as u32 + 1;
                 }
             }
         }
         for (t, tri) in mesh.triangles.iter().enumerate() {
             let k = label[tri[0] as usize];
-            if k != u32::MAX {
+            if k != 0 {
                 let [a, b, c] = mesh.corners(t).map(|p| p.as_dvec3());
-                volume[k as usize] += a.dot(b.cross(c)) / 6.0;
+                volume[k as usize - 1] += a.dot(b.cross(c)) / 6.0;
             }
         }
     }

@@ -70,9 +70,7 @@ impl VertexTriangles {
         // where row v starts; filling the row moves it to the row's end, which is where
         // row v + 1 starts: the offsets are then in place, without a second array of the
         // frame's size (which the kernel mapped and zeroed for every frame).
-        let mut cursor = spare.offsets;
-        cursor.clear();
-        cursor.resize(n + 2, 0);
+        let mut cursor = zeroed(spare.offsets, n + 2);
         for t in &mesh.triangles {
             for &v in t {
                 cursor[v as usize + 2] += 1;
@@ -81,9 +79,8 @@ impl VertexTriangles {
         for i in 0..=n {
             cursor[i + 1] += cursor[i];
         }
-        let mut triangles = spare.triangles;
-        triangles.clear();
-        triangles.resize(cursor[n + 1] as usize, 0);
+        // Every entry is written below, so that the spare's are not cleared first.
+        let mut triangles = sized(spare.triangles, cursor[n + 1] as usize);
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
                 let c = &mut cursor[v as usize + 1];
@@ -103,6 +100,29 @@ impl VertexTriangles {
     pub fn of(&self, v: usize) -> &[u32] {
         &self.triangles[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
+}
+
+/// `len` zeros, in `spare` where it has room; else in a fresh array, which the allocator
+/// gives zeroed without writing it (a frame's first, or one larger than the last).
+fn zeroed(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
+    if spare.capacity() < len {
+        drop(spare);
+        return vec![0; len];
+    }
+    spare.clear();
+    spare.resize(len, 0);
+    spare
+}
+
+/// `len` values, the first of `spare`'s kept as they are (to be overwritten), zeros after.
+fn sized(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
+    if spare.capacity() < len {
+        drop(spare);
+        return vec![0; len];
+    }
+    spare.truncate(len);
+    spare.resize(len, 0);
+    spare
 }
 
 /// Vertex → neighbouring vertices (the paper's `neib`, Eq. 9), sorted per row.
@@ -248,8 +268,10 @@ mod tests {
         // they are high (sorted). The oracle collects and sorts.
         let mut rng = crate::synth::SplitMix64(7);
         let mut spare = VertexTriangles::default();
-        for n in [600u32, 40, 900] {
-            let triangles: Vec<[u32; 3]> = (0..400)
+        // Fewer and more triangles than the mesh before, so that the arrays carried over
+        // hold values to be overwritten, or are too small.
+        for (n, faces) in [(600u32, 700), (40, 400), (900, 900), (300, 100)] {
+            let triangles: Vec<[u32; 3]> = (0..faces)
                 .map(|_| {
                     let mut r = || (rng.next_u64() % n as u64) as u32;
                     [r(), r(), r()]
