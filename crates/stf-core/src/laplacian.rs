@@ -1507,8 +1507,7 @@ fn push_row(
         let c = normal.dot(d.as_vec3());
         out.curvature.push(if c.is_finite() { c } else { 0.0 });
     }
-    // Positive and finite, in two comparisons (`is_finite` is a dozen instructions).
-    if positive > 0.0 && positive < f64::INFINITY {
+    if positive_and_finite(positive) {
         out.diffusion
             .extend(row.map(|e| ((e.1 as f32).max(0.0) as f64 / positive) as f32));
     } else {
@@ -1522,15 +1521,25 @@ fn push_row(
 }
 
 /// `v.normalize_or_zero()`, bit for bit, its test of the reciprocal length (finite and
-/// positive) made in two comparisons.
+/// positive) made on its bits ([`positive_and_finite`]).
 #[inline(always)]
 fn unit_or_zero(v: Vec3) -> Vec3 {
     let rcp = 1.0 / v.length();
-    if rcp > 0.0 && rcp < f32::INFINITY {
+    // As `positive_and_finite`: the positive finite `f32` are the bits 1 to `f32::MAX`'s.
+    if rcp.to_bits().wrapping_sub(1) < f32::MAX.to_bits() {
         v * rcp
     } else {
         Vec3::ZERO
     }
+}
+
+/// `x > 0 && x < ∞` in one comparison of its bits: the positive finite `f64` are those
+/// whose bits are 1 (the least subnormal) to `f64::MAX`'s, and 0, the negatives (sign bit
+/// set), ∞ and the NaNs are all outside. Written as two comparisons of floats, LLVM made
+/// them an `is_finite` of a dozen integer instructions and a sign test.
+#[inline(always)]
+fn positive_and_finite(x: f64) -> bool {
+    x.to_bits().wrapping_sub(1) < f64::MAX.to_bits()
 }
 
 /// The rows of the vertices `vs`, ascending by `key` of the neighbour, their triangles'
@@ -2345,6 +2354,34 @@ mod tests {
                 b.to_array().map(f32::to_bits),
                 "{v}"
             );
+        }
+    }
+
+    /// The test on the bits is `x > 0 && x < ∞` on every kind of `f64`: zeros, subnormals,
+    /// the ends of the normal range, infinities and NaNs of either sign, and random bits.
+    #[test]
+    fn positive_and_finite_is_the_two_comparisons() {
+        let special = [
+            0.0,
+            -0.0,
+            f64::from_bits(1),
+            -f64::from_bits(1),
+            f64::MIN_POSITIVE,
+            1.0,
+            -1.0,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::from_bits(u64::MAX),
+        ];
+        let mut rng = crate::synth::SplitMix64(11);
+        let random = (0..100_000).map(|_| f64::from_bits(rng.next_u64()));
+        for x in special.into_iter().chain(random) {
+            assert_eq!(positive_and_finite(x), x > 0.0 && x < f64::INFINITY, "{x:e}");
         }
     }
 
