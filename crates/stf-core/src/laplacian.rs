@@ -1802,12 +1802,8 @@ impl DiffusionOperator<'_> {
         if !ascending || nnz > self.adjacency.neighbors.len() || nnz > self.weights.len() {
             return None;
         }
-        // The largest neighbour, not a search for one past n: a fold without an early
-        // exit is made vectors (0.45M fewer instructions on `drop`'s frame 30).
-        let largest = self.adjacency.neighbors[..nnz]
-            .iter()
-            .fold(0u32, |m, &j| m.max(j));
-        if nnz > 0 && largest as usize >= n {
+        // The largest neighbour, not a search for one past n (D30).
+        if nnz > 0 && crate::scan::largest(&self.adjacency.neighbors[..nnz]) as usize >= n {
             return None;
         }
         Some(CheckedRows {
@@ -2381,7 +2377,11 @@ mod tests {
         let mut rng = crate::synth::SplitMix64(11);
         let random = (0..100_000).map(|_| f64::from_bits(rng.next_u64()));
         for x in special.into_iter().chain(random) {
-            assert_eq!(positive_and_finite(x), x > 0.0 && x < f64::INFINITY, "{x:e}");
+            assert_eq!(
+                positive_and_finite(x),
+                x > 0.0 && x < f64::INFINITY,
+                "{x:e}"
+            );
         }
     }
 

@@ -48,6 +48,7 @@ pub mod notice;
 pub mod partial;
 pub mod preview;
 pub mod project;
+mod scan;
 #[cfg(test)]
 #[path = "../tests/support/scratch.rs"]
 mod scratch;

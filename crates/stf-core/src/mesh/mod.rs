@@ -115,13 +115,7 @@ pub const COORDINATE_LIMIT: f32 = 1e9;
 /// early exit (which vectorises), the faces looked at only where one is.
 fn any_index_from(triangles: &[[u32; 3]], n: usize) -> bool {
     match u32::try_from(n) {
-        Ok(n) => {
-            triangles
-                .as_flattened()
-                .iter()
-                .fold(0u32, |any, &v| any | u32::from(v >= n))
-                != 0
-        }
+        Ok(n) => !triangles.is_empty() && crate::scan::largest(triangles.as_flattened()) >= n,
         Err(_) => false,
     }
 }
@@ -131,10 +125,7 @@ fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     // The bits of |x| order like |x|, with infinities and NaNs above every finite value:
     // one maximum without an early exit (which vectorises) says whether any is out of
     // range, and only then is the first one looked for.
-    let largest = positions
-        .iter()
-        .flat_map(|p| p.to_array())
-        .fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
+    let largest = crate::scan::largest_magnitude_bits(positions);
     if largest <= COORDINATE_LIMIT.to_bits() {
         return Ok(());
     }
@@ -234,7 +225,7 @@ impl TriMesh {
         let before = triangles.len();
         let distinct = |t: &[u32; 3]| t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
         // Looked for first: `retain` moves every face even where none is dropped.
-        if !triangles.iter().all(distinct) {
+        if crate::scan::any_repeated_vertex(&triangles) {
             triangles.retain(distinct);
         }
         let repairs = Repairs {
