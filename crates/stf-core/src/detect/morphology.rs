@@ -129,14 +129,16 @@ fn by_definition(adj: &VertexAdjacency, r: &Region, k: usize, dilation: bool) ->
 }
 
 /// `passes` passes each setting to `value` the flags of the neighbours of the vertices the
-/// pass before set (`last` for the first) that are not `value` yet.
+/// pass before set (`last` for the first) that are not `value` yet. Returns the vertices
+/// the last pass that set any set (`last` where none did): the only ones that can have a
+/// neighbour not `value`, the neighbours of the others having been set by the pass after.
 fn spread(
     adj: &VertexAdjacency,
     mask: &mut [bool],
     mut last: Vec<u32>,
     passes: usize,
     value: bool,
-) {
+) -> Vec<u32> {
     for _ in 0..passes {
         let mut changed = Vec::new();
         for &v in &last {
@@ -152,6 +154,7 @@ fn spread(
         }
         last = changed;
     }
+    last
 }
 
 /// Eq. 10 applied k times: `ero(R) = R \ ∂R`.
@@ -167,17 +170,27 @@ pub fn erode(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
         return done;
     }
     let n = adj.vertex_count();
-    let mut mask = mask_of(r, n);
+    let mask = mask_of(r, n);
+    Region::from_mask(eroded(adj, mask, 0..n as u32, k))
+}
+
+/// Eq. 10 applied k ≥ 1 times to the region `mask` of `adj`'s vertex count, whose
+/// vertices with a neighbour outside it are all among `candidates`.
+fn eroded(
+    adj: &VertexAdjacency,
+    mut mask: Vec<bool>,
+    candidates: impl Iterator<Item = u32>,
+    k: usize,
+) -> Vec<bool> {
     let inside = |mask: &[bool], w: u32| mask.get(w as usize).copied().unwrap_or(false);
-    let border: Vec<u32> = (0..n)
-        .filter(|&v| mask[v] && adj.of(v).iter().any(|&w| !inside(&mask, w)))
-        .map(|v| v as u32)
+    let border: Vec<u32> = candidates
+        .filter(|&v| inside(&mask, v) && adj.of(v as usize).iter().any(|&w| !inside(&mask, w)))
         .collect();
     for &v in &border {
         mask[v as usize] = false;
     }
     spread(adj, &mut mask, border, k - 1, false);
-    Region::from_mask(mask)
+    mask
 }
 
 /// Eq. 11 (made extensive, see the module docs) applied k times.
@@ -193,10 +206,16 @@ pub fn dilate(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
     if let Some(done) = by_definition(adj, r, k, true) {
         return done;
     }
+    Region::from_mask(dilated_with_rim(adj, r, k).0)
+}
+
+/// [`dilate`]'s flags and the vertices of the result that can have a neighbour outside it
+/// (see [`spread`]), for k ≥ 1 and a region of at most `adj`'s vertex count.
+fn dilated_with_rim(adj: &VertexAdjacency, r: &Region, k: usize) -> (Vec<bool>, Vec<u32>) {
     let mut mask = mask_of(r, adj.vertex_count());
     let members: Vec<u32> = r.vertices().collect();
-    spread(adj, &mut mask, members, k, true);
-    Region::from_mask(mask)
+    let rim = spread(adj, &mut mask, members, k, true);
+    (mask, rim)
 }
 
 /// Eq. 14: `dil^k(ero^k(R))`; removes parts thinner than about 2k rings.
@@ -205,8 +224,17 @@ pub fn open(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
 }
 
 /// Eq. 15: `ero^k(dil^k(R))`; fills gaps narrower than about 2k rings.
+///
+/// The erosion's first pass looks for the border of `dil^k(R)` only among the vertices the
+/// dilation's last pass added (or R's own, where it added none), not among all vertices:
+/// every other vertex of it has its whole one-ring inside (`neib` symmetric, as for
+/// [`erode`]). The same region as the two composed.
 pub fn close(adj: &VertexAdjacency, r: &Region, k: usize) -> Region {
-    erode(adj, &dilate(adj, r, k), k)
+    if k == 0 || r.vertex_count() > adj.vertex_count() {
+        return erode(adj, &dilate(adj, r, k), k);
+    }
+    let (mask, rim) = dilated_with_rim(adj, r, k);
+    Region::from_mask(eroded(adj, mask, rim.into_iter(), k))
 }
 
 #[cfg(test)]
@@ -232,6 +260,7 @@ mod tests {
             prop_assert!(r.is_subset_of(&d));
             prop_assert!(open(&adj, &r, k).is_subset_of(&r));
             prop_assert!(r.is_subset_of(&close(&adj, &r, k)));
+            prop_assert_eq!(close(&adj, &r, k), erode(&adj, &dilate(&adj, &r, k), k));
             // Duality.
             prop_assert_eq!(erode(&adj, &r, k), dilate(&adj, &r.complement(), k).complement());
             // Idempotence of opening and closing.
