@@ -770,7 +770,8 @@ impl Columns {
         offsets.push(0);
         Columns {
             offsets,
-            neighbors: emptied(spare.neighbors, nnz),
+            // The fan's lanes past the last row (`gather_rows_as_built`).
+            neighbors: emptied(spare.neighbors, nnz + FAN_MAX),
             weights: emptied(spare.weights, parts.weights_len(nnz)),
             diffusion_weights: emptied(spare.diffusion_weights, nnz),
             areas: emptied(spare.areas, n),
@@ -1466,9 +1467,10 @@ fn corners_from(tri: [u32; 3], v: usize) -> (usize, usize, usize) {
     }
 }
 
-/// Appends one finished row of vertex `v` (in its neighbours' key order) to `out`. Its
-/// sums first, then each column at once: pushed one entry at a time, the running sum
-/// waited on its own store and reload at every entry.
+/// Appends one finished row of vertex `v` (in its neighbours' key order) to `out`, its
+/// neighbours already appended (by the caller, which knows their array). Its sums first,
+/// then each column at once: pushed one entry at a time, the running sum waited on its
+/// own store and reload at every entry.
 #[inline(always)]
 fn push_row(
     out: &mut Rows,
@@ -1486,7 +1488,6 @@ fn push_row(
         positive += w.max(0.0);
         len += 1;
     }
-    out.nbrs.extend(row.clone().map(|e| e.0));
     if parts.weights {
         out.weights.extend(row.clone().map(|e| e.1 as f32));
     }
@@ -1620,6 +1621,13 @@ fn gather_rows_as_built<'q, L: EightLanes>(
                 normal += q.cross;
             }
             if let Some(len) = fan.matched_sorted(key) {
+                // All eight lanes copied, in a copy of known size, the ones past the row
+                // then cut: a copy of the row's length was a call of `memcpy` (0.3M
+                // instructions on frame 30). Room for the lanes past the last row is
+                // reserved (`Columns::reserved`).
+                let end = out.nbrs.len() + len;
+                out.nbrs.extend_from_slice(&fan.nbrs);
+                out.nbrs.truncate(end);
                 // Every entry of a closed fan has two faces.
                 let entries = fan.nbrs[..len]
                     .iter()
@@ -1649,6 +1657,7 @@ fn gather_rows_as_built<'q, L: EightLanes>(
                 .zip(&stack.weights[..len])
                 .zip(&stack.faces[..len])
                 .map(|((&j, &w), &c)| (j, w, c));
+            out.nbrs.extend(entries.clone().map(|e| e.0));
             push_row(out, v, entries, area, normal, parts);
             continue;
         }
@@ -1673,6 +1682,7 @@ fn gather_rows_as_built<'q, L: EightLanes>(
                 _ => row.push((j, w, 1)),
             }
         }
+        out.nbrs.extend(row.iter().map(|e| e.0));
         push_row(out, v, row.iter().copied(), area, normal, parts);
     }
 }

@@ -32,8 +32,10 @@ pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
     let mut label = vec![NONE; n];
     let mut sizes: Vec<usize> = Vec::new();
     let mut stack = Vec::new();
-    for s in 0..n {
-        if label[s] != NONE || !r.contains(s) {
+    let inside = &r.mask()[..n.min(r.vertex_count())];
+    for (s, &seed) in inside.iter().enumerate() {
+        // The region's flag first: most vertices are outside it.
+        if !seed || label[s] != NONE {
             continue;
         }
         // Fewer than u32::MAX components (vertex indices are u32): k + 1 does not wrap.

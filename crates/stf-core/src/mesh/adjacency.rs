@@ -70,11 +70,21 @@ impl VertexTriangles {
         // where row v starts; filling the row moves it to the row's end, which is where
         // row v + 1 starts: the offsets are then in place, without a second array of the
         // frame's size (which the kernel mapped and zeroed for every frame).
+        // Checked once, for the unchecked loops below (ARCHITECTURE.md D31): every vertex
+        // in range, and the corners (so every count and running sum) within u32.
+        let corners = mesh.triangles.as_flattened();
+        assert!(
+            corners.is_empty() || (crate::scan::largest(corners) as usize) < n,
+            "a triangle names a vertex out of range ({n} vertices)"
+        );
+        assert!(
+            corners.len() <= u32::MAX as usize,
+            "more corners than u32 counts"
+        );
         let mut cursor = zeroed(spare.offsets, n + 2);
-        for t in &mesh.triangles {
-            for &v in t {
-                cursor[v as usize + 2] += 1;
-            }
+        for &v in corners {
+            // SAFETY: v < n (asserted above) and `cursor` has n + 2 entries.
+            unsafe { *cursor.get_unchecked_mut(v as usize + 2) += 1 };
         }
         for i in 0..=n {
             cursor[i + 1] += cursor[i];
@@ -83,9 +93,15 @@ impl VertexTriangles {
         let mut triangles = sized(spare.triangles, cursor[n + 1] as usize);
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
-                let c = &mut cursor[v as usize + 1];
-                triangles[*c as usize] = ti as u32;
-                *c += 1;
+                // SAFETY: v + 1 ≤ n < n + 2 entries. Row v's cursor starts at the sum of
+                // the counts before v and moves once for each of the count(v) corners
+                // naming v, which the loop above counted (the same corners), so it stays
+                // below the sum to v, at most `triangles.len()`; no sum wraps (asserted).
+                unsafe {
+                    let c = cursor.get_unchecked_mut(v as usize + 1);
+                    *triangles.get_unchecked_mut(*c as usize) = ti as u32;
+                    *c += 1;
+                }
             }
         }
         cursor.truncate(n + 1);
@@ -317,6 +333,27 @@ mod tests {
             // Both ways of building a row were taken.
             assert_eq!(long > 0, n == 40, "{long} long rows of {n}");
         }
+    }
+
+    /// A triangle naming a vertex past the last (by one, or by the most a `u32` can) is
+    /// refused before any array is written unchecked; no triangle at all is an empty
+    /// incidence.
+    #[test]
+    fn a_vertex_out_of_range_panics_before_the_unchecked_fill() {
+        for bad in [3, u32::MAX] {
+            let m = TriMesh {
+                positions: vec![Vec3::ZERO; 3],
+                triangles: vec![[0, 1, 2], [2, 1, bad]],
+            };
+            let caught = std::panic::catch_unwind(|| VertexTriangles::build(&m));
+            assert!(caught.is_err(), "vertex {bad} of 3");
+        }
+        let none = TriMesh {
+            positions: vec![Vec3::ZERO; 2],
+            triangles: Vec::new(),
+        };
+        let vt = VertexTriangles::build(&none);
+        assert_eq!((vt.offsets, vt.triangles.len()), (vec![0, 0, 0], 0));
     }
 
     #[test]
