@@ -703,10 +703,24 @@ impl FrameGeometry {
             // The block's k-th vertex: of the grouping, or of the range it is in order.
             let vertex = |k: usize| order.as_ref().map_or(lo + k, |o| o[lo + k] as usize);
             ids.clear();
-            for &t in (0..count).flat_map(|k| vt.of(vertex(k))) {
+            let mut note = |t: u32| {
                 if ids.get(local[t as usize] as usize) != Some(&t) {
                     local[t as usize] = ids.len() as u32;
                     ids.push(t);
+                }
+            };
+            match &order {
+                // A range of vertices: their incident triangles are one run of the
+                // incidence, read as one slice (a `flat_map` over the rows cost three
+                // times the instructions a corner).
+                None => {
+                    let (a, b) = (vt.offsets[lo] as usize, vt.offsets[lo + count] as usize);
+                    vt.triangles[a..b].iter().for_each(|&t| note(t));
+                }
+                Some(o) => {
+                    for &v in &o[lo..w[1]] {
+                        vt.of(v as usize).iter().for_each(|&t| note(t));
+                    }
                 }
             }
             tg.fill(mesh, ids.len(), |k| ids[k] as usize, split(ids.len()));
