@@ -775,9 +775,13 @@ impl Columns {
     /// No rows yet, room for `n` vertices' and `nnz` entries (of the `parts` gathered),
     /// in the arrays of `spare`.
     fn reserved(spare: Self, n: usize, nnz: usize, parts: Parts<'_>) -> Self {
+        // Grown as a `Vec` grows (at least doubled), not to the exact room: the frames of
+        // a sequence grow a little from one to the next, and arrays grown to the exact
+        // room were new memory, which the kernel zeroes, at every frame (D24). What is
+        // not written is not resident.
         fn emptied<T>(mut v: Vec<T>, room: usize) -> Vec<T> {
             v.clear();
-            v.reserve_exact(room);
+            v.reserve(room);
             v
         }
         let mut offsets = emptied(spare.offsets, n + 1);

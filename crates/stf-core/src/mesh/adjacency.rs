@@ -118,11 +118,12 @@ impl VertexTriangles {
     }
 }
 
-/// `len` zeros, in `spare` where it has room; else in a fresh array, which the allocator
-/// gives zeroed without writing it (a frame's first, or one larger than the last).
+/// `len` zeros in the array of `spare`, grown as a `Vec` grows (at least doubled: a
+/// sequence's frames grow a little from one to the next, and an array grown to the exact
+/// size was new memory, which the kernel zeroes, at every frame); a fresh array where
+/// `spare` has none, which the allocator gives zeroed without writing it.
 fn zeroed(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
-    if spare.capacity() < len {
-        drop(spare);
+    if spare.capacity() == 0 {
         return vec![0; len];
     }
     spare.clear();
@@ -130,10 +131,10 @@ fn zeroed(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
     spare
 }
 
-/// `len` values, the first of `spare`'s kept as they are (to be overwritten), zeros after.
+/// `len` values in the array of `spare` (grown as in [`zeroed`]), the first of `spare`'s
+/// kept as they are (to be overwritten), zeros after.
 fn sized(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
-    if spare.capacity() < len {
-        drop(spare);
+    if spare.capacity() == 0 {
         return vec![0; len];
     }
     spare.truncate(len);
