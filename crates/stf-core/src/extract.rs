@@ -342,17 +342,10 @@ fn analyze_owned_frame_in(
     mesh.validate()?;
     // The box in the former order: of equal coordinates −0 and +0, the last wins.
     let bbox = mesh.bounding_box();
-    let order = if mesh.vertex_count() > RENUMBER_MIN {
-        crate::mesh::order::first_use_order(&mesh)
+    let (mesh, old_of) = if mesh.vertex_count() > RENUMBER_MIN {
+        crate::mesh::order::renumbered_by_first_use(mesh)
     } else {
-        None
-    };
-    let (mesh, old_of) = match order {
-        Some(new_of) => {
-            let (m, old_of) = crate::mesh::order::renumbered(mesh, &new_of);
-            (m, Some(old_of))
-        }
-        None => (mesh, None),
+        (mesh, None)
     };
     let analysed = analyze_valid_frame(&mesh, old_of.as_deref(), bbox, t, params, run, buffers);
     buffers.mesh = mesh;

@@ -58,6 +58,51 @@ pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
     (mesh, old_of)
 }
 
+/// `mesh` numbered by first use, and the old index of each new vertex, as
+/// [`first_use_order`] and [`renumbered`] give them, in one pass over the triangles less:
+/// each corner takes its new index in the pass that finds the order, where that index is
+/// known. `None` (and the mesh as it was) when the mesh is numbered so already. Indices
+/// must be in range (a validated mesh).
+pub fn renumbered_by_first_use(mut mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>) {
+    let n = mesh.positions.len();
+    let mut new_of = vec![u32::MAX; n];
+    let mut next = 0u32;
+    let mut same = true;
+    for v in mesh.triangles.as_flattened_mut() {
+        let Some(slot) = new_of.get_mut(*v as usize) else {
+            continue;
+        };
+        if *slot == u32::MAX {
+            same &= next == *v;
+            *slot = next;
+            next += 1;
+        }
+        // Where the mesh is numbered so already, each corner is given its own index.
+        *v = *slot;
+    }
+    for (v, slot) in new_of.iter_mut().enumerate() {
+        if *slot == u32::MAX {
+            same &= next as usize == v;
+            *slot = next;
+            next += 1;
+        }
+    }
+    if same {
+        return (mesh, None);
+    }
+    let mut old_of = vec![0u32; n];
+    for (old, &new) in new_of.iter().enumerate() {
+        if let Some(o) = old_of.get_mut(new as usize) {
+            *o = old as u32;
+        }
+    }
+    mesh.positions = old_of
+        .iter()
+        .map(|&old| mesh.positions[old as usize])
+        .collect();
+    (mesh, Some(old_of))
+}
+
 /// `mesh` with vertex `v` moved to `(v * step) % n`: a shuffle for tests (`step` prime to
 /// the vertex count `n`).
 #[cfg(test)]
@@ -107,8 +152,20 @@ mod tests {
         for (new, &old) in old_of.iter().enumerate() {
             assert_eq!(r.positions[new], m.positions[old as usize], "vertex {old}");
         }
+        // In one pass less, the same mesh and the same map.
+        let (fused, fused_old_of) = renumbered_by_first_use(m.clone());
+        assert_eq!(
+            (&fused.positions, &fused.triangles),
+            (&r.positions, &r.triangles)
+        );
+        assert_eq!(fused_old_of.as_ref(), Some(&old_of));
         // Numbered by first use now (the unused vertex last), so nothing more to do.
         assert_eq!(first_use_order(&r), None);
+        let (again, none) = renumbered_by_first_use(r.clone());
+        assert_eq!(
+            (none, &again.triangles, &again.positions),
+            (None, &r.triangles, &r.positions)
+        );
         assert_eq!(*old_of.last().unwrap(), 7);
         let firsts: Vec<u32> = r.triangles.iter().flatten().copied().collect();
         let mut max = 0;
