@@ -41,17 +41,7 @@ pub fn first_use_order(mesh: &TriMesh) -> Option<Vec<u32>> {
 /// `mesh` with vertex `v` moved to `new_of[v]` (a permutation, as [`first_use_order`]
 /// gives), and the old index of each new vertex.
 pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
-    let n = mesh.positions.len();
-    let mut old_of = vec![0u32; n];
-    for (old, &new) in new_of.iter().enumerate() {
-        if let Some(o) = old_of.get_mut(new as usize) {
-            *o = old as u32;
-        }
-    }
-    mesh.positions = old_of
-        .iter()
-        .map(|&old| mesh.positions[old as usize])
-        .collect();
+    let old_of = moved(&mut mesh, new_of);
     for t in mesh.triangles.iter_mut() {
         *t = t.map(|v| new_of.get(v as usize).copied().unwrap_or(v));
     }
@@ -90,7 +80,14 @@ pub fn renumbered_by_first_use(mut mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>)
     if same {
         return (mesh, None);
     }
-    let mut old_of = vec![0u32; n];
+    let old_of = moved(&mut mesh, &new_of);
+    (mesh, Some(old_of))
+}
+
+/// Moves `mesh`'s positions to their new indices `new_of` (a permutation); the old index
+/// of each new vertex.
+fn moved(mesh: &mut TriMesh, new_of: &[u32]) -> Vec<u32> {
+    let mut old_of = vec![0u32; mesh.positions.len()];
     for (old, &new) in new_of.iter().enumerate() {
         if let Some(o) = old_of.get_mut(new as usize) {
             *o = old as u32;
@@ -100,7 +97,7 @@ pub fn renumbered_by_first_use(mut mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>)
         .iter()
         .map(|&old| mesh.positions[old as usize])
         .collect();
-    (mesh, Some(old_of))
+    old_of
 }
 
 /// `mesh` with vertex `v` moved to `(v * step) % n`: a shuffle for tests (`step` prime to
