@@ -14,20 +14,36 @@ use super::TriMesh;
 /// The new index of each vertex of `mesh` by first use, or `None` when the mesh is
 /// numbered so already. Indices must be in range (a validated mesh).
 pub fn first_use_order(mesh: &TriMesh) -> Option<Vec<u32>> {
-    let n = mesh.positions.len();
-    let mut new_of = vec![u32::MAX; n];
-    let mut next = 0u32;
-    let mut same = true;
-    for &v in mesh.triangles.iter().flatten() {
-        let Some(slot) = new_of.get_mut(v as usize) else {
-            continue;
-        };
-        if *slot == u32::MAX {
-            same &= next == v;
-            *slot = next;
-            next += 1;
-        }
+    let (mut new_of, mut next, mut same) = (vec![u32::MAX; mesh.positions.len()], 0, true);
+    for &v in mesh.triangles.as_flattened() {
+        first_number(&mut new_of, &mut next, &mut same, v);
     }
+    numbered_rest(new_of, next, same)
+}
+
+/// The new index of vertex `v` (`v` itself if out of range), given one at its first use:
+/// `next`, after which `next` moves on and `same` says whether every vertex so far is
+/// numbered as it was. The pass of [`first_use_order`] and [`renumbered_by_first_use`],
+/// whose counter and flag stay in registers as their own locals (kept in a struct with
+/// the array, LLVM kept them in memory through the loop: +12M instructions on a
+/// 1.32M-vertex frame).
+#[inline(always)]
+fn first_number(new_of: &mut [u32], next: &mut u32, same: &mut bool, v: u32) -> u32 {
+    let Some(slot) = new_of.get_mut(v as usize) else {
+        return v;
+    };
+    if *slot == u32::MAX {
+        *same &= *next == v;
+        *slot = *next;
+        *next += 1;
+    }
+    *slot
+}
+
+/// The new indices once every corner is numbered ([`first_number`]): the vertices no
+/// corner named after the others, in their own order; `None` where every vertex keeps
+/// its index.
+fn numbered_rest(mut new_of: Vec<u32>, mut next: u32, mut same: bool) -> Option<Vec<u32>> {
     for (v, slot) in new_of.iter_mut().enumerate() {
         if *slot == u32::MAX {
             same &= next as usize == v;
@@ -54,32 +70,14 @@ pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
 /// known. `None` (and the mesh as it was) when the mesh is numbered so already. Indices
 /// must be in range (a validated mesh).
 pub fn renumbered_by_first_use(mut mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>) {
-    let n = mesh.positions.len();
-    let mut new_of = vec![u32::MAX; n];
-    let mut next = 0u32;
-    let mut same = true;
+    let (mut new_of, mut next, mut same) = (vec![u32::MAX; mesh.positions.len()], 0, true);
+    // Where the mesh is numbered so already, each corner is given its own index.
     for v in mesh.triangles.as_flattened_mut() {
-        let Some(slot) = new_of.get_mut(*v as usize) else {
-            continue;
-        };
-        if *slot == u32::MAX {
-            same &= next == *v;
-            *slot = next;
-            next += 1;
-        }
-        // Where the mesh is numbered so already, each corner is given its own index.
-        *v = *slot;
+        *v = first_number(&mut new_of, &mut next, &mut same, *v);
     }
-    for (v, slot) in new_of.iter_mut().enumerate() {
-        if *slot == u32::MAX {
-            same &= next as usize == v;
-            *slot = next;
-            next += 1;
-        }
-    }
-    if same {
+    let Some(new_of) = numbered_rest(new_of, next, same) else {
         return (mesh, None);
-    }
+    };
     let old_of = moved(&mut mesh, &new_of);
     (mesh, Some(old_of))
 }
