@@ -2256,6 +2256,8 @@ mod tests {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             check::<Lanes256>();
+        } else {
+            eprintln!("skipped the AVX2 lanes: this processor has no AVX2");
         }
     }
 
@@ -2274,6 +2276,8 @@ mod tests {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             fans_are_matched_where_closed::<Lanes256>();
+        } else {
+            eprintln!("skipped the AVX2 lanes: this processor has no AVX2");
         }
     }
 

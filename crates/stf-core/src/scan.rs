@@ -92,6 +92,10 @@ mod tests {
     /// length up to a few vectors (the tails) and the element found at every place.
     #[test]
     fn each_scan_finds_what_a_loop_finds_wherever_it_is() {
+        #[cfg(target_arch = "x86_64")]
+        if !std::is_x86_feature_detected!("avx2") {
+            eprintln!("the scans compiled for AVX2 are not checked: this processor has no AVX2");
+        }
         let mut rng = crate::synth::SplitMix64(5);
         for len in 0..70 {
             for at in 0..len.max(1) {
