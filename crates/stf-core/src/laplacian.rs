@@ -2210,6 +2210,17 @@ mod tests {
         }
     }
 
+    /// Runs `check` of [`Lanes256`] where the processor has AVX2, and says it did not
+    /// where it has not.
+    #[cfg(target_arch = "x86_64")]
+    fn where_avx2(check: impl FnOnce()) {
+        if std::is_x86_feature_detected!("avx2") {
+            check();
+        } else {
+            eprintln!("skipped the AVX2 lanes: this processor has no AVX2");
+        }
+    }
+
     /// Each kind of [`EightLanes`] holds what an array shifted by hand holds, and finds
     /// the same lanes equal to and below a value, on values around the top bit (which
     /// [`Lanes256`] flips) and the ends of `u32`.
@@ -2254,11 +2265,7 @@ mod tests {
         }
         check::<Lanes>();
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            check::<Lanes256>();
-        } else {
-            eprintln!("skipped the AVX2 lanes: this processor has no AVX2");
-        }
+        where_avx2(check::<Lanes256>);
     }
 
     #[test]
@@ -2274,11 +2281,7 @@ mod tests {
         // the processor has it.
         fans_are_matched_where_closed::<Lanes>();
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            fans_are_matched_where_closed::<Lanes256>();
-        } else {
-            eprintln!("skipped the AVX2 lanes: this processor has no AVX2");
-        }
+        where_avx2(fans_are_matched_where_closed::<Lanes256>);
     }
 
     fn fans_are_matched_where_closed<L: EightLanes>() {
