@@ -9,14 +9,15 @@
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{aggregate, AggregateParams};
-use crate::detect::{select_region, DetectParams, FrameGeometry};
+use crate::detect::{select_region_in, DetectParams, FrameGeometry};
 use crate::error::{Error, Result};
 use crate::feature::{FeatureId, FrameFeature, SpaceTimeFeature};
 use crate::format::{self, Text};
 use crate::io::{ReadOptions, Sequence};
 use crate::kernels::Run;
-use crate::laplacian::{GeometryBuffers, Threads};
+use crate::laplacian::{DiffusionFields, GeometryBuffers, Threads};
 use crate::mesh::attributes::VertexAttributes;
+use crate::mesh::order::{renumbered_by_first_use_in, Renumbering};
 use crate::mesh::{Aabb, Repairs, TriMesh};
 use crate::segment::frame_features_renumbered;
 
@@ -328,6 +329,10 @@ struct FrameBuffers {
     /// The last frame's mesh, its arrays to read the next into.
     mesh: TriMesh,
     geometry: GeometryBuffers,
+    /// The renumbering's arrays; its scratch then holds the components' labels.
+    renumbering: Renumbering,
+    /// The diffusion's two fields.
+    fields: DiffusionFields,
 }
 
 /// [`analyze_owned_frame`] with its geometry built in the arrays of `buffers`, which keep
@@ -343,12 +348,15 @@ fn analyze_owned_frame_in(
     // The box in the former order: of equal coordinates −0 and +0, the last wins.
     let bbox = mesh.bounding_box();
     let (mesh, old_of) = if mesh.vertex_count() > RENUMBER_MIN {
-        crate::mesh::order::renumbered_by_first_use(mesh)
+        renumbered_by_first_use_in(mesh, &mut buffers.renumbering)
     } else {
         (mesh, None)
     };
     let analysed = analyze_valid_frame(&mesh, old_of.as_deref(), bbox, t, params, run, buffers);
     buffers.mesh = mesh;
+    if let Some(old_of) = old_of {
+        buffers.renumbering.old_of = old_of;
+    }
     analysed
 }
 
@@ -363,10 +371,12 @@ fn analyze_valid_frame(
     run: &Run,
     buffers: &mut FrameBuffers,
 ) -> Result<(FrameSummary, Vec<FrameFeature>)> {
-    let weights = !run.kernels.selects_from_curvature();
-    let geometry = FrameGeometry::build_for_analysis(mesh, old_of, weights, &mut buffers.geometry);
-    let region = select_region(mesh, &geometry, t, &params.detect, run)?;
-    let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of);
+    let whole = !run.kernels.selects_from_curvature();
+    let geometry = FrameGeometry::build_for_analysis(mesh, old_of, whole, &mut buffers.geometry);
+    let fields = &mut buffers.fields;
+    let region = select_region_in(mesh, &geometry, t, &params.detect, run, fields)?;
+    let labels = &mut buffers.renumbering.scratch;
+    let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of, labels);
     buffers.geometry.keep(geometry);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);
     for (k, f) in feats.iter_mut().enumerate() {
@@ -780,6 +790,59 @@ mod tests {
         let (s1, _) = analyze_owned_frame(flat, 0, &params, &run).unwrap();
         let bits = |b: &crate::mesh::Aabb| [b.min.z.to_bits(), b.max.z.to_bits()];
         assert_eq!(bits(&s0.bbox), bits(&s1.bbox));
+    }
+
+    /// Frames analysed one after another in the arrays of the last (D24), renumbered and
+    /// not, each larger or smaller than the one before, with closed droplets (whose
+    /// volumes label vertices again): each frame's summary and features are those of the
+    /// frame analysed alone as it is numbered, on one thread and on two.
+    #[test]
+    fn frames_analysed_in_the_last_frame_s_arrays_are_those_analysed_alone() {
+        let rippled = |levels: u32, droplets: usize, step: usize| {
+            let mut m = icosphere(1.0, levels);
+            for p in m.positions.iter_mut() {
+                *p *= 1.0 + 0.1 * (23.0 * p.x).sin() * (17.0 * p.y).cos();
+            }
+            for k in 0..droplets {
+                let mut d = icosphere(0.1, 3);
+                for p in d.positions.iter_mut() {
+                    *p += Vec3::new(2.5, k as f32, 0.0);
+                }
+                m.append(&d);
+            }
+            crate::mesh::order::shuffled(m, step)
+        };
+        let frames = vec![
+            rippled(7, 2, 104_729),
+            rippled(3, 1, 7),
+            rippled(7, 3, 7919),
+            rippled(7, 1, 104_729),
+        ];
+        assert!(frames[2].vertex_count() > frames[0].vertex_count());
+        assert!(frames[3].vertex_count() < frames[2].vertex_count());
+        assert!(frames[1].vertex_count() < RENUMBER_MIN && frames[3].vertex_count() > RENUMBER_MIN);
+        let params = ExtractParams {
+            min_vertices: 1,
+            ..Default::default()
+        };
+        let run = Run::default();
+        let alone: Vec<_> = frames
+            .iter()
+            .enumerate()
+            .map(|(t, m)| analyze_frame(m, t, &params, &run).unwrap())
+            .collect();
+        assert!(alone.iter().all(|(_, f)| f.iter().any(|f| f.closed)));
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (summaries, features) = pool
+                .install(|| analyze_frames(&frames, 0..frames.len(), &params, &run))
+                .unwrap();
+            let together: Vec<_> = summaries.into_iter().zip(features).collect();
+            assert!(together == alone, "{threads} threads");
+        }
     }
 
     /// Zero-area triangles, a non-manifold edge, duplicate and isolated vertices together:

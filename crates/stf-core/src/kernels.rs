@@ -12,6 +12,7 @@
 use crate::clip::raster::{rasterize, Grid, ProjectedMesh};
 use crate::detect::{curvature, threshold, DetectParams, Detection, FrameGeometry, Region};
 use crate::error::Result;
+use crate::laplacian::DiffusionFields;
 use crate::mesh::TriMesh;
 
 /// Attributes per stamp texel: displacement (3), normal of S' (3), height of S' (1).
@@ -46,13 +47,27 @@ pub trait Kernels: Send + Sync {
         Ok(self.detect_region(mesh, geometry, params)?.region)
     }
 
+    /// [`Kernels::select_region`] with the fields of its work in the arrays of `fields`
+    /// (another frame's), which an extraction keeps from frame to frame (ARCHITECTURE.md
+    /// D24). The same region. The default leaves `fields` unused.
+    fn select_region_in(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+        fields: &mut DiffusionFields,
+    ) -> Result<Region> {
+        let _unused = fields;
+        self.select_region(mesh, geometry, params)
+    }
+
     /// The stamp raster over `grid`, with the semantics of [`rasterize`].
     fn rasterize_stamp(&self, grid: &Grid, mesh: &StampProjection<'_>) -> Result<StampRaster>;
 
     /// Whether [`Kernels::select_region`] reads, of the geometry it is given, the
-    /// curvature, the diffusion weights and the adjacency but not the Laplacian's weights:
-    /// an extraction then builds geometry without them (ARCHITECTURE.md D25). `false` by
-    /// default.
+    /// curvature, the diffusion weights and the adjacency but neither the Laplacian's
+    /// weights nor the normals: an extraction then builds geometry without them
+    /// (ARCHITECTURE.md D25). `false` by default.
     fn selects_from_curvature(&self) -> bool {
         false
     }
@@ -169,11 +184,25 @@ impl Kernels for CpuKernels {
         geometry: &FrameGeometry,
         params: &DetectParams,
     ) -> Result<Region> {
+        self.select_region_in(mesh, geometry, params, &mut DiffusionFields::default())
+    }
+
+    fn select_region_in(
+        &self,
+        mesh: &TriMesh,
+        geometry: &FrameGeometry,
+        params: &DetectParams,
+        fields: &mut DiffusionFields,
+    ) -> Result<Region> {
         params.validate()?;
         let raw = eq_1(mesh, geometry);
-        let diffused =
-            curvature::diffuse_curvature(&geometry.laplacian, &raw, params.beta, params.lambda);
-        Ok(threshold(&diffused, params.gamma, params.mode))
+        let diffused = geometry.laplacian.diffusion_operator().diffuse_in(
+            &raw,
+            params.beta,
+            params.lambda,
+            fields,
+        );
+        Ok(threshold(diffused, params.gamma, params.mode))
     }
 
     fn selects_from_curvature(&self) -> bool {

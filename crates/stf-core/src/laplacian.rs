@@ -442,7 +442,9 @@ mod quad {
 pub struct FrameGeometry {
     /// The cotangent Laplacian, its diffusion weights and the one-ring adjacency.
     pub laplacian: CotanLaplacian,
-    /// Area-weighted unit normals (zero where undefined).
+    /// Area-weighted unit normals (zero where undefined); empty in the geometry an
+    /// extraction builds for kernels that select from the curvature alone
+    /// ([`crate::Kernels::selects_from_curvature`]), which it never returns.
     pub normals: Vec<Vec3>,
     /// Whether every edge at the vertex has exactly two faces (a closed, edge-manifold star).
     pub closed_star: Vec<bool>,
@@ -457,6 +459,8 @@ pub struct FrameGeometry {
 struct Parts<'a> {
     /// The Laplacian's weights.
     weights: bool,
+    /// The unit normals (each vertex's is made for Eq. 1 whether or not it is kept).
+    normals: bool,
     /// Eq. 1 at each vertex, from these positions (the mesh's).
     curvature: Option<&'a [Vec3]>,
 }
@@ -538,7 +542,7 @@ impl Rows {
             weights: Vec::with_capacity(parts.weights_len(m * 7)),
             diffusion: Vec::with_capacity(m * 7),
             areas: Vec::with_capacity(m),
-            normals: Vec::with_capacity(m),
+            normals: Vec::with_capacity(parts.normals_len(m)),
             closed: Vec::with_capacity(m),
             curvature: Vec::with_capacity(parts.curvature_len(m)),
         }
@@ -567,7 +571,17 @@ impl Parts<'_> {
     fn all(mesh: &TriMesh) -> Parts<'_> {
         Parts {
             weights: true,
+            normals: true,
             curvature: Some(&mesh.positions),
+        }
+    }
+
+    /// The normals' length for `n` vertices.
+    fn normals_len(self, n: usize) -> usize {
+        if self.normals {
+            n
+        } else {
+            0
         }
     }
 
@@ -598,8 +612,8 @@ impl FrameGeometry {
     }
 
     /// The geometry an extraction analyses a frame with (ARCHITECTURE.md D25):
-    /// - without the Laplacian's weights unless `weights` (32 MB at 1.35M vertices that
-    ///   a selection from the curvature does not read);
+    /// - without the Laplacian's weights and the normals unless `whole` (32 MB and 16 MB
+    ///   at 1.35M vertices that a selection from the curvature does not read);
     /// - for a mesh numbered again, each row in the order of its neighbours' former
     ///   indices `old_of`, so that the rows, and every sum over them, are those of the mesh
     ///   as it was numbered, entry for entry (rows do not ascend by neighbour then, as
@@ -609,11 +623,12 @@ impl FrameGeometry {
     pub(crate) fn build_for_analysis(
         mesh: &TriMesh,
         old_of: Option<&[u32]>,
-        weights: bool,
+        whole: bool,
         buffers: &mut GeometryBuffers,
     ) -> Self {
         let parts = Parts {
-            weights,
+            weights: whole,
+            normals: whole,
             ..Parts::all(mesh)
         };
         match old_of {
@@ -793,7 +808,7 @@ impl Columns {
             weights: emptied(spare.weights, parts.weights_len(nnz)),
             diffusion_weights: emptied(spare.diffusion_weights, nnz),
             areas: emptied(spare.areas, n),
-            normals: emptied(spare.normals, n),
+            normals: emptied(spare.normals, parts.normals_len(n)),
             closed_star: emptied(spare.closed_star, n),
             curvature: emptied(spare.curvature, parts.curvature_len(n)),
         }
@@ -851,7 +866,7 @@ impl Columns {
             weights: zeroed(spare.weights, parts.weights_len(nnz)),
             diffusion_weights: zeroed(spare.diffusion_weights, nnz),
             areas: zeroed(spare.areas, n),
-            normals: zeroed(spare.normals, n),
+            normals: zeroed(spare.normals, parts.normals_len(n)),
             closed_star: zeroed(spare.closed_star, n),
             curvature: zeroed(spare.curvature, parts.curvature_len(n)),
         }
@@ -889,7 +904,9 @@ impl Columns {
                 }
                 self.diffusion_weights[o..o + l].copy_from_slice(&c.diffusion[e..e + l]);
                 self.areas[v] = c.areas[i];
-                self.normals[v] = c.normals[i];
+                if let (Some(to), Some(&from)) = (self.normals.get_mut(v), c.normals.get(i)) {
+                    *to = from;
+                }
                 self.closed_star[v] = c.closed[i];
                 if let (Some(to), Some(&from)) = (self.curvature.get_mut(v), c.curvature.get(i)) {
                     *to = from;
@@ -1535,7 +1552,9 @@ fn push_row(
     }
     out.lens.push(len);
     out.areas.push(area as f32);
-    out.normals.push(normal);
+    if parts.normals {
+        out.normals.push(normal);
+    }
     out.closed.push(closed && len > 0);
 }
 
@@ -1710,6 +1729,7 @@ impl CotanLaplacian {
     pub fn from_mesh(mesh: &TriMesh) -> Self {
         let parts = Parts {
             weights: true,
+            normals: false,
             curvature: None,
         };
         FrameGeometry::build_by_blocks(mesh, BLOCK, &|j| j, parts, &mut Default::default())
@@ -1777,6 +1797,15 @@ impl CotanLaplacian {
     }
 }
 
+/// The two fields that β steps of Eq. 2 go back and forth between
+/// ([`DiffusionOperator::diffuse_in`]), kept from one diffusion to the next: at 1.35M
+/// vertices they are 11 MB that the kernel would otherwise map and zero again for every
+/// frame of an extraction (ARCHITECTURE.md D24).
+#[derive(Debug, Default)]
+pub struct DiffusionFields {
+    fields: [Vec<f32>; 2],
+}
+
 /// Row-stochastic averaging operator: `avg_i(f) = Σ_j ŵ_ij f_j`.
 #[derive(Debug, Clone)]
 pub struct DiffusionOperator<'a> {
@@ -1798,15 +1827,39 @@ impl DiffusionOperator<'_> {
     /// β steps of Eq. 2, ping-ponging two buffers (no second one for β = 0); the rows
     /// are checked once for all the steps.
     pub fn diffuse(&self, f: &[f32], beta: usize, lambda: f32) -> Vec<f32> {
-        let mut a = f.to_vec();
+        let mut fields = DiffusionFields::default();
+        self.diffuse_in(f, beta, lambda, &mut fields);
+        let [a, _] = fields.fields;
+        a
+    }
+
+    /// [`DiffusionOperator::diffuse`] in the arrays of `fields` (another diffusion's,
+    /// whatever its size), which hold the result after. The same result.
+    pub fn diffuse_in<'f>(
+        &self,
+        f: &[f32],
+        beta: usize,
+        lambda: f32,
+        fields: &'f mut DiffusionFields,
+    ) -> &'f [f32] {
+        let [a, b] = &mut fields.fields;
+        a.clear();
+        a.extend_from_slice(f);
         if beta == 0 {
             return a;
         }
-        let mut b = vec![0f32; f.len()];
+        if b.capacity() == 0 {
+            // Zeroed by the allocator without being written.
+            *b = vec![0f32; f.len()];
+        } else {
+            // Grown as a `Vec` grows where the frame is larger (D24).
+            b.clear();
+            b.resize(f.len(), 0.0);
+        }
         let rows = self.checked_rows(f.len());
         for _ in 0..beta {
-            self.step_with(rows.as_ref(), &a, lambda, &mut b);
-            std::mem::swap(&mut a, &mut b);
+            self.step_with(rows.as_ref(), a, lambda, b);
+            std::mem::swap(a, b);
         }
         a
     }
@@ -1979,6 +2032,38 @@ mod tests {
         spike[55] = 1.0;
         let out = d.diffuse(&spike, 50, 1.0);
         assert!(out.iter().all(|&x| (0.0..=1.0).contains(&x)));
+    }
+
+    /// Diffused in the fields of another diffusion, of more and of fewer vertices, the
+    /// bits of fresh fields, for β = 0 (a copy), odd and even.
+    #[test]
+    fn diffusion_in_another_s_fields_has_the_bits_of_fresh_ones() {
+        let (small, large) = (icosphere(1.0, 2), grid_plane(30, 20, 1.0, 0.3, 5));
+        let field = |m: &TriMesh| -> Vec<f32> {
+            m.positions
+                .iter()
+                .map(|p| (3.0 * p.x).sin() + p.y * p.z)
+                .collect()
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (m, other) in [(&small, &large), (&large, &small)] {
+            let (lap, other_lap) = (
+                CotanLaplacian::from_mesh(m),
+                CotanLaplacian::from_mesh(other),
+            );
+            let d = lap.diffusion_operator();
+            let f = field(m);
+            for beta in [0, 3, 4] {
+                let fresh = d.diffuse(&f, beta, 0.7);
+                assert_ne!(beta > 0, bits(&fresh) == bits(&f), "β {beta}");
+                let mut fields = DiffusionFields::default();
+                other_lap
+                    .diffusion_operator()
+                    .diffuse_in(&field(other), 5, 0.5, &mut fields);
+                let kept = d.diffuse_in(&f, beta, 0.7, &mut fields);
+                assert_eq!(bits(kept), bits(&fresh), "β {beta}");
+            }
+        }
     }
 
     #[test]

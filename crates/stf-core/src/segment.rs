@@ -25,11 +25,21 @@ use crate::mesh::{TriMesh, VertexAdjacency};
 /// vertex; the lists are then filled in one ascending pass over the labels, so they come
 /// out sorted without a sort.
 pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
-    // Component k is labelled k + 1, so that the labels start as zeros, which the
-    // allocator gives without writing them.
+    components_in(adj, r, &mut Vec::new())
+}
+
+/// [`components`], its labels in the array of `labels` (kept from frame to frame by the
+/// extraction, ARCHITECTURE.md D24), which holds them after.
+pub(crate) fn components_in(
+    adj: &VertexAdjacency,
+    r: &Region,
+    labels: &mut Vec<u32>,
+) -> Vec<Vec<u32>> {
+    // Component k is labelled k + 1, so that the labels start as zeros.
     const NONE: u32 = 0;
     let n = adj.vertex_count();
-    let mut label = vec![NONE; n];
+    zeroed_in(labels, n);
+    let label = &mut labels[..];
     let mut sizes: Vec<usize> = Vec::new();
     let mut stack = Vec::new();
     let inside = &r.mask()[..n.min(r.vertex_count())];
@@ -63,6 +73,18 @@ pub fn components(adj: &VertexAdjacency, r: &Region) -> Vec<Vec<u32>> {
     out
 }
 
+/// `n` zeros in the array of `v`, grown as a `Vec` grows where it has too little room
+/// (ARCHITECTURE.md D24); where it has none, in a fresh one, which the allocator gives
+/// zeroed without writing it.
+fn zeroed_in(v: &mut Vec<u32>, n: usize) {
+    if v.capacity() == 0 {
+        *v = vec![0; n];
+    } else {
+        v.clear();
+        v.resize(n, 0);
+    }
+}
+
 /// Components of `r` with their measures, as frame features of frame `frame`.
 pub fn frame_features(
     mesh: &TriMesh,
@@ -70,25 +92,26 @@ pub fn frame_features(
     r: &Region,
     frame: usize,
 ) -> Vec<FrameFeature> {
-    frame_features_renumbered(mesh, geometry, r, frame, None)
+    frame_features_renumbered(mesh, geometry, r, frame, None, &mut Vec::new())
 }
 
 /// [`frame_features`] of a mesh numbered again ([`crate::mesh::order`]) with `old_of`, the
 /// former index of each vertex: the features of the mesh as it was numbered, bit for bit
 /// (vertices in their former indices, components numbered and measures summed in their
-/// former order).
+/// former order). Labels of vertices are made in the array of `labels`.
 pub(crate) fn frame_features_renumbered(
     mesh: &TriMesh,
     geometry: &FrameGeometry,
     r: &Region,
     frame: usize,
     old_of: Option<&[u32]>,
+    labels: &mut Vec<u32>,
 ) -> Vec<FrameFeature> {
     let lap = &geometry.laplacian;
     let adj = &lap.adjacency;
     // A vertex's index in the frame as numbered.
     let old = |v: u32| old_of.and_then(|o| o.get(v as usize).copied()).unwrap_or(v);
-    let mut comps = components(adj, r);
+    let mut comps = components_in(adj, r, labels);
     if old_of.is_some() {
         for c in comps.iter_mut() {
             c.sort_unstable_by_key(|&v| old(v));
@@ -109,7 +132,8 @@ pub(crate) fn frame_features_renumbered(
     let mut volume = vec![0f64; comps.len()];
     if closed.iter().any(|&c| c) {
         // Component k's vertices labelled k + 1, as in `components`.
-        let mut label = vec![0u32; mesh.vertex_count()];
+        zeroed_in(labels, mesh.vertex_count());
+        let label = &mut labels[..];
         for (k, c) in comps.iter().enumerate() {
             if closed[k] {
                 for &v in c {
@@ -233,6 +257,12 @@ mod tests {
                 let r = Region::from_mask(mask.collect());
                 let oracle = components_by_union_find(&m, &r);
                 assert_eq!(components(&adj, &r), oracle, "density {density}%");
+                // In another frame's labels, of more and of fewer vertices, the same.
+                for len in [m.vertex_count() + 50, 3] {
+                    let mut labels = vec![7; len];
+                    let kept = components_in(&adj, &r, &mut labels);
+                    assert_eq!(kept, oracle, "density {density}%, {len} labels");
+                }
             }
         }
     }

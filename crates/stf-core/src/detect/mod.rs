@@ -235,8 +235,23 @@ pub fn select_region(
     params: &DetectParams,
     run: &crate::kernels::Run,
 ) -> Result<Region> {
+    select_region_in(mesh, geometry, t, params, run, &mut Default::default())
+}
+
+/// [`select_region`] with the kernels' fields in the arrays of `fields`
+/// ([`crate::Kernels::select_region_in`]).
+pub(crate) fn select_region_in(
+    mesh: &TriMesh,
+    geometry: &FrameGeometry,
+    t: usize,
+    params: &DetectParams,
+    run: &crate::kernels::Run,
+    fields: &mut crate::laplacian::DiffusionFields,
+) -> Result<Region> {
     params.validate()?;
-    let region = run.kernels.select_region(mesh, geometry, params)?;
+    let region = run
+        .kernels
+        .select_region_in(mesh, geometry, params, fields)?;
     Ok(corrected(region, mesh, geometry, t, params, run))
 }
 

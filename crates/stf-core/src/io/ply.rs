@@ -428,7 +428,9 @@ pub fn parse_as_stored(bytes: &[u8]) -> Result<Parsed> {
                 let ([ix, iy, iz], extra, names) = vertex_properties(el)?;
                 // Only the last vertex element's properties (a file may repeat it).
                 attrs.names = names;
-                attrs.columns = vec![Vec::with_capacity(count); extra.len()];
+                attrs.columns = (0..extra.len())
+                    .map(|_| Vec::with_capacity(count))
+                    .collect();
                 positions.reserve_exact(count);
                 let fast = h.encoding == Encoding::BinaryLe
                     && el
@@ -724,7 +726,12 @@ impl<R: std::io::Read> Stream<'_, R> {
         let ahead = count.min(RESERVE_MAX);
         let mut attrs = crate::mesh::attributes::VertexAttributes {
             names,
-            columns: vec![Vec::with_capacity(ahead); extra.len()],
+            // One column of room each; `vec![…; k]` made the room once (and freed it
+            // unused where there are no columns: a 5 MB mapping at 1.35M vertices) and
+            // gave the clones none.
+            columns: (0..extra.len())
+                .map(|_| Vec::with_capacity(ahead))
+                .collect(),
         };
         let mut positions = spare;
         positions.clear();

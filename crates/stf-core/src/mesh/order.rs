@@ -18,7 +18,7 @@ pub fn first_use_order(mesh: &TriMesh) -> Option<Vec<u32>> {
     for &v in mesh.triangles.as_flattened() {
         first_number(&mut new_of, &mut next, &mut same, v);
     }
-    numbered_rest(new_of, next, same)
+    (!numbered_rest(&mut new_of, next, same)).then_some(new_of)
 }
 
 /// The new index of vertex `v` (`v` itself if out of range), given one at its first use:
@@ -40,10 +40,9 @@ fn first_number(new_of: &mut [u32], next: &mut u32, same: &mut bool, v: u32) -> 
     *slot
 }
 
-/// The new indices once every corner is numbered ([`first_number`]): the vertices no
-/// corner named after the others, in their own order; `None` where every vertex keeps
-/// its index.
-fn numbered_rest(mut new_of: Vec<u32>, mut next: u32, mut same: bool) -> Option<Vec<u32>> {
+/// Numbers the vertices no corner named ([`first_number`]) after the others, in their
+/// own order; whether every vertex keeps its index.
+fn numbered_rest(new_of: &mut [u32], mut next: u32, mut same: bool) -> bool {
     for (v, slot) in new_of.iter_mut().enumerate() {
         if *slot == u32::MAX {
             same &= next as usize == v;
@@ -51,13 +50,14 @@ fn numbered_rest(mut new_of: Vec<u32>, mut next: u32, mut same: bool) -> Option<
             next += 1;
         }
     }
-    (!same).then_some(new_of)
+    same
 }
 
 /// `mesh` with vertex `v` moved to `new_of[v]` (a permutation, as [`first_use_order`]
 /// gives), and the old index of each new vertex.
 pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
-    let old_of = moved(&mut mesh, new_of);
+    let mut old_of = Vec::new();
+    moved(&mut mesh, new_of, &mut old_of, &mut Vec::new());
     for t in mesh.triangles.iter_mut() {
         *t = t.map(|v| new_of.get(v as usize).copied().unwrap_or(v));
     }
@@ -69,33 +69,62 @@ pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
 /// each corner takes its new index in the pass that finds the order, where that index is
 /// known. `None` (and the mesh as it was) when the mesh is numbered so already. Indices
 /// must be in range (a validated mesh).
-pub fn renumbered_by_first_use(mut mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>) {
-    let (mut new_of, mut next, mut same) = (vec![u32::MAX; mesh.positions.len()], 0, true);
+pub fn renumbered_by_first_use(mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>) {
+    renumbered_by_first_use_in(mesh, &mut Renumbering::default())
+}
+
+/// The arrays of a renumbering by first use, kept to renumber the next frame in
+/// ([`renumbered_by_first_use_in`]): at 1.35M vertices they are 27 MB that the kernel
+/// would otherwise map and zero again for every frame (ARCHITECTURE.md D24).
+#[derive(Debug, Default)]
+pub(crate) struct Renumbering {
+    /// One `u32` per vertex: the new index of each while the mesh is renumbered, then
+    /// free for the caller's own use until the next renumbering (the labels of
+    /// [`crate::segment`]'s components).
+    pub(crate) scratch: Vec<u32>,
+    /// The old index of each new vertex, for the caller to give back after use.
+    pub(crate) old_of: Vec<u32>,
+    /// The positions as they were before the move.
+    positions: Vec<glam::Vec3>,
+}
+
+/// [`renumbered_by_first_use`] in the arrays of `spare`, which keeps the positions as
+/// they were and the new index of each vertex after; the old indices are returned in
+/// its array. The same result.
+pub(crate) fn renumbered_by_first_use_in(
+    mut mesh: TriMesh,
+    spare: &mut Renumbering,
+) -> (TriMesh, Option<Vec<u32>>) {
+    let new_of = &mut spare.scratch;
+    new_of.clear();
+    new_of.resize(mesh.positions.len(), u32::MAX);
+    let (mut next, mut same) = (0, true);
     // Where the mesh is numbered so already, each corner is given its own index.
     for v in mesh.triangles.as_flattened_mut() {
-        *v = first_number(&mut new_of, &mut next, &mut same, *v);
+        *v = first_number(new_of, &mut next, &mut same, *v);
     }
-    let Some(new_of) = numbered_rest(new_of, next, same) else {
+    if numbered_rest(new_of, next, same) {
         return (mesh, None);
-    };
-    let old_of = moved(&mut mesh, &new_of);
+    }
+    let mut old_of = std::mem::take(&mut spare.old_of);
+    moved(&mut mesh, new_of, &mut old_of, &mut spare.positions);
     (mesh, Some(old_of))
 }
 
-/// Moves `mesh`'s positions to their new indices `new_of` (a permutation); the old index
-/// of each new vertex.
-fn moved(mesh: &mut TriMesh, new_of: &[u32]) -> Vec<u32> {
-    let mut old_of = vec![0u32; mesh.positions.len()];
+/// Moves `mesh`'s positions to their new indices `new_of` (a permutation), by way of the
+/// array of `spare`, which holds the former positions after; the old index of each new
+/// vertex in `old_of`.
+fn moved(mesh: &mut TriMesh, new_of: &[u32], old_of: &mut Vec<u32>, spare: &mut Vec<glam::Vec3>) {
+    old_of.clear();
+    old_of.resize(mesh.positions.len(), 0);
     for (old, &new) in new_of.iter().enumerate() {
         if let Some(o) = old_of.get_mut(new as usize) {
             *o = old as u32;
         }
     }
-    mesh.positions = old_of
-        .iter()
-        .map(|&old| mesh.positions[old as usize])
-        .collect();
-    old_of
+    spare.clear();
+    spare.extend(old_of.iter().map(|&old| mesh.positions[old as usize]));
+    std::mem::swap(&mut mesh.positions, spare);
 }
 
 /// `mesh` with vertex `v` moved to `(v * step) % n`: a shuffle for tests (`step` prime to
@@ -154,6 +183,17 @@ mod tests {
             (&r.positions, &r.triangles)
         );
         assert_eq!(fused_old_of.as_ref(), Some(&old_of));
+        // In the arrays of a larger and of a smaller mesh's renumbering, the same.
+        for other in [icosphere(1.0, 4), icosphere(1.0, 2)] {
+            let mut spare = Renumbering::default();
+            let (_, other_old_of) = renumbered_by_first_use_in(other, &mut spare);
+            spare.old_of = other_old_of.expect("an icosphere is not numbered by first use");
+            let (kept, kept_old_of) = renumbered_by_first_use_in(m.clone(), &mut spare);
+            assert_eq!(
+                (&kept.positions, &kept.triangles, kept_old_of.as_ref()),
+                (&r.positions, &r.triangles, Some(&old_of))
+            );
+        }
         // Numbered by first use now (the unused vertex last), so nothing more to do.
         assert_eq!(first_use_order(&r), None);
         let (again, none) = renumbered_by_first_use(r.clone());
