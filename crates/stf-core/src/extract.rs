@@ -329,7 +329,7 @@ struct FrameBuffers {
     /// The last frame's mesh, its arrays to read the next into.
     mesh: TriMesh,
     geometry: GeometryBuffers,
-    /// The renumbering's arrays; its scratch then holds the components' labels.
+    /// The renumbering's arrays but its new indices (made in `geometry`'s scratch).
     renumbering: Renumbering,
     /// The diffusion's two fields.
     fields: DiffusionFields,
@@ -348,7 +348,7 @@ fn analyze_owned_frame_in(
     // The box in the former order: of equal coordinates −0 and +0, the last wins.
     let bbox = mesh.bounding_box();
     let (mesh, old_of) = if mesh.vertex_count() > RENUMBER_MIN {
-        renumbered_by_first_use_in(mesh, &mut buffers.renumbering)
+        renumbered_by_first_use_in(mesh, buffers.geometry.scratch(), &mut buffers.renumbering)
     } else {
         (mesh, None)
     };
@@ -375,7 +375,7 @@ fn analyze_valid_frame(
     let geometry = FrameGeometry::build_for_analysis(mesh, old_of, whole, &mut buffers.geometry);
     let fields = &mut buffers.fields;
     let region = select_region_in(mesh, &geometry, t, &params.detect, run, fields)?;
-    let labels = &mut buffers.renumbering.scratch;
+    let labels = buffers.geometry.scratch();
     let mut feats = frame_features_renumbered(mesh, &geometry, &region, t, old_of, labels);
     buffers.geometry.keep(geometry);
     feats.retain(|f| f.vertices.len() >= params.min_vertices);

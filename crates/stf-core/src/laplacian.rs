@@ -510,6 +510,14 @@ pub(crate) enum Threads {
 }
 
 impl GeometryBuffers {
+    /// The array of the map of a block's triangles (one `u32` per triangle, about two per
+    /// vertex), free between builds: the renumbering of the next frame (its new indices)
+    /// and the components of this one (their labels) are made in it, instead of in arrays
+    /// of their own kept beside it (ARCHITECTURE.md D24).
+    pub(crate) fn scratch(&mut self) -> &mut Vec<u32> {
+        &mut self.local
+    }
+
     /// Keeps the arrays of `geometry`, no longer needed, for the next frame's, and the
     /// triangle records if there are not too many ([`KEPT_RECORDS_MAX`]).
     pub(crate) fn keep(&mut self, geometry: FrameGeometry) {

@@ -70,32 +70,28 @@ pub fn renumbered(mut mesh: TriMesh, new_of: &[u32]) -> (TriMesh, Vec<u32>) {
 /// known. `None` (and the mesh as it was) when the mesh is numbered so already. Indices
 /// must be in range (a validated mesh).
 pub fn renumbered_by_first_use(mesh: TriMesh) -> (TriMesh, Option<Vec<u32>>) {
-    renumbered_by_first_use_in(mesh, &mut Renumbering::default())
+    renumbered_by_first_use_in(mesh, &mut Vec::new(), &mut Renumbering::default())
 }
 
-/// The arrays of a renumbering by first use, kept to renumber the next frame in
-/// ([`renumbered_by_first_use_in`]): at 1.35M vertices they are 27 MB that the kernel
-/// would otherwise map and zero again for every frame (ARCHITECTURE.md D24).
+/// The arrays of a renumbering by first use that outlive it, kept to renumber the next
+/// frame in ([`renumbered_by_first_use_in`]): at 1.35M vertices they are 21 MB that the
+/// kernel would otherwise map and zero again for every frame (ARCHITECTURE.md D24).
 #[derive(Debug, Default)]
 pub(crate) struct Renumbering {
-    /// One `u32` per vertex: the new index of each while the mesh is renumbered, then
-    /// free for the caller's own use until the next renumbering (the labels of
-    /// [`crate::segment`]'s components).
-    pub(crate) scratch: Vec<u32>,
     /// The old index of each new vertex, for the caller to give back after use.
     pub(crate) old_of: Vec<u32>,
     /// The positions as they were before the move.
     positions: Vec<glam::Vec3>,
 }
 
-/// [`renumbered_by_first_use`] in the arrays of `spare`, which keeps the positions as
-/// they were and the new index of each vertex after; the old indices are returned in
-/// its array. The same result.
+/// [`renumbered_by_first_use`] with the new index of each vertex made in the array of
+/// `new_of` and the rest in those of `spare`, which keeps the positions as they were
+/// after; the old indices are returned in its array. The same result.
 pub(crate) fn renumbered_by_first_use_in(
     mut mesh: TriMesh,
+    new_of: &mut Vec<u32>,
     spare: &mut Renumbering,
 ) -> (TriMesh, Option<Vec<u32>>) {
-    let new_of = &mut spare.scratch;
     new_of.clear();
     new_of.resize(mesh.positions.len(), u32::MAX);
     let (mut next, mut same) = (0, true);
@@ -185,10 +181,11 @@ mod tests {
         assert_eq!(fused_old_of.as_ref(), Some(&old_of));
         // In the arrays of a larger and of a smaller mesh's renumbering, the same.
         for other in [icosphere(1.0, 4), icosphere(1.0, 2)] {
-            let mut spare = Renumbering::default();
-            let (_, other_old_of) = renumbered_by_first_use_in(other, &mut spare);
+            let (mut scratch, mut spare) = (Vec::new(), Renumbering::default());
+            let (_, other_old_of) = renumbered_by_first_use_in(other, &mut scratch, &mut spare);
             spare.old_of = other_old_of.expect("an icosphere is not numbered by first use");
-            let (kept, kept_old_of) = renumbered_by_first_use_in(m.clone(), &mut spare);
+            let (kept, kept_old_of) =
+                renumbered_by_first_use_in(m.clone(), &mut scratch, &mut spare);
             assert_eq!(
                 (&kept.positions, &kept.triangles, kept_old_of.as_ref()),
                 (&r.positions, &r.triangles, Some(&old_of))
