@@ -2866,7 +2866,8 @@ mod tests {
 
     /// The curvature gathered with the rows is Eq. 1 of the Laplacian built, bit for bit
     /// (in one block and in several, on degenerate and non-manifold meshes), and geometry
-    /// built without the weights is the same in all else.
+    /// built without the weights, or without the weights and the normals, is the same in
+    /// all else.
     #[test]
     fn curvature_gathered_with_the_rows_is_eq_1_of_the_laplacian() {
         let grid = wavy_grid();
@@ -2896,20 +2897,26 @@ mod tests {
                     mesh.vertex_count()
                 );
                 assert_eq!(g.curvature.iter().any(|&c| c != 0.0), curved);
-                let no_weights = Parts {
-                    weights: false,
-                    ..all
-                };
-                let mut h = FrameGeometry::build_by_blocks(
-                    &mesh,
-                    block,
-                    &|j| j,
-                    no_weights,
-                    &mut Default::default(),
-                );
-                assert!(h.laplacian.weights.is_empty());
-                h.laplacian.weights = g.laplacian.weights.clone();
-                assert!(same_bits(&g, &h), "{} vertices", mesh.vertex_count());
+                // Without the weights, and without the normals too (the extraction's).
+                for normals in [true, false] {
+                    let fewer = Parts {
+                        weights: false,
+                        normals,
+                        ..all
+                    };
+                    let mut h = FrameGeometry::build_by_blocks(
+                        &mesh,
+                        block,
+                        &|j| j,
+                        fewer,
+                        &mut Default::default(),
+                    );
+                    assert!(h.laplacian.weights.is_empty());
+                    assert_eq!(h.normals.is_empty(), !normals);
+                    h.laplacian.weights = g.laplacian.weights.clone();
+                    h.normals = g.normals.clone();
+                    assert!(same_bits(&g, &h), "{} vertices", mesh.vertex_count());
+                }
             }
         }
     }
