@@ -4,7 +4,10 @@
 #   bench/compare.sh SEQ_DIR [STF_BINARY] [ROUNDS]
 # Each round runs stf ROUNDS_STF times (default 3) and the peer once, in turn, so that a
 # shared machine's slow spells fall on both; the last lines give each one's median wall
-# time over all its runs and their ratio. ROUNDS defaults to 1.
+# time over all its runs and their ratio. ROUNDS defaults to 1. Before each timed run the
+# sequence's files are read once, untimed, so that neither program pays for reading them
+# from the disk where the page cache has given them up (a VM's balloon takes it back
+# within minutes).
 set -eu
 seq="$1"
 stf="${2:-target/release/stf}"
@@ -16,6 +19,7 @@ trap 'rm -f "$times"' EXIT
 run() {
   who="$1"
   shift
+  cat "$seq"/* >/dev/null 2>&1 || true
   log=$(mktemp)
   /usr/bin/time -f "%e %U %S %M" "$@" >/dev/null 2>"$log"
   set -- $(tail -n 1 "$log")
