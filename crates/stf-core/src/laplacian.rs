@@ -547,12 +547,12 @@ impl Rows {
         Rows {
             lens: Vec::with_capacity(m),
             nbrs: Vec::with_capacity(m * 7),
-            weights: Vec::with_capacity(parts.weights_len(m * 7)),
+            weights: Vec::with_capacity(len_if(parts.weights, m * 7)),
             diffusion: Vec::with_capacity(m * 7),
             areas: Vec::with_capacity(m),
-            normals: Vec::with_capacity(parts.normals_len(m)),
+            normals: Vec::with_capacity(len_if(parts.normals, m)),
             closed: Vec::with_capacity(m),
-            curvature: Vec::with_capacity(parts.curvature_len(m)),
+            curvature: Vec::with_capacity(len_if(parts.curvature.is_some(), m)),
         }
     }
 
@@ -583,32 +583,14 @@ impl Parts<'_> {
             curvature: Some(&mesh.positions),
         }
     }
+}
 
-    /// The normals' length for `n` vertices.
-    fn normals_len(self, n: usize) -> usize {
-        if self.normals {
-            n
-        } else {
-            0
-        }
-    }
-
-    /// The weights' length for rows of `nnz` entries.
-    fn weights_len(self, nnz: usize) -> usize {
-        if self.weights {
-            nnz
-        } else {
-            0
-        }
-    }
-
-    /// The curvature's length for `n` vertices.
-    fn curvature_len(self, n: usize) -> usize {
-        if self.curvature.is_some() {
-            n
-        } else {
-            0
-        }
+/// A column's length: `len` where its part is gathered, else 0.
+fn len_if(gathered: bool, len: usize) -> usize {
+    if gathered {
+        len
+    } else {
+        0
     }
 }
 
@@ -813,12 +795,12 @@ impl Columns {
             offsets,
             // The fan's lanes past the last row (`gather_rows_as_built`).
             neighbors: emptied(spare.neighbors, nnz + FAN_MAX),
-            weights: emptied(spare.weights, parts.weights_len(nnz)),
+            weights: emptied(spare.weights, len_if(parts.weights, nnz)),
             diffusion_weights: emptied(spare.diffusion_weights, nnz),
             areas: emptied(spare.areas, n),
-            normals: emptied(spare.normals, parts.normals_len(n)),
+            normals: emptied(spare.normals, len_if(parts.normals, n)),
             closed_star: emptied(spare.closed_star, n),
-            curvature: emptied(spare.curvature, parts.curvature_len(n)),
+            curvature: emptied(spare.curvature, len_if(parts.curvature.is_some(), n)),
         }
     }
 
@@ -861,22 +843,18 @@ impl Columns {
     /// Zeroed columns for the rows at `offsets` (of the `parts` gathered), to be
     /// [`Columns::place`]d in any order, in the arrays of `spare`.
     fn sized(spare: Self, offsets: Vec<u32>, parts: Parts<'_>) -> Self {
-        fn zeroed<T: Clone + Default>(mut v: Vec<T>, len: usize) -> Vec<T> {
-            v.clear();
-            v.resize(len, T::default());
-            v
-        }
+        use crate::kept::zeroed;
         let n = offsets.len().saturating_sub(1);
         let nnz = offsets.last().map_or(0, |&e| e as usize);
         Columns {
             offsets,
             neighbors: zeroed(spare.neighbors, nnz),
-            weights: zeroed(spare.weights, parts.weights_len(nnz)),
+            weights: zeroed(spare.weights, len_if(parts.weights, nnz)),
             diffusion_weights: zeroed(spare.diffusion_weights, nnz),
             areas: zeroed(spare.areas, n),
-            normals: zeroed(spare.normals, parts.normals_len(n)),
+            normals: zeroed(spare.normals, len_if(parts.normals, n)),
             closed_star: zeroed(spare.closed_star, n),
-            curvature: zeroed(spare.curvature, parts.curvature_len(n)),
+            curvature: zeroed(spare.curvature, len_if(parts.curvature.is_some(), n)),
         }
     }
 
@@ -1856,14 +1834,7 @@ impl DiffusionOperator<'_> {
         if beta == 0 {
             return a;
         }
-        if b.capacity() == 0 {
-            // Zeroed by the allocator without being written.
-            *b = vec![0f32; f.len()];
-        } else {
-            // Grown as a `Vec` grows where the frame is larger (D24).
-            b.clear();
-            b.resize(f.len(), 0.0);
-        }
+        crate::kept::zeroed_in(b, f.len());
         let rows = self.checked_rows(f.len());
         for _ in 0..beta {
             self.step_with(rows.as_ref(), a, lambda, b);

@@ -41,6 +41,7 @@ mod fnv;
 pub mod format;
 pub mod frame_cache;
 pub mod io;
+mod kept;
 pub mod kernels;
 pub mod laplacian;
 pub mod mesh;

@@ -16,6 +16,7 @@ use glam::DVec3;
 
 use crate::detect::Region;
 use crate::feature::FrameFeature;
+use crate::kept::zeroed_in;
 use crate::laplacian::FrameGeometry;
 use crate::mesh::{TriMesh, VertexAdjacency};
 
@@ -71,18 +72,6 @@ pub(crate) fn components_in(
         }
     }
     out
-}
-
-/// `n` zeros in the array of `v`, grown as a `Vec` grows where it has too little room
-/// (ARCHITECTURE.md D24); where it has none, in a fresh one, which the allocator gives
-/// zeroed without writing it.
-fn zeroed_in(v: &mut Vec<u32>, n: usize) {
-    if v.capacity() == 0 {
-        *v = vec![0; n];
-    } else {
-        v.clear();
-        v.resize(n, 0);
-    }
 }
 
 /// Components of `r` with their measures, as frame features of frame `frame`.

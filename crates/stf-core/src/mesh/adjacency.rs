@@ -8,6 +8,7 @@
 use rayon::prelude::*;
 
 use super::TriMesh;
+use crate::kept::zeroed;
 
 /// Vertices handled by one parallel task.
 pub(crate) const CHUNK: usize = 4096;
@@ -118,21 +119,8 @@ impl VertexTriangles {
     }
 }
 
-/// `len` zeros in the array of `spare`, grown as a `Vec` grows (at least doubled: a
-/// sequence's frames grow a little from one to the next, and an array grown to the exact
-/// size was new memory, which the kernel zeroes, at every frame); a fresh array where
-/// `spare` has none, which the allocator gives zeroed without writing it.
-fn zeroed(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
-    if spare.capacity() == 0 {
-        return vec![0; len];
-    }
-    spare.clear();
-    spare.resize(len, 0);
-    spare
-}
-
-/// `len` values in the array of `spare` (grown as in [`zeroed`]), the first of `spare`'s
-/// kept as they are (to be overwritten), zeros after.
+/// `len` values in the array of `spare` (taken and grown as in [`zeroed`]), the first of
+/// `spare`'s kept as they are (to be overwritten), zeros after.
 fn sized(mut spare: Vec<u32>, len: usize) -> Vec<u32> {
     if spare.capacity() == 0 {
         return vec![0; len];

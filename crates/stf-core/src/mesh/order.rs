@@ -111,8 +111,7 @@ pub(crate) fn renumbered_by_first_use_in(
 /// array of `spare`, which holds the former positions after; the old index of each new
 /// vertex in `old_of`.
 fn moved(mesh: &mut TriMesh, new_of: &[u32], old_of: &mut Vec<u32>, spare: &mut Vec<glam::Vec3>) {
-    old_of.clear();
-    old_of.resize(mesh.positions.len(), 0);
+    crate::kept::zeroed_in(old_of, mesh.positions.len());
     for (old, &new) in new_of.iter().enumerate() {
         if let Some(o) = old_of.get_mut(new as usize) {
             *o = old as u32;
