@@ -1,7 +1,8 @@
 #!/bin/sh
 # Builds a fuzz target with libFuzzer's coverage instrumentation on stable Rust (the flags
-# cargo-fuzz passes, without AddressSanitizer, which needs nightly; the decoders are safe
-# Rust) and runs it: fuzz/run.sh decode_clip -max_total_time=600
+# cargo-fuzz passes, without AddressSanitizer, which needs nightly: the decoders are safe
+# Rust, the analysis' unsafe of ARCHITECTURE.md D26 is checked for panics only) and runs it:
+#   fuzz/run.sh decode_clip -max_total_time=600
 set -eu
 cd "$(dirname "$0")"
 target="$1"; shift

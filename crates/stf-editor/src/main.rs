@@ -1,8 +1,8 @@
 //! `stf-editor`: the interactive editor.
 //!
 //! ```text
-//! stf-editor [SEQ_OR_PROJECT] [--backend auto|cpu|gpu] [--frame T] [--cache-mb MB]
-//! stf-editor --screenshot OUT.png [SEQ_OR_PROJECT] [--frame T] [--size WxH]
+//! stf-editor [SEQ_OR_PROJECT] [--backend auto|cpu|gpu] [--frame N] [--cache-mb MB] [--no-recovery]
+//! stf-editor --screenshot OUT.png [SEQ_OR_PROJECT] [--frame N] [--size WxH]
 //! ```
 
 use std::path::PathBuf;
@@ -25,9 +25,10 @@ struct Args {
     /// Where detection and stamp rasters run (see `stf --help`).
     #[arg(long, default_value = "auto")]
     backend: stf_gpu::Backend,
-    /// The frame shown first.
-    #[arg(long)]
-    frame: Option<usize>,
+    /// The frame shown first, by its number as the timeline shows it (`fluid.1004.ply` is
+    /// frame 1004; clamped to the sequence).
+    #[arg(long, allow_negative_numbers = true)]
+    frame: Option<i64>,
     /// Render one window frame to this PNG once loading and extraction are done, and exit.
     #[arg(long)]
     screenshot: Option<PathBuf>,

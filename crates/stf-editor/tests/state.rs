@@ -15,7 +15,7 @@ use stf_editor::{Command, Document, EditorError, EditorState, PasteIndex};
 mod common;
 use common::{settle_state, tmp};
 
-fn open(doc: Document, start: Option<usize>) -> EditorState {
+fn open(doc: Document, start: Option<i64>) -> EditorState {
     let mut s = EditorState::new(
         Document::on_target(demo_target(), PathBuf::from(".")),
         Arc::new(stf_core::CpuKernels),
@@ -352,8 +352,10 @@ fn a_sequence_numbered_from_1001_keeps_its_numbers_through_paste_and_export() {
     write_frames(&numbered, &out, &|| {}).unwrap();
 
     let doc = Document::on_target(stf_core::project::SequenceSpec::files("fluid"), dir.clone());
-    let mut s = open(doc, None);
+    // The frame asked for first is a number too: 1005 is the fifth.
+    let mut s = open(doc, Some(1005));
     assert_eq!(s.project_frame(0), 1001);
+    assert_eq!(s.t(), 4);
     let set = s.features().cloned().unwrap();
     let ball = common::falling_ball(&set);
     copy_feature(&mut s, ball.id);

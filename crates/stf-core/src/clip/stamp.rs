@@ -34,8 +34,8 @@ pub struct StampOptions {
     pub vector: bool,
     /// Keep them too when the patch is not a height field over its base S' (more than
     /// [`FOLD_LIMIT`] of its area faces against S': a jet's column, a crown's wall), which
-    /// maps cannot hold, and S' itself projects on its plane without folding (ARCHITECTURE.md
-    /// D6).
+    /// maps cannot hold. Where S' itself folds over its plane, paste samples the top layer
+    /// of either kind of stamp (ARCHITECTURE.md D6).
     pub auto_vector: bool,
 }
 
@@ -89,28 +89,6 @@ fn smoothed_base_normals(base: &TriMesh, raw: &[Vec3]) -> Vec<Vec3> {
         std::mem::swap(&mut n, &mut next);
     }
     n
-}
-
-/// The share of the projected area of S' (stamp coordinates `local`) that lies on
-/// triangles turned over by the projection on the stamp plane: where S' itself folds, a
-/// point of the plane lies on several layers and exact sampling would pick among them from
-/// vertex to vertex, so such patches stay maps (whose raster keeps the top layer).
-pub fn projection_folds(local: &[glam::Vec3], triangles: &[[u32; 3]]) -> f64 {
-    let (mut pos, mut neg) = (0.0f64, 0.0f64);
-    for t in triangles {
-        let [a, b, c] = t.map(|i| local[i as usize].truncate());
-        let area = (b - a).perp_dot(c - a) as f64;
-        if area > 0.0 {
-            pos += area;
-        } else {
-            neg -= area;
-        }
-    }
-    if pos + neg > 0.0 {
-        neg / (pos + neg)
-    } else {
-        0.0
-    }
 }
 
 /// The share of `s`'s area whose triangles face against the same triangles of its base

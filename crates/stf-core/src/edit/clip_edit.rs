@@ -174,7 +174,7 @@ pub struct ClipEdit {
     pub frame: i64,
     /// 2 plays the clip at half speed.
     pub time_scale: f32,
-    /// Linear fade of the displacement over the first and last N target frames.
+    /// Linear fade of the displacement in over the first N target frames.
     pub fade_in: u32,
     /// Linear fade of the displacement over the last N target frames.
     pub fade_out: u32,

@@ -37,8 +37,8 @@ pub struct Options {
     pub backend: stf_gpu::Backend,
     /// The autosave file; `None`: no autosave.
     pub recovery: Option<PathBuf>,
-    /// The frame shown first.
-    pub frame: Option<usize>,
+    /// The frame shown first, by its number as the timeline shows it (clamped).
+    pub frame: Option<i64>,
     /// The frame cache's budget in bytes (`None`: [`default_cache_bytes`]).
     pub cache_bytes: Option<usize>,
 }

@@ -159,7 +159,8 @@ pub struct EditorState {
     pub alert: Option<EditorError>,
     last_change: Instant,
     repaint: Repaint,
-    start_frame: Option<usize>,
+    /// The frame number to show once the target is read.
+    start_frame: Option<i64>,
 }
 
 impl EditorState {
@@ -206,10 +207,11 @@ impl EditorState {
         }
     }
 
-    /// Replaces the document and reads its target in the background, showing frame
-    /// `start` (clamped) once it is read. A clip file stays current (copy from one
+    /// Replaces the document and reads its target in the background, showing the frame
+    /// the project calls `start` (its number, as [`Self::project_frame`] gives it; clamped)
+    /// once it is read. A clip file stays current (copy from one
     /// sequence, paste into another); features of the old target mean nothing here.
-    pub fn load(&mut self, doc: Document, start: Option<usize>) {
+    pub fn load(&mut self, doc: Document, start: Option<i64>) {
         let clip = match self.current_clip.take() {
             Some(c @ ClipRef::File(_)) => Some(c),
             _ => None,
@@ -541,11 +543,16 @@ impl EditorState {
     }
 
     fn loaded(&mut self, source: SharedSource) {
-        self.t = self
-            .start_frame
-            .take()
-            .unwrap_or(0)
-            .min(source.frame_count().saturating_sub(1));
+        // As `frame_of_project_frame`, before the frames are set.
+        let first = if self.doc.project.names_frames_by_number() {
+            source.frame_number(0)
+        } else {
+            0
+        };
+        let last = source.frame_count().saturating_sub(1);
+        self.t = self.start_frame.take().map_or(0, |n| {
+            usize::try_from(n.saturating_sub(first)).map_or(0, |t| t.min(last))
+        });
         self.last_t = self.t;
         let frames = match FrameCache::new(
             source,
