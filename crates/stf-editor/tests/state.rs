@@ -469,3 +469,60 @@ fn a_paste_that_cannot_be_placed_is_said_once_and_not_retried() {
     assert!(s.paste_preview(k).is_some());
     assert_eq!(s.paste_preview_failure(k), None);
 }
+
+#[test]
+fn a_stopped_extraction_stays_stopped_until_started_or_the_parameters_change() {
+    use stf_core::project::{Procedural, SequenceSpec};
+    // Long enough that its extraction still runs when it is stopped.
+    let plane = SequenceSpec::generated(Procedural::Plane {
+        resolution: 64,
+        size: 1.0,
+        origin: glam::Vec3::ZERO,
+        frames: 5000,
+    });
+    let mut s = EditorState::new(
+        Document::on_target(demo_target(), PathBuf::from(".")),
+        Arc::new(stf_core::CpuKernels),
+        Arc::new(|| {}),
+    );
+    s.load(Document::on_target(plane, PathBuf::from(".")), None);
+    let extracting = |s: &EditorState| s.job_views()[1].is_some();
+    let wait_for_extraction = |s: &mut EditorState| {
+        let start = Instant::now();
+        while !extracting(s) {
+            assert!(start.elapsed() < Duration::from_secs(120), "no extraction");
+            s.update(false);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let stop = |s: &mut EditorState| {
+        s.apply(Command::StopExtraction).unwrap();
+        assert!(s.extraction_stopped());
+        settle(s);
+        assert!(!extracting(s));
+    };
+
+    wait_for_extraction(&mut s);
+    stop(&mut s);
+    assert!(s.features().is_none(), "stopped before its end");
+    // Idle and still for longer than a change takes to settle: not started again.
+    std::thread::sleep(Duration::from_millis(600));
+    for _ in 0..10 {
+        s.update(false);
+    }
+    assert!(!extracting(&s) && s.extraction_stopped());
+
+    s.apply(Command::StartExtraction).unwrap();
+    assert!(!s.extraction_stopped());
+    wait_for_extraction(&mut s);
+    stop(&mut s);
+
+    // Other parameters are not stopped.
+    let mut d = s.doc.project.extract.detect.clone();
+    d.gamma += 1.0;
+    s.apply(Command::SetDetection(d)).unwrap();
+    s.update(false);
+    assert!(!s.extraction_stopped());
+    wait_for_extraction(&mut s);
+    stop(&mut s);
+}

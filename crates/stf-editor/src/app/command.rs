@@ -63,6 +63,12 @@ pub enum Command {
     },
     /// Stops the running export.
     CancelExport,
+    /// Stops the whole sequence's extraction for the current parameters (at its next
+    /// frame) and does not start it again until [`Command::StartExtraction`] or a change
+    /// of the parameters.
+    StopExtraction,
+    /// Lets a stopped extraction run again.
+    StartExtraction,
 }
 
 impl Command {
@@ -88,6 +94,8 @@ impl Command {
             Self::ExportFrames(_) => "export",
             Self::SetFrame(_) | Self::Step { .. } => "frame",
             Self::CancelExport => "cancel export",
+            Self::StopExtraction => "stop extraction",
+            Self::StartExtraction => "start extraction",
         }
     }
 }

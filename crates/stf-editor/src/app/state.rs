@@ -133,6 +133,8 @@ pub struct EditorState {
     /// The latest features of the target, kept on screen while newer ones are extracted.
     features: Option<(FeaturesKey, Arc<FeatureSet>)>,
     failed_features: Option<FeaturesKey>,
+    /// The parameters whose extraction the user stopped ([`Command::StopExtraction`]).
+    stopped_features: Option<FeaturesKey>,
     failed_clips: Vec<ClipKey>,
     current: Option<Arc<FrameDetection>>,
     /// (frame, document version) the current detection was asked for.
@@ -184,6 +186,7 @@ impl EditorState {
                 .map(Arc::new),
             features: None,
             failed_features: None,
+            stopped_features: None,
             failed_clips: Vec::new(),
             current: None,
             current_for: None,
@@ -294,6 +297,15 @@ impl EditorState {
     /// are extracted: [`Self::features_are_current`]).
     pub fn features(&self) -> Option<&Arc<FeatureSet>> {
         self.features.as_ref().map(|(_, f)| f)
+    }
+
+    /// Whether the user stopped the extraction for the current parameters.
+    pub fn extraction_stopped(&self) -> bool {
+        let key = self
+            .session
+            .as_ref()
+            .and_then(|s| s.features_key(&SequenceId::Target).ok());
+        key.is_some() && self.stopped_features == key
     }
 
     pub fn features_are_current(&self) -> bool {
@@ -437,7 +449,8 @@ impl EditorState {
             && self.jobs.export.is_none()
             && self.jobs.preview.is_none()
             && (self.features_are_current()
-                || self.failed_features.is_some() && self.failed_features == key)
+                || self.failed_features.is_some() && self.failed_features == key
+                || self.extraction_stopped())
             && self.wanted_clips().is_empty()
     }
 
@@ -645,6 +658,7 @@ impl EditorState {
         let current = session.cached_features(&SequenceId::Target).is_some();
         if !current
             && self.failed_features.as_ref() != Some(&key)
+            && self.stopped_features.as_ref() != Some(&key)
             && self.jobs.extract.is_none()
             && !input_busy
             && self.last_change.elapsed() > SETTLE

@@ -71,12 +71,37 @@ impl EditorApp {
             self.state.last_detect_ms()
         ));
         let [_, extract, ..] = self.state.job_views();
-        match (extract, self.state.features()) {
-            (Some(job), _) => {
-                ui.add(egui::ProgressBar::new(job.fraction).text("extracting the sequence"));
+        let extracting = extract.map(|j| j.fraction);
+        let features = self.state.features().map(|f| f.features.len());
+        let stopped = self.state.extraction_stopped() && !self.state.features_are_current();
+        match (extracting, features) {
+            (Some(fraction), _) => {
+                ui.horizontal(|ui| {
+                    ui.add(
+                        egui::ProgressBar::new(fraction)
+                            .text("extracting the sequence")
+                            .desired_width(160.0),
+                    );
+                    if ui.button("Stop").clicked() {
+                        self.send(Command::StopExtraction);
+                    }
+                });
             }
-            (None, Some(f)) => {
-                ui.label(format!("{} features", f.features.len()));
+            (None, n) if stopped => {
+                ui.horizontal(|ui| {
+                    match n {
+                        Some(n) => ui.label(format!(
+                            "extraction stopped ({n} features of earlier parameters)"
+                        )),
+                        None => ui.label("extraction stopped"),
+                    };
+                    if ui.button("Extract").clicked() {
+                        self.send(Command::StartExtraction);
+                    }
+                });
+            }
+            (None, Some(n)) => {
+                ui.label(format!("{n} features"));
             }
             (None, None) => {}
         }

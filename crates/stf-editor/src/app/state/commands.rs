@@ -170,6 +170,17 @@ impl EditorState {
                     j.cancel();
                 }
             }
+            Command::StopExtraction => {
+                let session = self
+                    .session
+                    .as_ref()
+                    .ok_or(EditorError::NotReady("no sequence is open"))?;
+                self.stopped_features = Some(session.features_key(&SequenceId::Target)?);
+                if let Some((_, j)) = &self.jobs.extract {
+                    j.cancel();
+                }
+            }
+            Command::StartExtraction => self.stopped_features = None,
         }
         Ok(())
     }
