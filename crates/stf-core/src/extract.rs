@@ -166,7 +166,8 @@ impl FrameSource for FramesInMemory {
         self.frames.load(t)
     }
     fn frame_number(&self, t: usize) -> i64 {
-        self.first_number + t as i64
+        // `first_number` is public: saturating, as the numbers of files are bounded.
+        self.first_number.saturating_add(t as i64)
     }
     fn naming(&self) -> Option<crate::io::output::FrameNaming> {
         self.naming.clone()

@@ -55,7 +55,8 @@ impl SequenceIdentity {
     }
 
     fn describe(&self) -> String {
-        let last = self.first_number + self.frames as i64 - 1;
+        // Saturating: a chunk built in memory has not been through `validate`.
+        let last = (self.first_number.saturating_add(self.frames as i64)).saturating_sub(1);
         format!(
             "{} ({} frames, {}..={last})",
             self.name.0, self.frames, self.first_number
@@ -113,8 +114,13 @@ pub fn extract_partial(
 impl PartialExtraction {
     /// The frame numbers of the chunk, first and last.
     pub fn numbers(&self) -> (i64, i64) {
-        let first = self.sequence.first_number + self.start as i64;
-        (first, first + self.frames.len() as i64 - 1)
+        let first = self.sequence.first_number.saturating_add(self.start as i64);
+        (
+            first,
+            first
+                .saturating_add(self.frames.len() as i64)
+                .saturating_sub(1),
+        )
     }
 
     /// Encodes the chunk as a `.stfp` file.
@@ -160,13 +166,15 @@ impl PartialExtraction {
                 self.sequence.frames
             )));
         }
-        if self
-            .sequence
-            .first_number
-            .checked_add(self.sequence.frames as i64)
-            .is_none()
+        // Bounded, so that every frame number below is an `i64` sum that cannot overflow.
+        let limit = crate::io::sequence::FRAME_NUMBER_LIMIT;
+        if self.sequence.first_number.unsigned_abs() > limit.unsigned_abs()
+            || self.sequence.frames as u64 > limit as u64
         {
-            return Err(Error::corrupt("the frame numbers overflow"));
+            return Err(Error::corrupt(format!(
+                "the sequence's first frame number {} or its {} frames are beyond 2^40",
+                self.sequence.first_number, self.sequence.frames
+            )));
         }
         for (k, (summary, feats)) in self.frames.iter().zip(&self.features).enumerate() {
             let t = self.start + k;
@@ -181,10 +189,17 @@ impl PartialExtraction {
                         f.frame, f.component
                     )));
                 }
+                // Within the coordinates every reader accepts, as the frames' meshes were.
+                let far = f.centroid.abs().max_element() > f64::from(crate::mesh::COORDINATE_LIMIT);
                 if !(f.centroid.is_finite() && f.area.is_finite() && f.area >= 0.0)
                     || f.volume.is_some_and(|v| !v.is_finite())
+                    || far
                 {
-                    return Err(bad("centroid, area or volume is not a finite number".into()));
+                    return Err(bad(
+                        "centroid, area or volume is not a finite number, or the centroid is \
+                         beyond the coordinates a mesh may have"
+                            .into(),
+                    ));
                 }
                 if f.vertices.iter().any(|&v| v as usize >= summary.vertices) {
                     return Err(bad(format!(
@@ -230,7 +245,7 @@ pub fn merge(parts: &[(String, PartialExtraction)]) -> Result<FeatureSet> {
     let mut order: Vec<&(String, PartialExtraction)> = parts.iter().collect();
     order.sort_by_key(|(_, p)| (p.start, p.frames.len()));
     let seq = &first.sequence;
-    let number = |t: usize| seq.first_number + t as i64;
+    let number = |t: usize| seq.first_number.saturating_add(t as i64);
     let mut next = 0usize;
     let mut last_name = "";
     for (name, p) in &order {
@@ -392,6 +407,27 @@ mod tests {
         assert!(PartialExtraction::from_bytes(&bad.to_bytes().unwrap()).is_err());
         let bytes = parts[0].1.to_bytes().unwrap();
         assert!(PartialExtraction::from_bytes(&bytes[..bytes.len() - 3]).is_err());
+        // Frame numbers that would overflow an i64 (2^63 frames cast to i64 is negative),
+        // and a centroid no mesh could have (the tracker's grid keys would overflow).
+        let mut bad = parts[0].1.clone();
+        bad.sequence.frames = 1 << 63;
+        let e = PartialExtraction::from_bytes(&bad.to_bytes().unwrap()).unwrap_err();
+        assert!(e.to_string().contains("2^40"), "{e}");
+        let mut bad = parts[0].1.clone();
+        bad.sequence.first_number = i64::MAX - 3;
+        assert!(PartialExtraction::from_bytes(&bad.to_bytes().unwrap()).is_err());
+        let mut bad = parts[0].1.clone();
+        let f = bad.features.iter_mut().flatten().next().unwrap();
+        f.centroid.x = 1e300;
+        let e = PartialExtraction::from_bytes(&bad.to_bytes().unwrap()).unwrap_err();
+        assert!(e.to_string().contains("centroid"), "{e}");
+        // Built in memory, never validated: described without overflow.
+        let mut odd = parts[0].1.clone();
+        odd.sequence.first_number = i64::MAX;
+        let mut other = parts[0].1.clone();
+        other.sequence.frames += 1;
+        let e = merge(&[("a".into(), odd), ("b".into(), other)]).unwrap_err();
+        assert!(e.to_string().contains("another sequence"), "{e}");
         // An empty range, and one past the sequence's end.
         for range in [3..3, 3..10] {
             let r = extract_partial(

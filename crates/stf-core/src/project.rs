@@ -904,10 +904,11 @@ impl FrameSource for PreparedProject {
             // frame later gives the time derivative of their displacement; at a paste's
             // last frame, one frame earlier (a forward step would see it vanish).
             let time = self.paste_time(t);
-            let plays_next = self
-                .pastes
-                .iter()
-                .any(|(c, e)| e.timing().clip_time_at(c.len(), time + 1).is_some());
+            let plays_next = self.pastes.iter().any(|(c, e)| {
+                e.timing()
+                    .clip_time_at(c.len(), time.saturating_add(1))
+                    .is_some()
+            });
             let (other, _, _) = self.edited(t, input.clone(), if plays_next { 1 } else { -1 })?;
             let rate = if plays_next { fps } else { -fps };
             crate::mesh::attributes::add_displacement_motion(

@@ -189,6 +189,13 @@ impl DetectParams {
                 "morphology order must be at most 10000, got {op}"
             )));
         }
+        // Each order is a pass over the frame: the whole list is bounded as one order is.
+        let passes: u64 = self.morphology.iter().map(|op| op.order() as u64).sum();
+        if passes > 10_000 {
+            return Err(Error::invalid_parameter(format!(
+                "the morphology steps' orders must add up to at most 10000, got {passes}"
+            )));
+        }
         if !self.gamma.is_finite() {
             return Err(Error::invalid_parameter("gamma must be finite"));
         }
@@ -284,6 +291,20 @@ mod tests {
         assert_eq!(s.vertices().collect::<Vec<_>>(), vec![4]);
         let m = threshold(&c, 2.0, ThresholdMode::Magnitude);
         assert_eq!(m.vertices().collect::<Vec<_>>(), vec![0, 4]);
+    }
+
+    /// Each morphology order is a pass over the frame: many steps are bounded as one is.
+    #[test]
+    fn morphology_passes_are_bounded_in_all() {
+        let steps = |k: usize, n: usize| DetectParams {
+            morphology: vec![morphology::MorphOp::Dilate(k); n],
+            ..DetectParams::default()
+        };
+        assert!(steps(10_000, 1).validate().is_ok());
+        assert!(steps(100, 100).validate().is_ok());
+        let e = steps(10_000, 2).validate().unwrap_err();
+        assert!(e.to_string().contains("add up"), "{e}");
+        assert!(steps(1, 1_000_000).validate().is_err());
     }
 
     #[test]

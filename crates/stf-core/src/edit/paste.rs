@@ -127,7 +127,8 @@ impl Default for Timing {
 }
 
 impl Timing {
-    /// Checks that the time scale is finite and in [0.01, 100].
+    /// Checks that the time scale is finite and in [0.01, 100], and the first frame a
+    /// frame number ([`crate::io::sequence::FRAME_NUMBER_LIMIT`] at most either way).
     pub fn validate(&self) -> Result<()> {
         if !(self.time_scale.is_finite() && self.time_scale >= 0.01 && self.time_scale <= 100.0) {
             return Err(Error::invalid_parameter(format!(
@@ -135,12 +136,21 @@ impl Timing {
                 self.time_scale
             )));
         }
+        let limit = crate::io::sequence::FRAME_NUMBER_LIMIT;
+        if self.t0.unsigned_abs() > limit.unsigned_abs() {
+            return Err(Error::invalid_parameter(format!(
+                "frame {} is beyond ±2^40 and not a frame number",
+                self.t0
+            )));
+        }
         Ok(())
     }
 
     /// The target frame where clip frame `k` shows (rounded to the nearest frame).
     pub fn target_frame_of(&self, k: usize) -> i64 {
-        self.t0 + (k as f32 * self.time_scale).round() as i64
+        // Saturating: a `Timing` that was never validated must not overflow either.
+        self.t0
+            .saturating_add((k as f32 * self.time_scale).round() as i64)
     }
 
     /// The target frames a clip of `clip_len` frames plays in, first and last included

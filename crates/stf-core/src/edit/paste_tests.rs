@@ -259,6 +259,24 @@ fn timing_maps_frames_and_fades() {
     }
     .validate()
     .is_err());
+    // A first frame beyond ±2^40 is no frame number; one that was never validated plays
+    // without overflowing.
+    let far = Timing {
+        t0: i64::MAX,
+        ..Timing::default()
+    };
+    assert!(far.validate().is_err());
+    assert_eq!(far.target_frame_of(5), i64::MAX);
+    assert_eq!(far.clip_time_at(3, 0), None);
+    let limit = crate::io::sequence::FRAME_NUMBER_LIMIT;
+    for t0 in [-limit, limit] {
+        assert!(Timing {
+            t0,
+            ..Timing::default()
+        }
+        .validate()
+        .is_ok());
+    }
 }
 
 #[test]

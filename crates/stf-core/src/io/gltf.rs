@@ -140,6 +140,13 @@ impl Error {
     }
 }
 
+/// The index accessors a triangle primitive may have.
+const INDEX_TYPES: [(DataType, Dimensions); 3] = [
+    (DataType::U8, Dimensions::Scalar),
+    (DataType::U16, Dimensions::Scalar),
+    (DataType::U32, Dimensions::Scalar),
+];
+
 fn check_accessor(
     a: &gltf::Accessor,
     buffers: &[Rc<[u8]>],
@@ -270,16 +277,32 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
     // Instancing (several nodes on one mesh, one primitive listed many times) may repeat
     // data, but the expanded mesh must stay within a bound of the input's size; it is
     // counted before anything is allocated.
-    let input_bytes = (bytes.len() + buffers.iter().map(|b| b.len()).sum::<usize>()) as u64;
+    // A file several buffers name is held, and counted, once.
+    let mut held: Vec<(*const u8, usize)> = buffers.iter().map(|b| (b.as_ptr(), b.len())).collect();
+    held.sort_unstable();
+    held.dedup();
+    let input_bytes = bytes.len() as u64 + held.iter().map(|&(_, n)| n as u64).sum::<u64>();
+    // Every accessor is checked against its buffer first, so that the counts summed here
+    // are of data the input holds.
     let (mut vertex_total, mut index_total) = (0u64, 0u64);
     for (mesh, _) in &instances {
         for prim in mesh.primitives() {
-            let v = prim
-                .get(&gltf::Semantic::Positions)
-                .map_or(0, |a| a.count() as u64);
+            let v = match prim.get(&gltf::Semantic::Positions) {
+                Some(a) => {
+                    check_accessor(&a, &buffers, &[(DataType::F32, Dimensions::Vec3)])?;
+                    a.count() as u64
+                }
+                None => 0,
+            };
+            let i = match prim.indices() {
+                Some(a) => {
+                    check_accessor(&a, &buffers, &INDEX_TYPES)?;
+                    a.count() as u64
+                }
+                None => v,
+            };
             vertex_total = vertex_total.saturating_add(v);
-            index_total =
-                index_total.saturating_add(prim.indices().map_or(v, |a| a.count() as u64));
+            index_total = index_total.saturating_add(i);
         }
     }
     let expanded = vertex_total
@@ -307,21 +330,10 @@ pub fn parse(bytes: &[u8], base: Option<&Path>) -> Result<(Vec<Vec3>, Vec<[i64; 
                     prim.mode()
                 ))));
             }
-            let pos_acc = prim
-                .get(&gltf::Semantic::Positions)
-                .ok_or_else(|| Error::malformed(FMT, "primitive without POSITION"))?;
-            check_accessor(&pos_acc, &buffers, &[(DataType::F32, Dimensions::Vec3)])?;
-            if let Some(ia) = prim.indices() {
-                check_accessor(
-                    &ia,
-                    &buffers,
-                    &[
-                        (DataType::U8, Dimensions::Scalar),
-                        (DataType::U16, Dimensions::Scalar),
-                        (DataType::U32, Dimensions::Scalar),
-                    ],
-                )?;
+            if prim.get(&gltf::Semantic::Positions).is_none() {
+                return Err(Error::malformed(FMT, "primitive without POSITION"));
             }
+            // Its accessors were checked when the scene was counted.
             let reader = prim.reader(|b| buffers.get(b.index()).map(|v| &v[..]));
             let base_index = positions.len() as i64;
             let Some(iter) = reader.read_positions() else {
@@ -621,5 +633,38 @@ mod tests {
             b[i] ^= 0x5a;
             let _ = parse(&b, None);
         }
+    }
+
+    /// A file named by many buffers counts once in the bound on instanced expansion: 400
+    /// buffers naming one 12 KB file do not let 3000 instances of its mesh (60 MB) in.
+    #[test]
+    fn a_file_named_by_many_buffers_counts_once_in_the_expansion_bound() {
+        let d = crate::scratch::scratch_dir("gltf-shared-buffer");
+        let n = 999;
+        let mut bin = Vec::new();
+        for k in 0..n {
+            for c in [k as f32, 0.0, (k % 3) as f32] {
+                bin.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        std::fs::write(d.join("a.bin"), &bin).unwrap();
+        let buffers = vec![format!(r#"{{"byteLength":{},"uri":"a.bin"}}"#, bin.len()); 400];
+        let nodes = vec![r#"{"mesh":0}"#; 3000];
+        let roots: Vec<String> = (0..3000).map(|k| k.to_string()).collect();
+        let json = format!(
+            r#"{{"asset":{{"version":"2.0"}},"scenes":[{{"nodes":[{}]}}],"nodes":[{}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}}],"buffers":[{}],"bufferViews":[{{"buffer":0,"byteLength":{}}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":{n},"type":"VEC3","min":[0,0,0],"max":[{},0,2]}}]}}"#,
+            roots.join(","),
+            nodes.join(","),
+            buffers.join(","),
+            bin.len(),
+            n - 1
+        );
+        let e = parse(json.as_bytes(), Some(&d)).unwrap_err();
+        assert!(e.to_string().contains("expands"), "{e}");
+        // One instance is read.
+        let one = json.replacen(&format!("[{}]", roots.join(",")), "[0]", 1);
+        let (p, f) = parse(one.as_bytes(), Some(&d)).unwrap();
+        assert_eq!((p.len(), f.len()), (n, n / 3));
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -182,6 +182,19 @@ fn parse_header(bytes: &[u8]) -> Result<Header> {
     })
 }
 
+/// How many times a file's size its polygons' triangles may take (24 bytes each while
+/// read), like glTF's and USD's expansion limits. A polygon of n indices fans into n − 2
+/// triangles, so 1-byte indices would give 24 bytes per byte of input; triangles and quads
+/// as files store them take 1.8–3.4 times the file's size (6 with 1-byte indices, on
+/// meshes far below the 16 MiB allowed on top).
+const FAN_EXPANSION: usize = 8;
+
+/// The most triangles the polygons of a `len`-byte file may fan into ([`FAN_EXPANSION`],
+/// plus 16 MiB for small files).
+fn fan_limit(len: usize) -> usize {
+    len.saturating_mul(FAN_EXPANSION).saturating_add(16 << 20) / 24
+}
+
 /// A cursor over the body that reads scalars in the file's encoding.
 struct Body<'a> {
     bytes: &'a [u8],
@@ -504,6 +517,7 @@ pub fn parse_as_stored(bytes: &[u8]) -> Result<Parsed> {
                 }
                 let faces = faces.wide();
                 faces.reserve(count);
+                let most = fan_limit(bytes.len());
                 let mut poly: Vec<i64> = Vec::with_capacity(8);
                 for f in 0..count {
                     for (k, p) in el.props.iter().enumerate() {
@@ -540,6 +554,16 @@ pub fn parse_as_stored(bytes: &[u8]) -> Result<Parsed> {
                                 .with_element(Element::Face(f)));
                             }
                             poly.push(x as i64);
+                        }
+                        if faces.len() + poly.len() - 2 > most {
+                            return Err(Error::malformed(
+                                FMT,
+                                format!(
+                                    "the polygons fan into more than {most} triangles, \
+                                     {FAN_EXPANSION} times the file's size"
+                                ),
+                            )
+                            .with_element(Element::Face(f)));
                         }
                         for k in 1..poly.len() - 1 {
                             faces.push([poly[0], poly[k], poly[k + 1]]);
@@ -1424,5 +1448,33 @@ mod tests {
         )
         .is_err());
         assert!(parse(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 nope 0\n").is_err());
+    }
+
+    /// Polygons of 1-byte indices fan into 24 bytes of triangles per byte of file: beyond
+    /// 8 times the file's size (and 16 MiB) they are refused, naming the face.
+    #[test]
+    fn polygons_fanning_into_far_more_than_the_file_are_refused() {
+        let n: u32 = 1_000_000;
+        let file = |faces: usize| {
+            let mut b = format!(
+                "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n\
+                 property float y\nproperty float z\nelement face {faces}\n\
+                 property list uint uchar vertex_indices\nend_header\n"
+            )
+            .into_bytes();
+            for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+                b.extend_from_slice(&c.to_le_bytes());
+            }
+            for _ in 0..faces {
+                b.extend_from_slice(&n.to_le_bytes());
+                b.extend((0..n).map(|k| (k % 3) as u8));
+            }
+            b
+        };
+        let e = parse_as_stored(&file(3)).unwrap_err();
+        assert!(e.to_string().contains("fan into"), "{e}");
+        assert_eq!(e.element, Some(Element::Face(1)), "{e}");
+        // One such polygon is within the bound.
+        assert!(parse_as_stored(&file(1)).is_ok());
     }
 }

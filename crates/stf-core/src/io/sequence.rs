@@ -213,6 +213,11 @@ impl FramePattern {
     }
 }
 
+/// The largest frame number stf takes, from a file name, a USD time code, a project or a
+/// farm chunk: far above any cache's, and low enough that a number plus any frame count
+/// or clip length fits an `i64`.
+pub const FRAME_NUMBER_LIMIT: i64 = 1 << 40;
+
 /// Splits a file name into (prefix, number, suffix) around its last run of digits.
 fn split_number(name: &str) -> Option<(&str, u64, &str)> {
     let stem_end = name.rfind('.').unwrap_or(name.len());
@@ -313,6 +318,15 @@ impl Sequence {
         for (_, p) in &files {
             super::file::regular_file_size(p)?;
         }
+        // Sorted: the last number is the largest.
+        if let Some((Some(n), p)) = files.last() {
+            if *n > FRAME_NUMBER_LIMIT as u64 {
+                return Err(Error::new(ErrorKind::Unsupported(format!(
+                    "frame number {n} is above 2^40 and not a frame number"
+                )))
+                .with_path(p));
+            }
+        }
         for w in files.windows(2) {
             if let (Some(a), Some(b)) = (w[0].0, w[1].0) {
                 if b == a {
@@ -366,12 +380,13 @@ impl Sequence {
             .first()
             .copied()
             .flatten()
-            .map_or(0, |n| n as i64)
+            .map_or(0, |n| i64::try_from(n).unwrap_or(i64::MAX))
     }
 
     /// The number of frame `t` (frames are numbered without gaps).
     pub fn number(&self, t: usize) -> i64 {
-        self.first_number() + t as i64
+        // Numbers from files are at most `FRAME_NUMBER_LIMIT`; `numbered_from` saturates.
+        self.first_number().saturating_add(t as i64)
     }
 
     /// The index of frame `number`; an error naming the sequence's numbers when it has
@@ -496,6 +511,25 @@ mod tests {
     use crate::io::write::{write_mesh, MeshFormat};
     use crate::scratch::scratch_dir;
     use crate::synth::icosphere;
+
+    /// A file numbered beyond 2^40 is refused, named, instead of overflowing the
+    /// numbers of the frames after it.
+    #[test]
+    fn frame_numbers_beyond_2_pow_40_are_refused() {
+        let d = scratch_dir("seq-huge-number");
+        let m = icosphere(1.0, 0);
+        for n in [9223372036854775807u64, 9223372036854775806] {
+            write_mesh(&d.join(format!("f_{n}.ply")), &m, MeshFormat::Ply).unwrap();
+        }
+        let e = Sequence::open(&d).unwrap_err();
+        assert!(e.to_string().contains("above 2^40"), "{e}");
+        assert!(e.to_string().contains("f_9223372036854775807.ply"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+        let d = scratch_dir("seq-limit-number");
+        write_mesh(&d.join("f_1099511627776.ply"), &m, MeshFormat::Ply).unwrap();
+        assert_eq!(Sequence::open(&d).unwrap().first_number(), 1 << 40);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 
     #[test]
     fn natural_order_and_patterns() {

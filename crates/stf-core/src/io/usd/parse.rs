@@ -665,7 +665,7 @@ impl<'a> Parser<'a> {
                 break;
             }
             let time: f64 = parse_float(t, tline)?;
-            if !time.is_finite() {
+            if !time_code_in_range(time) {
                 return Err(err_at(tline, format!("time code {time}")));
             }
             self.expect(b':')?;
@@ -885,9 +885,40 @@ impl UsdLayer {
         &self.times
     }
 
-    /// Every frame, in order (as [`parse_usda`] gives them), read now.
+    /// Every frame, in order (as [`parse_usda`] gives them), read now; an error once they
+    /// hold more than [`parse_usda`]'s limit (a sample held over many times is copied into
+    /// each).
     pub fn frames(&self) -> Result<Vec<UsdFrame>> {
-        (0..self.times.len()).map(|k| self.frame(k)).collect()
+        let text_len = match &self.text {
+            LayerText::Held(t) => t.len() as u64,
+            LayerText::File { len, .. } => *len,
+        };
+        let budget = text_len
+            .saturating_mul(MAX_EXPANSION)
+            .saturating_add(256 << 20);
+        let mut bytes = 0u64;
+        let mut out = Vec::with_capacity(self.times.len());
+        for k in 0..self.times.len() {
+            let f = self.frame(k)?;
+            let vec3s = |v: &Option<Vec<Vec3>>| v.as_ref().map_or(0, Vec::len) as u64;
+            bytes = bytes.saturating_add(
+                12 * (f.positions.len() as u64
+                    + f.triangles.len() as u64
+                    + vec3s(&f.normals)
+                    + vec3s(&f.velocities)),
+            );
+            if bytes > budget {
+                return Err(Error::malformed(
+                    FMT,
+                    format!(
+                        "held samples would expand to more than the limit of {budget} bytes (at time {})",
+                        f.time
+                    ),
+                ));
+            }
+            out.push(f);
+        }
+        Ok(out)
     }
 
     /// Frame `k` (as [`parse_usda`] gives it), its arrays read now.
@@ -1046,15 +1077,29 @@ fn parse_structure(text: &str, defer: bool) -> Result<(UsdStage, MeshPrim)> {
         Some(x) => Err(Error::malformed(FMT, format!("{name} {x} is not positive"))),
     };
     let fps = positive(meta.fps, "framesPerSecond", 24.0)?;
+    let code = |v: Option<f64>, name: &str| match v {
+        None => Ok(0.0),
+        Some(x) if time_code_in_range(x) => Ok(x),
+        Some(x) => Err(Error::malformed(
+            FMT,
+            format!("{name} {x} is not a time code"),
+        )),
+    };
     let stage = UsdStage {
         up_axis: meta.up_axis.unwrap_or(UpAxis::Y),
         meters_per_unit: positive(meta.meters_per_unit, "metersPerUnit", 0.01)?,
         time_codes_per_second: positive(meta.tcps, "timeCodesPerSecond", fps)?,
-        start: meta.start.unwrap_or(0.0),
-        end: meta.end.unwrap_or(0.0),
+        start: code(meta.start, "startTimeCode")?,
+        end: code(meta.end, "endTimeCode")?,
         prim_name: mesh.path.rsplit('/').next().unwrap_or("").to_string(),
     };
     Ok((stage, mesh))
+}
+
+/// Whether `t` can be a time code: finite, and rounded a frame number
+/// ([`crate::io::sequence::FRAME_NUMBER_LIMIT`]).
+fn time_code_in_range(t: f64) -> bool {
+    t.abs() <= crate::io::sequence::FRAME_NUMBER_LIMIT as f64
 }
 
 /// The value of `a` at each of `times`, moved out of `a` at its last use and cloned
@@ -1203,7 +1248,16 @@ fn build_frames(
         let len = |v: Option<usize>| v.unwrap_or(0) as u64;
         let np = len(m.points.value(m.points.source(t)).map(Vec::len));
         let ni = len(m.indices.value(m.indices.source(t)).map(Vec::len));
-        bytes = bytes.saturating_add(36 * np + 12 * ni + 64);
+        // Counts, velocities and normals are cloned per time before their lengths are
+        // checked against the points, so they count as they are.
+        let nc = len(m.counts.value(m.counts.source(t)).map(Vec::len));
+        let nv = len(m.velocities.value(m.velocities.source(t)).map(Vec::len));
+        let nn = len(normals
+            .as_ref()
+            .and_then(|n| n.value(n.source(t)))
+            .map(Vec::len));
+        bytes = bytes
+            .saturating_add((36 * np + 12 * ni + 64).saturating_add(4 * nc + 12 * nv + 12 * nn));
     }
     if bytes > budget {
         return Err(Error::malformed(

@@ -640,3 +640,55 @@ fn a_malformed_array_is_an_error_when_its_frame_is_read_naming_its_line() {
     assert_eq!((l.element, l.to_string()), (e.element, e.to_string()));
     assert!(layer.frame(3).is_err(), "past the end");
 }
+
+/// Time codes become frame numbers: one beyond ±2^40, or a start time code that is not
+/// finite, is refused instead of overflowing the numbers later.
+#[test]
+fn time_codes_beyond_frame_numbers_are_refused() {
+    let triangle = "int[] faceVertexCounts = [3]\nint[] faceVertexIndices = [0, 1, 2]\n";
+    let e = parse_usda(&mesh_layer(&format!(
+        "{triangle}point3f[] points.timeSamples = {{ 1e19: [(0,0,0), (1,0,0), (0,1,0)] }}"
+    )))
+    .unwrap_err();
+    assert!(e.to_string().contains("time code"), "{e}");
+    assert!(UsdLayer::parse(mesh_layer(&format!(
+        "{triangle}point3f[] points.timeSamples = {{ -2e12: [(0,0,0), (1,0,0), (0,1,0)] }}"
+    )))
+    .is_err());
+    for start in ["inf", "1e30"] {
+        let text = format!(
+            "#usda 1.0\n( startTimeCode = {start} )\n{}",
+            mesh_layer(&format!(
+                "{triangle}point3f[] points = [(0,0,0), (1,0,0), (0,1,0)]"
+            ))
+            .trim_start_matches("#usda 1.0\n")
+        );
+        let e = parse_usda(&text).unwrap_err();
+        assert!(e.to_string().contains("startTimeCode"), "{start}: {e}");
+    }
+    // 2^40 itself is a frame number.
+    let s = parse_usda(&mesh_layer(&format!(
+        "{triangle}point3f[] points.timeSamples = {{ 1099511627776: [(0,0,0), (1,0,0), (0,1,0)] }}"
+    )))
+    .unwrap();
+    assert_eq!(s.frames[0].time, 1099511627776.0);
+}
+
+/// Counts, velocities and normals held over many times count in the expansion bound,
+/// whatever their lengths (they are cloned per time before being checked).
+#[test]
+fn held_velocities_count_in_the_expansion_bound() {
+    let samples: Vec<String> = (0..2000)
+        .map(|t| format!("{t}: [(0,0,0), (1,0,0), (0,1,0)]"))
+        .collect();
+    let velocities = vec!["(0,0,0)"; 20_000].join(", ");
+    let text = mesh_layer(&format!(
+        "int[] faceVertexCounts = [3]\nint[] faceVertexIndices = [0, 1, 2]\n\
+         point3f[] points.timeSamples = {{ {} }}\nvector3f[] velocities = [{velocities}]",
+        samples.join(", ")
+    ));
+    // 2000 copies of 240 KB: far more than the layer's size allows (a small budget
+    // here, the same rule as parse_usda's).
+    let e = super::parse::parse_bounded(&text, 64 << 20).unwrap_err();
+    assert!(e.to_string().contains("held samples"), "{e}");
+}
