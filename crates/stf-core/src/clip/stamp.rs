@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::membrane::membrane_positions;
 use super::raster::{Grid, ProjectedMesh};
 use crate::error::{Error, ErrorKind, Result};
-use crate::mesh::{measures, Aabb, TriMesh};
+use crate::mesh::{measures, Aabb, TriMesh, COORDINATE_LIMIT};
 
 /// How open patches are copied as stamps (ARCHITECTURE.md D6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -309,11 +309,17 @@ const MAX_AXIS: u32 = 8192;
 
 /// Whether no value is infinite or NaN. Without an early exit the test runs over whole
 /// vectors (a stamp's maps are checked at every paste).
-fn all_finite(values: &[f32]) -> bool {
-    const EXPONENT: u32 = 0x7f80_0000;
-    values.iter().fold(0u32, |bad, x| {
-        bad | u32::from(x.to_bits() & EXPONENT == EXPONENT)
-    }) == 0
+/// The largest magnitude of a stamp's values: differences of mesh coordinates (each
+/// within [`COORDINATE_LIMIT`]) in a turned frame, so at most 2√3 times the limit.
+pub const STAMP_LIMIT: f32 = 4.0 * COORDINATE_LIMIT;
+
+fn all_within(values: &[f32]) -> bool {
+    // The bits of |x| order like |x|, NaNs and infinities above every finite value: one
+    // maximum without an early exit, which vectorises.
+    values
+        .iter()
+        .fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff))
+        <= STAMP_LIMIT.to_bits()
 }
 
 /// Vertices on an edge with other than two faces (the patch border, or non-manifold).
@@ -546,7 +552,9 @@ impl Stamp {
         self.coverage.iter().filter(|&&c| c).count() as f32 / self.coverage.len().max(1) as f32
     }
 
-    /// Checks a decoded stamp: sizes agree, values finite, frame orthonormal.
+    /// Checks a decoded stamp: sizes agree, values finite and within [`STAMP_LIMIT`] (so
+    /// that what a paste adds to a target stays near its coordinates' range), frame
+    /// orthonormal.
     pub fn validate(&self) -> Result<()> {
         let bad = |d: &str| Error::new(ErrorKind::Corrupt(format!("stamp: {d}")));
         if self.nx == 0 || self.ny == 0 || self.nx > MAX_AXIS || self.ny > MAX_AXIS {
@@ -561,11 +569,11 @@ impl Stamp {
             return Err(bad("map sizes do not match the resolution"));
         }
         let frame = [self.origin, self.tangent_u, self.tangent_v, self.normal];
-        if !frame.iter().all(|v| v.is_finite())
-            || !self.extent_min.is_finite()
-            || !self.extent_max.is_finite()
+        let extent = [self.extent_min, self.extent_max];
+        if !all_within(frame.map(|v| v.to_array()).as_flattened())
+            || !all_within(extent.map(|v| v.to_array()).as_flattened())
         {
-            return Err(bad("non-finite frame"));
+            return Err(bad(&format!("frame not finite or beyond {STAMP_LIMIT:e}")));
         }
         for (a, b) in [
             (self.tangent_u, self.tangent_v),
@@ -585,14 +593,15 @@ impl Stamp {
         if !(self.extent_max.cmpgt(self.extent_min).all()) {
             return Err(bad("empty extent"));
         }
-        let finite = all_finite(self.displacement.as_flattened())
-            && all_finite(self.normal_map.as_flattened())
-            && all_finite(&self.height)
-            && self.amplitude.is_finite()
-            && self.detail.is_finite()
+        let within = all_within(self.displacement.as_flattened())
+            && all_within(self.normal_map.as_flattened())
+            && all_within(&self.height)
+            && all_within(&[self.amplitude, self.detail])
             && self.detail > 0.0;
-        if !finite {
-            return Err(bad("non-finite map values"));
+        if !within {
+            return Err(bad(&format!(
+                "map values not finite or beyond {STAMP_LIMIT:e}"
+            )));
         }
         if let Some(v) = &self.vector {
             let m = v.base.len();
@@ -602,14 +611,11 @@ impl Stamp {
             if v.triangles.iter().flatten().any(|&i| i as usize >= m) {
                 return Err(bad("vector stamp index out of range"));
             }
-            if !v
-                .base
-                .iter()
-                .chain(&v.displacement)
-                .chain(&v.normal)
-                .all(|p| p.is_finite())
-            {
-                return Err(bad("non-finite vector stamp"));
+            let within = |xs: &[Vec3]| xs.iter().all(|p| all_within(&p.to_array()));
+            if !(within(&v.base) && within(&v.displacement) && within(&v.normal)) {
+                return Err(bad(&format!(
+                    "vector stamp not finite or beyond {STAMP_LIMIT:e}"
+                )));
             }
         }
         Ok(())
@@ -742,6 +748,37 @@ mod tests {
             b.displacement[last][2 - k] = bad;
             assert!(b.validate().is_err());
         }
+        // Finite but far beyond any mesh's coordinates, in each map and the frame; the
+        // largest that differences of mesh coordinates can reach is kept.
+        for far in [1e12, -1e30, f32::MAX] {
+            let mut b = s.clone();
+            b.height[last] = far;
+            assert!(b.validate().is_err());
+            let mut b = s.clone();
+            b.displacement[0][0] = far;
+            assert!(b.validate().is_err());
+            let mut b = s.clone();
+            b.origin.z = far;
+            assert!(b.validate().is_err());
+            let mut b = s.clone();
+            b.amplitude = far;
+            assert!(b.validate().is_err());
+        }
+        let mut b = s.clone();
+        b.displacement[0][0] = 2.0 * 3f32.sqrt() * COORDINATE_LIMIT;
+        assert!(b.validate().is_ok());
+        let mut v = stamp_of(
+            &m,
+            &StampOptions {
+                vector: true,
+                ..StampOptions::default()
+            },
+        );
+        assert!(v.validate().is_ok());
+        if let Some(vs) = v.vector.as_mut() {
+            vs.displacement[0].y = 1e30;
+        }
+        assert!(v.validate().is_err());
         assert!(s.validate().is_ok());
     }
 }

@@ -140,6 +140,7 @@ pub(crate) fn mesh_of(
     up: UpAxis,
     weld_eps: f32,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+    check_velocities(&attrs, path)?;
     if up != UpAxis::Z {
         for p in &mut positions {
             *p = to_z_up(*p, up);
@@ -163,6 +164,39 @@ pub(crate) fn mesh_of(
         return Ok((w, repairs, VertexAttributes::default()));
     }
     Ok((mesh, repairs, attrs))
+}
+
+/// The velocity columns, as positions are checked: finite and within
+/// [`crate::mesh::COORDINATE_LIMIT`] (units per second), so that a NaN is refused when the
+/// file is read and not when an output that carries it (USD) is written. Other columns are
+/// the file's own values and are carried as they are.
+fn check_velocities(attrs: &VertexAttributes, path: &Path) -> Result<()> {
+    let Some(xyz) = attrs.velocity_columns() else {
+        return Ok(());
+    };
+    let limit = crate::mesh::COORDINATE_LIMIT;
+    // A column at a time, with no copy: the first vertex out is looked for only where
+    // the column's largest |v| (as bits, NaNs above all) says there is one.
+    let out = |c: &[f32]| {
+        let largest = c.iter().fold(0, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
+        (largest > limit.to_bits())
+            .then(|| c.iter().position(|x| !x.is_finite() || x.abs() > limit))?
+    };
+    let Some(i) = xyz.iter().filter_map(|&k| out(&attrs.columns[k])).min() else {
+        return Ok(());
+    };
+    let v = glam::Vec3::from_array(xyz.map(|k| attrs.columns[k].get(i).copied().unwrap_or(0.0)));
+    // Only PLY and USD files have velocities.
+    let format = match MeshKind::of(path) {
+        Some(MeshKind::Ply) => "PLY",
+        _ => "USD",
+    };
+    Err(Error::malformed(
+        format,
+        format!("the velocity {v} is not finite or beyond {limit:e}"),
+    )
+    .with_element(crate::error::Element::Vertex(i))
+    .with_path(path))
 }
 
 /// Reads one mesh file.

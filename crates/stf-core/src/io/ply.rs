@@ -1389,6 +1389,52 @@ mod tests {
         assert_eq!(back, attrs);
     }
 
+    /// Velocities are checked as positions are, by both readers (the file streamed and
+    /// held whole); other columns are the file's own values and are carried as they are.
+    #[test]
+    fn velocities_that_are_not_finite_or_far_are_refused_where_the_file_is_read() {
+        use crate::mesh::attributes::VertexAttributes;
+        let m = icosphere(1.0, 1);
+        let n = m.positions.len();
+        let attrs = |vy: f32, age: f32| VertexAttributes {
+            names: ["velocity_x", "velocity_y", "velocity_z", "age"]
+                .map(String::from)
+                .to_vec(),
+            columns: vec![
+                vec![0.5; n],
+                (0..n).map(|i| if i == 7 { vy } else { 1.0 }).collect(),
+                vec![-9.81; n],
+                (0..n).map(|i| if i == 3 { age } else { 0.0 }).collect(),
+            ],
+        };
+        let dir = std::env::temp_dir().join(format!("stf-ply-velocities-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("frame_0012.ply");
+        let opts = crate::io::ReadOptions::default();
+        for bad in [f32::NAN, f32::INFINITY, -1e30, 2e9] {
+            let bytes = write_binary(&m, &[], &attrs(bad, 0.0));
+            std::fs::write(&path, &bytes).unwrap();
+            let streamed = crate::io::read_mesh_attributed(&path, &opts).unwrap_err();
+            let whole = crate::io::parse_mesh_attributed(&bytes, &path, &opts).unwrap_err();
+            for e in [streamed, whole] {
+                let s = e.to_string();
+                assert!(
+                    s.contains("frame_0012.ply")
+                        && s.contains("vertex 7")
+                        && s.contains("velocity"),
+                    "{s}"
+                );
+            }
+        }
+        // A NaN age and the largest velocity accepted are read as they are.
+        let good = attrs(1e9, f32::NAN);
+        std::fs::write(&path, write_binary(&m, &[], &good)).unwrap();
+        let (_, _, back) = crate::io::read_mesh_attributed(&path, &opts).unwrap();
+        assert_eq!(back.columns[1][7], 1e9);
+        assert!(back.columns[3][3].is_nan());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn every_truncation_is_an_error_not_a_panic() {
         let m = icosphere(1.0, 0);
