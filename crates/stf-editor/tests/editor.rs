@@ -456,3 +456,40 @@ fn the_gizmo_moves_turns_and_scales_a_paste() {
     let s = edit(&h).scale;
     assert!(s.y > 1.1 && s.x == 1.0 && s.z == 1.0, "scale along y: {s}");
 }
+
+/// The Sources panel: a folder typed in and added, its features listed once extracted,
+/// one picked and copied as the clip.
+#[test]
+fn a_source_is_added_and_a_feature_of_it_copied_from_the_sources_panel() {
+    let dir = tmp("sources panel");
+    let src = common::demo_frames_on_disk(&dir, 16);
+    let Some(mut h) = harness(Options::default()) else {
+        return;
+    };
+    settle(&mut h);
+    click(&mut h, "Sources");
+    h.state_mut().view.paths.source = src.display().to_string();
+    click(&mut h, "Add source");
+    assert_eq!(h.state().state.source_names(), ["ball_drop"]);
+    assert!(
+        h.query_by_label("Copy from ball_drop").is_none(),
+        "still extracting"
+    );
+    settle(&mut h);
+    let set = h.state().state.source_features("ball_drop").unwrap();
+    let ball = common::falling_ball(&set);
+    let label = format!("#{} frames {}–{}", ball.id, ball.start(), ball.end());
+    click(&mut h, &label);
+    click(&mut h, "Copy from ball_drop");
+    assert_eq!(
+        h.state().state.current_clip,
+        Some(stf_core::project::ClipRef::Features {
+            sequence: Some("ball_drop".into()),
+            features: vec![ball.id],
+            stamp: Default::default(),
+        }),
+        "{}",
+        h.state().state.status
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

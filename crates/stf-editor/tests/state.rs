@@ -526,3 +526,102 @@ fn a_stopped_extraction_stays_stopped_until_started_or_the_parameters_change() {
     wait_for_extraction(&mut s);
     stop(&mut s);
 }
+
+/// A second sequence added as a source: its features are extracted in the background
+/// (the same as the session extracts them for `stf apply`), picked, copied and pasted as
+/// the target's are, and the export equals `stf apply` of the saved project, which names
+/// the source and its features. Refused: a path that is no sequence, the same source
+/// twice, an unknown source or feature.
+#[test]
+fn a_source_sequence_is_added_and_its_features_pasted_as_stf_apply_does() {
+    use stf_core::project::{ClipRef, Procedural, SequenceSpec};
+    use stf_core::session::SequenceId;
+    let dir = tmp("source");
+    let src = common::demo_frames_on_disk(&dir, 16);
+    let target = SequenceSpec::generated(Procedural::Plane {
+        resolution: 48,
+        size: 2.0,
+        origin: glam::Vec3::ZERO,
+        frames: 16,
+    });
+    let mut s = open(Document::on_target(target, PathBuf::from(".")), None);
+
+    let none = SequenceSpec::files(dir.join("no such folder"));
+    assert!(s.apply(Command::AddSource(none)).is_err());
+    assert!(s.doc.project.sources.is_empty() && !s.doc.is_dirty());
+    s.apply(Command::AddSource(SequenceSpec::files(&src)))
+        .unwrap();
+    assert_eq!(s.source_names(), ["ball_drop"]);
+    let again = s.apply(Command::AddSource(SequenceSpec::files(&src)));
+    assert!(
+        matches!(&again, Err(EditorError::SourceExists(n)) if n == "ball_drop"),
+        "{again:?}"
+    );
+    assert_eq!(s.source_names().len(), 1);
+    assert!(s.source_features("ball_drop").is_none());
+    settle(&mut s);
+    let set = s
+        .source_features("ball_drop")
+        .expect("the source's features");
+    assert!(!s.source_extraction_failed("ball_drop"));
+    let mut session = EditSession::open(s.doc.project.clone(), &s.doc.base).unwrap();
+    let expected = session
+        .features(
+            &SequenceId::Source("ball_drop".into()),
+            &stf_core::Run::default(),
+        )
+        .unwrap();
+    assert!(*set == *expected, "the editor's extraction of the source");
+    assert!(s.features().is_some(), "the target's features are kept");
+
+    let ball = common::falling_ball(&set).id;
+    let unknown = Command::CopyFromSource {
+        source: "nope".into(),
+        features: vec![ball],
+    };
+    assert!(matches!(s.apply(unknown), Err(EditorError::NoSource(_))));
+    let missing = Command::CopyFromSource {
+        source: "ball_drop".into(),
+        features: vec![stf_core::FeatureId(100_000)],
+    };
+    assert!(s.apply(missing).is_err());
+    assert!(s.current_clip.is_none());
+    s.apply(Command::CopyFromSource {
+        source: "ball_drop".into(),
+        features: vec![ball, ball],
+    })
+    .unwrap();
+    assert_eq!(
+        s.current_clip,
+        Some(ClipRef::Features {
+            sequence: Some("ball_drop".into()),
+            features: vec![ball],
+            stamp: Default::default(),
+        })
+    );
+    settle(&mut s);
+    let clip = s.clip(s.current_clip.as_ref().unwrap()).expect("the clip");
+    assert!(!clip.is_empty());
+    s.apply(Command::SetFrame(2)).unwrap();
+    s.apply(Command::PasteAt(Some(glam::Vec3::new(0.3, -0.2, 0.0))))
+        .unwrap();
+    settle(&mut s);
+    assert!(s.has_edits());
+    export_equals_apply(&mut s, &dir, 16);
+    // The ball is in the edited frames: above the plane, at the paste's first frame.
+    let m = stf_core::io::read_mesh(
+        &dir.join("exported").join("frame_0002.ply"),
+        &Default::default(),
+    )
+    .unwrap()
+    .0;
+    let top = m.positions.iter().map(|p| p.z).fold(f32::MIN, f32::max);
+    assert!(top > 0.3, "highest point {top}");
+
+    // Undone, the paste goes, then the source.
+    s.apply(Command::Undo).unwrap();
+    assert!(s.doc.project.operations.is_empty());
+    s.apply(Command::Undo).unwrap();
+    assert!(s.doc.project.sources.is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}

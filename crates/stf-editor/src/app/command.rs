@@ -33,6 +33,16 @@ pub enum Command {
     Select(Vec<FeatureId>),
     /// Copies the selected features as the current clip.
     Copy,
+    /// Adds a sequence to copy features from ([`stf_core::project::Project::sources`]),
+    /// named after its file or folder; its features are extracted in the background with
+    /// the project's parameters.
+    AddSource(stf_core::project::SequenceSpec),
+    /// Copies features of a source sequence as the current clip, as [`Command::Copy`]
+    /// does the target's.
+    CopyFromSource {
+        source: String,
+        features: Vec<FeatureId>,
+    },
     /// Cuts the selected features (a cut before every paste) and copies them.
     Cut,
     /// Pastes the current clip with its base at this point on the surface (`None`: where
@@ -83,6 +93,8 @@ impl Command {
             Self::Pick { .. } => "pick",
             Self::Select(_) => "select",
             Self::Copy => "copy",
+            Self::AddSource(_) => "add source",
+            Self::CopyFromSource { .. } => "copy from source",
             Self::Cut => "cut",
             Self::PasteAt(_) => "paste",
             Self::SelectPaste(_) => "select paste",

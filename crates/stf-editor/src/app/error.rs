@@ -17,6 +17,10 @@ pub enum EditorError {
     NoClip,
     #[error("no paste {0}")]
     NoPaste(usize),
+    #[error("no source sequence named '{0}'")]
+    NoSource(String),
+    #[error("this sequence is the source '{0}' already")]
+    SourceExists(String),
     #[error("{job}: {reason}")]
     Job { job: String, reason: String },
     #[error("{}: {reason}", path.display())]

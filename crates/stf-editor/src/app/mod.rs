@@ -101,6 +101,7 @@ pub(crate) enum Dialog {
     ExportClip,
     ImportClip,
     Library,
+    AddSource,
 }
 
 pub(crate) struct LibraryEntry {
@@ -119,6 +120,8 @@ pub struct Paths {
     pub export: String,
     pub clip: String,
     pub library: String,
+    /// A sequence to copy features from.
+    pub source: String,
 }
 
 /// What the scene was built from, to rebuild it only when one of these changes.
@@ -171,6 +174,8 @@ pub struct View {
     /// Milliseconds per window frame, the last 240.
     pub frame_times: Vec<f64>,
     pub(crate) library: Vec<LibraryEntry>,
+    /// The features picked in each source's list, for Copy.
+    pub(crate) source_picks: std::collections::BTreeMap<String, Vec<stf_core::FeatureId>>,
 }
 
 impl Default for View {
@@ -206,6 +211,7 @@ impl Default for View {
             viewport_rect: Rect::NOTHING,
             frame_times: Vec::new(),
             library: Vec::new(),
+            source_picks: Default::default(),
         }
     }
 }
@@ -401,6 +407,7 @@ impl EditorApp {
             Dialog::ExportClip => "Export the clip",
             Dialog::ImportClip => "Import a clip",
             Dialog::Library => "Choose the clip library folder",
+            Dialog::AddSource => "Choose a sequence folder to copy features from",
         };
         let spawned = std::thread::Builder::new()
             .name("stf-editor file dialog".into())
@@ -416,7 +423,9 @@ impl EditorApp {
                         Dialog::ImportClip => d.add_filter("clip", &["stf"]).pick_file().await,
                         Dialog::Save => d.add_filter("project", &["json"]).save_file().await,
                         Dialog::ExportClip => d.add_filter("clip", &["stf"]).save_file().await,
-                        Dialog::ExportFrames | Dialog::Library => d.pick_folder().await,
+                        Dialog::ExportFrames | Dialog::Library | Dialog::AddSource => {
+                            d.pick_folder().await
+                        }
                     }
                 });
                 let _ = tx.send(picked.map(|f| f.path().to_path_buf()));
@@ -454,6 +463,7 @@ impl EditorApp {
             Dialog::ExportFrames => &mut paths.export,
             Dialog::ExportClip | Dialog::ImportClip => &mut paths.clip,
             Dialog::Library => &mut paths.library,
+            Dialog::AddSource => &mut paths.source,
         }
     }
 
@@ -466,6 +476,10 @@ impl EditorApp {
             Dialog::ExportClip => self.send(Command::ExportClip(path)),
             Dialog::ImportClip => self.send(Command::ImportClip(path)),
             Dialog::Library => self.refresh_library(),
+            Dialog::AddSource => match std::fs::canonicalize(&path) {
+                Ok(abs) => self.send(Command::AddSource(SequenceSpec::files(abs))),
+                Err(e) => self.state.status = format!("add source: {}: {e}", path.display()),
+            },
         }
     }
 
@@ -634,6 +648,7 @@ impl eframe::App for EditorApp {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     self.features_ui(ui);
+                    self.sources_ui(ui);
                     ui.separator();
                     self.paste_ui(ui);
                 });

@@ -133,6 +133,8 @@ pub struct EditorState {
     /// The latest features of the target, kept on screen while newer ones are extracted.
     features: Option<(FeaturesKey, Arc<FeatureSet>)>,
     failed_features: Option<FeaturesKey>,
+    /// Sources' extractions that failed, not started again for the same key.
+    failed_source_features: Vec<FeaturesKey>,
     /// The parameters whose extraction the user stopped ([`Command::StopExtraction`]).
     stopped_features: Option<FeaturesKey>,
     failed_clips: Vec<ClipKey>,
@@ -186,6 +188,7 @@ impl EditorState {
                 .map(Arc::new),
             features: None,
             failed_features: None,
+            failed_source_features: Vec::new(),
             stopped_features: None,
             failed_clips: Vec::new(),
             current: None,
@@ -297,6 +300,44 @@ impl EditorState {
     /// are extracted: [`Self::features_are_current`]).
     pub fn features(&self) -> Option<&Arc<FeatureSet>> {
         self.features.as_ref().map(|(_, f)| f)
+    }
+
+    /// The names of the project's source sequences, in order.
+    pub fn source_names(&self) -> Vec<String> {
+        self.doc.project.sources.keys().cloned().collect()
+    }
+
+    /// The features of source `name` under the current parameters, once extracted.
+    pub fn source_features(&self, name: &str) -> Option<Arc<FeatureSet>> {
+        self.session
+            .as_ref()?
+            .cached_features(&SequenceId::Source(name.to_string()))
+    }
+
+    /// Whether source `name`'s extraction failed under the current parameters (the
+    /// status line said why).
+    pub fn source_extraction_failed(&self, name: &str) -> bool {
+        self.session.as_ref().is_some_and(|s| {
+            s.features_key(&SequenceId::Source(name.to_string()))
+                .is_ok_and(|k| self.failed_source_features.contains(&k))
+        })
+    }
+
+    /// The first source whose features are wanted: neither at hand nor failed under the
+    /// current parameters.
+    fn source_wanting_features(&self) -> Option<SequenceId> {
+        let session = self.session.as_ref()?;
+        self.doc
+            .project
+            .sources
+            .keys()
+            .map(|name| SequenceId::Source(name.clone()))
+            .find(|seq| {
+                session.cached_features(seq).is_none()
+                    && session
+                        .features_key(seq)
+                        .is_ok_and(|k| !self.failed_source_features.contains(&k))
+            })
     }
 
     /// Whether the user stopped the extraction for the current parameters.
@@ -451,6 +492,7 @@ impl EditorState {
             && (self.features_are_current()
                 || self.failed_features.is_some() && self.failed_features == key
                 || self.extraction_stopped())
+            && (self.extraction_stopped() || self.source_wanting_features().is_none())
             && self.wanted_clips().is_empty()
     }
 
@@ -516,10 +558,18 @@ impl EditorState {
                     if let Some(s) = &mut self.session {
                         s.store_features(key.clone(), set.clone());
                     }
-                    self.features = Some((key, set));
+                    if key.sequence == SequenceId::Target {
+                        self.features = Some((key, set));
+                    }
                     self.generation += 1;
                 }
                 Ok((_, Err(e))) if matches!(e.kind, ErrorKind::Cancelled) => {}
+                Ok((Some(key), Err(e))) if key.sequence != SequenceId::Target => {
+                    if let SequenceId::Source(name) = &key.sequence {
+                        self.status = format!("extraction of source '{name}' failed: {e}");
+                    }
+                    self.failed_source_features.push(key);
+                }
                 Ok((key, Err(e))) => {
                     self.status = format!("extraction failed: {e}");
                     self.failed_features = key;
@@ -650,8 +700,9 @@ impl EditorState {
             return;
         };
         if let Some((k, job)) = &self.jobs.extract {
-            if *k != key {
-                // The parameters moved on: stop the stale extraction.
+            if session.features_key(&k.sequence).ok().as_ref() != Some(k) {
+                // The parameters moved on (or the source is gone): stop the stale
+                // extraction.
                 job.cancel();
             }
         }
@@ -668,16 +719,53 @@ impl EditorState {
                 .map_err(EditorError::from)
                 .and_then(|task| jobs::extract(task, self.kernels.clone(), self.repaint.clone()));
             match started {
-                Ok(job) => self.jobs.extract = Some((key, job)),
+                Ok(job) => self.jobs.extract = Some((key.clone(), job)),
                 Err(e) => self.status = format!("extraction: {e}"),
             }
         }
-        // One copy at a time; clips of the target wait for its features.
+        // Then the sources', one at a time in the same slot, unless the user stopped
+        // extraction for these parameters.
+        let target_settled = current || self.failed_features.as_ref() == Some(&key);
+        if target_settled
+            && self.stopped_features.as_ref() != Some(&key)
+            && self.jobs.extract.is_none()
+            && !input_busy
+            && self.last_change.elapsed() > SETTLE
+        {
+            if let Some(seq) = self.source_wanting_features() {
+                let started = session
+                    .features_task(&seq)
+                    .map_err(EditorError::from)
+                    .and_then(|task| {
+                        let key = task.key.clone();
+                        jobs::extract(task, self.kernels.clone(), self.repaint.clone())
+                            .map(|job| (key, job))
+                    });
+                match started {
+                    Ok(job) => self.jobs.extract = Some(job),
+                    Err(e) => self.status = format!("extraction: {e}"),
+                }
+            }
+        }
+        // One copy at a time; clips of a sequence wait for its features (else the copy
+        // would extract them again beside the extraction).
         if self.jobs.copy.is_none() {
-            let next = self
-                .wanted_clips()
-                .into_iter()
-                .find(|r| current || !matches!(r, ClipRef::Features { sequence: None, .. }));
+            let features_ready = |seq: SequenceId| match seq {
+                SequenceId::Target => current,
+                seq => {
+                    session.cached_features(&seq).is_some()
+                        || session
+                            .features_key(&seq)
+                            .is_ok_and(|k| self.failed_source_features.contains(&k))
+                }
+            };
+            let next = self.wanted_clips().into_iter().find(|r| match r {
+                ClipRef::Features { sequence, .. } => features_ready(match sequence {
+                    None => SequenceId::Target,
+                    Some(name) => SequenceId::Source(name.clone()),
+                }),
+                ClipRef::File(_) => true,
+            });
             if let Some(r) = next {
                 let Some(session) = &self.session else {
                     return;

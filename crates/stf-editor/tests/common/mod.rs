@@ -35,6 +35,25 @@ pub fn drop_scene() -> Option<PathBuf> {
     Some(data.join("drop"))
 }
 
+/// The demo's ball falling into its pool, `frames` frames written as PLY files into
+/// `dir/ball drop` (a name with a space), for a source sequence on disk.
+pub fn demo_frames_on_disk(dir: &std::path::Path, frames: usize) -> PathBuf {
+    let src = dir.join("ball drop");
+    std::fs::create_dir_all(&src).unwrap();
+    let demo = SequenceSpec::generated(Procedural::Drop {
+        frames,
+        cell: stf_core::synth::DemoDrop::default().cell,
+    })
+    .open(std::path::Path::new("."))
+    .unwrap();
+    for t in 0..demo.frame_count() {
+        let m = demo.load(t).unwrap().0;
+        let path = src.join(format!("frame_{t:04}.ply"));
+        stf_core::io::write_mesh(&path, &m, stf_core::io::MeshFormat::Ply).unwrap();
+    }
+    src
+}
+
 /// Figure 9's input, the real `drop` scene, and a scratch folder for it; `None`: skip.
 pub fn figure9_scene() -> Option<(PathBuf, PathBuf)> {
     Some((drop_scene()?, tmp("figure9")))

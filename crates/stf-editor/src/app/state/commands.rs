@@ -2,6 +2,7 @@
 //! imports and exports.
 
 use super::*;
+use stf_core::project::SequenceSpec;
 
 impl EditorState {
     /// One undoable change of the project named `label`.
@@ -85,6 +86,37 @@ impl EditorState {
                 );
                 self.current_clip = Some(ClipRef::Features {
                     sequence: None,
+                    features: ids,
+                    stamp: Default::default(),
+                });
+            }
+            Command::AddSource(spec) => self.add_source(spec)?,
+            Command::CopyFromSource { source, features } => {
+                if !self.doc.project.sources.contains_key(&source) {
+                    return Err(EditorError::NoSource(source));
+                }
+                let mut ids = features;
+                ids.sort_unstable();
+                ids.dedup();
+                if ids.is_empty() {
+                    return Err(EditorError::NothingSelected);
+                }
+                // Known ids only, once the source's features are at hand (else the copy
+                // says so when it runs).
+                if let Some(set) = self.source_features(&source) {
+                    for &id in &ids {
+                        set.position_of(id)?;
+                    }
+                }
+                self.status = format!(
+                    "copied {} of '{source}'",
+                    ids.iter()
+                        .map(|i| format!("#{i}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                );
+                self.current_clip = Some(ClipRef::Features {
+                    sequence: Some(source),
                     features: ids,
                     stamp: Default::default(),
                 });
@@ -204,6 +236,23 @@ impl EditorState {
         Ok(ids)
     }
 
+    /// Adds `spec` to the project's sources under a name of its own (its file or folder
+    /// name, made unique). It is opened first, so that a path that is no sequence is
+    /// refused before the project changes.
+    fn add_source(&mut self, spec: SequenceSpec) -> EditorResult<()> {
+        if let Some((name, _)) = self.doc.project.sources.iter().find(|(_, s)| **s == spec) {
+            return Err(EditorError::SourceExists(name.clone()));
+        }
+        spec.open(&self.doc.base)?;
+        let name = source_name(&spec, &self.doc.project.sources);
+        // Labelled with the name: two additions in a row are two undo steps.
+        self.edit(&format!("add source {name}"), |p| {
+            p.sources.insert(name.clone(), spec);
+        })?;
+        self.status = format!("added source '{name}'; extracting its features");
+        Ok(())
+    }
+
     fn import_clip(&mut self, path: &Path) -> EditorResult<()> {
         let session = self
             .session
@@ -254,4 +303,44 @@ impl EditorState {
         self.status = format!("exporting to {}", dir.display());
         Ok(())
     }
+}
+
+/// A name for source `spec` that `taken` does not have: its file's stem or its folder's
+/// name, letters, digits, `-` and `_` kept (others become `_`), `_2`, `_3`... appended
+/// when it is taken.
+fn source_name(
+    spec: &SequenceSpec,
+    taken: &std::collections::BTreeMap<String, SequenceSpec>,
+) -> String {
+    let stem = spec
+        .path
+        .as_deref()
+        .and_then(|p| p.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "generated".into());
+    let stem: String = stem
+        .chars()
+        .map(|c| {
+            if c.is_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let stem = if stem.is_empty() {
+        "source".into()
+    } else {
+        stem
+    };
+    (1..)
+        .map(|k| {
+            if k == 1 {
+                stem.clone()
+            } else {
+                format!("{stem}_{k}")
+            }
+        })
+        .find(|n| !taken.contains_key(n))
+        .unwrap_or(stem)
 }
