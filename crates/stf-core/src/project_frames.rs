@@ -316,9 +316,13 @@ impl FrameSource for UsdFrames {
         let (m, r, _) = self.read(t)?;
         Ok((m, r))
     }
-    /// The sample's velocities as `velocity_x/y/z` columns.
+    /// The sample's velocities as `velocity_x/y/z` columns, checked
+    /// ([`crate::io::check_velocities`]).
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-        self.read(t)
+        let read = self.read(t)?;
+        crate::io::check_velocities(&read.2, &self.path)
+            .map_err(|e| e.with_frame(self.frame_number(t)))?;
+        Ok(read)
     }
     fn frame_number(&self, t: usize) -> i64 {
         self.first.saturating_add(t as i64)
@@ -396,6 +400,42 @@ mod tests {
         assert_ne!(open(&a, None), open(&c, None));
         assert_ne!(open(&a, None), open(&a, Some(crate::io::UpAxis::Y)));
         let _ = std::fs::remove_dir_all(&base);
+    }
+
+    /// A USD cache's velocities are checked where they are carried (`load_attributed`),
+    /// naming the file, frame and vertex, and not where they are dropped (`load`).
+    #[test]
+    fn usd_velocities_that_are_not_finite_are_refused_where_they_are_carried() {
+        use crate::io::usd::{write_usda, UsdFrame, UsdStage};
+        let dir = std::env::temp_dir().join(format!("stf-usd-nan-v-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = crate::synth::icosphere(1.0, 0);
+        let frames: Vec<UsdFrame> = (0..2)
+            .map(|t| {
+                let v = vec![glam::Vec3::splat(0.25 + t as f32); m.positions.len()];
+                UsdFrame::of_mesh(&m, Vec::new(), Some(v), f64::from(t + 1))
+            })
+            .collect();
+        let stage = UsdStage::new(crate::io::UpAxis::Z, 24.0, 1.0, 2.0);
+        let text = write_usda(&frames, &stage).unwrap();
+        // The second frame's first velocity made NaN, the first frame's left alone.
+        let text = text.replacen("(1.25, 1.25, 1.25)", "(nan, 1.25, 1.25)", 1);
+        assert!(text.contains("nan"));
+        let file = dir.join("cache.usda");
+        std::fs::write(&file, text).unwrap();
+        let spec = SequenceSpec {
+            path: Some(file.clone()),
+            ..Default::default()
+        };
+        let usd = UsdFrames::open(&spec, Path::new("")).unwrap();
+        assert!(usd.load_attributed(0).is_ok());
+        assert!(usd.load(1).is_ok());
+        let e = usd.load_attributed(1).unwrap_err().to_string();
+        assert!(
+            e.contains("cache.usda") && e.contains("frame 2") && e.contains("vertex 0"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A USD cache's frames are read when loaded: a frame range gives the whole file's

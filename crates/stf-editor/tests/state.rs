@@ -557,6 +557,12 @@ fn a_source_sequence_is_added_and_its_features_pasted_as_stf_apply_does() {
         matches!(&again, Err(EditorError::SourceExists(n)) if n == "ball_drop"),
         "{again:?}"
     );
+    // The same folder spelled otherwise.
+    let spelled = SequenceSpec::files(src.join("..").join("ball drop"));
+    assert!(matches!(
+        s.apply(Command::AddSource(spelled)),
+        Err(EditorError::SourceExists(_))
+    ));
     assert_eq!(s.source_names().len(), 1);
     assert!(s.source_features("ball_drop").is_none());
     settle(&mut s);
@@ -624,4 +630,65 @@ fn a_source_sequence_is_added_and_its_features_pasted_as_stf_apply_does() {
     s.apply(Command::Undo).unwrap();
     assert!(s.doc.project.sources.is_empty());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A source's extraction stops with the target's Stop (the editor then settles, nothing
+/// restarts it until Extract), and gives way to the target's when the target's features
+/// are wanted again (a brush stroke on the target, which leaves the source's key alone).
+#[test]
+fn a_source_extraction_stops_with_stop_and_gives_way_to_the_target() {
+    use stf_core::detect::{PaintMode, PaintStroke};
+    use stf_core::project::{Procedural, SequenceSpec};
+    let plane = |frames| {
+        SequenceSpec::generated(Procedural::Plane {
+            resolution: 64,
+            size: 1.0,
+            origin: glam::Vec3::ZERO,
+            frames,
+        })
+    };
+    let mut s = open(Document::on_target(plane(4), PathBuf::from(".")), None);
+    assert!(s.features_are_current());
+    // Long enough to be running whenever it is looked at.
+    s.apply(Command::AddSource(plane(5000))).unwrap();
+    assert_eq!(s.source_names(), ["generated"]);
+    let wait = |s: &mut EditorState, what: &str, done: &dyn Fn(&EditorState) -> bool| {
+        let start = Instant::now();
+        while !done(s) {
+            assert!(start.elapsed() < Duration::from_secs(120), "{what}");
+            s.update(false);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let source_running = |s: &EditorState| s.extracting_source() == Some("generated");
+    wait(&mut s, "the source's extraction", &source_running);
+
+    s.apply(Command::StopExtraction).unwrap();
+    settle(&mut s);
+    assert!(s.extraction_stopped() && s.sources_waiting());
+    std::thread::sleep(Duration::from_millis(600));
+    for _ in 0..10 {
+        s.update(false);
+    }
+    assert!(s.job_views()[1].is_none(), "nothing restarted it");
+    s.apply(Command::StartExtraction).unwrap();
+    wait(&mut s, "the source's extraction again", &source_running);
+
+    // A stroke on the target: its extraction runs (and ends) while the source's waits.
+    s.apply(Command::Paint(PaintStroke {
+        frame: 0,
+        center: glam::Vec3::ZERO,
+        radius: 0.1,
+        mode: PaintMode::Add,
+    }))
+    .unwrap();
+    s.update(false);
+    assert!(!s.features_are_current());
+    wait(&mut s, "the target's features", &|s: &EditorState| {
+        s.features_are_current()
+    });
+    assert!(s.source_features("generated").is_none());
+    wait(&mut s, "the source's extraction after", &source_running);
+    s.apply(Command::StopExtraction).unwrap();
+    settle(&mut s);
 }

@@ -573,7 +573,9 @@ impl Stamp {
         if !all_within(frame.map(|v| v.to_array()).as_flattened())
             || !all_within(extent.map(|v| v.to_array()).as_flattened())
         {
-            return Err(bad(&format!("frame not finite or beyond {STAMP_LIMIT:e}")));
+            return Err(bad(&format!(
+                "frame or extent not finite or beyond {STAMP_LIMIT:e}"
+            )));
         }
         for (a, b) in [
             (self.tangent_u, self.tangent_v),

@@ -92,13 +92,24 @@ impl MeshKind {
 /// Parses a mesh from bytes, the format chosen by the file name, turned z up from the
 /// file's up axis (`opts.up`, else the format's).
 pub fn parse_mesh(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
-    parse_mesh_attributed(bytes, path, opts).map(|(m, r, _)| (m, r))
+    parse_unchecked(bytes, path, opts).map(|(m, r, _)| (m, r))
 }
 
 /// [`parse_mesh`] and the per-vertex attributes the file holds (PLY float properties;
 /// velocities turned z up with the positions). Welding merges vertices, so a welded read
-/// has none (ARCHITECTURE.md D17).
+/// has none (ARCHITECTURE.md D17). The velocities are checked ([`check_velocities`]).
 pub fn parse_mesh_attributed(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(TriMesh, Repairs, VertexAttributes)> {
+    let read = parse_unchecked(bytes, path, opts)?;
+    check_velocities(&read.2, path)?;
+    Ok(read)
+}
+
+/// [`parse_mesh_attributed`] without the velocities' check (a read that drops them).
+fn parse_unchecked(
     bytes: &[u8],
     path: &Path,
     opts: &ReadOptions,
@@ -140,7 +151,6 @@ pub(crate) fn mesh_of(
     up: UpAxis,
     weld_eps: f32,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-    check_velocities(&attrs, path)?;
     if up != UpAxis::Z {
         for p in &mut positions {
             *p = to_z_up(*p, up);
@@ -166,11 +176,13 @@ pub(crate) fn mesh_of(
     Ok((mesh, repairs, attrs))
 }
 
-/// The velocity columns, as positions are checked: finite and within
-/// [`crate::mesh::COORDINATE_LIMIT`] (units per second), so that a NaN is refused when the
-/// file is read and not when an output that carries it (USD) is written. Other columns are
-/// the file's own values and are carried as they are.
-fn check_velocities(attrs: &VertexAttributes, path: &Path) -> Result<()> {
+/// The velocity columns of the file at `path`, as positions are checked: finite and within
+/// [`crate::mesh::COORDINATE_LIMIT`] (units per second). Done where a frame is read with
+/// its attributes, to be carried to an output, so that a NaN is refused when the frame is
+/// read and not when an output that carries it (USD) is written; a read that drops them
+/// (extraction, welding) does not look. Other columns are the file's own values and are
+/// carried as they are.
+pub fn check_velocities(attrs: &VertexAttributes, path: &Path) -> Result<()> {
     let Some(xyz) = attrs.velocity_columns() else {
         return Ok(());
     };
@@ -201,7 +213,7 @@ fn check_velocities(attrs: &VertexAttributes, path: &Path) -> Result<()> {
 
 /// Reads one mesh file.
 pub fn read_mesh(path: &Path, opts: &ReadOptions) -> Result<(TriMesh, Repairs)> {
-    read_mesh_attributed(path, opts).map(|(m, r, _)| (m, r))
+    read_attributed_into(path, opts, TriMesh::default()).map(|(m, r, _)| (m, r))
 }
 
 /// [`read_mesh`] into the arrays of `spare`, a mesh no longer needed, where the file is
@@ -215,12 +227,15 @@ pub fn read_mesh_into(
     read_attributed_into(path, opts, spare).map(|(m, r, _)| (m, r))
 }
 
-/// Reads one mesh file with its per-vertex attributes ([`parse_mesh_attributed`]).
+/// Reads one mesh file with its per-vertex attributes ([`parse_mesh_attributed`]), the
+/// velocities checked.
 pub fn read_mesh_attributed(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
-    read_attributed_into(path, opts, TriMesh::default())
+    let read = read_attributed_into(path, opts, TriMesh::default())?;
+    check_velocities(&read.2, path)?;
+    Ok(read)
 }
 
 fn read_attributed_into(
@@ -230,7 +245,7 @@ fn read_attributed_into(
 ) -> Result<(TriMesh, Repairs, VertexAttributes)> {
     if MeshKind::of(path) != Some(MeshKind::Ply) {
         let bytes = file::read_bounded(path, file::MAX_MESH_BYTES, "the mesh file")?;
-        return parse_mesh_attributed(&bytes, path, opts);
+        return parse_unchecked(&bytes, path, opts);
     }
     // A PLY in the simulators' layout is read a chunk at a time, not held whole; any
     // other is read whole from the start, through the same open file.
@@ -248,7 +263,7 @@ fn read_attributed_into(
         std::io::Seek::rewind(&mut f).map_err(|e| Error::io(path, e))?;
     }
     let bytes = file::read_open_bounded(path, f, size, file::MAX_MESH_BYTES, "the mesh file")?;
-    parse_mesh_attributed(&bytes, path, opts)
+    parse_unchecked(&bytes, path, opts)
 }
 
 /// Whether a path names a per-frame mesh file stf reads.

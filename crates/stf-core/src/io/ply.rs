@@ -1389,8 +1389,9 @@ mod tests {
         assert_eq!(back, attrs);
     }
 
-    /// Velocities are checked as positions are, by both readers (the file streamed and
-    /// held whole); other columns are the file's own values and are carried as they are.
+    /// Velocities are checked as positions are where they are read to be carried, by both
+    /// readers (the file streamed and held whole), and not where they are dropped; other
+    /// columns are the file's own values and are carried as they are.
     #[test]
     fn velocities_that_are_not_finite_or_far_are_refused_where_the_file_is_read() {
         use crate::mesh::attributes::VertexAttributes;
@@ -1425,6 +1426,13 @@ mod tests {
                     "{s}"
                 );
             }
+            // A read that drops the attributes (extraction, welding) does not look at them.
+            assert!(crate::io::read_mesh(&path, &opts).is_ok());
+            let welded = crate::io::ReadOptions {
+                weld_eps: 1e-6,
+                ..opts
+            };
+            assert!(crate::io::read_mesh_attributed(&path, &welded).is_ok());
         }
         // A NaN age and the largest velocity accepted are read as they are.
         let good = attrs(1e9, f32::NAN);

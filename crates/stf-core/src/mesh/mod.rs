@@ -120,17 +120,6 @@ fn any_index_from(triangles: &[[u32; 3]], n: usize) -> bool {
     }
 }
 
-/// The first of `xs` (velocities, normals, stamp values) whose coordinates are not finite
-/// or exceed [`COORDINATE_LIMIT`], as [`check_coordinates`] looks for positions.
-pub(crate) fn first_out_of_range(xs: &[Vec3]) -> Option<usize> {
-    if crate::scan::largest_magnitude_bits(xs) <= COORDINATE_LIMIT.to_bits() {
-        return None;
-    }
-    // `max_element` passes over a NaN, so finiteness is asked first.
-    xs.iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > COORDINATE_LIMIT)
-}
-
 /// The first vertex whose coordinates are not finite or exceed [`COORDINATE_LIMIT`].
 fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     // The bits of |x| order like |x|, with infinities and NaNs above every finite value:

@@ -314,13 +314,26 @@ impl EditorState {
             .cached_features(&SequenceId::Source(name.to_string()))
     }
 
-    /// Whether source `name`'s extraction failed under the current parameters (the
-    /// status line said why).
+    /// Whether source `name` could not be opened, or its extraction failed under the
+    /// current parameters (the status line said why).
     pub fn source_extraction_failed(&self, name: &str) -> bool {
         self.session.as_ref().is_some_and(|s| {
             s.features_key(&SequenceId::Source(name.to_string()))
-                .is_ok_and(|k| self.failed_source_features.contains(&k))
+                .map_or(true, |k| self.failed_source_features.contains(&k))
         })
+    }
+
+    /// Whether a source's features are still wanted (not extracted, not failed).
+    pub fn sources_waiting(&self) -> bool {
+        self.source_wanting_features().is_some()
+    }
+
+    /// The name of the source whose extraction runs (`None`: none, or the target's).
+    pub fn extracting_source(&self) -> Option<&str> {
+        match &self.jobs.extract.as_ref()?.0.sequence {
+            SequenceId::Source(name) => Some(name),
+            SequenceId::Target => None,
+        }
     }
 
     /// The first source whose features are wanted: neither at hand nor failed under the
@@ -492,8 +505,9 @@ impl EditorState {
             && (self.features_are_current()
                 || self.failed_features.is_some() && self.failed_features == key
                 || self.extraction_stopped())
-            && (self.extraction_stopped() || self.source_wanting_features().is_none())
-            && self.wanted_clips().is_empty()
+            // Stopped, the extractions clips wait for do not run.
+            && (self.extraction_stopped()
+                || self.source_wanting_features().is_none() && self.wanted_clips().is_empty())
     }
 
     // --- the frame loop ---------------------------------------------------------------
@@ -699,17 +713,20 @@ impl EditorState {
         let Ok(key) = session.features_key(&SequenceId::Target) else {
             return;
         };
+        let current = session.cached_features(&SequenceId::Target).is_some();
+        let target_wanted = !current
+            && self.failed_features.as_ref() != Some(&key)
+            && self.stopped_features.as_ref() != Some(&key);
         if let Some((k, job)) = &self.jobs.extract {
-            if session.features_key(&k.sequence).ok().as_ref() != Some(k) {
-                // The parameters moved on (or the source is gone): stop the stale
-                // extraction.
+            // The parameters moved on (or the source is gone): stop the stale extraction.
+            // A source's gives way to the target's, whose key can change without its own
+            // (the target's brush strokes).
+            let stale = session.features_key(&k.sequence).ok().as_ref() != Some(k);
+            if stale || (k.sequence != SequenceId::Target && target_wanted) {
                 job.cancel();
             }
         }
-        let current = session.cached_features(&SequenceId::Target).is_some();
-        if !current
-            && self.failed_features.as_ref() != Some(&key)
-            && self.stopped_features.as_ref() != Some(&key)
+        if target_wanted
             && self.jobs.extract.is_none()
             && !input_busy
             && self.last_change.elapsed() > SETTLE
@@ -743,7 +760,13 @@ impl EditorState {
                     });
                 match started {
                     Ok(job) => self.jobs.extract = Some(job),
-                    Err(e) => self.status = format!("extraction: {e}"),
+                    Err(e) => {
+                        self.status = format!("extraction: {e}");
+                        // Not tried again at every pass for the same key.
+                        if let Ok(k) = session.features_key(&seq) {
+                            self.failed_source_features.push(k);
+                        }
+                    }
                 }
             }
         }

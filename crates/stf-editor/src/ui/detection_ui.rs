@@ -73,13 +73,18 @@ impl EditorApp {
         let [_, extract, ..] = self.state.job_views();
         let extracting = extract.map(|j| j.fraction);
         let features = self.state.features().map(|f| f.features.len());
-        let stopped = self.state.extraction_stopped() && !self.state.features_are_current();
+        let stopped = self.state.extraction_stopped()
+            && (!self.state.features_are_current() || self.state.sources_waiting());
+        let what = match self.state.extracting_source() {
+            Some(name) => format!("extracting source {name}"),
+            None => "extracting the sequence".into(),
+        };
         match (extracting, features) {
             (Some(fraction), _) => {
                 ui.horizontal(|ui| {
                     ui.add(
                         egui::ProgressBar::new(fraction)
-                            .text("extracting the sequence")
+                            .text(what)
                             .desired_width(160.0),
                     );
                     if ui.button("Stop").clicked() {

@@ -121,7 +121,9 @@ impl EditorApp {
                 ui.label(egui::RichText::new(&name).strong());
                 let Some(set) = self.state.source_features(&name) else {
                     ui.label(if self.state.source_extraction_failed(&name) {
-                        "extraction failed (the status line says why)"
+                        "not opened or not extracted (the status line says why)"
+                    } else if self.state.extraction_stopped() {
+                        "extraction stopped (Extract, in the detection panel)"
                     } else {
                         "extracting…"
                     });

@@ -934,8 +934,8 @@ impl UsdLayer {
         let points = at(&self.mesh.points)?;
         let velocities = at(&self.mesh.velocities)?;
         let normals = match &self.normals {
-            Some(n) => (at(n)?, n.line),
-            None => (None, 0),
+            Some(n) => at(n)?,
+            None => None,
         };
         let m = &self.mesh;
         let counts = self.value_at(&m.counts, t, &mut file, |p| p.int_array())?;
@@ -1268,7 +1268,6 @@ fn build_frames(
     let points = resolve_all(&mut m.points, times);
     let counts = resolve_all(&mut m.counts, times);
     let indices = resolve_all(&mut m.indices, times);
-    let normals_line = normals.as_ref().map_or(0, |n| n.line);
     let normals = normals.as_mut().map(|n| resolve_all(n, times));
     let velocities = resolve_all(&mut m.velocities, times);
     let all = times
@@ -1280,7 +1279,7 @@ fn build_frames(
     all.enumerate()
         .map(|(k, ((((&t, p), c), i), vel))| {
             let n = normals.as_ref().and_then(|v| v.get(k).cloned().flatten());
-            assemble(&m, t, p, c, i, (n, normals_line), vel)
+            assemble(&m, t, p, c, i, n, vel)
         })
         .collect()
 }
@@ -1292,7 +1291,7 @@ fn assemble(
     points: Option<Vec<Vec3>>,
     counts: Option<Vec<i32>>,
     indices: Option<Vec<i32>>,
-    (normals, normals_line): (Option<Vec<Vec3>>, usize),
+    normals: Option<Vec<Vec3>>,
     velocities: Option<Vec<Vec3>>,
 ) -> Result<UsdFrame> {
     let blocked =
@@ -1302,30 +1301,11 @@ fn assemble(
     let i = indices.ok_or_else(|| blocked("faceVertexIndices", m.indices.line))?;
     let triangles = triangulate(&c, &i, m.left_handed, (t, m.counts.line, m.indices.line))?;
     let n = positions.len();
-    // Checked as the points are (when the frame becomes a mesh), so that a NaN is refused
-    // here and not when an output that carries it is written.
-    let in_range = |name: &str, v: &Option<Vec<Vec3>>, line: usize| match v
-        .as_deref()
-        .and_then(crate::mesh::first_out_of_range)
-    {
-        None => Ok(()),
-        Some(k) => Err(err_at(
-            line,
-            format!(
-                "'{name}' at time {t}: value {k} is not finite or beyond {:e}",
-                crate::mesh::COORDINATE_LIMIT
-            ),
-        )),
-    };
-    let normals = normals.filter(|v| v.len() == n);
-    let velocities = velocities.filter(|v| v.len() == n);
-    in_range("velocities", &velocities, m.velocities.line)?;
-    in_range("normals", &normals, normals_line)?;
     Ok(UsdFrame {
         time: t,
         positions,
         triangles,
-        normals,
-        velocities,
+        normals: normals.filter(|v| v.len() == n),
+        velocities: velocities.filter(|v| v.len() == n),
     })
 }

@@ -605,7 +605,7 @@ fn a_layer_reads_each_frame_as_the_whole_parse_does() {
          point3f[] points.timeSamples = { 0: [(0,0,0), (1,0,0), # ]]
              (0,1,0), (1,1,1)], 2.5: [(0,0,0), (2,0,0), (0,2,0), (2,2,2)] }
          normal3f[] normals.timeSamples = { 2: None, 3: [(0, 0, 1), (0, 0, 1), (0, 0, 1), (0, 0, 1)] }
-         vector3f[] velocities.timeSamples = { 1: [(1e-05, -0, +2.5), (-1e9, 1e-45, -7), (1, 1, 1), (0, 0, 0)] }",
+         vector3f[] velocities.timeSamples = { 1: [(1e-05, -0, +2.5), (nan, inf, -inf), (1, 1, 1), (0, 0, 0)] }",
     );
     assert_layer_reads_as_parse("held", &text);
     let stringy = text.replace("3: [1, 2, 3] }", "3: [1, 2, \"3\"] }");
@@ -691,37 +691,4 @@ fn held_velocities_count_in_the_expansion_bound() {
     // here, the same rule as parse_usda's).
     let e = super::parse::parse_bounded(&text, 64 << 20).unwrap_err();
     assert!(e.to_string().contains("held samples"), "{e}");
-}
-
-/// Velocities and normals are checked as the points are, when each frame is assembled
-/// (the whole layer parsed, or one frame read from it), naming the attribute's line.
-#[test]
-fn velocities_and_normals_that_are_not_finite_or_far_are_refused() {
-    let triangle = "int[] faceVertexCounts = [3]\nint[] faceVertexIndices = [0, 1, 2]\n";
-    let points = "point3f[] points.timeSamples = { 1: [(0,0,0), (1,0,0), (0,1,0)], \
-                  2: [(0,0,0), (1,0,0), (0,1,0)] }\n";
-    for bad in ["nan", "-inf", "1e30"] {
-        for (name, ty) in [("velocities", "vector3f[]"), ("normals", "normal3f[]")] {
-            let text = mesh_layer(&format!(
-                "{triangle}{points}{ty} {name}.timeSamples = {{ 1: [(0,0,1), (0,0,1), (0,0,1)], \
-                 2: [(0,0,1), ({bad},0,1), (0,0,1)] }}"
-            ));
-            let e = parse_usda(&text).unwrap_err().to_string();
-            assert!(
-                e.contains(&format!("'{name}' at time 2: value 1")) && e.contains("line 7"),
-                "{bad} {name}: {e}"
-            );
-            let layer = UsdLayer::parse(text).unwrap();
-            assert!(layer.frame(0).is_ok());
-            let e = layer.frame(1).unwrap_err().to_string();
-            assert!(e.contains(&format!("'{name}'")), "{bad} {name}: {e}");
-        }
-    }
-    // Counted as the points are: a bad value in an array of another length is left out
-    // with the array.
-    let text = mesh_layer(&format!(
-        "{triangle}{points}vector3f[] velocities = [(nan,0,0)]"
-    ));
-    assert_eq!(parse_usda(&text).unwrap().frames.len(), 2);
-    assert!(parse_usda(&text).unwrap().frames[0].velocities.is_none());
 }

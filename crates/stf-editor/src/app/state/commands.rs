@@ -240,7 +240,18 @@ impl EditorState {
     /// name, made unique). It is opened first, so that a path that is no sequence is
     /// refused before the project changes.
     fn add_source(&mut self, spec: SequenceSpec) -> EditorResult<()> {
-        if let Some((name, _)) = self.doc.project.sources.iter().find(|(_, s)| **s == spec) {
+        // The same folder however its path is spelled (a project's relative paths).
+        let base = &self.doc.base;
+        let resolved = |s: &SequenceSpec| SequenceSpec {
+            path: s
+                .path
+                .as_ref()
+                .map(|p| std::fs::canonicalize(base.join(p)).unwrap_or_else(|_| p.clone())),
+            ..s.clone()
+        };
+        let wanted = resolved(&spec);
+        let taken = self.doc.project.sources.iter();
+        if let Some((name, _)) = taken.clone().find(|(_, s)| resolved(s) == wanted) {
             return Err(EditorError::SourceExists(name.clone()));
         }
         spec.open(&self.doc.base)?;
