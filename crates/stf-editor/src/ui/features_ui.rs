@@ -106,56 +106,60 @@ impl EditorApp {
     /// Other sequences to copy features from: add one, pick among its features (extracted
     /// in the background with the project's parameters), copy them as the clip.
     pub(crate) fn sources_ui(&mut self, ui: &mut egui::Ui) {
-        ui.collapsing("Sources", |ui| {
-            ui.horizontal(|ui| {
-                if path_field(ui, &mut self.view.paths.source, "sequence folder", 150.0) {
-                    self.open_dialog(Dialog::AddSource);
-                }
-                if ui.button("Add source").clicked() {
-                    self.act_on(Dialog::AddSource, PathBuf::from(&self.view.paths.source));
-                }
-            });
-            let mut copy = None;
-            for name in self.state.source_names() {
-                ui.separator();
-                ui.label(egui::RichText::new(&name).strong());
-                let Some(set) = self.state.source_features(&name) else {
-                    ui.label(if self.state.source_extraction_failed(&name) {
-                        "not opened or not extracted (the status line says why)"
-                    } else if self.state.extraction_stopped() {
-                        "extraction stopped (Extract, in the detection panel)"
-                    } else {
-                        "extracting…"
-                    });
-                    continue;
-                };
-                let picks = self.view.source_picks.entry(name.clone()).or_default();
-                picks.retain(|id| set.position_of(*id).is_ok());
-                egui::ScrollArea::vertical()
-                    .id_salt(("source features", &name))
-                    .max_height(160.0)
-                    .show(ui, |ui| {
-                        for f in &set.features {
-                            let text = format!("#{} frames {}–{}", f.id, f.start(), f.end());
-                            let on = picks.contains(&f.id);
-                            if ui.selectable_label(on, text).clicked() {
-                                if on {
-                                    picks.retain(|&x| x != f.id);
-                                } else {
-                                    picks.push(f.id);
+        // Open from the start where the project has sources.
+        let open = !self.state.doc.project.sources.is_empty();
+        egui::CollapsingHeader::new("Sources")
+            .default_open(open)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    if path_field(ui, &mut self.view.paths.source, "sequence folder", 150.0) {
+                        self.open_dialog(Dialog::AddSource);
+                    }
+                    if ui.button("Add source").clicked() {
+                        self.act_on(Dialog::AddSource, PathBuf::from(&self.view.paths.source));
+                    }
+                });
+                let mut copy = None;
+                for name in self.state.source_names() {
+                    ui.separator();
+                    ui.label(egui::RichText::new(&name).strong());
+                    let Some(set) = self.state.source_features(&name) else {
+                        ui.label(if self.state.source_extraction_failed(&name) {
+                            "not opened or not extracted (the status line says why)"
+                        } else if self.state.extraction_stopped() {
+                            "extraction stopped (Extract, in the detection panel)"
+                        } else {
+                            "extracting…"
+                        });
+                        continue;
+                    };
+                    let picks = self.view.source_picks.entry(name.clone()).or_default();
+                    picks.retain(|id| set.position_of(*id).is_ok());
+                    egui::ScrollArea::vertical()
+                        .id_salt(("source features", &name))
+                        .max_height(160.0)
+                        .show(ui, |ui| {
+                            for f in &set.features {
+                                let text = format!("#{} frames {}–{}", f.id, f.start(), f.end());
+                                let on = picks.contains(&f.id);
+                                if ui.selectable_label(on, text).clicked() {
+                                    if on {
+                                        picks.retain(|&x| x != f.id);
+                                    } else {
+                                        picks.push(f.id);
+                                    }
                                 }
                             }
-                        }
-                    });
-                let button = egui::Button::new(format!("Copy from {name}"));
-                if ui.add_enabled(!picks.is_empty(), button).clicked() {
-                    copy = Some((name.clone(), picks.clone()));
+                        });
+                    let button = egui::Button::new(format!("Copy from {name}"));
+                    if ui.add_enabled(!picks.is_empty(), button).clicked() {
+                        copy = Some((name.clone(), picks.clone()));
+                    }
                 }
-            }
-            if let Some((source, features)) = copy {
-                self.send(Command::CopyFromSource { source, features });
-            }
-        });
+                if let Some((source, features)) = copy {
+                    self.send(Command::CopyFromSource { source, features });
+                }
+            });
     }
 }
 
