@@ -30,6 +30,10 @@ pub struct CachedFrame {
     pub attributes: VertexAttributes,
     /// What reading it repaired.
     pub repairs: Repairs,
+    /// The attributes were refused (a NaN velocity: [`crate::io::check_velocities`]) and
+    /// are not held: the frame is shown, and what carries them reads it again for the
+    /// error.
+    pub attributes_refused: bool,
 }
 
 impl CachedFrame {
@@ -274,14 +278,26 @@ impl Drop for FrameCache {
 }
 
 fn read(source: &(dyn FrameSource + Send + Sync), t: usize) -> Result<CachedFrame> {
-    let (mesh, repairs, attributes) = source
-        .load_attributed(t)
-        .map_err(|e| e.with_frame(source.frame_number(t)))?;
-    Ok(CachedFrame {
-        mesh,
-        attributes,
-        repairs,
-    })
+    let named = |e: crate::Error| e.with_frame(source.frame_number(t));
+    match source.load_attributed(t) {
+        Ok((mesh, repairs, attributes)) => Ok(CachedFrame {
+            mesh,
+            attributes,
+            repairs,
+            attributes_refused: false,
+        }),
+        // The mesh may be good where its attributes are not: it is shown (and extracted
+        // from) all the same.
+        Err(e) => match source.load(t) {
+            Ok((mesh, repairs)) => Ok(CachedFrame {
+                mesh,
+                attributes: VertexAttributes::default(),
+                repairs,
+                attributes_refused: true,
+            }),
+            Err(_) => Err(named(e)),
+        },
+    }
 }
 
 /// The reader thread: reads the next frame [`State::next_to_read`] names, until the cache
@@ -341,8 +357,10 @@ impl FrameSource for FrameCache {
     }
     fn load_attributed(&self, t: usize) -> Result<(TriMesh, Repairs, VertexAttributes)> {
         match self.get(t) {
-            Some(f) => Ok((f.mesh.clone(), f.repairs, f.attributes.clone())),
-            None => self.shared.source.load_attributed(t),
+            Some(f) if !f.attributes_refused => {
+                Ok((f.mesh.clone(), f.repairs, f.attributes.clone()))
+            }
+            _ => self.shared.source.load_attributed(t),
         }
     }
     fn frame_number(&self, t: usize) -> i64 {
@@ -390,6 +408,7 @@ mod tests {
                     mesh: TriMesh::default(),
                     attributes: VertexAttributes::default(),
                     repairs: Repairs::default(),
+                    attributes_refused: false,
                 }),
             );
         }

@@ -117,3 +117,52 @@ fn scrubbing_two_hundred_frames_stays_within_the_budget() {
     // Every frame is read, but not every one many times over.
     assert!(reads < 4 * FRAMES, "{reads} reads");
 }
+
+/// Frames whose attributes are refused at frame 1 (as a NaN velocity is), their meshes
+/// good.
+struct RefusedAttributes {
+    sphere: TriMesh,
+}
+
+impl FrameSource for RefusedAttributes {
+    fn frame_count(&self) -> usize {
+        3
+    }
+    fn load(&self, _t: usize) -> stf_core::Result<(TriMesh, Repairs)> {
+        Ok((self.sphere.clone(), Repairs::default()))
+    }
+    fn load_attributed(
+        &self,
+        t: usize,
+    ) -> stf_core::Result<(
+        TriMesh,
+        Repairs,
+        stf_core::mesh::attributes::VertexAttributes,
+    )> {
+        if t == 1 {
+            return Err(stf_core::Error::malformed("PLY", "the velocity is NaN")
+                .with_element(stf_core::error::Element::Vertex(7)));
+        }
+        let (m, r) = self.load(t)?;
+        Ok((m, r, Default::default()))
+    }
+}
+
+/// A frame whose attributes are refused is held and shown (its mesh is good), and what
+/// carries attributes (an export through the cache) gets the refusal, not a frame
+/// without them.
+#[test]
+fn a_frame_whose_attributes_are_refused_is_shown_and_its_export_refused() {
+    let source = Arc::new(RefusedAttributes {
+        sphere: icosphere(1.0, 1),
+    });
+    let cache = FrameCache::new(source, 64 << 20, 1, None).unwrap();
+    wait_for(&cache, 1);
+    assert!(cache.get(1).unwrap().attributes_refused);
+    assert!(cache.failure(1).is_none());
+    assert!(cache.load(1).is_ok());
+    let e = cache.load_attributed(1).unwrap_err().to_string();
+    assert!(e.contains("velocity") && e.contains("vertex 7"), "{e}");
+    wait_for(&cache, 0);
+    assert!(cache.load_attributed(0).is_ok());
+}
