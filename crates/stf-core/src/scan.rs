@@ -31,6 +31,16 @@ pub(crate) fn largest_magnitude_bits(xs: &[Vec3]) -> u32 {
     largest_magnitude_bits_as_built(xs)
 }
 
+/// [`largest_magnitude_bits`] of plain values (a stamp's maps, a velocity column).
+pub(crate) fn largest_magnitude_bits_f32(xs: &[f32]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        return unsafe { largest_magnitude_bits_f32_avx2(xs) };
+    }
+    largest_magnitude_bits_f32_as_built(xs)
+}
+
 /// Whether a triangle of `triangles` repeats a vertex.
 pub(crate) fn any_repeated_vertex(triangles: &[[u32; 3]]) -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -68,6 +78,11 @@ fn largest_magnitude_bits_as_built(xs: &[Vec3]) -> u32 {
         .fold(0, |m, x| m.max(x.to_bits() & 0x7fff_ffff))
 }
 
+#[inline(always)]
+fn largest_magnitude_bits_f32_as_built(xs: &[f32]) -> u32 {
+    xs.iter().fold(0, |m, x| m.max(x.to_bits() & 0x7fff_ffff))
+}
+
 /// # Safety
 /// The processor has AVX2.
 #[cfg(target_arch = "x86_64")]
@@ -82,6 +97,14 @@ unsafe fn largest_avx2(xs: &[u32]) -> u32 {
 #[target_feature(enable = "avx2")]
 unsafe fn largest_magnitude_bits_avx2(xs: &[Vec3]) -> u32 {
     largest_magnitude_bits_as_built(xs)
+}
+
+/// # Safety
+/// The processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn largest_magnitude_bits_f32_avx2(xs: &[f32]) -> u32 {
+    largest_magnitude_bits_f32_as_built(xs)
 }
 
 #[cfg(test)]
@@ -118,6 +141,8 @@ mod tests {
                     .max()
                     .unwrap_or(0);
                 assert_eq!(largest_magnitude_bits(&ps), expect, "{len}, at {at}");
+                let flat: Vec<f32> = ps.iter().flat_map(|p| p.to_array()).collect();
+                assert_eq!(largest_magnitude_bits_f32(&flat), expect, "{len}, at {at}");
                 assert_eq!(largest_magnitude_bits_as_built(&ps), expect);
             }
         }

@@ -392,6 +392,13 @@ impl EditSession {
         Ok(())
     }
 
+    /// Takes `source`, opened from `spec`, as the source `name` of a project about to
+    /// name it ([`Self::set_project`] keeps it then instead of opening it again; it is
+    /// dropped at the next project that does not name it).
+    pub fn adopt_source(&mut self, name: String, spec: SequenceSpec, source: SharedSource) {
+        self.sources.insert(name, (spec, source));
+    }
+
     /// The project being edited.
     pub fn project(&self) -> &Project {
         &self.project

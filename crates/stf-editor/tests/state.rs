@@ -31,6 +31,24 @@ fn settle(s: &mut EditorState) {
     settle_state(s, Duration::from_secs(600), |_| {});
 }
 
+/// Runs the frame loop (input still) until `done`, failing after two minutes.
+fn wait_until(s: &mut EditorState, what: &str, done: impl Fn(&EditorState) -> bool) {
+    let start = Instant::now();
+    while !done(s) {
+        assert!(start.elapsed() < Duration::from_secs(120), "{what}");
+        s.update(false);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The edited frame `name` that an export wrote into `dir/exported`.
+fn exported_frame(dir: &Path, name: &str) -> stf_core::TriMesh {
+    let path = dir.join("exported").join(name);
+    stf_core::io::read_mesh(&path, &Default::default())
+        .unwrap()
+        .0
+}
+
 /// Picks feature `id` alone and copies it, the clip made.
 fn copy_feature(s: &mut EditorState, id: stf_core::FeatureId) {
     s.apply(Command::Pick {
@@ -315,13 +333,7 @@ fn figure9_on_real_data_exports_what_stf_apply_writes() {
         .all(|op| matches!(op, Operation::Paste { .. })));
     settle(&mut s);
     export_equals_apply(&mut s, &dir, 80);
-    let m = stf_core::io::read_mesh(
-        &dir.join("exported").join("frame_0024.ply"),
-        &Default::default(),
-    )
-    .unwrap()
-    .0;
-    common::assert_figure9_raised(&m);
+    common::assert_figure9_raised(&exported_frame(&dir, "frame_0024.ply"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -487,14 +499,7 @@ fn a_stopped_extraction_stays_stopped_until_started_or_the_parameters_change() {
     );
     s.load(Document::on_target(plane, PathBuf::from(".")), None);
     let extracting = |s: &EditorState| s.job_views()[1].is_some();
-    let wait_for_extraction = |s: &mut EditorState| {
-        let start = Instant::now();
-        while !extracting(s) {
-            assert!(start.elapsed() < Duration::from_secs(120), "no extraction");
-            s.update(false);
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    };
+    let wait_for_extraction = |s: &mut EditorState| wait_until(s, "no extraction", extracting);
     let stop = |s: &mut EditorState| {
         s.apply(Command::StopExtraction).unwrap();
         assert!(s.extraction_stopped());
@@ -615,12 +620,7 @@ fn a_source_sequence_is_added_and_its_features_pasted_as_stf_apply_does() {
     assert!(s.has_edits());
     export_equals_apply(&mut s, &dir, 16);
     // The ball is in the edited frames: above the plane, at the paste's first frame.
-    let m = stf_core::io::read_mesh(
-        &dir.join("exported").join("frame_0002.ply"),
-        &Default::default(),
-    )
-    .unwrap()
-    .0;
+    let m = exported_frame(&dir, "frame_0002.ply");
     let top = m.positions.iter().map(|p| p.z).fold(f32::MIN, f32::max);
     assert!(top > 0.3, "highest point {top}");
 
@@ -652,16 +652,8 @@ fn a_source_extraction_stops_with_stop_and_gives_way_to_the_target() {
     // Long enough to be running whenever it is looked at.
     s.apply(Command::AddSource(plane(5000))).unwrap();
     assert_eq!(s.source_names(), ["generated"]);
-    let wait = |s: &mut EditorState, what: &str, done: &dyn Fn(&EditorState) -> bool| {
-        let start = Instant::now();
-        while !done(s) {
-            assert!(start.elapsed() < Duration::from_secs(120), "{what}");
-            s.update(false);
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    };
     let source_running = |s: &EditorState| s.extracting_source() == Some("generated");
-    wait(&mut s, "the source's extraction", &source_running);
+    wait_until(&mut s, "the source's extraction", source_running);
 
     s.apply(Command::StopExtraction).unwrap();
     settle(&mut s);
@@ -672,7 +664,7 @@ fn a_source_extraction_stops_with_stop_and_gives_way_to_the_target() {
     }
     assert!(s.job_views()[1].is_none(), "nothing restarted it");
     s.apply(Command::StartExtraction).unwrap();
-    wait(&mut s, "the source's extraction again", &source_running);
+    wait_until(&mut s, "the source's extraction again", source_running);
 
     // A stroke on the target: its extraction runs (and ends) while the source's waits.
     s.apply(Command::Paint(PaintStroke {
@@ -684,11 +676,11 @@ fn a_source_extraction_stops_with_stop_and_gives_way_to_the_target() {
     .unwrap();
     s.update(false);
     assert!(!s.features_are_current());
-    wait(&mut s, "the target's features", &|s: &EditorState| {
+    wait_until(&mut s, "the target's features", |s| {
         s.features_are_current()
     });
     assert!(s.source_features("generated").is_none());
-    wait(&mut s, "the source's extraction after", &source_running);
+    wait_until(&mut s, "the source's extraction after", source_running);
     s.apply(Command::StopExtraction).unwrap();
     settle(&mut s);
 }

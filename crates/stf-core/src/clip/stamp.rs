@@ -307,19 +307,19 @@ impl From<StampV1> for Stamp {
 /// Largest texel count a decoded stamp may claim per axis.
 const MAX_AXIS: u32 = 8192;
 
-/// Whether no value is infinite or NaN. Without an early exit the test runs over whole
-/// vectors (a stamp's maps are checked at every paste).
 /// The largest magnitude of a stamp's values: differences of mesh coordinates (each
 /// within [`COORDINATE_LIMIT`]) in a turned frame, so at most 2√3 times the limit.
 pub const STAMP_LIMIT: f32 = 4.0 * COORDINATE_LIMIT;
 
+/// Whether every value is finite and within [`STAMP_LIMIT`]: one scan without an early
+/// exit (a stamp's maps are checked at every paste).
 fn all_within(values: &[f32]) -> bool {
-    // The bits of |x| order like |x|, NaNs and infinities above every finite value: one
-    // maximum without an early exit, which vectorises.
-    values
-        .iter()
-        .fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff))
-        <= STAMP_LIMIT.to_bits()
+    crate::scan::largest_magnitude_bits_f32(values) <= STAMP_LIMIT.to_bits()
+}
+
+/// [`all_within`] of points.
+fn all_points_within(points: &[Vec3]) -> bool {
+    crate::scan::largest_magnitude_bits(points) <= STAMP_LIMIT.to_bits()
 }
 
 /// Vertices on an edge with other than two faces (the patch border, or non-manifold).
@@ -570,9 +570,7 @@ impl Stamp {
         }
         let frame = [self.origin, self.tangent_u, self.tangent_v, self.normal];
         let extent = [self.extent_min, self.extent_max];
-        if !all_within(frame.map(|v| v.to_array()).as_flattened())
-            || !all_within(extent.map(|v| v.to_array()).as_flattened())
-        {
+        if !all_points_within(&frame) || !all_within(extent.map(|v| v.to_array()).as_flattened()) {
             return Err(bad(&format!(
                 "frame or extent not finite or beyond {STAMP_LIMIT:e}"
             )));
@@ -613,8 +611,10 @@ impl Stamp {
             if v.triangles.iter().flatten().any(|&i| i as usize >= m) {
                 return Err(bad("vector stamp index out of range"));
             }
-            let within = |xs: &[Vec3]| xs.iter().all(|p| all_within(&p.to_array()));
-            if !(within(&v.base) && within(&v.displacement) && within(&v.normal)) {
+            if ![&v.base, &v.displacement, &v.normal]
+                .iter()
+                .all(|xs| all_points_within(xs))
+            {
                 return Err(bad(&format!(
                     "vector stamp not finite or beyond {STAMP_LIMIT:e}"
                 )));

@@ -190,8 +190,7 @@ pub fn check_velocities(attrs: &VertexAttributes, path: &Path) -> Result<()> {
     // A column at a time, with no copy: the first vertex out is looked for only where
     // the column's largest |v| (as bits, NaNs above all) says there is one.
     let out = |c: &[f32]| {
-        let largest = c.iter().fold(0, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
-        (largest > limit.to_bits())
+        (crate::scan::largest_magnitude_bits_f32(c) > limit.to_bits())
             .then(|| c.iter().position(|x| !x.is_finite() || x.abs() > limit))?
     };
     let Some(i) = xyz.iter().filter_map(|&k| out(&attrs.columns[k])).min() else {

@@ -109,6 +109,16 @@ pub struct PastePreview {
 /// the clips' generation.
 type PreviewKey = (PasteIndex, usize, u64, u64);
 
+/// Where a source's features stand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SourceStatus {
+    Extracted,
+    /// Not opened, or its extraction failed: not tried again for these parameters.
+    Failed,
+    /// Neither: its extraction is to run.
+    Wanted,
+}
+
 /// The state of the editor apart from its window.
 pub struct EditorState {
     pub doc: Document,
@@ -317,9 +327,19 @@ impl EditorState {
     /// Whether source `name` could not be opened, or its extraction failed under the
     /// current parameters (the status line said why).
     pub fn source_extraction_failed(&self, name: &str) -> bool {
-        self.session.as_ref().is_some_and(|s| {
-            s.features_key(&SequenceId::Source(name.to_string()))
-                .map_or(true, |k| self.failed_source_features.contains(&k))
+        self.source_status(&SequenceId::Source(name.to_string())) == Some(SourceStatus::Failed)
+    }
+
+    /// Where source `seq`'s features stand under the current parameters (`None`: no
+    /// session yet).
+    fn source_status(&self, seq: &SequenceId) -> Option<SourceStatus> {
+        let session = self.session.as_ref()?;
+        Some(match session.features_key(seq) {
+            // Not opened (the status line said why when the project changed).
+            Err(_) => SourceStatus::Failed,
+            Ok(k) if self.failed_source_features.contains(&k) => SourceStatus::Failed,
+            Ok(_) if session.cached_features(seq).is_some() => SourceStatus::Extracted,
+            Ok(_) => SourceStatus::Wanted,
         })
     }
 
@@ -339,18 +359,12 @@ impl EditorState {
     /// The first source whose features are wanted: neither at hand nor failed under the
     /// current parameters.
     fn source_wanting_features(&self) -> Option<SequenceId> {
-        let session = self.session.as_ref()?;
         self.doc
             .project
             .sources
             .keys()
             .map(|name| SequenceId::Source(name.clone()))
-            .find(|seq| {
-                session.cached_features(seq).is_none()
-                    && session
-                        .features_key(seq)
-                        .is_ok_and(|k| !self.failed_source_features.contains(&k))
-            })
+            .find(|seq| self.source_status(seq) == Some(SourceStatus::Wanted))
     }
 
     /// Whether the user stopped the extraction for the current parameters.
@@ -773,20 +787,15 @@ impl EditorState {
         // One copy at a time; clips of a sequence wait for its features (else the copy
         // would extract them again beside the extraction).
         if self.jobs.copy.is_none() {
-            let features_ready = |seq: SequenceId| match seq {
-                SequenceId::Target => current,
-                seq => {
-                    session.cached_features(&seq).is_some()
-                        || session
-                            .features_key(&seq)
-                            .is_ok_and(|k| self.failed_source_features.contains(&k))
-                }
-            };
             let next = self.wanted_clips().into_iter().find(|r| match r {
-                ClipRef::Features { sequence, .. } => features_ready(match sequence {
-                    None => SequenceId::Target,
-                    Some(name) => SequenceId::Source(name.clone()),
-                }),
+                ClipRef::Features { sequence: None, .. } => current,
+                ClipRef::Features {
+                    sequence: Some(name),
+                    ..
+                } => {
+                    let seq = SequenceId::Source(name.clone());
+                    self.source_status(&seq) != Some(SourceStatus::Wanted)
+                }
                 ClipRef::File(_) => true,
             });
             if let Some(r) = next {

@@ -238,7 +238,7 @@ impl EditorState {
 
     /// Adds `spec` to the project's sources under a name of its own (its file or folder
     /// name, made unique). It is opened first, so that a path that is no sequence is
-    /// refused before the project changes.
+    /// refused before the project changes, and handed to the session as it is.
     fn add_source(&mut self, spec: SequenceSpec) -> EditorResult<()> {
         // The same folder however its path is spelled (a project's relative paths).
         let base = &self.doc.base;
@@ -254,8 +254,12 @@ impl EditorState {
         if let Some((name, _)) = taken.clone().find(|(_, s)| resolved(s) == wanted) {
             return Err(EditorError::SourceExists(name.clone()));
         }
-        spec.open(&self.doc.base)?;
+        let opened: SharedSource = Arc::from(spec.open(&self.doc.base)?);
         let name = source_name(&spec, &self.doc.project.sources);
+        // Opened once: the session keeps it when the edited project reaches it.
+        if let Some(session) = &mut self.session {
+            session.adopt_source(name.clone(), spec.clone(), opened);
+        }
         // Labelled with the name: two additions in a row are two undo steps.
         self.edit(&format!("add source {name}"), |p| {
             p.sources.insert(name.clone(), spec);
